@@ -1,0 +1,84 @@
+"""Frequency grids (rad/s): the band a problem lives in, log grids, and refinement at peaks."""
+
+from __future__ import annotations
+
+import numpy as np
+import control as ct
+
+__all__ = ["characteristic_frequencies", "band_rad_s", "log_grid", "refine", "system_grid"]
+
+# Decades kept beyond the lowest and highest corner frequency of the problem.
+MARGIN_DECADES = 2.0
+
+
+def characteristic_frequencies(*systems) -> np.ndarray:
+    """Moduli of the non-zero poles and zeros of the given SISO systems (rad/s).
+
+    Discrete-time roots are mapped to the s-plane by ``s = log(z) / dt``.
+    """
+    out = []
+    for s in systems:
+        if s is None:
+            continue
+        for roots in (ct.poles(s), ct.zeros(s)):
+            roots = np.atleast_1d(roots).astype(complex)
+            if ct.isdtime(s, strict=True):  # z-plane roots to rad/s; z = 0 is a pure delay
+                roots = np.log(roots[np.abs(roots) > 0]) / s.dt
+            r = np.abs(roots)
+            out.extend(r[(r > 0) & np.isfinite(r)])
+    return np.asarray(out, float)
+
+
+def band_rad_s(problem, *extra, margin_decades: float = MARGIN_DECADES) -> tuple[float, float]:
+    """The frequency band of a problem: its corner frequencies, ``margin_decades`` beyond.
+
+    Parameters
+    ----------
+    problem : Problem
+        Plant, controller, pseudo plant and weights contribute their poles and zeros.
+    *extra : LTI systems
+        More systems whose corners widen the band (e.g. a basis' poles).
+    margin_decades : float
+        Decades added on each side.
+
+    Returns
+    -------
+    (float, float)
+        ``(omega_lo, omega_hi)`` in rad/s.
+    """
+    systems = [problem.plant, problem.controller, problem.pseudo_plant, problem.loop,
+               *problem.weights.values(), *extra]
+    f = characteristic_frequencies(*systems)
+    if f.size == 0:
+        f = np.array([1.0])
+    m = 10.0 ** margin_decades
+    return float(f.min() / m), float(f.max() * m)
+
+
+def log_grid(omega_lo: float, omega_hi: float, n: int) -> np.ndarray:
+    """``n`` log-spaced frequencies from ``omega_lo`` to ``omega_hi`` (rad/s)."""
+    return np.logspace(np.log10(omega_lo), np.log10(omega_hi), int(n))
+
+
+def refine(omega: np.ndarray, centers, *, width_decades: float = 0.02, n: int = 41) -> np.ndarray:
+    """Add ``n`` points within ``width_decades`` of each centre frequency; sorted, unique."""
+    extra = [np.asarray(omega, float)]
+    for c in np.atleast_1d(centers):
+        if np.isfinite(c) and c > 0:
+            extra.append(c * np.logspace(-width_decades, width_decades, n))
+    return np.unique(np.concatenate(extra))
+
+
+def system_grid(sys, n: int = 2000, omega_band=None) -> np.ndarray:
+    """A log grid covering a system's own corners (two decades beyond) and ``omega_band``.
+
+    For a discrete system the grid stops at the Nyquist frequency ``pi / dt``.
+    """
+    f = characteristic_frequencies(sys)
+    lo, hi = (f.min() / 100.0, f.max() * 100.0) if f.size else (1e-2, 1e2)
+    if omega_band is not None:
+        lo, hi = min(lo, omega_band[0]), max(hi, omega_band[1])
+    if ct.isdtime(sys, strict=True):
+        hi = np.pi / sys.dt
+        lo = min(lo, hi / 1e6)
+    return log_grid(lo, hi, n)

@@ -1,0 +1,390 @@
+"""Small helpers over python-control: coefficients <-> LTI objects, relative degree, zpk.
+
+Interconnections are built in state space (never by multiplying polynomials): the Q filters
+met here have poles spread over ten decades, where polynomial coefficients lose all accuracy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+import control as ct
+
+from .errors import ProblemError
+
+__all__ = [
+    "tf_from_coeffs",
+    "relative_degree",
+    "zeros",
+    "improper_degree",
+    "freqresp",
+    "ss_response",
+    "balance",
+    "zpk_data",
+    "zpk_to_ss",
+    "weighted",
+    "stack_outputs",
+    "ss_to_dict",
+    "ss_from_dict",
+    "is_stable",
+]
+
+# A zero this much larger in modulus than the largest pole is taken for a numerical
+# artefact of ab08nd (a zero at infinity), not a finite zero.
+_INFINITE_ZERO_RATIO = 1e8
+
+
+def _strip(coeffs: np.ndarray) -> np.ndarray:
+    """Drop leading zeros of a coefficient vector (descending powers)."""
+    nz = np.flatnonzero(coeffs)
+    return coeffs[nz[0]:] if nz.size else coeffs[:0]
+
+
+def tf_from_coeffs(num, den, *, what: str = "transfer function", dt=None) -> ct.TransferFunction:
+    """Build a SISO transfer function from coefficient lists in descending powers of s.
+
+    Parameters
+    ----------
+    num, den : sequence of float
+        Numerator and denominator coefficients, highest power first.
+    what : str
+        Name used in error messages (e.g. ``"plant"``, ``"weights.W_PD"``).
+    dt : float or None
+        Sample time for a discrete-time system (None: continuous).
+
+    Returns
+    -------
+    control.TransferFunction
+        The system; improper systems are allowed (weights such as the paper's W_MD).
+
+    Raises
+    ------
+    ProblemError
+        If a list is empty, not numeric, holds NaN or inf, or the denominator is all zero.
+
+    Examples
+    --------
+    >>> G = tf_from_coeffs([2.2], [7.5e-5, 0.076, 1.0], what="plant")
+    >>> relative_degree(G)
+    2
+    """
+    arrays = {}
+    for label, c in (("num", num), ("den", den)):
+        try:
+            a = np.asarray(c, dtype=float).ravel()
+        except (TypeError, ValueError):
+            raise ProblemError(f"{what}.{label} must be a list of numbers, got {c!r}") from None
+        if a.size == 0:
+            raise ProblemError(f"{what}.{label} is empty")
+        if not np.all(np.isfinite(a)):
+            raise ProblemError(f"{what}.{label} holds NaN or inf: {list(a)}")
+        arrays[label] = a
+    den_s = _strip(arrays["den"])
+    if den_s.size == 0:
+        raise ProblemError(f"{what}.den is all zero")
+    num_s = _strip(arrays["num"])
+    if num_s.size == 0:
+        num_s = np.zeros(1)
+    return ct.tf(num_s, den_s) if dt is None else ct.tf(num_s, den_s, dt)
+
+
+def improper_degree(W: ct.TransferFunction) -> int:
+    """Return deg(num) - deg(den) of a SISO transfer function (> 0 means improper)."""
+    num = _strip(np.atleast_1d(np.squeeze(W.num[0][0])).astype(float))
+    den = _strip(np.atleast_1d(np.squeeze(W.den[0][0])).astype(float))
+    return (num.size - 1) - (den.size - 1)
+
+
+def zeros(sys) -> np.ndarray:
+    """Finite transmission zeros of a SISO state-space system (QZ on the Rosenbrock pencil).
+
+    ``control.zeros`` (slycot ab08nd) misses the finite zeros of a Q whose poles span
+    -59 to -4e11 (it returns none for such a cascade); the generalized eigenvalues of
+    ``[[A, B], [C, D]] - s [[I, 0], [0, 0]]`` keep them. Eigenvalues larger than ``1e8``
+    times the largest pole are images of zeros at infinity and are dropped.
+    """
+    sys = ct.ss(sys)
+    n = sys.nstates
+    if n == 0:
+        return np.zeros(0, complex)
+    M = np.block([[sys.A, sys.B], [sys.C, sys.D]])
+    N = np.zeros_like(M)
+    N[:n, :n] = np.eye(n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ev = sla.eigvals(M, N)
+    scale = max(1.0, float(np.max(np.abs(np.linalg.eigvals(sys.A)))))
+    ev = ev[np.isfinite(ev)]
+    return np.sort_complex(ev[np.abs(ev) < _INFINITE_ZERO_RATIO * scale])
+
+
+def relative_degree(sys) -> int:
+    """Relative degree of a SISO system: number of poles minus number of finite zeros.
+
+    Parameters
+    ----------
+    sys : control.TransferFunction or control.StateSpace
+        SISO system, continuous or discrete (for discrete systems this is the delay in samples).
+
+    Returns
+    -------
+    int
+        ``deg(den) - deg(num)``; negative for an improper transfer function. A zero system
+        has relative degree ``sys.nstates + 1`` by convention.
+
+    Notes
+    -----
+    For state space, the finite zeros are those of :func:`zeros`.
+    """
+    if isinstance(sys, ct.TransferFunction):
+        num = _strip(np.atleast_1d(np.squeeze(sys.num[0][0])).astype(float))
+        den = _strip(np.atleast_1d(np.squeeze(sys.den[0][0])).astype(float))
+        if num.size == 0:
+            return den.size
+        return (den.size - 1) - (num.size - 1)
+    sys = ct.ss(sys)
+    n = sys.nstates
+    if abs(sys.D[0, 0]) > 0:
+        return 0
+    if n == 0:
+        return 1
+    return n - zeros(sys).size
+
+
+def ss_response(sys, x) -> np.ndarray:
+    """``C (x I - A)^-1 B + D`` at complex points ``x``, shape ``(p, m, len(x))``.
+
+    Batched LU solves, in chunks of bounded memory: the same accuracy as python-control's
+    per-point evaluation (slycot tb05ad) at a fraction of its cost on dense grids.
+    """
+    sys = ct.ss(sys)
+    x = np.atleast_1d(np.asarray(x, complex)).ravel()
+    n, m, p = sys.nstates, sys.ninputs, sys.noutputs
+    out = np.empty((p, m, x.size), complex)
+    if n == 0:
+        out[:] = sys.D[:, :, None]
+        return out
+    eye = np.eye(n)
+    chunk = max(1, int(2e6 // (n * n + n * m)))
+    for i in range(0, x.size, chunk):
+        xs = x[i:i + chunk]
+        M = xs[:, None, None] * eye - sys.A
+        X = np.linalg.solve(M, np.broadcast_to(sys.B, (xs.size, n, m)))
+        out[:, :, i:i + chunk] = np.einsum("pn,knm->pmk", sys.C, X) + sys.D[:, :, None]
+    return out
+
+
+def freqresp(sys, omega) -> np.ndarray:
+    """Complex frequency response of a SISO system at ``omega`` (rad/s).
+
+    Continuous systems are evaluated at ``s = j omega``, discrete ones at
+    ``z = exp(j omega dt)``. Improper transfer functions (weights) are evaluated directly.
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex array of the shape of ``omega``.
+    """
+    omega = np.asarray(omega, dtype=float)
+    x = 1j * omega if not ct.isdtime(sys, strict=True) else np.exp(1j * omega * sys.dt)
+    if isinstance(sys, ct.TransferFunction):
+        num = np.squeeze(sys.num[0][0]).astype(float)
+        den = np.squeeze(sys.den[0][0]).astype(float)
+        return np.polyval(np.atleast_1d(num), x) / np.polyval(np.atleast_1d(den), x)
+    sys = ct.ss(sys)
+    if sys.noutputs == 1 and sys.ninputs == 1:
+        return ss_response(sys, x.ravel())[0, 0].reshape(omega.shape)
+    raise ValueError("freqresp expects a SISO system")
+
+
+def balance(sys: ct.StateSpace) -> ct.StateSpace:
+    """Diagonal state scaling (LAPACK gebal on the system matrix) to improve conditioning.
+
+    The realisation hinfsyn returns near its singular limit has entries of 1e14; a plain
+    similarity scaling brings the closed-loop eigenvalues back to full accuracy.
+    """
+    sys = ct.ss(sys)
+    n = sys.nstates
+    if n == 0:
+        return sys
+    k = max(sys.noutputs, sys.ninputs)
+    M = np.zeros((n + k, n + k))  # gebal needs a square matrix: pad the system matrix
+    M[:n, :n], M[:n, n:n + sys.ninputs], M[n:n + sys.noutputs, :n] = sys.A, sys.B, sys.C
+    _, (scale, _) = sla.matrix_balance(M, permute=False, separate=True)
+    t = scale[:n]
+    Ti = 1.0 / t
+    return ct.ss((sys.A * t) * Ti[:, None], sys.B * Ti[:, None], sys.C * t, sys.D, sys.dt)
+
+
+def is_stable(sys) -> bool:
+    """True when every pole is in the open left half plane (inside the unit disc if discrete)."""
+    p = np.atleast_1d(ct.poles(sys))
+    if p.size == 0:
+        return True
+    if ct.isdtime(sys, strict=True):
+        return bool(np.all(np.abs(p) < 1.0))
+    return bool(np.all(p.real < 0.0))
+
+
+def zpk_data(sys) -> tuple[np.ndarray, np.ndarray, float]:
+    """Zeros, poles and gain ``k`` of ``k prod(s - z) / prod(s - p)`` for a SISO system.
+
+    The gain is the first non-zero Markov parameter (``D`` or ``C A^(r-1) B``), which is
+    exact in state space, unlike the leading coefficient of an expanded polynomial.
+    """
+    sys = ct.ss(sys)
+    poles = np.linalg.eigvals(sys.A) if sys.nstates else np.zeros(0, complex)
+    r = relative_degree(sys)
+    if r == 0:
+        gain = float(sys.D[0, 0])
+    elif r > sys.nstates:
+        return np.zeros(0, complex), poles, 0.0
+    else:
+        gain = float((sys.C @ np.linalg.matrix_power(sys.A, r - 1) @ sys.B)[0, 0])
+    return zeros(sys), np.sort_complex(poles), gain
+
+
+def _sections(roots: np.ndarray) -> list[np.ndarray]:
+    """Group roots into real first-order and conjugate second-order monic polynomials."""
+    roots = np.asarray(roots, dtype=complex)
+    out, used = [], np.zeros(roots.size, bool)
+    tol = 1e-9
+    for i, r in enumerate(roots):
+        if used[i]:
+            continue
+        used[i] = True
+        if abs(r.imag) <= tol * max(1.0, abs(r)):
+            out.append(np.array([1.0, -r.real]))
+            continue
+        cand = [j for j in range(roots.size) if not used[j]]
+        j = min(cand, key=lambda k: abs(roots[k] - np.conj(r)))
+        used[j] = True
+        out.append(np.array([1.0, -2.0 * r.real, abs(r) ** 2]))
+    return out
+
+
+def zpk_to_ss(zeros, poles, gain: float, dt=None) -> ct.StateSpace:
+    """State-space realisation of ``gain * prod(s - z) / prod(s - p)`` as a cascade of sections.
+
+    Each section is a first- or second-order block with its own (small) coefficients, so
+    that a pole at -7e4 next to one at -59 keeps full relative accuracy; python-control's
+    ``zpk`` expands the polynomials first, which does not.
+
+    Raises
+    ------
+    ProblemError
+        If there are more zeros than poles (improper).
+    """
+    zeros = np.atleast_1d(np.asarray(zeros, dtype=complex))
+    poles = np.atleast_1d(np.asarray(poles, dtype=complex))
+    if zeros.size > poles.size:
+        raise ProblemError(f"zpk with {zeros.size} zeros and {poles.size} poles is improper")
+    psec, zsec = _sections(poles), _sections(zeros)
+    # pair each pole section with at most a zero section of no higher degree
+    zsec = sorted(zsec, key=len, reverse=True)
+    psec = sorted(psec, key=len, reverse=True)
+    blocks = []
+    for den in psec:
+        num = np.array([1.0])
+        for k, zs in enumerate(zsec):
+            if len(zs) <= len(den):
+                num = zsec.pop(k)
+                break
+        blocks.append(ct.ss(ct.tf(num, den) if dt is None else ct.tf(num, den, dt)))
+    if zsec:
+        raise ProblemError("zpk zeros could not be paired with poles (complex zero, real poles)")
+    sys = ct.ss([], [], [], [[gain]]) if dt is None else ct.ss([], [], [], [[gain]], dt)
+    for b in blocks:
+        sys = ct.series(sys, b)
+    return balance(sys)
+
+
+def weighted(W: ct.TransferFunction, G, *, keep_input: bool = False) -> ct.StateSpace:
+    """Proper state-space realisation of ``W G`` where ``W`` may be improper.
+
+    ``W = q(s) + r(s)/d(s)`` by polynomial division; ``s^k G = (A, B, C A^k, C A^(k-1) B)``
+    when the relative degree of ``G`` is at least ``k``, so the improper part needs no
+    realisation of its own (eq. (34): the paper's W_MD is improper).
+
+    Parameters
+    ----------
+    W : control.TransferFunction
+        SISO weight, proper or improper.
+    G : LTI system
+        SISO system.
+    keep_input : bool
+        If True, return the two-output system ``[G; W G]`` whose first states are those of
+        ``G`` (used to share the states of P~ in the generalized plant of eq. (36)).
+
+    Returns
+    -------
+    control.StateSpace
+
+    Raises
+    ------
+    ProblemError
+        If ``W G`` is improper, i.e. ``G`` has relative degree below the excess of ``W``.
+    """
+    G = ct.ss(G)
+    num = _strip(np.atleast_1d(np.squeeze(W.num[0][0])).astype(float))
+    den = _strip(np.atleast_1d(np.squeeze(W.den[0][0])).astype(float))
+    excess = (num.size - 1) - (den.size - 1)
+    A, B, C, D = G.A, G.B, G.C, G.D
+    n = G.nstates
+    if excess > 0:
+        r_G = relative_degree(G)
+        if r_G < excess:
+            raise ProblemError(
+                f"weight with {excess} more zeros than poles times a system of relative degree "
+                f"{r_G} is improper"
+            )
+        q, rem = np.polydiv(num, den)  # q has degree `excess`
+        C_poly = q[-1] * C
+        D_poly = q[-1] * D
+        CAk = C.copy()
+        for k in range(1, excess + 1):
+            D_poly = D_poly + q[-1 - k] * (CAk @ B)  # C A^(k-1) B
+            CAk = CAk @ A
+            C_poly = C_poly + q[-1 - k] * CAk
+        rem = _strip(rem)
+    else:
+        C_poly, D_poly, rem = np.zeros_like(C), np.zeros_like(D), num
+    if rem.size and np.any(rem):
+        R = ct.ss(ct.tf(rem, den))
+        Ar, Br, Cr, Dr = R.A, R.B, R.C, R.D
+    else:
+        Ar, Br, Cr, Dr = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.zeros((1, 1))
+    m = Ar.shape[0]
+    A_out = np.block([[A, np.zeros((n, m))], [Br @ C, Ar]])
+    B_out = np.vstack([B, Br @ D])
+    C_out = np.hstack([C_poly + Dr @ C, Cr])
+    D_out = D_poly + Dr @ D
+    if keep_input:
+        C_out = np.vstack([np.hstack([C, np.zeros((1, m))]), C_out])
+        D_out = np.vstack([D, D_out])
+    return ct.ss(A_out, B_out, C_out, D_out, G.dt)
+
+
+def stack_outputs(*systems) -> ct.StateSpace:
+    """Stack SISO systems that share one input into a single-input, multi-output system."""
+    systems = [ct.ss(s) for s in systems]
+    A = sla.block_diag(*[s.A for s in systems]) if any(s.nstates for s in systems) else np.zeros((0, 0))
+    B = np.vstack([s.B for s in systems]) if A.size else np.zeros((0, 1))
+    C = sla.block_diag(*[s.C for s in systems]) if A.size else np.zeros((len(systems), 0))
+    D = np.vstack([s.D for s in systems])
+    return ct.ss(A, B, C, D, systems[0].dt)
+
+
+def ss_to_dict(sys) -> dict:
+    """State-space matrices as nested lists (JSON), full float precision."""
+    sys = ct.ss(sys)
+    return {k: np.asarray(getattr(sys, k), float).tolist() for k in ("A", "B", "C", "D")}
+
+
+def ss_from_dict(d: dict, dt=None) -> ct.StateSpace:
+    """Inverse of :func:`ss_to_dict`."""
+    A = np.asarray(d["A"], float).reshape(len(d["A"]), -1) if d["A"] else np.zeros((0, 0))
+    n = A.shape[0]
+    B = np.asarray(d["B"], float).reshape(n, -1) if n else np.zeros((0, 1))
+    C = np.asarray(d["C"], float).reshape(-1, n) if n else np.zeros((1, 0))
+    D = np.asarray(d["D"], float).reshape(C.shape[0] if n else 1, -1)
+    return ct.ss(A, B, C, D) if dt is None else ct.ss(A, B, C, D, dt)
