@@ -69,9 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
 def _check_output_paths(args) -> None:
     """Fail before any work if an output location cannot be written."""
     if args.json is not None:
-        parent = args.json.resolve().parent
-        if not parent.is_dir():
-            raise ProblemError(f"--json: directory {parent} does not exist")
+        for parent in args.json.resolve().parents:
+            if parent.exists() and not parent.is_dir():
+                raise ProblemError(f"--json: {parent} is not a directory")
         if args.json.is_dir():
             raise ProblemError(f"--json: {args.json} is a directory")
     if args.plot is not None and args.plot.exists() and not args.plot.is_dir():
@@ -104,6 +104,7 @@ def _cmd_design(args) -> int:
               file=sys.stderr)
         return 1
     if args.json is not None:
+        args.json.resolve().parent.mkdir(parents=True, exist_ok=True)
         _write_json_atomic(args.json, design.to_dict())
         print(f"wrote {args.json}")
     if args.plot is not None:

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 import control as ct
+import numpy as np
 
 from .lti import freqresp
 

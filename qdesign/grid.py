@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import numpy as np
 import control as ct
+import numpy as np
 
 __all__ = ["characteristic_frequencies", "band_rad_s", "log_grid", "refine", "system_grid"]
 

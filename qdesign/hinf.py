@@ -13,8 +13,8 @@ from __future__ import annotations
 import multiprocessing as mp
 import time
 
-import numpy as np
 import control as ct
+import numpy as np
 
 from .errors import ProblemError, SolverError, SolverTimeout
 from .lti import balance, is_stable, relative_degree, weighted
@@ -94,7 +94,8 @@ def generalized_plant(P_tilde, W_PD, W_MD, rho: float) -> ct.StateSpace:  # noqa
     B = np.block([[np.zeros((n2, 1)), B2], [Bw, -Bw @ Dy]])
     C = np.block([[-Dw @ Cy, Cw], [Cz2, np.zeros((1, nw))], [np.zeros((1, n2 + nw))],
                   [-Cy, np.zeros((1, nw))]])
-    D = np.block([[Dw, -Dw @ Dy], [np.zeros((1, 1)), Dz2], [np.zeros((1, 1)), np.full((1, 1), float(rho))],
+    rho_m = np.full((1, 1), float(rho))
+    D = np.block([[Dw, -Dw @ Dy], [np.zeros((1, 1)), Dz2], [np.zeros((1, 1)), rho_m],
                   [np.ones((1, 1)), -Dy]])
     return ct.ss(A, B, C, D, inputs=["w", "u"], outputs=["z1", "z2", "z3", "e"])
 

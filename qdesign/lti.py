@@ -6,9 +6,9 @@ met here have poles spread over ten decades, where polynomial coefficients lose 
 
 from __future__ import annotations
 
+import control as ct
 import numpy as np
 import scipy.linalg as sla
-import control as ct
 
 from .errors import ProblemError
 
@@ -367,7 +367,8 @@ def weighted(W: ct.TransferFunction, G, *, keep_input: bool = False) -> ct.State
 def stack_outputs(*systems) -> ct.StateSpace:
     """Stack SISO systems that share one input into a single-input, multi-output system."""
     systems = [ct.ss(s) for s in systems]
-    A = sla.block_diag(*[s.A for s in systems]) if any(s.nstates for s in systems) else np.zeros((0, 0))
+    has_states = any(s.nstates for s in systems)
+    A = sla.block_diag(*[s.A for s in systems]) if has_states else np.zeros((0, 0))
     B = np.vstack([s.B for s in systems]) if A.size else np.zeros((0, 1))
     C = sla.block_diag(*[s.C for s in systems]) if A.size else np.zeros((len(systems), 0))
     D = np.vstack([s.D for s in systems])

@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
-import numpy as np
 import control as ct
+import numpy as np
 
 from .errors import ProblemError
 from .lti import improper_degree, relative_degree, tf_from_coeffs

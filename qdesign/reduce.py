@@ -9,8 +9,8 @@ and every caller re-certifies what it returns.
 
 from __future__ import annotations
 
-import numpy as np
 import control as ct
+import numpy as np
 
 from .lti import zpk_data, zpk_to_ss
 
@@ -91,10 +91,8 @@ def truncate_fast_modes(Q, order: int | None, relative_degree: int,
     zg = sorted([g for g in zg_all if abs(g[0]) > 0.0], key=lambda g: abs(g[0]))
     if omega_max is not None:
         zg = [g for g in zg if abs(g[0]) <= omega_max]
-    n_z = sum(len(g) for g in zg + at_origin)
     limit = len(p) if order is None else order
-    # never drop a pole that would leave fewer than n_z + relative_degree poles... unless zeros
-    # are dropped too: poles are dropped first, zeros follow below.
+    # poles first (never below relative_degree of them), then zeros to restore the degree
     while pg and (sum(len(g) for g in pg) > limit
                   or (omega_max is not None and abs(pg[-1][0]) > omega_max)):
         if sum(len(g) for g in pg) - len(pg[-1]) < relative_degree:

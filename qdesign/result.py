@@ -6,8 +6,8 @@ import json
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
 import control as ct
+import numpy as np
 
 from .lti import ss_to_dict, zpk_data
 

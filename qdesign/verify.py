@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-import numpy as np
 import control as ct
+import numpy as np
 
 from .errors import DependencyError, SolverError
 from .grid import band_rad_s, log_grid, refine, system_grid

@@ -1,0 +1,52 @@
+"""Reference problems and values, each with where its numbers come from.
+
+All frequencies in rad/s. Values "from the paper" are Section IV of Ren, Qiao, Nie, Mao,
+"Robust DOBC for Stabilization Loop of a Two-Axes Gimbal System".
+"""
+
+import control as ct
+import numpy as np
+
+from qdesign.lti import zpk_to_ss
+
+s = ct.tf("s")
+
+# --- from the paper, Section IV -------------------------------------------------------------
+PAPER_Q_POLES = (-7.433e04, -59.46)  # printed Q = 4.0451e06 / ((s + 7.433e04)(s + 59.46))
+PAPER_Q_GAIN = 4.0451e06
+PAPER_K = (1.658e04 * s + 4.045e06) / (s**2 + 7.434e04 * s + 3.717e05)  # printed K
+
+
+def paper_printed_q():
+    """The paper's printed Q, realised as a cascade (state space)."""
+    return zpk_to_ss([], list(PAPER_Q_POLES), PAPER_Q_GAIN)
+
+
+# Q(0) of the printed Q: 4.0451e6 / (7.433e4 * 59.46) = 0.91525 (arithmetic on the paper's numbers)
+PAPER_Q_DC = 4.0451e06 / (7.433e04 * 59.46)
+
+# --- from the issues (#2, #3), reproduced by qdesign's own rho sweep -------------------------
+# eq. (35) cost of the paper's printed Q: "about 5.09" (issue #2); qdesign's certified value.
+PAPER_Q_COST = 5.0906
+# The H-inf optimum of eq. (35) for the paper's weights, hinfsyn with rho -> 0: "about 5.051"
+# (issue #3); hinfsyn's gamma at rho = 1e-6 in qdesign's sweep is 5.05109.
+PAPER_HINF_LIMIT = 5.0511
+# |W_PD(inf)| = 5 from W_PD = 5 (s + 60)/(s + 5): the asymptotic lower bound (issue #2).
+PAPER_GAMMA_LB = 5.0
+
+# --- known answers from closed forms -------------------------------------------------------
+# peak of 1/(s^2 + 2 zeta s + 1): 1 / (2 zeta sqrt(1 - zeta^2)) at omega = sqrt(1 - 2 zeta^2)
+ZETA = 0.1
+RESONANT = 1 / (s**2 + 2 * ZETA * s + 1)
+RESONANT_PEAK = 1.0 / (2 * ZETA * np.sqrt(1 - ZETA**2))
+RESONANT_PEAK_OMEGA = np.sqrt(1 - 2 * ZETA**2)
+
+# The paper problem as a file (the embedded one, W_P and W_M left out), for file-level tests.
+PAPER_TOML = (
+    "name = 'paper_copy'\n"
+    "[plant]\nnum = [2.2]\nden = [7.5e-5, 0.076, 1.0]\n"
+    "[controller]\nnum = [6.072, 157.3, 550.0]\nden = [2.08, 2.9, 1.0]\n"
+    "[pseudo_plant]\nnum = [1.0]\nden = [1e-4, 0.004, 1.0]\n"
+    "[weights.W_PD]\nnum = [5.0, 300.0]\nden = [1.0, 5.0]\n"
+    "[weights.W_MD]\nnum = [0.05, 1.0]\nden = [3.8]\n"
+)

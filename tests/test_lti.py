@@ -1,0 +1,107 @@
+import control as ct
+import numpy as np
+import pytest
+
+from qdesign import ProblemError
+from qdesign.lti import (
+    balance,
+    freqresp,
+    relative_degree,
+    ss_from_dict,
+    ss_to_dict,
+    stack_outputs,
+    tf_from_coeffs,
+    weighted,
+    zeros,
+    zpk_data,
+    zpk_to_ss,
+)
+
+s = ct.tf("s")
+W = np.logspace(-2, 5, 300)
+
+
+@pytest.mark.parametrize("sys, r", [
+    (1 / (s + 1), 1), ((s + 2) / (s**2 + 3 * s + 1), 1), (1 / (s + 1) ** 3, 3),
+    ((s + 1) / (s + 2), 0), ((0.05 * s + 1) / 3.8, -1),
+])
+def test_relative_degree_tf_and_ss(sys, r):
+    assert relative_degree(sys) == r
+    if r >= 0:
+        assert relative_degree(ct.ss(sys)) == r
+
+
+def test_zeros_survive_a_wide_pole_spread():
+    # poles from -59.5 to -4e11: slycot's ab08nd (control.zeros) returns no finite zero here
+    z = np.array([-20 - 98j, -20 + 98j])
+    p = np.array([-4e11, -2374, -59.5, -20 - 97.9j, -20 + 97.9j])
+    sys = zpk_to_ss(z, p, 5e16)
+    np.testing.assert_allclose(np.sort_complex(zeros(sys)), np.sort_complex(z), rtol=1e-6, atol=0)
+    assert relative_degree(sys) == 3
+
+
+def test_zpk_roundtrip_keeps_response():
+    z, p, k = [-3.0, -1 + 2j, -1 - 2j], [-0.5, -10.0, -2 + 5j, -2 - 5j, -7e4], 123.0
+    sys = zpk_to_ss(z, p, k)
+    x = 1j * W
+    ref = k * np.prod([x - zi for zi in z], axis=0) / np.prod([x - pi for pi in p], axis=0)
+    np.testing.assert_allclose(freqresp(sys, W), ref, rtol=1e-9, atol=0)
+    z2, p2, k2 = zpk_data(sys)
+    np.testing.assert_allclose(np.sort_complex(z2), np.sort_complex(z), rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(np.sort_complex(p2), np.sort_complex(p), rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(k2, k, rtol=1e-9, atol=0)
+
+
+def test_zpk_improper_is_refused():
+    with pytest.raises(ProblemError, match="improper"):
+        zpk_to_ss([-1.0, -2.0], [-3.0], 1.0)
+
+
+def test_weighted_improper_weight_matches_pointwise_product():
+    Wmd = (0.05 * s + 1) / 3.8
+    G = ct.ss(1 / (1e-4 * s**2 + 0.004 * s + 1))
+    WG = weighted(Wmd, G)
+    np.testing.assert_allclose(freqresp(WG, W), freqresp(Wmd, W) * freqresp(G, W),
+                               rtol=1e-10, atol=0)
+    both = weighted((s**2 + 3 * s + 5) / (s + 7), ct.ss(1 / (s + 1) ** 3), keep_input=True)
+    x = 1j * W
+    resp = np.asarray(both(x)).reshape(2, 1, -1)
+    np.testing.assert_allclose(resp[0, 0], 1 / (x + 1) ** 3, rtol=1e-10, atol=0)
+    np.testing.assert_allclose(resp[1, 0], (x**2 + 3 * x + 5) / (x + 7) / (x + 1) ** 3,
+                               rtol=1e-9, atol=0)
+
+
+def test_weighted_refuses_improper_product():
+    with pytest.raises(ProblemError, match="is improper"):
+        weighted(s**2 / 1, ct.ss(1 / (s + 1)))
+
+
+def test_freqresp_ss_matches_python_control():
+    sys = ct.ss(ct.tf([1, 2, 3], [1, 4, 5, 6]))
+    np.testing.assert_allclose(freqresp(sys, W), np.asarray(sys(1j * W)), rtol=1e-10, atol=0)
+    d = ct.c2d(sys, 1e-3)
+    w = np.logspace(-1, np.log10(np.pi / 1e-3), 50)
+    np.testing.assert_allclose(freqresp(d, w), np.asarray(d(np.exp(1j * w * 1e-3))),
+                               rtol=1e-10, atol=0)
+
+
+def test_balance_is_a_similarity():
+    sys = ct.ss(np.array([[-1.0, 1e8], [0, -2.0]]), [[0.0], [1e-4]], [[1e-3, 0]], 0)
+    b = balance(sys)
+    np.testing.assert_allclose(freqresp(b, W), freqresp(sys, W), rtol=1e-10, atol=0)
+    assert np.abs(b.A).max() < np.abs(sys.A).max()
+
+
+def test_stack_and_dict_roundtrip():
+    a, b = ct.ss(1 / (s + 1)), ct.ss((s + 3) / (s + 4))
+    st = stack_outputs(a, b)
+    assert st.noutputs == 2 and st.ninputs == 1 and st.nstates == 2
+    back = ss_from_dict(ss_to_dict(st))
+    np.testing.assert_allclose(back.A, st.A, rtol=0, atol=0)
+
+
+def test_tf_from_coeffs_strips_leading_zeros():
+    G = tf_from_coeffs([0.0, 0.0, 2.0], [0.0, 1.0, 1.0])
+    assert relative_degree(G) == 1
+    with pytest.raises(ProblemError, match="x.den is all zero"):
+        tf_from_coeffs([1.0], [0.0], what="x")

@@ -1,0 +1,78 @@
+import control as ct
+import numpy as np
+import pytest
+from reference_cases import (
+    PAPER_GAMMA_LB,
+    PAPER_Q_COST,
+    RESONANT,
+    RESONANT_PEAK,
+    RESONANT_PEAK_OMEGA,
+    paper_printed_q,
+)
+
+import qdesign as qd
+from qdesign.lti import zpk_to_ss
+from qdesign.verify import cost_systems, gamma_lower_bound, grid_costs, hinf_norm
+
+s = ct.tf("s")
+
+
+def test_exact_norm_closed_form():
+    c = hinf_norm(RESONANT)
+    assert c.stable and c.method == "slycot"
+    np.testing.assert_allclose(c.norm, RESONANT_PEAK, rtol=1e-9, atol=0)
+    np.testing.assert_allclose(c.peak_omega_rad_s, RESONANT_PEAK_OMEGA, rtol=1e-5, atol=0)
+    assert c.grid_norm <= c.norm * (1 + 1e-9)
+    assert 0 <= c.gap < 1e-4
+
+
+def test_unstable_has_no_norm():
+    # python-control's norm prints 1.0 for this L-inf norm; an unstable system has no H-inf norm
+    c = hinf_norm(1 / (s - 1))
+    assert not c.stable and c.norm is None and c.max_pole_real == pytest.approx(1.0, abs=1e-12)
+
+
+def test_multi_output_norm():
+    sys = ct.ss(ct.tf([[[1.0]], [[2.0]]], [[[1.0, 1.0]], [[1.0, 1.0]]]))
+    c = hinf_norm(sys)
+    np.testing.assert_allclose(c.norm, np.sqrt(5.0), rtol=1e-9, atol=0)
+
+
+def test_paper_lower_bound(paper):
+    lb = gamma_lower_bound(paper)
+    np.testing.assert_allclose(lb["asymptotic"], PAPER_GAMMA_LB, rtol=1e-12, atol=0)
+    assert lb["value"] >= lb["pointwise"]
+    assert any("cannot both be below 1" in n for n in lb["notes"])
+
+
+def test_printed_q_cost(paper):
+    Q = paper_printed_q()
+    certs = qd.certify(paper, Q)
+    np.testing.assert_allclose(certs["eq35"].norm, PAPER_Q_COST, rtol=2e-5, atol=0)
+    # the stacked cost is at least each of its rows, and at most their root-sum-square
+    assert certs["eq35"].norm >= max(certs["eq29"].norm, certs["eq34"].norm) * (1 - 1e-9)
+    assert certs["eq35"].norm <= np.hypot(certs["eq29"].norm, certs["eq34"].norm) * (1 + 1e-9)
+
+
+def test_costs_agree_with_grid(paper):
+    Q = paper_printed_q()
+    w = np.logspace(-2, 5, 500)
+    g = grid_costs(paper, Q, w)
+    for k, sysk in cost_systems(paper, Q).items():
+        resp = np.asarray(sysk(1j * w)).reshape(sysk.noutputs, 1, -1)
+        np.testing.assert_allclose(np.sqrt((np.abs(resp[:, 0]) ** 2).sum(0)), g[k],
+                                   rtol=1e-8, atol=1e-12, err_msg=k)
+
+
+def test_unstable_q_is_reported(paper):
+    Q = zpk_to_ss([], [3.0, -59.0], 100.0)
+    certs = qd.certify(paper, Q)
+    assert all(not c.stable and c.norm is None for c in certs.values())
+
+
+def test_discrete_certificate_close_to_continuous(paper):
+    Q = paper_printed_q()
+    Qd = ct.c2d(Q, 1e-4, "tustin")
+    cd = qd.certify(paper, Qd, ["eq35"])["eq35"]
+    assert cd.method == "grid" and cd.stable
+    np.testing.assert_allclose(cd.norm, PAPER_Q_COST, rtol=5e-3, atol=0)
