@@ -163,13 +163,23 @@ def ss_response(sys, x) -> np.ndarray:
     if n == 0:
         out[:] = sys.D[:, :, None]
         return out
+    if not np.any(np.triu(sys.A, 1)):
+        # lower-triangular A (every basis network): forward substitution, O(n^2) per point
+        X = np.empty((n, m, x.size), complex)
+        for j in range(n):
+            acc = np.broadcast_to(sys.B[j][:, None], (m, x.size)).astype(complex)
+            nz = np.flatnonzero(sys.A[j, :j])
+            if nz.size:
+                acc = acc + np.tensordot(sys.A[j, nz], X[nz], axes=(0, 0))
+            X[j] = acc / (x - sys.A[j, j])
+        return np.tensordot(sys.C, X, axes=(1, 0)) + sys.D[:, :, None]
     eye = np.eye(n)
     chunk = max(1, int(2e6 // (n * n + n * m)))
     for i in range(0, x.size, chunk):
         xs = x[i:i + chunk]
         M = xs[:, None, None] * eye - sys.A
         X = np.linalg.solve(M, np.broadcast_to(sys.B, (xs.size, n, m)))
-        out[:, :, i:i + chunk] = np.einsum("pn,knm->pmk", sys.C, X) + sys.D[:, :, None]
+        out[:, :, i:i + chunk] = np.moveaxis(np.matmul(sys.C, X), 0, -1) + sys.D[:, :, None]
     return out
 
 

@@ -105,7 +105,7 @@ def _gain_on(sys, omega) -> np.ndarray:
     return np.array([np.linalg.norm(resp[:, :, k], 2) for k in range(resp.shape[2])])
 
 
-def hinf_norm(sys, omega=None, *, n_grid: int = 3000) -> Certificate:
+def hinf_norm(sys, omega=None, *, n_grid: int = 3000, grid_gain=None) -> Certificate:
     """Certified H-infinity norm of a stable LTI system, with a dense-grid value beside it.
 
     Parameters
@@ -117,6 +117,9 @@ def hinf_norm(sys, omega=None, *, n_grid: int = 3000) -> Certificate:
         two decades beyond, ``n_grid`` points, refined around the exact peak.
     n_grid : int
         Size of the default grid.
+    grid_gain : callable, optional
+        ``grid_gain(omega) -> gains``, an independent evaluation of the same system on a grid
+        (default: its state-space frequency response).
 
     Returns
     -------
@@ -153,9 +156,10 @@ def hinf_norm(sys, omega=None, *, n_grid: int = 3000) -> Certificate:
         omega = system_grid(sys, n_grid)
     if np.isfinite(fpeak) and fpeak > 0:
         omega = refine(omega, [fpeak])
-    grid = float(np.max(_gain_on(sys, np.asarray(omega, float))))
+    gain = grid_gain or (lambda w: _gain_on(sys, w))
+    grid = float(np.max(gain(np.asarray(omega, float))))
     # the DC and (continuous) infinite-frequency gains are part of the supremum too
-    grid = max(grid, float(np.max(_gain_on(sys, np.array([0.0])))))
+    grid = max(grid, float(np.max(gain(np.array([0.0])))))
     if not ct.isdtime(sys, strict=True):
         grid = max(grid, float(np.linalg.norm(sys.D, 2)))
     if grid > peak * (1.0 + 1e-6) + 1e-12:
@@ -279,14 +283,18 @@ def certify(problem, Q, keys=None, *, n_grid: int = 3000) -> dict[str, Certifica
         return _certify_discrete(problem, Q, ks, n_grid)
     systems = cost_systems(problem, Q)
     keys = keys or list(systems)
-    band = band_rad_s(problem)
+    if not is_stable(Q):
+        return {k: Certificate(False, None, None, None, None, "slycot", _max_pole_real(Q))
+                for k in keys}
+    omega = system_grid(Q, n_grid, band_rad_s(problem))
     out = {}
     for k in keys:
-        if not is_stable(Q):
-            out[k] = Certificate(False, None, None, None, None, "slycot", _max_pole_real(Q))
-            continue
-        sysk = systems[k]
-        out[k] = hinf_norm(sysk, system_grid(sysk, n_grid, band))
+        # grid values from Q's response times the weights: a path independent of the state
+        # space of the cost that slycot certifies
+        def gain(w, k=k):
+            return grid_costs(problem, Q, w)[k]
+
+        out[k] = hinf_norm(systems[k], omega, grid_gain=gain)
     return out
 
 

@@ -1,0 +1,9 @@
+"""Bases for Q, one family per module; each evaluates as plain arrays and realises exactly."""
+
+from ._network import Basis
+from .fir import fir_basis
+from .kautz import kautz_basis
+from .laguerre import laguerre_basis
+from .poles import poles_basis
+
+__all__ = ["Basis", "fir_basis", "kautz_basis", "laguerre_basis", "poles_basis"]
