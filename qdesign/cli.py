@@ -53,12 +53,24 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     d = sub.add_parser("design", help="design a Q filter and certify it")
     d.add_argument("problem", help="'paper' or the path of a problem TOML file")
-    d.add_argument("--method", choices=["hinf"], default="hinf",
-                   help="design route (hinf: the paper's eq. (36) via hinfsyn)")
+    d.add_argument("--method", choices=["hinf", "socp"], default="hinf",
+                   help="design route (hinf: the paper's eq. (36) via hinfsyn; socp: convex)")
+    d.add_argument("--basis", choices=["poles", "laguerre", "kautz", "fir"], default="poles",
+                   help="socp: basis for Q")
+    d.add_argument("--dt", type=_positive_float, default=None, metavar="SECONDS",
+                   help="socp: sample time of a discrete design (fir, laguerre)")
+    d.add_argument("--formulation", choices=["eq35", "separate", "closed_loop"], default="eq35",
+                   help="socp: eq35 (stacked cost), separate (eqs. 29, 34), closed_loop (27, 30)")
+    d.add_argument("--hard", action="append", default=[], metavar="COST",
+                   choices=["eq27", "eq29", "eq30", "eq34"],
+                   help="socp: hold this cost <= 1 instead of <= gamma (repeatable)")
+    d.add_argument("--q0", action="store_true", help="socp: impose Q(0) = 1")
+    d.add_argument("--grid-points", type=_positive_int, default=None,
+                   help="socp: points of the initial frequency grid")
     d.add_argument("--rho", type=_positive_float, default=None,
                    help="hinf: control weight of the regularised problem (default: swept)")
     d.add_argument("--order", type=_positive_int, default=None,
-                   help="reduce Q to at most this order (certified after reduction)")
+                   help="hinf: reduce Q to at most this order; socp: number of basis functions")
     d.add_argument("--timeout-s", type=_positive_float, default=60.0,
                    help="time limit of each hinfsyn call in seconds")
     d.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the design JSON")
@@ -94,10 +106,21 @@ def _cmd_design(args) -> int:
     from .hinf import design_hinf
     from .problem import load_problem
     from .result import SOLUTION_PRESENT
+    from .socp import DEFAULT_GRID_POINTS, design_socp
 
     _check_output_paths(args)
     problem = load_problem(args.problem)
-    design = design_hinf(problem, rho=args.rho, order=args.order, timeout_s=args.timeout_s)
+    if args.method == "hinf":
+        for flag in ("dt", "q0", "grid_points"):
+            if getattr(args, flag):
+                raise ProblemError(f"--{flag.replace('_', '-')} applies to --method socp only")
+        design = design_hinf(problem, rho=args.rho, order=args.order, timeout_s=args.timeout_s)
+    else:
+        if args.rho is not None:
+            raise ProblemError("--rho applies to --method hinf only")
+        design = design_socp(problem, basis=args.basis, order=args.order, dt=args.dt,
+                             formulation=args.formulation, hard=args.hard, q0=args.q0,
+                             n_grid=args.grid_points or DEFAULT_GRID_POINTS)
     print(design)
     if design.status not in SOLUTION_PRESENT:
         print(f"qdesign: design failed: {design.status}: {design.info.get('error', '')}",

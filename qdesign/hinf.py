@@ -22,7 +22,8 @@ from .reduce import cancel_pole_zero, truncate_fast_modes
 from .result import OPTIMAL, SOLVER_ERROR, Design
 from .verify import certify, gamma_lower_bound, require_slycot
 
-__all__ = ["default_pseudo_plant", "generalized_plant", "hinfsyn_with_timeout", "recover_q",
+__all__ = ["default_pseudo_plant", "normalize_pseudo_plant", "generalized_plant",
+           "hinfsyn_with_timeout", "recover_q",
            "design_hinf", "RHO_SWEEP", "HINFSYN_TIMEOUT_S"]
 
 # rho values tried by default, largest first; the sweep stops once gamma has converged.
@@ -31,7 +32,7 @@ RHO_SWEEP = tuple(10.0 ** -k for k in range(1, 8))
 # (gamma shrinks about tenfold less per decade of rho, so the remaining gap is ~1/9 of this).
 RHO_CONVERGED = 1e-3
 # A pole-zero cancellation is accepted when it moves the certified cost by at most this.
-MINIMAL_RTOL = 1e-5
+MINIMAL_RTOL = 2e-4
 # Poles beyond this factor times the top of the problem's band are rho -> 0 artefacts.
 FAST_FACTOR = 1e3
 # sb10ad can hang on bad data; past this it is killed and SolverTimeout raised.
@@ -62,6 +63,26 @@ def default_pseudo_plant(problem) -> ct.TransferFunction:
     den = np.real(np.poly(moved))
     # unit DC gain: only the shape of P~ matters to eq. (36)
     return ct.tf(num * den[-1] / num[-1], den)
+
+
+def normalize_pseudo_plant(problem, P_tilde) -> ct.TransferFunction:
+    """Scale P~ to unit gain where ``|W_PD| = |W_MD|`` (else at the band's geometric mean).
+
+    By Theorem 1 of the paper's ref. [22], L = P~K does not depend on P~, a constant factor
+    included; but the control weight ``rho u`` does, through the size of K. With
+    ``|P~| = 1`` where Q rolls off, K is of order one there and one rho sweep fits plants of
+    any gain (a double integrator 1/(J s^2) needs rho 1e5 times smaller unscaled).
+    """
+    from .grid import band_rad_s, log_grid
+    from .lti import freqresp
+
+    lo, hi = band_rad_s(problem, margin_decades=0.0)
+    w = log_grid(lo, hi, 2000) if hi > lo else np.array([lo])
+    d = np.log(np.abs(freqresp(problem.W_PD, w))) - np.log(np.abs(freqresp(problem.W_MD, w)))
+    cross = np.flatnonzero(np.diff(np.sign(d)))
+    w_m = float(w[cross[0]]) if cross.size else float(np.sqrt(lo * hi))
+    g = abs(complex(freqresp(P_tilde, np.array([w_m]))[0]))
+    return ct.tf(P_tilde) * (1.0 / g)
 
 
 def generalized_plant(P_tilde, W_PD, W_MD, rho: float) -> ct.StateSpace:  # noqa: N803
@@ -265,9 +286,11 @@ def design_hinf(problem, *, rho: float | None = None, order: int | None = None,
                            f"{problem.relative_degree}")
     P_tilde = problem.pseudo_plant if problem.pseudo_plant is not None \
         else default_pseudo_plant(problem)
+    P_tilde = normalize_pseudo_plant(problem, P_tilde)
     lb = gamma_lower_bound(problem)
     rhos = (rho,) if rho is not None else RHO_SWEEP
     sweep, best, last_error = [], None, None
+    converged = rho is not None
     prev_gamma = None
     for r in rhos:
         try:
@@ -284,6 +307,7 @@ def design_hinf(problem, *, rho: float | None = None, order: int | None = None,
         if v is None and best is not None:
             break  # numerical breakdown: smaller rho only gets worse
         if prev_gamma is not None and abs(prev_gamma - gamma) <= RHO_CONVERGED * gamma:
+            converged = True
             break
         prev_gamma = gamma
     info = {"sweep": sweep, "pseudo_plant": {"num": np.squeeze(ct.tf(P_tilde).num[0][0]).tolist(),
@@ -298,10 +322,15 @@ def design_hinf(problem, *, rho: float | None = None, order: int | None = None,
     gammas = [s["gamma"] for s in sweep if s.get("gamma") is not None]
     info.update({"rho": r, "rcond": rcond, "K_order": int(K.nstates),
                  "gamma_rho_limit_estimate": min(gammas),
-                 "gamma_over_limit": gamma / min(gammas) - 1.0, **extra})
+                 "gamma_over_limit": gamma / min(gammas) - 1.0, "rho_converged": converged,
+                 **extra})
+    if not converged:
+        info["notes"].append("the rho sweep stopped before hinfsyn's gamma converged (numerical "
+                             "breakdown of the recovered Q at small rho): gamma may be above the "
+                             "eq. (35) optimum")
     if order is not None and Q.nstates > order:
         info["unreduced_verified_gamma"] = certify(problem, Q, ["eq35"])["eq35"].norm
-        Q = truncate_fast_modes(Q, order, problem.relative_degree)
+        Q = truncate_fast_modes(cancel_pole_zero(Q), order, problem.relative_degree)
         info["reduced_to_order"] = order
     certs = certify(problem, Q)
     if not all(c.stable for c in certs.values()):

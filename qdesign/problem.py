@@ -30,7 +30,8 @@ import numpy as np
 from .errors import ProblemError
 from .lti import improper_degree, relative_degree, tf_from_coeffs
 
-__all__ = ["Problem", "load_problem", "problem_from_dict", "EMBEDDED_PROBLEMS"]
+__all__ = ["Problem", "load_problem", "problem_from_dict", "problem_from_toml_text",
+           "EMBEDDED_PROBLEMS"]
 
 EMBEDDED_PROBLEMS = ("paper",)
 
@@ -243,6 +244,15 @@ def problem_from_dict(data: dict, *, name: str = "problem", source: str = "") ->
                    description=str(data.get("description", "")), source=source)
 
 
+def problem_from_toml_text(text: str, *, name: str = "problem", source: str = "") -> Problem:
+    """Parse and validate a problem given as TOML text (see :func:`problem_from_dict`)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ProblemError(f"{source or name} is not valid TOML: {exc}") from None
+    return problem_from_dict(data, name=name, source=source)
+
+
 def load_problem(spec: str | Path) -> Problem:
     """Load a problem by embedded name (``"paper"``) or from a TOML file.
 
@@ -276,8 +286,4 @@ def load_problem(spec: str | Path) -> Problem:
                                f"{', '.join(EMBEDDED_PROBLEMS)})")
         text = path.read_text("utf-8")
         source, stem = str(path), path.stem
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ProblemError(f"{source} is not valid TOML: {exc}") from None
-    return problem_from_dict(data, name=stem, source=source)
+    return problem_from_toml_text(text, name=stem, source=source)

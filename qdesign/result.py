@@ -112,7 +112,7 @@ class Design:
                          f"{'stable' if self.stable else 'UNSTABLE'}, {dt}, "
                          f"Q(0) = {float(np.real(ct.dcgain(self.Q))):.6g}")
         if self.verified_gamma is not None:
-            lines.append(f"  verified gamma (exact ||eq. 35||) = {self.verified_gamma:.6g}; "
+            lines.append(f"  verified gamma (certified) = {self.verified_gamma:.6g}; "
                          f"method's gamma = {self.gamma:.6g}; lower bound = "
                          f"{self.gamma_lower_bound:.6g}")
         for k, v in self.constraints.items():

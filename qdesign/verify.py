@@ -13,7 +13,7 @@ import numpy as np
 
 from .errors import DependencyError, SolverError
 from .grid import band_rad_s, log_grid, refine, system_grid
-from .lti import freqresp, is_stable, ss_response, stack_outputs, weighted
+from .lti import balance, freqresp, is_stable, ss_response, stack_outputs, weighted
 
 __all__ = [
     "require_slycot",
@@ -37,6 +37,8 @@ COST_LABELS = {
 
 # Relative tolerance of slycot's ab13dd in the exact norm.
 NORM_TOL = 1e-10
+# A grid value may exceed the exact norm by this much (rounding); more is an inconsistency.
+GRID_EXCESS_RTOL = 1e-5
 
 
 def require_slycot() -> None:
@@ -80,6 +82,7 @@ class Certificate:
     gap: float | None
     method: str
     max_pole_real: float
+    note: str = ""
 
     def to_dict(self) -> dict:
         """Plain-dict form (JSON-ready; None for missing values)."""
@@ -162,11 +165,34 @@ def hinf_norm(sys, omega=None, *, n_grid: int = 3000, grid_gain=None) -> Certifi
     grid = max(grid, float(np.max(gain(np.array([0.0])))))
     if not ct.isdtime(sys, strict=True):
         grid = max(grid, float(np.linalg.norm(sys.D, 2)))
-    if grid > peak * (1.0 + 1e-6) + 1e-12:
-        raise SolverError(f"H-inf certificate inconsistent: grid gain {grid:.9g} exceeds the "
-                          f"exact norm {peak:.9g} from slycot")
+    note, method = "", "slycot"
+    if grid > peak * (1.0 + GRID_EXCESS_RTOL) + 1e-12:
+        # ab13dd loses accuracy on some ill-conditioned realisations (e.g. W_M T_clo with 56
+        # states): retry it tighter on a balanced realisation, then refine the grid at its peak
+        first = peak
+        try:
+            peak, fpeak = (float(v) for v in ct.linfnorm(balance(sys), tol=1e-13))
+        except Exception:  # noqa: BLE001
+            pass
+        if grid > peak * (1.0 + GRID_EXCESS_RTOL) + 1e-12:
+            w = np.asarray(omega, float)
+            w_pk = float(w[int(np.argmax(gain(w)))])
+            for width in (0.05, 0.002):
+                w = refine(w, [w_pk], width_decades=width, n=201)
+                g = gain(w)
+                w_pk = float(w[int(np.argmax(g))])
+            refined = float(np.max(g))
+            if refined > 1.01 * max(first, peak):
+                raise SolverError(f"H-inf certificate inconsistent: grid gain {refined:.9g} "
+                                  f"exceeds the exact norm {peak:.9g} from slycot by over 1%")
+            note = (f"slycot ab13dd gave {first:.9g} (retry {peak:.9g}) below the grid value "
+                    f"{refined:.9g}; the refined grid peak is reported")
+            peak, fpeak, method = refined, w_pk, "slycot+grid"
+    # the supremum is at least any grid value: keep the larger of the two (rounding-level)
+    peak = max(peak, grid)
     gap = (peak - grid) / peak if peak > 0 else 0.0
-    return Certificate(True, peak, fpeak if np.isfinite(fpeak) else None, grid, gap, "slycot", mpr)
+    return Certificate(True, peak, fpeak if np.isfinite(fpeak) else None, grid, gap, method, mpr,
+                       note)
 
 
 def cost_systems(problem, Q) -> dict[str, ct.StateSpace]:

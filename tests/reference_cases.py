@@ -50,3 +50,32 @@ PAPER_TOML = (
     "[weights.W_PD]\nnum = [5.0, 300.0]\nden = [1.0, 5.0]\n"
     "[weights.W_MD]\nnum = [0.05, 1.0]\nden = [3.8]\n"
 )
+
+
+# --- qdesign's own reference problems for the two routes (issue #3) ---------------------------
+# Plants of relative degree 1 to 3 and weights of several shapes. The reference value of each
+# is computed, not stored: the hinfsyn route's gamma at its smallest rho (an upper bound on the
+# eq. (35) optimum, within ~0.01% of it), against which the socp route is checked.
+OWN_PROBLEMS = {
+    "rd1_lag": (
+        "[plant]\nnum = [1.0]\nden = [0.01, 1.0]\n"
+        "[weights.W_PD]\nnum = [0.5, 25.0]\nden = [1.0, 0.5]\n"  # 0.5 (s+50)/(s+0.5)
+        "[weights.W_MD]\nnum = [0.01, 1.0]\nden = [2.0]\n"  # improper, excess 1
+    ),
+    "rd2_double_integrator": (
+        "[plant]\nnum = [1.0]\nden = [0.01, 0.0, 0.0]\n"  # 1/(J s^2), J = 0.01
+        "[weights.W_PD]\nnum = [2.0, 20.0]\nden = [1.0, 0.1]\n"  # 2 (s+10)/(s+0.1)
+        "[weights.W_MD]\nnum = [1e-4, 0.02, 1.0]\nden = [4.0]\n"  # (s/100+1)^2/4, excess 2
+    ),
+    "rd2_resonant_weight": (
+        "[plant]\nnum = [2.2]\nden = [7.5e-5, 0.076, 1.0]\n"
+        # W_PD = 0.5 (s^2 + 30 s + 900)/(s^2 + 3 s + 900): emphasis peak of 5 at 30 rad/s
+        "[weights.W_PD]\nnum = [0.5, 15.0, 450.0]\nden = [1.0, 3.0, 900.0]\n"
+        "[weights.W_MD]\nnum = [0.02, 1.0]\nden = [1.0, 5000.0]\n"  # proper, rising
+    ),
+    "rd3_triple_lag": (
+        "[plant]\nnum = [1.0]\nden = [1.0, 3.0, 3.0, 1.0]\n"  # 1/(s+1)^3
+        "[weights.W_PD]\nnum = [0.8, 16.0]\nden = [1.0, 0.2]\n"  # 0.8 (s+20)/(s+0.2)
+        "[weights.W_MD]\nnum = [0.5]\nden = [1.0]\n"  # constant
+    ),
+}

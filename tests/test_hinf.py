@@ -62,11 +62,12 @@ def test_reduction_is_certified(paper):
     np.testing.assert_allclose(d.verified_gamma, c["eq35"].norm, rtol=1e-12, atol=0)
 
 
-def test_explicit_rho_trades_gamma(paper):
-    big = qd.design_hinf(paper, rho=0.1)
-    assert big.info["rho"] == 0.1
-    np.testing.assert_allclose(big.gamma, 5.164, rtol=1e-3, atol=0)  # hinfsyn at rho = 0.1
-    assert big.verified_gamma > PAPER_HINF_LIMIT
+def test_explicit_rho_trades_gamma(paper, paper_hinf):
+    big = qd.design_hinf(paper, rho=1.0)
+    assert big.info["rho"] == 1.0 and big.info["rho_converged"]
+    # a larger control weight costs gamma: the regularised optimum rises with rho
+    assert big.gamma > paper_hinf.gamma > PAPER_HINF_LIMIT * (1 - 1e-4)
+    assert big.verified_gamma > paper_hinf.verified_gamma
 
 
 def test_printed_k_and_q_disagree(paper):

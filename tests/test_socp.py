@@ -1,0 +1,148 @@
+import warnings
+
+import control as ct
+import numpy as np
+import pytest
+from reference_cases import OWN_PROBLEMS, PAPER_HINF_LIMIT
+
+import qdesign as qd
+from qdesign import problem_from_toml_text
+from qdesign.basis import fir_basis, kautz_basis, laguerre_basis, poles_basis
+from qdesign.grid import log_grid
+from qdesign.lti import relative_degree
+from qdesign.verify import grid_costs
+
+
+@pytest.fixture(scope="module", params=sorted(OWN_PROBLEMS))
+def own(request):
+    p = problem_from_toml_text(OWN_PROBLEMS[request.param], name=request.param)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        h = qd.design_hinf(p)
+    return p, h
+
+
+def _dense_check(problem, d, factor=10):
+    """The certificate holds on a grid `factor` times denser than the design grid."""
+    lo = min(s["grid_points"] for s in d.info["iterations"])
+    band = qd.grid.band_rad_s(problem)
+    w = log_grid(band[0] / 10, band[1] * 1e3, factor * lo)
+    g = grid_costs(problem, d.Q, w)["eq35"]
+    assert g.max() <= d.verified_gamma * (1 + 1e-9)
+
+
+def test_paper_default_within_0p1_percent(paper):
+    d = qd.design_socp(paper)
+    assert d.status == qd.result.OPTIMAL and d.stable
+    assert d.relative_degree >= paper.relative_degree
+    # issue #3: within 0.1% of the hinfsyn optimum with rho -> 0 (about 5.051)
+    np.testing.assert_allclose(d.verified_gamma, PAPER_HINF_LIMIT, rtol=1e-3, atol=0)
+    assert d.verified_gamma >= d.gamma_lower_bound
+    assert d.info["within_tolerance"] and d.verified_gamma <= d.gamma * (1 + 1e-3)
+    _dense_check(paper, d)
+
+
+def test_own_problems_against_hinf(own):
+    p, h = own
+    assert h.stable
+    ref = h.info["gamma_rho_limit_estimate"]
+    d = qd.design_socp(p)
+    # rd2_resonant_weight sits on its asymptotic bound (gamma = |W_PD(inf)| = 0.5) and Clarabel
+    # reports it optimal_inaccurate: reported as such, and certified all the same
+    assert d.status in qd.result.SOLUTION_PRESENT and d.stable
+    assert d.relative_degree >= p.relative_degree
+    assert relative_degree(d.Q) == d.relative_degree
+    assert d.verified_gamma >= d.gamma_lower_bound
+    _dense_check(p, d)
+    if h.info["rho_converged"]:
+        # never below the H-inf optimum beyond tolerance, and within 0.5% of it
+        assert d.verified_gamma >= ref * (1 - 1e-3)
+        assert d.verified_gamma <= ref * (1 + 5e-3)
+    else:
+        # hinfsyn's sweep broke down before its limit: the convex route must do at least as well
+        assert d.verified_gamma <= h.verified_gamma * (1 + 1e-3)
+
+
+@pytest.mark.parametrize("basis, kwargs", [
+    ("poles", {}), ("laguerre", {}), ("kautz", {}), ("fir", {"dt": 1e-3}),
+    ("laguerre", {"dt": 1e-3}),
+])
+def test_64_terms_solve(paper, basis, kwargs):
+    d = qd.design_socp(paper, basis=basis, order=64, **kwargs)
+    assert d.status in qd.result.SOLUTION_PRESENT, d.info
+    assert d.stable and d.verified_gamma >= PAPER_HINF_LIMIT * (1 - 1e-3)
+    if kwargs.get("dt"):
+        assert ct.isdtime(d.Q, strict=True) and d.relative_degree >= 1
+    else:
+        assert d.relative_degree >= 2
+
+
+def test_hard_eq29_is_infeasible_and_says_why(paper):
+    d = qd.design_socp(paper, formulation="separate", hard=["eq29"])
+    assert d.status == qd.result.INFEASIBLE and d.Q is None
+    assert "|W_PD(inf)| = 5" in d.info["error"]
+
+
+def test_separate_soft_matches_eq29(paper):
+    d = qd.design_socp(paper, formulation="separate", hard=["eq34"])
+    assert d.status == qd.result.OPTIMAL
+    assert d.constraints["eq34"] <= 1 + 1e-3
+    np.testing.assert_allclose(d.verified_gamma, d.constraints["eq29"], rtol=1e-12, atol=0)
+
+
+def test_q0_equals_one(paper):
+    d = qd.design_socp(paper, q0=True)
+    assert d.status == qd.result.OPTIMAL
+    np.testing.assert_allclose(float(ct.dcgain(d.Q)), 1.0, rtol=0, atol=1e-6)
+    assert d.verified_gamma >= PAPER_HINF_LIMIT
+
+
+def test_closed_loop_formulation(paper):
+    d = qd.design_socp(paper, formulation="closed_loop", hard=["eq30"])
+    # Clarabel may end this one optimal_inaccurate; it is reported so, and certified
+    assert d.status in qd.result.SOLUTION_PRESENT
+    assert d.constraints["eq30"] <= 1 + 1e-3
+    # eq. (27) can not go below |W_P(inf)| = 3.333 (S_clo -> 1 at high frequency)
+    assert d.constraints["eq27"] >= 3.333 * (1 - 1e-6)
+
+
+def test_unknown_basis_and_formulation(paper):
+    with pytest.raises(qd.ProblemError, match="unknown basis 'foo'"):
+        qd.design_socp(paper, basis="foo")
+    with pytest.raises(qd.ProblemError, match="unknown formulation 'bar'"):
+        qd.design_socp(paper, formulation="bar")
+    with pytest.raises(qd.ProblemError, match="the fir basis is discrete"):
+        qd.design_socp(paper, basis="fir")
+
+
+def test_bases_have_their_relative_degree():
+    bases = (poles_basis(1.0, 1e3, 5, 3), laguerre_basis(10.0, 5, 2), kautz_basis(10.0, 0.5, 6, 2))
+    for b in bases:
+        for k in range(b.size):
+            assert relative_degree(b.realize(np.eye(b.size)[k])) >= b.relative_degree
+    f = fir_basis(6, 1e-3)
+    assert all(relative_degree(f.realize(np.eye(6)[k])) == k + 1 for k in range(6))
+
+
+def test_laguerre_is_orthonormal():
+    b = laguerre_basis(100.0, 4, 1)
+    w = np.linspace(-1e6, 1e6, 2_000_001)
+    P = b.evaluate(w)
+    G = (P.T @ P.conj()).real * (w[1] - w[0]) / (2 * np.pi)
+    np.testing.assert_allclose(G, np.eye(4), rtol=0, atol=2e-3)
+
+
+def test_inaccurate_is_not_success(paper, monkeypatch):
+    import cvxpy as cp
+
+    def fake_solve(self, *args, **kwargs):
+        for v in self.variables():
+            v.value = np.full(v.shape, 0.01) if v.shape else 5.0
+        self._status = cp.OPTIMAL_INACCURATE
+        return 5.0
+
+    monkeypatch.setattr(cp.Problem, "solve", fake_solve)
+    d = qd.design_socp(paper, order=8)
+    assert d.status != qd.result.OPTIMAL
+    attempts = d.info["iterations"][0]["attempts"]
+    assert [a["status"] for a in attempts] == ["optimal_inaccurate", "optimal_inaccurate"]
