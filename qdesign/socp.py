@@ -28,7 +28,7 @@ BASES = ("poles", "laguerre", "kautz", "fir")
 # closed_loop: eqs. (27) and (30)-(31) directly, with L fixed (S_clo, T_clo affine in Q).
 FORMULATIONS = ("eq35", "separate", "closed_loop")
 DEFAULT_ORDER = {"poles": 24, "laguerre": 32, "kautz": 32, "fir": 64}
-DEFAULT_GRID_POINTS = 1500
+DEFAULT_GRID_POINTS = 1000
 # Decades the default basis poles extend beyond the problem's corner frequencies.
 POLE_DECADES_LO, POLE_DECADES_HI = 1.0, 3.0
 
