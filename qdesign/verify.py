@@ -150,10 +150,15 @@ def hinf_norm(sys, omega=None, *, n_grid: int = 3000, grid_gain=None) -> Certifi
     if sys.nstates == 0:
         val = float(np.linalg.norm(sys.D, 2))
         return Certificate(True, val, None, val, 0.0, "slycot", mpr)
+    slycot_failure = ""
     try:
         peak, fpeak = ct.linfnorm(sys, tol=NORM_TOL)
     except Exception as exc:  # slycot raises its own SlycotArithmeticError / ValueError
-        raise SolverError(f"exact H-inf norm failed in slycot ab13dd: {exc}") from None
+        try:  # its QR iteration can fail to converge on a poorly scaled realisation
+            peak, fpeak = ct.linfnorm(balance(sys), tol=NORM_TOL)
+        except Exception:  # noqa: BLE001
+            slycot_failure = " ".join(str(exc).split())
+            peak, fpeak = 0.0, np.nan
     peak, fpeak = float(peak), float(fpeak)
     if omega is None:
         omega = system_grid(sys, n_grid)
@@ -166,7 +171,7 @@ def hinf_norm(sys, omega=None, *, n_grid: int = 3000, grid_gain=None) -> Certifi
     if not ct.isdtime(sys, strict=True):
         grid = max(grid, float(np.linalg.norm(sys.D, 2)))
     note, method = "", "slycot"
-    if grid > peak * (1.0 + GRID_EXCESS_RTOL) + 1e-12:
+    if slycot_failure or grid > peak * (1.0 + GRID_EXCESS_RTOL) + 1e-12:
         # ab13dd loses accuracy on some ill-conditioned realisations (e.g. W_M T_clo with 56
         # states): retry it tighter on a balanced realisation, then refine the grid at its peak
         first = peak
@@ -174,7 +179,7 @@ def hinf_norm(sys, omega=None, *, n_grid: int = 3000, grid_gain=None) -> Certifi
             peak, fpeak = (float(v) for v in ct.linfnorm(balance(sys), tol=1e-13))
         except Exception:  # noqa: BLE001
             pass
-        if grid > peak * (1.0 + GRID_EXCESS_RTOL) + 1e-12:
+        if slycot_failure or grid > peak * (1.0 + GRID_EXCESS_RTOL) + 1e-12:
             w = np.asarray(omega, float)
             w_pk = float(w[int(np.argmax(gain(w)))])
             for width in (0.05, 0.002):
@@ -182,10 +187,12 @@ def hinf_norm(sys, omega=None, *, n_grid: int = 3000, grid_gain=None) -> Certifi
                 g = gain(w)
                 w_pk = float(w[int(np.argmax(g))])
             refined = float(np.max(g))
-            if refined > 1.01 * max(first, peak):
+            if not slycot_failure and refined > 1.01 * max(first, peak):
                 raise SolverError(f"H-inf certificate inconsistent: grid gain {refined:.9g} "
                                   f"exceeds the exact norm {peak:.9g} from slycot by over 1%")
-            note = (f"slycot ab13dd gave {first:.9g} (retry {peak:.9g}) below the grid value "
+            note = (f"slycot ab13dd failed ({slycot_failure}); the refined grid peak is reported"
+                    if slycot_failure else
+                    f"slycot ab13dd gave {first:.9g} (retry {peak:.9g}) below the grid value "
                     f"{refined:.9g}; the refined grid peak is reported")
             peak, fpeak, method = refined, w_pk, "slycot+grid"
     # the supremum is at least any grid value: keep the larger of the two (rounding-level)
