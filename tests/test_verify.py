@@ -76,3 +76,15 @@ def test_discrete_certificate_close_to_continuous(paper):
     cd = qd.certify(paper, Qd, ["eq35"])["eq35"]
     assert cd.method == "grid" and cd.stable
     np.testing.assert_allclose(cd.norm, PAPER_Q_COST, rtol=5e-3, atol=0)
+
+
+def test_slycot_failure_falls_back_to_refined_grid(monkeypatch):
+    def fail(*args, **kwargs):
+        raise ValueError("QR algorithm did not converge")
+
+    monkeypatch.setattr(ct, "linfnorm", fail)
+    c = hinf_norm(RESONANT)
+    assert c.stable and c.method == "slycot+grid" and "did not converge" in c.note
+    # the refined grid peak of the closed form, from below
+    np.testing.assert_allclose(c.norm, RESONANT_PEAK, rtol=1e-6, atol=0)
+    assert c.norm <= RESONANT_PEAK * (1 + 1e-12)
