@@ -46,7 +46,7 @@ def main():
         t, d = best_of(lambda: qd.design_socp(p, n_grid=n), 1)
         base = base or t
         print(f"  {n:6d} points: {t:7.3f} s  x{t / base:5.2f}  gamma {d.verified_gamma:.6f}")
-    print("\nsocp time against order (1500 points), ratio to order 8:")
+    print("\nsocp time against order (default grid), ratio to order 8:")
     base = None
     for k in orders:
         t, d = best_of(lambda: qd.design_socp(p, order=k), 1)
