@@ -7,6 +7,12 @@ This module alone turns such arrays into cones; the bases and weights only produ
 
 Numerics: the basis matrix is orthonormalised on the grid (pivoted QR) and every cone is
 scaled to unit size, since an unscaled power basis makes Clarabel fail at a dozen terms.
+
+Two backends build the same problem: ``"clarabel"`` (default) assembles the cone program
+``min gamma  s.t.  b - A x in K`` in numpy and calls Clarabel directly, which skips cvxpy's
+canonicalisation (most of the time of a small solve, and all of a re-solve with new weight
+values); ``"cvxpy"`` states it in cvxpy, readable and solver-agnostic. The tests check that
+they agree.
 """
 
 from __future__ import annotations
@@ -14,13 +20,17 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import clarabel
 import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
+import scipy.sparse as sp
 
 from .result import INACCURATE, INFEASIBLE, OPTIMAL, SOLVER_ERROR
 
-__all__ = ["Term", "SOCPResult", "solve_socp", "orthonormalize"]
+__all__ = ["Term", "SOCPResult", "solve_socp", "orthonormalize", "conic_data", "BACKENDS"]
+
+BACKENDS = ("clarabel", "cvxpy")
 
 
 @dataclass(frozen=True)
@@ -103,15 +113,7 @@ def _assemble(terms, T, keep, eq_rows, scale_power):
     gamma = cp.Variable(nonneg=True)
     cons = []
     for term in terms:
-        comps = []
-        for c, M in zip(term.offsets, term.matrices):
-            Mk = M[:, keep] @ T
-            comps.append((c, Mk))
-        # per-point scale: the size of the affine map at that point
-        size = np.zeros(comps[0][0].shape[0])
-        for c, Mk in comps:
-            size = np.maximum(size, np.maximum(np.abs(c), np.linalg.norm(Mk, axis=1)))
-        inv = 1.0 / np.maximum(size, 1e-300) ** scale_power
+        comps, inv = _scaled_components(term, T, keep, scale_power)
         rows = []
         for c, Mk in comps:
             rows.append(cp.multiply(inv, c.real + (Mk.real @ eta)))
@@ -125,9 +127,93 @@ def _assemble(terms, T, keep, eq_rows, scale_power):
     return cp.Problem(cp.Minimize(gamma if has_soft else 0), cons), eta, gamma
 
 
+def _scaled_components(term, T, keep, scale_power):
+    comps = [(c, M[:, keep] @ T) for c, M in zip(term.offsets, term.matrices)]
+    size = np.zeros(comps[0][0].shape[0])
+    for c, Mk in comps:
+        size = np.maximum(size, np.maximum(np.abs(c), np.linalg.norm(Mk, axis=1)))
+    return comps, 1.0 / np.maximum(size, 1e-300) ** scale_power
+
+
+def conic_data(terms, T, keep, equalities=(), scale_power: float = 1.0):
+    """Clarabel's standard form of the SOCP: ``(P, q, A, b, cones)`` over ``x = [eta, gamma]``.
+
+    Each grid point of a term gives one second-order cone ``(t, v)`` with ``t = inv gamma``
+    (soft) or ``t = inv`` (hard) and ``v = inv [Re f_1; Im f_1; ...]``, ``inv`` the point's
+    scale; the equalities come first as a zero cone. ``s = b - A x`` must lie in the cones.
+    """
+    k = len(keep)
+    A_blocks, b_blocks, cones = [], [], []
+    if equalities:
+        A_blocks.append(np.array([np.append(row[keep] @ T, 0.0) for row, _ in equalities]))
+        b_blocks.append(np.array([v for _, v in equalities], float))
+        cones.append(clarabel.ZeroConeT(len(equalities)))
+    for term in terms:
+        comps, inv = _scaled_components(term, T, keep, scale_power)
+        n, m = inv.size, 1 + 2 * len(comps)
+        A = np.zeros((n, m, k + 1))
+        b = np.zeros((n, m))
+        if term.hard:
+            b[:, 0] = inv
+        else:
+            A[:, 0, k] = -inv
+        for j, (c, Mk) in enumerate(comps):
+            A[:, 1 + 2 * j, :k] = -inv[:, None] * Mk.real
+            A[:, 2 + 2 * j, :k] = -inv[:, None] * Mk.imag
+            b[:, 1 + 2 * j] = inv * c.real
+            b[:, 2 + 2 * j] = inv * c.imag
+        A_blocks.append(A.reshape(n * m, k + 1))
+        b_blocks.append(b.ravel())
+        cones.extend([clarabel.SecondOrderConeT(m)] * n)
+    q = np.zeros(k + 1)
+    if any(not t.hard for t in terms):
+        q[k] = 1.0
+    P = sp.csc_matrix((k + 1, k + 1))
+    return P, q, sp.csc_matrix(np.vstack(A_blocks)), np.concatenate(b_blocks), cones
+
+
+_CLARABEL_STATUS = {
+    "Solved": OPTIMAL,
+    "AlmostSolved": INACCURATE,
+    "PrimalInfeasible": INFEASIBLE,
+    "AlmostPrimalInfeasible": INFEASIBLE,
+}
+
+
+def _solve_clarabel(terms, T, keep, equalities, scale_power, opts):
+    P, q, A, b, cones = conic_data(terms, T, keep, equalities, scale_power)
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    for key, value in opts.items():
+        setattr(settings, key, value)
+    sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
+    status = str(sol.status).split(".")[-1]
+    mapped = _CLARABEL_STATUS.get(status, SOLVER_ERROR)
+    x = np.asarray(sol.x) if mapped in (OPTIMAL, INACCURATE) else None
+    info = {"status": status, "iterations": int(sol.iterations),
+            "solver_time_s": float(sol.solve_time)}
+    return mapped, x, info
+
+
+def _solve_cvxpy(terms, T, keep, equalities, scale_power, opts):
+    prob, eta, gamma = _assemble(terms, T, keep, equalities, scale_power)
+    try:
+        prob.solve(solver=cp.CLARABEL, **opts)
+        status = prob.status
+    except cp.error.SolverError as exc:
+        status = f"solver_error: {exc}"
+    mapped = _STATUS.get(status, SOLVER_ERROR)
+    x = None
+    if mapped in (OPTIMAL, INACCURATE) and eta.value is not None:
+        x = np.append(eta.value, gamma.value if gamma.value is not None else np.nan)
+    info = {"status": status, "iterations": getattr(prob.solver_stats, "num_iters", None),
+            "solver_time_s": getattr(prob.solver_stats, "solve_time", None)}
+    return mapped, x, info
+
+
 def solve_socp(terms, n: int, *, equalities=(), phi_for_scaling=None,
-               solver_options=None) -> SOCPResult:
-    """Minimise gamma subject to the terms on the grid (Clarabel through cvxpy).
+               solver_options=None, backend: str = "clarabel") -> SOCPResult:
+    """Minimise gamma subject to the terms on the grid (Clarabel, directly or through cvxpy).
 
     Parameters
     ----------
@@ -140,39 +226,36 @@ def solve_socp(terms, n: int, *, equalities=(), phi_for_scaling=None,
     phi_for_scaling : numpy.ndarray
         The basis matrix on the grid, orthonormalised to condition the problem.
     solver_options : dict, optional
-        Passed to Clarabel.
+        Clarabel settings (attribute names of ``clarabel.DefaultSettings``).
+    backend : str
+        ``"clarabel"`` (direct) or ``"cvxpy"``.
 
     Returns
     -------
     SOCPResult
-        Only cvxpy's ``optimal`` maps to OPTIMAL; ``optimal_inaccurate`` is retried once with
-        the cones scaled differently and, if still inaccurate, reported as INACCURATE.
+        Only a solved problem maps to OPTIMAL; an inaccurate one is retried once with the
+        cones scaled differently and, if still inaccurate, reported as INACCURATE.
     """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
     t0 = time.perf_counter()
     T, keep = orthonormalize(phi_for_scaling) if phi_for_scaling is not None \
         else (np.eye(n), np.arange(n))
     opts = dict(solver_options or {})
+    run = _solve_clarabel if backend == "clarabel" else _solve_cvxpy
     attempts = []
-    result = None
     for scale_power in (1.0, 0.5):
-        prob, eta, gamma = _assemble(terms, T, keep, equalities, scale_power)
-        try:
-            prob.solve(solver=cp.CLARABEL, **opts)
-            status = prob.status
-        except cp.error.SolverError as exc:
-            status = f"solver_error: {exc}"
-        attempts.append({"scale_power": scale_power, "status": status,
-                         "iterations": getattr(prob.solver_stats, "num_iters", None),
-                         "solver_time_s": getattr(prob.solver_stats, "solve_time", None)})
-        mapped = _STATUS.get(status, SOLVER_ERROR)
-        theta = None
-        if mapped in (OPTIMAL, INACCURATE) and eta.value is not None:
-            theta = np.zeros(n)
-            theta[keep] = T @ eta.value
-        g = float(gamma.value) if gamma.value is not None else None
-        result = (mapped, theta, g, status)
+        mapped, x, info = run(terms, T, keep, equalities, scale_power, opts)
+        attempts.append({"scale_power": scale_power, **info})
         if mapped != INACCURATE:
             break
-    mapped, theta, g, status = result
-    return SOCPResult(mapped, theta, g, status, time.perf_counter() - t0,
-                      {"attempts": attempts, "n_kept": int(len(keep)), "n": int(n)})
+    theta = g = None
+    if x is not None:
+        theta = np.zeros(n)
+        theta[keep] = T @ x[:-1]
+        g = float(x[-1]) if np.isfinite(x[-1]) else None
+    if not any(not t.hard for t in terms):
+        g = None
+    return SOCPResult(mapped, theta, g, attempts[-1]["status"], time.perf_counter() - t0,
+                      {"attempts": attempts, "n_kept": int(len(keep)), "n": int(n),
+                       "backend": backend})

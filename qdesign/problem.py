@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import dataclass, field
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 
@@ -88,7 +89,7 @@ class Problem:
         """Weight on ``Q`` of eq. (34)."""
         return self.weights["W_MD"]
 
-    @property
+    @cached_property
     def L(self) -> ct.TransferFunction | None:  # noqa: N802
         """Open loop of eqs. (27)-(33): the ``[loop]`` table, else ``C P_n``, else None."""
         if self.loop is not None:

@@ -28,7 +28,7 @@ BASES = ("poles", "laguerre", "kautz", "fir")
 # closed_loop: eqs. (27) and (30)-(31) directly, with L fixed (S_clo, T_clo affine in Q).
 FORMULATIONS = ("eq35", "separate", "closed_loop")
 DEFAULT_ORDER = {"poles": 24, "laguerre": 32, "kautz": 32, "fir": 64}
-DEFAULT_GRID_POINTS = 1000
+DEFAULT_GRID_POINTS = 400
 # Decades the default basis poles extend beyond the problem's corner frequencies.
 POLE_DECADES_LO, POLE_DECADES_HI = 1.0, 3.0
 
@@ -135,7 +135,8 @@ def _infeasibility_reason(problem, terms, lb) -> str | None:
 def design_socp(problem, *, basis: str = "poles", order: int | None = None,
                 dt: float | None = None, formulation: str = "eq35", hard=(), q0: bool = False,
                 n_grid: int = DEFAULT_GRID_POINTS, tol: float = 1e-3, max_iter: int = 8,
-                pole: float | None = None, solver_options=None) -> Design:
+                pole: float | None = None, solver_options=None,
+                backend: str = "clarabel") -> Design:
     """Design Q as a basis expansion by an SOCP on a frequency grid, certified off the grid.
 
     Parameters
@@ -163,7 +164,9 @@ def design_socp(problem, *, basis: str = "poles", order: int | None = None,
     pole : float, optional
         Laguerre / Kautz pole (rad/s).
     solver_options : dict, optional
-        Passed to Clarabel.
+        Clarabel settings.
+    backend : str
+        ``"clarabel"`` (direct, default) or ``"cvxpy"`` (see :mod:`qdesign.convex`).
 
     Returns
     -------
@@ -198,7 +201,10 @@ def design_socp(problem, *, basis: str = "poles", order: int | None = None,
             lo, hi = min(lo, p.min() / 100), max(hi, p.max() * 100)
     omega = log_grid(lo, hi, n_grid)
     lb = gamma_lower_bound(problem)
-    info = {"basis": b.family, "order": b.size, "formulation": formulation, "hard": list(hard),
+    if backend not in ("clarabel", "cvxpy"):
+        raise ProblemError(f"unknown backend {backend!r}; choose from clarabel, cvxpy")
+    info = {"basis": b.family, "backend": backend, "order": b.size, "formulation": formulation,
+            "hard": list(hard),
             "q0": q0, "gamma_lower_bound": lb, "notes": list(lb["notes"]), "iterations": []}
     if b.dt:
         info["notes"].append("discrete Q certified on a dense grid of the unit circle against "
@@ -219,7 +225,7 @@ def design_socp(problem, *, basis: str = "poles", order: int | None = None,
         phi = b.evaluate(omega)
         terms = _terms(problem, phi, omega, formulation, hard)
         res = solve_socp(terms, b.size, equalities=eqs, phi_for_scaling=phi,
-                         solver_options=solver_options)
+                         solver_options=solver_options, backend=backend)
         step = {"grid_points": int(omega.size), "status": res.status,
                 "solver_status": res.solver_status, "grid_gamma": res.gamma,
                 "socp_time_s": res.solve_time_s, **res.info}
@@ -227,7 +233,7 @@ def design_socp(problem, *, basis: str = "poles", order: int | None = None,
         if res.status not in SOLUTION_PRESENT:
             break
         Q = b.realize(res.theta)
-        certs = certify(problem, Q, soft + hard_names)
+        certs = certify(problem, Q)
         if not all(c.stable for c in certs.values()):
             step["certified"] = None
             break
@@ -254,7 +260,7 @@ def design_socp(problem, *, basis: str = "poles", order: int | None = None,
         info["error"] = "the realised Q is unstable"
         return Design(problem.name, "socp", "unstable", None, res.gamma, None, lb["value"],
                       solve_time_s=elapsed, info=info)
-    all_certs = certify(problem, Q)
+    all_certs = certs
     v = max(all_certs[k].norm for k in soft) if soft else all_certs["eq35"].norm
     info["certificates"] = {k: c.to_dict() for k, c in all_certs.items()}
     info["grid_gap"] = v / res.gamma - 1.0 if res.gamma else None

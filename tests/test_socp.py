@@ -132,7 +132,7 @@ def test_laguerre_is_orthonormal():
     np.testing.assert_allclose(G, np.eye(4), rtol=0, atol=2e-3)
 
 
-def test_inaccurate_is_not_success(paper, monkeypatch):
+def test_inaccurate_is_not_success_cvxpy(paper, monkeypatch):
     import cvxpy as cp
 
     def fake_solve(self, *args, **kwargs):
@@ -142,7 +142,44 @@ def test_inaccurate_is_not_success(paper, monkeypatch):
         return 5.0
 
     monkeypatch.setattr(cp.Problem, "solve", fake_solve)
-    d = qd.design_socp(paper, order=8)
+    d = qd.design_socp(paper, order=8, backend="cvxpy")
     assert d.status != qd.result.OPTIMAL
     attempts = d.info["iterations"][0]["attempts"]
     assert [a["status"] for a in attempts] == ["optimal_inaccurate", "optimal_inaccurate"]
+
+
+def test_inaccurate_is_not_success_clarabel(paper, monkeypatch):
+    from qdesign import convex
+
+    real = convex._solve_clarabel
+
+    def almost(*args, **kwargs):
+        mapped, x, info = real(*args, **kwargs)
+        return qd.result.INACCURATE, x, {**info, "status": "AlmostSolved"}
+
+    monkeypatch.setattr(convex, "_solve_clarabel", almost)
+    d = qd.design_socp(paper, order=8)
+    assert d.status == qd.result.INACCURATE
+    assert [a["status"] for a in d.info["iterations"][0]["attempts"]] == ["AlmostSolved"] * 2
+
+
+def test_solver_failure_is_reported(paper, monkeypatch):
+    from qdesign import convex
+
+    def broken(*args, **kwargs):
+        return qd.result.SOLVER_ERROR, None, {"status": "NumericalError"}
+
+    monkeypatch.setattr(convex, "_solve_clarabel", broken)
+    d = qd.design_socp(paper, order=8)
+    assert d.status == qd.result.SOLVER_ERROR and d.Q is None and d.verified_gamma is None
+    assert "NumericalError" in d.info["error"]
+
+
+@pytest.mark.parametrize("formulation, hard", [("eq35", ()), ("separate", ("eq34",))])
+def test_backends_agree(paper, formulation, hard):
+    a = qd.design_socp(paper, order=12, formulation=formulation, hard=hard)
+    b = qd.design_socp(paper, order=12, formulation=formulation, hard=hard, backend="cvxpy")
+    # the same grid optimum; the certified values of (possibly different) optimal theta agree
+    # to the certificate tolerance (the separate optimum is degenerate: eq29 sits at 5)
+    np.testing.assert_allclose(a.gamma, b.gamma, rtol=1e-6, atol=0)
+    np.testing.assert_allclose(a.verified_gamma, b.verified_gamma, rtol=1e-3, atol=0)
