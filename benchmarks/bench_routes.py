@@ -11,9 +11,7 @@ import warnings
 import numpy as np
 
 import qdesign as qd
-from qdesign.convex import solve_socp
-from qdesign.socp import _terms, make_basis
-from qdesign.grid import band_rad_s, log_grid
+from qdesign.socp import GridSOCP, make_basis
 
 
 def best_of(fn, repeat):
@@ -40,7 +38,7 @@ def main():
     print(f"ratio socp / hinf = {t_socp / t_hinf:.2f}")
     grids = [1000, 2000, 5000] if args.quick else [1000, 2000, 5000, 10000, 20000]
     orders = [8, 16, 32] if args.quick else [8, 16, 32, 64, 128]
-    print("\nsocp time against grid size (order 24), ratio to 1000 points:")
+    print("\nsocp time against initial grid size (order 24), ratio to 1000 points:")
     base = None
     for n in grids:
         t, d = best_of(lambda: qd.design_socp(p, n_grid=n), 1)
@@ -53,15 +51,21 @@ def main():
         base = base or t
         print(f"  order {k:4d}: {t:7.3f} s  x{t / base:5.2f}  gamma {d.verified_gamma:.6f}  "
               f"{d.status}")
-    # a re-solve with changed weight values: the grid SOCP alone (no certification)
-    b = make_basis(p)
-    lo, hi = band_rad_s(p)
-    w = log_grid(lo, hi * 1e5, 1500)
-    phi = b.evaluate(w)
-    terms = _terms(p, phi, w, "eq35", ())
-    t_re, _ = best_of(lambda: solve_socp(terms, b.size, phi_for_scaling=phi), args.repeat)
-    print(f"\nre-solve of the grid SOCP with new weight values (assembly + Clarabel): {t_re * 1e3:.0f} ms"
-          f"; ratio to the hinf route {t_re / t_hinf:.2f}")
+    # re-solves with changed weight values (a sweep over the W_PD corner): GridSOCP keeps the
+    # evaluated, orthonormalised basis and calls Clarabel directly
+    import control as ct
+
+    print("\nre-solve with new W_PD values (GridSOCP, default basis), grid values only:")
+    for n in (100, 200, 400):
+        g = GridSOCP(p, make_basis(p), np.logspace(-3, 7, n))
+        ts, gam = [], None
+        for c in (50.0, 60.0, 70.0, 80.0, 90.0):
+            W = ct.tf([5.0, 5.0 * c], [1.0, 5.0])
+            t = time.perf_counter()
+            gam = g.solve(W_PD=W).gamma
+            ts.append(time.perf_counter() - t)
+        print(f"  {n:4d} points: {min(ts) * 1e3:6.1f} ms per re-solve (best of 5), "
+              f"ratio to the hinf route {min(ts) / t_hinf:.3f}; gamma at corner 90: {gam:.6f}")
 
 
 if __name__ == "__main__":

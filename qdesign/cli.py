@@ -59,8 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="socp: basis for Q")
     d.add_argument("--dt", type=_positive_float, default=None, metavar="SECONDS",
                    help="socp: sample time of a discrete design (fir, laguerre)")
-    d.add_argument("--formulation", choices=["eq35", "separate", "closed_loop"], default="eq35",
-                   help="socp: eq35 (stacked cost), separate (eqs. 29, 34), closed_loop (27, 30)")
+    d.add_argument("--formulation", choices=["eq35", "separate", "closed_loop", "pointwise"],
+                   default="eq35", help="socp: eq35 (stacked cost), separate (eqs. 29, 34), "
+                   "closed_loop (27, 30), pointwise (27 with the bound of eq. 32)")
     d.add_argument("--hard", action="append", default=[], metavar="COST",
                    choices=["eq27", "eq29", "eq30", "eq34"],
                    help="socp: hold this cost <= 1 instead of <= gamma (repeatable)")

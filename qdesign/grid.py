@@ -5,7 +5,8 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
-__all__ = ["characteristic_frequencies", "band_rad_s", "log_grid", "refine", "system_grid"]
+__all__ = ["characteristic_frequencies", "band_rad_s", "log_grid", "refine", "system_grid",
+           "weight_crossover_rad_s"]
 
 # Decades kept beyond the lowest and highest corner frequency of the problem.
 MARGIN_DECADES = 2.0
@@ -82,3 +83,18 @@ def system_grid(sys, n: int = 2000, omega_band=None) -> np.ndarray:
         hi = np.pi / sys.dt
         lo = min(lo, hi / 1e6)
     return log_grid(lo, hi, n)
+
+
+def weight_crossover_rad_s(problem) -> float:
+    """Lowest frequency (rad/s) where ``|W_PD| = |W_MD|``: roughly where Q must roll off.
+
+    Falls back to the geometric mean of the problem's corner frequencies when the weights
+    do not cross.
+    """
+    from .lti import freqresp
+
+    lo, hi = band_rad_s(problem, margin_decades=0.0)
+    w = log_grid(lo, hi, 2000) if hi > lo else np.array([lo])
+    d = np.log(np.abs(freqresp(problem.W_PD, w))) - np.log(np.abs(freqresp(problem.W_MD, w)))
+    cross = np.flatnonzero(np.diff(np.sign(d)))
+    return float(w[cross[0]]) if cross.size else float(np.sqrt(lo * hi))

@@ -73,14 +73,10 @@ def normalize_pseudo_plant(problem, P_tilde) -> ct.TransferFunction:
     ``|P~| = 1`` where Q rolls off, K is of order one there and one rho sweep fits plants of
     any gain (a double integrator 1/(J s^2) needs rho 1e5 times smaller unscaled).
     """
-    from .grid import band_rad_s, log_grid
+    from .grid import weight_crossover_rad_s
     from .lti import freqresp
 
-    lo, hi = band_rad_s(problem, margin_decades=0.0)
-    w = log_grid(lo, hi, 2000) if hi > lo else np.array([lo])
-    d = np.log(np.abs(freqresp(problem.W_PD, w))) - np.log(np.abs(freqresp(problem.W_MD, w)))
-    cross = np.flatnonzero(np.diff(np.sign(d)))
-    w_m = float(w[cross[0]]) if cross.size else float(np.sqrt(lo * hi))
+    w_m = weight_crossover_rad_s(problem)
     g = abs(complex(freqresp(P_tilde, np.array([w_m]))[0]))
     return ct.tf(P_tilde) * (1.0 / g)
 

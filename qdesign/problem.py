@@ -12,6 +12,11 @@ in descending powers of s)::
     [weights.W_MD]     # weight on Q, eq. (34) (required; may be improper)
     [weights.W_P]      # closed-loop weights of eq. (23) (optional)
     [weights.W_M]
+    [weights.W_T]      # bound on |Delta| for robust stability ||W_T Q|| < 1 (optional)
+    [[plants]]         # more plants Q must keep the DOB stable for (optional, repeatable):
+    name = "ccw"       #   multi-model robustness, |Delta_i Q| < 1 with Delta_i = P_i/P_n - 1
+    num = [...]
+    den = [...]
 
 The name ``paper`` selects the embedded problem of the paper's Section IV.
 """
@@ -37,7 +42,7 @@ __all__ = ["Problem", "load_problem", "problem_from_dict", "problem_from_toml_te
 EMBEDDED_PROBLEMS = ("paper",)
 
 TOP_LEVEL_KEYS = {"name", "description", "plant", "controller", "pseudo_plant", "loop",
-                  "weights", "design"}
+                  "weights", "design", "plants"}
 WEIGHT_NAMES = ("W_PD", "W_MD", "W_P", "W_M", "W_T")
 REQUIRED_WEIGHTS = ("W_PD", "W_MD")
 
@@ -63,6 +68,9 @@ class Problem:
         ``P~`` of eq. (26) for the hinfsyn route.
     loop : control.TransferFunction or None
         Open loop ``L`` of eqs. (27)-(33) when it overrides ``C P_n``.
+    plants : tuple of (str, control.TransferFunction, control.TransferFunction)
+        Extra plants ``(name, P_i, Delta_i)`` with ``Delta_i = P_i / P_n - 1``, for
+        multi-model robust stability (the ``[[plants]]`` array).
     design : dict
         Free-form options of the design routes (the ``[design]`` table).
     source : str
@@ -75,6 +83,7 @@ class Problem:
     controller: ct.TransferFunction | None = None
     pseudo_plant: ct.TransferFunction | None = None
     loop: ct.TransferFunction | None = None
+    plants: tuple = ()
     design: dict = field(default_factory=dict)
     description: str = ""
     source: str = ""
@@ -234,6 +243,36 @@ def problem_from_dict(data: dict, *, name: str = "problem", source: str = "") ->
                                    f"({_fmt_roots(bad)}): eq. (26) needs P~ stable and minimum "
                                    "phase")
 
+    plants = []
+    extra = data.get("plants", [])
+    if not isinstance(extra, list) or not all(isinstance(t, dict) for t in extra):
+        raise ProblemError("plants must be an array of tables ([[plants]]) with num and den")
+    for i, table in enumerate(extra):
+        pname = table.get("name", f"plant{i + 1}")
+        what = f"plants[{i}] ({pname})"
+        if not isinstance(pname, str) or not pname:
+            raise ProblemError(f"plants[{i}].name must be a non-empty string")
+        if any(pname == n for n, _, _ in plants):
+            raise ProblemError(f"plants[{i}]: duplicate name {pname!r}")
+        body = {k: v for k, v in table.items() if k != "name"}
+        P_i = _tf_table({"p": body}, "p", what)
+        if relative_degree(P_i) < r_plant:
+            raise ProblemError(f"{what} has relative degree {relative_degree(P_i)}, below P_n's "
+                               f"{r_plant}: Delta = P/P_n - 1 would be improper")
+        # Delta_i = (N_i D_n - N_n D_i) / (N_n D_i); minreal on these small polynomials removes
+        # the poles P_i shares with P_n (an integrator, say)
+        n_i, d_i = np.squeeze(P_i.num[0][0]), np.squeeze(P_i.den[0][0])
+        n_n, d_n = np.squeeze(plant.num[0][0]), np.squeeze(plant.den[0][0])
+        num = np.polysub(np.polymul(n_i, d_n), np.polymul(n_n, d_i))
+        Delta = ct.minreal(ct.tf(num, np.polymul(n_n, d_i)), verbose=False)
+        if not np.any(np.abs(np.squeeze(Delta.num[0][0])) > 0):
+            raise ProblemError(f"{what} equals the nominal plant")
+        bad = _closed_rhp(ct.poles(Delta))
+        if bad.size:
+            raise ProblemError(f"{what}: Delta = P/P_n - 1 has poles in the closed right half "
+                               f"plane ({_fmt_roots(bad)}); the small-gain test needs it stable")
+        plants.append((pname, P_i, Delta))
+
     design = data.get("design", {})
     if not isinstance(design, dict):
         raise ProblemError("[design] must be a table")
@@ -241,7 +280,7 @@ def problem_from_dict(data: dict, *, name: str = "problem", source: str = "") ->
     if not isinstance(pname, str) or not pname:
         raise ProblemError("name must be a non-empty string")
     return Problem(name=pname, plant=plant, weights=weights, controller=controller,
-                   pseudo_plant=pseudo, loop=loop, design=dict(design),
+                   pseudo_plant=pseudo, loop=loop, plants=tuple(plants), design=dict(design),
                    description=str(data.get("description", "")), source=source)
 
 

@@ -33,6 +33,7 @@ COST_LABELS = {
     "eq34": "||W_MD Q||, eq. (34)",
     "eq35": "||[W_PD (1-Q); W_MD Q]||, eq. (35)",
     "eq18": "||W_T Q||, robust stability of 1 + Delta Q (eq. (18) prints Q^-1)",
+    "rs:<name>": "||Delta_i Q||, Delta_i = P_i/P_n - 1: robust stability for plant <name>",
 }
 
 # Relative tolerance of slycot's ab13dd in the exact norm.
@@ -216,7 +217,8 @@ def cost_systems(problem, Q) -> dict[str, ct.StateSpace]:
     dict[str, control.StateSpace]
         ``eq29 = W_PD (1-Q)``, ``eq34 = W_MD Q``, ``eq35 = [W_PD (1-Q); W_MD Q]``; and where
         the problem has what they need: ``eq27 = W_P S_clo``, ``eq30 = W_M T_clo`` (eqs. (24),
-        (25), (27), (30)) and ``eq18 = W_T Q``.
+        (25), (27), (30)), ``eq18 = W_T Q`` and, per extra plant, ``rs:<name> = Delta_i Q``
+        (the small-gain condition on the loop ``1 + Delta_i Q`` of eq. (17)).
     """
     from .dob import S_DOB, S_clo, T_clo
 
@@ -232,6 +234,8 @@ def cost_systems(problem, Q) -> dict[str, ct.StateSpace]:
         out["eq30"] = weighted(problem.weights["W_M"], T_clo(Q, L))
     if "W_T" in problem.weights:
         out["eq18"] = weighted(problem.weights["W_T"], Q)
+    for name, _, Delta in problem.plants:
+        out[f"rs:{name}"] = weighted(Delta, Q)
     return out
 
 
@@ -256,6 +260,8 @@ def grid_costs(problem, Q, omega) -> dict[str, np.ndarray]:
             out["eq30"] = np.abs(freqresp(problem.weights["W_M"], omega) * (lw + q) / (1 + lw))
     if "W_T" in problem.weights:
         out["eq18"] = np.abs(freqresp(problem.weights["W_T"], omega) * q)
+    for name, _, Delta in problem.plants:
+        out[f"rs:{name}"] = np.abs(freqresp(Delta, omega) * q)
     return out
 
 

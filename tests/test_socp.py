@@ -3,7 +3,7 @@ import warnings
 import control as ct
 import numpy as np
 import pytest
-from reference_cases import OWN_PROBLEMS, PAPER_HINF_LIMIT
+from reference_cases import OWN_PROBLEMS, PAPER_HINF_LIMIT, PAPER_TOML
 
 import qdesign as qd
 from qdesign import problem_from_toml_text
@@ -183,3 +183,82 @@ def test_backends_agree(paper, formulation, hard):
     # to the certificate tolerance (the separate optimum is degenerate: eq29 sits at 5)
     np.testing.assert_allclose(a.gamma, b.gamma, rtol=1e-6, atol=0)
     np.testing.assert_allclose(a.verified_gamma, b.verified_gamma, rtol=1e-3, atol=0)
+
+
+MULTI = PAPER_TOML + (
+    # G_v with the viscous friction of the other direction: a slower, lower-gain axis
+    "[[plants]]\nname = 'ccw'\nnum = [2.0]\nden = [9.0e-5, 0.091, 1.0]\n"
+    "[[plants]]\nname = 'fast'\nnum = [2.6]\nden = [6.0e-5, 0.061, 1.0]\n"
+)
+
+
+def test_multi_model_robust_stability():
+    p = problem_from_toml_text(MULTI, name="multi")
+    assert [n for n, _, _ in p.plants] == ["ccw", "fast"]
+    d = qd.design_socp(p)
+    assert d.status in qd.result.SOLUTION_PRESENT and d.stable
+    for name in ("ccw", "fast"):
+        assert d.constraints[f"rs:{name}"] <= 1 + 1e-3
+    # Delta_i = P_i/P_n - 1 on a grid, against the certified value
+    w = np.logspace(-2, 6, 4000)
+    for name, P_i, _ in p.plants:
+        delta = qd.lti.freqresp(P_i, w) / qd.lti.freqresp(p.plant, w) - 1
+        g = np.abs(delta * qd.lti.freqresp(d.Q, w)).max()
+        assert g <= d.constraints[f"rs:{name}"] * (1 + 1e-9)
+
+
+def test_multi_model_tight_enough_to_bind():
+    # a plant 3x off in gain: |Delta| = 2 at low frequency, so |Q| <= 1/2 there
+    text = PAPER_TOML + "[[plants]]\nname = 'x3'\nnum = [6.6]\nden = [7.5e-5, 0.076, 1.0]\n"
+    d = qd.design_socp(problem_from_toml_text(text))
+    assert d.constraints["rs:x3"] <= 1 + 1e-3
+    assert abs(float(ct.dcgain(d.Q))) <= 0.5 * (1 + 1e-3)
+    free = qd.design_socp(problem_from_toml_text(PAPER_TOML))
+    assert d.verified_gamma > free.verified_gamma  # the extra model costs performance
+
+
+@pytest.mark.parametrize("extra, message", [
+    ("[[plants]]\nnum = [1.0]\nden = [1.0, 1.0]\n", "relative degree 1, below P_n's 2"),
+    ("[[plants]]\nnum = [2.2]\nden = [7.5e-5, 0.076, 1.0]\n", "equals the nominal plant"),
+    ("[[plants]]\nnum = [1.0]\nden = [1.0, -1.0, 1.0]\n", "Delta = P/P_n - 1 has poles in the"),
+    ("[[plants]]\nname = 'a'\nnum = [1.0]\nden = [1.0, 1.0, 1.0]\n"
+     "[[plants]]\nname = 'a'\nnum = [2.0]\nden = [1.0, 1.0, 1.0]\n", "duplicate name 'a'"),
+    ("plants = 3\n", "plants must be an array of tables"),
+])
+def test_bad_extra_plants(extra, message):
+    text = extra + PAPER_TOML if extra.startswith("plants =") else PAPER_TOML + extra
+    with pytest.raises(qd.ProblemError, match=message):
+        problem_from_toml_text(text)
+
+
+def test_pointwise_formulation_implies_eq31(paper):
+    d = qd.design_socp(paper, formulation="pointwise")
+    assert d.status in qd.result.SOLUTION_PRESENT
+    # eq. (32) pointwise bounds |W_M T_clo| <= 1 by the triangle inequality
+    assert d.constraints["eq30"] <= 1 + 1e-3
+    # eq. (27) cannot go below |W_P(inf)| = 3.333
+    assert d.constraints["eq27"] >= 3.333 * (1 - 1e-6)
+
+
+def test_discrete_kautz(paper):
+    d = qd.design_socp(paper, basis="kautz", order=16, dt=1e-3)
+    assert d.status in qd.result.SOLUTION_PRESENT and ct.isdtime(d.Q, strict=True)
+    assert d.relative_degree >= 1 and d.stable
+
+
+def test_grid_resolve_with_new_weights(paper):
+    from qdesign.socp import GridSOCP, make_basis
+
+    g = GridSOCP(paper, make_basis(paper), np.logspace(-3, 7, 100))
+    base = g.solve()
+    tighter = g.solve(W_PD=ct.tf([5.0, 450.0], [1.0, 5.0]))  # DC weight 90 instead of 60
+    assert base.status == tighter.status == qd.result.OPTIMAL
+    assert tighter.gamma > base.gamma
+    np.testing.assert_allclose(base.gamma, PAPER_HINF_LIMIT, rtol=1e-3, atol=0)
+    with pytest.raises(qd.ProblemError, match="unknown weights: W_X"):
+        g.solve(W_X=ct.tf([1.0], [1.0]))
+
+
+def test_pole_above_nyquist_is_refused(paper):
+    with pytest.raises(qd.ProblemError, match="above Nyquist"):
+        qd.design_socp(paper, basis="laguerre", dt=1e-3, pole=1e4)

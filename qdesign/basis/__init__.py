@@ -2,8 +2,8 @@
 
 from ._network import Basis
 from .fir import fir_basis
-from .kautz import kautz_basis
+from .kautz import kautz_basis, kautz_basis_discrete
 from .laguerre import laguerre_basis
 from .poles import poles_basis
 
-__all__ = ["Basis", "fir_basis", "kautz_basis", "laguerre_basis", "poles_basis"]
+__all__ = ["Basis", "fir_basis", "kautz_basis", "kautz_basis_discrete", "laguerre_basis", "poles_basis"]

@@ -11,7 +11,7 @@ import numpy as np
 
 from ._network import Basis, lag_chain
 
-__all__ = ["kautz_basis"]
+__all__ = ["kautz_basis", "kautz_basis_discrete"]
 
 
 def kautz_basis(omega0: float, zeta: float, n: int, relative_degree: int) -> Basis:
@@ -67,3 +67,35 @@ def kautz_basis(omega0: float, zeta: float, n: int, relative_degree: int) -> Bas
         v[i2] -= 2 * b  # v_(k+1) = G v_k = v_k - 2b s/(s^2+bs+c) v_k
     p = omega0 * np.array([-zeta + 1j * np.sqrt(1 - zeta**2), -zeta - 1j * np.sqrt(1 - zeta**2)])
     return Basis("kautz", A, B, C, np.zeros((2 * sections, 1)), None, r, np.tile(p, sections))
+
+
+def kautz_basis_discrete(omega0: float, zeta: float, n: int, dt: float) -> Basis:
+    """Discrete Kautz-type basis: the continuous network under Tustin, after one sample of delay.
+
+    The bilinear map keeps the pole pair's frequency and damping at low frequency and maps
+    all-pass sections to all-pass sections; the delay gives every function the one sample of
+    delay a ZOH-discretised ``P_n`` has. (Tustin does not keep orthonormality exactly; the
+    SOCP orthonormalises every basis on its grid anyway.)
+
+    Examples
+    --------
+    >>> kautz_basis_discrete(100.0, 0.7, 6, 1e-3).relative_degree
+    1
+    """
+    import control as ct
+
+    if not dt > 0:
+        raise ValueError("discrete Kautz basis needs dt > 0")
+    if not omega0 < np.pi / dt:
+        raise ValueError("the Kautz pole frequency must lie below Nyquist")
+    c = kautz_basis(omega0, zeta, n, 1)
+    d = ct.c2d(ct.ss(c.A, c.B, c.C, c.D), dt, method="tustin", prewarp_frequency=omega0)
+    N = d.nstates + 1  # state 0 holds u[t-1]
+    A = np.zeros((N, N))
+    A[1:, 1:] = d.A
+    A[1:, :1] = d.B
+    B = np.zeros((N, 1))
+    B[0, 0] = 1.0
+    C = np.hstack([d.D, d.C])
+    return Basis("kautz", A, B, C, np.zeros((C.shape[0], 1)), dt, 1,
+                 np.concatenate([[0.0], np.linalg.eigvals(d.A)]))
