@@ -21,8 +21,8 @@ from .lti import freqresp, is_stable, relative_degree
 from .result import INFEASIBLE, SOLUTION_PRESENT, Design
 from .verify import certify, gamma_lower_bound
 
-__all__ = ["design_socp", "make_basis", "auto_pole", "GridSOCP", "FORMULATIONS", "BASES", "DEFAULT_ORDER",
-           "DEFAULT_GRID_POINTS"]
+__all__ = ["design_socp", "make_basis", "auto_pole", "GridSOCP", "FORMULATIONS", "BASES",
+           "DEFAULT_ORDER", "DEFAULT_GRID_POINTS"]
 
 BASES = ("poles", "laguerre", "kautz", "fir")
 # eq35: the stacked cost (default); separate: eqs. (29) and (34) each <= gamma or hard <= 1;
