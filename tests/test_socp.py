@@ -54,13 +54,16 @@ def test_own_problems_against_hinf(own):
     assert relative_degree(d.Q) == d.relative_degree
     assert d.verified_gamma >= d.gamma_lower_bound
     _dense_check(p, d)
+    # within 0.5% of hinfsyn's optimum (its gamma at the smallest rho, an upper bound on the
+    # eq. (35) infimum), or better
+    assert d.verified_gamma <= ref * (1 + 5e-3)
     if h.info["rho_converged"]:
-        # never below the H-inf optimum beyond tolerance, and within 0.5% of it
+        # and never below it beyond tolerance
         assert d.verified_gamma >= ref * (1 - 1e-3)
-        assert d.verified_gamma <= ref * (1 + 5e-3)
     else:
-        # hinfsyn's sweep broke down before its limit: the convex route must do at least as well
-        assert d.verified_gamma <= h.verified_gamma * (1 + 1e-3)
+        # hinfsyn broke down before its limit (rd3: its gamma stalls 6% up, and drops no further
+        # at rho < 1e-7); the asymptotic lower bound then certifies the socp design instead
+        assert d.verified_gamma <= d.gamma_lower_bound * (1 + 1e-2)
 
 
 @pytest.mark.parametrize("basis, kwargs", [
