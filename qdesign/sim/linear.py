@@ -1,0 +1,135 @@
+"""Linear models of the simulated axis: the match with G_v, the loop delay, predictions.
+
+Everything here is the small-signal model of :mod:`qdesign.sim.simulate` with friction
+reduced to its viscous part: the reference the nonlinear simulation is checked against.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import control as ct
+from scipy.optimize import brentq
+
+__all__ = ["drive_gains", "axis_model", "current_to_rate", "estimate_loop_delay",
+           "predicted_rate_response", "gyro_model"]
+
+
+def drive_gains(P) -> tuple[float, float]:
+    """PI gains of the current loop (duty per A, duty per A s) cancelling the pole R/L.
+
+    ``K_pwm (K_p + K_i/s) / (L s + R) = 1 / (tau_i s)``, so ``I_a / I_r = 1/(tau_i s + 1)``.
+    """
+    return P.L_H / (P.tau_i_s * P.K_pwm_V), P.R_ohm / (P.tau_i_s * P.K_pwm_V)
+
+
+def _f_m(P) -> float:
+    return 0.5 * (P.friction.pos.f_m_Nm_s + P.friction.neg.f_m_Nm_s)
+
+
+def axis_model(P, axis: str = "az") -> ct.StateSpace:
+    """Linearised axis (theta = 0, viscous friction), inputs ``[i_ref, r_base]``.
+
+    States ``[omega, i, xi]`` (``[omega, i]`` for ``drive="simple"``); outputs
+    ``[omega, i]``: the inertial rate of the axis and the motor current. ``r_base`` is the
+    inertial rate of the frame the axis turns in (friction and back EMF see ``omega - r_base``).
+    """
+    J = P.J_az + P.J_ez if axis == "az" else P.J_ey
+    f, Cm, Kb = _f_m(P), P.C_m_Nm_A, P.K_b_V_s_rad
+    if P.drive == "simple":  # eq. (15): I_a / I_r = 1 / (tau_i s + 1), no back EMF
+        A = np.array([[-f / J, Cm / J], [0.0, -1.0 / P.tau_i_s]])
+        B = np.array([[0.0, f / J], [1.0 / P.tau_i_s, 0.0]])
+        return ct.ss(A, B, np.eye(2), np.zeros((2, 2)))
+    Kp, Ki = drive_gains(P)
+    L, R, Kpwm = P.L_H, P.R_ohm, P.K_pwm_V
+    # J w' = Cm i - f (w - r); L i' = Kpwm (Kp (i_ref - i) + xi) - R i - Kb (w - r);
+    # xi' = Ki (i_ref - i)
+    A = np.array([[-f / J, Cm / J, 0.0],
+                  [-Kb / L, -(R + Kpwm * Kp) / L, Kpwm / L],
+                  [0.0, -Ki, 0.0]])
+    B = np.array([[0.0, f / J], [Kpwm * Kp / L, Kb / L], [Ki, 0.0]])
+    C = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    return ct.ss(A, B, C, np.zeros((2, 2)))
+
+
+def current_to_rate(P, axis: str = "az") -> ct.StateSpace:
+    """Transfer from current command to inertial rate: the simulated G_v."""
+    m = axis_model(P, axis)
+    return ct.ss(m.A, m.B[:, :1], m.C[:1], m.D[:1, :1])
+
+
+def gyro_model(P) -> ct.TransferFunction:
+    """Second-order gyro: ``w_g^2 / (s^2 + 2 zeta w_g s + w_g^2)``."""
+    wg = 2 * np.pi * P.gyro_bandwidth_hz
+    return ct.tf([wg * wg], [1.0, 2 * P.gyro_damping * wg, wg * wg])
+
+
+def _margins_with_delay(L, T, omega):
+    resp = np.asarray(L(1j * omega)).ravel() * np.exp(-1j * omega * T)
+    mag, ph = np.abs(resp), np.unwrap(np.angle(resp))
+    i = np.flatnonzero(np.diff(np.sign(mag - 1.0)))[0]
+    pm = 180.0 + np.degrees(ph[i])
+    j = np.flatnonzero(np.diff(np.sign(ph + np.pi)))
+    gm = -20 * np.log10(mag[j[0]]) if j.size else np.inf
+    return pm, gm, omega[i]
+
+
+def estimate_loop_delay(problem, P=None, pm_deg: float = 54.3, gm_db: float = 10.2) -> dict:
+    """The pure delay that gives C_v G_v the paper's stated margins (Section IV).
+
+    The printed G_v and C_v alone give 13.85 Hz crossover and about 78 deg phase margin,
+    not the stated 14.3 Hz, 54.3 deg and 10.2 dB. A delay ``T`` only turns the phase, so it
+    keeps the crossover and can meet either margin, found here by root finding on a dense grid.
+
+    Returns
+    -------
+    dict
+        ``delay_pm_s``, ``delay_gm_s`` (the delay meeting each margin), ``crossover_hz``,
+        ``pm_no_delay_deg``, and, when the simulation parameters ``P`` are given,
+        ``extra_delay_samples``: the whole samples to add to ZOH (T/2), one sample of
+        computation and the gyro's phase lag (as a delay at crossover) to reach ``delay_pm_s``.
+    """
+    L = ct.series(ct.ss(problem.controller), ct.ss(problem.plant))
+    w = np.logspace(-1, 4, 20000)
+    pm0, _, wc = _margins_with_delay(L, 0.0, w)
+    T_pm = brentq(lambda T: _margins_with_delay(L, T, w)[0] - pm_deg, 0.0, 0.02)
+    T_gm = brentq(lambda T: _margins_with_delay(L, T, w)[1] - gm_db, 1e-4, 0.02)
+    out = {"delay_pm_s": T_pm, "delay_gm_s": T_gm, "crossover_hz": wc / (2 * np.pi),
+           "pm_no_delay_deg": pm0, "stated": {"pm_deg": pm_deg, "gm_db": gm_db,
+                                              "crossover_hz": 14.3}}
+    if P is not None:
+        Ts = P.sample_time_s
+        g = np.asarray(gyro_model(P)(1j * wc)).ravel()[0]
+        gyro_lag_s = -np.angle(g) / wc
+        rest = T_pm - 1.5 * Ts - gyro_lag_s
+        out.update({"gyro_lag_s": gyro_lag_s, "extra_delay_samples": int(max(0, round(rest / Ts)))})
+    return out
+
+
+def predicted_rate_response(P, controller, freq_hz) -> np.ndarray:
+    """Linear prediction of ``omega_az / r_base`` (complex) at ``freq_hz``, delays included.
+
+    The fundamental of the sampled-data loop, exactly: the gyro samples
+    ``y_k = (G P_r r)(kT) + (G P_i)_d(z) z^-d u_k`` (``(G P_i)_d`` the ZOH equivalent of gyro
+    times current-to-rate, ``d = 1 + extra_delay_samples``), the controller makes
+    ``u = -K_eff(z) y``, and the held command adds ``P_i(jw) ZOH(jw) z^-d u`` to the rate,
+    ``ZOH(jw) = (1 - e^{-jwT}) / (jwT)``::
+
+        omega / r = P_r - P_i ZOH z^-d K_eff G P_r / (1 + K_eff (G P_i)_d z^-d)
+
+    ``P_i``, ``P_r`` from :func:`axis_model`, ``K_eff`` from
+    :meth:`qdesign.sim.controllers.Controller.K_eff`, at ``z = e^{jwT}``.
+    """
+    w = 2 * np.pi * np.atleast_1d(np.asarray(freq_hz, float))
+    T = P.sample_time_s
+    m = axis_model(P)
+    resp = np.asarray(m(1j * w)).reshape(2, 2, -1)
+    Pi, Pr = resp[0, 0], resp[0, 1]
+    z = np.exp(1j * w * T)
+    zoh = (1 - 1 / z) / (1j * w * T)
+    d = 1 + P.extra_delay_samples
+    Gy = gyro_model(P)
+    G = np.asarray(Gy(1j * w)).ravel()
+    GPd = ct.c2d(ct.series(current_to_rate(P), ct.ss(Gy)), T, "zoh")
+    gpd = np.asarray(GPd(z)).ravel()
+    K = controller.K_eff(w, T)
+    return Pr - Pi * zoh * z ** (-d) * K * G * Pr / (1 + K * gpd * z ** (-d))
