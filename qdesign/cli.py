@@ -76,6 +76,25 @@ def build_parser() -> argparse.ArgumentParser:
                    help="time limit of each hinfsyn call in seconds")
     d.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the design JSON")
     d.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write PNG figures")
+
+    m = sub.add_parser("simulate", help="simulate the gimbal pod with the four controllers")
+    m.add_argument("problem", help="'paper' or the path of a problem TOML file")
+    m.add_argument("--controller", action="append", default=None,
+                   choices=["pid", "pid-i", "zero-type", "zero-type+dobc"],
+                   help="controller to run (repeatable; default: all four)")
+    m.add_argument("--freq-hz", action="append", type=_positive_float, default=None,
+                   metavar="F", help="base disturbance frequency in Hz (repeatable; default: "
+                   "0.5, 3 and 10)")
+    m.add_argument("--q-method", choices=["hinf", "socp"], default="hinf",
+                   help="route that designs the DOB's Q")
+    m.add_argument("--friction", choices=["lugre", "stribeck", "viscous", "off"],
+                   default="lugre", help="friction model")
+    m.add_argument("--extra-delay-samples", type=int, default=None, metavar="N",
+                   help="loop delay beyond ZOH and one sample of computation (default: the 3 "
+                        "samples that give the paper's stated margins)")
+    m.add_argument("--seed", type=int, default=0, help="seed of the gyro noise")
+    m.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the runs JSON")
+    m.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write PNG figures")
     return p
 
 
@@ -139,12 +158,64 @@ def _cmd_design(args) -> int:
     return 0
 
 
+def _cmd_simulate(args) -> int:
+    import dataclasses
+
+    from .problem import load_problem
+    from .sim import GimbalParams
+    from .sim.runs import DEFAULT_FREQS_HZ, design_q_for_dob, run_controllers
+
+    _check_output_paths(args)
+    if args.extra_delay_samples is not None and args.extra_delay_samples < 0:
+        raise ProblemError(f"--extra-delay-samples must be >= 0, got {args.extra_delay_samples}")
+    problem = load_problem(args.problem)
+    if problem.controller is None:
+        raise ProblemError("simulate needs the problem's [controller] (the zero-type C_v)")
+    P = GimbalParams()
+    P = P.with_(friction=dataclasses.replace(P.friction, model=args.friction))
+    if args.extra_delay_samples is not None:
+        P = P.with_(extra_delay_samples=args.extra_delay_samples)
+    controllers = args.controller or ["pid", "pid-i", "zero-type", "zero-type+dobc"]
+    freqs = args.freq_hz or list(DEFAULT_FREQS_HZ)
+    q = design_q_for_dob(problem, args.q_method) if "zero-type+dobc" in controllers else None
+    runs = run_controllers(problem, P, controllers, freqs, Q=q.Q if q else None, seed=args.seed)
+    print(f"{'controller':16s} {'freq (Hz)':>9s} {'suppression (dB)':>17s} {'linear (dB)':>12s} "
+          f"{'rms (deg/s)':>12s} {'peak (deg/s)':>13s}")
+    for r, pred in runs:
+        print(f"{r.controller:16s} {r.freq_hz:9.3g} {r.suppression_db:17.2f} {pred:12.2f} "
+              f"{r.rms_deg_s:12.4f} {r.peak_deg_s:13.4f}")
+    payload = {"runs": [r.summary() for r, _ in runs],
+               "linear_prediction_db": [{"controller": r.controller, "freq_hz": r.freq_hz,
+                                         "suppression_db": pred} for r, pred in runs],
+               "q": None if q is None else {"method": q.method,
+                                            "verified_gamma": q.verified_gamma,
+                                            "order": q.order},
+               "params": P.to_dict()}
+    if args.json is not None:
+        args.json.resolve().parent.mkdir(parents=True, exist_ok=True)
+        from .result import _clean
+
+        _write_json_atomic(args.json, _clean(payload))
+        print(f"wrote {args.json}")
+    if args.plot is not None:
+        from .plots import plot_coupling, plot_suppression, plot_time_responses
+        from .sim.runs import cross_coupling, sweep_suppression
+
+        args.plot.mkdir(parents=True, exist_ok=True)
+        print(f"wrote {plot_time_responses([r for r, _ in runs], args.plot)}")
+        sweep = sweep_suppression(problem, P, controllers, Q=q.Q if q else None)
+        print(f"wrote {plot_suppression(sweep, args.plot)}")
+        cpl = [cross_coupling(problem, P, driven="el"), cross_coupling(problem, P, driven="az")]
+        print(f"wrote {plot_coupling(cpl, args.plot)}")
+    return 0
+
+
 def main(argv=None) -> int:
     """Run the CLI; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return {"design": _cmd_design}[args.command](args)
+        return {"design": _cmd_design, "simulate": _cmd_simulate}[args.command](args)
     except ProblemError as exc:
         print(f"qdesign: error: {exc}", file=sys.stderr)
         return 2

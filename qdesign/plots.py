@@ -101,3 +101,91 @@ def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png") -> P
     path = save_figure(fig, Path(out_dir) / name)
     plt.close(fig)
     return path
+
+
+CONTROLLER_STYLE = {"pid": ("C0", "PID"), "pid-i": ("C1", "PID-I"),
+                    "zero-type": ("C2", "zero-type"), "zero-type+dobc": ("C3", "zero-type + DOBC")}
+
+
+def plot_time_responses(results, out_dir, *, name: str = "time_responses.png",
+                        periods: float = 3.0) -> Path:
+    """Azimuth inertial rate against time for each controller and frequency (Fig. 14 analogue).
+
+    Parameters
+    ----------
+    results : list of SimResult
+    out_dir : path
+    periods : float
+        Periods of the disturbance shown, at the end of each run.
+    """
+    plt = _plt()
+    freqs = sorted({r.freq_hz for r in results})
+    fig, axes = plt.subplots(len(freqs), 1, figsize=(9, 3.0 * len(freqs)), squeeze=False)
+    for ax, f in zip(axes[:, 0], freqs):
+        rs = [r for r in results if r.freq_hz == f]
+        t_end = rs[0].t_s[-1]
+        t0 = t_end - periods / f
+        base = rs[0]
+        sel = base.t_s >= t0
+        ax.plot(base.t_s[sel], base.base_deg_s[sel], color="0.6", lw=1, label="base rate")
+        for r in rs:
+            color, label = CONTROLLER_STYLE.get(r.controller, (None, r.controller))
+            ax.plot(r.t_s[sel], r.omega_az_deg_s[sel], color=color, lw=1,
+                    label=f"{label}: {r.suppression_db:.1f} dB")
+        ax.set_title(f"disturbance {f:g} Hz, 10 deg/s amplitude")
+        ax.set_ylabel("azimuth rate (deg/s)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.tight_layout()
+    path = save_figure(fig, Path(out_dir) / name)
+    plt.close(fig)
+    return path
+
+
+def plot_suppression(sweep: dict, out_dir, *, name: str = "suppression.png",
+                     extra: dict | None = None) -> Path:
+    """Suppression in dB against Hz per controller, simulated and linear (Fig. 13 analogue).
+
+    ``extra`` maps labels to ``(freqs_hz, dB)`` curves drawn dotted (e.g. linear |S_clo| of
+    each Q design).
+    """
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 5))
+    f = sweep["freqs_hz"]
+    for c, vals in sweep["sim"].items():
+        color, label = CONTROLLER_STYLE.get(c, (None, c))
+        ax.semilogx(f, vals, "o-", color=color, label=f"{label} (simulated)")
+        if c in sweep.get("linear", {}):
+            ax.semilogx(f, sweep["linear"][c], "--", color=color, label=f"{label} (linear)")
+    for label, (fx, vals) in (extra or {}).items():
+        ax.semilogx(fx, vals, ":", label=label)
+    ax.set_xlabel("disturbance frequency (Hz)")
+    ax.set_ylabel("suppression |omega_az| / |base rate| (dB)")
+    ax.set_title("Disturbance suppression of the azimuth axis")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = save_figure(fig, Path(out_dir) / name)
+    plt.close(fig)
+    return path
+
+
+def plot_coupling(couplings, out_dir, *, name: str = "coupling.png") -> Path:
+    """Cross-coupling of the axes in dB against Hz (Figs. 8-9 analogue), with the -25 dB line."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(couplings), figsize=(5 * len(couplings), 4), squeeze=False)
+    for ax, c in zip(axes[0], couplings):
+        other = "azimuth" if c["driven"] == "el" else "elevation"
+        driven = "elevation" if c["driven"] == "el" else "azimuth"
+        ax.semilogx(c["freqs_hz"], c["coupling_db"], "o-", label=f"{other} / {driven}")
+        ax.axhline(-25.0, color="r", ls="--", label="-25 dB (paper)")
+        ax.set_xlabel("frequency (Hz)")
+        ax.set_ylabel("coupling (dB)")
+        ax.set_title(f"cross-coupling into the {other} axis")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = save_figure(fig, Path(out_dir) / name)
+    plt.close(fig)
+    return path

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
 import control as ct
+import numpy as np
 
 from ..errors import ProblemError
 
@@ -37,6 +37,7 @@ class Filter:
 
     @classmethod
     def from_lti(cls, sys, dt: float) -> Filter:
+        """From a discrete python-control system with sample time ``dt``."""
         sys = ct.ss(sys)
         if not sys.isdtime(strict=True):
             raise ValueError("Filter needs a discrete system")
@@ -47,12 +48,15 @@ class Filter:
                    np.asarray(sys.C, float).ravel(), float(sys.D[0, 0]))
 
     def reset(self) -> None:
+        """Zero the state."""
         self.x = np.zeros(self.A.shape[0])
 
     def out(self, e: float) -> float:
+        """Output for input ``e`` at the current state."""
         return float(self.C @ self.x) + self.D * e
 
     def update(self, e: float) -> None:
+        """Advance the state one sample with input ``e``."""
         self.x = self.A @ self.x + self.B * e
 
     def freq(self, z) -> np.ndarray:
@@ -89,6 +93,7 @@ class Controller:
     info: dict = field(default_factory=dict)
 
     def reset(self) -> None:
+        """Zero every filter's state."""
         for f in (self.C, self.F_y, self.F_u):
             if f is not None:
                 f.reset()

@@ -6,8 +6,8 @@ reduced to its viscous part: the reference the nonlinear simulation is checked a
 
 from __future__ import annotations
 
-import numpy as np
 import control as ct
+import numpy as np
 from scipy.optimize import brentq
 
 __all__ = ["drive_gains", "axis_model", "current_to_rate", "estimate_loop_delay",

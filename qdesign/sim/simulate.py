@@ -151,8 +151,8 @@ def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
     amplitude_deg_s : float, optional
         Base rate amplitude (default ``P.base_amplitude_deg_s``).
     drive_torque : (str, float, float), optional
-        ``(axis, amplitude_Nm, freq_hz)``: a sinusoidal torque on ``"az"`` or ``"el"`` (the
-        cross-coupling measurement of Figs. 8-9).
+        ``(axis, amplitude_Nm, freq_hz)``: a sinusoidal (at 0 Hz constant) torque on ``"az"``
+        or ``"el"`` (the cross-coupling measurement of Figs. 8-9).
 
     Returns
     -------
@@ -240,7 +240,7 @@ def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
             else:
                 ia1 = drive[1] * ia + drive[2] * ira
                 ie1 = drive[1] * ie + drive[2] * ire
-            sw = math.sin(wt * tm) if wt else 0.0
+            sw = math.sin(wt * tm) if wt else 1.0  # freq 0: a constant torque
             Tma = Cm * 0.5 * (ia + ia1) + tq_a * sw
             Tme = Cm * 0.5 * (ie + ie1) + tq_e * sw
             ia, ie = ia1, ie1

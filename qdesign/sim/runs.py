@@ -1,0 +1,111 @@
+"""Experiments on the simulated pod: suppression runs, frequency sweeps, cross-coupling.
+
+Section IV's experiment: the platform turns the base in azimuth with a sinusoidal rate of
+10 deg/s amplitude at 0.5 to 10 Hz, the reference is 0, and the azimuth inertial rate is
+measured for each controller. The elevation axis is held by the zero-type loop in every run.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ProblemError
+from .controllers import CONTROLLERS, make_controller
+from .linear import predicted_rate_response
+from .params import GimbalParams
+from .simulate import default_timing, fit_sinusoid, simulate
+
+__all__ = ["design_q_for_dob", "run_controllers", "sweep_suppression", "cross_coupling",
+           "DEFAULT_FREQS_HZ", "SWEEP_FREQS_HZ"]
+
+DEFAULT_FREQS_HZ = (0.5, 3.0, 10.0)
+SWEEP_FREQS_HZ = (0.5, 0.7, 1.0, 1.5, 2.0, 3.0, 5.0, 7.0, 10.0)
+
+
+def design_q_for_dob(problem, method: str = "hinf"):
+    """A certified Q for the DOB from the chosen route (its default settings)."""
+    from ..hinf import design_hinf
+    from ..result import SOLUTION_PRESENT
+    from ..socp import design_socp
+
+    if method not in ("hinf", "socp"):
+        raise ProblemError(f"unknown q method {method!r}; choose hinf or socp")
+    d = design_hinf(problem) if method == "hinf" else design_socp(problem)
+    if d.status not in SOLUTION_PRESENT:
+        raise ProblemError(f"the {method} design failed ({d.status}): no Q for the DOB")
+    return d
+
+
+def run_controllers(problem, params: GimbalParams | None = None, controllers=CONTROLLERS,
+                    freqs_hz=DEFAULT_FREQS_HZ, Q=None, seed: int = 0) -> list:  # noqa: N803
+    """Simulate each controller at each frequency.
+
+    Returns
+    -------
+    list of (SimResult, float)
+        Each run and the linear prediction of its suppression (dB) for the same loop with
+        friction reduced to its viscous part.
+    """
+    P = params or GimbalParams()
+    T = P.sample_time_s
+    for name in controllers:
+        if name not in CONTROLLERS:
+            raise ProblemError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
+    for f in freqs_hz:
+        if not (np.isfinite(f) and 0 < f < 0.5 / T):
+            raise ProblemError(f"freq_hz must lie in (0, {0.5 / T:g}) Hz, got {f}")
+    out = []
+    elev = make_controller("zero-type", problem, T)
+    for name in controllers:
+        c = make_controller(name, problem, T, Q=Q if name == "zero-type+dobc" else None)
+        for f in freqs_hz:
+            r = simulate(P, c, f, elevation_controller=elev, seed=seed)
+            pred = 20 * np.log10(abs(predicted_rate_response(P.linear(), c, f)[0]))
+            out.append((r, float(pred)))
+    return out
+
+
+def sweep_suppression(problem, params=None, controllers=CONTROLLERS, freqs_hz=SWEEP_FREQS_HZ,
+                      Q=None) -> dict:  # noqa: N803
+    """Suppression (dB) against frequency for each controller: the analogue of Fig. 13.
+
+    Returns
+    -------
+    dict
+        ``{"freqs_hz": [...], "sim": {controller: [dB, ...]}, "linear": {...}}``.
+    """
+    runs = run_controllers(problem, params, controllers, freqs_hz, Q)
+    sim, lin = {}, {}
+    for r, pred in runs:
+        sim.setdefault(r.controller, []).append(r.suppression_db)
+        lin.setdefault(r.controller, []).append(pred)
+    return {"freqs_hz": list(freqs_hz), "sim": sim, "linear": lin}
+
+
+def cross_coupling(problem, params=None, freqs_hz=(1.0, 2.0, 5.0, 10.0, 20.0, 30.0),
+                   driven: str = "el", torque_Nm: float = 0.05) -> dict:  # noqa: N803
+    """Cross-coupling of the axes, as Figs. 8-9: ``|omega_other| / |omega_driven|`` in dB.
+
+    The base is still; the ``driven`` axis gets a sinusoidal torque with its loop open, the
+    other axis is held by the zero-type loop, and both inertial rates are fitted at the drive
+    frequency. The coupling comes from the rigid body alone (products of inertia and the
+    velocity terms), friction and noise off.
+    """
+    P = (params or GimbalParams()).linear()
+    T = P.sample_time_s
+    from .controllers import Controller, Filter
+
+    none = Controller("open", Filter(np.zeros((0, 0)), np.zeros(0), np.zeros(0), 0.0))
+    held = make_controller("zero-type", problem, T)
+    out = []
+    for f in freqs_hz:
+        settle, dur = default_timing(f)
+        az_c, el_c = (none, held) if driven == "az" else (held, none)
+        r = simulate(P, az_c, f, elevation_controller=el_c, amplitude_deg_s=0.0,
+                     drive_torque=(driven, torque_Nm, f), settle_s=settle, duration_s=dur)
+        win = r.t_s >= r.settle_s
+        a_az, _ = fit_sinusoid(r.t_s[win], r.omega_az_deg_s[win], f)
+        a_el, _ = fit_sinusoid(r.t_s[win], r.omega_ey_deg_s[win], f)
+        drv, oth = (a_az, a_el) if driven == "az" else (a_el, a_az)
+        out.append(20 * np.log10(oth / drv))
+    return {"driven": driven, "freqs_hz": list(freqs_hz), "coupling_db": out}

@@ -1,0 +1,201 @@
+import dataclasses
+import json
+import math
+
+import control as ct
+import numpy as np
+import pytest
+from reference_cases import paper_printed_q
+
+import qdesign as qd
+from qdesign import sim
+from qdesign.cli import main
+from qdesign.sim.friction import friction_step, stribeck_g
+from qdesign.sim.runs import cross_coupling, run_controllers
+
+P0 = sim.GimbalParams()
+
+
+@pytest.fixture(scope="module")
+def hinf_q(paper):
+    return qd.design_hinf(paper).Q
+
+
+class SineCommand:
+    """A stand-in controller that commands a sinusoidal current (open loop)."""
+
+    name = "sine"
+
+    def __init__(self, amp, f, T):
+        self.amp, self.w, self.T, self.k = amp, 2 * np.pi * f, T, 0
+
+    def reset(self):
+        self.k = 0
+
+    def step(self, y):
+        u = self.amp * math.sin(self.w * self.k * self.T)
+        self.k += 1
+        return u
+
+
+def test_linearised_axis_is_G_v(paper):
+    # analytic small-signal model of the simulator against G_v of Section IV
+    w = np.logspace(-1, np.log10(2 * np.pi * 500), 200)
+    G = np.asarray(sim.current_to_rate(P0)(1j * w)).ravel()
+    Gv = np.asarray(paper.plant(1j * w)).ravel()
+    np.testing.assert_allclose(20 * np.log10(np.abs(G / Gv)), 0.0, rtol=0, atol=0.05)
+    np.testing.assert_allclose(np.degrees(np.angle(G / Gv)), 0.0, rtol=0, atol=0.5)
+
+
+@pytest.mark.parametrize("f", [1.0, 10.0, 50.0])
+def test_simulated_open_loop_is_G_v(paper, f):
+    # the nonlinear simulator itself (friction viscous, base still): |omega / i_ref| = |G_v ZOH|
+    P = P0.linear()
+    T = P.sample_time_s
+    r = sim.simulate(P, SineCommand(0.01, f, T), f, amplitude_deg_s=0.0, settle_s=2.0,
+                     duration_s=4.0)
+    win = r.t_s >= 2.0
+    amp, _ = sim.fit_sinusoid(r.t_s[win], r.omega_az_deg_s[win] * np.pi / 180, f)
+    wj = 2j * np.pi * f
+    zoh = abs((1 - np.exp(-wj * T)) / (wj * T))
+    expect = abs(complex(np.asarray(paper.plant(wj)).ravel()[0])) * zoh * 0.01
+    np.testing.assert_allclose(20 * np.log10(amp / expect), 0.0, rtol=0, atol=0.1)
+
+
+@pytest.mark.parametrize("name", ["zero-type", "zero-type+dobc"])
+@pytest.mark.parametrize("f", [0.5, 3.0, 10.0])
+def test_halving_the_step_changes_less_than_0p1_db(paper, hinf_q, name, f):
+    c = sim.make_controller(name, paper, P0.sample_time_s, Q=hinf_q)
+    a = sim.simulate(P0, c, f, substeps=2)
+    b = sim.simulate(P0, c, f, substeps=4)
+    assert abs(a.suppression_db - b.suppression_db) < 0.1
+
+
+@pytest.mark.parametrize("name", sim.CONTROLLERS)
+def test_linear_theory_within_0p5_db(paper, hinf_q, name):
+    P = P0.linear()
+    for r, pred in run_controllers(paper, P, [name], (0.5, 3.0, 10.0), Q=hinf_q):
+        assert abs(r.suppression_db - pred) < 0.5, (r.freq_hz, r.suppression_db, pred)
+
+
+def test_dobc_improves_on_zero_type_at_each_frequency(paper, hinf_q):
+    runs = run_controllers(paper, P0, ["zero-type", "zero-type+dobc"], (0.5, 3.0, 10.0),
+                           Q=hinf_q)
+    by = {(r.controller, r.freq_hz): r.suppression_db for r, _ in runs}
+    for f in (0.5, 3.0, 10.0):
+        assert by[("zero-type+dobc", f)] < by[("zero-type", f)] - 1.0
+
+
+def test_printed_q_also_works_in_the_dob(paper):
+    c = sim.make_controller("zero-type+dobc", paper, P0.sample_time_s, Q=paper_printed_q())
+    z = sim.make_controller("zero-type", paper, P0.sample_time_s)
+    a, b = sim.simulate(P0, c, 0.5), sim.simulate(P0, z, 0.5)
+    assert a.suppression_db < b.suppression_db - 10.0
+
+
+def test_coupling_sign_and_size(paper):
+    # both loops open, friction off, base still: a torque on elevation turns azimuth the other
+    # way, phi'' = -(M_ae / M_aa) theta'' with M_ae = K_yz at theta = 0 (rigid body)
+    P = P0.linear().with_(friction=dataclasses.replace(P0.linear().friction, model="off"))
+    open_ = sim.controllers.Controller(
+        "open", sim.controllers.Filter(np.zeros((0, 0)), np.zeros(0), np.zeros(0), 0.0))
+    r = sim.simulate(P, open_, 1.0, amplitude_deg_s=0.0, drive_torque=("el", 0.01, 0.0),
+                     settle_s=0.0, duration_s=0.2)
+    ratio = r.omega_az_deg_s[-1] / r.omega_ey_deg_s[-1]
+    expect = -P.K_yz / (P.J_az + P.J_ez)
+    np.testing.assert_allclose(ratio, expect, rtol=1e-2, atol=0)
+    r2 = sim.simulate(P.with_(K_yz=-P.K_yz), open_, 1.0, amplitude_deg_s=0.0,
+                      drive_torque=("el", 0.01, 0.0), settle_s=0.0, duration_s=0.2)
+    np.testing.assert_allclose(r2.omega_az_deg_s[-1] / r2.omega_ey_deg_s[-1], -expect, rtol=2e-2,
+                               atol=0)
+
+
+def test_coupling_below_minus_25_db_within_30_hz(paper):
+    for driven in ("el", "az"):
+        c = cross_coupling(paper, P0, freqs_hz=(2.0, 10.0, 30.0), driven=driven)
+        assert max(c["coupling_db"]) < -25.0
+    # and it grows with the product of inertia: twice K_yz, about +6 dB at 30 Hz
+    a = cross_coupling(paper, P0, freqs_hz=(30.0,))["coupling_db"][0]
+    b = cross_coupling(paper, P0.with_(K_yz=2 * P0.K_yz), freqs_hz=(30.0,))["coupling_db"][0]
+    np.testing.assert_allclose(b - a, 20 * np.log10(2), rtol=0, atol=0.3)
+
+
+def test_friction_depends_on_direction():
+    fp = P0.friction
+    assert stribeck_g(fp, 0.1) != stribeck_g(fp, -0.1)
+    for model in ("stribeck", "viscous", "lugre"):
+        f = dataclasses.replace(fp, model=model)
+        # steady sliding: LuGre's bristles settle at z = g(v)/sigma0 sign(v)
+        zp = zn = 0.0
+        for _ in range(2000):
+            Fp, kp, zp = friction_step(f, 0.2, zp, 1e-4)
+            Fn, kn, zn = friction_step(f, -0.2, zn, 1e-4)
+        Tp, Tn = Fp + kp * 0.2, Fn + kn * -0.2
+        assert Tp > 0 > Tn  # friction opposes the motion
+        assert abs(Tp) != pytest.approx(abs(Tn), rel=1e-3)  # and differs with direction
+        if model == "lugre":
+            np.testing.assert_allclose(Fp, stribeck_g(fp, 0.2), rtol=1e-6, atol=0)
+            np.testing.assert_allclose(Fn, -stribeck_g(fp, -0.2), rtol=1e-6, atol=0)
+
+
+def test_loop_delay_estimate(paper):
+    d = sim.estimate_loop_delay(paper, P0)
+    np.testing.assert_allclose(d["crossover_hz"], 13.85, rtol=2e-3, atol=0)
+    np.testing.assert_allclose(d["delay_pm_s"], 4.73e-3, rtol=5e-3, atol=0)
+    assert d["extra_delay_samples"] == P0.extra_delay_samples == 3
+
+
+@pytest.mark.parametrize("integrators", [1, 2])
+def test_pid_tuning_meets_crossover_and_margin(paper, integrators):
+    C, info = sim.tune_pid(paper, integrators)
+    ref = sim.controllers._margins(ct.series(paper.controller, paper.plant),
+                                   np.logspace(-2, 5, 40000))
+    np.testing.assert_allclose(info["omega_c_rad_s"], ref[1], rtol=1e-3, atol=0)
+    np.testing.assert_allclose(info["pm_deg"], ref[0], rtol=0, atol=0.1)
+    # the closed loop with the simulation's delay is stable (discrete, with the gyro)
+    T = P0.sample_time_s
+    Pd = ct.c2d(ct.series(sim.current_to_rate(P0), ct.ss(sim.linear.gyro_model(P0))), T, "zoh")
+    L = ct.c2d(ct.ss(C), T, "tustin") * Pd * ct.tf([1], [1] + [0] * 4, T)
+    assert np.abs(ct.poles(ct.feedback(L, 1))).max() < 1
+
+
+def test_bad_simulation_inputs(paper, hinf_q):
+    with pytest.raises(qd.ProblemError, match="unknown controller 'foo'"):
+        sim.make_controller("foo", paper, 1e-3)
+    with pytest.raises(qd.ProblemError, match="needs a Q filter"):
+        sim.make_controller("zero-type+dobc", paper, 1e-3)
+    with pytest.raises(qd.ProblemError, match="discrete Q has dt = 0.002 s"):
+        sim.make_controller("zero-type+dobc", paper, 1e-3, Q=ct.c2d(hinf_q, 0.002))
+    with pytest.raises(qd.ProblemError, match="freq_hz must lie in"):
+        run_controllers(paper, P0, ["zero-type"], (600.0,))
+
+
+def test_cli_simulate_contract(tmp_path, capsys):
+    out = tmp_path / "s.json"
+    rc = main(["simulate", "paper", "--controller", "zero-type", "--freq-hz", "3",
+               "--json", str(out)])
+    assert rc == 0
+    data = json.loads(out.read_text())
+    assert set(data) >= {"runs", "params"}
+    (run,) = data["runs"]
+    assert set(run) == {"controller", "freq_hz", "suppression_db", "rms_deg_s", "peak_deg_s"}
+    assert run["controller"] == "zero-type" and run["freq_hz"] == 3.0
+    assert run["suppression_db"] < -10
+
+
+@pytest.mark.parametrize("args, message", [
+    (["simulate", "paper", "--controller", "lqr"], "invalid choice: 'lqr'"),
+    (["simulate", "paper", "--freq-hz", "0"], "must be a positive finite number"),
+    (["simulate", "paper", "--freq-hz", "700"], "freq_hz must lie in (0, 500) Hz"),
+    (["simulate", "paper", "--extra-delay-samples", "-1"], "must be >= 0"),
+])
+def test_cli_simulate_bad_input(tmp_path, capsys, args, message):
+    out = tmp_path / "o.json"
+    try:
+        rc = main([*args, "--json", str(out)])
+    except SystemExit as exc:
+        rc = exc.code
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
