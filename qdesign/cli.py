@@ -95,6 +95,18 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--seed", type=int, default=0, help="seed of the gyro noise")
     m.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the runs JSON")
     m.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write PNG figures")
+    c = sub.add_parser("compare", help="both design routes side by side, certified and measured")
+    c.add_argument("problem", help="'paper' or the path of a problem TOML file")
+    c.add_argument("--out", type=Path, default=Path("compare_out"), metavar="DIR",
+                   help="directory for compare.json, compare.csv and the figures")
+    c.add_argument("--mc-samples", type=_positive_int, default=200,
+                   help="Monte Carlo samples per design")
+    c.add_argument("--no-sim", action="store_true", help="skip the time-domain simulation")
+    c.add_argument("--seed", type=int, default=0)
+
+    r = sub.add_parser("repro", help="regenerate paper_repro/REPORT.md and its figures")
+    r.add_argument("--out", type=Path, default=Path("paper_repro"), metavar="DIR",
+                   help="directory for REPORT.md and the figures")
     return p
 
 
@@ -210,12 +222,114 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+CSV_COLUMNS = ["method", "status", "verified_gamma", "gamma_lower_bound", "eq27", "eq29", "eq30",
+               "eq34", "eq35", "rs_margin", "mc_fraction_stable", "mc_worst_0.5", "mc_worst_3",
+               "mc_worst_10", "suppression_0.5", "suppression_3", "suppression_10",
+               "linear_0.5", "linear_3", "linear_10", "noise_rms_gain", "q_gain_db_500hz",
+               "order", "solve_time_s"]
+
+
+def _csv_rows(rows):
+    for r in rows:
+        mc = r["monte_carlo"]
+        worst = mc.get("worst_suppression_db", {}) or {}
+        yield {"method": r["method"], "status": r["status"], "verified_gamma": r["verified_gamma"],
+               "gamma_lower_bound": r["gamma_lower_bound"], **r["constraints"],
+               "rs_margin": r["rs_margin"], "mc_fraction_stable": mc.get("fraction_stable"),
+               **{f"mc_worst_{f}": worst.get(f) for f in ("0.5", "3", "10")},
+               **{f"suppression_{f}": r["suppression_db"].get(f) for f in ("0.5", "3", "10")},
+               **{f"linear_{f}": r["linear_suppression_db"].get(f) for f in ("0.5", "3", "10")},
+               "noise_rms_gain": r["noise"].get("noise_rms_gain"),
+               "q_gain_db_500hz": (r["noise"].get("q_gain_db_at_hz") or {}).get("500"),
+               "order": r["order"], "solve_time_s": r["solve_time_s"]}
+
+
+def _cmd_compare(args) -> int:
+    import csv
+    import io
+
+    from .compare import compare
+    from .problem import load_problem
+
+    if args.out.exists() and not args.out.is_dir():
+        raise ProblemError(f"--out: {args.out} exists and is not a directory")
+    problem = load_problem(args.problem)
+    if problem.controller is None and not args.no_sim:
+        raise ProblemError("compare simulates the pod, which needs the problem's [controller]; "
+                           "give one or pass --no-sim")
+
+    def say(msg):
+        print(msg, file=sys.stderr, flush=True)
+
+    result = compare(problem, simulate=not args.no_sim, mc_samples=args.mc_samples,
+                     seed=args.seed, progress=say)
+    print(result.table())
+    args.out.mkdir(parents=True, exist_ok=True)
+    payload = result.to_dict()
+    _write_json_atomic(args.out / "compare.json", payload)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, lineterminator="\n")
+    w.writeheader()
+    from .result import _clean
+
+    for row in _csv_rows(payload["rows"]):
+        w.writerow({k: ("" if v is None else v) for k, v in _clean(row).items()})
+    _write_text_atomic(args.out / "compare.csv", buf.getvalue())
+    from .plots import plot_open_loop, plot_q_bounds, plot_s_clo, plot_time_responses
+
+    designs = {k: d for k, d in result.designs.items() if d.Q is not None}
+    written = [args.out / "compare.json", args.out / "compare.csv",
+               plot_q_bounds(problem, list(designs.values()), args.out)]
+    if problem.L is not None:
+        written.append(plot_s_clo(problem, result, args.out))
+        written.append(plot_open_loop(problem, designs, args.out))
+    if result.sim_runs:
+        runs = []
+        for label, rs in result.sim_runs.items():
+            for r in rs:
+                runs.append(_relabel(r, label))
+        written.append(plot_time_responses(runs, args.out))
+    for path in written:
+        print(f"wrote {path}")
+    return 0
+
+
+def _relabel(run, label):
+    import dataclasses
+
+    name = "zero-type" if label == "zero-type" else f"DOBC ({label})"
+    return dataclasses.replace(run, controller=name)
+
+
+def _write_text_atomic(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.resolve().parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _cmd_repro(args) -> int:
+    from .repro import write_report
+
+    if args.out.exists() and not args.out.is_dir():
+        raise ProblemError(f"--out: {args.out} exists and is not a directory")
+    for path in write_report(args.out, progress=lambda m: print(m, file=sys.stderr, flush=True)):
+        print(f"wrote {path}")
+    return 0
+
+
 def main(argv=None) -> int:
     """Run the CLI; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return {"design": _cmd_design, "simulate": _cmd_simulate}[args.command](args)
+        commands = {"design": _cmd_design, "simulate": _cmd_simulate, "compare": _cmd_compare,
+                    "repro": _cmd_repro}
+        return commands[args.command](args)
     except ProblemError as exc:
         print(f"qdesign: error: {exc}", file=sys.stderr)
         return 2

@@ -189,3 +189,74 @@ def plot_coupling(couplings, out_dir, *, name: str = "coupling.png") -> Path:
     path = save_figure(fig, Path(out_dir) / name)
     plt.close(fig)
     return path
+
+
+def plot_s_clo(problem, comparison, out_dir, *, name: str = "s_clo.png") -> Path:
+    """|S_clo| of each design against the loop without DOB (Fig. 13 analogue).
+
+    Lines: linear ``|S_clo| = |1 - Q| / |1 + L|`` (eq. (24)) and ``|1 / (1 + L)|``; markers:
+    the simulated suppression of the pod (which also carries the base coupling and friction).
+    """
+    plt = _plt()
+    f = np.logspace(-1, np.log10(200.0), 600)
+    w = 2 * np.pi * f
+    L = freqresp(problem.L, w)
+    fig, ax = plt.subplots(figsize=(8, 5))
+    ax.semilogx(f, db(1 / (1 + L)), "k-", lw=1.5, label="no DOB: |1/(1+L)|")
+    base = comparison.sim_runs.get("zero-type")
+    if base:
+        ax.semilogx([r.freq_hz for r in base], [r.suppression_db for r in base], "ks",
+                    label="no DOB, simulated")
+    for i, (label, d) in enumerate(comparison.designs.items()):
+        if d.Q is None:
+            continue
+        color = f"C{i}"
+        ax.semilogx(f, db((1 - freqresp(d.Q, w)) / (1 + L)), color=color,
+                    label=f"{label}: |S_clo|")
+        runs = comparison.sim_runs.get(label)
+        if runs:
+            ax.semilogx([r.freq_hz for r in runs], [r.suppression_db for r in runs], "o",
+                        color=color, label=f"{label}, simulated")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("magnitude (dB)")
+    ax.set_title(f"Closed-loop sensitivity with the DOB, problem '{problem.name}'")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    path = save_figure(fig, Path(out_dir) / name)
+    plt.close(fig)
+    return path
+
+
+def plot_open_loop(problem, designs, out_dir, *, name: str = "open_loop.png",
+                   approximation=None) -> Path:
+    """Open loop C P_n and each design's pseudo open loop Q/(1-Q) (Fig. 12 analogue)."""
+    plt = _plt()
+    f = np.logspace(-2, np.log10(500.0), 800)
+    w = 2 * np.pi * f
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    L = freqresp(problem.L, w)
+    a1.semilogx(f, db(L), "k", label="C P_n")
+    a2.semilogx(f, np.degrees(np.unwrap(np.angle(L))), "k", label="C P_n")
+    for i, (label, d) in enumerate(designs.items()):
+        if d.Q is None:
+            continue
+        q = freqresp(d.Q, w)
+        Lq = q / (1 - q)
+        a1.semilogx(f, db(Lq), color=f"C{i}", label=f"{label}: Q/(1-Q)")
+        a2.semilogx(f, np.degrees(np.unwrap(np.angle(Lq))), color=f"C{i}", label=label)
+    if approximation is not None:
+        lab, sys = approximation
+        a1.semilogx(f, db(freqresp(sys, w)), "k:", label=lab)
+    a1.axhline(0.0, color="0.5", lw=0.8)
+    a1.set_ylabel("magnitude (dB)")
+    a2.set_ylabel("phase (deg)")
+    a2.set_xlabel("frequency (Hz)")
+    a1.set_title("Open loop and pseudo open loops")
+    for ax in (a1, a2):
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = save_figure(fig, Path(out_dir) / name)
+    plt.close(fig)
+    return path

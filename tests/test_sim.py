@@ -199,3 +199,11 @@ def test_cli_simulate_bad_input(tmp_path, capsys, args, message):
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+@pytest.mark.parametrize("name", ["zero-type", "zero-type+dobc"])
+def test_controller_as_lti_matches_K_eff(paper, hinf_q, name):
+    c = sim.make_controller(name, paper, 1e-3, Q=hinf_q)
+    w = np.logspace(-1, np.log10(3000.0), 40)
+    K = np.asarray(c.as_lti(1e-3)(np.exp(1j * w * 1e-3))).ravel()
+    np.testing.assert_allclose(K, -c.K_eff(w, 1e-3), rtol=1e-6, atol=1e-10)

@@ -108,6 +108,19 @@ class Controller:
             self.F_u.update(u)
         return u
 
+    def as_lti(self, T: float) -> ct.StateSpace:
+        """The controller as one discrete system from measured rate y to command: ``-K_eff``."""
+        def lti(f):
+            return ct.ss(f.A, f.B.reshape(-1, 1), f.C.reshape(1, -1), [[f.D]], T) \
+                if f.A.shape[0] else ct.ss([], [], [], [[f.D]], T)
+
+        K = lti(self.C)
+        if self.F_y is not None:
+            # u = -(C + F_y) y + F_u u, so u = -(C + F_y) / (1 - F_u) y
+            one = ct.ss([], [], [], [[1.0]], T)
+            K = ct.series(ct.parallel(K, lti(self.F_y)), ct.feedback(one, lti(self.F_u), sign=1))
+        return -K
+
     def K_eff(self, omega, T: float) -> np.ndarray:  # noqa: N802
         """Controller from measured rate to command, ``u = -K_eff y``, at ``z = e^{j omega T}``.
 

@@ -11,7 +11,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 __all__ = ["drive_gains", "axis_model", "current_to_rate", "estimate_loop_delay",
-           "predicted_rate_response", "gyro_model"]
+           "predicted_rate_response", "sampled_rate_response", "gyro_model"]
 
 
 def drive_gains(P) -> tuple[float, float]:
@@ -105,31 +105,48 @@ def estimate_loop_delay(problem, P=None, pm_deg: float = 54.3, gm_db: float = 10
     return out
 
 
-def predicted_rate_response(P, controller, freq_hz) -> np.ndarray:
-    """Linear prediction of ``omega_az / r_base`` (complex) at ``freq_hz``, delays included.
+def sampled_rate_response(Pi, Pr, Gy, K_eff, T: float, d: int, freq_hz) -> np.ndarray:  # noqa: N803
+    """Fundamental of the sampled-data loop: ``omega / r_base`` at ``freq_hz`` (complex).
 
-    The fundamental of the sampled-data loop, exactly: the gyro samples
-    ``y_k = (G P_r r)(kT) + (G P_i)_d(z) z^-d u_k`` (``(G P_i)_d`` the ZOH equivalent of gyro
-    times current-to-rate, ``d = 1 + extra_delay_samples``), the controller makes
-    ``u = -K_eff(z) y``, and the held command adds ``P_i(jw) ZOH(jw) z^-d u`` to the rate,
+    The gyro samples ``y_k = (G P_r r)(kT) + (G P_i)_d(z) z^-d u_k`` (``(G P_i)_d`` the ZOH
+    equivalent of gyro times current-to-rate), the controller makes ``u = -K_eff(z) y``, and
+    the held command adds ``P_i(jw) ZOH(jw) z^-d u`` to the rate,
     ``ZOH(jw) = (1 - e^{-jwT}) / (jwT)``::
 
         omega / r = P_r - P_i ZOH z^-d K_eff G P_r / (1 + K_eff (G P_i)_d z^-d)
 
-    ``P_i``, ``P_r`` from :func:`axis_model`, ``K_eff`` from
-    :meth:`qdesign.sim.controllers.Controller.K_eff`, at ``z = e^{jwT}``.
+    Parameters
+    ----------
+    Pi, Pr, Gy : LTI systems
+        Current command to rate, base rate to rate, gyro (continuous).
+    K_eff : callable
+        ``K_eff(omega, T)``: the controller from measured rate to command at ``e^{j omega T}``.
+    T : float
+        Sample time (s).
+    d : int
+        Samples of delay between computing and applying a command.
     """
     w = 2 * np.pi * np.atleast_1d(np.asarray(freq_hz, float))
-    T = P.sample_time_s
-    m = axis_model(P)
-    resp = np.asarray(m(1j * w)).reshape(2, 2, -1)
-    Pi, Pr = resp[0, 0], resp[0, 1]
+    pi = np.asarray(ct.ss(Pi)(1j * w)).ravel()
+    pr = np.asarray(ct.ss(Pr)(1j * w)).ravel()
+    G = np.asarray(ct.ss(Gy)(1j * w)).ravel()
     z = np.exp(1j * w * T)
     zoh = (1 - 1 / z) / (1j * w * T)
-    d = 1 + P.extra_delay_samples
-    Gy = gyro_model(P)
-    G = np.asarray(Gy(1j * w)).ravel()
-    GPd = ct.c2d(ct.series(current_to_rate(P), ct.ss(Gy)), T, "zoh")
+    GPd = ct.c2d(ct.series(ct.ss(Pi), ct.ss(Gy)), T, "zoh")
     gpd = np.asarray(GPd(z)).ravel()
-    K = controller.K_eff(w, T)
-    return Pr - Pi * zoh * z ** (-d) * K * G * Pr / (1 + K * gpd * z ** (-d))
+    K = K_eff(w, T)
+    return pr - pi * zoh * z ** (-d) * K * G * pr / (1 + K * gpd * z ** (-d))
+
+
+def predicted_rate_response(P, controller, freq_hz) -> np.ndarray:
+    """Linear prediction of ``omega_az / r_base`` (complex) at ``freq_hz``, delays included.
+
+    :func:`sampled_rate_response` with ``P_i`` and ``P_r`` from :func:`axis_model`, the gyro of
+    ``P``, ``d = 1 + extra_delay_samples`` and ``K_eff`` from
+    :meth:`qdesign.sim.controllers.Controller.K_eff`.
+    """
+    m = axis_model(P)
+    Pi = ct.ss(m.A, m.B[:, :1], m.C[:1], m.D[:1, :1])
+    Pr = ct.ss(m.A, m.B[:, 1:], m.C[:1], m.D[:1, 1:])
+    return sampled_rate_response(Pi, Pr, gyro_model(P), controller.K_eff, P.sample_time_s,
+                                 1 + P.extra_delay_samples, freq_hz)
