@@ -248,7 +248,7 @@ def _cmd_compare(args) -> int:
     import csv
     import io
 
-    from .compare import compare
+    from .comparison import compare
     from .problem import load_problem
 
     if args.out.exists() and not args.out.is_dir():

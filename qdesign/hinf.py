@@ -144,6 +144,8 @@ def hinfsyn_with_timeout(P: ct.StateSpace, timeout_s: float = HINFSYN_TIMEOUT_S)
         If hinfsyn raises (e.g. the problem violates its assumptions).
     """
     require_slycot()
+    if mp.current_process().daemon:
+        return _hinfsyn_in_thread(P, timeout_s)
     methods = mp.get_all_start_methods()
     ctx = mp.get_context("fork" if "fork" in methods else "spawn")
     parent, child = ctx.Pipe(duplex=False)
@@ -164,6 +166,34 @@ def hinfsyn_with_timeout(P: ct.StateSpace, timeout_s: float = HINFSYN_TIMEOUT_S)
     if status != "ok":
         raise SolverError(f"hinfsyn failed: {payload}")
     return ct.ss(*payload), gamma, rcond
+
+
+def _hinfsyn_in_thread(P, timeout_s):
+    """Fallback inside daemonic workers (joblib/dask), which may not start processes.
+
+    A hang still becomes :class:`SolverTimeout`, but the thread cannot be killed and is left
+    to finish in the background.
+    """
+    import threading
+
+    box = {}
+
+    def work():
+        try:
+            K, _, gamma, rcond = ct.hinfsyn(P, 1, 1)
+            box["ok"] = (K, float(gamma), [float(r) for r in rcond])
+        except Exception as exc:  # noqa: BLE001 - reported as SolverError below
+            box["error"] = f"{type(exc).__name__}: {exc}"
+
+    t = threading.Thread(target=work, daemon=True)
+    t.start()
+    t.join(timeout_s)
+    if t.is_alive():
+        raise SolverTimeout(f"hinfsyn (slycot sb10ad) did not return within {timeout_s:g} s")
+    if "error" in box:
+        raise SolverError(f"hinfsyn failed: {box['error']}")
+    K, gamma, rcond = box["ok"]
+    return ct.ss(K.A, K.B, K.C, K.D), gamma, rcond
 
 
 def recover_q(K, P_tilde) -> ct.StateSpace:

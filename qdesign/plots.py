@@ -128,9 +128,13 @@ def plot_time_responses(results, out_dir, *, name: str = "time_responses.png",
         base = rs[0]
         sel = base.t_s >= t0
         ax.plot(base.t_s[sel], base.base_deg_s[sel], color="0.6", lw=1, label="base rate")
-        for r in rs:
+        spare = iter(f"C{i}" for i in range(4, 10))
+        for j, r in enumerate(rs):
             color, label = CONTROLLER_STYLE.get(r.controller, (None, r.controller))
-            ax.plot(r.t_s[sel], r.omega_az_deg_s[sel], color=color, lw=1,
+            color = color or next(spare)
+            # overlapping designs stay visible: a different dash for each curve
+            ls = ("-", "--", ":", "-.")[j % 4]
+            ax.plot(r.t_s[sel], r.omega_az_deg_s[sel], color=color, lw=1.2, ls=ls,
                     label=f"{label}: {r.suppression_db:.1f} dB")
         ax.set_title(f"disturbance {f:g} Hz, 10 deg/s amplitude")
         ax.set_ylabel("azimuth rate (deg/s)")
@@ -212,7 +216,7 @@ def plot_s_clo(problem, comparison, out_dir, *, name: str = "s_clo.png") -> Path
             continue
         color = f"C{i}"
         ax.semilogx(f, db((1 - freqresp(d.Q, w)) / (1 + L)), color=color,
-                    label=f"{label}: |S_clo|")
+                    ls=("-", "--", ":", "-.")[i % 4], label=f"{label}: |S_clo|")
         runs = comparison.sim_runs.get(label)
         if runs:
             ax.semilogx([r.freq_hz for r in runs], [r.suppression_db for r in runs], "o",

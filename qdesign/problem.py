@@ -37,6 +37,7 @@ from .errors import ProblemError
 from .lti import improper_degree, relative_degree, tf_from_coeffs
 
 __all__ = ["Problem", "load_problem", "problem_from_dict", "problem_from_toml_text",
+           "embedded_data",
            "EMBEDDED_PROBLEMS"]
 
 EMBEDDED_PROBLEMS = ("paper",)
@@ -282,6 +283,21 @@ def problem_from_dict(data: dict, *, name: str = "problem", source: str = "") ->
     return Problem(name=pname, plant=plant, weights=weights, controller=controller,
                    pseudo_plant=pseudo, loop=loop, plants=tuple(plants), design=dict(design),
                    description=str(data.get("description", "")), source=source)
+
+
+def embedded_data(name: str) -> dict:
+    """The parsed TOML of an embedded problem, to modify and pass to :func:`problem_from_dict`.
+
+    Examples
+    --------
+    >>> d = embedded_data("paper")
+    >>> d["weights"]["W_PD"]["num"]
+    [5.0, 300.0]
+    """
+    if name not in EMBEDDED_PROBLEMS:
+        raise ProblemError(f"no embedded problem {name!r}; known: {', '.join(EMBEDDED_PROBLEMS)}")
+    text = resources.files("qdesign.problems").joinpath(f"{name}.toml").read_text("utf-8")
+    return tomllib.loads(text)
 
 
 def problem_from_toml_text(text: str, *, name: str = "problem", source: str = "") -> Problem:

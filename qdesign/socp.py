@@ -156,6 +156,24 @@ def _terms(problem, phi, omega, formulation, hard):
     else:
         raise ProblemError(f"unknown formulation {formulation!r}; choose from "
                            f"{', '.join(FORMULATIONS)}")
+    # closed-loop costs asked for as hard constraints of another formulation (e.g. eq35 with
+    # eq. (31) held directly): S_clo and T_clo are affine in Q with L fixed
+    names = {t.name for t in terms}
+    for extra in [h for h in hard if h in ("eq27", "eq30") and h not in names]:
+        L = problem.L
+        key = "W_P" if extra == "eq27" else "W_M"
+        if L is None or key not in problem.weights:
+            raise ProblemError(f"--hard {extra} needs a controller (or [loop]) and {key}")
+        lw = freqresp(L, omega)
+        wgt = freqresp(problem.weights[key], omega) / (1.0 + lw)
+        if extra == "eq27":
+            terms.append(Term("eq27", [wgt], [-wgt[:, None] * phi], hard=True))
+        else:
+            terms.append(Term("eq30", [wgt * lw], [wgt[:, None] * phi], hard=True))
+    unknown = [h for h in hard if h not in {t.name for t in terms}]
+    if unknown:
+        raise ProblemError(f"--hard {', '.join(unknown)}: not a cost of the {formulation} "
+                           "formulation")
     if "W_T" in problem.weights:
         wt = freqresp(problem.weights["W_T"], omega)
         terms.append(Term("eq18", [zero], [wt[:, None] * phi], hard=True))

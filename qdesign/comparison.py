@@ -11,8 +11,8 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import numpy as np
 import control as ct
+import numpy as np
 
 from .errors import ProblemError
 from .hinf import design_hinf
@@ -34,13 +34,16 @@ def _variants(problem):
     out = [("hinf", lambda: design_hinf(problem)), ("socp", lambda: design_socp(problem))]
     closed = problem.L is not None and {"W_P", "W_M"} <= set(problem.weights)
     if closed:
+        # eqs. (27)/(31) directly: minimise eq. (27) with eq. (31) held, and eq. (35) with
+        # eq. (31) held in place of the W_MD detour of eq. (33)
         out.append(("socp-closed-loop",
                     lambda: design_socp(problem, formulation="closed_loop", hard=["eq30"])))
+        out.append(("socp-eq35+eq31", lambda: design_socp(problem, hard=["eq30"])))
     out.append(("socp-q0", lambda: design_socp(problem, q0=True)))
     return out
 
 
-VARIANTS = ("hinf", "socp", "socp-closed-loop", "socp-q0")
+VARIANTS = ("hinf", "socp", "socp-closed-loop", "socp-eq35+eq31", "socp-q0")
 
 
 @dataclass
@@ -207,7 +210,8 @@ def compare(problem, *, simulate: bool = True, mc_samples: int = 200, seed: int 
     -------
     Comparison
     """
-    from .sim import GimbalParams, make_controller, simulate as run_sim
+    from .sim import GimbalParams, make_controller
+    from .sim import simulate as run_sim
     from .sim.linear import predicted_rate_response
 
     say = progress or (lambda msg: None)

@@ -1,0 +1,77 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from sweep_cases import must_not_run, socp_case, square
+
+import qdesign as qd
+from qdesign.sweep import case_id, load_results, run_sweep
+
+HERE = Path(__file__).resolve().parent
+CASES = [{"order": o, "grid_points": g, "pause_s": 0.4} for o in (6, 8, 10, 12) for g in (100, 150)]
+
+
+def _results(records):
+    return [(r["case"], r["result"]) for r in records]
+
+
+def test_serial_sweep_and_skip_on_rerun(tmp_path):
+    cases = [{"x": i} for i in range(5)]
+    recs = run_sweep(square, cases, tmp_path, backend="serial", progress=False)
+    assert [r["result"]["y"] for r in recs] == [0, 1, 4, 9, 16]
+    assert len(list((tmp_path / "cases").glob("*.json"))) == 5
+    again = run_sweep(must_not_run, cases, tmp_path, backend="serial", progress=False)
+    assert _results(again) == _results(recs)
+
+
+def test_case_id_is_stable_and_order_free():
+    assert case_id({"a": 1, "b": 2.0}) == case_id({"b": 2.0, "a": 1})
+    assert case_id({"a": 1}) != case_id({"a": 2})
+
+
+def test_killed_sweep_resumes_to_the_same_results(tmp_path):
+    killed, clean = tmp_path / "killed", tmp_path / "clean"
+    script = (f"import sys; sys.path.insert(0, {str(HERE)!r})\n"
+              "from sweep_cases import socp_case\nfrom qdesign.sweep import run_sweep\n"
+              f"run_sweep(socp_case, {CASES!r}, {str(killed)!r}, backend='loky', n_jobs=2, "
+              "progress=False)\n")
+    proc = subprocess.Popen([sys.executable, "-c", script], start_new_session=True)
+    deadline = time.time() + 120
+    try:
+        while time.time() < deadline:
+            done = list((killed / "cases").glob("*.json")) if (killed / "cases").exists() else []
+            if len(done) >= 3:
+                break
+            if proc.poll() is not None:
+                pytest.fail("the sweep finished before it could be killed")
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGKILL)  # the whole group: parent and loky workers
+    finally:
+        proc.wait(30)
+    part = [r for r in load_results(killed, CASES) if r is not None]
+    assert 3 <= len(part) < len(CASES)
+    resumed = run_sweep(socp_case, CASES, killed, backend="serial", progress=False)
+    reference = run_sweep(socp_case, CASES, clean, backend="serial", progress=False)
+    assert _results(resumed) == _results(reference)
+    assert not list((killed / "cases").glob(".tmp-*"))
+    for r in resumed:  # every file is complete JSON
+        json.loads((killed / "cases" / f"{r['id']}.json").read_text())
+
+
+def test_dask_local_cluster_on_loopback(tmp_path):
+    cases = [{"x": i} for i in range(4)]
+    a = run_sweep(square, cases, tmp_path / "dask", backend="dask", n_jobs=2, progress=False)
+    b = run_sweep(square, cases, tmp_path / "serial", backend="serial", progress=False)
+    assert _results(a) == _results(b)
+
+
+def test_bad_sweeps(tmp_path):
+    with pytest.raises(qd.ProblemError, match="unknown backend 'mpi'"):
+        run_sweep(square, [{"x": 1}], tmp_path, backend="mpi")
+    with pytest.raises(qd.ProblemError, match="duplicate cases"):
+        run_sweep(square, [{"x": 1}, {"x": 1}], tmp_path, backend="serial")
