@@ -27,7 +27,8 @@ def main():
         print(f"  {label:40s} {best:6.3f} s   ratio to real time {best / 10.0:.3f}")
     c = sim.make_controller("zero-type", p, P.sample_time_s)
     best = min(_timed(P, c, elev, substeps=4) for _ in range(3))
-    print(f"  {'zero-type, 4 substeps/ms':40s} {best:6.3f} s   ratio to real time {best / 10.0:.3f}")
+    label = "zero-type, 4 substeps/ms"
+    print(f"  {label:40s} {best:6.3f} s   ratio to real time {best / 10.0:.3f}")
 
 
 def _timed(P, c, elev, substeps=2):

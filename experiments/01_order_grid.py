@@ -5,8 +5,9 @@ python experiments/01_order_grid.py [--backend loky|dask|serial] [--n-jobs 2] [-
 
 import warnings
 
-import qdesign as qd
 from _common import parse, write_summary
+
+import qdesign as qd
 
 
 def case(problem, basis, order, grid_points):

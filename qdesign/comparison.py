@@ -102,8 +102,10 @@ class Comparison:
         lines.append(f"{'zero-type, no DOB':18s} {'':8s} " + " ".join(f"{'':8s}" for _ in keys)
                      + f" {'':9s} {'':9s} " + " ".join(
                          fmt(b["suppression_db"].get(f), 9, 4) for f in ("0.5", "3", "10")))
-        lines.append("S = simulated suppression |omega_az|/|base rate| in dB (LuGre friction, "
-                     "delays, noise); rs_margin = 1/||W_M T_clo|| (eq. 30)")
+        lines.append("gamma = certified norm of the design's objective (eq. 35; eq. 27 for "
+                     "socp-closed-loop); S = simulated suppression |omega_az|/|base rate| in dB "
+                     "(LuGre friction, delays, noise); rs_margin = 1/||W_M T_clo|| (eq. 30); "
+                     "stable_mc = fraction of perturbed plants kept stable")
         return "\n".join(lines)
 
 
