@@ -99,8 +99,9 @@ class Comparison:
                 + " ".join(fmt(r["suppression_db"].get(f), 9, 4) for f in ("0.5", "3", "10"))
                 + f" {r['order']:5d} {r['solve_time_s']:7.3f}")
         b = self.baseline
+        mc = b.get("monte_carlo", {}).get("fraction_stable")
         lines.append(f"{'zero-type, no DOB':18s} {'':8s} " + " ".join(f"{'':8s}" for _ in keys)
-                     + f" {'':9s} {'':9s} " + " ".join(
+                     + f" {'':9s} {fmt(mc, 9, 3)} " + " ".join(
                          fmt(b["suppression_db"].get(f), 9, 4) for f in ("0.5", "3", "10")))
         lines.append("gamma = certified norm of the design's objective (eq. 35; eq. 27 for "
                      "socp-closed-loop); S = simulated suppression |omega_az|/|base rate| in dB "
@@ -230,6 +231,7 @@ def compare(problem, *, simulate: bool = True, mc_samples: int = 200, seed: int 
             f"{f:g}": float(20 * np.log10(abs(predicted_rate_response(P.linear(), z, f)[0])))
             for f in COMPARE_FREQS_HZ}
         baseline["s_db"] = _s_clo_db(problem, ct.ss([], [], [], [[0.0]]), COMPARE_FREQS_HZ)
+        baseline["monte_carlo"] = monte_carlo(problem, z, P, mc_samples, seed)
         if simulate:
             runs = [run_sim(P, z, f, elevation_controller=elev, seed=seed)
                     for f in COMPARE_FREQS_HZ]
