@@ -279,7 +279,7 @@ def _cmd_compare(args) -> int:
 
     designs = {k: d for k, d in result.designs.items() if d.Q is not None}
     written = [args.out / "compare.json", args.out / "compare.csv",
-               plot_q_bounds(problem, list(designs.values()), args.out)]
+               plot_q_bounds(problem, list(designs.values()), args.out, labels=list(designs))]
     if problem.L is not None:
         written.append(plot_s_clo(problem, result, args.out))
         written.append(plot_open_loop(problem, designs, args.out))

@@ -45,7 +45,8 @@ def save_figure(fig, path: Path) -> Path:
     return path
 
 
-def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png") -> Path:
+def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
+                  labels=None) -> Path:
     """|Q| and |1 - Q| in dB against Hz with the bounds gamma/|W_MD| and gamma/|W_PD|.
 
     The analogue of the paper's Figs. 10-11 for the Q filter: a design with cost gamma has
@@ -55,7 +56,10 @@ def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png") -> P
     ----------
     problem : Problem
     designs : Design or list of Design
-        Designs with a Q (continuous or discrete); each gets its own bound at its gamma.
+        Designs with a Q (continuous or discrete); each gets its own bound at its certified
+        eq. (35) cost.
+    labels : list of str, optional
+        Legend names (default: each design's method).
     out_dir : path
         Existing directory for the PNG.
     name : str
@@ -74,7 +78,8 @@ def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png") -> P
     wpd = freqresp(problem.W_PD, omega)
     wmd = freqresp(problem.W_MD, omega)
     fig, axes = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
-    for i, d in enumerate(designs):
+    labels = labels or [d.method for d in designs]
+    for i, (d, name_i) in enumerate(zip(designs, labels)):
         if d.Q is None:
             continue
         color = f"C{i}"
@@ -82,19 +87,21 @@ def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png") -> P
         if d.Q.isdtime(strict=True):
             w = omega[omega < np.pi / d.Q.dt]
         q = freqresp(d.Q, w)
-        g = d.verified_gamma
-        label = f"{d.method} (order {d.order}, gamma = {g:.4f})"
+        g = d.constraints.get("eq35", d.verified_gamma)
+        label = f"{name_i} (order {d.order}, eq. 35 = {g:.4f})"
         axes[0].semilogx(w / (2 * np.pi), db(q), color=color, label=f"|Q|, {label}")
-        axes[0].semilogx(f_hz, db(g / wmd), "--", color=color, label=f"gamma/|W_MD|, {d.method}")
+        axes[0].semilogx(f_hz, db(g / wmd), "--", color=color, lw=0.8,
+                         label=f"gamma/|W_MD|, {name_i}")
         axes[1].semilogx(w / (2 * np.pi), db(1 - q), color=color, label=f"|1-Q|, {label}")
-        axes[1].semilogx(f_hz, db(g / wpd), "--", color=color, label=f"gamma/|W_PD|, {d.method}")
+        axes[1].semilogx(f_hz, db(g / wpd), "--", color=color, lw=0.8,
+                         label=f"gamma/|W_PD|, {name_i}")
     axes[0].set_ylabel("|Q| (dB)")
     axes[0].set_title(f"Q filter against the eq. (35) bounds, problem '{problem.name}'")
     axes[1].set_ylabel("|1 - Q| (dB)")
     axes[1].set_xlabel("frequency (Hz)")
     for ax in axes:
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
+        ax.legend(fontsize=7, loc="best", ncol=2 if len(designs) > 2 else 1)
     axes[0].set_ylim(bottom=max(axes[0].get_ylim()[0], -120))
     axes[1].set_ylim(bottom=max(axes[1].get_ylim()[0], -80))
     fig.tight_layout()

@@ -186,6 +186,19 @@ def paper_numbers(progress=None) -> dict:
             "coupling": coup, "delay": dly}
 
 
+def _printed_design(p):
+    """The printed Q wrapped as a certified Design, for the figures."""
+    from .lti import relative_degree
+    from .result import OPTIMAL, Design
+    from .verify import gamma_lower_bound
+
+    Q = printed_q()
+    certs = certify(p, Q)
+    return Design(p.name, "printed", OPTIMAL, Q, None, certs["eq35"].norm,
+                  gamma_lower_bound(p)["value"], {k: c.norm for k, c in certs.items()}, True,
+                  relative_degree(Q), 0.0, {})
+
+
 def _atomic_text(path: Path, text: str) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent)
     try:
@@ -261,7 +274,9 @@ def write_report(out_dir, progress=None) -> list[Path]:
     data = paper_numbers(progress=say)
     p, h, sc, P = data["problem"], data["hinf"], data["socp"], data["params"]
     written = [fig10_11(p, figs), fig12(p, {"hinf": h, "socp": sc}, figs),
-               plot_q_bounds(p, [h, sc], figs, name="q_bounds.png"),
+               plot_q_bounds(p, [h, sc, design_hinf(p, order=2), _printed_design(p)], figs,
+                             name="q_bounds.png",
+                             labels=["hinf", "socp", "hinf, order 2", "printed Q"]),
                plot_coupling(data["coupling"], figs, name="fig8_9_coupling.png")]
     say("figures 8-12 done")
     written += [fig13(p, h.Q, P, figs), fig14(p, h.Q, P, figs)]
