@@ -1,9 +1,16 @@
-"""Comparison harness: both design routes on one problem, certified and measured side by side.
+"""Comparison harness: every design route on one problem, certified and measured side by side.
 
-For each design (the hinf route; the socp route with its defaults; and, where the problem has
-a controller and the closed-loop weights, socp variants with the closed-loop constraints of
-eqs. (27)/(31) and with Q(0) = 1) this certifies every cost, then measures robust stability,
-disturbance rejection (linear and simulated), noise and cost of computation.
+For each design (the hinf route; the socp route with its defaults; the exact optimum of
+eq. (35); and, where the problem has a controller and the closed-loop weights, socp variants
+with the closed-loop constraints of eqs. (27)/(31) and with Q(0) = 1) this certifies every
+cost and measures what the problem allows:
+
+* always: the certified costs (registry columns and every ``rs:<name>``), the gap to the
+  eq. (35) lower bound, the DOB's own rejection ``|1 - Q|`` at the disturbance frequencies,
+  and a Monte Carlo of the DOB's loop ``1 + Delta Q`` (eq. 17) when there is no controller;
+* with a controller: the robust-stability margin ``1 / ||W_M T_clo||``, the closed-loop
+  rejection (linear sampled-data prediction and simulation, of the problem's own loop or of
+  its ``[pod]`` model), a Monte Carlo of the sampled loop, noise, and the measured loops.
 """
 
 from __future__ import annotations
@@ -11,39 +18,29 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import control as ct
 import numpy as np
 
-from .errors import ProblemError
-from .hinf import design_hinf
+from .costs import costs_for, table_columns
+from .errors import ProblemError, QDesignError
 from .lti import freqresp
 from .result import SOLUTION_PRESENT
-from .socp import design_socp
 
-__all__ = ["compare", "Comparison", "VARIANTS", "MONTE_CARLO", "monte_carlo", "noise_measures",
-           "COMPARE_FREQS_HZ"]
-
-COMPARE_FREQS_HZ = (0.5, 3.0, 10.0)
-# Monte Carlo over perturbed plants (uniform ranges, relative to the nominal values)
-MONTE_CARLO = {"gain": (0.7, 1.3), "tau_mech": (0.7, 1.3), "tau_elec": (0.5, 2.0),
-               "extra_delay_samples": (0, 6)}
+__all__ = ["compare", "Comparison", "variants", "noise_measures", "measured_loops",
+           "CSV_BASE_COLUMNS", "run_compare_command"]
 
 
-def _variants(problem):
-    """(label, callable) of the designs compared on this problem."""
-    out = [("hinf", lambda: design_hinf(problem)), ("socp", lambda: design_socp(problem))]
+def variants(problem) -> list:
+    """``(label, method, kwargs)`` of the designs compared on this problem."""
+    out = [("hinf", "hinf", {}), ("socp", "socp", {}), ("nehari", "nehari", {})]
     closed = problem.L is not None and {"W_P", "W_M"} <= set(problem.weights)
     if closed:
         # eqs. (27)/(31) directly: minimise eq. (27) with eq. (31) held, and eq. (35) with
         # eq. (31) held in place of the W_MD detour of eq. (33)
-        out.append(("socp-closed-loop",
-                    lambda: design_socp(problem, formulation="closed_loop", hard=["eq30"])))
-        out.append(("socp-eq35+eq31", lambda: design_socp(problem, hard=["eq30"])))
-    out.append(("socp-q0", lambda: design_socp(problem, q0=True)))
+        out.append(("socp-closed-loop", "socp", {"formulation": "closed_loop",
+                                                 "hard": ["eq31"]}))
+        out.append(("socp-eq35+eq31", "socp", {"hard": ["eq31"]}))
+    out.append(("socp-q0", "socp", {"q0": True}))
     return out
-
-
-VARIANTS = ("hinf", "socp", "socp-closed-loop", "socp-eq35+eq31", "socp-q0")
 
 
 @dataclass
@@ -57,10 +54,13 @@ class Comparison:
         One per design, in the JSON contract's form.
     designs : dict[str, Design]
     sim_runs : dict[str, list]
-        Simulated runs (SimResult) per design, plus ``"zero-type"`` for the loop without DOB.
+        Simulated runs per design, plus the loop without DOB under its controller's name.
     baseline : dict
-        The zero-type loop without DOB: simulated and linear suppression.
+        The loop without DOB: simulated and predicted rejection, Monte Carlo.
+    bound : dict or None
+        The certified lower bound of eq. (35) (:func:`qdesign.lower_bound`).
     timings : dict
+    notes : list of str
     """
 
     problem: str
@@ -68,213 +68,409 @@ class Comparison:
     designs: dict
     sim_runs: dict = field(default_factory=dict)
     baseline: dict = field(default_factory=dict)
+    bound: dict | None = None
     timings: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
+    freqs_hz: tuple = ()
+    controller_name: str = "C"
 
     def to_dict(self) -> dict:
         """The public JSON contract."""
-        from .result import _clean
+        from .result import clean
 
-        return _clean({"problem": self.problem, "rows": self.rows, "baseline": self.baseline,
-                       "timings_s": self.timings})
+        return clean({"problem": self.problem, "rows": self.rows, "baseline": self.baseline,
+                      "bound": self.bound, "freqs_hz": list(self.freqs_hz),
+                      "notes": self.notes, "timings_s": self.timings})
+
+    @property
+    def failed(self) -> list:
+        """Labels of the designs that did not return a certified, admissible Q."""
+        return [r["method"] for r in self.rows if r["status"] not in SOLUTION_PRESENT]
 
     def table(self) -> str:
-        """A readable table of the rows."""
-        keys = ["eq27", "eq29", "eq30", "eq34", "eq35"]
-        head = (f"{'method':18s} {'gamma':>8s} " + " ".join(f"{k:>8s}" for k in keys)
-                + f" {'rs_margin':>9s} {'stable_mc':>9s} " + " ".join(
-                    f"{'S ' + f + 'Hz':>9s}" for f in ("0.5", "3", "10"))
+        """A readable table of the rows (``*`` marks a grid value, not certified)."""
+        keys = table_columns()
+        rs = sorted({k for r in self.rows for k in r["constraints"] if k.startswith("rs:")})
+        f = [f"{x:g}" for x in self.freqs_hz]
+        closed = any(r["closed_loop"] for r in self.rows)
+        sim_head = "S" if closed else "|1-Q|"
+        head = (f"{'method':18s} {'gamma':>8s} {'gap':>8s} " + " ".join(f"{k:>8s}" for k in keys)
+                + "".join(f" {k[:9]:>9s}" for k in rs)
+                + (f" {'rs_margin':>9s}" if closed else "") + f" {'stable_mc':>9s} "
+                + " ".join(f"{sim_head + ' ' + x + 'Hz':>10s}" for x in f)
                 + f" {'order':>5s} {'time_s':>7s}")
         lines = [head]
 
-        def fmt(v, w=8, p=4):
-            return f"{v:{w}.{p}g}" if isinstance(v, (int, float)) and v is not None else \
-                f"{'-':>{w}s}"
+        def fmt(v, w=8, p=4, star=False):
+            if not isinstance(v, (int, float)) or v is None:
+                return f"{'-':>{w}s}"
+            return f"{v:{w - 1 if star else w}.{p}g}" + ("*" if star else "")
 
         for r in self.rows:
-            c = r["constraints"]
-            lines.append(
-                f"{r['method']:18s} {fmt(r['verified_gamma'])} "
-                + " ".join(fmt(c.get(k)) for k in keys)
-                + f" {fmt(r['rs_margin'], 9)} {fmt(r['monte_carlo']['fraction_stable'], 9, 3)} "
-                + " ".join(fmt(r["suppression_db"].get(f), 9, 4) for f in ("0.5", "3", "10"))
-                + f" {r['order']:5d} {r['solve_time_s']:7.3f}")
-        b = self.baseline
-        mc = b.get("monte_carlo", {}).get("fraction_stable")
-        lines.append(f"{'zero-type, no DOB':18s} {'':8s} " + " ".join(f"{'':8s}" for _ in keys)
-                     + f" {'':9s} {fmt(mc, 9, 3)} " + " ".join(
-                         fmt(b["suppression_db"].get(f), 9, 4) for f in ("0.5", "3", "10")))
-        lines.append("gamma = certified norm of the design's objective (eq. 35; eq. 27 for "
-                     "socp-closed-loop); S = simulated suppression |omega_az|/|base rate| in dB "
-                     "(LuGre friction, delays, noise); rs_margin = 1/||W_M T_clo|| (eq. 30); "
-                     "stable_mc = fraction of perturbed plants kept stable")
+            c, m = r["constraints"], r.get("constraint_methods", {})
+            star = {k: m.get(k) == "grid" for k in c}
+            gap = r.get("gap")
+            line = (f"{r['method']:18s} {fmt(r['verified_gamma'], star=not r['certified'])} "
+                    f"{fmt(gap, 8, 3)} "
+                    + " ".join(fmt(c.get(k), star=star.get(k, False)) for k in keys)
+                    + "".join(f" {fmt(c.get(k), 9, star=star.get(k, False))}" for k in rs))
+            if closed:
+                line += f" {fmt(r['rs_margin'], 9)}"
+            rej = r["suppression_db"] if closed else r["dob_rejection_db"]
+            line += (f" {fmt(r['monte_carlo'].get('fraction_stable'), 9, 3)} "
+                     + " ".join(fmt(rej.get(x), 10, 4) for x in f)
+                     + f" {r['order']:5d} {r['solve_time_s']:7.3f}")
+            if r["status"] not in SOLUTION_PRESENT:
+                line += f"  {r['status']}"
+            lines.append(line)
+        if closed:
+            b = self.baseline
+            mc = b.get("monte_carlo", {}).get("fraction_stable")
+            pad = 8 + 1 + 8 + 1 + 9 * len(keys) + 10 * len(rs) + 10
+            lines.append(f"{self.controller_name + ', no DOB':18s} {'':{pad}s}"
+                         f"{fmt(mc, 9, 3)} " + " ".join(
+                             fmt(b.get("suppression_db", {}).get(x), 10, 4) for x in f))
+        lines.append(self._legend(closed))
         return "\n".join(lines)
 
+    def _legend(self, closed) -> str:
+        bound = self.bound or {}
+        lb = (f"gap = gamma / {bound.get('lo', float('nan')):.9g} - 1 (certified lower bound of "
+              "eq. 35)") if bound.get("certified") else "gap: no certified bound"
+        text = [f"gamma = certified norm of the design's objective (eq. 35; eq. 27 for "
+                f"socp-closed-loop); * = grid value, not certified; {lb}"]
+        if closed:
+            text.append("S = suppression in dB of the loop with its controller and the DOB "
+                        "(simulated; see compare.json for the linear prediction); rs_margin = "
+                        "1/||W_M T_clo|| (eq. 31); stable_mc = fraction of perturbed plants "
+                        "the sampled loop keeps stable")
+        else:
+            text.append("no [controller]: the closed-loop columns (eq. 27, eq. 31, rs_margin, "
+                        "simulated suppression) need one; |1-Q| = the DOB's own rejection in "
+                        "dB (eq. 24 without the controller); stable_mc = fraction of "
+                        "perturbed plants for which 1 + Delta Q (eq. 17) is stable")
+        return "\n".join(text)
 
-def _perturbed_plant(problem, k, a, b):
-    """G_v with its gain and time constants scaled: k G(0) / ((a t1 s + 1)(b t2 s + 1))."""
-    p = np.sort(np.abs(np.real(ct.poles(problem.plant))))
-    if p.size != 2 or np.any(np.abs(np.imag(ct.poles(problem.plant))) > 0):
-        raise ProblemError("the Monte Carlo perturbs a plant with two real poles (like G_v)")
-    t1, t2 = 1 / p[0], 1 / p[1]
-    g0 = float(np.real(ct.dcgain(problem.plant)))
-    return ct.tf([k * g0], np.polymul([a * t1, 1.0], [b * t2, 1.0])), a * t1
 
+def noise_measures(problem, controller, Q, sensor=None) -> dict:
+    """Measurement noise to output, and Q's high-frequency gain.
 
-def monte_carlo(problem, controller, params, n: int = 200, seed: int = 0) -> dict:
-    """Robust stability and worst-case rejection over randomly perturbed plants (linear).
-
-    Samples the gain and both time constants of G_v and the loop delay uniformly over
-    :data:`MONTE_CARLO` (the time constant of the mechanics stands for the viscous friction
-    f_m, which differs with the direction of rotation), closes the sampled-data loop with the
-    controller (DOB on the *nominal* P_n), and records whether it is stable and, where it is,
-    the suppression at 0.5, 3 and 10 Hz.
+    ``noise_rms_gain``: RMS of the output over RMS of white measurement noise (the discrete
+    transfer ``P_d z^-d K / (1 + (S P)_d z^-d K)`` averaged over 0..Nyquist); ``noise_peak_db``
+    its peak; ``q_gain_db_at_hz``: |Q| at a tenth, a half and the whole Nyquist frequency.
     """
-    from .sim.linear import gyro_model, sampled_rate_response
+    import control as ct
 
-    rng = np.random.default_rng(seed)
-    T = params.sample_time_s
-    Gy = gyro_model(params)
-    K = controller.as_lti(T)
-    stable, worst = 0, {f: -np.inf for f in COMPARE_FREQS_HZ}
-    for _ in range(n):
-        k = rng.uniform(*MONTE_CARLO["gain"])
-        a = rng.uniform(*MONTE_CARLO["tau_mech"])
-        b = rng.uniform(*MONTE_CARLO["tau_elec"])
-        dx = int(rng.integers(MONTE_CARLO["extra_delay_samples"][0],
-                              MONTE_CARLO["extra_delay_samples"][1] + 1))
-        G, tau_m = _perturbed_plant(problem, k, a, b)
-        d = 1 + dx
-        Pd = ct.c2d(ct.series(ct.ss(G), ct.ss(Gy)), T, "zoh")
-        delay = ct.ss(np.eye(d, k=-1), np.eye(d, 1), np.eye(1, d, d - 1), 0, T)
-        L = ct.series(ct.series(-K, delay), Pd)  # y -> u -> delayed -> measured
-        cl = ct.feedback(L, 1)
-        if np.max(np.abs(ct.poles(cl))) >= 1.0:
-            continue
-        stable += 1
-        Pr = ct.tf([1.0], [tau_m, 1.0])  # base rate couples through the viscous friction
-        resp = sampled_rate_response(G, Pr, Gy, controller.K_eff, T, d, COMPARE_FREQS_HZ)
-        for f, v in zip(COMPARE_FREQS_HZ, 20 * np.log10(np.abs(resp))):
-            worst[f] = max(worst[f], float(v))
-    return {"samples": n, "fraction_stable": stable / n,
-            "worst_suppression_db": {f"{f:g}": (v if np.isfinite(v) else None)
-                                     for f, v in worst.items()},
-            "ranges": {k: list(v) for k, v in MONTE_CARLO.items()}, "seed": seed}
-
-
-def noise_measures(problem, controller, params, Q) -> dict:
-    """Gyro noise to output, and Q's high-frequency gain.
-
-    ``noise_rms_gain``: RMS of the azimuth rate over RMS of white gyro noise (the discrete
-    complementary sensitivity of the loop, averaged over 0..Nyquist); ``noise_peak_db``: its
-    peak; ``q_gain_db_at_hz``: |Q| at 50, 100 and 500 Hz.
-    """
-    from .sim.linear import gyro_model
-
-    T = params.sample_time_s
-    d = 1 + params.extra_delay_samples
+    T = problem.dt_s
+    d = problem.loop.delay_samples
     w = np.linspace(1e-3, np.pi / T, 4000)
     z = np.exp(1j * w * T)
-    Pd = ct.c2d(ct.series(ct.ss(problem.plant), ct.ss(gyro_model(params))), T, "zoh")
+    S = sensor if sensor is not None else ct.ss([], [], [], [[1.0]])
+    Pd = ct.c2d(ct.series(ct.ss(problem.plant), ct.ss(S)), T, "zoh")
     pd = np.asarray(Pd(z)).ravel() * z ** (-d)
     K = controller.K_eff(w, T)
-    # noise n on the measurement: omega = -P u, u = K (y), y = G omega + n -> T = P K/(1+P K G)
     Pw = ct.c2d(ct.ss(problem.plant), T, "zoh")
     pw = np.asarray(Pw(z)).ravel() * z ** (-d)
     Tn = pw * K / (1 + pd * K)
+    nyq_hz = 0.5 / T
     q = {f"{f:g}": float(20 * np.log10(abs(freqresp(Q, np.array([2 * np.pi * f]))[0])))
-         for f in (50.0, 100.0, 500.0)}
+         for f in (0.1 * nyq_hz, 0.5 * nyq_hz, 0.999 * nyq_hz)}
     return {"noise_rms_gain": float(np.sqrt(np.mean(np.abs(Tn) ** 2))),
             "noise_peak_db": float(20 * np.log10(np.max(np.abs(Tn)))), "q_gain_db_at_hz": q}
 
 
-def _s_clo_db(problem, Q, freqs):
+def measured_loops(problem, Q) -> dict:
+    """Nyquist on the data: the loop with each measured plant, judged on its points.
+
+    With the controller the loop is ``1 + Delta_i T_clo`` (eq. (25): the closed loop of the
+    measured plant over the nominal one), else the DOB's ``1 + Delta_i Q`` (eq. 17). Its
+    winding number around the origin over the measured band is counted from the unwrapped
+    phase; it is 0 (the measured loop keeps the nominal loop's stability) when the data
+    resolve the curve, i.e. no step between neighbouring points turns it by more than 90 deg.
+    """
+    out = {}
+    for m in problem.measurements:
+        w = m.omega_rad_s
+        delta = m.response / freqresp(problem.plant, w) - 1.0
+        q = freqresp(Q, w)
+        if problem.L is not None:
+            lw = freqresp(problem.L, w)
+            tcl, which = (lw + q) / (1 + lw), "1 + Delta T_clo"
+        else:
+            tcl, which = q, "1 + Delta Q"
+        f = 1.0 + delta * tcl
+        ph = np.unwrap(np.angle(f))
+        steps = np.degrees(np.abs(np.diff(ph)))
+        resolved = bool(steps.max(initial=0.0) <= 90.0)
+        winding = int(np.round((ph[-1] - ph[0]) / (2 * np.pi)))
+        small_gain = float(np.max(np.abs(delta * tcl)))
+        out[m.name] = {"loop": which, "min_distance": float(np.min(np.abs(f))),
+                       "max_delta_t": small_gain, "winding": winding,
+                       "max_phase_step_deg": float(steps.max(initial=0.0)),
+                       "resolution": m.resolution(),
+                       "stable_on_data": bool(small_gain < 1.0 or (resolved and winding == 0)),
+                       "judged_by": "small gain (|Delta T| < 1 at every point)"
+                       if small_gain < 1.0 else "winding number on the measured band"}
+    return out
+
+
+def _design_all(problem, say, timings):
+    from .routes import design
+
+    designs = {}
+    todo = variants(problem)
+    for i, (label, method, kw) in enumerate(todo, 1):
+        t0 = time.perf_counter()
+        try:
+            d = design(problem, method, **kw)
+        except QDesignError as exc:
+            from .result import SOLVER_ERROR, Design
+
+            d = Design(problem.name, method, SOLVER_ERROR, None, None, None, None,
+                       info={"error": " ".join(str(exc).split())}, problem_data=problem.data)
+        designs[label] = d
+        timings[label] = time.perf_counter() - t0
+        v = d.verified_gamma
+        say(f"[{i}/{len(todo)}] {label}: {d.status}, verified gamma "
+            f"{v if v is None else round(v, 6)} ({d.solve_time_s:.2f} s)")
+    return designs
+
+
+def _row(problem, label, d, bound):
+    keys = table_columns()
+    certs = d.info.get("certificates", {})
+    constraints = {k: d.constraints.get(k) for k in keys}
+    constraints.update({k: v for k, v in d.constraints.items() if k.startswith("rs:")})
+    gap = None
+    objective = d.info.get("objective", ["eq35"])
+    if bound and bound.get("certified") and d.certified and objective == ["eq35"] and \
+            d.verified_gamma is not None and _bound_applies(problem, d):
+        gap = d.verified_gamma / bound["lo"] - 1.0
+    return {"method": label, "status": d.status, "certified": d.certified,
+            "verified_gamma": d.verified_gamma, "gamma": d.gamma,
+            "gamma_lower_bound": bound["lo"] if bound and bound.get("certified") else None,
+            "gap": gap, "constraints": constraints,
+            "constraint_methods": {k: certs.get(k, {}).get("method") for k in constraints},
+            "rs_margin": None, "monte_carlo": {"fraction_stable": None},
+            "suppression_db": {}, "linear_suppression_db": {}, "dob_rejection_db": {},
+            "noise": {}, "measured_loops": {}, "closed_loop": problem.controller is not None,
+            "order": d.order, "relative_degree": d.relative_degree,
+            "solve_time_s": d.solve_time_s,
+            "status_reason": d.info.get("status_reason") or d.info.get("error")}
+
+
+def _bound_applies(problem, d) -> bool:
+    """The eq. (35) bound is sharp only without hard constraints and extra conditions."""
+    return not d.info.get("hard") and not any(c.condition for c in
+                                             costs_for(problem).values())
+
+
+def _measure(problem, label, d, row, ctx):
+    """Fill a design's row with what the problem allows to measure."""
+    freqs = ctx["freqs"]
     w = 2 * np.pi * np.asarray(freqs, float)
-    L = problem.L
-    s = (1 - freqresp(Q, w)) / (1 + freqresp(L, w)) if L is not None else 1 - freqresp(Q, w)
-    return {f"{f:g}": float(20 * np.log10(abs(v))) for f, v in zip(freqs, s)}
+    row["dob_rejection_db"] = {f"{f:g}": float(20 * np.log10(abs(v)))
+                               for f, v in zip(freqs, 1 - freqresp(d.Q, w))}
+    row["measured_loops"] = measured_loops(problem, d.Q)
+    if problem.controller is None:
+        from .montecarlo import dob_loop_monte_carlo
+
+        row["monte_carlo"] = dob_loop_monte_carlo(problem, d.Q, samples=ctx["mc_samples"],
+                                                  seed=ctx["seed"])
+        return
+    eq31 = d.constraints.get("eq31")
+    row["rs_margin"] = 1.0 / eq31 if eq31 else None
+    try:
+        c = ctx["make"]("C+dobc", d.Q)
+    except ProblemError as exc:  # e.g. sampling zeros outside the unit circle at this dt
+        row["notes"] = [f"the DOB cannot run at dt = {problem.dt_s:g} s: {exc}"]
+        return
+    row["linear_suppression_db"] = ctx["predict"](c)
+    row["monte_carlo"] = ctx["mc"](c)
+    row["noise"] = noise_measures(problem, c, d.Q, ctx["sensor"])
+    if ctx["simulate"]:
+        runs = ctx["run"](c)
+        ctx["sim_runs"][label] = runs
+        row["suppression_db"] = ctx["summarize"](runs)
 
 
-def compare(problem, *, simulate: bool = True, mc_samples: int = 200, seed: int = 0,
-            progress=None) -> Comparison:
+def _context(problem, simulate, mc_samples, seed):
+    """The loop every design is measured in: the pod model or the problem's own loop."""
+    from .montecarlo import monte_carlo
+
+    T = problem.dt_s
+    freqs = tuple(problem.disturbance_freqs_hz)
+    ctx = {"freqs": freqs, "simulate": simulate, "sim_runs": {}, "mc_samples": mc_samples,
+           "seed": seed, "sensor": None}
+    if problem.controller is None:
+        return ctx
+    from .sim.controllers import make_controller
+
+    ctx["make"] = lambda name, Q=None: make_controller(name, problem, T, Q=Q)
+    if problem.pod is not None:
+        from .sim import pod
+
+        P = pod.params(problem)
+        ctx["sensor"] = pod.sensor(P)
+        ctx["predict"] = lambda c: pod.predicted_db(P, c, freqs)
+        ctx["run"] = lambda c: pod.run(problem, P, c, freqs)
+        ctx["summarize"] = lambda runs: {f"{r.freq_hz:g}": r.suppression_db for r in runs}
+        ctx["mc"] = lambda c: monte_carlo(problem, c, samples=mc_samples, seed=seed,
+                                          response="pod")
+    else:
+        from .simulation import generic_predictions, generic_runs
+
+        ctx["predict"] = lambda c: generic_predictions(problem, c, freqs)
+        ctx["run"] = lambda c: generic_runs(problem, c, freqs)
+        ctx["summarize"] = lambda runs: {f"{r.disturbance.freq_hz:g}": r.value for r in runs
+                                         if r.disturbance.kind == "sine"}
+        ctx["mc"] = lambda c: monte_carlo(problem, c, samples=mc_samples, seed=seed)
+        if problem.loop.sensor is not None:
+            import control as ct
+
+            ctx["sensor"] = ct.ss(ct.tf(problem.loop.sensor.num, problem.loop.sensor.den))
+    return ctx
+
+
+def _baseline(problem, ctx, say, t_all):
+    if problem.controller is None:
+        return {}
+    c = ctx["make"]("C")
+    b = {"controller": problem.controller_name, "linear_suppression_db": ctx["predict"](c),
+         "monte_carlo": ctx["mc"](c), "suppression_db": {}}
+    if ctx["simulate"]:
+        runs = ctx["run"](c)
+        ctx["sim_runs"][problem.controller_name] = runs
+        b["suppression_db"] = ctx["summarize"](runs)
+    say(f"baseline {problem.controller_name} loop done ({time.perf_counter() - t_all:.1f} s)")
+    return b
+
+
+def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
+            seed: int | None = None, progress=None) -> Comparison:
     """Design by every route, certify, and measure side by side.
 
     Parameters
     ----------
     problem : Problem
     simulate : bool
-        Run the gimbal simulator (needs the problem's controller).
-    mc_samples : int
-        Monte Carlo samples per design.
-    seed : int
+        Run the time-domain simulation (the problem's loop, or its ``[pod]`` model).
+    mc_samples, seed : int, optional
+        Override ``[monte_carlo]``.
     progress : callable, optional
         Called with one line of text per step (the CLI prints them).
 
     Returns
     -------
     Comparison
-    """
-    from .sim import GimbalParams, make_controller
-    from .sim import simulate as run_sim
-    from .sim.linear import predicted_rate_response
 
+    Raises
+    ------
+    ProblemError
+        On a bad argument.
+    """
+    from .nehari import lower_bound
+    from .options import check_count
+    from .threads import blas_threads
+
+    if mc_samples is not None:
+        mc_samples = check_count(mc_samples, "mc_samples", upper=100_000)
+    if seed is not None:
+        seed = check_count(seed, "seed", lower=0, upper=2**63 - 1)
     say = progress or (lambda msg: None)
     t_all = time.perf_counter()
-    P = GimbalParams()
-    T = P.sample_time_s
-    has_loop = problem.controller is not None
-    rows, designs, sim_runs, timings = [], {}, {}, {}
-    elev = make_controller("zero-type", problem, T) if has_loop and simulate else None
-    baseline = {}
-    if has_loop:
-        z = make_controller("zero-type", problem, T)
-        baseline["linear_suppression_db"] = {
-            f"{f:g}": float(20 * np.log10(abs(predicted_rate_response(P.linear(), z, f)[0])))
-            for f in COMPARE_FREQS_HZ}
-        baseline["s_db"] = _s_clo_db(problem, ct.ss([], [], [], [[0.0]]), COMPARE_FREQS_HZ)
-        baseline["monte_carlo"] = monte_carlo(problem, z, P, mc_samples, seed)
-        if simulate:
-            runs = [run_sim(P, z, f, elevation_controller=elev, seed=seed)
-                    for f in COMPARE_FREQS_HZ]
-            sim_runs["zero-type"] = runs
-            baseline["suppression_db"] = {f"{r.freq_hz:g}": r.suppression_db for r in runs}
-        else:
-            baseline["suppression_db"] = {}
-        say(f"baseline zero-type loop done ({time.perf_counter() - t_all:.1f} s)")
-    variants = _variants(problem)
-    for i, (label, make) in enumerate(variants, 1):
-        t0 = time.perf_counter()
-        d = make()
-        designs[label] = d
-        say(f"[{i}/{len(variants)}] {label}: {d.status}, verified gamma "
-            f"{d.verified_gamma if d.verified_gamma is None else round(d.verified_gamma, 6)} "
-            f"({d.solve_time_s:.2f} s)")
-        row = {"method": label, "status": d.status, "verified_gamma": d.verified_gamma,
-               "gamma": d.gamma, "gamma_lower_bound": d.gamma_lower_bound,
-               "constraints": {k: d.constraints.get(k) for k in
-                               ("eq27", "eq29", "eq30", "eq34", "eq35")},
-               "rs_margin": None, "monte_carlo": {"fraction_stable": None},
-               "suppression_db": {}, "linear_suppression_db": {}, "s_clo_db": {},
-               "noise": {}, "order": d.order, "relative_degree": d.relative_degree,
-               "solve_time_s": d.solve_time_s}
-        if d.status in SOLUTION_PRESENT:
-            eq30 = d.constraints.get("eq30")
-            row["rs_margin"] = 1.0 / eq30 if eq30 else None
-            row["s_clo_db"] = _s_clo_db(problem, d.Q, COMPARE_FREQS_HZ)
-            if has_loop:
-                c = make_controller("zero-type+dobc", problem, T, Q=d.Q)
-                row["linear_suppression_db"] = {
-                    f"{f:g}": float(20 * np.log10(abs(
-                        predicted_rate_response(P.linear(), c, f)[0])))
-                    for f in COMPARE_FREQS_HZ}
-                row["monte_carlo"] = monte_carlo(problem, c, P, mc_samples, seed)
-                row["noise"] = noise_measures(problem, c, P, d.Q)
-                if simulate:
-                    runs = [run_sim(P, c, f, elevation_controller=elev, seed=seed)
-                            for f in COMPARE_FREQS_HZ]
-                    sim_runs[label] = runs
-                    row["suppression_db"] = {f"{r.freq_hz:g}": r.suppression_db for r in runs}
-        rows.append(row)
-        timings[label] = time.perf_counter() - t0
-        say(f"      measured ({timings[label]:.1f} s)")
+    with blas_threads():
+        ctx = _context(problem, simulate, mc_samples, seed)
+        timings = {}
+        baseline = _baseline(problem, ctx, say, t_all)
+        try:
+            bound = lower_bound(problem).to_dict()
+        except QDesignError as exc:
+            bound = {"certified": False, "reason": " ".join(str(exc).split())}
+        designs = _design_all(problem, say, timings)
+        rows = []
+        for label, d in designs.items():
+            t0 = time.perf_counter()
+            row = _row(problem, label, d, bound)
+            if d.Q is not None and d.status in SOLUTION_PRESENT:
+                _measure(problem, label, d, row, ctx)
+            rows.append(row)
+            timings[label] += time.perf_counter() - t0
+        say(f"measurements done ({time.perf_counter() - t_all:.1f} s)")
     timings["total"] = time.perf_counter() - t_all
-    return Comparison(problem.name, rows, designs, sim_runs, baseline, timings)
+    notes = []
+    if problem.dt_is_default:
+        notes.append(f"dt = {problem.dt_s:g} s derived from the plant's corners ([loop] dt_s "
+                     "not given)")
+    return Comparison(problem.name, rows, designs, ctx["sim_runs"], baseline, bound, timings,
+                      notes, ctx["freqs"], problem.controller_name)
+
+
+CSV_BASE_COLUMNS = ["method", "status", "certified", "verified_gamma", "gamma_lower_bound",
+                    "gap"]
+
+
+def csv_columns(result) -> list:
+    """CSV columns: the base ones, the registry's cost columns, rs:*, measures."""
+    rs = sorted({k for r in result.rows for k in r["constraints"] if k.startswith("rs:")})
+    f = [f"{x:g}" for x in result.freqs_hz]
+    return (CSV_BASE_COLUMNS + table_columns() + rs + [f"{k}_method" for k in table_columns()]
+            + ["rs_margin", "mc_fraction_stable"] + [f"mc_worst_{x}" for x in f]
+            + [f"suppression_{x}" for x in f] + [f"linear_{x}" for x in f]
+            + [f"dob_rejection_{x}" for x in f] + ["noise_rms_gain", "order", "solve_time_s"])
+
+
+def csv_rows(result):
+    """The CSV records of :func:`csv_columns`."""
+    f = [f"{x:g}" for x in result.freqs_hz]
+    for r in result.rows:
+        mc = r["monte_carlo"]
+        worst = mc.get("worst_rejection_db", {}) or {}
+        yield {"method": r["method"], "status": r["status"], "certified": r["certified"],
+               "verified_gamma": r["verified_gamma"],
+               "gamma_lower_bound": r["gamma_lower_bound"], "gap": r["gap"],
+               **r["constraints"],
+               **{f"{k}_method": r["constraint_methods"].get(k) for k in table_columns()},
+               "rs_margin": r["rs_margin"], "mc_fraction_stable": mc.get("fraction_stable"),
+               **{f"mc_worst_{x}": worst.get(x) for x in f},
+               **{f"suppression_{x}": r["suppression_db"].get(x) for x in f},
+               **{f"linear_{x}": r["linear_suppression_db"].get(x) for x in f},
+               **{f"dob_rejection_{x}": r["dob_rejection_db"].get(x) for x in f},
+               "noise_rms_gain": r["noise"].get("noise_rms_gain"), "order": r["order"],
+               "solve_time_s": r["solve_time_s"]}
+
+
+def run_compare_command(problem, args) -> int:
+    """``qdesign compare``: the table on stdout, JSON, CSV and figures in ``--out``."""
+    import csv
+    import io
+    import sys
+
+    from .io import write_json, write_text
+    from .result import clean
+
+    def say(msg):
+        print(msg, file=sys.stderr, flush=True)
+
+    result = compare(problem, simulate=not args.no_sim, mc_samples=args.mc_samples,
+                     seed=args.seed, progress=say)
+    print(result.table())
+    for note in result.notes:
+        print(f"note: {note}")
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=csv_columns(result), lineterminator="\n")
+    w.writeheader()
+    for row in csv_rows(result):
+        w.writerow({k: ("" if v is None else v) for k, v in clean(row).items()})
+    from .plots import compare_figures
+
+    figures = compare_figures(problem, result, args.out)
+    written = [write_json(args.out / "compare.json", result.to_dict()),
+               write_text(args.out / "compare.csv", buf.getvalue()), *figures]
+    for path in written:
+        print(f"wrote {path}")
+    if result.failed:
+        print(f"qdesign: {len(result.failed)} design(s) failed: {', '.join(result.failed)}",
+              file=sys.stderr)
+        return 1
+    return 0

@@ -1,10 +1,13 @@
 """Typed exceptions of qdesign.
 
-Every error a user can cause derives from :class:`QDesignError`, so that the CLI can
-turn it into one line and exit status 2 without a traceback.
+Every error qdesign raises on purpose derives from :class:`QDesignError`. The CLI turns a
+:class:`ProblemError` (bad input) into one line and exit status 2, and every other
+:class:`QDesignError` (a run that failed: a solver, a diverging simulation) into one line and
+exit status 1, never a traceback.
 """
 
-__all__ = ["QDesignError", "ProblemError", "SolverError", "SolverTimeout", "DependencyError"]
+__all__ = ["QDesignError", "ProblemError", "SolverError", "SolverTimeout", "DependencyError",
+           "SimulationDiverged"]
 
 
 class QDesignError(Exception):
@@ -12,7 +15,7 @@ class QDesignError(Exception):
 
 
 class ProblemError(QDesignError, ValueError):
-    """A problem specification (file, table or argument) is invalid."""
+    """A problem specification (file, table or argument) is invalid: bad input."""
 
 
 class SolverError(QDesignError, RuntimeError):
@@ -24,4 +27,21 @@ class SolverTimeout(SolverError):
 
 
 class DependencyError(QDesignError, ImportError):
-    """A required dependency (slycot) is missing or broken."""
+    """A required dependency (slycot, python-flint) is missing or broken."""
+
+
+class SimulationDiverged(QDesignError, RuntimeError):
+    """A simulated loop grew without bound: the loop is unstable (not a bad input).
+
+    Attributes
+    ----------
+    t_s : float
+        Simulated time at which the growth was detected.
+    loop : str
+        Which loop (controller, plant, disturbance) diverged.
+    """
+
+    def __init__(self, message: str, *, t_s: float = float("nan"), loop: str = ""):
+        super().__init__(message)
+        self.t_s = float(t_s)
+        self.loop = loop

@@ -6,7 +6,7 @@ import control as ct
 import numpy as np
 
 __all__ = ["characteristic_frequencies", "band_rad_s", "log_grid", "refine", "system_grid",
-           "weight_crossover_rad_s"]
+           "weight_crossover_rad_s", "crossover_rad_s"]
 
 # Decades kept beyond the lowest and highest corner frequency of the problem.
 MARGIN_DECADES = 2.0
@@ -47,7 +47,7 @@ def band_rad_s(problem, *extra, margin_decades: float = MARGIN_DECADES) -> tuple
     (float, float)
         ``(omega_lo, omega_hi)`` in rad/s.
     """
-    systems = [problem.plant, problem.controller, problem.pseudo_plant, problem.loop,
+    systems = [problem.plant, problem.controller, problem.pseudo_plant, problem.open_loop,
                *problem.weights.values(), *extra]
     f = characteristic_frequencies(*systems)
     if f.size == 0:
@@ -98,3 +98,21 @@ def weight_crossover_rad_s(problem) -> float:
     d = np.log(np.abs(freqresp(problem.W_PD, w))) - np.log(np.abs(freqresp(problem.W_MD, w)))
     cross = np.flatnonzero(np.diff(np.sign(d)))
     return float(w[cross[0]]) if cross.size else float(np.sqrt(lo * hi))
+
+
+def crossover_rad_s(L) -> float | None:
+    """Lowest frequency (rad/s) where ``|L(j omega)| = 1``, or None if it never crosses."""
+    from .lti import freqresp
+
+    f = characteristic_frequencies(L)
+    lo, hi = (f.min() / 1e3, f.max() * 1e3) if f.size else (1e-3, 1e3)
+    w = log_grid(lo, hi, 4000)
+    mag = np.abs(freqresp(L, w))
+    i = np.flatnonzero(np.diff(np.sign(mag - 1.0)))
+    if not i.size:
+        return None
+    # log-linear interpolation between the two grid points around the crossing
+    a, b = i[0], i[0] + 1
+    la, lb = np.log(mag[a]), np.log(mag[b])
+    t = la / (la - lb) if la != lb else 0.0
+    return float(np.exp(np.log(w[a]) + t * (np.log(w[b]) - np.log(w[a]))))

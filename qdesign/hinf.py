@@ -6,6 +6,10 @@ The generalized plant has exogenous input ``w``, control ``u`` and measurement
 ``z3 = rho u``. Without ``z3`` the matrix D12 = [0; 0] is rank deficient and hinfsyn
 refuses the problem; ``rho`` is a small control weight whose effect vanishes as rho -> 0
 (the default sweeps rho down until gamma stops moving, see :func:`design_hinf`).
+
+The problem's own conditions (``||W_T Q|| < 1``, ``|Delta_i Q| < 1`` for each extra plant)
+are imposed as further outputs ``c_i X_i P~ u`` (``X_i T`` with ``T = Q``), re-weighted until
+they hold; a measured condition, which has no LTI system, is checked and reported.
 """
 
 from __future__ import annotations
@@ -16,27 +20,19 @@ import time
 import control as ct
 import numpy as np
 
+from .costs import costs_for
 from .errors import ProblemError, SolverError, SolverTimeout
 from .lti import balance, is_stable, relative_degree, weighted
-from .reduce import cancel_pole_zero, truncate_fast_modes
-from .result import OPTIMAL, SOLVER_ERROR, Design
-from .verify import certify, gamma_lower_bound, require_slycot
+from .options import HinfOptions, check_count, check_positive
+from .reduce import cancel_pairs, near_cancellations, truncate_fast_modes
+from .result import INACCURATE, OPTIMAL, SOLVER_ERROR, UNCERTIFIED, UNSTABLE, VIOLATED, Design
+from .threads import blas_threads
+from .verify import asymptotic_bounds, certify, require_slycot
 
 __all__ = ["default_pseudo_plant", "normalize_pseudo_plant", "generalized_plant",
-           "hinfsyn_with_timeout", "recover_q",
-           "design_hinf", "RHO_SWEEP", "HINFSYN_TIMEOUT_S"]
+           "hinfsyn_with_timeout", "recover_q", "clean_q", "design_hinf", "MAX_ORDER"]
 
-# rho values tried by default, largest first; the sweep stops once gamma has converged.
-RHO_SWEEP = tuple(10.0 ** -k for k in range(1, 8))
-# Relative change of hinfsyn's gamma between two sweep steps that counts as converged
-# (gamma shrinks about tenfold less per decade of rho, so the remaining gap is ~1/9 of this).
-RHO_CONVERGED = 1e-3
-# A pole-zero cancellation is accepted when it moves the certified cost by at most this.
-MINIMAL_RTOL = 2e-4
-# Poles beyond this factor times the top of the problem's band are rho -> 0 artefacts.
-FAST_FACTOR = 1e3
-# sb10ad can hang on bad data; past this it is killed and SolverTimeout raised.
-HINFSYN_TIMEOUT_S = 60.0
+MAX_ORDER = 200
 
 
 def default_pseudo_plant(problem) -> ct.TransferFunction:
@@ -55,8 +51,7 @@ def default_pseudo_plant(problem) -> ct.TransferFunction:
     p = np.atleast_1d(ct.poles(P)).astype(complex)
     lo, hi = band_rad_s(problem, margin_decades=0.0)
     moved = np.array([r if r.real < 0 else complex(-max(abs(r), lo / 10.0), 0.0) for r in p])
-    r_needed = max(relative_degree(P), -relative_degree(problem.W_MD), 1)
-    extra = r_needed - (moved.size - z.size)
+    extra = problem.q_relative_degree - (moved.size - z.size)
     if extra > 0:
         moved = np.concatenate([moved, np.full(extra, -10.0 * hi)])
     num = np.real(np.poly(z)) if z.size else np.array([1.0])
@@ -81,8 +76,8 @@ def normalize_pseudo_plant(problem, P_tilde) -> ct.TransferFunction:
     return ct.tf(P_tilde) * (1.0 / g)
 
 
-def generalized_plant(P_tilde, W_PD, W_MD, rho: float) -> ct.StateSpace:  # noqa: N803
-    """Generalized plant of eq. (36): inputs ``[w, u]``, outputs ``[z1, z2, z3, e]``.
+def generalized_plant(P_tilde, W_PD, W_MD, rho: float, extra=()) -> ct.StateSpace:  # noqa: N803
+    """Generalized plant of eq. (36): inputs ``[w, u]``, outputs ``[z1, z2, z3, (z4...), e]``.
 
     Parameters
     ----------
@@ -92,14 +87,18 @@ def generalized_plant(P_tilde, W_PD, W_MD, rho: float) -> ct.StateSpace:  # noqa
         Weights of eq. (35); ``W_MD`` may be improper when P~ has enough relative degree.
     rho : float
         Control weight making D12 = [0; 0; rho] full rank.
+    extra : sequence of (control.TransferFunction, float)
+        Further weights ``X_i`` on ``T = Q`` with their scales ``c_i``: outputs
+        ``c_i X_i P~ u`` (the problem's conditions).
 
     Returns
     -------
     control.StateSpace
-        Closing ``u = K e`` gives ``[W_PD S; W_MD T; rho K S]`` with ``S = 1/(1 + P~K)``.
+        Closing ``u = K e`` gives ``[W_PD S; W_MD T; rho K S; c_i X_i T]`` with
+        ``S = 1/(1 + P~K)``.
     """
-    if not rho > 0:
-        raise ProblemError(f"rho must be positive, got {rho}")
+    if not (rho > 0 and np.isfinite(rho)):
+        raise ProblemError(f"rho must be positive and finite, got {rho}")
     G2 = weighted(W_MD, P_tilde, keep_input=True)  # [P~ u; W_MD P~ u], shared states
     A2, B2 = G2.A, G2.B
     Cy, Cz2 = G2.C[:1], G2.C[1:]
@@ -109,12 +108,23 @@ def generalized_plant(P_tilde, W_PD, W_MD, rho: float) -> ct.StateSpace:  # noqa
     n2, nw = A2.shape[0], Aw.shape[0]
     A = np.block([[A2, np.zeros((n2, nw))], [-Bw @ Cy, Aw]])
     B = np.block([[np.zeros((n2, 1)), B2], [Bw, -Bw @ Dy]])
-    C = np.block([[-Dw @ Cy, Cw], [Cz2, np.zeros((1, nw))], [np.zeros((1, n2 + nw))],
-                  [-Cy, np.zeros((1, nw))]])
+    C = np.block([[-Dw @ Cy, Cw], [Cz2, np.zeros((1, nw))], [np.zeros((1, n2 + nw))]])
     rho_m = np.full((1, 1), float(rho))
-    D = np.block([[Dw, -Dw @ Dy], [np.zeros((1, 1)), Dz2], [np.zeros((1, 1)), rho_m],
-                  [np.ones((1, 1)), -Dy]])
-    return ct.ss(A, B, C, D, inputs=["w", "u"], outputs=["z1", "z2", "z3", "e"])
+    D = np.block([[Dw, -Dw @ Dy], [np.zeros((1, 1)), Dz2], [np.zeros((1, 1)), rho_m]])
+    names = ["z1", "z2", "z3"]
+    for i, (X, scale) in enumerate(extra):
+        Gx = weighted(X, P_tilde) * float(scale)  # its own copy of P~'s states, driven by u
+        nx, n = Gx.nstates, A.shape[0]
+        A = np.block([[A, np.zeros((n, nx))], [np.zeros((nx, n)), Gx.A]])
+        B = np.vstack([B, np.hstack([np.zeros((nx, 1)), Gx.B])])
+        C = np.hstack([C, np.zeros((C.shape[0], nx))])
+        C = np.vstack([C, np.hstack([np.zeros((1, n)), Gx.C])])
+        D = np.vstack([D, np.hstack([np.zeros((1, 1)), Gx.D])])
+        names.append(f"z{4 + i}")
+    n = A.shape[0]
+    C = np.vstack([C, np.hstack([-Cy, np.zeros((1, n - n2))])])
+    D = np.vstack([D, np.hstack([np.ones((1, 1)), -Dy])])
+    return ct.ss(A, B, C, D, inputs=["w", "u"], outputs=[*names, "e"])
 
 
 def _hinfsyn_child(conn, mats) -> None:
@@ -123,12 +133,12 @@ def _hinfsyn_child(conn, mats) -> None:
         K, _, gamma, rcond = ct.hinfsyn(P, 1, 1)
         conn.send(("ok", (K.A, K.B, K.C, K.D), float(gamma), [float(r) for r in rcond]))
     except Exception as exc:  # report whatever slycot raised, as text
-        conn.send(("error", f"{type(exc).__name__}: {exc}", None, None))
+        conn.send(("error", f"{type(exc).__name__}: {' '.join(str(exc).split())}", None, None))
     finally:
         conn.close()
 
 
-def hinfsyn_with_timeout(P: ct.StateSpace, timeout_s: float = HINFSYN_TIMEOUT_S):
+def hinfsyn_with_timeout(P: ct.StateSpace, timeout_s: float = 60.0):
     """Run ``control.hinfsyn(P, 1, 1)`` in a child process so that a hang becomes an error.
 
     Returns
@@ -183,7 +193,7 @@ def _hinfsyn_in_thread(P, timeout_s):
             K, _, gamma, rcond = ct.hinfsyn(P, 1, 1)
             box["ok"] = (K, float(gamma), [float(r) for r in rcond])
         except Exception as exc:  # noqa: BLE001 - reported as SolverError below
-            box["error"] = f"{type(exc).__name__}: {exc}"
+            box["error"] = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
 
     t = threading.Thread(target=work, daemon=True)
     t.start()
@@ -214,57 +224,188 @@ def recover_q(K, P_tilde) -> ct.StateSpace:
     return balance(ct.feedback(L, 1))
 
 
-def clean_q(problem, Q_full) -> tuple[ct.StateSpace, dict]:
-    """Minimal, artefact-free Q from the recovered one, accepted only if the cost is unchanged.
-
-    Two steps, each verified on a dense grid of the problem's band (the cost may move by at
-    most :data:`MINIMAL_RTOL`, else the step is undone): pole-zero pairs that coincide
-    (the poles of P~ that K cancels) are removed, and poles beyond :data:`FAST_FACTOR` times
-    the top of the band are dropped with the DC gain kept. The latter are the rho -> 0
-    artefacts (a pole near -1e11 as rho shrinks) that also make slycot's norm unreliable.
-    """
+def _dense_cost(problem, opt):
+    """``cost(Q)``: the eq. (35) peak on a dense grid of the band (to judge simplifications)."""
     from .grid import band_rad_s, log_grid
     from .verify import grid_costs
 
     lo, hi = band_rad_s(problem)
-    omega = log_grid(lo, hi * FAST_FACTOR, 4000)
-    ref = float(np.max(grid_costs(problem, Q_full, omega)["eq35"]))
+    omega = log_grid(lo, hi * opt.fast_factor, 4000)
+    return lambda q: float(np.max(grid_costs(problem, q, omega, keys=("eq35",))["eq35"])), hi
+
+
+def clean_q(problem, Q_full, opt: HinfOptions | None = None) -> tuple[ct.StateSpace, dict]:
+    """Minimal, artefact-free Q from the recovered one, each step accepted only if harmless.
+
+    Each step is verified on a dense grid of the problem's band (the eq. (35) cost may move by
+    at most ``minimal_rtol``, else the step is undone): pole-zero pairs that cancel (the
+    poles of P~ that K cancels) are removed one by one, closest first, and poles beyond
+    ``fast_factor`` times the top of the band are dropped with the DC gain kept. The latter
+    are the rho -> 0 artefacts (a pole near -1e11 as rho shrinks) that also make slycot's
+    norm unreliable. Pairs that remain within 1% are reported.
+    """
+    opt = opt or problem.options.hinf
+    cost, hi = _dense_cost(problem, opt)
+    ref = cost(Q_full)
     steps = {}
-    Q = Q_full
-    for name, make in (
-        ("pole_zero_cancellation", lambda q: cancel_pole_zero(q)),
-        ("fast_modes_dropped", lambda q: truncate_fast_modes(
-            q, None, problem.relative_degree, omega_max=hi * FAST_FACTOR)),
-    ):
-        try:
-            cand = make(Q)
-        except Exception as exc:  # noqa: BLE001 - a failed simplification is skipped, not fatal
-            steps[name] = f"skipped: {exc}"
-            continue
-        if cand.nstates == Q.nstates:
-            continue
-        val = float(np.max(grid_costs(problem, cand, omega)["eq35"]))
-        if is_stable(cand) and abs(val - ref) <= MINIMAL_RTOL * ref:
-            steps[name] = f"order {Q.nstates} -> {cand.nstates}, cost change {val / ref - 1:+.2e}"
-            Q = cand
-        else:
-            steps[name] = f"rejected: cost change {val / ref - 1:+.2e}"
+    Q, removed = cancel_pairs(Q_full, lambda q: is_stable(q) and
+                              abs(cost(q) - ref) <= opt.minimal_rtol * ref)
+    if removed:
+        steps["pole_zero_cancellation"] = (f"order {Q_full.nstates} -> {Q.nstates}: "
+                                           f"{removed} pair(s) removed")
+    try:
+        cand = truncate_fast_modes(Q, None, problem.q_relative_degree,
+                                   omega_max=hi * opt.fast_factor)
+    except Exception as exc:  # noqa: BLE001 - a failed simplification is skipped, not fatal
+        steps["fast_modes_dropped"] = f"skipped: {exc}"
+    else:
+        if cand.nstates < Q.nstates:
+            val = cost(cand)
+            if is_stable(cand) and abs(val - ref) <= opt.minimal_rtol * ref:
+                steps["fast_modes_dropped"] = (f"order {Q.nstates} -> {cand.nstates}, cost "
+                                               f"change {val / ref - 1:+.2e}")
+                Q = cand
+            else:
+                steps["fast_modes_dropped"] = f"rejected: cost change {val / ref - 1:+.2e}"
+    left = near_cancellations(Q)
+    if left:
+        steps["near_cancellations_kept"] = left
     return Q, steps
 
 
-def _design_once(problem, P_tilde, rho, timeout_s):
-    P = generalized_plant(P_tilde, problem.W_PD, problem.W_MD, rho)
-    K, gamma, rcond = hinfsyn_with_timeout(P, timeout_s)
+def _design_once(problem, P_tilde, rho, opt, extra=()):
+    P = generalized_plant(P_tilde, problem.W_PD, problem.W_MD, rho, extra)
+    K, gamma, rcond = hinfsyn_with_timeout(P, opt.timeout_s)
     Q_full = recover_q(K, P_tilde)
     if not is_stable(Q_full):
         return K, gamma, rcond, Q_full, None, {}
-    Q, steps = clean_q(problem, Q_full)
-    return K, gamma, rcond, Q, certify(problem, Q, ["eq35"])["eq35"].norm, \
-        {"full_order": int(Q_full.nstates), "simplification": steps}
+    Q, steps = clean_q(problem, Q_full, opt)
+    v = certify(problem, Q, ["eq35"])["eq35"].norm
+    return K, gamma, rcond, Q, v, {"full_order": int(Q_full.nstates), "simplification": steps}
+
+
+def _rho_sweep(problem, P_tilde, rhos, opt, extra=()):
+    """Sweep rho down; ``(best, sweep, converged, last_error)``."""
+    sweep, best, last_error = [], None, None
+    converged = len(rhos) == 1
+    prev_gamma = None
+    for r in rhos:
+        try:
+            K, gamma, rcond, Q, v, more = _design_once(problem, P_tilde, r, opt, extra)
+        except SolverTimeout:
+            raise
+        except SolverError as exc:
+            last_error = str(exc)
+            sweep.append({"rho": r, "gamma": None, "verified_gamma": None, "error": str(exc)})
+            break
+        sweep.append({"rho": r, "gamma": gamma, "verified_gamma": v, "rcond": rcond})
+        if v is not None and (best is None or v < best["v"]):
+            best = {"rho": r, "K": K, "gamma": gamma, "rcond": rcond, "v": v, "Q": Q, **more}
+        if v is None and best is not None:
+            break  # numerical breakdown: smaller rho only gets worse
+        if prev_gamma is not None and abs(prev_gamma - gamma) <= opt.rho_converged_rtol * gamma:
+            converged = True
+            break
+        prev_gamma = gamma
+    return best, sweep, converged, last_error
+
+
+def _condition_weights(problem):
+    """The problem's LTI conditions ``(key, X)`` with ``X Q`` the cost: W_T and each plant."""
+    out = []
+    if "W_T" in problem.weights:
+        out.append(("rs:W_T", problem.weights["W_T"]))
+    out += [(f"rs:{name}", Delta) for name, _, Delta in problem.plants]
+    return out
+
+
+def _impose_conditions(problem, P_tilde, best, opt, info):
+    """Re-weight the conditions as extra outputs until each holds (``<= 1``) or give up."""
+    conds = _condition_weights(problem)
+    if not conds:
+        return best
+    keys = [k for k, _ in conds]
+    vals = certify(problem, best["Q"], keys)
+    if all(vals[k].norm is not None and vals[k].norm <= 1.0 for k in keys):
+        return best
+    scales = {k: best["gamma"] for k in keys}  # |c X T| <= gamma  =>  |X T| <= gamma / c
+    rounds = []
+    for _ in range(opt.condition_rounds):
+        for k in keys:
+            v = vals[k].norm
+            if v is None or v > 1.0:
+                scales[k] *= 1.1 * (v if v is not None else 2.0)
+        extra = [(X, scales[k]) for k, X in conds]
+        cand, _, _, err = _rho_sweep(problem, P_tilde, (best["rho"],), opt, extra)
+        if cand is None:
+            rounds.append({"scales": dict(scales), "error": err or "unstable Q"})
+            break
+        vals = certify(problem, cand["Q"], keys)
+        rounds.append({"scales": dict(scales), "values": {k: vals[k].norm for k in keys},
+                       "verified_gamma": cand["v"]})
+        best = cand
+        if all(vals[k].norm is not None and vals[k].norm <= 1.0 for k in keys):
+            break
+    info["condition_rounds"] = rounds
+    return best
+
+
+def _reduce(problem, Q, order, info):
+    """Q with at most ``order`` states (fast modes dropped, DC gain and relative degree kept).
+
+    Raises
+    ------
+    SolverError
+        If no stable Q of that order comes out (the reason is in the message).
+    """
+    info["unreduced_verified_gamma"] = certify(problem, Q, ["eq35"])["eq35"].norm
+    info["unreduced_order"] = int(Q.nstates)
+    Qr = truncate_fast_modes(Q, order, problem.q_relative_degree)
+    if Qr.nstates > order:  # pragma: no cover - truncate_fast_modes guarantees it
+        raise SolverError(f"reduction to order {order} left {Qr.nstates} states")
+    if not is_stable(Qr):
+        raise SolverError(f"the order-{order} reduction of the hinf Q is unstable")
+    info["reduced_to_order"] = order
+    return Qr
+
+
+def _status(problem, certs, converged, info):
+    """The status earned from the certificates and the sweep."""
+    costs = costs_for(problem)
+    violated = [k for k, c in certs.items() if costs[k].condition and c.norm is not None
+                and c.norm > 1.0]
+    if violated:
+        parts = [f"{k} = {certs[k].norm:.6g} > 1" for k in violated]
+        data = [k for k in violated if costs[k].is_data]
+        hint = ("; the hinf route cannot impose measured data: use --method socp" if data else
+                "; --method socp imposes it exactly")
+        info["status_reason"] = "the problem's condition fails: " + ", ".join(parts) + hint
+        return VIOLATED
+    if not all(c.certified for c in certs.values()):
+        info["status_reason"] = "a reported cost is a grid value, not certified: " + \
+            ", ".join(k for k, c in certs.items() if not c.certified)
+        return UNCERTIFIED
+    if not converged:
+        info["status_reason"] = ("the rho sweep stopped before hinfsyn's gamma converged "
+                                 "(the recovered Q broke down at small rho): the design may be "
+                                 "above the eq. (35) optimum")
+        return INACCURATE
+    return OPTIMAL
+
+
+def _check_args(problem, rho, order, opt):
+    if rho is not None:
+        check_positive(rho, "rho", upper=1e6)
+    if order is not None:
+        order = check_count(order, "order", upper=MAX_ORDER)
+        if order < problem.q_relative_degree:
+            raise ProblemError(f"order {order} is below the plant's relative degree "
+                               f"{problem.q_relative_degree}: Q P_n^-1 would be improper")
+    return order
 
 
 def design_hinf(problem, *, rho: float | None = None, order: int | None = None,
-                timeout_s: float = HINFSYN_TIMEOUT_S) -> Design:
+                timeout_s: float | None = None, options: HinfOptions | None = None) -> Design:
     """Design Q by the paper's route: hinfsyn on eq. (36), then ``Q = L / (1 + L)``.
 
     Parameters
@@ -272,25 +413,32 @@ def design_hinf(problem, *, rho: float | None = None, order: int | None = None,
     problem : Problem
         Needs ``W_PD`` and ``W_MD``; uses ``pseudo_plant`` or :func:`default_pseudo_plant`.
     rho : float, optional
-        Control weight of the regularised problem. Default: sweep :data:`RHO_SWEEP` down until
-        hinfsyn's gamma changes by less than 0.1% per decade (so it is within ~0.01% of its
-        rho -> 0 limit), and keep the step whose recovered Q has the smallest certified cost.
+        Control weight of the regularised problem. Default: sweep ``options.rho_sweep`` down
+        until hinfsyn's gamma changes by less than ``rho_converged_rtol`` per step, and keep
+        the step whose recovered Q has the smallest certified cost.
     order : int, optional
-        Reduce Q to at most this order (fast modes dropped, DC gain and relative degree kept;
-        see :func:`qdesign.reduce.truncate_fast_modes`) and certify the reduced Q.
-    timeout_s : float
-        Time limit of each hinfsyn call.
+        Return a Q of at most this order (fast modes dropped, DC gain and relative degree
+        kept; see :func:`qdesign.reduce.truncate_fast_modes`), certified afresh; fails with
+        the reason when no stable one comes out.
+    timeout_s : float, optional
+        Time limit of each hinfsyn call (overrides ``options.timeout_s``).
+    options : HinfOptions, optional
+        Default: the problem's ``[design.hinf]``.
 
     Returns
     -------
     Design
-        ``gamma`` is hinfsyn's; ``verified_gamma`` and ``constraints`` are the exact norms of
-        the returned Q's costs; ``info`` holds rho, rcond, the sweep and the pseudo plant.
+        ``gamma`` is hinfsyn's; ``verified_gamma`` and ``constraints`` are the certified norms
+        of the returned Q's costs; ``info`` holds rho, rcond, the sweep and the pseudo plant.
+        ``optimal`` only when the sweep converged, every cost is certified and every
+        condition of the problem holds.
 
     Raises
     ------
-    SolverTimeout, SolverError
-        When hinfsyn hangs or fails at every rho.
+    SolverTimeout
+        When hinfsyn hangs.
+    ProblemError
+        On a bad argument.
 
     Notes
     -----
@@ -302,71 +450,61 @@ def design_hinf(problem, *, rho: float | None = None, order: int | None = None,
     --------
     >>> from qdesign import load_problem
     >>> d = design_hinf(load_problem("paper"))
-    >>> d.stable, round(d.verified_gamma, 2)
-    (True, 5.05)
+    >>> d.stable, round(d.verified_gamma, 2), d.status
+    (True, 5.05, 'optimal')
     """
-    t0 = time.perf_counter()
+    opt = (options or problem.options.hinf).with_(timeout_s=timeout_s)
+    order = _check_args(problem, rho, order, opt)
     require_slycot()
-    if order is not None and order < problem.relative_degree:
-        raise ProblemError(f"order {order} is below the plant's relative degree "
-                           f"{problem.relative_degree}")
+    with blas_threads():
+        return _design_hinf(problem, rho, order, opt)
+
+
+def _design_hinf(problem, rho, order, opt) -> Design:
+    t0 = time.perf_counter()
     P_tilde = problem.pseudo_plant if problem.pseudo_plant is not None \
         else default_pseudo_plant(problem)
     P_tilde = normalize_pseudo_plant(problem, P_tilde)
-    lb = gamma_lower_bound(problem)
-    rhos = (rho,) if rho is not None else RHO_SWEEP
-    sweep, best, last_error = [], None, None
-    converged = rho is not None
-    prev_gamma = None
-    for r in rhos:
-        try:
-            K, gamma, rcond, Q, v, extra = _design_once(problem, P_tilde, r, timeout_s)
-        except SolverTimeout:
-            raise
-        except SolverError as exc:
-            last_error = str(exc)
-            sweep.append({"rho": r, "gamma": None, "verified_gamma": None, "error": str(exc)})
-            break
-        sweep.append({"rho": r, "gamma": gamma, "verified_gamma": v, "rcond": rcond})
-        if v is not None and (best is None or v < best[4]):
-            best = (r, K, gamma, rcond, v, Q, extra)
-        if v is None and best is not None:
-            break  # numerical breakdown: smaller rho only gets worse
-        if prev_gamma is not None and abs(prev_gamma - gamma) <= RHO_CONVERGED * gamma:
-            converged = True
-            break
-        prev_gamma = gamma
-    info = {"sweep": sweep, "pseudo_plant": {"num": np.squeeze(ct.tf(P_tilde).num[0][0]).tolist(),
-                                             "den": np.squeeze(ct.tf(P_tilde).den[0][0]).tolist()},
+    lb = asymptotic_bounds(problem)
+    best, sweep, converged, last_error = _rho_sweep(
+        problem, P_tilde, (rho,) if rho is not None else opt.rho_sweep, opt)
+    tf = ct.tf(P_tilde)
+    info = {"sweep": sweep, "pseudo_plant": {"num": np.squeeze(tf.num[0][0]).tolist(),
+                                             "den": np.squeeze(tf.den[0][0]).tolist()},
             "pseudo_plant_default": problem.pseudo_plant is None,
-            "gamma_lower_bound": lb, "notes": list(lb["notes"])}
+            "gamma_lower_bound": lb, "notes": list(lb["notes"]), "options": opt.to_dict()}
+
+    def failed(status, error, gamma=None):
+        info["error"] = error
+        return Design(problem.name, "hinf", status, None, gamma, None, lb["value"],
+                      solve_time_s=time.perf_counter() - t0, info=info,
+                      problem_data=problem.data)
+
     if best is None:
-        info["error"] = last_error or "no rho gave a stable recovered Q"
-        return Design(problem.name, "hinf", SOLVER_ERROR, None, None, None, lb["value"],
-                      solve_time_s=time.perf_counter() - t0, info=info)
-    r, K, gamma, rcond, _, Q, extra = best
+        return failed(SOLVER_ERROR, last_error or "no rho gave a stable recovered Q")
     gammas = [s["gamma"] for s in sweep if s.get("gamma") is not None]
-    info.update({"rho": r, "rcond": rcond, "K_order": int(K.nstates),
+    info.update({"rho": best["rho"], "rcond": best["rcond"], "K_order": int(best["K"].nstates),
                  "gamma_rho_limit_estimate": min(gammas),
-                 "gamma_over_limit": gamma / min(gammas) - 1.0, "rho_converged": converged,
-                 **extra})
-    if not converged:
-        info["notes"].append("the rho sweep stopped before hinfsyn's gamma converged (numerical "
-                             "breakdown of the recovered Q at small rho): gamma may be above the "
-                             "eq. (35) optimum")
+                 "gamma_over_limit": best["gamma"] / min(gammas) - 1.0,
+                 "rho_converged": converged, "full_order": best.get("full_order"),
+                 "simplification": best.get("simplification")})
+    best = _impose_conditions(problem, P_tilde, best, opt, info)
+    Q = best["Q"]
     if order is not None and Q.nstates > order:
-        info["unreduced_verified_gamma"] = certify(problem, Q, ["eq35"])["eq35"].norm
-        Q = truncate_fast_modes(cancel_pole_zero(Q), order, problem.relative_degree)
-        info["reduced_to_order"] = order
+        try:
+            Q = _reduce(problem, Q, order, info)
+        except SolverError as exc:
+            return failed(UNSTABLE, str(exc), best["gamma"])
     certs = certify(problem, Q)
     if not all(c.stable for c in certs.values()):
-        info["error"] = "the reduced Q is unstable"
-        return Design(problem.name, "hinf", SOLVER_ERROR, None, gamma, None, lb["value"],
-                      solve_time_s=time.perf_counter() - t0, info=info)
+        return failed(UNSTABLE, "the returned Q is unstable", best["gamma"])
     info["certificates"] = {k: c.to_dict() for k, c in certs.items()}
+    info["notes"] += [f"{k}: {c.note}" for k, c in certs.items() if c.note]
+    status = _status(problem, certs, converged, info)
     return Design(
-        problem=problem.name, method="hinf", status=OPTIMAL, Q=Q, gamma=gamma,
+        problem=problem.name, method="hinf", status=status, Q=Q, gamma=best["gamma"],
         verified_gamma=certs["eq35"].norm, gamma_lower_bound=lb["value"],
         constraints={k: c.norm for k, c in certs.items()}, stable=True,
         relative_degree=relative_degree(Q), solve_time_s=time.perf_counter() - t0, info=info,
+        certified=all(c.certified for c in certs.values()), problem_data=problem.data,
     )

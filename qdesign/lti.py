@@ -27,6 +27,8 @@ __all__ = [
     "ss_to_dict",
     "ss_from_dict",
     "is_stable",
+    "pair_roots",
+    "dc_gain",
 ]
 
 # A zero this much larger in modulus than the largest pole is taken for a numerical
@@ -225,6 +227,15 @@ def balance(sys: ct.StateSpace) -> ct.StateSpace:
     return ct.ss((sys.A * t) * Ti[:, None], sys.B * Ti[:, None], sys.C * t, sys.D, sys.dt)
 
 
+def dc_gain(sys) -> float:
+    """``Q(0)`` (``Q(1)`` for a discrete system), real part, without python-control warnings."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return float(np.real(ct.dcgain(sys)))
+
+
 def is_stable(sys) -> bool:
     """True when every pole is in the open left half plane (inside the unit disc if discrete)."""
     p = np.atleast_1d(ct.poles(sys))
@@ -253,23 +264,62 @@ def zpk_data(sys) -> tuple[np.ndarray, np.ndarray, float]:
     return zeros(sys), np.sort_complex(poles), gain
 
 
-def _sections(roots: np.ndarray) -> list[np.ndarray]:
-    """Group roots into real first-order and conjugate second-order monic polynomials."""
-    roots = np.asarray(roots, dtype=complex)
-    out, used = [], np.zeros(roots.size, bool)
-    tol = 1e-9
-    for i, r in enumerate(roots):
-        if used[i]:
-            continue
-        used[i] = True
-        if abs(r.imag) <= tol * max(1.0, abs(r)):
-            out.append(np.array([1.0, -r.real]))
-            continue
-        cand = [j for j in range(roots.size) if not used[j]]
-        j = min(cand, key=lambda k: abs(roots[k] - np.conj(r)))
-        used[j] = True
-        out.append(np.array([1.0, -2.0 * r.real, abs(r) ** 2]))
-    return out
+def pair_roots(roots) -> list[np.ndarray]:
+    """Roots grouped as real singletons and conjugate pairs (the one pairing of qdesign).
+
+    Roots whose imaginary part is below ``1e-9 |r|`` count as real; each other root is paired
+    with the nearest conjugate of the rest. (scipy.signal has no public ``cplxpair``, and
+    ``zpk2sos`` puts two real poles in one second-order section, whose coefficients lose the
+    smaller pole's accuracy when the two are decades apart, as hinfsyn's Q poles are.)
+    """
+    roots = list(np.atleast_1d(np.asarray(roots, complex)))
+    groups = []
+    while roots:
+        r = roots.pop(0)
+        if abs(r.imag) > 1e-9 * max(1.0, abs(r)) and roots:
+            j = int(np.argmin([abs(x - np.conj(r)) for x in roots]))
+            c = roots.pop(j)
+            groups.append(np.array([complex(r.real, abs(r.imag)), complex(c.real, -abs(r.imag))]))
+        else:
+            groups.append(np.array([complex(r.real, 0.0)]))
+    return groups
+
+
+def _pair_sections(poles, zeros):
+    """``[(num, den), ...]``: the roots as first- and second-order sections.
+
+    Pole sections are the real poles and conjugate pairs; conjugate zero pairs go first, each
+    into the quadratic pole section nearest in modulus with room for two (two real poles
+    merge into one quadratic when none has room), then real zeros into the nearest section
+    with room for one. Sections pair roots of similar size, so every section's coefficients
+    stay well scaled.
+    """
+    secs = [{"p": list(g), "z": []} for g in pair_roots(poles)]
+
+    def room(sec):
+        return len(sec["p"]) - len(sec["z"])
+
+    def dist(sec, r):
+        return abs(np.log(max(abs(sec["p"][0]), 1e-300) / max(abs(r), 1e-300)))
+
+    groups = sorted(pair_roots(zeros), key=len, reverse=True)
+    for g in groups:
+        fit = [sec for sec in secs if room(sec) >= len(g)]
+        if not fit and len(g) == 2:
+            free = sorted((sec for sec in secs if len(sec["p"]) == 1 and not sec["z"]),
+                          key=lambda sec: dist(sec, g[0]))
+            if len(free) < 2:
+                raise ProblemError("zpk zeros outnumber the poles they can be paired with")
+            a, b = free[0], free[1]
+            secs.remove(a)
+            secs.remove(b)
+            secs.append({"p": a["p"] + b["p"], "z": []})
+            fit = [secs[-1]]
+        if not fit:
+            raise ProblemError("zpk zeros outnumber the poles they can be paired with")
+        min(fit, key=lambda sec: dist(sec, g[0]))["z"].extend(g)
+    return [(np.real(np.poly(sec["z"])) if sec["z"] else np.array([1.0]),
+             np.real(np.poly(sec["p"]))) for sec in secs]
 
 
 def zpk_to_ss(zeros, poles, gain: float, dt=None) -> ct.StateSpace:
@@ -288,20 +338,8 @@ def zpk_to_ss(zeros, poles, gain: float, dt=None) -> ct.StateSpace:
     poles = np.atleast_1d(np.asarray(poles, dtype=complex))
     if zeros.size > poles.size:
         raise ProblemError(f"zpk with {zeros.size} zeros and {poles.size} poles is improper")
-    psec, zsec = _sections(poles), _sections(zeros)
-    # pair each pole section with at most a zero section of no higher degree
-    zsec = sorted(zsec, key=len, reverse=True)
-    psec = sorted(psec, key=len, reverse=True)
-    blocks = []
-    for den in psec:
-        num = np.array([1.0])
-        for k, zs in enumerate(zsec):
-            if len(zs) <= len(den):
-                num = zsec.pop(k)
-                break
-        blocks.append(ct.ss(ct.tf(num, den) if dt is None else ct.tf(num, den, dt)))
-    if zsec:
-        raise ProblemError("zpk zeros could not be paired with poles (complex zero, real poles)")
+    blocks = [ct.ss(ct.tf(num, den) if dt is None else ct.tf(num, den, dt))
+              for num, den in _pair_sections(poles, zeros)]
     sys = ct.ss([], [], [], [[gain]]) if dt is None else ct.ss([], [], [], [[gain]], dt)
     for b in blocks:
         sys = ct.series(sys, b)

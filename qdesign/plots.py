@@ -1,12 +1,14 @@
-"""Figures (matplotlib, Agg): Hz and dB on the axes, as people read them.
+"""Figures (matplotlib, Agg): Hz and dB on the axes, as people read them; one style for all.
 
-Kept out of the library core: the CLI and the scripts call these; the design routes do not.
+Kept out of the library core: the CLI, the report and the scripts call these; the design
+routes do not. Every figure ends in :func:`finish` (grid, legend, layout, atomic save, close),
+and curves that may lie on top of each other get distinct colours *and* dash patterns from
+:func:`style`, with the legend outside the axes when designs overlap.
 """
 
 from __future__ import annotations
 
-import os
-import tempfile
+import io
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +16,11 @@ import numpy as np
 from .grid import band_rad_s, log_grid
 from .lti import freqresp
 
-__all__ = ["plot_q_bounds", "save_figure"]
+__all__ = ["plot_q_bounds", "plot_time_responses", "plot_suppression", "plot_coupling",
+           "plot_s_clo", "plot_open_loop", "plot_weights", "plot_runs", "finish", "style",
+           "compare_figures", "simulate_figures", "db"]
+
+_DASHES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 1)))
 
 
 def _plt():
@@ -31,18 +37,35 @@ def db(x) -> np.ndarray:
     return 20.0 * np.log10(np.maximum(np.abs(x), 1e-300))
 
 
-def save_figure(fig, path: Path) -> Path:
-    """Write a figure atomically (a temporary file renamed into place)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+def style(i: int) -> dict:
+    """Colour and dash of the i-th curve: distinct in both, so overlapping curves stay visible."""
+    return {"color": f"C{i % 10}", "ls": _DASHES[i % len(_DASHES)], "lw": 1.4}
+
+
+def finish(fig, axes, path, *, legend: str = "inside", fontsize: int = 8) -> Path:
+    """The one figure epilogue: grid, legend (inside or outside the axes), layout, save, close.
+
+    The PNG is written atomically (qdesign.io) with the umask's permissions.
+    """
+    from .io import write_bytes
+
+    plt = _plt()
+    axes = np.atleast_1d(axes).ravel()
+    for ax in axes:
+        ax.grid(True, which="both", alpha=0.3)
+        handles, _ = ax.get_legend_handles_labels()
+        if not handles:
+            continue
+        if legend == "outside":
+            ax.legend(fontsize=fontsize, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                      borderaxespad=0.0)
+        else:
+            ax.legend(fontsize=fontsize, loc="best")
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=120, format="png", bbox_inches="tight")
+    plt.close(fig)
+    return write_bytes(Path(path), buf.getvalue())
 
 
 def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
@@ -51,135 +74,105 @@ def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
 
     The analogue of the paper's Figs. 10-11 for the Q filter: a design with cost gamma has
     ``|Q| <= gamma / |W_MD|`` and ``|1 - Q| <= gamma / |W_PD|`` at every frequency (eq. (35)).
-
-    Parameters
-    ----------
-    problem : Problem
-    designs : Design or list of Design
-        Designs with a Q (continuous or discrete); each gets its own bound at its certified
-        eq. (35) cost.
-    labels : list of str, optional
-        Legend names (default: each design's method).
-    out_dir : path
-        Existing directory for the PNG.
-    name : str
-        File name.
-
-    Returns
-    -------
-    pathlib.Path
-        The file written.
+    Each design gets its own bound at its eq. (35) value (labelled "grid value" when that is
+    not certified).
     """
     plt = _plt()
     designs = designs if isinstance(designs, (list, tuple)) else [designs]
+    labels = labels or [d.method for d in designs]
     lo, hi = band_rad_s(problem, margin_decades=1.0)
     omega = log_grid(lo, hi, 1500)
     f_hz = omega / (2 * np.pi)
-    wpd = freqresp(problem.W_PD, omega)
-    wmd = freqresp(problem.W_MD, omega)
-    fig, axes = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
-    labels = labels or [d.method for d in designs]
+    wpd, wmd = freqresp(problem.W_PD, omega), freqresp(problem.W_MD, omega)
+    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
     for i, (d, name_i) in enumerate(zip(designs, labels)):
         if d.Q is None:
             continue
-        color = f"C{i}"
-        w = omega
-        if d.Q.isdtime(strict=True):
-            w = omega[omega < np.pi / d.Q.dt]
+        st = style(i)
+        w = omega if not d.Q.isdtime(strict=True) else omega[omega < np.pi / d.Q.dt]
         q = freqresp(d.Q, w)
         g = d.constraints.get("eq35", d.verified_gamma)
-        label = f"{name_i} (order {d.order}, eq. 35 = {g:.4f})"
-        axes[0].semilogx(w / (2 * np.pi), db(q), color=color, label=f"|Q|, {label}")
-        axes[0].semilogx(f_hz, db(g / wmd), "--", color=color, lw=0.8,
+        tag = "" if d.certified else ", grid value"
+        label = f"{name_i} (order {d.order}, eq. 35 = {g:.5g}{tag})"
+        axes[0].semilogx(w / (2 * np.pi), db(q), **st, label=f"|Q|, {label}")
+        axes[0].semilogx(f_hz, db(g / wmd), color=st["color"], ls=":", lw=0.8,
                          label=f"gamma/|W_MD|, {name_i}")
-        axes[1].semilogx(w / (2 * np.pi), db(1 - q), color=color, label=f"|1-Q|, {label}")
-        axes[1].semilogx(f_hz, db(g / wpd), "--", color=color, lw=0.8,
+        axes[1].semilogx(w / (2 * np.pi), db(1 - q), **st, label=f"|1-Q|, {label}")
+        axes[1].semilogx(f_hz, db(g / wpd), color=st["color"], ls=":", lw=0.8,
                          label=f"gamma/|W_PD|, {name_i}")
     axes[0].set_ylabel("|Q| (dB)")
     axes[0].set_title(f"Q filter against the eq. (35) bounds, problem '{problem.name}'")
     axes[1].set_ylabel("|1 - Q| (dB)")
     axes[1].set_xlabel("frequency (Hz)")
-    for ax in axes:
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7, loc="best", ncol=2 if len(designs) > 2 else 1)
     axes[0].set_ylim(bottom=max(axes[0].get_ylim()[0], -120))
     axes[1].set_ylim(bottom=max(axes[1].get_ylim()[0], -80))
-    fig.tight_layout()
-    path = save_figure(fig, Path(out_dir) / name)
-    plt.close(fig)
-    return path
-
-
-CONTROLLER_STYLE = {"pid": ("C0", "PID"), "pid-i": ("C1", "PID-I"),
-                    "zero-type": ("C2", "zero-type"), "zero-type+dobc": ("C3", "zero-type + DOBC")}
+    return finish(fig, axes, Path(out_dir) / name,
+                  legend="outside" if len(designs) > 1 else "inside", fontsize=7)
 
 
 def plot_time_responses(results, out_dir, *, name: str = "time_responses.png",
-                        periods: float = 3.0) -> Path:
-    """Azimuth inertial rate against time for each controller and frequency (Fig. 14 analogue).
-
-    Parameters
-    ----------
-    results : list of SimResult
-    out_dir : path
-    periods : float
-        Periods of the disturbance shown, at the end of each run.
-    """
+                        periods: float = 3.0, unit: str = "deg/s",
+                        what: str = "azimuth rate") -> Path:
+    """Output against time for each controller and frequency (Fig. 14 analogue, pod runs)."""
     plt = _plt()
     freqs = sorted({r.freq_hz for r in results})
-    fig, axes = plt.subplots(len(freqs), 1, figsize=(9, 3.0 * len(freqs)), squeeze=False)
+    fig, axes = plt.subplots(len(freqs), 1, figsize=(10, 3.0 * len(freqs)), squeeze=False)
     for ax, f in zip(axes[:, 0], freqs):
         rs = [r for r in results if r.freq_hz == f]
-        t_end = rs[0].t_s[-1]
-        t0 = t_end - periods / f
-        base = rs[0]
-        sel = base.t_s >= t0
-        ax.plot(base.t_s[sel], base.base_deg_s[sel], color="0.6", lw=1, label="base rate")
-        spare = iter(f"C{i}" for i in range(4, 10))
+        t0 = rs[0].t_s[-1] - periods / f
+        sel = rs[0].t_s >= t0
+        ax.plot(rs[0].t_s[sel], rs[0].base_deg_s[sel], color="0.6", lw=1, label="base rate")
         for j, r in enumerate(rs):
-            color, label = CONTROLLER_STYLE.get(r.controller, (None, r.controller))
-            color = color or next(spare)
-            # overlapping designs stay visible: a different dash for each curve
-            ls = ("-", "--", ":", "-.")[j % 4]
-            ax.plot(r.t_s[sel], r.omega_az_deg_s[sel], color=color, lw=1.2, ls=ls,
-                    label=f"{label}: {r.suppression_db:.1f} dB")
-        ax.set_title(f"disturbance {f:g} Hz, 10 deg/s amplitude")
-        ax.set_ylabel("azimuth rate (deg/s)")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
+            ax.plot(r.t_s[sel], r.omega_az_deg_s[sel], **style(j),
+                    label=f"{r.controller}: {r.suppression_db:.1f} dB")
+        ax.set_title(f"disturbance {f:g} Hz, {rs[0].info.get('base_amplitude_deg_s', 10):g} "
+                     f"{unit} amplitude")
+        ax.set_ylabel(f"{what} ({unit})")
     axes[-1, 0].set_xlabel("time (s)")
-    fig.tight_layout()
-    path = save_figure(fig, Path(out_dir) / name)
-    plt.close(fig)
-    return path
+    return finish(fig, axes, Path(out_dir) / name, legend="outside")
+
+
+def plot_runs(runs, out_dir, *, name: str = "time_responses.png", periods: float = 3.0) -> Path:
+    """Output against time of sampled-loop runs (:class:`qdesign.sim.sampled.LoopRun`)."""
+    plt = _plt()
+    keys = list(dict.fromkeys(r.disturbance.label for r in runs))
+    fig, axes = plt.subplots(len(keys), 1, figsize=(10, 3.0 * len(keys)), squeeze=False)
+    for ax, key in zip(axes[:, 0], keys):
+        rs = [r for r in runs if r.disturbance.label == key]
+        d = rs[0].disturbance
+        span = periods / d.freq_hz if d.kind == "sine" else rs[0].t_s[-1]
+        sel = rs[0].t_s >= rs[0].t_s[-1] - span
+        ax.plot(rs[0].t_s[sel], rs[0].d[sel], color="0.6", lw=1, label="disturbance")
+        for j, r in enumerate(rs):
+            val = f"{r.value:.1f} dB" if r.quantity == "gain_db" else f"final {r.value:.3g}"
+            ax.plot(r.t_s[sel], r.y[sel], **style(j), label=f"{r.controller} on {r.plant}: "
+                                                            f"{val}")
+        ax.set_title(f"disturbance: {key}, amplitude {d.amplitude:g}")
+        ax.set_ylabel("plant output")
+    axes[-1, 0].set_xlabel("time (s)")
+    return finish(fig, axes, Path(out_dir) / name, legend="outside")
 
 
 def plot_suppression(sweep: dict, out_dir, *, name: str = "suppression.png",
                      extra: dict | None = None) -> Path:
     """Suppression in dB against Hz per controller, simulated and linear (Fig. 13 analogue).
 
-    ``extra`` maps labels to ``(freqs_hz, dB)`` curves drawn dotted (e.g. linear |S_clo| of
-    each Q design).
+    ``extra`` maps labels to ``(freqs_hz, dB)`` curves drawn dotted.
     """
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 5))
+    fig, ax = plt.subplots(figsize=(9, 5))
     f = sweep["freqs_hz"]
-    for c, vals in sweep["sim"].items():
-        color, label = CONTROLLER_STYLE.get(c, (None, c))
-        ax.semilogx(f, vals, "o-", color=color, label=f"{label} (simulated)")
+    for i, (c, vals) in enumerate(sweep["sim"].items()):
+        st = style(i)
+        ax.semilogx(f, vals, "o", color=st["color"], label=f"{c} (simulated)")
         if c in sweep.get("linear", {}):
-            ax.semilogx(f, sweep["linear"][c], "--", color=color, label=f"{label} (linear)")
+            ax.semilogx(f, sweep["linear"][c], **st, label=f"{c} (linear)")
     for label, (fx, vals) in (extra or {}).items():
         ax.semilogx(fx, vals, ":", label=label)
     ax.set_xlabel("disturbance frequency (Hz)")
     ax.set_ylabel("suppression |omega_az| / |base rate| (dB)")
     ax.set_title("Disturbance suppression of the azimuth axis")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = save_figure(fig, Path(out_dir) / name)
-    plt.close(fig)
-    return path
+    return finish(fig, ax, Path(out_dir) / name, legend="outside")
 
 
 def plot_coupling(couplings, out_dir, *, name: str = "coupling.png") -> Path:
@@ -194,80 +187,116 @@ def plot_coupling(couplings, out_dir, *, name: str = "coupling.png") -> Path:
         ax.set_xlabel("frequency (Hz)")
         ax.set_ylabel("coupling (dB)")
         ax.set_title(f"cross-coupling into the {other} axis")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = save_figure(fig, Path(out_dir) / name)
-    plt.close(fig)
-    return path
+    return finish(fig, axes, Path(out_dir) / name)
 
 
 def plot_s_clo(problem, comparison, out_dir, *, name: str = "s_clo.png") -> Path:
     """|S_clo| of each design against the loop without DOB (Fig. 13 analogue).
 
     Lines: linear ``|S_clo| = |1 - Q| / |1 + L|`` (eq. (24)) and ``|1 / (1 + L)|``; markers:
-    the simulated suppression of the pod (which also carries the base coupling and friction).
+    the simulated rejection (which for a pod also carries the base coupling and friction).
     """
     plt = _plt()
-    f = np.logspace(-1, np.log10(200.0), 600)
+    nyq_hz = 0.5 / problem.dt_s
+    f = np.logspace(np.log10(min(comparison.freqs_hz) / 10), np.log10(nyq_hz), 600)
     w = 2 * np.pi * f
     L = freqresp(problem.L, w)
-    fig, ax = plt.subplots(figsize=(8, 5))
-    ax.semilogx(f, db(1 / (1 + L)), "k-", lw=1.5, label="no DOB: |1/(1+L)|")
-    base = comparison.sim_runs.get("zero-type")
+    fig, ax = plt.subplots(figsize=(9, 5))
+    ax.semilogx(f, db(1 / (1 + L)), "k-", lw=1.8, label="no DOB: |1/(1+L)|")
+    base = comparison.baseline.get("suppression_db", {})
     if base:
-        ax.semilogx([r.freq_hz for r in base], [r.suppression_db for r in base], "ks",
+        ax.semilogx([float(k) for k in base], list(base.values()), "ks",
                     label="no DOB, simulated")
     for i, (label, d) in enumerate(comparison.designs.items()):
         if d.Q is None:
             continue
-        color = f"C{i}"
-        ax.semilogx(f, db((1 - freqresp(d.Q, w)) / (1 + L)), color=color,
-                    ls=("-", "--", ":", "-.")[i % 4], label=f"{label}: |S_clo|")
-        runs = comparison.sim_runs.get(label)
-        if runs:
-            ax.semilogx([r.freq_hz for r in runs], [r.suppression_db for r in runs], "o",
-                        color=color, label=f"{label}, simulated")
+        st = style(i)
+        ax.semilogx(f, db((1 - freqresp(d.Q, w)) / (1 + L)), **st, label=f"{label}: |S_clo|")
+        row = next(r for r in comparison.rows if r["method"] == label)
+        sim = row["suppression_db"]
+        if sim:
+            ax.semilogx([float(k) for k in sim], list(sim.values()), "o", color=st["color"],
+                        label=f"{label}, simulated")
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("magnitude (dB)")
     ax.set_title(f"Closed-loop sensitivity with the DOB, problem '{problem.name}'")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    path = save_figure(fig, Path(out_dir) / name)
-    plt.close(fig)
-    return path
+    return finish(fig, ax, Path(out_dir) / name, legend="outside", fontsize=7)
 
 
 def plot_open_loop(problem, designs, out_dir, *, name: str = "open_loop.png",
                    approximation=None) -> Path:
     """Open loop C P_n and each design's pseudo open loop Q/(1-Q) (Fig. 12 analogue)."""
     plt = _plt()
-    f = np.logspace(-2, np.log10(500.0), 800)
+    f = np.logspace(-2, np.log10(0.5 / problem.dt_s), 800)
     w = 2 * np.pi * f
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
     L = freqresp(problem.L, w)
-    a1.semilogx(f, db(L), "k", label="C P_n")
-    a2.semilogx(f, np.degrees(np.unwrap(np.angle(L))), "k", label="C P_n")
+    a1.semilogx(f, db(L), "k", lw=1.8, label="C P_n")
+    a2.semilogx(f, np.degrees(np.unwrap(np.angle(L))), "k", lw=1.8, label="C P_n")
     for i, (label, d) in enumerate(designs.items()):
         if d.Q is None:
             continue
         q = freqresp(d.Q, w)
         Lq = q / (1 - q)
-        a1.semilogx(f, db(Lq), color=f"C{i}", label=f"{label}: Q/(1-Q)")
-        a2.semilogx(f, np.degrees(np.unwrap(np.angle(Lq))), color=f"C{i}", label=label)
+        a1.semilogx(f, db(Lq), **style(i), label=f"{label}: Q/(1-Q)")
+        a2.semilogx(f, np.degrees(np.unwrap(np.angle(Lq))), **style(i), label=label)
     if approximation is not None:
         lab, sys = approximation
-        a1.semilogx(f, db(freqresp(sys, w)), "k:", label=lab)
+        a1.semilogx(f, db(freqresp(sys, w)), color="0.4", ls=(0, (1, 1)), label=lab)
     a1.axhline(0.0, color="0.5", lw=0.8)
     a1.set_ylabel("magnitude (dB)")
     a2.set_ylabel("phase (deg)")
     a2.set_xlabel("frequency (Hz)")
     a1.set_title("Open loop and pseudo open loops")
-    for ax in (a1, a2):
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = save_figure(fig, Path(out_dir) / name)
-    plt.close(fig)
-    return path
+    return finish(fig, (a1, a2), Path(out_dir) / name, legend="outside")
+
+
+def plot_weights(problem, out_dir, *, name: str = "fig10_11_weights.png") -> Path:
+    """Figs. 10-11: |S| and |T| of the loop against 1/|W_P| and 1/|W_M|."""
+    plt = _plt()
+    f = np.logspace(-2, 3, 800)
+    w = 2 * np.pi * f
+    Lw = freqresp(problem.L, w)
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    a1.semilogx(f, db(1 / (1 + Lw)), **style(0), label="|S| = |1/(1 + L)|")
+    a1.semilogx(f, db(1 / freqresp(problem.weights["W_P"], w)), **style(1), label="1/|W_P|")
+    a2.semilogx(f, db(Lw / (1 + Lw)), **style(0), label="|T|")
+    a2.semilogx(f, db(1 / freqresp(problem.weights["W_M"], w)), **style(1), label="1/|W_M|")
+    a1.set_ylabel("dB")
+    a2.set_ylabel("dB")
+    a2.set_xlabel("frequency (Hz)")
+    a1.set_title("Figs. 10-11: closed-loop sensitivity and complementary sensitivity vs weights")
+    return finish(fig, (a1, a2), Path(out_dir) / name)
+
+
+def compare_figures(problem, result, out_dir) -> list[Path]:
+    """The figures of ``qdesign compare`` for what the problem has."""
+    designs = {k: d for k, d in result.designs.items() if d.Q is not None}
+    out = [plot_q_bounds(problem, list(designs.values()), out_dir, labels=list(designs))]
+    if problem.L is not None:
+        out.append(plot_s_clo(problem, result, out_dir))
+        out.append(plot_open_loop(problem, designs, out_dir))
+    if result.sim_runs:
+        import dataclasses
+
+        relabelled = []
+        for label, rs in result.sim_runs.items():
+            name = label if label == problem.controller_name else f"DOBC ({label})"
+            relabelled += [dataclasses.replace(r, controller=name) for r in rs]
+        plot = plot_time_responses if problem.pod is not None else plot_runs
+        out.append(plot(relabelled, out_dir))
+    return out
+
+
+def simulate_figures(problem, runs, out_dir, *, params=None, names=(), Q=None) -> list[Path]:
+    """The figures of ``qdesign simulate --plot``."""
+    if problem.pod is None:
+        return [plot_runs(runs, out_dir)]
+    from .sim.runs import cross_coupling, sweep_suppression
+
+    out = [plot_time_responses(runs, out_dir)]
+    out.append(plot_suppression(sweep_suppression(problem, params, names, Q=Q), out_dir))
+    cpl = [cross_coupling(problem, params, driven="el"), cross_coupling(problem, params,
+                                                                         driven="az")]
+    out.append(plot_coupling(cpl, out_dir))
+    return out

@@ -1,54 +1,71 @@
 """Problem files: loading and validating the TOML description of a Q-filter design problem.
 
-A problem file holds transfer functions as tables with ``num`` and ``den`` (coefficients
-in descending powers of s)::
+A problem file holds transfer functions as tables with ``num`` and ``den`` (coefficients in
+descending powers of s)::
 
-    name = "paper"
+    name = "my_axis"
     [plant]            # nominal plant P_n of the DOB (required)
-    [controller]       # feedback controller C (optional)
+    [controller]       # feedback controller C (optional; ``name`` labels it)
     [pseudo_plant]     # P~ of eq. (26) for the hinfsyn route (optional)
-    [loop]             # optional L overriding C*P_n in eqs. (27)-(33)
-    [weights.W_PD]     # weight on 1-Q, eq. (29) (required)
+    [open_loop]        # L overriding C P_n in eqs. (27)-(33) (optional)
+    [weights.W_PD]     # weight on 1 - Q, eq. (29) (required, proper)
     [weights.W_MD]     # weight on Q, eq. (34) (required; may be improper)
     [weights.W_P]      # closed-loop weights of eq. (23) (optional)
     [weights.W_M]
-    [weights.W_T]      # bound on |Delta| for robust stability ||W_T Q|| < 1 (optional)
-    [[plants]]         # more plants Q must keep the DOB stable for (optional, repeatable):
-    name = "ccw"       #   multi-model robustness, |Delta_i Q| < 1 with Delta_i = P_i/P_n - 1
-    num = [...]
-    den = [...]
+    [weights.W_T]      # bound on |Delta|: ||W_T Q|| < 1 is imposed (optional)
+    [[plants]]         # more plants Q must keep the DOB stable for (optional, repeatable)
+    [[measurements]]   # measured frequency responses, same condition (optional, repeatable)
+    [loop]             # the sampled loop: dt_s, delays, sensor (qdesign.settings)
+    [monte_carlo]      # what compare perturbs
+    [disturbance]      # what simulate and compare inject
+    [pod]              # a nonlinear plant model instead of the linear plant (optional)
+    [design.hinf]      # options of each route (qdesign.options)
+    [design.socp]
+    [design.certify]
 
 The name ``paper`` selects the embedded problem of the paper's Section IV.
+
+Validation runs in two steps: every check that needs only the numbers (types, ranges,
+degrees, roots) runs with numpy alone, so a bad file is refused before python-control is
+imported; then the python-control objects are built.
 """
 
 from __future__ import annotations
 
-import math
+import dataclasses
 import tomllib
 from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
 
-import control as ct
 import numpy as np
 
+from .coeffs import Rational, cancel_common, closed_rhp, fmt_roots, rational_table
 from .errors import ProblemError
-from .lti import improper_degree, relative_degree, tf_from_coeffs
+from .io import read_text
+from .measurement import Measurement, parse_measurement
+from .options import DesignOptions
+from .settings import (
+    DisturbanceSettings,
+    LoopSettings,
+    MonteCarloSettings,
+    PodSettings,
+    default_frequencies,
+    nice_sample_time,
+    perturbation_groups,
+)
 
 __all__ = ["Problem", "load_problem", "problem_from_dict", "problem_from_toml_text",
-           "embedded_data",
-           "EMBEDDED_PROBLEMS"]
+           "embedded_data", "EMBEDDED_PROBLEMS", "validate_data"]
 
 EMBEDDED_PROBLEMS = ("paper",)
-
-TOP_LEVEL_KEYS = {"name", "description", "plant", "controller", "pseudo_plant", "loop",
-                  "weights", "design", "plants"}
+TOP_LEVEL_KEYS = {"name", "description", "plant", "controller", "pseudo_plant", "open_loop",
+                  "weights", "design", "plants", "measurements", "loop", "monte_carlo",
+                  "disturbance", "pod"}
 WEIGHT_NAMES = ("W_PD", "W_MD", "W_P", "W_M", "W_T")
 REQUIRED_WEIGHTS = ("W_PD", "W_MD")
-
-# A pole or zero with real part above -_AXIS_TOL * max(1, |p|) counts as on the axis.
-_AXIS_TOL = 1e-9
+MAX_EXTRA_PLANTS = 50
 
 
 @dataclass(frozen=True)
@@ -65,45 +82,61 @@ class Problem:
         ``W_PD`` and ``W_MD`` always; ``W_P``, ``W_M`` and ``W_T`` when given.
     controller : control.TransferFunction or None
         Feedback controller ``C``.
+    controller_name : str
+        Its label in tables and figures (``[controller] name``, default ``"C"``).
     pseudo_plant : control.TransferFunction or None
         ``P~`` of eq. (26) for the hinfsyn route.
-    loop : control.TransferFunction or None
+    open_loop : control.TransferFunction or None
         Open loop ``L`` of eqs. (27)-(33) when it overrides ``C P_n``.
     plants : tuple of (str, control.TransferFunction, control.TransferFunction)
-        Extra plants ``(name, P_i, Delta_i)`` with ``Delta_i = P_i / P_n - 1``, for
-        multi-model robust stability (the ``[[plants]]`` array).
-    design : dict
-        Free-form options of the design routes (the ``[design]`` table).
-    source : str
-        Where the problem came from (``"embedded:paper"`` or a path).
+        Extra plants ``(name, P_i, Delta_i)``, ``Delta_i = P_i / P_n - 1``.
+    measurements : tuple of Measurement
+        Measured plant responses (``[[measurements]]``).
+    loop, monte_carlo, disturbance : settings objects
+        See :mod:`qdesign.settings`.
+    pod : PodSettings or None
+        A nonlinear plant model selected by the problem.
+    options : DesignOptions
+        The ``[design]`` table: options of each route.
+    data : dict
+        The validated document (measurements inline), to embed in a design's JSON.
     """
 
     name: str
-    plant: ct.TransferFunction
+    plant: object
     weights: dict
-    controller: ct.TransferFunction | None = None
-    pseudo_plant: ct.TransferFunction | None = None
-    loop: ct.TransferFunction | None = None
+    controller: object = None
+    controller_name: str = "C"
+    pseudo_plant: object = None
+    open_loop: object = None
     plants: tuple = ()
-    design: dict = field(default_factory=dict)
+    measurements: tuple = ()
+    loop: LoopSettings = field(default_factory=LoopSettings)
+    monte_carlo: MonteCarloSettings = field(default_factory=MonteCarloSettings)
+    disturbance: DisturbanceSettings = field(default_factory=DisturbanceSettings)
+    pod: PodSettings | None = None
+    options: DesignOptions = field(default_factory=DesignOptions)
     description: str = ""
     source: str = ""
+    data: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
-    def W_PD(self) -> ct.TransferFunction:  # noqa: N802 - the paper's symbol
+    def W_PD(self):  # noqa: N802 - the paper's symbol
         """Weight on ``1 - Q`` of eq. (29)."""
         return self.weights["W_PD"]
 
     @property
-    def W_MD(self) -> ct.TransferFunction:  # noqa: N802
+    def W_MD(self):  # noqa: N802
         """Weight on ``Q`` of eq. (34)."""
         return self.weights["W_MD"]
 
     @cached_property
-    def L(self) -> ct.TransferFunction | None:  # noqa: N802
-        """Open loop of eqs. (27)-(33): the ``[loop]`` table, else ``C P_n``, else None."""
-        if self.loop is not None:
-            return self.loop
+    def L(self):  # noqa: N802
+        """Open loop of eqs. (27)-(33): ``[open_loop]``, else ``C P_n``, else None."""
+        import control as ct
+
+        if self.open_loop is not None:
+            return self.open_loop
         if self.controller is not None:
             return ct.tf(ct.series(ct.ss(self.controller), ct.ss(self.plant)))
         return None
@@ -111,45 +144,247 @@ class Problem:
     @property
     def relative_degree(self) -> int:
         """Relative degree of ``P_n``; every admissible Q has at least this one."""
+        from .lti import relative_degree
+
         return relative_degree(self.plant)
 
+    @property
+    def q_relative_degree(self) -> int:
+        """Smallest relative degree of an admissible Q: that of ``P_n`` (so that
+        ``Q P_n^-1`` is proper), the excess of W_MD (so that ``W_MD Q`` is), and at least 1."""
+        from .lti import improper_degree
 
-def _check_finite(obj, path="") -> None:
-    """Reject NaN and inf anywhere in the parsed file (tomllib accepts ``nan`` and ``inf``)."""
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            _check_finite(v, f"{path}.{k}" if path else k)
-    elif isinstance(obj, list):
-        for i, v in enumerate(obj):
-            _check_finite(v, f"{path}[{i}]")
-    elif isinstance(obj, float) and not math.isfinite(obj):
-        raise ProblemError(f"{path} is {obj}: NaN and inf are not allowed")
+        return max(self.relative_degree, improper_degree(self.W_MD), 1)
+
+    @cached_property
+    def dt_s(self) -> float:
+        """Sample time of the loop: ``[loop] dt_s``, else 20x the fastest plant/controller
+        corner on a 1-2-5 scale (:func:`qdesign.settings.nice_sample_time`)."""
+        if self.loop.dt_s is not None:
+            return self.loop.dt_s
+        from .grid import characteristic_frequencies
+
+        f = characteristic_frequencies(self.plant, self.controller, self.open_loop)
+        if f.size == 0:
+            f = characteristic_frequencies(*self.weights.values())
+        f_fast = float(f.max()) / (2 * np.pi) if f.size else 1.0
+        return nice_sample_time(f_fast)
+
+    @property
+    def dt_is_default(self) -> bool:
+        """True when the sample time was derived, not given."""
+        return self.loop.dt_s is None
+
+    @cached_property
+    def disturbance_freqs_hz(self) -> tuple:
+        """Disturbance frequencies: ``[disturbance] freq_hz``, else below the crossover."""
+        if self.disturbance.freq_hz is not None:
+            return self.disturbance.freq_hz
+        from .grid import crossover_rad_s, weight_crossover_rad_s
+
+        w = crossover_rad_s(self.L) if self.L is not None else None
+        w = w or weight_crossover_rad_s(self)
+        return default_frequencies(w / (2 * np.pi), 0.5 / self.dt_s)
+
+    def with_measurements(self, *measurements: Measurement) -> Problem:
+        """A copy with more measured responses (e.g. :func:`qdesign.measurement.from_frd`)."""
+        names = {n for n, _, _ in self.plants} | {m.name for m in self.measurements}
+        for m in measurements:
+            if m.name in names:
+                raise ProblemError(f"measurement {m.name!r}: duplicate name")
+            names.add(m.name)
+        ms = (*self.measurements, *measurements)
+        data = {**self.data, "measurements": [m.to_dict() for m in ms]}
+        return dataclasses.replace(self, measurements=ms, data=data)
 
 
-def _fmt_roots(roots) -> str:
-    return ", ".join(f"{complex(r).real:.6g}{complex(r).imag:+.6g}j" if abs(complex(r).imag) > 0
-                     else f"{complex(r).real:.6g}" for r in roots)
-
-
-def _closed_rhp(roots) -> np.ndarray:
-    roots = np.atleast_1d(np.asarray(roots, complex))
-    return roots[roots.real >= -_AXIS_TOL * np.maximum(1.0, np.abs(roots))]
-
-
-def _tf_table(data: dict, key: str, what: str) -> ct.TransferFunction:
-    table = data.get(key)
-    if not isinstance(table, dict):
-        raise ProblemError(f"[{what}] must be a table with 'num' and 'den'")
-    for k in ("num", "den"):
-        if k not in table:
-            raise ProblemError(f"[{what}] has no '{k}' list")
-    unknown = set(table) - {"num", "den"}
+def _weights(data) -> dict:
+    wd = data.get("weights")
+    if not isinstance(wd, dict):
+        raise ProblemError("missing required table [weights] (with W_PD and W_MD)")
+    for w in REQUIRED_WEIGHTS:
+        if w not in wd:
+            raise ProblemError(f"missing required table [weights.{w}]")
+    unknown = set(wd) - set(WEIGHT_NAMES)
     if unknown:
-        raise ProblemError(f"[{what}] has unknown keys: {', '.join(sorted(unknown))}")
-    return tf_from_coeffs(table["num"], table["den"], what=what)
+        raise ProblemError(f"unknown weights: {', '.join(sorted(unknown))}; "
+                           f"known: {', '.join(WEIGHT_NAMES)}")
+    out = {}
+    for w in WEIGHT_NAMES:
+        if w not in wd:
+            continue
+        W = rational_table(wd[w], f"weights.{w}")
+        if W.is_zero:
+            raise ProblemError(f"weights.{w} is identically zero")
+        W.require_stable("poles", "a weight must be stable")
+        out[w] = W
+    if out["W_PD"].relative_degree < 0:
+        raise ProblemError("weights.W_PD is improper: W_PD (1 - Q) would be unbounded, "
+                           "since 1 - Q tends to 1 at high frequency")
+    if "W_P" in out and out["W_P"].relative_degree < 0:
+        raise ProblemError("weights.W_P is improper: W_P S_clo would be unbounded (S_clo -> 1)")
+    return out
 
 
-def problem_from_dict(data: dict, *, name: str = "problem", source: str = "") -> Problem:
+def _plant(data) -> Rational:
+    if "plant" not in data:
+        raise ProblemError("missing required table [plant]")
+    P = rational_table(data["plant"], "plant")
+    if P.is_zero:
+        raise ProblemError("plant numerator is zero: P_n^-1 does not exist")
+    if P.relative_degree < 0:
+        raise ProblemError(f"plant is improper (relative degree {P.relative_degree}): "
+                           "numerator degree exceeds denominator degree")
+    P.require_stable("zeros", "non-minimum-phase, P_n^-1 would be unstable")
+    return P
+
+
+def _loop_tables(data, P: Rational):
+    ctl = name = None
+    if "controller" in data:
+        ctl = rational_table(data["controller"], "controller", extra_keys=("name",))
+        name = data["controller"].get("name", "C")
+        if not isinstance(name, str) or not name.strip() or len(name) > 40:
+            raise ProblemError("controller.name must be a short non-empty string")
+        if ctl.relative_degree < 0:
+            raise ProblemError("controller is improper")
+        if ctl.is_zero:
+            raise ProblemError("controller is identically zero")
+    ol = None
+    if "open_loop" in data:
+        ol = rational_table(data["open_loop"], "open_loop")
+        if ol.relative_degree < 0:
+            raise ProblemError("open_loop is improper")
+    if ol is not None or ctl is not None:
+        # the loop 1 + L must be stable for eqs. (27)-(33) to mean anything
+        n, d = (ol.num, ol.den) if ol is not None else (np.polymul(ctl.num, P.num),
+                                                         np.polymul(ctl.den, P.den))
+        char = np.polyadd(d, n)
+        bad = closed_rhp(np.roots(char) if char.size > 1 else [])
+        if bad.size:
+            who = "the open loop" if ol is not None else "the controller"
+            raise ProblemError(f"{who} does not stabilise the nominal loop: 1 + L has zeros in "
+                               f"the closed right half plane ({fmt_roots(bad)})")
+    return ctl, name or "C", ol
+
+
+def _pseudo_plant(data, P: Rational, W_MD: Rational):  # noqa: N803
+    if "pseudo_plant" not in data:
+        return None
+    Pt = rational_table(data["pseudo_plant"], "pseudo_plant")
+    if Pt.is_zero:
+        raise ProblemError("pseudo_plant is identically zero")
+    if Pt.relative_degree < P.relative_degree:
+        raise ProblemError(f"pseudo_plant has relative degree {Pt.relative_degree}, below the "
+                           f"plant's {P.relative_degree}: Q = P~K/(1+P~K) would make Q P_n^-1 "
+                           "improper")
+    if Pt.relative_degree < -W_MD.relative_degree:
+        raise ProblemError(f"pseudo_plant has relative degree {Pt.relative_degree}, below the "
+                           f"excess {-W_MD.relative_degree} of W_MD: W_MD P~ of eq. (36) would "
+                           "be improper")
+    for kind in ("poles", "zeros"):
+        Pt.require_stable(kind, "eq. (26) needs P~ stable and minimum phase")
+    return Pt
+
+
+def _extra_plants(data, P: Rational) -> list:
+    extra = data.get("plants", [])
+    if not isinstance(extra, list) or not all(isinstance(t, dict) for t in extra):
+        raise ProblemError("plants must be an array of tables ([[plants]]) with num and den")
+    if len(extra) > MAX_EXTRA_PLANTS:
+        raise ProblemError(f"{len(extra)} [[plants]]: more than the supported "
+                           f"{MAX_EXTRA_PLANTS}")
+    out = []
+    for i, table in enumerate(extra):
+        pname = table.get("name", f"plant{i + 1}")
+        if not isinstance(pname, str) or not pname:
+            raise ProblemError(f"plants[{i}].name must be a non-empty string")
+        what = f"plants[{i}] ({pname})"
+        if any(pname == n for n, _, _ in out):
+            raise ProblemError(f"plants[{i}]: duplicate name {pname!r}")
+        Pi = rational_table({k: v for k, v in table.items() if k != "name"}, what)
+        if Pi.is_zero:
+            raise ProblemError(f"{what} is identically zero")
+        if Pi.relative_degree < P.relative_degree:
+            raise ProblemError(f"{what} has relative degree {Pi.relative_degree}, below P_n's "
+                               f"{P.relative_degree}: Delta = P/P_n - 1 would be improper")
+        # Delta_i = (N_i D_n - N_n D_i) / (N_n D_i), with the poles P_i shares with P_n removed
+        num = np.polysub(np.polymul(Pi.num, P.den), np.polymul(P.num, Pi.den))
+        nz = np.flatnonzero(np.abs(num) > 1e-12 * np.abs(num).max(initial=0.0))
+        if not nz.size:
+            raise ProblemError(f"{what} equals the nominal plant")
+        n, d = cancel_common(num[nz[0]:], np.polymul(P.num, Pi.den))
+        Delta = Rational(n, d, f"{what}: Delta = P/P_n - 1")
+        Delta.require_stable("poles", "the small-gain test needs it stable")
+        out.append((pname, Pi, Delta))
+    return out
+
+
+def _measurements(data, base_dir, taken) -> list:
+    raw = data.get("measurements", [])
+    if not isinstance(raw, list):
+        raise ProblemError("measurements must be an array of tables ([[measurements]])")
+    out = []
+    for i, t in enumerate(raw):
+        m = parse_measurement(t, i, base_dir)
+        if m.name in taken or any(m.name == x.name for x in out):
+            raise ProblemError(f"measurements[{i}]: duplicate name {m.name!r}")
+        out.append(m)
+    return out
+
+
+def validate_data(data: dict, base_dir: Path | None = None) -> dict:
+    """Every check of a parsed problem file that needs only numpy; returns the parts.
+
+    Raises
+    ------
+    ProblemError
+        On the first problem found, in one line.
+    """
+    if not isinstance(data, dict):
+        raise ProblemError("a problem file must be a TOML table")
+    unknown = set(data) - TOP_LEVEL_KEYS
+    if unknown:
+        hint = "; the open loop L moved to [open_loop]" if "loop" in unknown else ""
+        raise ProblemError(f"unknown top-level keys: {', '.join(sorted(unknown))}{hint}")
+    for key in ("name", "description"):
+        if key in data and not isinstance(data[key], str):
+            raise ProblemError(f"{key} must be a string")
+    P = _plant(data)
+    W = _weights(data)
+    ctl, ctl_name, ol = _loop_tables(data, P)
+    Pt = _pseudo_plant(data, P, W["W_MD"])
+    plants = _extra_plants(data, P)
+    ms = _measurements(data, base_dir, {n for n, _, _ in plants})
+    loop = LoopSettings.from_table(data.get("loop", {}))
+    mc = MonteCarloSettings.from_table(data.get("monte_carlo", {}))
+    groups = perturbation_groups(P.poles())
+    if len(mc.time_constants) not in (1, len(groups)):
+        raise ProblemError(f"monte_carlo.time_constants has {len(mc.time_constants)} ranges; "
+                           f"the plant has {len(groups)} non-zero poles or pole pairs (give "
+                           "one range for all, or one per group, slowest first)")
+    dist = DisturbanceSettings.from_table(data.get("disturbance", {}))
+    pod = PodSettings.from_table(data["pod"]) if "pod" in data else None
+    if dist.at == "base" and pod is None:
+        raise ProblemError("disturbance.at = 'base' is the rotating platform of a [pod] model; "
+                           "this problem has none")
+    options = DesignOptions.from_table(data.get("design", {}))
+    return {"plant": P, "weights": W, "controller": ctl, "controller_name": ctl_name,
+            "open_loop": ol, "pseudo_plant": Pt, "plants": plants, "measurements": ms,
+            "loop": loop, "monte_carlo": mc, "disturbance": dist, "pod": pod,
+            "options": options}
+
+
+def _canonical(data: dict, measurements) -> dict:
+    """The document with measurements inline (a design's JSON carries it whole)."""
+    out = {k: v for k, v in data.items() if k != "measurements"}
+    if measurements:
+        out["measurements"] = [m.to_dict() for m in measurements]
+    return out
+
+
+def problem_from_dict(data: dict, *, name: str = "problem", source: str = "",
+                      base_dir: Path | None = None) -> Problem:
     """Validate a parsed problem file and build a :class:`Problem`.
 
     Parameters
@@ -160,6 +395,8 @@ def problem_from_dict(data: dict, *, name: str = "problem", source: str = "") ->
         Fallback name when the document has none.
     source : str
         Where it came from, for messages.
+    base_dir : pathlib.Path, optional
+        Directory that relative measurement file paths are read from.
 
     Returns
     -------
@@ -168,121 +405,32 @@ def problem_from_dict(data: dict, *, name: str = "problem", source: str = "") ->
     Raises
     ------
     ProblemError
-        On a missing required table, NaN or inf, an empty or all-zero denominator, an
-        improper plant, a plant with zeros in the closed right half plane (``P_n^-1`` must
-        be stable), a weight with a pole in the closed right half plane, an improper
-        ``W_PD``, or a pseudo plant of lower relative degree than the plant.
+        On a missing required table, a value of the wrong type, NaN or inf, a coefficient out
+        of range, a degree above the maximum, an improper plant, a plant with zeros in the
+        closed right half plane (``P_n^-1`` must be stable), a weight with a pole there, an
+        improper ``W_PD``, a controller that does not stabilise ``P_n``, a pseudo plant of
+        lower relative degree than the plant, bad measurement data or settings.
     """
-    if not isinstance(data, dict):
-        raise ProblemError("a problem file must be a TOML table")
-    _check_finite(data)
-    unknown = set(data) - TOP_LEVEL_KEYS
-    if unknown:
-        raise ProblemError(f"unknown top-level keys: {', '.join(sorted(unknown))}")
-    if "plant" not in data:
-        raise ProblemError("missing required table [plant]")
-    weights_data = data.get("weights")
-    if not isinstance(weights_data, dict):
-        raise ProblemError("missing required table [weights] (with W_PD and W_MD)")
-    for w in REQUIRED_WEIGHTS:
-        if w not in weights_data:
-            raise ProblemError(f"missing required table [weights.{w}]")
-    unknown_w = set(weights_data) - set(WEIGHT_NAMES)
-    if unknown_w:
-        raise ProblemError(f"unknown weights: {', '.join(sorted(unknown_w))}; "
-                           f"known: {', '.join(WEIGHT_NAMES)}")
+    parts = validate_data(data, base_dir)
+    from .lti import tf_from_coeffs
 
-    plant = _tf_table(data, "plant", "plant")
-    if not np.any(np.squeeze(plant.num[0][0])):
-        raise ProblemError("plant numerator is zero: P_n^-1 does not exist")
-    r_plant = relative_degree(plant)
-    if r_plant < 0:
-        raise ProblemError(f"plant is improper (relative degree {r_plant}): "
-                           "numerator degree exceeds denominator degree")
-    bad = _closed_rhp(ct.zeros(plant))
-    if bad.size:
-        raise ProblemError(f"plant has zeros in the closed right half plane ({_fmt_roots(bad)}): "
-                           "non-minimum-phase, P_n^-1 would be unstable")
+    def tf(r: Rational | None):
+        return None if r is None else tf_from_coeffs(r.num if r.num.size else [0.0], r.den,
+                                                      what=r.what)
 
-    weights = {}
-    for w in WEIGHT_NAMES:
-        if w not in weights_data:
-            continue
-        W = _tf_table(weights_data, w, f"weights.{w}")
-        if not np.any(np.squeeze(W.num[0][0])):
-            raise ProblemError(f"weights.{w} is identically zero")
-        bad = _closed_rhp(ct.poles(W))
-        if bad.size:
-            raise ProblemError(f"weights.{w} has poles in the closed right half plane "
-                               f"({_fmt_roots(bad)}): a weight must be stable")
-        weights[w] = W
-    if improper_degree(weights["W_PD"]) > 0:
-        raise ProblemError("weights.W_PD is improper: W_PD (1 - Q) would be unbounded, "
-                           "since 1 - Q tends to 1 at high frequency")
-    excess_md = improper_degree(weights["W_MD"])
-
-    controller = _tf_table(data, "controller", "controller") if "controller" in data else None
-    if controller is not None and relative_degree(controller) < 0:
-        raise ProblemError("controller is improper")
-    loop = _tf_table(data, "loop", "loop") if "loop" in data else None
-    if loop is not None and relative_degree(loop) < 0:
-        raise ProblemError("loop is improper")
-
-    pseudo = _tf_table(data, "pseudo_plant", "pseudo_plant") if "pseudo_plant" in data else None
-    if pseudo is not None:
-        r_pseudo = relative_degree(pseudo)
-        if r_pseudo < r_plant:
-            raise ProblemError(f"pseudo_plant has relative degree {r_pseudo}, below the plant's "
-                               f"{r_plant}: Q = P~K/(1+P~K) would make Q P_n^-1 improper")
-        if r_pseudo < excess_md:
-            raise ProblemError(f"pseudo_plant has relative degree {r_pseudo}, below the excess "
-                               f"{excess_md} of W_MD: W_MD P~ of eq. (36) would be improper")
-        for kind, roots in (("poles", ct.poles(pseudo)), ("zeros", ct.zeros(pseudo))):
-            bad = _closed_rhp(roots)
-            if bad.size:
-                raise ProblemError(f"pseudo_plant has {kind} in the closed right half plane "
-                                   f"({_fmt_roots(bad)}): eq. (26) needs P~ stable and minimum "
-                                   "phase")
-
-    plants = []
-    extra = data.get("plants", [])
-    if not isinstance(extra, list) or not all(isinstance(t, dict) for t in extra):
-        raise ProblemError("plants must be an array of tables ([[plants]]) with num and den")
-    for i, table in enumerate(extra):
-        pname = table.get("name", f"plant{i + 1}")
-        what = f"plants[{i}] ({pname})"
-        if not isinstance(pname, str) or not pname:
-            raise ProblemError(f"plants[{i}].name must be a non-empty string")
-        if any(pname == n for n, _, _ in plants):
-            raise ProblemError(f"plants[{i}]: duplicate name {pname!r}")
-        body = {k: v for k, v in table.items() if k != "name"}
-        P_i = _tf_table({"p": body}, "p", what)
-        if relative_degree(P_i) < r_plant:
-            raise ProblemError(f"{what} has relative degree {relative_degree(P_i)}, below P_n's "
-                               f"{r_plant}: Delta = P/P_n - 1 would be improper")
-        # Delta_i = (N_i D_n - N_n D_i) / (N_n D_i); minreal on these small polynomials removes
-        # the poles P_i shares with P_n (an integrator, say)
-        n_i, d_i = np.squeeze(P_i.num[0][0]), np.squeeze(P_i.den[0][0])
-        n_n, d_n = np.squeeze(plant.num[0][0]), np.squeeze(plant.den[0][0])
-        num = np.polysub(np.polymul(n_i, d_n), np.polymul(n_n, d_i))
-        Delta = ct.minreal(ct.tf(num, np.polymul(n_n, d_i)), verbose=False)
-        if not np.any(np.abs(np.squeeze(Delta.num[0][0])) > 0):
-            raise ProblemError(f"{what} equals the nominal plant")
-        bad = _closed_rhp(ct.poles(Delta))
-        if bad.size:
-            raise ProblemError(f"{what}: Delta = P/P_n - 1 has poles in the closed right half "
-                               f"plane ({_fmt_roots(bad)}); the small-gain test needs it stable")
-        plants.append((pname, P_i, Delta))
-
-    design = data.get("design", {})
-    if not isinstance(design, dict):
-        raise ProblemError("[design] must be a table")
     pname = data.get("name", name)
     if not isinstance(pname, str) or not pname:
         raise ProblemError("name must be a non-empty string")
-    return Problem(name=pname, plant=plant, weights=weights, controller=controller,
-                   pseudo_plant=pseudo, loop=loop, plants=tuple(plants), design=dict(design),
-                   description=str(data.get("description", "")), source=source)
+    plants = tuple((n, tf(Pi), tf(D)) for n, Pi, D in parts["plants"])
+    return Problem(
+        name=pname, plant=tf(parts["plant"]),
+        weights={k: tf(v) for k, v in parts["weights"].items()},
+        controller=tf(parts["controller"]), controller_name=parts["controller_name"],
+        pseudo_plant=tf(parts["pseudo_plant"]), open_loop=tf(parts["open_loop"]),
+        plants=plants, measurements=tuple(parts["measurements"]), loop=parts["loop"],
+        monte_carlo=parts["monte_carlo"], disturbance=parts["disturbance"], pod=parts["pod"],
+        options=parts["options"], description=str(data.get("description", "")),
+        source=source, data=_canonical(data, parts["measurements"]))
 
 
 def embedded_data(name: str) -> dict:
@@ -300,13 +448,39 @@ def embedded_data(name: str) -> dict:
     return tomllib.loads(text)
 
 
-def problem_from_toml_text(text: str, *, name: str = "problem", source: str = "") -> Problem:
-    """Parse and validate a problem given as TOML text (see :func:`problem_from_dict`)."""
+def parse_toml(text: str, source: str) -> dict:
+    """Parse TOML text; a syntax error becomes one line of :class:`ProblemError`."""
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ProblemError(f"{source or name} is not valid TOML: {exc}") from None
-    return problem_from_dict(data, name=name, source=source)
+        raise ProblemError(f"{source} is not valid TOML: {' '.join(str(exc).split())}") from None
+
+
+def problem_from_toml_text(text: str, *, name: str = "problem", source: str = "",
+                           base_dir: Path | None = None) -> Problem:
+    """Parse and validate a problem given as TOML text (see :func:`problem_from_dict`)."""
+    return problem_from_dict(parse_toml(text, source or name), name=name, source=source,
+                             base_dir=base_dir)
+
+
+def _locate(spec) -> tuple[str, str, str, Path | None]:
+    """``(text, source, stem, base_dir)`` of an embedded name or a file path."""
+    if isinstance(spec, str) and spec in EMBEDDED_PROBLEMS:
+        text = resources.files("qdesign.problems").joinpath(f"{spec}.toml").read_text("utf-8")
+        return text, f"embedded:{spec}", spec, None
+    path = Path(spec)
+    if not path.exists():
+        raise ProblemError(f"no problem file at {path} (and not an embedded name: "
+                           f"{', '.join(EMBEDDED_PROBLEMS)})")
+    return read_text(path, "problem file"), str(path), path.stem, path.resolve().parent
+
+
+def check_problem_file(spec) -> dict:
+    """Read, parse and validate a problem with numpy alone (fast: no python-control)."""
+    text, source, _, base_dir = _locate(spec)
+    data = parse_toml(text, source)
+    validate_data(data, base_dir)
+    return data
 
 
 def load_problem(spec: str | Path) -> Problem:
@@ -324,22 +498,14 @@ def load_problem(spec: str | Path) -> Problem:
     Raises
     ------
     ProblemError
-        If the file does not exist, is not valid TOML, or fails validation.
+        If the file does not exist, cannot be read or decoded, is not valid TOML, or fails
+        validation.
 
     Examples
     --------
     >>> p = load_problem("paper")
-    >>> p.name, p.relative_degree
-    ('paper', 2)
+    >>> p.name, p.relative_degree, p.dt_s
+    ('paper', 2, 0.001)
     """
-    if isinstance(spec, str) and spec in EMBEDDED_PROBLEMS:
-        text = resources.files("qdesign.problems").joinpath(f"{spec}.toml").read_text("utf-8")
-        source, stem = f"embedded:{spec}", spec
-    else:
-        path = Path(spec)
-        if not path.is_file():
-            raise ProblemError(f"no problem file at {path} (and not an embedded name: "
-                               f"{', '.join(EMBEDDED_PROBLEMS)})")
-        text = path.read_text("utf-8")
-        source, stem = str(path), path.stem
-    return problem_from_toml_text(text, name=stem, source=source)
+    text, source, stem, base_dir = _locate(spec)
+    return problem_from_toml_text(text, name=stem, source=source, base_dir=base_dir)

@@ -1,4 +1,9 @@
-"""The design result object and its statuses (grouped as cvxpy's ``settings.py`` does)."""
+"""The design result object and its statuses (grouped as cvxpy's ``settings.py`` does).
+
+A status is earned from the numbers: ``optimal`` only when the route converged, every
+reported cost is certified (an exact norm or a rigorous upper bound), and every condition
+the problem states (``rs:W_T``, each plant and measurement) holds.
+"""
 
 from __future__ import annotations
 
@@ -6,47 +11,55 @@ import json
 import math
 from dataclasses import dataclass, field
 
-import control as ct
 import numpy as np
-
-from .lti import ss_to_dict, zpk_data
 
 __all__ = [
     "Design",
     "OPTIMAL",
     "INACCURATE",
+    "UNCERTIFIED",
+    "VIOLATED",
     "INFEASIBLE",
     "UNSTABLE",
     "SOLVER_ERROR",
     "TIMEOUT",
     "SOLUTION_PRESENT",
     "STATUSES",
+    "clean",
+    "format_q",
 ]
 
 OPTIMAL = "optimal"
-INACCURATE = "optimal_inaccurate"
+INACCURATE = "optimal_inaccurate"  # certified Q; the route itself did not fully converge
+UNCERTIFIED = "uncertified"  # a Q, but a reported cost rests on a grid value only
+VIOLATED = "constraint_violated"  # a Q that breaks a condition the problem states
 INFEASIBLE = "infeasible"
 UNSTABLE = "unstable"
 SOLVER_ERROR = "solver_error"
 TIMEOUT = "timeout"
-STATUSES = {OPTIMAL, INACCURATE, INFEASIBLE, UNSTABLE, SOLVER_ERROR, TIMEOUT}
-SOLUTION_PRESENT = {OPTIMAL, INACCURATE}
+STATUSES = {OPTIMAL, INACCURATE, UNCERTIFIED, VIOLATED, INFEASIBLE, UNSTABLE, SOLVER_ERROR,
+            TIMEOUT}
+SOLUTION_PRESENT = {OPTIMAL, INACCURATE}  # a certified Q that meets the problem's conditions
+# the JSON keys renamed in 0.2, written beside the new ones for one release
+JSON_ALIASES = {"eq30": "eq31", "eq18": "rs:W_T"}
 
 
-def _clean(x):
+def clean(x):
     """JSON-safe copy: numpy scalars to float, NaN/inf to None, tuples to lists."""
     if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
+        return {str(k): clean(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
+        return [clean(v) for v in x]
     if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
+        return clean(x.tolist())
     if isinstance(x, (bool, np.bool_)):
         return bool(x)
     if isinstance(x, (int, np.integer)):
         return int(x)
     if isinstance(x, (float, np.floating)):
         return float(x) if math.isfinite(float(x)) else None
+    if isinstance(x, complex):
+        return [x.real, x.imag]
     return x
 
 
@@ -54,28 +67,70 @@ def _roots(r) -> list:
     return [[float(np.real(z)), float(np.imag(z))] for z in np.atleast_1d(r)]
 
 
+def _signed(x: float) -> str:
+    return f"+ {x:.6g}" if x >= 0 else f"- {-x:.6g}"
+
+
+def _fmt_root(r: complex, var: str) -> str:
+    if abs(r.imag) > 1e-12 * max(1.0, abs(r)):
+        return f"({var}^2 {_signed(-2 * r.real)} {var} {_signed(abs(r) ** 2)})"
+    if r.real == 0:
+        return var
+    return f"({var} {_signed(-r.real)})"
+
+
+def _factors(roots, var) -> str:
+    """The factors of the roots, conjugate pairs as quadratics, repeats as powers."""
+    from .lti import pair_roots
+
+    texts = [_fmt_root(complex(g[0]), var) for g in
+             sorted(pair_roots(roots), key=lambda g: abs(g[0]))]
+    out, i = [], 0
+    while i < len(texts):
+        j = i
+        while j + 1 < len(texts) and texts[j + 1] == texts[i]:
+            j += 1
+        out.append(texts[i] if j == i else f"{texts[i]}^{j - i + 1}")
+        i = j + 1
+    return " ".join(out)
+
+
+def format_q(Q) -> str:
+    """Q in factored form, ``k (s - z)... / ((s - p)...)`` (z for a discrete Q)."""
+    import control as ct
+
+    from .lti import zpk_data
+
+    z, p, k = zpk_data(Q)
+    var = "z" if ct.isdtime(Q, strict=True) else "s"
+    num = _factors(z, var)
+    den = _factors(p, var)
+    return f"{k:.6g}{' ' + num if num else ''} / ({den or '1'})"
+
+
 @dataclass(frozen=True)
 class Design:
-    """A Q-filter design, with everything reported about it certified.
+    """A Q-filter design, with everything reported about it certified or labelled.
 
     Attributes
     ----------
     problem : str
         Name of the problem.
     method : str
-        ``"hinf"`` or ``"socp"``.
+        ``"hinf"``, ``"socp"`` or ``"nehari"``.
     status : str
-        One of :data:`STATUSES`; only :data:`SOLUTION_PRESENT` carry a Q.
+        One of :data:`STATUSES`; :data:`SOLUTION_PRESENT` carry a certified, admissible Q.
     Q : control.StateSpace or None
         The Q filter (continuous, or discrete with ``Q.dt``).
     gamma : float or None
         The method's own objective (hinfsyn's gamma; the SOCP's grid value).
     verified_gamma : float or None
-        Exact H-infinity norm of the returned Q's eq. (35) cost, stability checked first.
-    gamma_lower_bound : float
-        A bound no admissible Q can beat (:func:`qdesign.verify.gamma_lower_bound`).
+        The objective's cost of the returned Q: an exact H-infinity norm (continuous Q) or a
+        rigorous upper bound (discrete Q) when ``certified``; otherwise a grid value.
+    gamma_lower_bound : float or None
+        A bound no admissible Q can beat, where one applies.
     constraints : dict[str, float]
-        Certified norms of each cost (``eq29``, ``eq34``, ``eq35``, ...).
+        Value of each cost (``eq29``, ``eq34``, ``eq35``, ``rs:<name>``, ...).
     stable : bool
         Q is stable.
     relative_degree : int or None
@@ -83,69 +138,187 @@ class Design:
     solve_time_s : float
         Wall time of the whole design call, certification included.
     info : dict
-        Method details (rcond for hinfsyn; grid, iterations and solver status for socp).
+        Method details; ``info["certificates"]`` holds each cost's certificate and method
+        (``exact``, ``bound``, ``data`` or ``grid``).
+    certified : bool
+        Every reported cost rests on a certificate (no grid value among them).
+    problem_data : dict
+        The problem file as validated, so that the JSON is self-contained.
     """
 
     problem: str
     method: str
     status: str
-    Q: ct.StateSpace | None
+    Q: object
     gamma: float | None
     verified_gamma: float | None
-    gamma_lower_bound: float
+    gamma_lower_bound: float | None
     constraints: dict = field(default_factory=dict)
     stable: bool = False
     relative_degree: int | None = None
     solve_time_s: float = 0.0
     info: dict = field(default_factory=dict)
+    certified: bool = False
+    problem_data: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def order(self) -> int:
         """Number of states of Q (0 when there is none)."""
         return 0 if self.Q is None else int(self.Q.nstates)
 
+    @property
+    def gap(self) -> float | None:
+        """``verified_gamma / gamma_lower_bound - 1`` where a valid bound applies."""
+        if self.verified_gamma is None or not self.gamma_lower_bound or not self.certified:
+            return None
+        return self.verified_gamma / self.gamma_lower_bound - 1.0
+
+    def cost_method(self, key: str) -> str | None:
+        """How the value of ``key`` was obtained: ``exact``, ``bound``, ``data`` or ``grid``."""
+        c = self.info.get("certificates", {}).get(key)
+        return None if c is None else c.get("method")
+
+    def _gamma_line(self) -> str:
+        lb = self.gamma_lower_bound
+        bound = f"lower bound = {lb:.6g}" if lb is not None else "lower bound: none applies"
+        gap = f" (gap {self.gap:.3g})" if self.gap is not None else ""
+        own = f"method's gamma = {self.gamma:.6g}; " if self.gamma is not None else ""
+        if self.certified:
+            return f"  verified gamma (certified) = {self.verified_gamma:.6g}; {own}{bound}{gap}"
+        return (f"  gamma (grid value, not certified) = {self.verified_gamma:.6g}; {own}"
+                f"{bound}")
+
     def __str__(self) -> str:
+        import control as ct
+
         lines = [f"{self.method} design on '{self.problem}': {self.status}"]
+        if self.info.get("status_reason"):
+            lines.append(f"  reason: {self.info['status_reason']}")
         if self.Q is not None:
             dt = "continuous" if not ct.isdtime(self.Q, strict=True) else f"dt = {self.Q.dt:g} s"
             lines.append(f"  Q: order {self.order}, relative degree {self.relative_degree}, "
                          f"{'stable' if self.stable else 'UNSTABLE'}, {dt}, "
                          f"Q(0) = {float(np.real(ct.dcgain(self.Q))):.6g}")
+            lines.append(f"  Q = {format_q(self.Q)}")
         if self.verified_gamma is not None:
-            lines.append(f"  verified gamma (certified) = {self.verified_gamma:.6g}; "
-                         f"method's gamma = {self.gamma:.6g}; lower bound = "
-                         f"{self.gamma_lower_bound:.6g}")
+            lines.append(self._gamma_line())
         for k, v in self.constraints.items():
-            lines.append(f"  {k} = {v:.6g}" if v is not None else f"  {k}: n/a")
+            method = self.cost_method(k)
+            tag = "" if method in (None, "exact", "bound", "data") else " (grid value, not " \
+                                                                        "certified)"
+            lines.append(f"  {k} = {v:.6g}{tag}" if v is not None else f"  {k}: n/a")
         for note in self.info.get("notes", []):
             lines.append(f"  note: {note}")
         lines.append(f"  solve time {self.solve_time_s:.3f} s")
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
-        """The public JSON contract as a dict (no NaN: missing values are None)."""
+        """The public JSON contract as a dict (no NaN: missing values are None).
+
+        ``constraints`` carries every cost under its key, and for one release also under
+        the former keys of :data:`JSON_ALIASES` (``eq30`` for ``eq31``, ``eq18`` for
+        ``rs:W_T``); ``constraint_methods`` says how each was obtained.
+        """
+        import control as ct
+
+        from .lti import ss_to_dict, zpk_data
+
         q = q_ss = None
         if self.Q is not None:
             z, p, k = zpk_data(self.Q)
             dt = None if not ct.isdtime(self.Q, strict=True) else float(self.Q.dt)
             q = {"zeros": _roots(z), "poles": _roots(p), "gain": float(k), "dt": dt}
             q_ss = ss_to_dict(self.Q)
-        return _clean({
+        constraints = dict(self.constraints)
+        for old, new in JSON_ALIASES.items():
+            if new in constraints:
+                constraints[old] = constraints[new]
+        return clean({
             "problem": self.problem,
             "method": self.method,
             "status": self.status,
+            "certified": self.certified,
             "gamma": self.gamma,
             "verified_gamma": self.verified_gamma,
             "gamma_lower_bound": self.gamma_lower_bound,
+            "gap": self.gap,
             "q": q,
             "q_ss": q_ss,
-            "constraints": self.constraints,
+            "constraints": constraints,
+            "constraint_methods": {k: self.cost_method(k) for k in self.constraints},
+            "key_aliases": {old: new for old, new in JSON_ALIASES.items() if new in
+                            self.constraints},
             "stable": self.stable,
             "relative_degree": self.relative_degree,
+            "order": self.order,
             "solve_time_s": self.solve_time_s,
             "info": self.info,
+            "problem_data": self.problem_data,
         })
 
     def to_json(self, **kwargs) -> str:
         """JSON text of :meth:`to_dict` (full float precision, ``allow_nan=False``)."""
         return json.dumps(self.to_dict(), allow_nan=False, **kwargs)
+
+    @classmethod
+    def from_json(cls, path) -> Design:
+        """A design read back from the JSON :meth:`to_json` wrote (``qdesign design --json``).
+
+        The problem it was designed for travels inside the JSON (``problem_data``) and is
+        validated again; Q is rebuilt from ``q_ss`` at full precision.
+
+        Raises
+        ------
+        ProblemError
+            If the file is not a qdesign design JSON or its problem does not validate.
+        """
+        from .errors import ProblemError
+        from .io import read_text
+
+        text = read_text(path, "design JSON")
+        try:
+            d = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ProblemError(f"{path} is not JSON ({exc.msg} at line {exc.lineno})") from None
+        return cls.from_dict(d, source=str(path))
+
+    @classmethod
+    def from_dict(cls, d: dict, source: str = "design") -> Design:
+        """Inverse of :meth:`to_dict` (see :meth:`from_json`)."""
+        from .errors import ProblemError
+        from .lti import ss_from_dict
+
+        need = ("method", "status", "q_ss", "q", "problem_data", "constraints")
+        if not isinstance(d, dict) or any(k not in d for k in need):
+            raise ProblemError(f"{source} is not a qdesign design JSON (it needs "
+                               f"{', '.join(need)})")
+        if d["q_ss"] is None:
+            raise ProblemError(f"{source} holds no Q (status {d['status']})")
+        try:
+            Q = ss_from_dict(d["q_ss"], d["q"].get("dt"))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ProblemError(f"{source}: q_ss is not a state-space system ({exc})") from None
+        constraints = {k: v for k, v in d["constraints"].items() if k not in JSON_ALIASES}
+        return cls(problem=d.get("problem", "problem"), method=d["method"], status=d["status"],
+                   Q=Q, gamma=d.get("gamma"), verified_gamma=d.get("verified_gamma"),
+                   gamma_lower_bound=d.get("gamma_lower_bound"), constraints=constraints,
+                   stable=bool(d.get("stable")), relative_degree=d.get("relative_degree"),
+                   solve_time_s=float(d.get("solve_time_s") or 0.0), info=d.get("info") or {},
+                   certified=bool(d.get("certified")), problem_data=d["problem_data"])
+
+    def problem_object(self):
+        """The :class:`qdesign.Problem` this design was made for (from ``problem_data``)."""
+        from .problem import problem_from_dict
+
+        return problem_from_dict(self.problem_data, name=self.problem, source="design JSON")
+
+    def discretize(self, dt: float, *, problem=None):
+        """The filters the DOB runs at sample time ``dt``: see :func:`qdesign.discrete.discretize`.
+
+        Returns
+        -------
+        qdesign.discrete.DiscreteDOB
+        """
+        from .discrete import discretize
+
+        return discretize(problem or self.problem_object(), self.Q, dt)

@@ -1,9 +1,10 @@
 """The convex route: Q as a basis expansion, the weighted constraints as an SOCP on a grid.
 
 Q itself is the free, stable parameter of the DOB, and every cost of the paper is affine in
-Q at each frequency, so eq. (35) and its relatives are second-order cones there; no pseudo
-open loop (eq. 26) is needed. The grid solution is certified off the grid (exact norms of
-the realised Q) and the grid is refined at the peaks until grid and certificate agree.
+Q at each frequency (:mod:`qdesign.costs`), so eq. (35) and its relatives are second-order
+cones there; no pseudo open loop (eq. 26) is needed. The grid solution is certified off the
+grid (exact norms of the realised Q, or a rigorous bound for a discrete one) and the grid is
+refined at the peaks until grid and certificate agree.
 """
 
 from __future__ import annotations
@@ -14,36 +15,66 @@ import time
 import numpy as np
 
 from .basis import fir_basis, kautz_basis, kautz_basis_discrete, laguerre_basis, poles_basis
-from .convex import Term, solve_socp
+from .cone import orthonormalize
+from .costs import costs_for, resolve_key
 from .errors import ProblemError
 from .grid import band_rad_s, log_grid, refine
-from .lti import freqresp, is_stable, relative_degree
-from .result import INFEASIBLE, SOLUTION_PRESENT, Design
-from .verify import certify, gamma_lower_bound
+from .lti import is_stable, relative_degree
+from .options import SocpOptions, check_count, check_positive
+from .result import (
+    INACCURATE,
+    INFEASIBLE,
+    OPTIMAL,
+    SOLUTION_PRESENT,
+    SOLVER_ERROR,
+    UNCERTIFIED,
+    UNSTABLE,
+    VIOLATED,
+    Design,
+)
+from .solvers import solve
+from .threads import blas_threads
+from .verify import asymptotic_bounds, certify
 
-__all__ = ["design_socp", "make_basis", "auto_pole", "GridSOCP", "FORMULATIONS", "BASES",
-           "DEFAULT_ORDER", "DEFAULT_GRID_POINTS"]
+__all__ = ["design_socp", "design_on_basis", "make_basis", "auto_pole", "GridSOCP",
+           "FORMULATIONS", "BASES", "DEFAULT_ORDER", "MAX_ORDER", "Formulation", "realize"]
 
 BASES = ("poles", "laguerre", "kautz", "fir")
-# eq35: the stacked cost (default); separate: eqs. (29) and (34) each <= gamma or hard <= 1;
-# closed_loop: eqs. (27) and (30)-(31) directly, with L fixed (S_clo, T_clo affine in Q).
-# pointwise: eq. (27) and the tightest W_MD that eq. (33) allows, |Q| <= |(1+L)/W_M| - |L|,
-# used on the grid as a frequency-wise weight with no rational fit.
-FORMULATIONS = ("eq35", "separate", "closed_loop", "pointwise")
 DEFAULT_ORDER = {"poles": 24, "laguerre": 32, "kautz": 32, "fir": 64}
-DEFAULT_GRID_POINTS = 400
-KAUTZ_ZETA = 0.7
-# Decades the default basis poles extend beyond the problem's corner frequencies.
-POLE_DECADES_LO, POLE_DECADES_HI = 1.0, 3.0
+# Largest basis size (free coefficients): the SOCP's memory grows with order x grid points.
+MAX_ORDER = 1024
 
 
-def _corners(problem):
-    lo, hi = band_rad_s(problem, margin_decades=0.0)
-    return lo, hi
+@dataclasses.dataclass(frozen=True)
+class Formulation:
+    """Which costs a formulation minimises (``<= gamma``) and which it holds (``<= 1``).
+
+    Attributes
+    ----------
+    objective : tuple of str
+        Cost keys bounded by gamma (the objective is the largest of them).
+    hard : tuple of str
+        Cost keys held ``<= 1`` by the formulation itself.
+    doc : str
+    """
+
+    objective: tuple
+    hard: tuple = ()
+    doc: str = ""
+
+
+FORMULATIONS = {
+    "eq35": Formulation(("eq35",), doc="the stacked cost of eq. (35), as hinfsyn solves it"),
+    "separate": Formulation(("eq29", "eq34"), doc="eqs. (29) and (34), each <= gamma or hard"),
+    "closed_loop": Formulation(("eq27", "eq31"), doc="eqs. (27) and (30)-(31) directly, L "
+                               "fixed: S_clo and T_clo are affine in Q"),
+    "pointwise": Formulation(("eq27",), ("eq32",), doc="eq. (27) with the bound of eq. (32), "
+                             "|Q| <= |W_M^-1 (1+L)| - |L|, as a frequency-wise weight"),
+}
 
 
 def make_basis(problem, family: str = "poles", order: int | None = None, dt: float | None = None,
-               pole: float | None = None):
+               pole: float | None = None, options: SocpOptions | None = None):
     """The basis a design uses, with automatic poles from the problem's corner frequencies.
 
     Parameters
@@ -52,28 +83,32 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
     family : str
         One of :data:`BASES`.
     order : int, optional
-        Number of basis functions (default :data:`DEFAULT_ORDER`).
+        Number of basis functions (default :data:`DEFAULT_ORDER`), at most :data:`MAX_ORDER`.
     dt : float, optional
         Sample time (s) for a discrete design (``fir`` always is; ``laguerre`` and ``kautz``
         may be).
     pole : float, optional
         Laguerre / Kautz pole modulus in rad/s (default: :func:`auto_pole`).
+    options : SocpOptions, optional
 
     Returns
     -------
     qdesign.basis.Basis
-        Continuous bases have the relative degree of ``P_n`` (and of W_MD's excess);
-        discrete ones one sample of delay (that of a ZOH-discretised ``P_n``).
+        Continuous bases have the relative degree of admissible Qs
+        (:attr:`Problem.q_relative_degree`); discrete ones one sample of delay (that of a
+        ZOH-discretised ``P_n``).
     """
+    opt = options or problem.options.socp
     if family not in BASES:
         raise ProblemError(f"unknown basis {family!r}; choose from {', '.join(BASES)}")
-    n = int(order or DEFAULT_ORDER[family])
-    if n < 1:
-        raise ProblemError(f"order must be at least 1, got {n}")
-    if pole is not None and not (np.isfinite(pole) and pole > 0):
-        raise ProblemError(f"pole must be a positive frequency in rad/s, got {pole}")
-    r = max(problem.relative_degree, -relative_degree(problem.W_MD), 1)
-    lo, hi = _corners(problem)
+    n = check_count(DEFAULT_ORDER[family] if order is None else order, "order",
+                    upper=MAX_ORDER)
+    if dt is not None:
+        dt = check_positive(dt, "dt", upper=10.0)
+    if pole is not None:
+        pole = check_positive(pole, "pole (rad/s)")
+    r = problem.q_relative_degree
+    lo, hi = band_rad_s(problem, margin_decades=0.0)
     if family == "fir":
         if dt is None:
             raise ProblemError("the fir basis is discrete: give --dt SECONDS")
@@ -82,22 +117,23 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
         if dt is not None:
             raise ProblemError("the poles basis is continuous; discrete designs use fir, "
                                "laguerre or kautz")
-        return poles_basis(lo / 10**POLE_DECADES_LO, hi * 10**POLE_DECADES_HI, n, r)
+        return poles_basis(lo / 10**opt.pole_decades_lo, hi * 10**opt.pole_decades_hi, n, r)
     if dt is not None and pole is not None and not pole < np.pi / dt:
         raise ProblemError(f"pole {pole:g} rad/s is above Nyquist ({np.pi / dt:g} rad/s)")
-    a = pole if pole is not None else auto_pole(problem, family, dt)
-    return _family(family, a, n, r, dt)
+    a = pole if pole is not None else auto_pole(problem, family, dt, opt)
+    return _family(family, a, n, r, dt, opt.kautz_zeta)
 
 
-def _family(family, a, n, r, dt):
+def _family(family, a, n, r, dt, zeta):
     if family == "laguerre":
         return laguerre_basis(float(np.exp(-a * dt)), n, 1, dt) if dt else laguerre_basis(a, n, r)
     if dt:
-        return kautz_basis_discrete(a, KAUTZ_ZETA, n, dt)
-    return kautz_basis(a, KAUTZ_ZETA, n, r)
+        return kautz_basis_discrete(a, zeta, n, dt)
+    return kautz_basis(a, zeta, n, r)
 
 
-def auto_pole(problem, family: str, dt: float | None = None) -> float:
+def auto_pole(problem, family: str, dt: float | None = None,
+              options: SocpOptions | None = None) -> float:
     """Laguerre / Kautz pole (rad/s): the best of a few multiples of the weights' crossover.
 
     Candidates are ``{0.5, 1, 2, 4, 8} x`` the frequency where ``|W_PD| = |W_MD|`` (below
@@ -106,8 +142,9 @@ def auto_pole(problem, family: str, dt: float | None = None) -> float:
     """
     from .grid import weight_crossover_rad_s
 
+    opt = options or problem.options.socp
     w_c = weight_crossover_rad_s(problem)
-    r = max(problem.relative_degree, -relative_degree(problem.W_MD), 1)
+    r = problem.q_relative_degree
     lo, hi = band_rad_s(problem)
     if dt:
         hi = np.pi / dt
@@ -117,91 +154,65 @@ def auto_pole(problem, family: str, dt: float | None = None) -> float:
         a = m * w_c
         if dt and not a < 0.5 * np.pi / dt:
             continue
-        res = GridSOCP(problem, _family(family, a, 16, r, dt), omega).solve()
+        res = GridSOCP(problem, _family(family, a, 16, r, dt, opt.kautz_zeta), omega,
+                       options=opt).solve()
         if res.gamma is not None and res.status in SOLUTION_PRESENT and res.gamma < best[0]:
             best = (res.gamma, a)
     return float(best[1])
 
 
-def _terms(problem, phi, omega, formulation, hard):
-    """Constraint terms of a formulation on the grid (complex affine maps of theta)."""
-    wpd = freqresp(problem.W_PD, omega)
-    wmd = freqresp(problem.W_MD, omega)
-    zero = np.zeros_like(wpd)
-    if formulation == "eq35":
-        terms = [Term("eq35", [wpd, zero], [-wpd[:, None] * phi, wmd[:, None] * phi])]
-    elif formulation == "separate":
-        terms = [Term("eq29", [wpd], [-wpd[:, None] * phi], hard="eq29" in hard),
-                 Term("eq34", [zero], [wmd[:, None] * phi], hard="eq34" in hard)]
-    elif formulation in ("closed_loop", "pointwise"):
-        L = problem.L
-        if L is None or "W_P" not in problem.weights or "W_M" not in problem.weights:
-            raise ProblemError("the closed_loop formulation needs a controller (or [loop]) and "
-                               "the weights W_P and W_M")
-        lw = freqresp(L, omega)
-        s_cl = 1.0 / (1.0 + lw)
-        wp = freqresp(problem.weights["W_P"], omega) * s_cl
-        wm = freqresp(problem.weights["W_M"], omega) * s_cl
-        # eq. (27): W_P (1 - Q)/(1 + L); eq. (31): W_M (L + Q)/(1 + L), affine in Q
-        terms = [Term("eq27", [wp], [-wp[:, None] * phi], hard="eq27" in hard)]
-        if formulation == "closed_loop":
-            terms.append(Term("eq30", [wm * lw], [wm[:, None] * phi], hard="eq30" in hard))
-        else:
-            # eq. (32) pointwise: |Q| <= |W_M^-1 (1 + L)| - |L| implies eq. (31) <= 1
-            from .dob import eq33_bound
+def _plan(problem, formulation: str, hard) -> tuple[list, list]:
+    """``(objective keys, hard keys)`` of a formulation with the user's ``hard`` moved over.
 
-            rhs = eq33_bound(problem.weights["W_M"], L, omega)
-            w33 = np.where(rhs > 0, 1.0 / np.maximum(rhs, 1e-300), np.inf)
-            terms.append(Term("eq30", [zero], [w33[:, None] * phi], hard=True))
-    else:
+    Every condition of the problem (``rs:W_T``, each plant and measurement) is hard.
+    """
+    if formulation not in FORMULATIONS:
         raise ProblemError(f"unknown formulation {formulation!r}; choose from "
                            f"{', '.join(FORMULATIONS)}")
-    # closed-loop costs asked for as hard constraints of another formulation (e.g. eq35 with
-    # eq. (31) held directly): S_clo and T_clo are affine in Q with L fixed
-    names = {t.name for t in terms}
-    for extra in [h for h in hard if h in ("eq27", "eq30") and h not in names]:
-        L = problem.L
-        key = "W_P" if extra == "eq27" else "W_M"
-        if L is None or key not in problem.weights:
-            raise ProblemError(f"--hard {extra} needs a controller (or [loop]) and {key}")
-        lw = freqresp(L, omega)
-        wgt = freqresp(problem.weights[key], omega) / (1.0 + lw)
-        if extra == "eq27":
-            terms.append(Term("eq27", [wgt], [-wgt[:, None] * phi], hard=True))
+    costs = costs_for(problem)
+    f = FORMULATIONS[formulation]
+    requested = [resolve_key(h) for h in hard]
+    for key in [*f.objective, *f.hard, *requested]:
+        if key not in costs:
+            from .costs import REGISTRY
+
+            c = REGISTRY.get(key)
+            if c is None:
+                raise ProblemError(f"--hard {key}: not a cost qdesign knows")
+            raise ProblemError(f"the {formulation} formulation's {key} needs {c.needs}")
+    objective = [k for k in f.objective if k not in requested]
+    hard_keys = list(dict.fromkeys([*f.hard, *requested]))
+    hard_keys += [k for k, c in costs.items() if c.condition and k not in hard_keys]
+    bad = [k for k in requested if costs[k].condition or k == "eq35"]
+    if bad:
+        raise ProblemError(f"--hard {', '.join(bad)}: not a cost a formulation can hold <= 1")
+    return objective, hard_keys
+
+
+def _terms(problem, phi, omega, objective, hard_keys, basis):
+    """The cones on the grid: objective costs ``<= gamma``, hard ones ``<= 1``."""
+    costs = costs_for(problem)
+    terms = [costs[k].term(problem, phi, omega, False) for k in objective]
+    for k in hard_keys:
+        c = costs[k]
+        if c.is_data:  # measured costs live on their own frequencies, not on the grid
+            w = c.points(problem)[0]
+            if basis.dt:
+                w = w[w <= np.pi / basis.dt]
+            terms.append(c.term(problem, basis.evaluate(w), w, True))
         else:
-            terms.append(Term("eq30", [wgt * lw], [wgt[:, None] * phi], hard=True))
-    unknown = [h for h in hard if h not in {t.name for t in terms}]
-    if unknown:
-        raise ProblemError(f"--hard {', '.join(unknown)}: not a cost of the {formulation} "
-                           "formulation")
-    if "W_T" in problem.weights:
-        wt = freqresp(problem.weights["W_T"], omega)
-        terms.append(Term("eq18", [zero], [wt[:, None] * phi], hard=True))
-    for name, _, Delta in problem.plants:  # multi-model: |Delta_i Q| <= 1 for every plant
-        dw = freqresp(Delta, omega)
-        terms.append(Term(f"rs:{name}", [zero], [dw[:, None] * phi], hard=True))
+            terms.append(c.term(problem, phi, omega, True))
     return terms
 
 
-def _infeasibility_reason(problem, terms, lb, omega=None) -> str | None:
-    """Name a hard constraint that no strictly proper Q can meet, from the asymptotes."""
-    for t in terms:
-        if t.hard and omega is not None and t.matrices and not np.all(
-                np.isfinite(t.matrices[0])):
-            bad = omega[~np.all(np.isfinite(t.matrices[0]), axis=1)] / (2 * np.pi)
-            return (f"{t.name}: eq. (32) has no solution at {bad.min():.4g} to {bad.max():.4g} "
-                    "Hz, where |W_M^-1 (1 + L)| - |L| <= 0")
-        if not t.hard:
-            continue
-        if t.name == "eq29" and lb["eq29_asymptotic"] > 1:
-            return (f"eq29 <= 1 is infeasible: every strictly proper Q has ||W_PD (1-Q)|| >= "
-                    f"|W_PD(inf)| = {lb['eq29_asymptotic']:.6g}")
-        if t.name == "eq27":
-            wp_inf = abs(freqresp(problem.weights["W_P"], np.array([1e12]))[0])
-            l_inf = abs(freqresp(problem.L, np.array([1e12]))[0])
-            if wp_inf / (1 + l_inf) > 1:
-                return (f"eq27 <= 1 is infeasible: |W_P(inf)| / |1 + L(inf)| = "
-                        f"{wp_inf / (1 + l_inf):.6g} > 1 for every strictly proper Q")
+def _infeasibility_reason(problem, hard_keys) -> str | None:
+    """A hard constraint that no strictly proper Q can meet, from the asymptotes."""
+    costs = costs_for(problem)
+    for k in hard_keys:
+        if costs[k].infeasible is not None:
+            reason = costs[k].infeasible(problem)
+            if reason:
+                return reason
     return None
 
 
@@ -209,10 +220,10 @@ class GridSOCP:
     """The grid SOCP of one basis on one grid, kept for fast re-solves with new weights.
 
     The basis is evaluated and orthonormalised once; :meth:`solve` only re-evaluates the
-    weights (polynomials on the grid), re-assembles the cones and calls Clarabel. This is
-    the tool for sweeps over weight parameters; its results are grid values, not
-    certificates (certify a chosen design with :func:`qdesign.certify` or re-run
-    :func:`design_socp`).
+    weights, re-assembles the cones and calls the same solve path as :func:`design_socp`
+    (with its retry). This is the tool for sweeps over weight parameters; its results are
+    grid values, not certificates (certify a chosen design with :func:`qdesign.certify` or
+    re-run :func:`design_socp`).
 
     Parameters
     ----------
@@ -221,6 +232,7 @@ class GridSOCP:
     omega : array_like
         Grid in rad/s.
     formulation, hard, q0 : as in :func:`design_socp`.
+    options : SocpOptions, optional
 
     Examples
     --------
@@ -231,49 +243,182 @@ class GridSOCP:
     5.051
     """
 
-    def __init__(self, problem, basis, omega, formulation: str = "eq35", hard=(), q0=False):
-        from .convex import orthonormalize
-
+    def __init__(self, problem, basis, omega, formulation: str = "eq35", hard=(), q0=False,
+                 options: SocpOptions | None = None):
         self.problem, self.basis = problem, basis
+        self.options = options or problem.options.socp
         self.omega = np.asarray(omega, float)
-        self.formulation, self.hard = formulation, tuple(hard)
+        self.objective, self.hard_keys = _plan(problem, formulation, hard)
         self.phi = basis.evaluate(self.omega)
         self.T, self.keep = orthonormalize(self.phi)
-        self.equalities = [(basis.dc_row(), 1.0)] if q0 else []
+        self.equalities = list(basis.equalities) + ([(basis.dc_row(), 1.0)] if q0 else [])
 
     def solve(self, **weights):
         """Solve with some weights replaced (``W_PD=..., W_MD=...`` as transfer functions).
 
         Returns
         -------
-        qdesign.convex.SOCPResult
+        qdesign.solvers.SOCPResult
         """
-        from .convex import _solve_clarabel
-
         problem = self.problem
         if weights:
             unknown = set(weights) - set(problem.weights)
             if unknown:
                 raise ProblemError(f"unknown weights: {', '.join(sorted(unknown))}")
             problem = dataclasses.replace(problem, weights={**problem.weights, **weights})
-        t0 = time.perf_counter()
-        terms = _terms(problem, self.phi, self.omega, self.formulation, self.hard)
-        mapped, x, info = _solve_clarabel(terms, self.T, self.keep, self.equalities, 1.0, {})
-        theta = None
-        if x is not None:
-            theta = np.zeros(self.basis.size)
-            theta[self.keep] = self.T @ x[:-1]
-        gamma = float(x[-1]) if x is not None else None
-        from .convex import SOCPResult
+        terms = _terms(problem, self.phi, self.omega, self.objective, self.hard_keys,
+                       self.basis)
+        with blas_threads():
+            return solve(terms, self.basis.size, T=self.T, keep=self.keep,
+                         equalities=self.equalities, solver_options=self.options.solver_options,
+                         backend=self.options.backend)
 
-        return SOCPResult(mapped, theta, gamma, info["status"], time.perf_counter() - t0, info)
+
+def realize(b, theta):
+    """Q of the coefficients ``theta``, with a basis' equalities held exactly.
+
+    A fixed-pole basis holds the relative degree by equalities, which the solver meets only to
+    its accuracy: the coefficients are projected onto them, and the spurious zeros near
+    infinity that rounding leaves are dropped (the realisation then has the relative degree
+    structurally; the certificate is of this Q).
+    """
+    if not b.equalities:
+        return b.realize(theta)
+    from .lti import zpk_data, zpk_to_ss
+
+    E = np.array([row for row, _ in b.equalities])
+    v = np.array([val for _, val in b.equalities])
+    theta = theta - E.T @ np.linalg.lstsq(E @ E.T, E @ theta - v, rcond=None)[0]
+    Q = b.realize(theta)
+    z, p, _ = zpk_data(Q)
+    r = b.relative_degree
+    keep = np.sort_complex(z[np.argsort(np.abs(z))[:max(p.size - r, 0)]]) if z.size else z
+    gain = float((Q.C @ np.linalg.matrix_power(Q.A, r - 1) @ Q.B)[0, 0])
+    return zpk_to_ss(keep, p, gain)
+
+
+def _design_grid(problem, b, n_grid):
+    """The initial grid: the problem's band, widened to the basis' poles (or to Nyquist)."""
+    lo, hi = band_rad_s(problem)
+    if b.dt:
+        hi = np.pi / b.dt
+        lo = min(lo, hi / 1e6)
+    else:
+        p = np.abs(b.poles[np.abs(b.poles) > 0])
+        if p.size:
+            lo, hi = min(lo, p.min() / 100), max(hi, p.max() * 100)
+    return log_grid(lo, hi, n_grid), lo, hi
+
+
+def _check_certified(certs, objective, hard_keys, gamma, tol, costs):
+    """Costs whose certificate exceeds the grid value (objective) or 1 (hard) beyond ``tol``."""
+    def cert_of(k):
+        return certs[costs[k].certified_by or k]
+
+    excess = [k for k in objective if cert_of(k).norm > gamma * (1 + tol)]
+    excess += [k for k in hard_keys if cert_of(k).norm > 1 + tol]
+    return excess
+
+
+def _solve_on(problem, b, omega, objective, hard_keys, eqs, opt, working=None):
+    """One SOCP on ``omega`` (or, with the exchange scheme, on its working subset)."""
+    phi = b.evaluate(omega)
+    terms = _terms(problem, phi, omega, objective, hard_keys, b)
+    T, keep = orthonormalize(phi)
+    if working is not None:
+        costs = costs_for(problem)
+        terms = [t if costs[t.name].is_data else t.select(working) for t in terms]
+    return solve(terms, b.size, T=T, keep=keep, equalities=eqs,
+                 solver_options=opt.solver_options, backend=opt.backend), phi
+
+
+def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step):
+    """The exchange (active-set) scheme: solve on a coarse subset, add the violated points.
+
+    The answer is that of the full grid: the loop ends only when no point of the full grid
+    violates the subset's solution beyond the solver's accuracy.
+    """
+    n = omega.size
+    working = np.unique(np.linspace(0, n - 1, min(n, max(400, opt.exchange_min_points // 4)))
+                        .astype(int))
+    res = None
+    for rounds in range(1, 31):
+        res, phi = _solve_on(problem, b, omega, objective, hard_keys, eqs, opt, working)
+        if res.status not in SOLUTION_PRESENT:
+            break
+        q = phi @ res.theta
+        costs = costs_for(problem)
+        viol = np.zeros(n, bool)
+        for k in objective:
+            viol |= costs[k].on_grid(problem, q, omega) > res.gamma * (1 + 1e-7)
+        for k in hard_keys:
+            if not costs[k].is_data:
+                viol |= costs[k].on_grid(problem, q, omega) > 1 + 1e-7
+        viol[working] = False
+        step["exchange_rounds"] = rounds
+        step["working_points"] = int(working.size)
+        if not viol.any():
+            break
+        idx = np.flatnonzero(viol)
+        # the worst points, and their neighbours so that a peak is not chased point by point
+        add = np.unique(np.clip(np.concatenate([idx - 1, idx, idx + 1]), 0, n - 1))
+        working = np.union1d(working, add)
+    return res
+
+
+def _finish(problem, b, res, certs, objective, hard_keys, opt, info, t0):
+    """The Design, its status earned from the certified numbers."""
+    costs = costs_for(problem)
+    lb = info["gamma_lower_bound"]
+    elapsed = time.perf_counter() - t0
+    if not all(c.stable for c in certs.values()):
+        info["error"] = "the realised Q is unstable"
+        return Design(problem.name, "socp", UNSTABLE, None, res.gamma, None, lb["value"],
+                      solve_time_s=elapsed, info=info, problem_data=problem.data)
+    Q = info.pop("_Q")
+    v = max(certs[k].norm for k in objective) if objective else None
+    certified = all(c.certified for c in certs.values())
+    info["certificates"] = {k: c.to_dict() for k, c in certs.items()}
+    for k, c in certs.items():
+        if c.note and c.method not in ("bound",):
+            info["notes"].append(f"{k}: {c.note}")
+    info["grid_gap"] = v / res.gamma - 1.0 if (v is not None and res.gamma) else None
+    excess = _check_certified(certs, objective, hard_keys, res.gamma or np.inf, opt.tol, costs)
+    violated = [k for k in hard_keys if certs[costs[k].certified_by or k].norm > 1 + opt.tol]
+    info["within_tolerance"] = not excess
+    status = res.status
+    if violated:
+        status = VIOLATED
+        info["status_reason"] = ", ".join(
+            f"{k} = {certs[costs[k].certified_by or k].norm:.6g} > 1" for k in violated)
+    elif not certified:
+        status = UNCERTIFIED
+        info["status_reason"] = "a reported cost is a grid value, not certified: " + ", ".join(
+            k for k, c in certs.items() if not c.certified)
+    elif excess:
+        status = INACCURATE
+        info["status_reason"] = (f"certified value exceeds the grid value by more than "
+                                 f"{opt.tol:g} after {info['n_iterations']} refinements")
+    elif status == INACCURATE:
+        info["status_reason"] = ("the solver ended inaccurate (Clarabel 'AlmostSolved'); the "
+                                 "returned Q is certified all the same")
+    if v is None:
+        v = max(certs[k].norm for k in hard_keys)
+    return Design(
+        problem=problem.name, method="socp", status=status, Q=Q, gamma=res.gamma,
+        verified_gamma=v, gamma_lower_bound=lb["value"],
+        constraints={k: c.norm for k, c in certs.items()}, stable=is_stable(Q),
+        relative_degree=relative_degree(Q), solve_time_s=time.perf_counter() - t0, info=info,
+        certified=certified, problem_data=problem.data,
+    )
 
 
 def design_socp(problem, *, basis: str = "poles", order: int | None = None,
                 dt: float | None = None, formulation: str = "eq35", hard=(), q0: bool = False,
-                n_grid: int = DEFAULT_GRID_POINTS, tol: float = 1e-3, max_iter: int = 8,
-                pole: float | None = None, solver_options=None,
-                backend: str = "clarabel") -> Design:
+                n_grid: int | None = None, tol: float | None = None,
+                max_iter: int | None = None, pole: float | None = None, solver_options=None,
+                backend: str | None = None, max_order: int | None = None,
+                options: SocpOptions | None = None) -> Design:
     """Design Q as a basis expansion by an SOCP on a frequency grid, certified off the grid.
 
     Parameters
@@ -284,33 +429,34 @@ def design_socp(problem, *, basis: str = "poles", order: int | None = None,
     order : int, optional
         Number of basis functions.
     dt : float, optional
-        Sample time (s) for a discrete design (certified on the unit circle up to Nyquist).
+        Sample time (s) for a discrete design (certified by a rigorous bound up to Nyquist).
     formulation : str
-        ``eq35`` (default, the problem the paper solves with hinfsyn), ``separate``
-        (eqs. (29) and (34)), ``closed_loop`` (eqs. (27) and (30) with L fixed) or
-        ``pointwise`` (eq. (27) with the bound of eq. (32) as a frequency-wise weight on Q).
+        One of :data:`FORMULATIONS`: ``eq35`` (default, the problem the paper solves with
+        hinfsyn), ``separate``, ``closed_loop`` or ``pointwise``.
     hard : iterable of str
-        Costs of the formulation to hold as ``<= 1`` instead of ``<= gamma``.
+        Costs to hold as ``<= 1`` instead of ``<= gamma`` (or in addition to the objective).
     q0 : bool
         Impose ``Q(0) = 1`` (exact rejection of a constant disturbance).
-    n_grid : int
-        Points of the initial log grid.
-    tol : float
-        Largest relative excess of the certified value over the grid value (default 0.1%).
-    max_iter : int
-        Grid refinements before giving up on the tolerance.
+    n_grid, tol, max_iter, solver_options, backend :
+        Override the fields of ``options`` (:class:`qdesign.options.SocpOptions`).
     pole : float, optional
         Laguerre / Kautz pole (rad/s).
-    solver_options : dict, optional
-        Clarabel settings.
-    backend : str
-        ``"clarabel"`` (direct, default) or ``"cvxpy"`` (see :mod:`qdesign.convex`).
+    max_order : int, optional
+        Return a Q of at most this order (:func:`qdesign.loworder.design_low_order`).
+    options : SocpOptions, optional
+        Default: the problem's ``[design.socp]``.
 
     Returns
     -------
     Design
-        ``gamma`` is the grid optimum, ``verified_gamma`` the certified norm of the
-        objective's costs for the Q returned (the largest of the soft costs).
+        ``gamma`` is the grid optimum, ``verified_gamma`` the certified value of the
+        objective's costs for the Q returned (the largest of them).
+
+    Raises
+    ------
+    ProblemError
+        On a bad argument (order, grid size, tolerance, iteration count, basis, formulation,
+        a hard cost the problem cannot have).
 
     Notes
     -----
@@ -318,105 +464,98 @@ def design_socp(problem, *, basis: str = "poles", order: int | None = None,
     The robust-stability condition of the loop ``1 + Delta Q`` of eq. (17) with
     ``|Delta| <= |W_T|`` is ``||W_T Q|| < 1`` by the small-gain theorem; eq. (18) prints
     ``Q^-1``, which is not it. It is imposed whenever the problem has ``W_T``; each extra
-    plant ``P_i`` of the problem adds ``|Delta_i Q| <= 1`` with ``Delta_i = P_i/P_n - 1``.
+    plant ``P_i`` adds ``|Delta_i Q| <= 1`` with ``Delta_i = P_i/P_n - 1`` on the grid, and
+    each measurement the same at its own frequencies.
 
     Examples
     --------
     >>> from qdesign import load_problem
     >>> d = design_socp(load_problem("paper"))
-    >>> d.stable, round(d.verified_gamma, 2)
-    (True, 5.05)
+    >>> d.stable, round(d.verified_gamma, 2), d.certified
+    (True, 5.05, True)
     """
+    opt = (options or problem.options.socp).with_(
+        grid_points=n_grid, tol=tol, max_iter=max_iter, backend=backend,
+        solver_options=solver_options)
+    with blas_threads():
+        if max_order is not None:
+            from .loworder import design_low_order
+
+            return design_low_order(problem, max_order, basis=basis, order=order, dt=dt,
+                                    formulation=formulation, hard=hard, q0=q0, pole=pole,
+                                    options=opt)
+        b = make_basis(problem, basis, order, dt, pole, opt)
+        return design_on_basis(problem, b, formulation=formulation, hard=tuple(hard), q0=q0,
+                               options=opt)
+
+
+def design_on_basis(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = False,
+                    options: SocpOptions | None = None, omega=None) -> Design:
+    """The convex route on a given basis (see :func:`design_socp`): solve, certify, refine.
+
+    ``omega`` replaces the initial grid (rad/s).
+    """
+    opt = options or problem.options.socp
     t0 = time.perf_counter()
-    hard = tuple(hard)
-    b = make_basis(problem, basis, order, dt, pole)
-    lo, hi = band_rad_s(problem)
+    objective, hard_keys = _plan(problem, formulation, tuple(hard))
+    omega0, lo, hi = _design_grid(problem, b, opt.grid_points)
+    omega = omega0 if omega is None else np.asarray(omega, float)
+    lb = asymptotic_bounds(problem)
+    info = {"basis": b.family, "backend": opt.backend, "order": b.size,
+            "formulation": formulation, "objective": objective, "hard": hard_keys, "q0": q0,
+            "gamma_lower_bound": lb, "notes": list(lb["notes"]), "iterations": [],
+            "options": opt.to_dict()}
     if b.dt:
-        hi = np.pi / b.dt
-        lo = min(lo, hi / 1e6)
-    else:
-        p = np.abs(b.poles[np.abs(b.poles) > 0])
-        if p.size:
-            lo, hi = min(lo, p.min() / 100), max(hi, p.max() * 100)
-    omega = log_grid(lo, hi, n_grid)
-    lb = gamma_lower_bound(problem)
-    if backend not in ("clarabel", "cvxpy"):
-        raise ProblemError(f"unknown backend {backend!r}; choose from clarabel, cvxpy")
-    info = {"basis": b.family, "backend": backend, "order": b.size, "formulation": formulation,
-            "hard": list(hard),
-            "q0": q0, "gamma_lower_bound": lb, "notes": list(lb["notes"]), "iterations": []}
-    if b.dt:
-        info["notes"].append("discrete Q certified on a dense grid of the unit circle against "
-                             "the continuous weights at s = j omega, refined at each peak")
-    probe = _terms(problem, b.evaluate(omega), omega, formulation, hard)
-    reason = _infeasibility_reason(problem, probe, lb, omega)
+        info["notes"].append("discrete Q: each cost is a rigorous upper bound over [0, "
+                             "Nyquist] against the continuous weights at s = j omega")
+    reason = _infeasibility_reason(problem, hard_keys)
     if reason:
         info["error"] = reason
         return Design(problem.name, "socp", INFEASIBLE, None, None, None, lb["value"],
-                      solve_time_s=time.perf_counter() - t0, info=info)
-    soft = [t.name for t in probe if not t.hard]
-    hard_names = [t.name for t in probe if t.hard]
-    eqs = [(b.dc_row(), 1.0)] if q0 else []
-    res = None
-    Q = None
-    certs = None
-    for it in range(max_iter):
-        phi = b.evaluate(omega)
-        terms = _terms(problem, phi, omega, formulation, hard)
-        res = solve_socp(terms, b.size, equalities=eqs, phi_for_scaling=phi,
-                         solver_options=solver_options, backend=backend)
-        step = {"grid_points": int(omega.size), "status": res.status,
-                "solver_status": res.solver_status, "grid_gamma": res.gamma,
-                "socp_time_s": res.solve_time_s, **res.info}
+                      solve_time_s=time.perf_counter() - t0, info=info,
+                      problem_data=problem.data)
+    eqs = list(b.equalities) + ([(b.dc_row(), 1.0)] if q0 else [])
+    costs = costs_for(problem)
+    res = certs = None
+    for it in range(opt.max_iter):
+        step = {"grid_points": int(omega.size)}
+        if opt.exchange and omega.size >= opt.exchange_min_points:
+            res = _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step)
+        else:
+            res, _ = _solve_on(problem, b, omega, objective, hard_keys, eqs, opt)
+        step.update({"status": res.status, "solver_status": res.solver_status,
+                     "grid_gamma": res.gamma, "socp_time_s": res.solve_time_s, **res.info})
         info["iterations"].append(step)
         if res.status not in SOLUTION_PRESENT:
             break
-        Q = b.realize(res.theta)
-        certs = certify(problem, Q)
+        Q = realize(b, res.theta)
+        certs = certify(problem, Q, options=problem.options.certify)
+        info["_Q"] = Q
         if not all(c.stable for c in certs.values()):
             step["certified"] = None
             break
-        v = max(certs[k].norm for k in soft) if soft else None
-        step["certified"] = v
-        excess = [k for k in soft if certs[k].norm > res.gamma * (1 + tol)]
-        excess += [k for k in hard_names if certs[k].norm > 1 + tol]
+        step["certified"] = max(certs[k].norm for k in objective) if objective else None
+        excess = _check_certified(certs, objective, hard_keys, res.gamma or np.inf, opt.tol,
+                                  costs)
         if not excess:
             break
-        omega = refine(omega, [certs[k].peak_omega_rad_s for k in excess
-                               if certs[k].peak_omega_rad_s])
+        peaks = [certs[costs[k].certified_by or k].peak_omega_rad_s for k in excess
+                 if not costs[k].is_data]
+        omega = refine(omega, [w for w in peaks if w])
         if it >= 1:  # peaks keep moving between grid points: make the whole grid denser too
-            omega = np.unique(np.concatenate([omega, log_grid(lo, hi, n_grid * 2 ** it)]))
+            omega = np.unique(np.concatenate([omega, log_grid(lo, hi,
+                                                              opt.grid_points * 2 ** it)]))
         if b.dt:
             omega = omega[omega <= np.pi / b.dt]
-    elapsed = time.perf_counter() - t0
     info["grid_points"] = int(omega.size)
     info["n_iterations"] = len(info["iterations"])
-    if res is None or res.status not in SOLUTION_PRESENT or Q is None or certs is None:
-        info["error"] = (f"SOCP {res.solver_status}" if res else "no solve") + (
-            " (the specification is infeasible on the grid)" if res and res.status == INFEASIBLE
-            else "")
-        return Design(problem.name, "socp", res.status if res else "solver_error", None,
-                      None, None, lb["value"], solve_time_s=elapsed, info=info)
-    if not all(c.stable for c in certs.values()):
-        info["error"] = "the realised Q is unstable"
-        return Design(problem.name, "socp", "unstable", None, res.gamma, None, lb["value"],
-                      solve_time_s=elapsed, info=info)
-    all_certs = certs
-    v = max(all_certs[k].norm for k in soft) if soft else all_certs["eq35"].norm
-    info["certificates"] = {k: c.to_dict() for k, c in all_certs.items()}
-    info["grid_gap"] = v / res.gamma - 1.0 if res.gamma else None
-    info["within_tolerance"] = bool(res.gamma and v <= res.gamma * (1 + tol)
-                                    and all(all_certs[k].norm <= 1 + tol for k in hard_names))
-    if not info["within_tolerance"]:
-        info["notes"].append(f"certified value exceeds the grid value by more than {tol:g} "
-                             f"after {max_iter} refinements")
-    status = res.status if info["within_tolerance"] else "optimal_inaccurate"
-    elapsed = time.perf_counter() - t0
-    return Design(
-        problem=problem.name, method="socp", status=status, Q=Q, gamma=res.gamma,
-        verified_gamma=v, gamma_lower_bound=lb["value"],
-        constraints={k: c.norm for k, c in all_certs.items()}, stable=is_stable(Q),
-        relative_degree=relative_degree(Q), solve_time_s=elapsed, info=info,
-    )
-
+    if res is None or res.status not in SOLUTION_PRESENT or certs is None:
+        info.pop("_Q", None)
+        status = res.status if res is not None else SOLVER_ERROR
+        info["error"] = f"SOCP {res.solver_status if res else 'not solved'}" + (
+            " (the specification is infeasible on the grid)" if status == INFEASIBLE else "")
+        return Design(problem.name, "socp", status, None, None, None, lb["value"],
+                      solve_time_s=time.perf_counter() - t0, info=info,
+                      problem_data=problem.data)
+    return _finish(problem, b, res, certs, objective, hard_keys, opt, info, t0)
 

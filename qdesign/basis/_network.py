@@ -34,6 +34,9 @@ class Basis:
         Relative degree of every function of the basis (samples of delay if discrete).
     poles : numpy.ndarray
         The poles the basis is built on (s-plane for continuous, z-plane for discrete).
+    equalities : tuple of (numpy.ndarray, float)
+        Linear equalities ``row @ theta = value`` every admissible combination must meet
+        (a fixed-pole basis holds the relative degree this way).
     """
 
     family: str
@@ -44,6 +47,7 @@ class Basis:
     dt: float | None
     relative_degree: int
     poles: np.ndarray
+    equalities: tuple = ()
 
     @property
     def size(self) -> int:

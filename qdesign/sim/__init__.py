@@ -1,10 +1,30 @@
-"""Simulation of the two-axes gimbal pod (Section II) with the paper's four controllers."""
+"""Simulation: the sampled loop of any problem, and the two-axes gimbal pod of Section II.
 
-from .controllers import CONTROLLERS, Controller, make_controller, tune_pid
-from .linear import axis_model, current_to_rate, estimate_loop_delay, predicted_rate_response
-from .params import DirectionalFriction, FrictionParams, GimbalParams
-from .simulate import SimResult, fit_sinusoid, simulate
+Names are imported when first used, so that reading a problem's ``[pod]`` table does not
+import the numerical stack.
+"""
 
-__all__ = ["GimbalParams", "FrictionParams", "DirectionalFriction", "simulate", "SimResult",
-           "fit_sinusoid", "make_controller", "tune_pid", "Controller", "CONTROLLERS",
-           "axis_model", "current_to_rate", "estimate_loop_delay", "predicted_rate_response"]
+_LAZY = {
+    "GimbalParams": "params", "FrictionParams": "params", "DirectionalFriction": "params",
+    "params_for_problem": "params",
+    "simulate": "simulate", "SimResult": "simulate", "fit_sinusoid": "simulate",
+    "make_controller": "controllers", "tune_pid": "controllers", "Controller": "controllers",
+    "CONTROLLERS": "controllers", "dob_filters": "controllers",
+    "axis_model": "linear", "current_to_rate": "linear", "estimate_loop_delay": "linear",
+    "predicted_rate_response": "linear",
+}
+
+__all__ = list(_LAZY)
+
+
+def __getattr__(name):
+    import importlib
+
+    if name not in _LAZY:
+        try:
+            return importlib.import_module(f".{name}", __name__)
+        except ModuleNotFoundError:
+            raise AttributeError(f"module 'qdesign.sim' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    globals()[name] = value
+    return value

@@ -1,13 +1,14 @@
-"""The paper's four velocity controllers, in discrete time at the control rate.
+"""Velocity controllers in discrete time at the control rate, for any problem.
 
-* ``zero-type``: the paper's C_v (no integrator), Tustin-discretised.
-* ``pid`` and ``pid-i``: tuned here for the same crossover as C_v G_v and comparable phase
-  margin (see :func:`tune_pid`), Tustin-discretised.
-* ``zero-type+dobc``: C_v plus the DOB of Figs. 3-5 on the nominal plant P_n: the disturbance
-  estimate ``d_hat = (Q P_n^-1) y - Q u`` is subtracted from the controller's output. A
-  continuous Q is discretised by ZOH, and ``Q P_n^-1`` is formed as ``Q_d P_nd^-1`` with the
-  ZOH-discretised ``P_nd`` (its one-sample delay cancels Q_d's), so that the DOB is exact on
-  the sampled nominal plant; a discrete design is used as it is.
+* the problem's controller C (``[controller]``; the paper's zero-type C_v), by its name or
+  ``"C"``, Tustin-discretised;
+* ``pid`` and ``pid-i``: tuned here for the crossover and phase margin of C P_n (see
+  :func:`tune_pid`), Tustin-discretised;
+* ``<name>+dobc`` (``C+dobc``; the paper's ``zero-type+dobc``): C plus the DOB of Figs. 3-5
+  on the nominal plant P_n: the disturbance estimate ``d_hat = (Q P_n^-1) y - Q u`` is
+  subtracted from the controller's output, with the filters of
+  :func:`qdesign.discrete.dob_filters` (``Q_d`` and ``Q_d P_nd^-1``, exact on the sampled
+  nominal plant).
 """
 
 from __future__ import annotations
@@ -20,9 +21,10 @@ import numpy as np
 from ..errors import ProblemError
 
 __all__ = ["Filter", "Controller", "tune_pid", "make_controller", "dob_filters",
-           "CONTROLLERS"]
+           "CONTROLLERS", "controller_names", "canonical_controller"]
 
-CONTROLLERS = ("pid", "pid-i", "zero-type", "zero-type+dobc")
+# canonical names; the problem's controller is "C" (labelled by its [controller] name)
+CONTROLLERS = ("pid", "pid-i", "C", "C+dobc")
 
 
 @dataclass
@@ -61,13 +63,11 @@ class Filter:
 
     def freq(self, z) -> np.ndarray:
         """Response at the complex points ``z``."""
-        n = self.A.shape[0]
-        if n == 0:
-            return np.full(np.shape(z), self.D, complex)
-        out = np.empty(np.size(z), complex)
-        for k, zk in enumerate(np.ravel(z)):
-            out[k] = self.C @ np.linalg.solve(zk * np.eye(n) - self.A, self.B) + self.D
-        return out
+        from ..lti import ss_response
+
+        sys = ct.ss(self.A, self.B.reshape(-1, 1), self.C.reshape(1, -1), [[self.D]]) \
+            if self.A.shape[0] else ct.ss([], [], [], [[self.D]])
+        return ss_response(sys, np.ravel(z))[0, 0]
 
 
 @dataclass
@@ -133,15 +133,10 @@ class Controller:
         return (K + self.F_y.freq(z)) / (1.0 - self.F_u.freq(z))
 
 
-def _margins(L, omega):
-    resp = np.asarray(L(1j * omega)).ravel()
-    i = np.flatnonzero(np.diff(np.sign(np.abs(resp) - 1.0)))
-    if not i.size:
-        return np.nan, np.nan
-    # the principal angle at crossover: unwrapping from low frequency counts an integrator's
-    # -90 deg per decade below the grid wrongly
-    pm = (180.0 + np.degrees(np.angle(resp[i[0]])) + 180.0) % 360.0 - 180.0
-    return pm, omega[i[0]]
+def _margins(L) -> tuple[float, float]:
+    """Phase margin (deg) and crossover (rad/s) of a loop (``control.stability_margins``)."""
+    _, pm, _, _, wgc, _ = ct.stability_margins(L)
+    return float(pm), float(wgc)
 
 
 def tune_pid(problem, integrators: int = 1, omega_c: float | None = None,
@@ -170,9 +165,11 @@ def tune_pid(problem, integrators: int = 1, omega_c: float | None = None,
     from scipy.optimize import brentq
 
     G = problem.plant
-    w = np.logspace(-2, 5, 40000)
     if omega_c is None or pm_deg is None:
-        pm0, wc0 = _margins(ct.series(problem.controller, G), w)
+        if problem.controller is None:
+            raise ProblemError("tuning a PID needs the problem's [controller] (its crossover "
+                               "and phase margin are the targets)")
+        pm0, wc0 = _margins(ct.series(problem.controller, G))
         omega_c = wc0 if omega_c is None else omega_c
         pm_deg = pm0 if pm_deg is None else pm_deg
     s = ct.tf("s")
@@ -185,14 +182,14 @@ def tune_pid(problem, integrators: int = 1, omega_c: float | None = None,
         return C0 * K
 
     def pm_at(wi):
-        return _margins(build(wi) * G, w)[0] - pm_deg
+        return _margins(build(wi) * G)[0] - pm_deg
 
     lo, hi = omega_c / 1000.0, omega_c * 5.0
     if pm_at(lo) < 0:
         raise ProblemError(f"a PID with this lead cannot reach {pm_deg:.1f} deg phase margin")
     wi = brentq(pm_at, lo, hi, xtol=1e-9 * omega_c) if pm_at(hi) < 0 else hi
     C = build(wi)
-    pm, wc = _margins(C * G, w)
+    pm, wc = _margins(C * G)
     return C, {"integrators": integrators, "omega_c_rad_s": float(wc),
                "crossover_hz": float(wc / (2 * np.pi)), "pm_deg": float(pm),
                "pm_target_deg": float(pm_deg), "omega_i_rad_s": float(wi),
@@ -202,60 +199,66 @@ def tune_pid(problem, integrators: int = 1, omega_c: float | None = None,
 
 
 def dob_filters(problem, Q, T: float) -> tuple[Filter, Filter, dict]:
-    """Discrete DOB filters ``(Q P_n^-1, Q)`` for the control period ``T``.
+    """Discrete DOB filters ``(Q P_n^-1, Q)`` for the control period ``T`` as :class:`Filter`.
+
+    See :func:`qdesign.discrete.dob_filters` for the discretisation and its checks.
+    """
+    from ..discrete import dob_filters as discrete_filters
+
+    Fy, Fu, info = discrete_filters(problem, Q, T)
+    return Filter.from_lti(Fy, T), Filter.from_lti(Fu, T), info
+
+
+def controller_names(problem) -> dict:
+    """Display name -> canonical name of every controller this problem can run."""
+    name = problem.controller_name
+    names = {"pid": "pid", "pid-i": "pid-i", "C": "C", "C+dobc": "C+dobc",
+             name: "C", f"{name}+dobc": "C+dobc"}
+    return names
+
+
+def canonical_controller(problem, name: str) -> str:
+    """The canonical name of ``name`` (a display name or a canonical one).
 
     Raises
     ------
     ProblemError
-        If a discrete Q has another sample time or no delay, or if the sampled nominal plant
-        has a zero outside the unit circle (then ``P_nd^-1`` is unstable).
+        On an unknown name.
     """
-    Q = ct.ss(Q)
-    if Q.isdtime(strict=True):
-        if abs(Q.dt - T) > 1e-12 * T:
-            raise ProblemError(f"discrete Q has dt = {Q.dt} s, the control period is {T} s")
-        Qd = Q
-    else:
-        Qd = ct.c2d(Q, T, "zoh")
-    if abs(Qd.D[0, 0]) > 0:
-        raise ProblemError("Q needs at least one sample of delay in the DOB (D = 0)")
-    Pd = ct.ss(ct.c2d(ct.ss(problem.plant), T, "zoh"))
-    # z P_nd is biproper when P_nd has exactly one sample of delay
-    Dp = float((Pd.C @ Pd.B)[0, 0])
-    if abs(Dp) < 1e-12 * max(1.0, float(np.abs(Pd.C @ Pd.A @ Pd.B).max())):
-        raise ProblemError("the sampled nominal plant has more than one sample of delay")
-    Cp = Pd.C @ Pd.A
-    Ainv = Pd.A - Pd.B @ Cp / Dp
-    zeros = np.linalg.eigvals(Ainv)
-    if np.any(np.abs(zeros) >= 1.0):
-        raise ProblemError(f"the sampled nominal plant has zeros outside the unit circle "
-                           f"({', '.join(f'{z:.4g}' for z in zeros[np.abs(zeros) >= 1])}): "
-                           "P_nd^-1 is unstable")
-    Pinv = ct.ss(Ainv, Pd.B / Dp, -Cp / Dp, np.array([[1.0 / Dp]]), T)
-    zQ = ct.ss(Qd.A, Qd.B, Qd.C @ Qd.A, Qd.C @ Qd.B, T)
-    Fy = ct.series(Pinv, zQ)  # (z Q_d) (z P_nd)^-1 = Q_d P_nd^-1
-    return Filter.from_lti(Fy, T), Filter.from_lti(Qd, T), {
-        "Q_order": int(Qd.nstates), "P_nd_zeros": [complex(z) for z in zeros]}
+    names = controller_names(problem)
+    if name not in names:
+        raise ProblemError(f"unknown controller {name!r}; choose from "
+                           f"{', '.join(dict.fromkeys(names))}")
+    return names[name]
+
+
+def display_name(problem, canonical: str) -> str:
+    """The label of a canonical controller name on this problem."""
+    if canonical == "C":
+        return problem.controller_name
+    if canonical == "C+dobc":
+        return f"{problem.controller_name}+dobc"
+    return canonical
 
 
 def make_controller(name: str, problem, T: float, Q=None) -> Controller:
-    """One of :data:`CONTROLLERS`, discretised for the control period ``T`` (s).
+    """A controller of :func:`controller_names`, discretised for the control period ``T`` (s).
 
-    ``zero-type+dobc`` needs ``Q`` (continuous, or discrete with ``dt = T``).
+    The DOB variant needs ``Q`` (continuous, or discrete with ``dt = T``).
     """
-    if name not in CONTROLLERS:
-        raise ProblemError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
+    canon = canonical_controller(problem, name)
     if problem.controller is None:
-        raise ProblemError("the simulation needs the problem's [controller] (C_v)")
+        raise ProblemError("the simulation needs the problem's [controller]")
     info = {}
-    if name in ("zero-type", "zero-type+dobc"):
+    if canon in ("C", "C+dobc"):
         C = problem.controller
     else:
-        C, info = tune_pid(problem, 1 if name == "pid" else 2)
+        C, info = tune_pid(problem, 1 if canon == "pid" else 2)
     Cf = Filter.from_lti(ct.c2d(ct.ss(C), T, "tustin"), T)
-    if name != "zero-type+dobc":
-        return Controller(name, Cf, info=info)
+    label = display_name(problem, canon)
+    if canon != "C+dobc":
+        return Controller(label, Cf, info=info)
     if Q is None:
-        raise ProblemError("zero-type+dobc needs a Q filter")
+        raise ProblemError(f"{label} needs a Q filter")
     Fy, Fu, dinfo = dob_filters(problem, Q, T)
-    return Controller(name, Cf, Fy, Fu, info={**info, **dinfo})
+    return Controller(label, Cf, Fy, Fu, info={**info, **dinfo})

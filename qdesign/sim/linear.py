@@ -149,4 +149,4 @@ def predicted_rate_response(P, controller, freq_hz) -> np.ndarray:
     Pi = ct.ss(m.A, m.B[:, :1], m.C[:1], m.D[:1, :1])
     Pr = ct.ss(m.A, m.B[:, 1:], m.C[:1], m.D[:1, 1:])
     return sampled_rate_response(Pi, Pr, gyro_model(P), controller.K_eff, P.sample_time_s,
-                                 1 + P.extra_delay_samples, freq_hz)
+                                 P.computation_delay_samples + P.extra_delay_samples, freq_hz)

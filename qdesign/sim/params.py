@@ -22,7 +22,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-__all__ = ["DirectionalFriction", "FrictionParams", "GimbalParams", "DEG"]
+__all__ = ["DirectionalFriction", "FrictionParams", "GimbalParams", "DEG", "pod_overrides",
+           "params_for_problem"]
 
 DEG = np.pi / 180.0
 F_M_NOMINAL = 1.0 / 2.2  # N m s/rad: C_m / f_m = 2.2, the DC gain of G_v
@@ -124,7 +125,8 @@ class GimbalParams:
     gyro_lsb_deg_s: float = 0.0  # quantization step (0: none)
     # digital control
     sample_time_s: float = 0.001  # 1 kHz (Section IV)
-    extra_delay_samples: int = 3  # beyond ZOH and 1 sample of computation; see linear.py
+    computation_delay_samples: int = 1  # the command of sample k is applied at k + 1
+    extra_delay_samples: int = 3  # beyond ZOH and the computation delay; see linear.py
     # base disturbance (Section IV): azimuth rate, 10 deg/s amplitude
     base_amplitude_deg_s: float = 10.0
     # initial elevation angle
@@ -144,3 +146,64 @@ class GimbalParams:
         from dataclasses import asdict
 
         return asdict(self)
+
+
+_STRING_FIELDS = {"drive": ("pi", "simple")}
+FRICTION_MODELS = ("lugre", "stribeck", "viscous", "off")
+
+
+def pod_overrides(table: dict) -> dict:
+    """Check ``[pod]`` parameter overrides: :class:`GimbalParams` field names with numbers.
+
+    ``friction_model`` selects the friction model; the loop's sample time and delays come
+    from ``[loop]`` and the base amplitude from ``[disturbance]``, not from here.
+
+    Raises
+    ------
+    ProblemError
+        On an unknown name or a value of the wrong type.
+    """
+    import math
+    from dataclasses import fields
+
+    from ..errors import ProblemError
+
+    loop_keys = {"sample_time_s", "computation_delay_samples", "extra_delay_samples",
+                 "base_amplitude_deg_s"}
+    numeric = {f.name for f in fields(GimbalParams)} - loop_keys - {"drive", "friction"}
+    out = {}
+    for key, value in table.items():
+        if key in loop_keys:
+            raise ProblemError(f"pod.{key}: set it in [loop] / [disturbance], which the pod "
+                               "model reads")
+        if key == "friction_model":
+            if value not in FRICTION_MODELS:
+                raise ProblemError(f"pod.friction_model must be one of "
+                                   f"{', '.join(FRICTION_MODELS)}, got {value!r}")
+        elif key in _STRING_FIELDS:
+            if value not in _STRING_FIELDS[key]:
+                raise ProblemError(f"pod.{key} must be one of {', '.join(_STRING_FIELDS[key])}")
+        elif key in numeric:
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                    not math.isfinite(value):
+                raise ProblemError(f"pod.{key} must be a finite number, got {value!r}")
+        else:
+            raise ProblemError(f"pod has no parameter {key!r}; see qdesign/sim/params.py")
+        out[key] = value
+    return out
+
+
+def params_for_problem(problem) -> GimbalParams:
+    """The pod's parameters for a problem with ``[pod]``: its overrides, its loop's timing."""
+    P = GimbalParams()
+    over = dict(problem.pod.params) if problem.pod is not None else {}
+    model = over.pop("friction_model", None)
+    if model is not None:
+        P = replace(P, friction=replace(P.friction, model=model))
+    P = replace(P, **over)
+    changes = {"sample_time_s": problem.dt_s,
+               "computation_delay_samples": problem.loop.computation_delay_samples,
+               "extra_delay_samples": problem.loop.extra_delay_samples}
+    if problem.disturbance.at == "base":
+        changes["base_amplitude_deg_s"] = problem.disturbance.amplitude
+    return replace(P, **changes)

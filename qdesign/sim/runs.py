@@ -2,7 +2,8 @@
 
 Section IV's experiment: the platform turns the base in azimuth with a sinusoidal rate of
 10 deg/s amplitude at 0.5 to 10 Hz, the reference is 0, and the azimuth inertial rate is
-measured for each controller. The elevation axis is held by the zero-type loop in every run.
+measured for each controller. The elevation axis is held by the problem's controller (the
+zero-type C_v) in every run.
 """
 
 from __future__ import annotations
@@ -23,16 +24,22 @@ SWEEP_FREQS_HZ = (0.5, 0.7, 1.0, 1.5, 2.0, 3.0, 5.0, 7.0, 10.0)
 
 
 def design_q_for_dob(problem, method: str = "hinf"):
-    """A certified Q for the DOB from the chosen route (its default settings)."""
-    from ..hinf import design_hinf
-    from ..result import SOLUTION_PRESENT
-    from ..socp import design_socp
+    """A certified Q for the DOB from the chosen route (its default settings).
 
-    if method not in ("hinf", "socp"):
-        raise ProblemError(f"unknown q method {method!r}; choose hinf or socp")
-    d = design_hinf(problem) if method == "hinf" else design_socp(problem)
+    Raises
+    ------
+    SolverError
+        If the route returns no certified, admissible Q.
+    """
+    from ..errors import SolverError
+    from ..result import SOLUTION_PRESENT
+    from ..routes import design
+
+    d = design(problem, method)
     if d.status not in SOLUTION_PRESENT:
-        raise ProblemError(f"the {method} design failed ({d.status}): no Q for the DOB")
+        raise SolverError(f"the {method} design failed ({d.status}: "
+                          f"{d.info.get('status_reason') or d.info.get('error', '')}): no Q "
+                          "for the DOB")
     return d
 
 
@@ -46,18 +53,18 @@ def run_controllers(problem, params: GimbalParams | None = None, controllers=CON
         Each run and the linear prediction of its suppression (dB) for the same loop with
         friction reduced to its viscous part.
     """
+    from .controllers import canonical_controller
+
     P = params or GimbalParams()
     T = P.sample_time_s
-    for name in controllers:
-        if name not in CONTROLLERS:
-            raise ProblemError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
+    names = [canonical_controller(problem, n) for n in controllers]
     for f in freqs_hz:
         if not (np.isfinite(f) and 0 < f < 0.5 / T):
             raise ProblemError(f"freq_hz must lie in (0, {0.5 / T:g}) Hz, got {f}")
     out = []
-    elev = make_controller("zero-type", problem, T)
-    for name in controllers:
-        c = make_controller(name, problem, T, Q=Q if name == "zero-type+dobc" else None)
+    elev = make_controller("C", problem, T)
+    for name in names:
+        c = make_controller(name, problem, T, Q=Q if name == "C+dobc" else None)
         for f in freqs_hz:
             r = simulate(P, c, f, elevation_controller=elev, seed=seed)
             pred = 20 * np.log10(abs(predicted_rate_response(P.linear(), c, f)[0]))
@@ -87,7 +94,7 @@ def cross_coupling(problem, params=None, freqs_hz=(1.0, 2.0, 5.0, 10.0, 20.0, 30
     """Cross-coupling of the axes, as Figs. 8-9: ``|omega_other| / |omega_driven|`` in dB.
 
     The base is still; the ``driven`` axis gets a sinusoidal torque with its loop open, the
-    other axis is held by the zero-type loop, and both inertial rates are fitted at the drive
+    other axis is held by the problem's controller, and both inertial rates are fitted at the drive
     frequency. The coupling comes from the rigid body alone (products of inertia and the
     velocity terms), friction and noise off.
     """
@@ -96,7 +103,7 @@ def cross_coupling(problem, params=None, freqs_hz=(1.0, 2.0, 5.0, 10.0, 20.0, 30
     from .controllers import Controller, Filter
 
     none = Controller("open", Filter(np.zeros((0, 0)), np.zeros(0), np.zeros(0), 0.0))
-    held = make_controller("zero-type", problem, T)
+    held = make_controller("C", problem, T)
     out = []
     for f in freqs_hz:
         settle, dur = default_timing(f)

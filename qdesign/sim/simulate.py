@@ -24,13 +24,16 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from ..errors import ProblemError
+from ..errors import ProblemError, SimulationDiverged
 from .friction import friction_step
 from .gimbal import accelerations, inertia_tuple
 from .linear import drive_gains
 from .params import DEG
 
 __all__ = ["SimResult", "simulate", "fit_sinusoid", "default_timing"]
+
+# A gimbal rate beyond this (rad/s, some 570 000 deg/s) is divergence, not motion.
+_RATE_LIMIT = 1e4
 
 
 @dataclass(frozen=True)
@@ -180,7 +183,7 @@ def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
     rng = np.random.default_rng(seed)
     noise_sd = P.gyro_noise_deg_s_rthz * DEG * math.sqrt(0.5 / T)
     lsb = P.gyro_lsb_deg_s * DEG
-    d = 1 + int(P.extra_delay_samples)
+    d = int(P.computation_delay_samples) + int(P.extra_delay_samples)
     # after appending u_k the oldest entry is u_(k-d): applied d samples after it was computed
     q_az = deque([0.0] * (d + 1), maxlen=d + 1)
     q_el = deque([0.0] * (d + 1), maxlen=d + 1)
@@ -271,9 +274,10 @@ def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
             ge1, ge2 = (gA[0][0] * ge1 + gA[0][1] * ge2 + gB[0] * ue,
                         gA[1][0] * ge1 + gA[1][1] * ge2 + gB[1] * ue)
             w_az, w_ey = w_az1, w_ey1
-        if not (math.isfinite(dphi) and math.isfinite(dtheta)):
-            raise ProblemError(f"the simulation diverged at t = {t:.3f} s "
-                               f"({controller.name}, {freq_hz:g} Hz): the loop is unstable")
+        if not (abs(dphi) < _RATE_LIMIT and abs(dtheta) < _RATE_LIMIT):  # NaN fails too
+            raise SimulationDiverged(
+                f"the {controller.name} loop diverged at t = {t:.3f} s ({freq_hz:g} Hz): a "
+                f"gimbal rate passed {_RATE_LIMIT:g} rad/s", t_s=t, loop=controller.name)
     win = out_t >= settle
     az = out_az[win] / DEG
     amp_fit, phase = fit_sinusoid(out_t[win], az, freq_hz) if freq_hz > 0 else (0.0, 0.0)
@@ -283,4 +287,4 @@ def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
                      out_base / DEG, out_u, supp, float(np.sqrt(np.mean(az**2))),
                      float(np.max(np.abs(az))), float(settle),
                      {"substeps": substeps, "phase_rad": phase, "amplitude_deg_s": amp_fit,
-                      "duration_s": duration})
+                      "duration_s": duration, "base_amplitude_deg_s": base_amp})

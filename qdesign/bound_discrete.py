@@ -1,0 +1,301 @@
+"""A rigorous upper bound on the cost of a discrete Q against continuous weights.
+
+The weights live at ``s = j omega`` and a discrete Q at ``z = exp(j omega T)``: the cost
+``f(omega) = ||[c_j(j omega) + m_j(j omega) Q(e^{j omega T})]_j||`` has no finite state-space
+realisation, so its supremum over ``[0, pi/T]`` cannot be an ab13dd norm. It is bounded here
+interval by interval with Taylor's theorem to second order: on ``I = [omega_0 - h, omega_0 + h]``
+
+    |f(omega)| <= max_{t = +-h} ||f(omega_0) + t f'(omega_0)|| + h^2/2 sup_I ||f''||,
+
+(``||a + t b||`` is convex in t, so the linear part peaks at an end), with
+
+    f_j'' = c_j'' + m_j'' Q + 2 m_j' Q_w + m_j Q_ww.
+
+The suprema of the continuous parts over the disc ``|s - j omega_0| <= h`` come from their
+zeros and poles (products of distances, and Cauchy's estimate ``|r^(n)| <= n! M_rho /
+(rho - h)^n`` on a larger disc); those of Q and its frequency derivatives are global:
+``||Q||``, ``||Q_w|| = T ||z Q'||`` and ``||Q_ww|| = T^2 ||z Q' + z^2 Q''||``, exact H-infinity
+norms of discrete LTI systems (slycot ab13dd; for an FIR Q a trigonometric-polynomial bound
+through Bernstein's inequality), inflated by their tolerance. Intervals whose bound exceeds
+the best value seen by more than ``bound_rtol`` are halved until none does (or the interval
+budget is spent); the reported value is the largest interval bound, so it holds either way.
+The floating-point evaluation of each interval is the only thing not enclosed; its error is
+many orders below the ``1e-9`` relative margin added at the end.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control as ct
+import numpy as np
+
+from .costs import costs_for
+from .lti import ss_response
+
+__all__ = ["certify_discrete", "derivative_norms"]
+
+# relative margin added to every norm from ab13dd (its tolerance is 1e-10) and to the result
+_NORM_MARGIN = 1e-8
+_RESULT_MARGIN = 1e-9
+_THETAS = np.array([0.05, 0.15, 0.35, 0.6, 0.85])
+
+
+def _derivative_systems(Q):
+    """``z Q'(z)`` and ``z Q' + z^2 Q''`` as discrete systems (orders 2n and 3n)."""
+    A, B, C = Q.A, Q.B, Q.C
+    n = A.shape[0]
+    Z, eye = np.zeros((n, n)), np.eye(n)
+    A2 = np.block([[A, Z], [eye, A]])
+    D1 = ct.ss(A2, np.vstack([B, np.zeros_like(B)]), np.hstack([-C, -C @ A]), [[0.0]], Q.dt)
+    A3 = np.block([[A, Z, Z], [eye, A, Z], [Z, eye, A]])
+    B3 = np.vstack([B, np.zeros_like(B), np.zeros_like(B)])
+    D2 = ct.ss(A3, B3, np.hstack([C, 3 * C @ A, 2 * C @ A @ A]), [[0.0]], Q.dt)
+    return D1, D2
+
+
+def _fir_taps(Q):
+    """Impulse response ``[D, h_1, ..., h_n]`` when Q is an FIR filter (nilpotent A), else None."""
+    A = Q.A
+    n = A.shape[0]
+    if n == 0 or np.any(np.triu(A)) or n > 4096:
+        return None
+    h = [float(Q.D[0, 0])]
+    x = Q.B.copy()
+    for _ in range(n):
+        h.append(float((Q.C @ x)[0, 0]))
+        x = A @ x
+    if np.any(x):  # not nilpotent after all
+        return None
+    return np.asarray(h)
+
+
+def _trig_sup(a: np.ndarray) -> float:
+    """Rigorous sup over the circle of ``sum_k a_k e^{-j k theta}`` (Bernstein's inequality)."""
+    N = a.size - 1
+    if N == 0:
+        return abs(float(a[0]))
+    K = 1 << int(np.ceil(np.log2(256 * N + 1)))
+    peak = float(np.max(np.abs(np.fft.fft(a, K))))
+    return peak / (1.0 - np.pi * N / K)
+
+
+def derivative_norms(Q) -> tuple[float, float, float]:
+    """``(||Q||, ||Q_w||, ||Q_ww||)`` over the unit circle (w the frequency in rad/s).
+
+    Exact norms (ab13dd) inflated by their tolerance, or a rigorous trigonometric-polynomial
+    bound for an FIR Q.
+    """
+    T = float(Q.dt)
+    taps = _fir_taps(Q)
+    if taps is not None:
+        k = np.arange(taps.size, dtype=float)
+        return (_trig_sup(taps), T * _trig_sup(taps * k), T * T * _trig_sup(taps * k * k))
+    D1, D2 = _derivative_systems(Q)
+    out = []
+    for sys, scale in ((Q, 1.0), (D1, T), (D2, T * T)):
+        try:
+            val = float(ct.linfnorm(sys, tol=1e-10)[0])
+        except Exception:  # noqa: BLE001 - fall back to the (looser) triangle inequality
+            val = _resolvent_bound(sys)
+        out.append(scale * val * (1 + _NORM_MARGIN))
+    return tuple(out)
+
+
+def _resolvent_bound(sys) -> float:
+    """A crude rigorous bound ``sum_k |C A^k B| + |D|`` (geometric tail) when ab13dd fails."""
+    A, B, C = sys.A, sys.B, sys.C
+    total, x = abs(float(sys.D[0, 0])), B.copy()
+    for k in range(20000):
+        total += float(np.abs(C @ x).sum())
+        x = A @ x
+        if np.linalg.norm(x) < 1e-18 * max(1.0, np.linalg.norm(B)):
+            break
+    nrm = np.linalg.norm(A, 2)
+    if nrm < 1:
+        total += float(np.linalg.norm(C) * np.linalg.norm(x) / (1 - nrm))
+    else:
+        total = np.inf
+    return total
+
+
+@dataclass
+class _Rational:
+    """A continuous rational factor ``k prod(s - z) / prod(s - p)`` on discs of the axis."""
+
+    z: np.ndarray
+    p: np.ndarray
+    k: float
+
+    @classmethod
+    def of(cls, zpk):
+        z, p, k = zpk
+        return cls(np.asarray(z, complex), np.asarray(p, complex), float(k))
+
+    def value_and_derivative(self, x):
+        """``r(x)`` and ``r'(x)`` by the product rule (robust at zeros)."""
+        dz = x[:, None] - self.z[None, :]
+        dp = x[:, None] - self.p[None, :]
+        numz = np.prod(dz, axis=1) if self.z.size else np.ones_like(x)
+        den = np.prod(dp, axis=1) if self.p.size else np.ones_like(x)
+        val = self.k * numz / den
+        d = np.zeros_like(x)
+        for i in range(self.z.size):
+            d = d + np.prod(np.delete(dz, i, axis=1), axis=1)
+        dval = self.k * d / den
+        if self.p.size:
+            dval = dval - val * np.sum(1.0 / dp, axis=1)
+        return val, dval
+
+    def disc_bounds(self, x0, h):
+        """Upper bounds of ``|r|``, ``|r'|``, ``|r''|`` on the discs ``|s - x0| <= h``."""
+        az = np.abs(x0[:, None] - self.z[None, :])
+        ap = np.abs(x0[:, None] - self.p[None, :])
+        d = ap.min(axis=1) if self.p.size else np.full(x0.shape, np.inf)
+
+        def M(rho):  # sup |r| on the disc of radius rho (inf where a pole is inside)
+            num = np.prod(az + rho[:, None], axis=1) if self.z.size else np.ones_like(rho)
+            gap = ap - rho[:, None]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                den = np.prod(np.maximum(gap, 0.0), axis=1) if self.p.size else np.ones_like(rho)
+                out = abs(self.k) * num / den
+            return np.where(rho < d, out, np.inf)
+
+        m0 = M(h)
+        # |r'| by the product rule on the h-disc
+        d1 = np.zeros_like(h)
+        for i in range(self.z.size):
+            rest = np.prod(np.delete(az, i, axis=1) + h[:, None], axis=1) \
+                if self.z.size > 1 else np.ones_like(h)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                den = np.prod(np.maximum(ap - h[:, None], 0.0), axis=1) if self.p.size else 1.0
+                d1 = d1 + abs(self.k) * rest / den
+        if self.p.size:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                d1 = d1 + m0 * np.sum(1.0 / np.maximum(ap - h[:, None], 0.0), axis=1)
+        d1 = np.where(h < d, d1, np.inf)
+        # |r''| by Cauchy's estimate on larger discs, the best of a few radii
+        scale = np.where(np.isfinite(d), d - h,
+                         np.maximum.reduce([np.abs(x0), h, np.full(h.shape, 1.0)]) * 10.0)
+        d2 = np.full(h.shape, np.inf)
+        for theta in _THETAS if self.p.size else np.array([0.05, 0.2, 1.0, 5.0, 50.0]):
+            rho = h + theta * scale
+            with np.errstate(invalid="ignore", over="ignore"):
+                d2 = np.minimum(d2, 2.0 * M(rho) / (rho - h) ** 2)
+        return m0, d1, d2
+
+
+@dataclass
+class _Part:
+    """One component ``c + m Q`` with its rational offset and gain."""
+
+    c: _Rational | None
+    m: _Rational
+
+
+def _parts(cost, problem):
+    out = []
+    for c, m in cost.parts(problem):
+        out.append(_Part(None if c is None else _Rational.of(c), _Rational.of(m)))
+    return out
+
+
+class _QOnCircle:
+    """Q and its frequency derivative on the unit circle, and its global derivative norms."""
+
+    def __init__(self, Q):
+        self.Q = ct.ss(Q)
+        self.T = float(Q.dt)
+        self.D1, _ = _derivative_systems(self.Q) if self.Q.nstates else (None, None)
+        self.S0, self.S1, self.S2 = derivative_norms(self.Q) if self.Q.nstates else \
+            (abs(float(self.Q.D[0, 0])), 0.0, 0.0)
+
+    def at(self, omega):
+        z = np.exp(1j * omega * self.T)
+        q = ss_response(self.Q, z)[0, 0]
+        if self.D1 is None:
+            return q, np.zeros_like(q)
+        return q, 1j * self.T * ss_response(self.D1, z)[0, 0]
+
+
+def _interval_bounds(parts, qc: _QOnCircle, w0, h):
+    """Per interval: the bound of the cost on it, and the cost at its centre."""
+    x0 = 1j * w0
+    q0, q1 = qc.at(w0)
+    lin_lo = np.zeros(w0.shape)
+    lin_hi = np.zeros(w0.shape)
+    rem = np.zeros(w0.shape)
+    val = np.zeros(w0.shape)
+    q1sup = np.minimum(qc.S1, np.abs(q1) + h * qc.S2)
+    q0sup = np.minimum(qc.S0, np.abs(q0) + h * q1sup)
+    for part in parts:
+        mv, md = part.m.value_and_derivative(x0)
+        f0 = mv * q0
+        f1 = 1j * md * q0 + mv * q1
+        m0, m1, m2 = part.m.disc_bounds(x0, h)
+        r = m2 * q0sup + 2 * m1 * q1sup + m0 * qc.S2
+        if part.c is not None:
+            cv, cd = part.c.value_and_derivative(x0)
+            f0 = f0 + cv
+            f1 = f1 + 1j * cd
+            r = r + part.c.disc_bounds(x0, h)[2]
+        val += np.abs(f0) ** 2
+        lin_lo += np.abs(f0 - h * f1) ** 2
+        lin_hi += np.abs(f0 + h * f1) ** 2
+        rem += (0.5 * h * h * r) ** 2
+    with np.errstate(invalid="ignore"):
+        ub = np.sqrt(np.maximum(lin_lo, lin_hi)) + np.sqrt(rem)
+    return np.where(np.isfinite(ub), ub, np.inf), np.sqrt(val)
+
+
+def rigorous_sup(parts, qc: _QOnCircle, omega_lo: float, nyquist: float, rtol: float,
+                 max_intervals: int, n0: int):
+    """``(bound, best_value, omega_at_best, intervals, converged)`` over ``[0, nyquist]``."""
+    edges = np.concatenate([[0.0], np.logspace(np.log10(omega_lo), np.log10(nyquist), n0)])
+    lo, hi = edges[:-1], edges[1:]
+    ub, val = _interval_bounds(parts, qc, 0.5 * (lo + hi), 0.5 * (hi - lo))
+    best, w_best = float(val.max()), float(0.5 * (lo + hi)[int(np.argmax(val))])
+    done_ub = np.zeros(0)
+    while True:
+        target = best * (1 + rtol)
+        bad = ub > target
+        done_ub = np.concatenate([done_ub, ub[~bad]])
+        if not bad.any():
+            return float(done_ub.max()), best, w_best, done_ub.size, True
+        total = done_ub.size + 2 * int(bad.sum())
+        if total > max_intervals:
+            return float(max(done_ub.max(initial=0.0), ub[bad].max())), best, w_best, \
+                done_ub.size + int(bad.sum()), False
+        l, r = lo[bad], hi[bad]
+        mid = 0.5 * (l + r)
+        lo, hi = np.concatenate([l, mid]), np.concatenate([mid, r])
+        ub, val = _interval_bounds(parts, qc, 0.5 * (lo + hi), 0.5 * (hi - lo))
+        i = int(np.argmax(val))
+        if val[i] > best:
+            best, w_best = float(val[i]), float(0.5 * (lo[i] + hi[i]))
+
+
+def certify_discrete(problem, Q, keys, options) -> dict:
+    """Rigorous upper bounds (method ``bound``) of the costs ``keys`` of a stable discrete Q."""
+    from .grid import band_rad_s
+    from .verify import Certificate, max_pole_real
+
+    Q = ct.ss(Q)
+    nyq = np.pi / Q.dt
+    lo = min(band_rad_s(problem)[0], nyq * 1e-6)
+    qc = _QOnCircle(Q)
+    costs = costs_for(problem)
+    mpr = max_pole_real(Q)
+    out = {}
+    for k in keys:
+        parts = _parts(costs[k], problem)
+        bound, best, w_best, n, ok = rigorous_sup(
+            parts, qc, lo, nyq, options.bound_rtol, options.bound_max_intervals,
+            min(options.grid_points, 4000))
+        bound *= 1 + _RESULT_MARGIN
+        note = "" if ok else (f"interval budget ({options.bound_max_intervals}) spent: the "
+                              f"bound is {bound / best - 1:.2e} above the best grid value")
+        out[k] = Certificate(True, bound, w_best, best, (bound - best) / bound, "bound", mpr,
+                             note or f"rigorous bound over [0, Nyquist] from {n} intervals")
+    return out
+

@@ -1,0 +1,375 @@
+"""The cost registry: each weighted cost of the paper defined once, with all its faces.
+
+Every cost qdesign knows is affine in Q at each frequency: a vector of components
+``W (g_c + sign g_m Q)`` with a (possibly improper) weight ``W`` and proper parts ``g_c``,
+``g_m``. From that one definition follow
+
+* its LTI system for a continuous Q, whose exact H-infinity norm is the certificate
+  (:meth:`Cost.system`),
+* its per-point value on a grid, for a Q of either kind (:meth:`Cost.on_grid`),
+* its second-order cone on a grid, for the convex route (:meth:`Cost.term`),
+* its rational offset and gain, for the rigorous bound of a discrete Q (:meth:`Cost.parts`),
+* its label and its column in tables, CSV and figures.
+
+The routes, :mod:`qdesign.verify`, the CLI's ``--hard`` choices, the CSV columns and the
+comparison all read :data:`REGISTRY` (the fixed costs) and :func:`costs_for` (with the
+per-problem robust-stability costs ``rs:<name>`` of each ``[[plants]]`` and
+``[[measurements]]`` entry). Adding a cost is one entry here and one test
+(``tests/test_costs.py``); see the README's contributor section.
+
+Keys name the equation they compute. Two keys were renamed in 0.2 and are kept as aliases in
+the JSON for one release: ``eq30`` (it computes eq. (31)) is ``eq31``, and ``eq18`` (eq. (18)
+prints ``Q^-1``; the condition is ``||W_T Q|| < 1``) is ``rs:W_T``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import ProblemError
+
+# python-control is imported inside the functions that build systems: the registry itself
+# (keys, labels, --hard choices) is read by the command line before any numerics.
+
+__all__ = ["Component", "Cost", "REGISTRY", "ALIASES", "costs_for", "resolve_key",
+           "hardable_keys", "table_columns", "COST_LABELS"]
+
+
+def _one():
+    import control as ct
+
+    return ct.ss([], [], [], [[1.0]])
+
+
+@dataclass(frozen=True)
+class Component:
+    """One output ``W (g_c + sign g_m Q)`` of a cost, all factors continuous in s.
+
+    Attributes
+    ----------
+    W : control.TransferFunction
+        The weight, possibly improper.
+    offset : control.StateSpace or None
+        ``g_c`` (proper); None for zero.
+    gain : control.StateSpace or None
+        ``g_m`` (proper); None for one.
+    sign : float
+        Sign of the Q term.
+    """
+
+    W: object  # control.TransferFunction
+    offset: object = None  # control.StateSpace or None
+    gain: object = None
+    sign: float = 1.0
+
+    def offset_on(self, omega) -> np.ndarray:
+        """``c(j omega) = W g_c`` on ``omega`` (rad/s)."""
+        from .lti import freqresp
+
+        if self.offset is None:
+            return np.zeros(np.shape(omega), complex)
+        return freqresp(self.W, omega) * _resp(self.offset, omega)
+
+    def gain_on(self, omega) -> np.ndarray:
+        """``m(j omega) = sign W g_m`` on ``omega`` (rad/s)."""
+        from .lti import freqresp
+
+        g = freqresp(self.W, omega) * self.sign
+        return g if self.gain is None else g * _resp(self.gain, omega)
+
+    def system(self, Q):
+        """``W (g_c + sign g_m Q)`` as a proper state-space system (continuous Q)."""
+        import control as ct
+
+        from .lti import weighted
+
+        q_part = ct.ss(Q) if self.gain is None else ct.series(ct.ss(Q), self.gain)
+        inner = q_part * self.sign if self.offset is None else \
+            ct.parallel(self.offset, q_part * self.sign)
+        return weighted(self.W, inner)
+
+    def rational_parts(self) -> tuple:
+        """``(c, m)`` as zeros, poles and gain each (None when ``c`` is zero)."""
+        from .lti import zpk_data
+
+        def zpk(extra):
+            zw, pw, kw = _tf_zpk(self.W)
+            if extra is None:
+                return zw, pw, kw
+            z, p, k = zpk_data(extra)
+            return np.concatenate([zw, z]), np.concatenate([pw, p]), kw * k
+
+        c = None if self.offset is None else zpk(self.offset)
+        z, p, k = zpk(self.gain)
+        return c, (z, p, self.sign * k)
+
+
+def _resp(sys, omega) -> np.ndarray:
+    from .lti import ss_response
+
+    return ss_response(sys, 1j * np.asarray(omega, float).ravel())[0, 0].reshape(np.shape(omega))
+
+
+def _tf_zpk(W):
+    num = np.atleast_1d(np.squeeze(W.num[0][0])).astype(float)
+    den = np.atleast_1d(np.squeeze(W.den[0][0])).astype(float)
+    num = num[np.flatnonzero(num)[0]:] if np.any(num) else np.zeros(1)
+    den = den[np.flatnonzero(den)[0]:]
+    z = np.roots(num) if num.size > 1 else np.zeros(0, complex)
+    p = np.roots(den) if den.size > 1 else np.zeros(0, complex)
+    return z.astype(complex), p.astype(complex), float(num[0] / den[0])
+
+
+@dataclass(frozen=True)
+class Cost:
+    """One cost and every face of it.
+
+    Attributes
+    ----------
+    key : str
+        Names the equation it computes (``"eq35"``), or ``rs:<name>`` for a robust-stability
+        condition of the loop ``1 + Delta Q`` of eq. (17).
+    label : str
+        As printed and plotted.
+    components : callable
+        ``components(problem) -> list[Component]``: the math.
+    applies : callable
+        ``applies(problem) -> bool``: the problem has what the cost needs.
+    needs : str
+        What that is, for messages.
+    condition : bool
+        A requirement of the problem itself (``<= 1``, always imposed and never the
+        objective): ``rs:W_T``, each plant and measurement.
+    aliases : tuple of str
+        Former keys, kept in the JSON for one release.
+    infeasible : callable, optional
+        ``infeasible(problem) -> str | None``: why no admissible Q can hold it ``<= 1``.
+    points : callable, optional
+        Data costs (measurements): ``points(problem) -> (omega, gain)``, the only frequencies
+        where the cost is defined, and ``m`` there.
+    grid_weight : callable, optional
+        A non-rational weight on ``|Q|`` (eq. (32) pointwise): ``grid_weight(problem, omega)``;
+        certified through ``certified_by``.
+    certified_by : str, optional
+        The cost whose certificate stands for this one.
+    """
+
+    key: str
+    label: str
+    components: Callable | None = None
+    applies: Callable = field(default=lambda problem: True)
+    needs: str = ""
+    condition: bool = False
+    aliases: tuple = ()
+    infeasible: Callable | None = None
+    points: Callable | None = None
+    grid_weight: Callable | None = None
+    certified_by: str | None = None
+
+    @property
+    def is_data(self) -> bool:
+        """Defined only at measured frequencies."""
+        return self.points is not None
+
+    def on_grid(self, problem, q, omega) -> np.ndarray:
+        """Per-point value ``||[c_j + m_j q]_j||`` at ``omega`` (rad/s) for ``q = Q(omega)``."""
+        omega = np.asarray(omega, float)
+        if self.grid_weight is not None:
+            return self.grid_weight(problem, omega) * np.abs(q)
+        if self.points is not None:
+            return np.abs(self.points(problem)[1] * q)
+        total = np.zeros(omega.shape)
+        for comp in self.components(problem):
+            total = total + np.abs(comp.offset_on(omega) + comp.gain_on(omega) * q) ** 2
+        return np.sqrt(total)
+
+    def term(self, problem, phi, omega, hard: bool):
+        """The cone of this cost on the grid: ``||[c_j + m_j phi theta]|| <= gamma`` (or 1)."""
+        from .cone import Term
+
+        omega = np.asarray(omega, float)
+        if self.grid_weight is not None:
+            w = self.grid_weight(problem, omega)
+            return Term(self.key, [np.zeros(omega.size, complex)], [w[:, None] * phi], True)
+        if self.points is not None:
+            _, m = self.points(problem)
+            return Term(self.key, [np.zeros(m.size, complex)], [m[:, None] * phi], True)
+        comps = self.components(problem)
+        return Term(self.key, [c.offset_on(omega) for c in comps],
+                    [c.gain_on(omega)[:, None] * phi for c in comps], hard)
+
+    def system(self, problem, Q):
+        """The cost of a continuous Q as a state-space system (what slycot certifies)."""
+        if self.components is None:
+            raise ProblemError(f"{self.key} has no LTI system (it is certified as "
+                               f"{self.certified_by or 'data'})")
+        from .lti import stack_outputs
+
+        return stack_outputs(*[c.system(Q) for c in self.components(problem)])
+
+    def parts(self, problem) -> list:
+        """``[(c, m), ...]`` per component, each as (zeros, poles, gain) (c may be None)."""
+        return [c.rational_parts() for c in self.components(problem)]
+
+    def with_key(self, key: str, label: str, **changes) -> Cost:
+        """A copy for one member of a family (``rs:<name>``)."""
+        from dataclasses import replace
+
+        return replace(self, key=key, label=label, **changes)
+
+
+# --- the math, once ----------------------------------------------------------------------
+
+def _sensitivities(problem):
+    """``(S_L, T_L) = (1/(1+L), L/(1+L))`` of the open loop, in state space (eqs. 24-25)."""
+    import control as ct
+
+    L = ct.ss(problem.L)
+    S = ct.feedback(_one(), L)
+    return S, ct.feedback(L, _one())
+
+
+def _eq29(p):  # eq. (29): W_PD (1 - Q)
+    return [Component(p.W_PD, _one(), None, -1.0)]
+
+
+def _eq34(p):  # eq. (34): W_MD Q
+    return [Component(p.W_MD)]
+
+
+def _eq27(p):  # eq. (27) with eq. (24): W_P (1 - Q)/(1 + L)
+    S, _ = _sensitivities(p)
+    return [Component(p.weights["W_P"], S, S, -1.0)]
+
+
+def _eq31(p):  # eq. (31) = eq. (30) with eq. (25): W_M (L + Q)/(1 + L)
+    S, T = _sensitivities(p)
+    return [Component(p.weights["W_M"], T, S, 1.0)]
+
+
+def _has_loop_and(weight):
+    return lambda p: p.L is not None and weight in p.weights
+
+
+def _eq29_infeasible(p):
+    import control as ct
+
+    w_inf = float(abs(ct.ss(p.W_PD).D[0, 0]))
+    if w_inf > 1:
+        return (f"eq29 <= 1 is infeasible: every strictly proper Q has ||W_PD (1-Q)|| >= "
+                f"|W_PD(inf)| = {w_inf:.6g}")
+    return None
+
+
+def _eq27_infeasible(p):
+    from .lti import freqresp
+
+    wp = abs(freqresp(p.weights["W_P"], np.array([1e12]))[0])
+    lw = abs(freqresp(p.L, np.array([1e12]))[0])
+    if wp / (1 + lw) > 1:
+        return (f"eq27 <= 1 is infeasible: |W_P(inf)| / |1 + L(inf)| = {wp / (1 + lw):.6g} > 1 "
+                "for every strictly proper Q")
+    return None
+
+
+def _eq32_weight(p, omega):
+    """``1 / (|W_M^-1 (1 + L)| - |L|)``: eq. (32) as a weight on |Q| (inf where none fits)."""
+    from .dob import eq33_bound
+
+    rhs = eq33_bound(p.weights["W_M"], p.L, omega)
+    with np.errstate(divide="ignore"):
+        return np.where(rhs > 0, 1.0 / np.maximum(rhs, 1e-300), np.inf)
+
+
+def _eq32_infeasible(p):
+    from .grid import band_rad_s, log_grid
+
+    omega = log_grid(*band_rad_s(p), 2000)
+    bad = omega[~np.isfinite(_eq32_weight(p, omega))] / (2 * np.pi)
+    if bad.size:
+        return (f"eq32: eq. (32) has no solution at {bad.min():.4g} to {bad.max():.4g} Hz, "
+                "where |W_M^-1 (1 + L)| - |L| <= 0")
+    return None
+
+
+REGISTRY: dict[str, Cost] = {c.key: c for c in (
+    Cost("eq35", "||[W_PD (1-Q); W_MD Q]||, eq. (35)",
+         components=lambda p: _eq29(p) + _eq34(p)),
+    Cost("eq29", "||W_PD (1-Q)||, eq. (29)", components=_eq29, infeasible=_eq29_infeasible),
+    Cost("eq34", "||W_MD Q||, eq. (34)", components=_eq34),
+    Cost("eq27", "||W_P (1-Q)/(1+L)||, eq. (27)", components=_eq27,
+         applies=_has_loop_and("W_P"), needs="a controller (or [open_loop]) and W_P",
+         infeasible=_eq27_infeasible),
+    Cost("eq31", "||W_M (L+Q)/(1+L)||, eqs. (30)-(31)", components=_eq31,
+         applies=_has_loop_and("W_M"), needs="a controller (or [open_loop]) and W_M",
+         aliases=("eq30",)),
+    Cost("eq32", "|Q| <= |W_M^-1 (1+L)| - |L| pointwise, eq. (32)", grid_weight=_eq32_weight,
+         applies=_has_loop_and("W_M"), needs="a controller (or [open_loop]) and W_M",
+         infeasible=_eq32_infeasible, certified_by="eq31"),
+    Cost("rs:W_T", "||W_T Q||, robust stability of 1 + Delta Q (eq. (18) prints Q^-1)",
+         components=lambda p: [Component(p.weights["W_T"])],
+         applies=lambda p: "W_T" in p.weights, needs="[weights.W_T]", condition=True,
+         aliases=("eq18",)),
+)}
+
+# the family of per-plant and per-measurement conditions (eq. (17) small gain)
+_RS_PLANT = Cost("rs:<plant>", "||Delta_i Q||, Delta_i = P_i/P_n - 1", condition=True)
+_RS_DATA = Cost("rs:<measurement>", "max |Delta_i Q| at the measured points", condition=True)
+
+ALIASES = {a: c.key for c in REGISTRY.values() for a in c.aliases}
+COST_LABELS = {**{k: c.label for k, c in REGISTRY.items()},
+               "rs:<name>": "||Delta_i Q||, Delta_i = P_i/P_n - 1: robust stability for plant "
+                            "or measurement <name>"}
+
+
+def _plant_cost(name, Delta) -> Cost:
+    return _RS_PLANT.with_key(f"rs:{name}", f"||Delta Q|| for plant {name}, Delta = P/P_n - 1",
+                              components=lambda p, D=Delta: [Component(D)])
+
+
+def _data_cost(m) -> Cost:
+    def points(p, m=m):
+        from .lti import freqresp
+
+        delta = m.response / freqresp(p.plant, m.omega_rad_s) - 1.0
+        return m.omega_rad_s, delta
+
+    return _RS_DATA.with_key(f"rs:{m.name}", f"max |Delta Q| at the {m.omega_rad_s.size} "
+                                             f"measured points of {m.name}", points=points)
+
+
+def costs_for(problem) -> dict[str, Cost]:
+    """Every cost the problem defines, in a fixed order: the registry's, then ``rs:<name>``."""
+    out = {k: c for k, c in REGISTRY.items() if c.applies(problem)}
+    for name, _, Delta in problem.plants:
+        out[f"rs:{name}"] = _plant_cost(name, Delta)
+    for m in problem.measurements:
+        out[f"rs:{m.name}"] = _data_cost(m)
+    return out
+
+
+def resolve_key(key: str) -> str:
+    """The current key of a cost (an alias maps to its new name)."""
+    return ALIASES.get(key, key)
+
+
+def hardable_keys() -> list[str]:
+    """Costs a formulation may hold ``<= 1`` on request (the CLI's ``--hard`` choices)."""
+    keys = [k for k, c in REGISTRY.items() if not c.condition and k not in ("eq35", "eq32")]
+    return keys + [a for a, k in ALIASES.items() if k in keys]
+
+
+def table_columns() -> list[str]:
+    """The cost columns of tables and CSV: the equation costs, in equation order."""
+    keys = [k for k, c in REGISTRY.items() if k.startswith("eq") and c.certified_by is None]
+    return sorted(keys, key=lambda k: int(k[2:]))
+
+
+def certified_keys(problem) -> list[str]:
+    """The costs of a problem that get a certificate of their own."""
+    return [k for k, c in costs_for(problem).items() if c.certified_by is None]
+
+

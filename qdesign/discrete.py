@@ -1,0 +1,161 @@
+"""The filters a DOB runs: ``Q_d`` and ``Q_d P_nd^-1`` at a sample time, as state space and SOS.
+
+The discretisation is the one the simulator uses (:data:`METHOD`): a continuous Q is sampled
+by ZOH, and ``Q P_n^-1`` is formed as ``Q_d P_nd^-1`` with the ZOH-sampled nominal plant
+``P_nd``, whose one sample of delay cancels ``Q_d``'s, so that the DOB is exact on the
+sampled nominal plant. It needs ``P_nd`` minimum phase: a plant of relative degree 3 or more
+has sampling zeros outside the unit circle at small sample times, and is refused with the
+zeros named.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import control as ct
+import numpy as np
+
+from .errors import ProblemError
+from .lti import dc_gain, zeros
+
+__all__ = ["METHOD", "DiscreteDOB", "discretize", "dob_filters", "sampled_plant", "sos_of",
+           "sos_system", "sos_response"]
+
+METHOD = "zoh: Q_d = ZOH(Q); Q_d P_nd^-1 with P_nd = ZOH(P_n), exact on the sampled P_n"
+
+
+def sampled_plant(problem, T: float) -> ct.StateSpace:
+    """The ZOH-sampled nominal plant ``P_nd``."""
+    return ct.ss(ct.c2d(ct.ss(problem.plant), T, "zoh"))
+
+
+def dob_filters(problem, Q, T: float):
+    """``(Q_d P_nd^-1, Q_d, info)`` as discrete state-space systems for the sample time ``T``.
+
+    Raises
+    ------
+    ProblemError
+        If a discrete Q has another sample time or no delay, or if the sampled nominal plant
+        has more than one sample of delay or a zero outside the unit circle (then
+        ``P_nd^-1`` is unstable).
+    """
+    Q = ct.ss(Q)
+    if Q.isdtime(strict=True):
+        if abs(Q.dt - T) > 1e-12 * T:
+            raise ProblemError(f"discrete Q has dt = {Q.dt} s, the control period is {T} s")
+        Qd = Q
+    else:
+        Qd = ct.ss(ct.c2d(Q, T, "zoh"))
+    if abs(Qd.D[0, 0]) > 0:
+        raise ProblemError("Q needs at least one sample of delay in the DOB (D = 0)")
+    Pd = sampled_plant(problem, T)
+    # z P_nd is biproper when P_nd has exactly one sample of delay
+    Dp = float((Pd.C @ Pd.B)[0, 0])
+    if abs(Dp) < 1e-12 * max(1.0, float(np.abs(Pd.C @ Pd.A @ Pd.B).max())):
+        raise ProblemError(f"the nominal plant sampled at {T:g} s has more than one sample of "
+                           "delay: P_nd^-1 is not causal")
+    Cp = Pd.C @ Pd.A
+    Ainv = Pd.A - Pd.B @ Cp / Dp
+    z = np.linalg.eigvals(Ainv)
+    if np.any(np.abs(z) >= 1.0):
+        bad = z[np.abs(z) >= 1.0]
+        raise ProblemError(f"the nominal plant sampled at dt = {T:g} s has zeros outside the "
+                           f"unit circle ({', '.join(f'{x:.4g}' for x in bad)}; sampling zeros of "
+                           f"a relative-degree-{problem.relative_degree} plant): P_nd^-1 and "
+                           "Q_d P_nd^-1 would be unstable")
+    Pinv = ct.ss(Ainv, Pd.B / Dp, -Cp / Dp, np.array([[1.0 / Dp]]), T)
+    zQ = ct.ss(Qd.A, Qd.B, Qd.C @ Qd.A, Qd.C @ Qd.B, T)
+    Fy = ct.series(Pinv, zQ)  # (z Q_d) (z P_nd)^-1 = Q_d P_nd^-1
+    return Fy, Qd, {"Q_order": int(Qd.nstates), "P_nd_zeros": [complex(x) for x in z],
+                    "method": METHOD}
+
+
+def sos_of(sys) -> np.ndarray:
+    """Second-order sections ``[[b0, b1, b2, 1, a1, a2], ...]`` (in z^-1) of a discrete SISO system.
+
+    Sections from ``scipy.signal.zpk2sos`` (its pairing of poles with the nearest zeros).
+    ``zpk2sos`` writes ``k prod(z - z_i) / prod(z - p_j)`` with zeros at the origin added to
+    match the poles, i.e. ``z^r`` times the system when it has relative degree ``r``; the
+    ``r`` samples of delay are put back by shifting numerators that end in a zero.
+    """
+    from scipy.signal import zpk2sos
+
+    sys = ct.ss(sys)
+    if sys.nstates == 0:
+        return np.array([[float(sys.D[0, 0]), 0.0, 0.0, 1.0, 0.0, 0.0]])
+    p = np.linalg.eigvals(sys.A)
+    zz = zeros(sys)
+    r = p.size - zz.size
+    k = float(sys.D[0, 0]) if r == 0 else float(
+        (sys.C @ np.linalg.matrix_power(sys.A, r - 1) @ sys.B)[0, 0])
+    sos = zpk2sos(zz, p, k)
+    for _ in range(r):  # multiply the cascade by z^-1, one section at a time
+        for row in sos[::-1]:
+            if row[2] == 0.0:
+                row[:3] = [0.0, row[0], row[1]]
+                break
+        else:  # pragma: no cover - zpk2sos always adds r zeros at the origin
+            raise ProblemError("could not place the delay of the filter in its sections")
+    return sos
+
+
+def sos_system(sos: np.ndarray, dt: float) -> ct.StateSpace:
+    """The cascade of the sections as one discrete state-space system (for certification)."""
+    sys = ct.ss([], [], [], [[1.0]], dt)
+    for b0, b1, b2, a0, a1, a2 in np.asarray(sos, float):
+        num = np.array([b0, b1, b2]) / a0
+        den = np.array([1.0, a1 / a0, a2 / a0])
+        while den.size > 1 and den[-1] == 0.0 and num[-1] == 0.0:
+            num, den = num[:-1], den[:-1]
+        sys = ct.series(sys, ct.ss(ct.tf(num, den, dt)))
+    return sys
+
+
+def sos_response(sos: np.ndarray, z) -> np.ndarray:
+    """The cascade's response at complex points ``z`` (from the coefficients themselves)."""
+    z = np.asarray(z, complex)
+    zi = 1.0 / z
+    h = np.ones_like(z)
+    for b0, b1, b2, a0, a1, a2 in np.asarray(sos, float):
+        h = h * (b0 + b1 * zi + b2 * zi * zi) / (a0 + a1 * zi + a2 * zi * zi)
+    return h
+
+
+@dataclass(frozen=True)
+class DiscreteDOB:
+    """The two filters of a DOB at one sample time.
+
+    Attributes
+    ----------
+    dt : float
+    method : str
+        How they were obtained (:data:`METHOD`).
+    Q_d : control.StateSpace
+        ``Q`` sampled (applied to the command u).
+    Q_Pn_inv : control.StateSpace
+        ``Q_d P_nd^-1`` (applied to the measurement y); ``d_hat = Q_Pn_inv y - Q_d u``.
+    info : dict
+    """
+
+    dt: float
+    method: str
+    Q_d: ct.StateSpace
+    Q_Pn_inv: ct.StateSpace
+    info: dict = field(default_factory=dict)
+
+    def sos(self) -> dict:
+        """``{"Q": sos, "Q_Pn_inv": sos}`` as arrays of ``[b0, b1, b2, a0, a1, a2]`` rows."""
+        return {"Q": sos_of(self.Q_d), "Q_Pn_inv": sos_of(self.Q_Pn_inv)}
+
+    def dc_gain(self) -> float:
+        """``Q_d(1)``."""
+        return dc_gain(self.Q_d)
+
+
+def discretize(problem, Q, dt: float) -> DiscreteDOB:
+    """The DOB filters of ``Q`` for ``problem`` at sample time ``dt`` (see :func:`dob_filters`)."""
+    from .options import check_positive
+
+    dt = check_positive(dt, "dt", upper=10.0)
+    Fy, Qd, info = dob_filters(problem, Q, dt)
+    return DiscreteDOB(dt, METHOD, Qd, Fy, info)

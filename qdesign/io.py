@@ -1,0 +1,122 @@
+"""Files in and out: decoding input, checking output paths up front, atomic writes.
+
+Every file qdesign writes goes through :func:`write_text` / :func:`write_bytes` (a temporary
+file in the same directory, renamed into place), so that a killed run leaves either the old
+file or the new one, never half of one. ``tempfile.mkstemp`` creates files with mode 0600;
+the permissions are set to what ``open()`` would give (``0666 & ~umask``) before the rename.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from .errors import ProblemError
+
+__all__ = ["read_text", "write_text", "write_bytes", "write_json", "check_output_file",
+           "check_output_dir", "umask_mode"]
+
+
+def umask_mode() -> int:
+    """The mode ``open()`` gives a new file under the current umask (``0o666 & ~umask``)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def read_text(path, what: str = "file") -> str:
+    """The UTF-8 text of ``path``, with every way of failing turned into a one-line error.
+
+    Raises
+    ------
+    ProblemError
+        If the file is missing, a directory, unreadable, or not UTF-8 text.
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise ProblemError(f"{what} {path} does not exist") from None
+    except IsADirectoryError:
+        raise ProblemError(f"{what} {path} is a directory") from None
+    except PermissionError:
+        raise ProblemError(f"{what} {path} cannot be read (permission denied)") from None
+    except OSError as exc:
+        raise ProblemError(f"{what} {path} cannot be read ({exc.strerror})") from None
+    if b"\x00" in data:
+        raise ProblemError(f"{what} {path} is not a text file (it holds NUL bytes)")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ProblemError(f"{what} {path} is not UTF-8 text (byte {exc.start}: "
+                           f"{exc.reason})") from None
+
+
+def _writable_dir(directory: Path, what: str) -> None:
+    """Raise unless ``directory`` exists as a writable directory or could be created."""
+    d = Path(directory).resolve()
+    probe = d
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ProblemError(f"{what}: {probe} is not a directory")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ProblemError(f"{what}: {probe} is not writable")
+    if probe == d:
+        return
+    # the missing part will be created below a writable directory; a file on the way fails
+    # above (probe.is_dir), so nothing else can stop mkdir
+
+
+def check_output_file(path, what: str = "--json") -> None:
+    """Fail before any work if ``path`` cannot be written as a file.
+
+    Raises
+    ------
+    ProblemError
+        If ``path`` is a directory, lies below a file, or its directory is not writable.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ProblemError(f"{what}: {path} is a directory")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise ProblemError(f"{what}: {path} is not writable")
+    _writable_dir(path.parent if str(path.parent) else Path("."), what)
+
+
+def check_output_dir(path, what: str = "--out") -> None:
+    """Fail before any work if ``path`` cannot be used as an output directory."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ProblemError(f"{what}: {path} exists and is not a directory")
+    _writable_dir(path, what)
+
+
+def write_bytes(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically, with the permissions the umask gives."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.chmod(tmp, umask_mode())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def write_text(path, text: str) -> Path:
+    """Write UTF-8 ``text`` to ``path`` atomically (see :func:`write_bytes`)."""
+    return write_bytes(path, text.encode("utf-8"))
+
+
+def write_json(path, payload, *, indent: int | None = 2) -> Path:
+    """Write ``payload`` as JSON (no NaN: ``allow_nan=False``) atomically."""
+    return write_text(path, json.dumps(payload, indent=indent, allow_nan=False) + "\n")

@@ -1,0 +1,228 @@
+"""Certified low-order Q from the convex route: pole relocation around residues re-solved.
+
+With its poles fixed, Q is linear in its residues and every cost is a cone again
+(:func:`qdesign.basis.fixed_pole_basis`), so the low-order problem is a convex problem inside
+a search over a few pole locations (variable projection):
+
+1. the default high-order design (order 48 on the paper) is solved and certified;
+2. its balanced truncations to each order ``k <= K`` (python-control's ``balred``, slycot
+   ab09ad) give pole sets; each is scored by the grid optimum of the residues with those
+   poles fixed and the relative degree held;
+3. the best are relocated by Nelder-Mead on the log-poles (each step one small SOCP), and the
+   result is solved, certified and its grid refined like every socp design;
+4. while the certified cost falls, the grid is refined at the certificate's peaks and the
+   poles relocated again.
+
+Every iterate is stable and certified; the best certified one is returned, with the
+iterations in ``info["low_order"]``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .errors import ProblemError
+from .lti import pair_roots
+from .options import check_count
+from .result import SOLUTION_PRESENT
+
+__all__ = ["design_low_order", "MAX_LOW_ORDER"]
+
+MAX_LOW_ORDER = 64
+# grid points of the relocation's scoring SOCPs
+SCORE_POINTS = 160
+
+
+def _encode(poles):
+    """Log-parameters of a pole set: ``log a`` per real pole, ``(log w_n, logit zeta)`` per
+    pair (the structure stays as it is)."""
+    x, kinds = [], []
+    for g in pair_roots(poles):
+        if g.size == 1:
+            x.append(np.log(-g[0].real))
+            kinds.append(1)
+        else:
+            wn = abs(g[0])
+            zeta = min(max(-g[0].real / wn, 1e-6), 1 - 1e-9)
+            x += [np.log(wn), np.log(zeta / (1 - zeta))]
+            kinds.append(2)
+    return np.array(x), kinds
+
+
+def _decode(x, kinds, band=(-np.inf, np.inf)):
+    """Poles of the log-parameters; moduli are held inside ``band`` (log rad/s): a pole far
+    beyond every corner of the problem buys nothing a user can implement."""
+    x = np.array(x, float)
+    poles, i = [], 0
+    for k in kinds:
+        x[i] = min(max(x[i], band[0]), band[1])
+        if k == 1:
+            poles.append(complex(-np.exp(x[i]), 0.0))
+            i += 1
+        else:
+            wn = np.exp(x[i])
+            zeta = 1.0 / (1.0 + np.exp(-x[i + 1]))
+            wd = wn * np.sqrt(max(1 - zeta * zeta, 0.0))
+            poles += [complex(-zeta * wn, wd), complex(-zeta * wn, -wd)]
+            i += 2
+    return np.array(poles)
+
+
+class _Scorer:
+    """The grid optimum of the residues for a pole set (one small SOCP), remembered."""
+
+    def __init__(self, problem, omega, formulation, hard, q0, options):
+        self.args = (problem, omega, formulation, hard, q0, options)
+        self.evaluations = 0
+
+    def __call__(self, poles) -> float:
+        from .basis import fixed_pole_basis
+        from .socp import GridSOCP
+
+        problem, omega, formulation, hard, q0, options = self.args
+        self.evaluations += 1
+        try:
+            b = fixed_pole_basis(poles, problem.q_relative_degree)
+            res = GridSOCP(problem, b, omega, formulation, hard, q0, options).solve()
+        except (ValueError, np.linalg.LinAlgError, ProblemError):
+            return np.inf
+        if res.status not in SOLUTION_PRESENT or res.gamma is None:
+            return np.inf
+        return float(res.gamma)
+
+
+def _relocate(score, poles, max_evals: int, band):
+    """Nelder-Mead on the log-poles from ``poles``; ``(poles, grid gamma)``."""
+    from scipy.optimize import minimize
+
+    x0, kinds = _encode(poles)
+    poles = _decode(x0, kinds, band)
+    x0, kinds = _encode(poles)
+    f0 = score(poles)
+    res = minimize(lambda x: score(_decode(x, kinds, band)), x0, method="Nelder-Mead",
+                   options={"maxfev": max_evals, "xatol": 1e-4, "fatol": 1e-9 * max(f0, 1e-9),
+                            "initial_simplex": x0 + np.vstack([np.zeros(x0.size),
+                                                                0.3 * np.eye(x0.size)])})
+    if res.fun < f0:
+        return _decode(res.x, kinds, band), float(res.fun)
+    return np.asarray(poles), f0
+
+
+def _seeds(Q, max_order, r):
+    """Pole sets from balanced truncations of the high-order Q, orders max_order down to r."""
+    import control as ct
+
+    out = []
+    for k in range(min(max_order, Q.nstates), r - 1, -1):
+        try:
+            Qk = ct.balred(Q, k, method="truncate")
+        except Exception:  # noqa: BLE001 - a truncation slycot refuses is skipped
+            continue
+        p = np.linalg.eigvals(Qk.A)
+        if p.size == k and np.all(p.real < 0):
+            out.append(p)
+    return out
+
+
+def _peaks(design):
+    certs = design.info.get("certificates", {})
+    return [c["peak_omega_rad_s"] for c in certs.values() if c.get("peak_omega_rad_s")]
+
+
+def design_low_order(problem, max_order: int, *, basis="poles", order=None, dt=None,
+                     formulation="eq35", hard=(), q0=False, pole=None, options=None):
+    """A certified Q of at most ``max_order`` states from the convex route (module docstring).
+
+    Returns
+    -------
+    Design
+        The best certified iterate; ``info["low_order"]`` holds the reference high-order
+        design's certified cost and order, the seeds, and every iterate.
+
+    Raises
+    ------
+    ProblemError
+        If ``max_order`` is below the relative degree Q needs, or ``dt`` is given (discretise
+        a continuous low-order design with :meth:`qdesign.Design.discretize` instead).
+    """
+    from .basis import fixed_pole_basis
+    from .grid import band_rad_s, refine
+    from .socp import _design_grid, design_on_basis, design_socp, make_basis
+
+    opt = options or problem.options.socp
+    r = problem.q_relative_degree
+    max_order = check_count(max_order, "max_order", upper=MAX_LOW_ORDER)
+    if max_order < r:
+        raise ProblemError(f"max_order {max_order} is below the relative degree {r} an "
+                           "admissible Q needs")
+    if dt is not None:
+        raise ProblemError("max_order designs are continuous; discretise the result with "
+                           "qdesign export (Design.discretize)")
+    t0 = time.perf_counter()
+    high = design_socp(problem, basis=basis, order=order, formulation=formulation, hard=hard,
+                       q0=q0, pole=pole, options=opt)
+    if high.status not in SOLUTION_PRESENT:
+        high.info.setdefault("notes", []).append(f"max_order {max_order}: the high-order "
+                                                 "design it starts from failed")
+        return high
+    if high.order <= max_order:
+        return high
+    b0 = make_basis(problem, basis, order, None, pole, opt)
+    omega, _, _ = _design_grid(problem, b0, opt.grid_points)
+    omega = refine(omega, _peaks(high))
+    # the relocation scores on a coarser grid (each score is one SOCP); the certified design
+    # at the end runs on the full one
+    coarse = refine(_design_grid(problem, b0, SCORE_POINTS)[0], _peaks(high), n=11)
+    lo_b, hi_b = band_rad_s(problem, margin_decades=0.0)
+    band = (np.log(lo_b) - opt.pole_decades_lo * np.log(10),
+            np.log(hi_b) + opt.pole_decades_hi * np.log(10))
+    score = _Scorer(problem, coarse, formulation, tuple(hard), q0, opt)
+    seeds = [(score(p), p) for p in _seeds(high.Q, max_order, r)]
+    seeds = sorted([s for s in seeds if np.isfinite(s[0])], key=lambda s: s[0])
+    log = {"reference": {"verified_gamma": high.verified_gamma, "order": high.order},
+           "seeds": [{"order": int(p.size), "grid_gamma": g} for g, p in seeds],
+           "iterations": []}
+    if not seeds:
+        high.info["low_order"] = {**log, "error": "no balanced truncation gave a stable seed"}
+        return high
+    best = None
+    for g0, p0 in seeds[:2]:
+        poles, g = _relocate(score, p0, 25 * (p0.size + 1), band)
+        log["iterations"].append({"step": "relocate", "order": int(poles.size),
+                                  "grid_gamma": g, "from": g0})
+        if best is None or g < best[0]:
+            best = (g, poles)
+    poles, design, prev = best[1], None, np.inf
+    for rnd in range(opt.reduction_rounds):
+        d = design_on_basis(problem, fixed_pole_basis(poles, r), formulation=formulation,
+                            hard=hard, q0=q0, options=opt, omega=omega)
+        v = d.verified_gamma if d.status in SOLUTION_PRESENT else None
+        log["iterations"].append({"step": f"certify {rnd + 1}", "order": d.order,
+                                  "status": d.status, "verified_gamma": v,
+                                  "poles": [[float(p.real), float(p.imag)] for p in poles]})
+        if v is not None and (design is None or v < design.verified_gamma):
+            design = d
+        if v is None or v >= prev * (1 - 1e-9):
+            break
+        prev = v
+        omega = refine(omega, _peaks(d))
+        coarse = refine(coarse, _peaks(d), n=11)
+        score = _Scorer(problem, coarse, formulation, tuple(hard), q0, opt)
+        poles, _ = _relocate(score, poles, 15 * (poles.size + 1), band)
+    log["evaluations"] = score.evaluations
+    log["time_s"] = time.perf_counter() - t0
+    if design is None:
+        high.info["low_order"] = {**log, "error": "no certified low-order iterate"}
+        high.info.setdefault("notes", []).append(f"no certified Q of order <= {max_order}: "
+                                                 "the high-order design is returned")
+        return high
+    design.info["low_order"] = log
+    design.info.setdefault("notes", []).append(
+        f"order {design.order} <= {max_order}: certified {design.verified_gamma:.6g}, "
+        f"{design.verified_gamma / high.verified_gamma - 1:+.2e} from the order-{high.order} "
+        f"design ({high.verified_gamma:.6g})")
+    import dataclasses
+
+    return dataclasses.replace(design, solve_time_s=time.perf_counter() - t0)

@@ -1,0 +1,195 @@
+"""Measured frequency responses of the axis: ``[[measurements]]`` tables, CSV files, FRD.
+
+A servo engineer has of the axis what a sine sweep gives: the plant's complex response at a
+list of frequencies. Each measurement becomes the robust-stability condition of the loop
+``1 + Delta Q`` of eq. (17) at its own frequencies, ``|Delta_i(j omega) Q(j omega)| <= 1``
+with ``Delta_i = P_meas,i / P_n - 1``.
+
+Three ways to give one::
+
+    [[measurements]]              # a CSV file, path relative to the problem file
+    name = "ccw"
+    file = "axis_ccw.csv"         # header: freq_hz,re,im  or  freq_hz,mag_db,phase_deg
+
+    [[measurements]]              # inline arrays
+    name = "cw"
+    freq_hz = [1.0, 2.0, ...]
+    re = [...]
+    im = [...]                    # (or mag_db and phase_deg)
+
+and in the library :func:`from_frd` with a ``control.FrequencyResponseData``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ProblemError
+from .io import read_text
+
+__all__ = ["Measurement", "parse_measurement", "from_frd", "MIN_POINTS", "MAX_POINTS",
+           "COLUMN_SETS"]
+
+# Fewer points cannot say anything about a loop between them; more are not a sine sweep.
+MIN_POINTS = 8
+MAX_POINTS = 100_000
+COLUMN_SETS = (("freq_hz", "re", "im"), ("freq_hz", "mag_db", "phase_deg"))
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """A measured plant frequency response.
+
+    Attributes
+    ----------
+    name : str
+        Its name; the cost it gives is ``rs:<name>``.
+    omega_rad_s : numpy.ndarray
+        Strictly increasing positive frequencies (rad/s).
+    response : numpy.ndarray
+        Complex plant response at those frequencies.
+    source : str
+        Where it came from (a file path, ``inline`` or ``frd``).
+    """
+
+    name: str
+    omega_rad_s: np.ndarray
+    response: np.ndarray
+    source: str = "inline"
+
+    @property
+    def freq_hz(self) -> np.ndarray:
+        """The frequencies in Hz."""
+        return self.omega_rad_s / (2 * np.pi)
+
+    def resolution(self) -> dict:
+        """The frequency resolution the data rests on: spacing in decades and in Hz."""
+        w = self.omega_rad_s
+        dec = np.diff(np.log10(w))
+        return {"points": int(w.size), "f_min_hz": float(w[0] / (2 * np.pi)),
+                "f_max_hz": float(w[-1] / (2 * np.pi)),
+                "max_step_decades": float(dec.max()), "min_step_decades": float(dec.min())}
+
+    def to_dict(self) -> dict:
+        """Inline form (``freq_hz``, ``re``, ``im``), for the JSON of a design."""
+        return {"name": self.name, "freq_hz": self.freq_hz.tolist(),
+                "re": self.response.real.tolist(), "im": self.response.imag.tolist()}
+
+
+def _numbers(values, what: str) -> np.ndarray:
+    if not isinstance(values, (list, tuple)):
+        raise ProblemError(f"{what} must be a list of numbers")
+    out = []
+    for i, v in enumerate(values):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ProblemError(f"{what}[{i}] must be a real number, got {v!r}")
+        v = float(v)
+        if not math.isfinite(v):
+            raise ProblemError(f"{what}[{i}] is {v}: NaN and inf are not allowed")
+        out.append(v)
+    return np.asarray(out, float)
+
+
+def _build(name: str, columns: dict, what: str, source: str) -> Measurement:
+    """Check the columns (one of :data:`COLUMN_SETS`) and form the complex response."""
+    keys = set(columns)
+    match = [c for c in COLUMN_SETS if set(c) == keys]
+    if not match:
+        raise ProblemError(f"{what}: columns {', '.join(sorted(keys)) or 'none'} are not one "
+                           f"of {' or '.join(','.join(c) for c in COLUMN_SETS)}")
+    f = columns["freq_hz"]
+    n = f.size
+    for k, v in columns.items():
+        if v.size != n:
+            raise ProblemError(f"{what}: {k} has {v.size} values, freq_hz has {n}")
+    if n < MIN_POINTS:
+        raise ProblemError(f"{what}: {n} points, fewer than the minimum {MIN_POINTS}")
+    if n > MAX_POINTS:
+        raise ProblemError(f"{what}: {n} points, more than the maximum {MAX_POINTS}")
+    if np.any(f <= 0):
+        raise ProblemError(f"{what}: frequencies must be positive (freq_hz[{int(np.argmax(f <= 0))}]"
+                           f" = {f[f <= 0][0]:g})")
+    step = np.diff(f)
+    if np.any(step <= 0):
+        i = int(np.argmax(step <= 0)) + 1
+        raise ProblemError(f"{what}: frequencies must be strictly increasing (freq_hz[{i}] = "
+                           f"{f[i]:g} after {f[i - 1]:g})")
+    if "re" in columns:
+        resp = columns["re"] + 1j * columns["im"]
+    else:
+        resp = 10 ** (columns["mag_db"] / 20) * np.exp(1j * np.radians(columns["phase_deg"]))
+    if np.any(np.abs(resp) == 0) or not np.all(np.isfinite(resp)):
+        raise ProblemError(f"{what}: the response must be finite and non-zero at every point")
+    return Measurement(name, 2 * np.pi * f, resp, source)
+
+
+def _read_csv(path: Path, what: str) -> dict:
+    text = read_text(path, f"{what} file")
+    rows = [r for r in csv.reader(io.StringIO(text))
+            if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
+    if not rows:
+        raise ProblemError(f"{what}: {path} holds no data")
+    header = [h.strip().lower() for h in rows[0]]
+    if len(set(header)) != len(header):
+        raise ProblemError(f"{what}: {path} repeats a column name in its header")
+    data = {h: [] for h in header}
+    for line, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise ProblemError(f"{what}: {path} row {line} has {len(row)} fields, the header "
+                               f"{len(header)}")
+        for h, cell in zip(header, row):
+            try:
+                v = float(cell)
+            except ValueError:
+                raise ProblemError(f"{what}: {path} row {line}, column {h}: not a number "
+                                   f"({cell.strip()!r})") from None
+            if not math.isfinite(v):
+                raise ProblemError(f"{what}: {path} row {line}, column {h} is {v}: NaN and "
+                                   "inf are not allowed")
+            data[h].append(v)
+    return {h: np.asarray(v, float) for h, v in data.items()}
+
+
+def parse_measurement(table, index: int, base_dir: Path | None) -> Measurement:
+    """Parse one ``[[measurements]]`` table (a file or inline arrays).
+
+    Raises
+    ------
+    ProblemError
+        On a missing or bad name, a missing file, unknown columns, NaN or inf,
+        non-increasing or non-positive frequencies, or fewer than :data:`MIN_POINTS` points.
+    """
+    if not isinstance(table, dict):
+        raise ProblemError("measurements must be an array of tables ([[measurements]])")
+    name = table.get("name")
+    if not isinstance(name, str) or not name.strip():
+        raise ProblemError(f"measurements[{index}] needs a non-empty string 'name'")
+    what = f"measurements[{index}] ({name})"
+    body = {k: v for k, v in table.items() if k != "name"}
+    if "file" in body:
+        if set(body) != {"file"}:
+            raise ProblemError(f"{what}: give either 'file' or inline arrays, not both")
+        if not isinstance(body["file"], str) or not body["file"]:
+            raise ProblemError(f"{what}: 'file' must be a path string")
+        path = Path(body["file"])
+        if not path.is_absolute() and base_dir is not None:
+            path = base_dir / path
+        return _build(name, _read_csv(path, what), what, str(path))
+    columns = {k: _numbers(v, f"{what}.{k}") for k, v in body.items()}
+    return _build(name, columns, what, "inline")
+
+
+def from_frd(name: str, frd) -> Measurement:
+    """A measurement from a ``control.FrequencyResponseData`` (SISO, frequencies in rad/s)."""
+    omega = np.asarray(frd.omega, float)
+    resp = np.asarray(frd.fresp, complex).reshape(-1)
+    if resp.size != omega.size:
+        raise ProblemError(f"measurement {name!r}: the FRD must be SISO")
+    return _build(name, {"freq_hz": omega / (2 * np.pi), "re": resp.real, "im": resp.imag},
+                  f"measurement {name!r}", "frd")

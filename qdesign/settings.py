@@ -1,0 +1,293 @@
+"""The sampled loop a Q runs in, and how it is tested: ``[loop]``, ``[monte_carlo]``,
+``[disturbance]`` and ``[pod]`` of a problem file.
+
+Every default assumes nothing about a particular machine: no sensor dynamics, no delay
+beyond the ZOH, a sample time from the problem's own corner frequencies, disturbances at
+frequencies below the loop's crossover, a +-20% Monte Carlo on the plant's gain and time
+constants. The paper's problem file states its own values (1 kHz, one sample of computation
+and three of loop delay, the gyro of the pod, 0.7-1.3 / 0.5-2 spreads, the base rotation).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .coeffs import Rational, rational_table
+from .errors import ProblemError
+from .options import check_count, check_positive
+
+__all__ = ["LoopSettings", "MonteCarloSettings", "DisturbanceSettings", "PodSettings",
+           "POD_MODELS", "DISTURBANCE_AT", "nice_sample_time", "MAX_DELAY_SAMPLES"]
+
+POD_MODELS = ("two-axes-gimbal",)
+DISTURBANCE_AT = ("input", "output", "base")
+MAX_DELAY_SAMPLES = 1000
+MAX_MC_SAMPLES = 100_000
+
+
+def _keys(table, what, known):
+    if not isinstance(table, dict):
+        raise ProblemError(f"[{what}] must be a table")
+    unknown = set(table) - set(known)
+    if unknown:
+        raise ProblemError(f"[{what}] has unknown keys: {', '.join(sorted(unknown))}; known: "
+                           f"{', '.join(sorted(known))}")
+
+
+def _range(value, what, *, integer=False, lower=0.0):
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise ProblemError(f"{what} must be a [low, high] pair, got {value!r}")
+    if integer:
+        lo, hi = (check_count(v, what, lower=int(lower), upper=MAX_DELAY_SAMPLES) for v in value)
+    else:
+        lo, hi = (check_positive(v, what) for v in value)
+    if lo > hi:
+        raise ProblemError(f"{what} = {list(value)}: low is above high")
+    return (lo, hi)
+
+
+def nice_sample_time(f_fast_hz: float) -> float:
+    """A 1-2-5 sample time at least 20 times faster than ``f_fast_hz``, rounded down."""
+    t = 1.0 / (20.0 * f_fast_hz)
+    e = math.floor(math.log10(t))
+    for m in (5.0, 2.0, 1.0):
+        if m * 10.0**e <= t:
+            return m * 10.0**e
+    return 10.0**e  # pragma: no cover
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """The digital loop: ``[loop]``.
+
+    Attributes
+    ----------
+    dt_s : float or None
+        Sample time. None: :func:`nice_sample_time` of the fastest corner of the plant and
+        controller (stated in every result that uses it).
+    computation_delay_samples : int
+        Samples from measuring to applying a command (0: applied at once, the ideal ZOH).
+    extra_delay_samples : int
+        Further loop delay (transport, filters), in samples.
+    sensor_noise_rms : float
+        White noise added to every measured sample (output units, standard deviation).
+    sensor : Rational or None
+        Sensor dynamics from the plant output to the measurement (``[loop.sensor]``).
+    """
+
+    dt_s: float | None = None
+    computation_delay_samples: int = 0
+    extra_delay_samples: int = 0
+    sensor_noise_rms: float = 0.0
+    sensor: Rational | None = None
+
+    @property
+    def delay_samples(self) -> int:
+        """Samples between computing a command and applying it."""
+        return self.computation_delay_samples + self.extra_delay_samples
+
+    @classmethod
+    def from_table(cls, table) -> LoopSettings:
+        """Parse ``[loop]``."""
+        _keys(table, "loop", ("dt_s", "computation_delay_samples", "extra_delay_samples",
+                              "sensor_noise_rms", "sensor"))
+        if "num" in table or "den" in table:
+            raise ProblemError("[loop] now holds the sampled loop's settings; the open loop L "
+                               "of eqs. (27)-(33) moved to [open_loop]")
+        dt = table.get("dt_s")
+        if dt is not None:
+            dt = check_positive(dt, "loop.dt_s", upper=10.0)
+            if dt < 1e-7:
+                raise ProblemError(f"loop.dt_s = {dt:g} s is below the supported 1e-7 s")
+        noise = table.get("sensor_noise_rms", 0.0)
+        if isinstance(noise, bool) or not isinstance(noise, (int, float)) or \
+                not math.isfinite(noise) or noise < 0:
+            raise ProblemError(f"loop.sensor_noise_rms must be a finite number >= 0, got "
+                               f"{noise!r}")
+        sensor = None
+        if "sensor" in table:
+            sensor = rational_table(table["sensor"], "loop.sensor")
+            if sensor.relative_degree < 0:
+                raise ProblemError("loop.sensor is improper")
+            if sensor.is_zero:
+                raise ProblemError("loop.sensor is identically zero")
+            sensor.require_stable("poles", "a sensor must be stable")
+        return cls(dt, check_count(table.get("computation_delay_samples", 0),
+                                   "loop.computation_delay_samples", lower=0, upper=100),
+                   check_count(table.get("extra_delay_samples", 0), "loop.extra_delay_samples",
+                               lower=0, upper=MAX_DELAY_SAMPLES),
+                   float(noise), sensor)
+
+
+@dataclass(frozen=True)
+class MonteCarloSettings:
+    """What the Monte Carlo perturbs and how much: ``[monte_carlo]``.
+
+    Each sample draws, in this order, a gain factor, a factor on the time constant of each
+    non-zero pole (real poles and complex pairs, slowest first; a pair's natural frequency is
+    divided by it, its damping kept; poles at the origin are kept) and the loop's extra
+    delay in samples, all uniform.
+
+    Attributes
+    ----------
+    samples : int
+    seed : int
+    gain : (float, float)
+        Range of the gain factor.
+    time_constants : tuple of (float, float)
+        One range per non-zero pole group, slowest first, or a single range for all.
+    extra_delay_samples : (int, int) or None
+        Range of the extra loop delay (None: the loop's own, not perturbed).
+    """
+
+    samples: int = 200
+    seed: int = 0
+    gain: tuple = (0.8, 1.2)
+    time_constants: tuple = ((0.8, 1.2),)
+    extra_delay_samples: tuple | None = None
+
+    @classmethod
+    def from_table(cls, table) -> MonteCarloSettings:
+        """Parse ``[monte_carlo]``."""
+        _keys(table, "monte_carlo", ("samples", "seed", "gain", "time_constants",
+                                     "extra_delay_samples"))
+        out = {"samples": check_count(table.get("samples", 200), "monte_carlo.samples",
+                                      upper=MAX_MC_SAMPLES),
+               "seed": check_count(table.get("seed", 0), "monte_carlo.seed", lower=0,
+                                   upper=2**63 - 1)}
+        if "gain" in table:
+            out["gain"] = _range(table["gain"], "monte_carlo.gain")
+        if "time_constants" in table:
+            tc = table["time_constants"]
+            if isinstance(tc, (list, tuple)) and tc and all(isinstance(x, (list, tuple))
+                                                           for x in tc):
+                out["time_constants"] = tuple(_range(x, f"monte_carlo.time_constants[{i}]")
+                                              for i, x in enumerate(tc))
+            else:
+                out["time_constants"] = (_range(tc, "monte_carlo.time_constants"),)
+        if "extra_delay_samples" in table:
+            out["extra_delay_samples"] = _range(table["extra_delay_samples"],
+                                                "monte_carlo.extra_delay_samples", integer=True)
+        return cls(**out)
+
+    def to_dict(self) -> dict:
+        """Plain-dict form."""
+        return {"samples": self.samples, "seed": self.seed, "gain": list(self.gain),
+                "time_constants": [list(r) for r in self.time_constants],
+                "extra_delay_samples": None if self.extra_delay_samples is None
+                else list(self.extra_delay_samples)}
+
+
+@dataclass(frozen=True)
+class DisturbanceSettings:
+    """The disturbances the loop is tested with: ``[disturbance]``.
+
+    Attributes
+    ----------
+    freq_hz : tuple of float or None
+        Sinusoid frequencies (None: a third, a tenth and a thirtieth of the loop's crossover,
+        two significant digits).
+    amplitude : float
+        Amplitude of the sinusoids and of the step (plant input or output units).
+    at : str
+        ``"input"`` (a torque on the plant input), ``"output"``, or ``"base"`` (the rotating
+        platform of the two-axes gimbal pod; needs ``[pod]``).
+    step : bool
+        Also test a step disturbance.
+    """
+
+    freq_hz: tuple | None = None
+    amplitude: float = 1.0
+    at: str = "input"
+    step: bool = True
+
+    @classmethod
+    def from_table(cls, table) -> DisturbanceSettings:
+        """Parse ``[disturbance]``."""
+        _keys(table, "disturbance", ("freq_hz", "amplitude", "at", "step"))
+        out = {}
+        if "freq_hz" in table:
+            f = table["freq_hz"]
+            if not isinstance(f, (list, tuple)) or not f:
+                raise ProblemError("disturbance.freq_hz must be a non-empty list of numbers")
+            if len(f) > 50:
+                raise ProblemError("disturbance.freq_hz holds more than 50 frequencies")
+            out["freq_hz"] = tuple(check_positive(v, f"disturbance.freq_hz[{i}]", upper=1e9)
+                                   for i, v in enumerate(f))
+        if "amplitude" in table:
+            out["amplitude"] = check_positive(table["amplitude"], "disturbance.amplitude")
+        if "at" in table:
+            if table["at"] not in DISTURBANCE_AT:
+                raise ProblemError(f"disturbance.at must be one of {', '.join(DISTURBANCE_AT)},"
+                                   f" got {table['at']!r}")
+            out["at"] = table["at"]
+        if "step" in table:
+            if not isinstance(table["step"], bool):
+                raise ProblemError("disturbance.step must be true or false")
+            out["step"] = table["step"]
+        return cls(**out)
+
+
+@dataclass(frozen=True)
+class PodSettings:
+    """A nonlinear plant model the problem selects instead of its linear plant: ``[pod]``.
+
+    Attributes
+    ----------
+    model : str
+        ``"two-axes-gimbal"``: the pod of the paper's Section II (rigid body, friction per
+        direction, current loop, gyro); see :mod:`qdesign.sim.params`.
+    params : dict
+        Overrides of :class:`qdesign.sim.GimbalParams` fields (numbers, ``drive``,
+        ``friction_model``).
+    """
+
+    model: str = "two-axes-gimbal"
+    params: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_table(cls, table) -> PodSettings:
+        """Parse ``[pod]``; parameter names are checked against the pod model's."""
+        if not isinstance(table, dict):
+            raise ProblemError("[pod] must be a table")
+        model = table.get("model")
+        if model not in POD_MODELS:
+            raise ProblemError(f"pod.model must be one of {', '.join(POD_MODELS)}, got "
+                               f"{model!r}")
+        from .sim.params import pod_overrides
+
+        params = pod_overrides({k: v for k, v in table.items() if k != "model"})
+        return cls(model, params)
+
+
+def default_frequencies(crossover_hz: float, nyquist_hz: float | None) -> tuple:
+    """Disturbance frequencies a thirtieth, a tenth and a third of a crossover (2 digits)."""
+    out = []
+    for div in (30.0, 10.0, 3.0):
+        f = crossover_hz / div
+        f = float(f"{f:.2g}")
+        if nyquist_hz is None or f < 0.5 * nyquist_hz:
+            out.append(f)
+    return tuple(out) or (float(f"{crossover_hz / 30:.2g}"),)
+
+
+def perturbation_groups(poles: np.ndarray) -> list:
+    """Non-zero poles grouped as the Monte Carlo perturbs them: reals and conjugate pairs."""
+    p = np.asarray(poles, complex)
+    groups, used = [], np.zeros(p.size, bool)
+    for i in np.argsort(np.abs(p)):
+        if used[i] or abs(p[i]) == 0:
+            used[i] = True
+            continue
+        used[i] = True
+        if abs(p[i].imag) > 1e-9 * abs(p[i]):
+            j = min((k for k in range(p.size) if not used[k]),
+                    key=lambda k: abs(p[k] - np.conj(p[i])))
+            used[j] = True
+            groups.append((p[i], p[j]))
+        else:
+            groups.append((complex(p[i].real, 0.0),))
+    return groups

@@ -1,0 +1,178 @@
+"""``qdesign simulate``: the problem's own sampled loop, or the ``[pod]`` model it selects.
+
+Without ``[pod]``, each controller (the problem's, with and without the DOB by default) runs
+in the sampled-data loop of :mod:`qdesign.sim.sampled` on the nominal plant and on every
+``[[plants]]`` entry, against each disturbance of ``[disturbance]``; the linear prediction is
+printed beside each simulated value. With ``[pod] model = "two-axes-gimbal"``, the nonlinear
+pod of :mod:`qdesign.sim.simulate` is simulated instead (the paper's four controllers).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from .errors import ProblemError, SimulationDiverged
+
+__all__ = ["generic_runs", "generic_predictions", "run_simulate_command", "disturbances"]
+
+
+def disturbances(problem, freqs_hz):
+    """The :class:`qdesign.sim.sampled.Disturbance` list: sinusoids, then a step if asked."""
+    from .sim.sampled import Disturbance
+
+    at = problem.disturbance.at if problem.disturbance.at != "base" else "input"
+    out = [Disturbance("sine", at, problem.disturbance.amplitude, float(f)) for f in freqs_hz]
+    if problem.disturbance.step:
+        out.append(Disturbance("step", at, problem.disturbance.amplitude))
+    return out
+
+
+def generic_runs(problem, controller, freqs_hz, *, plant=None, plant_name="nominal",
+                 extra_delay_samples=None, seed: int = 0) -> list:
+    """Simulated runs of the problem's own loop with ``controller``."""
+    from .sim.sampled import build_loop
+
+    loop = build_loop(problem, controller, plant=plant, plant_name=plant_name,
+                      extra_delay_samples=extra_delay_samples)
+    return [loop.simulate(d, seed=seed) for d in disturbances(problem, freqs_hz)]
+
+
+def generic_predictions(problem, controller, freqs_hz) -> dict:
+    """The linear sampled-data prediction (dB) of the problem's loop at each frequency."""
+    from .sim.sampled import Disturbance, build_loop
+
+    loop = build_loop(problem, controller)
+    at = problem.disturbance.at
+    return {f"{f:g}": float(20 * np.log10(abs(loop.predict(Disturbance(
+        "sine", at, problem.disturbance.amplitude, float(f)))))) for f in freqs_hz}
+
+
+def _controllers(problem, requested):
+    from .sim.controllers import canonical_controller
+
+    if problem.controller is None:
+        raise ProblemError("simulate needs the problem's [controller] (the loop to close)")
+    default = ["pid", "pid-i", "C", "C+dobc"] if problem.pod is not None else ["C", "C+dobc"]
+    return [canonical_controller(problem, n) for n in (requested or default)]
+
+
+def _check_frequencies(problem, freqs, dt):
+    from .sim.sampled import MAX_SAMPLES
+
+    nyq = 0.5 / dt
+    for f in freqs:
+        if not f < nyq:
+            raise ProblemError(f"--freq-hz {f:g} is not below the Nyquist frequency {nyq:g} Hz "
+                               f"of dt = {dt:g} s")
+        samples = (2.0 + 6.0 / f) / dt
+        if samples > MAX_SAMPLES:
+            raise ProblemError(f"--freq-hz {f:g} needs a run of about {samples:.3g} samples at "
+                               f"dt = {dt:g} s (more than {MAX_SAMPLES})")
+
+
+def _pod_stability(problem, P, controller):
+    """Refuse to report a pod run whose linearised loop is unstable."""
+    from .sim.linear import current_to_rate, gyro_model
+    from .sim.sampled import SampledLoop
+
+    import control as ct
+
+    loop = SampledLoop(current_to_rate(P.linear()), ct.ss(gyro_model(P)),
+                       controller.as_lti(P.sample_time_s), P.sample_time_s,
+                       P.computation_delay_samples + P.extra_delay_samples)
+    rho = loop.spectral_radius()
+    if rho >= 1.0:
+        raise SimulationDiverged(
+            f"the {controller.name} loop of the pod is unstable: closed-loop spectral radius "
+            f"{rho:.6g} >= 1 with {loop.delay} samples of delay (linearised axis)",
+            t_s=0.0, loop=controller.name)
+
+
+def _simulate_pod(problem, args, names, freqs, q):
+    import dataclasses
+
+    from .sim import pod
+    from .sim.controllers import make_controller
+    from .sim.runs import run_controllers
+
+    changes = {}
+    if args.extra_delay_samples is not None:
+        changes["extra_delay_samples"] = args.extra_delay_samples
+    P = pod.params(problem, **changes)
+    if args.friction is not None:
+        P = P.with_(friction=dataclasses.replace(P.friction, model=args.friction))
+    for n in names:
+        _pod_stability(problem, P, make_controller(n, problem, P.sample_time_s,
+                                                   Q=q.Q if q else None))
+    runs = run_controllers(problem, P, names, freqs, Q=q.Q if q else None, seed=args.seed)
+    print(f"{'controller':16s} {'freq (Hz)':>9s} {'suppression (dB)':>17s} {'linear (dB)':>12s} "
+          f"{'rms (deg/s)':>12s} {'peak (deg/s)':>13s}")
+    for r, pred in runs:
+        print(f"{r.controller:16s} {r.freq_hz:9.3g} {r.suppression_db:17.2f} {pred:12.2f} "
+              f"{r.rms_deg_s:12.4f} {r.peak_deg_s:13.4f}")
+    payload = {"model": "two-axes-gimbal", "runs": [r.summary() for r, _ in runs],
+               "linear_prediction_db": [{"controller": r.controller, "freq_hz": r.freq_hz,
+                                         "suppression_db": pred} for r, pred in runs],
+               "params": P.to_dict()}
+    return payload, [r for r, _ in runs], P
+
+
+def _simulate_generic(problem, args, names, freqs, q):
+    from .sim.controllers import make_controller
+
+    plants = [("nominal", None)] + [(n, P_i) for n, P_i, _ in problem.plants]
+    runs = []
+    for n in names:
+        c = make_controller(n, problem, problem.dt_s, Q=q.Q if q else None)
+        for pname, P_i in plants:
+            runs += generic_runs(problem, c, freqs, plant=P_i, plant_name=pname,
+                                 extra_delay_samples=args.extra_delay_samples, seed=args.seed)
+    print(f"{'controller':14s} {'plant':10s} {'disturbance':22s} {'simulated':>11s} "
+          f"{'linear':>11s} {'rms':>10s} {'peak':>10s}")
+    for r in runs:
+        unit = " dB" if r.quantity == "gain_db" else ""
+        print(f"{r.controller:14s} {r.plant:10s} {r.disturbance.label:22s} "
+              f"{r.value:8.3f}{unit or '   '} {r.predicted:8.3f}{unit or '   '} "
+              f"{r.rms:10.4g} {r.peak:10.4g}")
+    print("simulated = gain of the output at the samples over the disturbance (sinusoid, dB) "
+          "or its final value over the step; linear = the sampled-data prediction")
+    payload = {"model": "sampled-data loop", "dt_s": problem.dt_s,
+               "dt_default": problem.dt_is_default,
+               "delay_samples": problem.loop.delay_samples if args.extra_delay_samples is None
+               else problem.loop.computation_delay_samples + args.extra_delay_samples,
+               "runs": [r.summary() for r in runs]}
+    return payload, runs, None
+
+
+def run_simulate_command(problem, args) -> int:
+    """``qdesign simulate``: every input checked first, then the design, then the runs."""
+    from .io import write_json
+    from .result import clean
+    from .sim.runs import design_q_for_dob
+
+    names = _controllers(problem, args.controller)
+    if args.friction is not None and problem.pod is None:
+        raise ProblemError("--friction applies to a [pod] model; this problem's plant is linear")
+    freqs = list(args.freq_hz or problem.disturbance_freqs_hz)
+    _check_frequencies(problem, freqs, problem.dt_s)
+    q = design_q_for_dob(problem, args.q_method) if "C+dobc" in names else None
+    if problem.pod is not None:
+        payload, runs, P = _simulate_pod(problem, args, names, freqs, q)
+    else:
+        payload, runs, P = _simulate_generic(problem, args, names, freqs, q)
+    payload["q"] = None if q is None else {"method": q.method, "verified_gamma":
+                                          q.verified_gamma, "order": q.order,
+                                          "certified": q.certified}
+    if args.plot is not None:
+        from .plots import simulate_figures
+
+        for path in simulate_figures(problem, runs, args.plot, params=P, names=names,
+                                     Q=q.Q if q else None):
+            print(f"wrote {path}")
+    if args.json is not None:
+        write_json(args.json, clean(payload))
+        print(f"wrote {args.json}")
+    sys.stdout.flush()
+    return 0

@@ -1,0 +1,39 @@
+"""Clarabel called directly on the standard form of :func:`qdesign.cone.cone_program`.
+
+This skips cvxpy's canonicalisation, most of the time of a small solve and all of a re-solve
+with new weight values.
+"""
+
+from __future__ import annotations
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+
+from ..cone import cone_program
+from ..errors import ProblemError
+
+__all__ = ["solve"]
+
+
+def _cones(spec):
+    out = []
+    for kind, size in spec:
+        out.append(clarabel.ZeroConeT(size) if kind == "zero" else clarabel.SecondOrderConeT(size))
+    return out
+
+
+def solve(terms, T, keep, equalities, scale_power, opts):
+    """``(status, x, info)`` of one Clarabel solve; ``status`` is Clarabel's own string."""
+    cp = cone_program(terms, T, keep, equalities, scale_power)
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    for key, value in opts.items():
+        if not hasattr(settings, key):
+            raise ProblemError(f"unknown Clarabel setting {key!r}")
+        setattr(settings, key, value)
+    P = sp.csc_matrix((cp.q.size, cp.q.size))
+    sol = clarabel.DefaultSolver(P, cp.q, cp.A, cp.b, _cones(cp.cones), settings).solve()
+    status = str(sol.status).split(".")[-1]
+    return status, np.asarray(sol.x, float), {"iterations": int(sol.iterations),
+                                              "solver_time_s": float(sol.solve_time)}

@@ -1,0 +1,72 @@
+"""BLAS threads under control: one thread for the small matrices qdesign works with.
+
+numpy's OpenBLAS starts one thread per core for matrices of a few dozen rows; with any other
+load on the machine those threads spin against each other and a design takes ten times as
+long (``benchmarks/`` measures it). Every solve path of the library and every CLI command
+runs inside :func:`blas_threads`, which limits BLAS to ``QDESIGN_BLAS_THREADS`` threads
+(default 1) through threadpoolctl, the library made for this. A user who wants more sets the
+variable, or calls the routes inside their own ``threadpool_limits``: an explicit limit
+already in force is left alone.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import os
+
+from .errors import ProblemError
+
+__all__ = ["blas_threads", "limit_blas", "configured_threads", "ENV"]
+
+ENV = "QDESIGN_BLAS_THREADS"
+_depth = 0
+
+
+def configured_threads() -> int | None:
+    """Threads asked for by ``QDESIGN_BLAS_THREADS`` (default 1); ``0`` or ``all``: no limit."""
+    text = os.environ.get(ENV, "1").strip().lower()
+    if text in ("0", "all", "none", ""):
+        return None
+    try:
+        n = int(text)
+    except ValueError:
+        raise ProblemError(f"{ENV} must be a positive integer or 'all', got {text!r}") from None
+    if n < 1:
+        raise ProblemError(f"{ENV} must be a positive integer or 'all', got {text!r}")
+    return n
+
+
+@contextlib.contextmanager
+def blas_threads(n: int | None = None):
+    """Limit BLAS to ``n`` threads (default :func:`configured_threads`) inside the block.
+
+    Nested uses cost nothing: only the outermost one talks to threadpoolctl.
+    """
+    global _depth
+    limit = configured_threads() if n is None else n
+    if _depth or limit is None:
+        _depth += 1
+        try:
+            yield
+        finally:
+            _depth -= 1
+        return
+    from threadpoolctl import threadpool_limits
+
+    _depth += 1
+    try:
+        with threadpool_limits(limits=limit, user_api="blas"):
+            yield
+    finally:
+        _depth -= 1
+
+
+def limit_blas(fn):
+    """Decorator: run ``fn`` inside :func:`blas_threads`."""
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with blas_threads():
+            return fn(*args, **kwargs)
+
+    return wrapper
