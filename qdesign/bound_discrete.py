@@ -201,21 +201,80 @@ def _parts(cost, problem):
 
 
 class _QOnCircle:
-    """Q and its frequency derivative on the unit circle, and its global derivative norms."""
+    """Q and its frequency derivative on the unit circle, and its global derivative norms.
 
-    def __init__(self, Q):
+    Evaluated in modal form, ``Q(z) = sum r_i / (z - l_i) + D`` and
+    ``z Q'(z) = -z sum r_i / (z - l_i)^2`` (linear in the order per point), when the
+    eigenvectors are well conditioned and the modal values agree with dense solves at test
+    points to ``1e-10``; otherwise by batched dense solves.
+    """
+
+    def __init__(self, Q, sections=None):
         self.Q = ct.ss(Q)
         self.T = float(Q.dt)
         self.D1, _ = _derivative_systems(self.Q) if self.Q.nstates else (None, None)
         self.S0, self.S1, self.S2 = derivative_norms(self.Q) if self.Q.nstates else \
             (abs(float(self.Q.D[0, 0])), 0.0, 0.0)
+        self.sections = None if sections is None else np.asarray(sections, float)
+        self.modal = self._modal() if (self.Q.nstates and sections is None) else None
+
+    def _modal(self):
+        A, B, C = self.Q.A, self.Q.B, self.Q.C
+        try:
+            lam, V = np.linalg.eig(A)
+            if np.linalg.cond(V) > 1e8:
+                return None
+            r = (C @ V)[0] * np.linalg.solve(V, B)[:, 0]
+        except np.linalg.LinAlgError:
+            return None
+        z = np.exp(1j * np.linspace(0.0, np.pi, 16) * (1 - 1e-3))
+        q_ref = ss_response(self.Q, z)[0, 0]
+        d_ref = ss_response(self.D1, z)[0, 0]
+        q_mod, d_mod = self._eval(lam, r, z)
+        scale_q = max(np.max(np.abs(q_ref)), 1e-300)
+        scale_d = max(np.max(np.abs(d_ref)), 1e-300)
+        if np.max(np.abs(q_mod - q_ref)) > 1e-10 * scale_q or \
+                np.max(np.abs(d_mod - d_ref)) > 1e-10 * scale_d:
+            return None
+        return lam, r
+
+    def _eval(self, lam, r, z):
+        inv = 1.0 / (z[:, None] - lam[None, :])
+        q = inv @ r + float(self.Q.D[0, 0])
+        return q, -z * ((inv * inv) @ r)
+
+    def _eval_sections(self, z):
+        """The cascade and ``z H'(z)`` from its own coefficients (product rule, O(n))."""
+        w = 1.0 / z
+        vals, ders = [], []
+        for b0, b1, b2, a0, a1, a2 in self.sections:
+            num, den = b0 + b1 * w + b2 * w * w, a0 + a1 * w + a2 * w * w
+            # d/dz of f(1/z) is -f'(w) / z^2, so z d/dz = -w f'(w)
+            dnum, dden = -w * (b1 + 2 * b2 * w), -w * (a1 + 2 * a2 * w)
+            vals.append(num / den)
+            ders.append((dnum * den - num * dden) / (den * den))
+        vals, ders = np.array(vals), np.array(ders)
+        n = len(vals)
+        prefix = np.ones((n + 1, z.size), complex)
+        suffix = np.ones((n + 1, z.size), complex)
+        for k in range(n):
+            prefix[k + 1] = prefix[k] * vals[k]
+            suffix[n - 1 - k] = suffix[n - k] * vals[n - 1 - k]
+        d = sum(prefix[k] * ders[k] * suffix[k + 1] for k in range(n))
+        return prefix[n], d
 
     def at(self, omega):
         z = np.exp(1j * omega * self.T)
-        q = ss_response(self.Q, z)[0, 0]
+        if self.sections is not None:
+            q, d = self._eval_sections(z)
+            return q, 1j * self.T * d
         if self.D1 is None:
-            return q, np.zeros_like(q)
-        return q, 1j * self.T * ss_response(self.D1, z)[0, 0]
+            return ss_response(self.Q, z)[0, 0], np.zeros(z.shape, complex)
+        if self.modal is not None:
+            q, d = self._eval(*self.modal, z)
+        else:
+            q, d = ss_response(self.Q, z)[0, 0], ss_response(self.D1, z)[0, 0]
+        return q, 1j * self.T * d
 
 
 def _interval_bounds(parts, qc: _QOnCircle, w0, h):
@@ -275,15 +334,19 @@ def rigorous_sup(parts, qc: _QOnCircle, omega_lo: float, nyquist: float, rtol: f
             best, w_best = float(val[i]), float(0.5 * (lo[i] + hi[i]))
 
 
-def certify_discrete(problem, Q, keys, options) -> dict:
-    """Rigorous upper bounds (method ``bound``) of the costs ``keys`` of a stable discrete Q."""
+def certify_discrete(problem, Q, keys, options, sections=None) -> dict:
+    """Rigorous upper bounds (method ``bound``) of the costs ``keys`` of a stable discrete Q.
+
+    ``sections`` (second-order sections of the same Q) makes the bound evaluate the cascade
+    from its own coefficients, as it is implemented.
+    """
     from .grid import band_rad_s
     from .verify import Certificate, max_pole_real
 
     Q = ct.ss(Q)
     nyq = np.pi / Q.dt
     lo = min(band_rad_s(problem)[0], nyq * 1e-6)
-    qc = _QOnCircle(Q)
+    qc = _QOnCircle(Q, sections)
     costs = costs_for(problem)
     mpr = max_pole_real(Q)
     out = {}

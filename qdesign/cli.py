@@ -159,9 +159,12 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     e.add_argument("--float32", action="store_true",
                    help="single-precision C (coefficients re-certified after rounding)")
-    e.add_argument("--max-degradation", type=_positive_float, default=0.01, metavar="REL",
-                   help="refuse when a re-certified cost grows by more than this (default 1%%)")
-    e.add_argument("--force", action="store_true", help="write even when refused")
+    e.add_argument("--max-degradation", type=_positive_float, default=0.05, metavar="REL",
+                   help="refuse when the re-certified eq. (35) of the implemented Q_d grows "
+                        "by more than this (default 0.05)")
+    e.add_argument("--force", action="store_true",
+                   help="write even when the degradation is above the limit (an unstable "
+                        "Q_d P_n^-1 is refused all the same)")
 
     b = sub.add_parser("bound", help="certified lower bound of eq. (35) for a problem")
     b.add_argument("problem", help="'paper' or the path of a problem TOML file")
@@ -335,6 +338,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("qdesign: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of stdout went away (qdesign ... | head)
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except Exception as exc:  # noqa: BLE001 - a bug must still not print a traceback
         print(f"qdesign: internal error ({type(exc).__name__}: {_one_line(exc)}); please "
               "report it with the command line", file=sys.stderr)

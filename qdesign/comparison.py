@@ -241,15 +241,11 @@ def _row(problem, label, d, bound):
     certs = d.info.get("certificates", {})
     constraints = {k: d.constraints.get(k) for k in keys}
     constraints.update({k: v for k, v in d.constraints.items() if k.startswith("rs:")})
-    gap = None
-    objective = d.info.get("objective", ["eq35"])
-    if bound and bound.get("certified") and d.certified and objective == ["eq35"] and \
-            d.verified_gamma is not None and _bound_applies(problem, d):
-        gap = d.verified_gamma / bound["lo"] - 1.0
     return {"method": label, "status": d.status, "certified": d.certified,
             "verified_gamma": d.verified_gamma, "gamma": d.gamma,
-            "gamma_lower_bound": bound["lo"] if bound and bound.get("certified") else None,
-            "gap": gap, "constraints": constraints,
+            "gamma_lower_bound": d.gamma_lower_bound, "gap": d.gap,
+            "bound_note": d.info.get("bound") if isinstance(d.info.get("bound"), str) else None,
+            "constraints": constraints,
             "constraint_methods": {k: certs.get(k, {}).get("method") for k in constraints},
             "rs_margin": None, "monte_carlo": {"fraction_stable": None},
             "suppression_db": {}, "linear_suppression_db": {}, "dob_rejection_db": {},
@@ -257,12 +253,6 @@ def _row(problem, label, d, bound):
             "order": d.order, "relative_degree": d.relative_degree,
             "solve_time_s": d.solve_time_s,
             "status_reason": d.info.get("status_reason") or d.info.get("error")}
-
-
-def _bound_applies(problem, d) -> bool:
-    """The eq. (35) bound is sharp only without hard constraints and extra conditions."""
-    return not d.info.get("hard") and not any(c.condition for c in
-                                             costs_for(problem).values())
 
 
 def _measure(problem, label, d, row, ctx):

@@ -466,17 +466,21 @@ def _design_hinf(problem, rho, order, opt) -> Design:
         else default_pseudo_plant(problem)
     P_tilde = normalize_pseudo_plant(problem, P_tilde)
     lb = asymptotic_bounds(problem)
+    from .nehari import reference_bound
+
+    bound, bound_info = reference_bound(problem, ["eq35"], ())
     best, sweep, converged, last_error = _rho_sweep(
         problem, P_tilde, (rho,) if rho is not None else opt.rho_sweep, opt)
     tf = ct.tf(P_tilde)
     info = {"sweep": sweep, "pseudo_plant": {"num": np.squeeze(tf.num[0][0]).tolist(),
                                              "den": np.squeeze(tf.den[0][0]).tolist()},
             "pseudo_plant_default": problem.pseudo_plant is None,
-            "gamma_lower_bound": lb, "notes": list(lb["notes"]), "options": opt.to_dict()}
+            "gamma_asymptote": lb, "notes": list(lb["notes"]), "options": opt.to_dict(),
+            **bound_info}
 
     def failed(status, error, gamma=None):
         info["error"] = error
-        return Design(problem.name, "hinf", status, None, gamma, None, lb["value"],
+        return Design(problem.name, "hinf", status, None, gamma, None, bound,
                       solve_time_s=time.perf_counter() - t0, info=info,
                       problem_data=problem.data)
 
@@ -503,7 +507,7 @@ def _design_hinf(problem, rho, order, opt) -> Design:
     status = _status(problem, certs, converged, info)
     return Design(
         problem=problem.name, method="hinf", status=status, Q=Q, gamma=best["gamma"],
-        verified_gamma=certs["eq35"].norm, gamma_lower_bound=lb["value"],
+        verified_gamma=certs["eq35"].norm, gamma_lower_bound=bound,
         constraints={k: c.norm for k, c in certs.items()}, stable=True,
         relative_degree=relative_degree(Q), solve_time_s=time.perf_counter() - t0, info=info,
         certified=all(c.certified for c in certs.values()), problem_data=problem.data,

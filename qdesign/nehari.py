@@ -58,7 +58,7 @@ import numpy as np
 
 from .errors import DependencyError, ProblemError, SolverError
 
-__all__ = ["lower_bound", "LowerBound", "design_nehari", "bound_applies"]
+__all__ = ["lower_bound", "LowerBound", "design_nehari", "bound_applies", "reference_bound"]
 
 _PRECISIONS = (128, 256, 512)
 
@@ -436,6 +436,24 @@ def bound_applies(problem, objective, hard) -> str | None:
     if any(c.condition for c in costs_for(problem).values()):
         return "no bound: the problem's conditions (W_T, [[plants]], measurements) change it"
     return None
+
+
+def reference_bound(problem, objective, hard) -> tuple:
+    """``(value, info)``: the certified lower bound a design is judged by, or None and why.
+
+    ``info["bound"]`` is the bound's record, or the reason none applies; the design's
+    ``gamma_lower_bound`` is ``value`` and its ``gap`` follows from it.
+    """
+    from .errors import QDesignError
+
+    why = bound_applies(problem, objective, hard)
+    if why:
+        return None, {"bound": why}
+    try:
+        lb = lower_bound(problem)
+    except QDesignError as exc:
+        return None, {"bound": f"no bound: {' '.join(str(exc).split())}"}
+    return lb.lo, {"bound": lb.to_dict()}
 
 
 # --- the Nehari route -------------------------------------------------------------------------

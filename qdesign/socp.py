@@ -369,11 +369,11 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step):
 def _finish(problem, b, res, certs, objective, hard_keys, opt, info, t0):
     """The Design, its status earned from the certified numbers."""
     costs = costs_for(problem)
-    lb = info["gamma_lower_bound"]
+    bound = info.pop("_bound")
     elapsed = time.perf_counter() - t0
     if not all(c.stable for c in certs.values()):
         info["error"] = "the realised Q is unstable"
-        return Design(problem.name, "socp", UNSTABLE, None, res.gamma, None, lb["value"],
+        return Design(problem.name, "socp", UNSTABLE, None, res.gamma, None, bound,
                       solve_time_s=elapsed, info=info, problem_data=problem.data)
     Q = info.pop("_Q")
     v = max(certs[k].norm for k in objective) if objective else None
@@ -406,7 +406,7 @@ def _finish(problem, b, res, certs, objective, hard_keys, opt, info, t0):
         v = max(certs[k].norm for k in hard_keys)
     return Design(
         problem=problem.name, method="socp", status=status, Q=Q, gamma=res.gamma,
-        verified_gamma=v, gamma_lower_bound=lb["value"],
+        verified_gamma=v, gamma_lower_bound=bound,
         constraints={k: c.norm for k, c in certs.items()}, stable=is_stable(Q),
         relative_degree=relative_degree(Q), solve_time_s=time.perf_counter() - t0, info=info,
         certified=certified, problem_data=problem.data,
@@ -418,7 +418,7 @@ def design_socp(problem, *, basis: str = "poles", order: int | None = None,
                 n_grid: int | None = None, tol: float | None = None,
                 max_iter: int | None = None, pole: float | None = None, solver_options=None,
                 backend: str | None = None, max_order: int | None = None,
-                options: SocpOptions | None = None) -> Design:
+                gap: float | None = None, options: SocpOptions | None = None) -> Design:
     """Design Q as a basis expansion by an SOCP on a frequency grid, certified off the grid.
 
     Parameters
@@ -443,6 +443,9 @@ def design_socp(problem, *, basis: str = "poles", order: int | None = None,
         Laguerre / Kautz pole (rad/s).
     max_order : int, optional
         Return a Q of at most this order (:func:`qdesign.loworder.design_low_order`).
+    gap : float, optional
+        Refine the basis order (doubling) and the certificate tolerance until the certified
+        gap to the eq. (35) lower bound is below ``gap``, or say why it stops.
     options : SocpOptions, optional
         Default: the problem's ``[design.socp]``.
 
@@ -477,6 +480,11 @@ def design_socp(problem, *, basis: str = "poles", order: int | None = None,
     opt = (options or problem.options.socp).with_(
         grid_points=n_grid, tol=tol, max_iter=max_iter, backend=backend,
         solver_options=solver_options)
+    if gap is not None:
+        gap = check_positive(gap, "gap", upper=1.0)
+        with blas_threads():
+            return _refine_to_gap(problem, gap, basis, order, dt, formulation, tuple(hard), q0,
+                                  pole, opt)
     with blas_threads():
         if max_order is not None:
             from .loworder import design_low_order
@@ -487,6 +495,39 @@ def design_socp(problem, *, basis: str = "poles", order: int | None = None,
         b = make_basis(problem, basis, order, dt, pole, opt)
         return design_on_basis(problem, b, formulation=formulation, hard=tuple(hard), q0=q0,
                                options=opt)
+
+
+def _refine_to_gap(problem, gap, basis, order, dt, formulation, hard, q0, pole, opt):
+    """Double the order and tighten the tolerance until the certified gap is below ``gap``."""
+    t0 = time.perf_counter()
+    n = DEFAULT_ORDER[basis] if order is None else order
+    opt = opt.with_(tol=min(opt.tol, gap / 4))
+    rounds, d = [], None
+    while True:
+        d = design_on_basis(problem, make_basis(problem, basis, n, dt, pole, opt),
+                            formulation=formulation, hard=hard, q0=q0, options=opt)
+        rounds.append({"order": n, "status": d.status, "verified_gamma": d.verified_gamma,
+                       "gap": d.gap})
+        why = None
+        if d.gamma_lower_bound is None:
+            why = f"{d.info.get('bound', 'no bound applies')}: the gap cannot be measured"
+        elif d.status not in SOLUTION_PRESENT:
+            why = f"the order-{n} design failed ({d.status})"
+        elif d.gap is not None and d.gap <= gap:
+            break
+        elif 2 * n > MAX_ORDER or time.perf_counter() - t0 > 300:
+            why = (f"stopped at order {n}: the gap {d.gap:.3g} is above {gap:g} and a larger "
+                   f"basis would pass the order limit {MAX_ORDER} or five minutes")
+        elif len(rounds) > 1 and rounds[-2]["verified_gamma"] is not None and \
+                d.verified_gamma >= rounds[-2]["verified_gamma"] * (1 - gap / 10):
+            why = (f"stopped at order {n}: doubling the basis no longer lowers the certified "
+                   f"cost (gap {d.gap:.3g} above {gap:g}); try another basis or a grid option")
+        if why:
+            d.info.setdefault("notes", []).append(why)
+            break
+        n *= 2
+    d.info["gap_refinement"] = {"target": gap, "rounds": rounds}
+    return dataclasses.replace(d, solve_time_s=time.perf_counter() - t0)
 
 
 def design_on_basis(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = False,
@@ -501,17 +542,22 @@ def design_on_basis(problem, b, *, formulation: str = "eq35", hard=(), q0: bool 
     omega0, lo, hi = _design_grid(problem, b, opt.grid_points)
     omega = omega0 if omega is None else np.asarray(omega, float)
     lb = asymptotic_bounds(problem)
+    from .nehari import reference_bound
+
+    # any constraint beyond eq. (35) (hard costs, the problem's conditions, Q(0) = 1) leaves
+    # the design without a bound that applies to it
+    bound, bound_info = reference_bound(problem, objective, hard_keys + (["q0"] if q0 else []))
     info = {"basis": b.family, "backend": opt.backend, "order": b.size,
             "formulation": formulation, "objective": objective, "hard": hard_keys, "q0": q0,
-            "gamma_lower_bound": lb, "notes": list(lb["notes"]), "iterations": [],
-            "options": opt.to_dict()}
+            "gamma_asymptote": lb, "notes": list(lb["notes"]), "iterations": [],
+            "options": opt.to_dict(), **bound_info, "_bound": bound}
     if b.dt:
         info["notes"].append("discrete Q: each cost is a rigorous upper bound over [0, "
                              "Nyquist] against the continuous weights at s = j omega")
     reason = _infeasibility_reason(problem, hard_keys)
     if reason:
         info["error"] = reason
-        return Design(problem.name, "socp", INFEASIBLE, None, None, None, lb["value"],
+        return Design(problem.name, "socp", INFEASIBLE, None, None, None, info.pop("_bound"),
                       solve_time_s=time.perf_counter() - t0, info=info,
                       problem_data=problem.data)
     eqs = list(b.equalities) + ([(b.dc_row(), 1.0)] if q0 else [])
@@ -554,7 +600,7 @@ def design_on_basis(problem, b, *, formulation: str = "eq35", hard=(), q0: bool 
         status = res.status if res is not None else SOLVER_ERROR
         info["error"] = f"SOCP {res.solver_status if res else 'not solved'}" + (
             " (the specification is infeasible on the grid)" if status == INFEASIBLE else "")
-        return Design(problem.name, "socp", status, None, None, None, lb["value"],
+        return Design(problem.name, "socp", status, None, None, None, info.pop("_bound"),
                       solve_time_s=time.perf_counter() - t0, info=info,
                       problem_data=problem.data)
     return _finish(problem, b, res, certs, objective, hard_keys, opt, info, t0)

@@ -1,0 +1,39 @@
+"""``qdesign init``: a commented problem-file template that designs as it stands.
+
+The template (``qdesign/problems/template.toml``) is a DC motor velocity loop with a PI
+controller, every table explained, the optional ones commented out; the tests design it with
+every route.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+from .errors import ProblemError
+
+__all__ = ["template_text", "write_template"]
+
+
+def template_text() -> str:
+    """The template's TOML text."""
+    return resources.files("qdesign.problems").joinpath("template.toml").read_text("utf-8")
+
+
+def write_template(path, *, force: bool = False) -> Path:
+    """Write the template to ``path`` (refusing to overwrite unless ``force``).
+
+    Raises
+    ------
+    ProblemError
+        If ``path`` exists (without ``force``) or cannot be written.
+    """
+    from .io import check_output_file, write_text
+
+    path = Path(path)
+    if path.suffix != ".toml":
+        raise ProblemError(f"{path}: a problem file ends in .toml")
+    if path.exists() and not force:
+        raise ProblemError(f"{path} exists; pass --force to overwrite it")
+    check_output_file(path, "init")
+    return write_text(path, template_text())
