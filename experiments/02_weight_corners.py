@@ -8,7 +8,8 @@ import warnings
 import numpy as np
 
 import qdesign as qd
-from qdesign.sim import GimbalParams, make_controller, predicted_rate_response
+from qdesign.sim import make_controller, predicted_rate_response
+from qdesign.sim.pod import params as pod_params
 
 
 def case(problem, W_PD_zero_rad_s, W_MD_corner_rad_s, method, freqs_hz):  # noqa: N803
@@ -19,10 +20,10 @@ def case(problem, W_PD_zero_rad_s, W_MD_corner_rad_s, method, freqs_hz):  # noqa
     p = qd.problem_from_dict(data, name=f"{problem}-corners")
     d = qd.design_hinf(p) if method == "hinf" else qd.design_socp(p)
     out = {"status": d.status, "verified_gamma": d.verified_gamma,
-           "eq30": d.constraints.get("eq30"),
-           "rs_margin": 1.0 / d.constraints["eq30"] if d.constraints.get("eq30") else None}
-    P = GimbalParams()
-    c = make_controller("zero-type+dobc", p, P.sample_time_s, Q=d.Q)
+           "eq31": d.constraints.get("eq31"),
+           "rs_margin": 1.0 / d.constraints["eq31"] if d.constraints.get("eq31") else None}
+    P = pod_params(p)
+    c = make_controller("C+dobc", p, P.sample_time_s, Q=d.Q)
     for f in freqs_hz:
         out[f"suppression_db_{f:g}"] = float(
             20 * np.log10(abs(predicted_rate_response(P.linear(), c, f)[0])))

@@ -9,7 +9,8 @@ import warnings
 import numpy as np
 
 import qdesign as qd
-from qdesign.sim import GimbalParams, make_controller, simulate
+from qdesign.sim import make_controller, simulate
+from qdesign.sim.pod import params as pod_params
 
 
 def case(problem, q_method, seed, freq_hz, inertia_scale, f_m_scale, coulomb_scale,
@@ -17,7 +18,7 @@ def case(problem, q_method, seed, freq_hz, inertia_scale, f_m_scale, coulomb_sca
     warnings.simplefilter("ignore")
     rng = np.random.default_rng(seed)
     p = qd.load_problem(problem)
-    P0 = GimbalParams()
+    P0 = pod_params(p)
     ji = rng.uniform(*inertia_scale)
     fp, fn = rng.uniform(*f_m_scale, size=2)  # viscous friction per direction
     cs = rng.uniform(*coulomb_scale)
@@ -31,15 +32,16 @@ def case(problem, q_method, seed, freq_hz, inertia_scale, f_m_scale, coulomb_sca
     P = P0.with_(J_az=ji * P0.J_az, J_ez=ji * P0.J_ez, J_ey=ji * P0.J_ey, friction=fr,
                  extra_delay_samples=dx)
     d = qd.design_hinf(p) if q_method == "hinf" else qd.design_socp(p)
-    elev = make_controller("zero-type", p, P.sample_time_s)
+    elev = make_controller("C", p, P.sample_time_s)
     out = {"inertia": ji, "f_m_pos": fp, "f_m_neg": fn, "coulomb": cs, "extra_delay": dx}
-    for name in ("zero-type", "zero-type+dobc"):
+    for name in ("C", "C+dobc"):
         c = make_controller(name, p, P.sample_time_s, Q=d.Q)
+        key = "zero-type" if name == "C" else "zero-type+dobc"
         try:
             r = simulate(P, c, freq_hz, elevation_controller=elev, seed=seed)
-            out[f"{name}_suppression_db"], out[f"{name}_stable"] = r.suppression_db, True
-        except qd.ProblemError:  # the simulation diverged: the loop is unstable
-            out[f"{name}_suppression_db"], out[f"{name}_stable"] = None, False
+            out[f"{key}_suppression_db"], out[f"{key}_stable"] = r.suppression_db, True
+        except qd.SimulationDiverged:  # the loop is unstable (not a bad input)
+            out[f"{key}_suppression_db"], out[f"{key}_stable"] = None, False
     return out
 
 

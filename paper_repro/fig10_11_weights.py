@@ -3,6 +3,6 @@
 from _common import FIGURES
 
 import qdesign as qd
-from qdesign.repro import fig10_11
+from qdesign.plots import plot_weights
 
-print("wrote", fig10_11(qd.load_problem("paper"), FIGURES))
+print("wrote", plot_weights(qd.load_problem("paper"), FIGURES))

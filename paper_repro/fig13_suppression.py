@@ -3,8 +3,10 @@
 from _common import FIGURES
 
 import qdesign as qd
-from qdesign.repro import fig13
-from qdesign.sim import GimbalParams
+from qdesign.plots import plot_suppression
+from qdesign.sim.pod import params
+from qdesign.sim.runs import sweep_suppression
 
 p = qd.load_problem("paper")
-print("wrote", fig13(p, qd.design_hinf(p).Q, GimbalParams(), FIGURES))
+sweep = sweep_suppression(p, params(p), Q=qd.design_hinf(p).Q)
+print("wrote", plot_suppression(sweep, FIGURES, name="fig13_suppression.png"))

@@ -3,8 +3,10 @@
 from _common import FIGURES
 
 import qdesign as qd
-from qdesign.repro import fig14
-from qdesign.sim import GimbalParams
+from qdesign.plots import plot_time_responses
+from qdesign.sim.pod import params
+from qdesign.sim.runs import run_controllers
 
 p = qd.load_problem("paper")
-print("wrote", fig14(p, qd.design_hinf(p).Q, GimbalParams(), FIGURES))
+runs = [r for r, _ in run_controllers(p, params(p), Q=qd.design_hinf(p).Q)]
+print("wrote", plot_time_responses(runs, FIGURES, name="fig14_time.png"))

@@ -320,34 +320,61 @@ def _condition_weights(problem):
 
 
 def _impose_conditions(problem, P_tilde, best, opt, info):
-    """Re-weight the conditions as extra outputs until each holds (``<= 1``) or give up."""
+    """Impose the conditions as extra outputs ``t X_i P~ u`` with the smallest ``t`` that works.
+
+    The stacked norm of eq. (36) with the extra outputs bounds the sum of squares, so a
+    design with ``||[...; t X_i T]|| <= gamma`` has ``||X_i Q|| <= gamma / t``: ``t`` is
+    doubled until every condition holds, then bisected down (``condition_rounds`` steps) to
+    the smallest ``t`` found that holds them, which costs eq. (35) least.
+    """
     conds = _condition_weights(problem)
     if not conds:
         return best
     keys = [k for k, _ in conds]
-    vals = certify(problem, best["Q"], keys)
-    if all(vals[k].norm is not None and vals[k].norm <= 1.0 for k in keys):
+
+    def holds(design):
+        vals = certify(problem, design["Q"], keys)
+        return all(vals[k].norm is not None and vals[k].norm <= 1.0 for k in keys), \
+            {k: vals[k].norm for k in keys}
+
+    ok, vals = holds(best)
+    if ok:
         return best
-    scales = {k: best["gamma"] for k in keys}  # |c X T| <= gamma  =>  |X T| <= gamma / c
     rounds = []
-    for _ in range(opt.condition_rounds):
-        for k in keys:
-            v = vals[k].norm
-            if v is None or v > 1.0:
-                scales[k] *= 1.1 * (v if v is not None else 2.0)
-        extra = [(X, scales[k]) for k, X in conds]
-        cand, _, _, err = _rho_sweep(problem, P_tilde, (best["rho"],), opt, extra)
+
+    def attempt(t):
+        cand, _, _, err = _rho_sweep(problem, P_tilde, (best["rho"],), opt,
+                                     [(X, t) for _, X in conds])
         if cand is None:
-            rounds.append({"scales": dict(scales), "error": err or "unstable Q"})
+            rounds.append({"t": t, "error": err or "unstable Q"})
+            return None, False
+        good, v = holds(cand)
+        rounds.append({"t": t, "values": v, "verified_gamma": cand["v"], "holds": good})
+        return cand, good
+
+    t_lo, t_hi, feasible = 0.0, best["gamma"] * max(v for v in vals.values() if v), None
+    for _ in range(12):  # double until the conditions hold
+        cand, good = attempt(t_hi)
+        if good:
+            feasible = cand
             break
-        vals = certify(problem, cand["Q"], keys)
-        rounds.append({"scales": dict(scales), "values": {k: vals[k].norm for k in keys},
-                       "verified_gamma": cand["v"]})
-        best = cand
-        if all(vals[k].norm is not None and vals[k].norm <= 1.0 for k in keys):
-            break
+        t_lo, t_hi = t_hi, 2.0 * t_hi
+    if feasible is not None:
+        for _ in range(opt.condition_rounds):  # then the smallest t that still holds them
+            t = 0.5 * (t_lo + t_hi)
+            cand, good = attempt(t)
+            if good:
+                t_hi, feasible = t, cand if cand["v"] <= feasible["v"] else feasible
+            else:
+                t_lo = t
     info["condition_rounds"] = rounds
-    return best
+    if feasible is None:
+        return best
+    info["notes"].append("the problem's conditions are imposed as extra outputs of eq. (36) "
+                         f"weighted by t = {t_hi:.4g} (the stacked norm bounds the sum of "
+                         "squares, so the design is conservative: --method socp imposes them "
+                         "exactly)")
+    return feasible
 
 
 def _reduce(problem, Q, order, info):

@@ -152,11 +152,52 @@ def relative_degree(sys) -> int:
     return n - zeros(sys).size
 
 
+def _dense_response(sys, x, out):
+    """Batched LU solves, in chunks of bounded memory."""
+    n, m = sys.nstates, sys.ninputs
+    eye = np.eye(n)
+    chunk = max(1, int(2e6 // (n * n + n * m)))
+    for i in range(0, x.size, chunk):
+        xs = x[i:i + chunk]
+        M = xs[:, None, None] * eye - sys.A
+        X = np.linalg.solve(M, np.broadcast_to(sys.B, (xs.size, n, m)))
+        out[:, :, i:i + chunk] = np.moveaxis(np.matmul(sys.C, X), 0, -1) + sys.D[:, :, None]
+    return out
+
+
+def _modal_response(sys, x):
+    """``C V (x - Lambda)^-1 V^-1 B + D``, O(n) per point, or None when it is not accurate.
+
+    Used only when the eigenvectors are well conditioned and the modal values agree with
+    dense solves at test points to 1e-10 (repeated poles, Jordan blocks fall back).
+    """
+    try:
+        lam, V = np.linalg.eig(sys.A)
+        if not np.isfinite(lam).all() or np.linalg.cond(V) > 1e6:
+            return None
+        Cv, Bv = sys.C @ V, np.linalg.solve(V, sys.B)
+    except np.linalg.LinAlgError:
+        return None
+    idx = np.unique(np.linspace(0, x.size - 1, 8).astype(int))
+    ref = _dense_response(sys, x[idx], np.empty((sys.noutputs, sys.ninputs, idx.size), complex))
+
+    def modal(xs):
+        inv = 1.0 / (xs[None, :] - lam[:, None])  # (n, points)
+        return np.einsum("pn,nm,nk->pmk", Cv, Bv, inv) + sys.D[:, :, None]
+
+    test = modal(x[idx])
+    if np.max(np.abs(test - ref)) > 1e-10 * max(np.max(np.abs(ref)), 1e-300):
+        return None
+    return modal(x)
+
+
 def ss_response(sys, x) -> np.ndarray:
     """``C (x I - A)^-1 B + D`` at complex points ``x``, shape ``(p, m, len(x))``.
 
-    Batched LU solves, in chunks of bounded memory: the same accuracy as python-control's
-    per-point evaluation (slycot tb05ad) at a fraction of its cost on dense grids.
+    Lower-triangular A (every basis network): forward substitution, O(n^2) per point. Larger
+    systems on many points: the modal form when it is accurate (checked against dense solves).
+    Otherwise batched LU solves: the same accuracy as python-control's per-point evaluation
+    (slycot tb05ad) at a fraction of its cost on dense grids.
     """
     sys = ct.ss(sys)
     x = np.atleast_1d(np.asarray(x, complex)).ravel()
@@ -175,14 +216,11 @@ def ss_response(sys, x) -> np.ndarray:
                 acc = acc + np.tensordot(sys.A[j, nz], X[nz], axes=(0, 0))
             X[j] = acc / (x - sys.A[j, j])
         return np.tensordot(sys.C, X, axes=(1, 0)) + sys.D[:, :, None]
-    eye = np.eye(n)
-    chunk = max(1, int(2e6 // (n * n + n * m)))
-    for i in range(0, x.size, chunk):
-        xs = x[i:i + chunk]
-        M = xs[:, None, None] * eye - sys.A
-        X = np.linalg.solve(M, np.broadcast_to(sys.B, (xs.size, n, m)))
-        out[:, :, i:i + chunk] = np.moveaxis(np.matmul(sys.C, X), 0, -1) + sys.D[:, :, None]
-    return out
+    if n >= 8 and x.size >= 64:
+        res = _modal_response(sys, x)
+        if res is not None:
+            return res
+    return _dense_response(sys, x, out)
 
 
 def freqresp(sys, omega) -> np.ndarray:

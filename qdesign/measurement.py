@@ -188,7 +188,8 @@ def parse_measurement(table, index: int, base_dir: Path | None) -> Measurement:
 def from_frd(name: str, frd) -> Measurement:
     """A measurement from a ``control.FrequencyResponseData`` (SISO, frequencies in rad/s)."""
     omega = np.asarray(frd.omega, float)
-    resp = np.asarray(frd.fresp, complex).reshape(-1)
+    data = frd.frdata if hasattr(frd, "frdata") else frd.fresp  # python-control >= 0.10.2
+    resp = np.asarray(data, complex).reshape(-1)
     if resp.size != omega.size:
         raise ProblemError(f"measurement {name!r}: the FRD must be SISO")
     return _build(name, {"freq_hz": omega / (2 * np.pi), "re": resp.real, "im": resp.imag},

@@ -55,12 +55,13 @@ def draw_samples(problem, n: int | None = None, seed: int | None = None) -> list
     return out
 
 
-def perturbed_plant(problem, sample: Sample):
+def perturbed_plant(problem, sample: Sample, base=None):
     """``(P_i, tau_slowest)``: the perturbed plant as zeros, poles and gain, and the perturbed
-    time constant of its slowest real pole (None if it has none)."""
-    from .lti import zpk_data
+    time constant of its slowest real pole (None if it has none).
 
-    z, p, k = zpk_data(ct.ss(problem.plant))
+    ``base``: ``P_n``'s zeros, poles and gain, when the caller has them.
+    """
+    z, p, k = base if base is not None else zpk_of_plant(problem)
     groups = perturbation_groups(p)
     poles = [r for r in p if abs(r) == 0]
     gain = k * sample.gain
@@ -73,29 +74,51 @@ def perturbed_plant(problem, sample: Sample):
     return (np.asarray(z), np.asarray(poles), gain), tau
 
 
-def _plant_ss(zpk):
-    from .lti import zpk_to_ss
+def _companion(zpk):
+    """A plant in controllable canonical form from its zeros, poles and gain (small orders)."""
+    z, p, k = zpk
+    den = np.real(np.poly(p))
+    num = np.real(k * np.poly(z)) if len(z) else np.array([k])
+    n = den.size - 1
+    num = np.concatenate([np.zeros(n + 1 - num.size), num]) / den[0]
+    den = den / den[0]
+    A = np.zeros((n, n))
+    A[0, :] = -den[1:]
+    A[1:, :-1] = np.eye(n - 1)
+    B = np.zeros((n, 1))
+    B[0, 0] = 1.0
+    D = num[0]
+    C = (num[1:] - D * den[1:]).reshape(1, n)
+    return A, B, C, np.array([[D]])
 
-    return zpk_to_ss(*zpk)
 
-
-def _augmented_batch(plants, sensor, T):
-    """Batched exact ZOH sampling of plant (+ sensor): ``(Phi, Gamma, Cm)`` stacked."""
+def _augmented_batch(zpks, sensor, T):
+    """Batched exact ZOH sampling of plant (+ sensor): ``(Phi, Gamma, Cm, Dm)`` stacked."""
     mats = []
-    for P in plants:
-        S = sensor if sensor is not None else ct.ss([], [], [], [[1.0]])
-        n_p, n_s = P.nstates, S.nstates
-        A = np.block([[P.A, np.zeros((n_p, n_s))], [S.B @ P.C, S.A]])
-        B = np.vstack([P.B, S.B @ P.D])
-        Cm = np.hstack([S.D @ P.C, S.C])
+    S = sensor if sensor is not None else ct.ss([], [], [], [[1.0]])
+    for zpk in zpks:
+        Ap, Bp, Cp, Dp = _companion(zpk)
+        n_p, n_s = Ap.shape[0], S.nstates
+        A = np.block([[Ap, np.zeros((n_p, n_s))], [S.B @ Cp, S.A]])
+        B = np.vstack([Bp, S.B @ Dp])
+        Cm = np.hstack([S.D @ Cp, S.C])
         n = A.shape[0]
         M = np.zeros((n + 1, n + 1))
         M[:n, :n], M[:n, n:] = A, B
-        mats.append((M * T, Cm, float((S.D @ P.D)[0, 0])))
+        mats.append((M * T, Cm, float((S.D @ Dp)[0, 0])))
     E = sla.expm(np.stack([m[0] for m in mats]))
     n = E.shape[1] - 1
     return E[:, :n, :n], E[:, :n, n:], np.stack([m[1] for m in mats]), \
         np.array([m[2] for m in mats])
+
+
+def _zpk_response(zpks, s):
+    """``P(s)`` of each plant at the points ``s`` (rows: plants)."""
+    out = np.empty((len(zpks), s.size), complex)
+    for i, (z, p, k) in enumerate(zpks):
+        num = k * np.prod(s[None, :] - np.asarray(z)[:, None], axis=0) if len(z) else k
+        out[i] = num / np.prod(s[None, :] - np.asarray(p)[:, None], axis=0)
+    return out
 
 
 def _closed_loop_batch(Phi, Gam, Cm, Dm, K, d):
@@ -128,6 +151,16 @@ def _closed_loop_batch(Phi, Gam, Cm, Dm, K, d):
     A[:, ik, :] = Bk[None, :, None] * ym[:, None, :]
     A[:, ik, ik] += Ak
     return A
+
+
+def _spectral_radii(A, workers: int = 2):
+    """Largest |eigenvalue| of each matrix of a batch, in threads (LAPACK releases the GIL)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    parts = np.array_split(np.arange(A.shape[0]), max(1, min(workers, A.shape[0])))
+    with ThreadPoolExecutor(len(parts)) as pool:
+        radii = pool.map(lambda i: np.max(np.abs(np.linalg.eigvals(A[i])), axis=1), parts)
+    return np.concatenate(list(radii))
 
 
 def _discrete_response(Phi, Gam, C, D, z):
@@ -164,10 +197,10 @@ def monte_carlo(problem, controller, *, samples=None, seed=None, freqs_hz=None,
     T = problem.dt_s
     freqs = tuple(freqs_hz or problem.disturbance_freqs_hz)
     draws = draw_samples(problem, samples, seed)
-    zpks, taus = zip(*(perturbed_plant(problem, s) for s in draws))
-    plants = [_plant_ss(z) for z in zpks]
+    base = zpk_of_plant(problem)
+    zpks, taus = zip(*(perturbed_plant(problem, s, base) for s in draws))
     sensor = _sensor(problem, response)
-    Phi, Gam, Cm, Dm = _augmented_batch(plants, sensor, T)
+    Phi, Gam, Cm, Dm = _augmented_batch(zpks, sensor, T)
     K = ct.ss(controller.as_lti(T))
     delays = np.array([problem.loop.computation_delay_samples + s.extra_delay_samples
                        for s in draws])
@@ -175,11 +208,11 @@ def monte_carlo(problem, controller, *, samples=None, seed=None, freqs_hz=None,
     for d in np.unique(delays):
         idx = np.flatnonzero(delays == d)
         A = _closed_loop_batch(Phi[idx], Gam[idx], Cm[idx], Dm[idx], K, int(d))
-        stable[idx] = np.max(np.abs(np.linalg.eigvals(A)), axis=1) < 1.0
+        stable[idx] = _spectral_radii(A) < 1.0
     worst = {f: -np.inf for f in freqs}
     ok = np.flatnonzero(stable)
     if ok.size and freqs:
-        resp = _rejection(problem, controller, [plants[i] for i in ok],
+        resp = _rejection(problem, controller, [zpks[i] for i in ok],
                           [taus[i] for i in ok], Phi[ok], Gam[ok], Cm[ok], Dm[ok],
                           delays[ok], freqs, sensor, response)
         for j, f in enumerate(freqs):
@@ -203,7 +236,7 @@ def _sensor(problem, response):
     return None
 
 
-def _rejection(problem, controller, plants, taus, Phi, Gam, Cm, Dm, delays, freqs, sensor,
+def _rejection(problem, controller, zpks, taus, Phi, Gam, Cm, Dm, delays, freqs, sensor,
                response):
     """Output over disturbance at each frequency for each (stable) sample, complex."""
     T = problem.dt_s
@@ -211,25 +244,22 @@ def _rejection(problem, controller, plants, taus, Phi, Gam, Cm, Dm, delays, freq
     z = np.exp(1j * w * T)
     k = controller.K_eff(w, T)  # u = -K_eff y
     lag = z[None, :] ** (-delays[:, None])
+    S = sensor if sensor is not None else ct.ss([], [], [], [[1.0]])
+    s_c = np.array([complex(S(1j * wj)) for wj in w])[None, :]
+    pi = _zpk_response(zpks, 1j * w)
+    spd = _discrete_response(Phi, Gam, Cm, Dm, z)
     if response == "pod":
         # the pod's base rate couples through the viscous friction, 1/(tau_m s + 1), and the
         # held command acts through ZOH(j w) P_i(j w) (sim.linear.sampled_rate_response)
-        pi = np.array([[complex(P(1j * wj)) for wj in w] for P in plants])
-        pr = np.array([[1.0 / (1j * wj * tau + 1.0) for wj in w] for tau in taus])
-        g = np.array([complex(sensor(1j * wj)) for wj in w])[None, :]
+        pr = 1.0 / (1j * w[None, :] * np.asarray(taus, float)[:, None] + 1.0)
         zoh = ((1 - 1 / z) / (1j * w * T))[None, :]
-        gpd = _discrete_response(Phi, Gam, Cm, Dm, z)
-        return pr - pi * zoh * lag * k * g * pr / (1 + k * gpd * lag)
-    S = sensor if sensor is not None else ct.ss([], [], [], [[1.0]])
-    s_c = np.array([complex(S(1j * wj)) for wj in w])[None, :]
-    if problem.disturbance.at == "input":
-        g_dy = np.array([[complex(P(1j * wj)) for wj in w] for P in plants])
+        return pr - pi * zoh * lag * k * s_c * pr / (1 + k * spd * lag)
+    g_dy = pi if problem.disturbance.at == "input" else np.ones_like(pi)
+    if sensor is not None:  # the output at the samples: P_d alone, without the sensor
+        P0, G0, C0, D0 = _augmented_batch(zpks, None, T)
+        pd = _discrete_response(P0, G0, C0, D0, z)
     else:
-        g_dy = np.ones((len(plants), w.size), complex)
-    spd = _discrete_response(Phi, Gam, Cm, Dm, z)
-    # P_d alone (without the sensor) for the output at the samples
-    pd = np.array([[complex(ct.c2d(P, T, "zoh")(zj)) for zj in z] for P in plants]) \
-        if sensor is not None else spd
+        pd = spd
     ym = s_c * g_dy / (1.0 + spd * lag * k)
     return g_dy - pd * lag * k * ym
 
@@ -252,7 +282,7 @@ def dob_loop_monte_carlo(problem, Q, *, samples=None, seed=None) -> dict:
     stable = []
     max_gain = []
     for s in draws:
-        (z, p, k), _ = perturbed_plant(problem, s)
+        (z, p, k), _ = perturbed_plant(problem, s, (z0, p0, k0))
         # Delta_i = P_i / P_n - 1: the shared zeros and integrators cancel exactly
         keep_old = [r for r in p0 if abs(r) > 0]
         keep_new = [r for r in p if abs(r) > 0]

@@ -431,10 +431,10 @@ def bound_applies(problem, objective, hard) -> str | None:
 
     if list(objective) != ["eq35"]:
         return f"no bound: the objective is {', '.join(objective)}, not eq. (35)"
-    if hard:
-        return "no bound: hard constraints change the infimum"
     if any(c.condition for c in costs_for(problem).values()):
         return "no bound: the problem's conditions (W_T, [[plants]], measurements) change it"
+    if hard:
+        return f"no bound: the constraints {', '.join(hard)} change the infimum"
     return None
 
 

@@ -92,11 +92,11 @@ class LoopSettings:
     @classmethod
     def from_table(cls, table) -> LoopSettings:
         """Parse ``[loop]``."""
-        _keys(table, "loop", ("dt_s", "computation_delay_samples", "extra_delay_samples",
-                              "sensor_noise_rms", "sensor"))
-        if "num" in table or "den" in table:
+        if isinstance(table, dict) and ("num" in table or "den" in table):
             raise ProblemError("[loop] now holds the sampled loop's settings; the open loop L "
                                "of eqs. (27)-(33) moved to [open_loop]")
+        _keys(table, "loop", ("dt_s", "computation_delay_samples", "extra_delay_samples",
+                              "sensor_noise_rms", "sensor"))
         dt = table.get("dt_s")
         if dt is not None:
             dt = check_positive(dt, "loop.dt_s", upper=10.0)

@@ -546,7 +546,8 @@ def design_on_basis(problem, b, *, formulation: str = "eq35", hard=(), q0: bool 
 
     # any constraint beyond eq. (35) (hard costs, the problem's conditions, Q(0) = 1) leaves
     # the design without a bound that applies to it
-    bound, bound_info = reference_bound(problem, objective, hard_keys + (["q0"] if q0 else []))
+    own = [k for k in hard_keys if not costs_for(problem)[k].condition]
+    bound, bound_info = reference_bound(problem, objective, own + (["q0"] if q0 else []))
     info = {"basis": b.family, "backend": opt.backend, "order": b.size,
             "formulation": formulation, "objective": objective, "hard": hard_keys, "q0": q0,
             "gamma_asymptote": lb, "notes": list(lb["notes"]), "iterations": [],

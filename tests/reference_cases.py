@@ -79,3 +79,31 @@ OWN_PROBLEMS = {
         "[weights.W_MD]\nnum = [0.5]\nden = [1.0]\n"  # constant
     ),
 }
+
+
+# --- own axes end to end (issue #9) -----------------------------------------------------------
+# A DC motor velocity loop: P = 50 / ((0.02 s + 1)(0.002 s + 1)), PI controller
+# C = 0.05 (0.02 s + 1)/(0.02 s) (cancels the 50 rad/s pole; crossover ~125 rad/s).
+DC_MOTOR = (
+    "name = 'dc_motor'\n"
+    "[plant]\nnum = [50.0]\nden = [4e-5, 0.022, 1.0]\n"
+    "[controller]\nname = 'PI'\nnum = [0.001, 0.05]\nden = [0.02, 0.0]\n"
+    "[weights.W_PD]\nnum = [0.5, 100.0]\nden = [1.0, 1.0]\n"
+    "[weights.W_MD]\nnum = [0.0016667, 0.5]\nden = [1.0]\n"
+    "[loop]\ndt_s = 0.0005\ncomputation_delay_samples = 1\n"
+    "[disturbance]\nfreq_hz = [1.0, 5.0, 20.0]\n"
+    "[monte_carlo]\nsamples = 40\nextra_delay_samples = [0, 2]\n"
+)
+# relative degree 3, no controller: only what needs none can be compared
+RD3_NO_CONTROLLER = "name = 'rd3'\n" + OWN_PROBLEMS["rd3_triple_lag"] + \
+    "[monte_carlo]\nsamples = 30\n"
+# a double integrator 1/(J s^2) with a PD-type lead controller
+DOUBLE_INTEGRATOR = (
+    "name = 'double_integrator'\n"
+    "[plant]\nnum = [1.0]\nden = [0.01, 0.0, 0.0]\n"
+    "[controller]\nname = 'lead'\nnum = [0.5, 10.0]\nden = [0.01, 1.0]\n"
+    "[weights.W_PD]\nnum = [0.5, 5.0]\nden = [1.0, 0.05]\n"
+    "[weights.W_MD]\nnum = [1e-4, 0.02, 1.0]\nden = [4.0]\n"
+    "[loop]\ndt_s = 0.001\n"
+    "[monte_carlo]\nsamples = 30\n"
+)

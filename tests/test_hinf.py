@@ -103,15 +103,77 @@ def test_generalized_plant_closes_to_eq_36(paper):
 
 
 def test_default_pseudo_plant_for_double_integrator(write_problem):
-    from reference_cases import PAPER_TOML
+    from reference_cases import OWN_PROBLEMS
 
-    text = PAPER_TOML.replace("den = [7.5e-5, 0.076, 1.0]", "den = [0.01, 0.0, 0.0]")
-    text = text.replace("[pseudo_plant]\nnum = [1.0]\nden = [1e-4, 0.004, 1.0]\n", "")
-    p = qd.load_problem(write_problem(text))
+    p = qd.load_problem(write_problem(OWN_PROBLEMS["rd2_double_integrator"]))
     Pt = hinf.default_pseudo_plant(p)
     assert relative_degree(Pt) >= 2 and np.all(ct.poles(Pt).real < 0)
     d = qd.design_hinf(p)
     assert d.stable and d.relative_degree >= 2 and d.verified_gamma >= d.gamma_lower_bound
+    # the rho sweep breaks down before hinfsyn's gamma converges: not "optimal", with why
+    assert not d.info["rho_converged"]
+    assert d.status == qd.result.INACCURATE
+    assert "rho sweep stopped before hinfsyn's gamma converged" in d.info["status_reason"]
+    # its certified cost (2.32) is well above what hinfsyn's gamma reached (2.02)
+    assert d.verified_gamma > d.info["gamma_rho_limit_estimate"] * 1.05
+
+
+W_T_TOO_TIGHT = "[weights.W_T]\nnum = [2.0, 10.0]\nden = [0.002, 1.0]\n"
+
+
+def test_w_t_is_imposed_or_the_status_says_it_fails(write_problem):
+    from reference_cases import PAPER_TOML
+
+    # ||W_T Q|| with this W_T is about 97 for the unconstrained Q: the route must impose it
+    p = qd.load_problem(write_problem(PAPER_TOML + W_T_TOO_TIGHT))
+    free = qd.design_hinf(qd.load_problem(write_problem(PAPER_TOML, name="free.toml")))
+    assert qd.certify(p, free.Q, ["rs:W_T"])["rs:W_T"].norm > 10
+    d = qd.design_hinf(p)
+    v = d.constraints["rs:W_T"]
+    if d.status in qd.result.SOLUTION_PRESENT:
+        assert v <= 1.0
+        assert d.info["condition_rounds"]
+    else:
+        assert d.status == qd.result.VIOLATED and v > 1.0
+        assert "rs:W_T" in d.info["status_reason"]
+
+
+def test_a_measured_condition_the_route_cannot_impose_is_violated(write_problem):
+    from reference_cases import PAPER_TOML
+
+    # a "measured" plant 3x the nominal gain: |Delta| = 2, so |Q| <= 1/2 is needed, which the
+    # unconstrained hinf Q (Q(0) = 0.92) breaks and the route cannot impose on data
+    f = [0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0]
+    import control as ct
+
+    P3 = ct.tf([6.6], [7.5e-5, 0.076, 1.0])
+    r = [complex(P3(2j * np.pi * x)) for x in f]
+    text = PAPER_TOML + ("[[measurements]]\nname = 'x3'\n"
+                         f"freq_hz = {f}\nre = {[v.real for v in r]}\nim = {[v.imag for v in r]}\n")
+    d = qd.design_hinf(qd.load_problem(write_problem(text)))
+    assert d.status == qd.result.VIOLATED and d.constraints["rs:x3"] > 1
+    assert "cannot impose measured data" in d.info["status_reason"]
+
+
+@pytest.mark.parametrize("name", ["paper", "rd1_lag", "rd2_double_integrator",
+                                  "rd2_resonant_weight", "rd3_triple_lag", "dc_motor"])
+def test_order_k_never_returns_more_states(name, write_problem):
+    from reference_cases import DC_MOTOR, OWN_PROBLEMS
+
+    if name == "paper":
+        p = qd.load_problem("paper")
+    else:
+        p = qd.load_problem(write_problem(DC_MOTOR if name == "dc_motor"
+                                          else OWN_PROBLEMS[name]))
+    for k in [p.q_relative_degree] + ([3] if name == "paper" else []):
+        d = qd.design_hinf(p, order=k)
+        if d.Q is None:
+            assert d.status == qd.result.UNSTABLE and "order" in d.info["error"]
+            continue
+        assert d.order <= k, (name, k, d.order)
+        assert d.relative_degree >= p.relative_degree
+        c = qd.certify(p, d.Q, ["eq35"])["eq35"]
+        np.testing.assert_allclose(d.verified_gamma, c.norm, rtol=1e-12, atol=0)
 
 
 def _sleep_forever(*args, **kwargs):
@@ -140,3 +202,23 @@ def test_hinfsyn_error_is_reported(paper, monkeypatch):
 def test_order_below_relative_degree_is_refused(paper):
     with pytest.raises(qd.ProblemError, match="below the plant's relative degree"):
         qd.design_hinf(paper, order=1)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"rho": float("inf")}, "rho must be positive and finite"),
+    ({"rho": -1.0}, "rho must be positive"),
+    ({"rho": True}, "rho must be a number"),
+    ({"order": 2.7}, "order must be an integer"),
+    ({"order": 100000}, "order must lie in"),
+    ({"timeout_s": 0.0}, "timeout_s must be positive"),
+])
+def test_bad_arguments_are_refused_at_the_door(paper, kwargs, message):
+    with pytest.raises(qd.ProblemError, match=message):
+        qd.design_hinf(paper, **kwargs)
+
+
+def test_near_cancellations_are_removed_or_reported(paper):
+    d = qd.design_hinf(paper)
+    # the pair of P~'s poles that K cancels is removed (order 5 -> 3) and nothing near is left
+    assert "pole_zero_cancellation" in d.info["simplification"]
+    assert "near_cancellations_kept" not in d.info["simplification"]

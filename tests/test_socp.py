@@ -101,10 +101,10 @@ def test_q0_equals_one(paper):
 
 
 def test_closed_loop_formulation(paper):
-    d = qd.design_socp(paper, formulation="closed_loop", hard=["eq30"])
+    d = qd.design_socp(paper, formulation="closed_loop", hard=["eq31"])
     # Clarabel may end this one optimal_inaccurate; it is reported so, and certified
     assert d.status in qd.result.SOLUTION_PRESENT
-    assert d.constraints["eq30"] <= 1 + 1e-3
+    assert d.constraints["eq31"] <= 1 + 1e-3
     # eq. (27) can not go below |W_P(inf)| = 3.333 (S_clo -> 1 at high frequency)
     assert d.constraints["eq27"] >= 3.333 * (1 - 1e-6)
 
@@ -151,31 +151,50 @@ def test_inaccurate_is_not_success_cvxpy(paper, monkeypatch):
     assert [a["status"] for a in attempts] == ["optimal_inaccurate", "optimal_inaccurate"]
 
 
+class _FakeSolution:
+    def __init__(self, sol, status):
+        self.x, self.iterations, self.solve_time = sol.x, sol.iterations, sol.solve_time
+        self.status = status
+
+
+def _clarabel_reporting(status, monkeypatch):
+    """Make Clarabel itself (third-party) end with ``status`` (its real solution kept)."""
+    import clarabel
+
+    real = clarabel.DefaultSolver
+
+    class Solver:
+        def __init__(self, *args):
+            self.inner = real(*args)
+
+        def solve(self):
+            return _FakeSolution(self.inner.solve(), status)
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", Solver)
+
+
 def test_inaccurate_is_not_success_clarabel(paper, monkeypatch):
-    from qdesign import convex
-
-    real = convex._solve_clarabel
-
-    def almost(*args, **kwargs):
-        mapped, x, info = real(*args, **kwargs)
-        return qd.result.INACCURATE, x, {**info, "status": "AlmostSolved"}
-
-    monkeypatch.setattr(convex, "_solve_clarabel", almost)
+    _clarabel_reporting("AlmostSolved", monkeypatch)
     d = qd.design_socp(paper, order=8)
     assert d.status == qd.result.INACCURATE
     assert [a["status"] for a in d.info["iterations"][0]["attempts"]] == ["AlmostSolved"] * 2
+    assert "inaccurate" in d.info["status_reason"]
 
 
 def test_solver_failure_is_reported(paper, monkeypatch):
-    from qdesign import convex
-
-    def broken(*args, **kwargs):
-        return qd.result.SOLVER_ERROR, None, {"status": "NumericalError"}
-
-    monkeypatch.setattr(convex, "_solve_clarabel", broken)
+    _clarabel_reporting("NumericalError", monkeypatch)
     d = qd.design_socp(paper, order=8)
     assert d.status == qd.result.SOLVER_ERROR and d.Q is None and d.verified_gamma is None
     assert "NumericalError" in d.info["error"]
+
+
+def test_grid_socp_goes_through_the_retry(paper, monkeypatch):
+    from qdesign.socp import GridSOCP, make_basis
+
+    _clarabel_reporting("AlmostSolved", monkeypatch)
+    res = GridSOCP(paper, make_basis(paper, order=8), np.logspace(-2, 6, 100)).solve()
+    assert res.status == qd.result.INACCURATE
+    assert [a["status"] for a in res.info["attempts"]] == ["AlmostSolved"] * 2
 
 
 @pytest.mark.parametrize("formulation, hard", [("eq35", ()), ("separate", ("eq34",))])
@@ -238,7 +257,7 @@ def test_pointwise_formulation_implies_eq31(paper):
     d = qd.design_socp(paper, formulation="pointwise")
     assert d.status in qd.result.SOLUTION_PRESENT
     # eq. (32) pointwise bounds |W_M T_clo| <= 1 by the triangle inequality
-    assert d.constraints["eq30"] <= 1 + 1e-3
+    assert d.constraints["eq31"] <= 1 + 1e-3
     # eq. (27) cannot go below |W_P(inf)| = 3.333
     assert d.constraints["eq27"] >= 3.333 * (1 - 1e-6)
 
@@ -265,3 +284,168 @@ def test_grid_resolve_with_new_weights(paper):
 def test_pole_above_nyquist_is_refused(paper):
     with pytest.raises(qd.ProblemError, match="above Nyquist"):
         qd.design_socp(paper, basis="laguerre", dt=1e-3, pole=1e4)
+
+
+# --- measured frequency responses (issue #9) ------------------------------------------------
+
+def _sweep(num, den, freqs):
+    P = ct.tf(num, den)
+    return [complex(P(2j * np.pi * f)) for f in freqs]
+
+
+FREQS = [0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0]
+
+
+def _measured_problem(tmp_path, gain=2.6):
+    # CCW: the viscous friction of the other direction; a second sweep inline, of a stiffer
+    # axis with more gain (both plausible sine sweeps of G_v)
+    ccw = _sweep([2.0], [9.0e-5, 0.091, 1.0], FREQS)
+    fast = _sweep([gain], [6.0e-5, 0.061, 1.0], FREQS)
+    csv = "freq_hz,re,im\n" + "".join(f"{f},{v.real},{v.imag}\n" for f, v in zip(FREQS, ccw))
+    (tmp_path / "axis_ccw.csv").write_text(csv)
+    text = PAPER_TOML + (
+        "[[measurements]]\nname = 'ccw'\nfile = 'axis_ccw.csv'\n"
+        f"[[measurements]]\nname = 'fast'\nfreq_hz = {FREQS}\n"
+        f"re = {[v.real for v in fast]}\nim = {[v.imag for v in fast]}\n")
+    path = tmp_path / "measured.toml"
+    path.write_text(text)
+    return path
+
+
+def test_measured_responses_are_imposed_and_hold_from_the_json(tmp_path):
+    import json
+
+    path = _measured_problem(tmp_path)
+    p = qd.load_problem(path)
+    assert [m.name for m in p.measurements] == ["ccw", "fast"]
+    d = qd.design_socp(p)
+    assert d.status in qd.result.SOLUTION_PRESENT and d.certified
+    assert d.cost_method("rs:ccw") == "data" and d.cost_method("rs:fast") == "data"
+    # re-evaluated from the JSON's Q: every measured point satisfies |Delta_i Q| <= 1
+    data = json.loads(d.to_json())
+    Q = qd.lti.ss_from_dict(data["q_ss"])
+    for m in p.measurements:
+        delta = m.response / qd.lti.freqresp(p.plant, m.omega_rad_s) - 1
+        vals = np.abs(delta * qd.lti.freqresp(Q, m.omega_rad_s))
+        assert vals.max() <= 1 + 1e-3, m.name
+        np.testing.assert_allclose(vals.max(), data["constraints"][f"rs:{m.name}"], rtol=1e-9,
+                                   atol=0)
+
+
+def test_an_impossible_measured_requirement_is_infeasible(tmp_path):
+    # a measured plant of the opposite sign: |Delta| = 2, so |Q| <= 1/2 at every measured
+    # point, down to 1e-9 Hz; with Q(0) = 1 that needs a pole below 1e-8 rad/s, which no
+    # admissible Q of the basis has: the same data with an impossible requirement
+    freqs = [1e-9] + FREQS[1:]
+    bad = _sweep([-2.2], [7.5e-5, 0.076, 1.0], freqs)
+    text = PAPER_TOML + (f"[[measurements]]\nname = 'flipped'\nfreq_hz = {freqs}\n"
+                         f"re = {[v.real for v in bad]}\nim = {[v.imag for v in bad]}\n")
+    d = qd.design_socp(problem_from_toml_text(text), q0=True)
+    assert d.status == qd.result.INFEASIBLE and d.Q is None
+    assert "infeasible" in d.info["error"]
+    # without Q(0) = 1 the same data are met
+    ok = qd.design_socp(problem_from_toml_text(text))
+    assert ok.status in qd.result.SOLUTION_PRESENT and ok.constraints["rs:flipped"] <= 1 + 1e-3
+
+
+@pytest.mark.parametrize("body, message", [
+    ("file = 'missing.csv'", "does not exist"),
+    ("freq_hz = [1, 2, 3, 2, 5, 6, 7, 8]\nre = [1,1,1,1,1,1,1,1]\nim = [0,0,0,0,0,0,0,0]",
+     "strictly increasing"),
+    ("freq_hz = [-1, 2, 3, 4, 5, 6, 7, 8]\nre = [1,1,1,1,1,1,1,1]\nim = [0,0,0,0,0,0,0,0]",
+     "frequencies must be positive"),
+    ("freq_hz = [1, 2, 3, 4, 5, 6, 7, nan]\nre = [1,1,1,1,1,1,1,1]\nim = [0,0,0,0,0,0,0,0]",
+     "NaN and inf are not allowed"),
+    ("freq_hz = [1, 2, 3]\nre = [1,1,1]\nim = [0,0,0]", "fewer than the minimum 8"),
+    ("freq_hz = [1, 2, 3, 4, 5, 6, 7, 8]\ngain = [1,1,1,1,1,1,1,1]", "are not one of"),
+])
+def test_bad_measurements(tmp_path, body, message):
+    path = tmp_path / "p.toml"
+    path.write_text(PAPER_TOML + f"[[measurements]]\nname = 'm'\n{body}\n")
+    with pytest.raises(qd.ProblemError, match=message):
+        qd.load_problem(path)
+
+
+@pytest.mark.parametrize("csv, message", [
+    ("freq_hz,re\n" + "".join(f"{f},1\n" for f in range(1, 10)), "are not one of"),
+    ("freq_hz,gain,phase\n" + "".join(f"{f},1,0\n" for f in range(1, 10)), "are not one of"),
+    ("freq_hz,re,im\n1,1,0\n2,x,0\n" + "".join(f"{f},1,0\n" for f in range(3, 10)),
+     "not a number"),
+    ("freq_hz,re,im\n" + "".join(f"{f},1,0\n" for f in range(1, 5)), "fewer than the minimum"),
+    ("freq_hz,mag_db,phase_deg\n" + "".join(f"{f},0,inf\n" for f in range(1, 10)),
+     "NaN and inf are not allowed"),
+])
+def test_bad_measurement_files(tmp_path, csv, message):
+    (tmp_path / "m.csv").write_text(csv)
+    path = tmp_path / "p.toml"
+    path.write_text(PAPER_TOML + "[[measurements]]\nname = 'm'\nfile = 'm.csv'\n")
+    with pytest.raises(qd.ProblemError, match=message):
+        qd.load_problem(path)
+
+
+def test_measurement_from_frd(paper):
+    P = ct.tf([2.0], [9.0e-5, 0.091, 1.0])
+    w = 2 * np.pi * np.array(FREQS)
+    frd = ct.frd(np.array([complex(P(1j * x)) for x in w]), w)
+    p = paper.with_measurements(qd.from_frd("ccw", frd))
+    d = qd.design_socp(p, order=12)
+    assert "rs:ccw" in d.constraints and d.constraints["rs:ccw"] <= 1 + 1e-3
+
+
+# --- low order (issue #10) ------------------------------------------------------------------
+
+def test_paper_max_order_4_within_0p1_percent(paper):
+    ref = qd.design_socp(paper)
+    d = qd.design_socp(paper, max_order=4)
+    assert d.status == qd.result.OPTIMAL and d.certified and d.order <= 4
+    assert d.relative_degree >= paper.relative_degree
+    assert d.verified_gamma <= ref.verified_gamma * (1 + 1e-3)
+    log = d.info["low_order"]
+    assert log["reference"]["order"] == ref.order
+    certified = [it["verified_gamma"] for it in log["iterations"] if "verified_gamma" in it]
+    assert all(v is not None for v in certified)
+    assert d.verified_gamma == min(certified)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"order": 0}, "order must lie in"),
+    ({"order": 2.7}, "order must be an integer"),
+    ({"order": 10_000}, "order must lie in"),
+    ({"n_grid": 0}, "grid_points must lie in"),
+    ({"tol": -1.0}, "tol must be positive"),
+    ({"max_iter": 0}, "max_iter must lie in"),
+    ({"max_order": 1}, "max_order 1 is below the relative degree 2"),
+    ({"max_order": 4, "dt": 1e-3, "basis": "fir"}, "max_order designs are continuous"),
+    ({"gap": 0.0}, "gap must be positive"),
+    ({"hard": ["rs:W_T"]}, "not a cost|needs"),
+    ({"hard": ["eq99"]}, "not a cost qdesign knows"),
+])
+def test_bad_arguments(paper, kwargs, message):
+    with pytest.raises(qd.ProblemError, match=message):
+        qd.design_socp(paper, **kwargs)
+
+
+# --- the exchange scheme and the gap (issues #11, #12) ----------------------------------------
+
+def test_exchange_gives_the_full_grid_answer(paper):
+    from qdesign.options import SocpOptions
+
+    big = SocpOptions(grid_points=4000, exchange=True, exchange_min_points=2000)
+    full = SocpOptions(grid_points=4000, exchange=False)
+    a = qd.design_socp(paper, order=16, options=big)
+    b = qd.design_socp(paper, order=16, options=full)
+    assert a.info["iterations"][0]["exchange_rounds"] >= 1
+    assert a.info["iterations"][0]["working_points"] < 4000
+    np.testing.assert_allclose(a.verified_gamma, b.verified_gamma, rtol=1e-4, atol=0)
+
+
+def test_gap_refinement_reaches_its_target(paper):
+    d = qd.design_socp(paper, gap=3e-5)
+    assert d.gap is not None and d.gap <= 3e-5 and len(d.info["gap_refinement"]["rounds"]) >= 2
+    assert d.info["gap_refinement"]["rounds"][-1]["gap"] == d.gap
+
+
+def test_gap_without_a_bound_says_why(paper):
+    d = qd.design_socp(paper, gap=1e-4, hard=["eq31"], order=12)
+    assert d.gap is None and d.gamma_lower_bound is None
+    assert any("no bound" in n for n in d.info["notes"])

@@ -19,7 +19,7 @@ s = ct.tf("s")
 
 def test_exact_norm_closed_form():
     c = hinf_norm(RESONANT)
-    assert c.stable and c.method == "slycot"
+    assert c.stable and c.method == "exact" and c.certified
     np.testing.assert_allclose(c.norm, RESONANT_PEAK, rtol=1e-9, atol=0)
     np.testing.assert_allclose(c.peak_omega_rad_s, RESONANT_PEAK_OMEGA, rtol=1e-5, atol=0)
     assert c.grid_norm <= c.norm * (1 + 1e-9)
@@ -38,7 +38,7 @@ def test_multi_output_norm():
     np.testing.assert_allclose(c.norm, np.sqrt(5.0), rtol=1e-9, atol=0)
 
 
-def test_paper_lower_bound(paper):
+def test_paper_asymptotic_bound(paper):
     lb = gamma_lower_bound(paper)
     np.testing.assert_allclose(lb["asymptotic"], PAPER_GAMMA_LB, rtol=1e-12, atol=0)
     assert lb["value"] >= lb["pointwise"]
@@ -70,21 +70,87 @@ def test_unstable_q_is_reported(paper):
     assert all(not c.stable and c.norm is None for c in certs.values())
 
 
-def test_discrete_certificate_close_to_continuous(paper):
+def test_discrete_certificate_is_a_rigorous_bound(paper):
     Q = paper_printed_q()
     Qd = ct.c2d(Q, 1e-4, "tustin")
     cd = qd.certify(paper, Qd, ["eq35"])["eq35"]
-    assert cd.method == "grid" and cd.stable
+    assert cd.method == "bound" and cd.stable and cd.certified
     np.testing.assert_allclose(cd.norm, PAPER_Q_COST, rtol=5e-3, atol=0)
+    # an upper bound of the supremum: at least the cost on a 10^6-point grid of [0, Nyquist]
+    w = np.concatenate([np.linspace(0.0, np.pi / 1e-4, 500_000),
+                        np.logspace(-4, np.log10(np.pi / 1e-4), 500_000)])
+    g = grid_costs(paper, Qd, w, keys=("eq35",))["eq35"]
+    assert cd.norm >= g.max()
+    # and a tight one: within the default bound tolerance (1e-6) of the best value it saw
+    assert cd.norm <= cd.grid_norm * (1 + 1e-6 + 1e-8)
 
 
-def test_slycot_failure_falls_back_to_refined_grid(monkeypatch):
+def test_discrete_fir_design_bound_holds_on_a_dense_grid(paper):
+    d = qd.design_socp(paper, basis="fir", order=48, dt=1e-3)
+    assert d.status in qd.result.SOLUTION_PRESENT and d.certified
+    assert d.cost_method("eq35") == "bound"
+    w = np.linspace(0.0, np.pi / 1e-3, 1_000_000)
+    g = grid_costs(paper, d.Q, w, keys=("eq35",))["eq35"]
+    assert d.verified_gamma >= g.max()
+
+
+def test_derivative_norms_of_fir_match_ab13dd():
+    from qdesign.bound_discrete import _derivative_systems, derivative_norms
+
+    taps = np.array([0.0, 0.3, -0.2, 0.5, 0.1])
+    Q = ct.ss(ct.tf(taps, [1.0, 0, 0, 0, 0], 1e-3))
+    fir = derivative_norms(Q)  # the FIR path: trigonometric polynomials, Bernstein bound
+    D1, D2 = _derivative_systems(Q)
+    exact = (ct.linfnorm(Q)[0], 1e-3 * ct.linfnorm(D1)[0], 1e-6 * ct.linfnorm(D2)[0])
+    for a, b in zip(fir, exact):
+        assert b * (1 - 1e-9) <= a <= b * 1.02  # a rigorous bound, within 2% of the norm
+
+
+def test_slycot_failure_is_a_grid_value_not_certified(monkeypatch):
     def fail(*args, **kwargs):
         raise ValueError("QR algorithm did not converge")
 
     monkeypatch.setattr(ct, "linfnorm", fail)
     c = hinf_norm(RESONANT)
-    assert c.stable and c.method == "slycot+grid" and "did not converge" in c.note
+    assert c.stable and c.method == "grid" and not c.certified
+    assert "did not converge" in c.note and "not certified" in c.note
     # the refined grid peak of the closed form, from below
     np.testing.assert_allclose(c.norm, RESONANT_PEAK, rtol=1e-6, atol=0)
     assert c.norm <= RESONANT_PEAK * (1 + 1e-12)
+
+
+def test_balanced_retry_is_kept(monkeypatch):
+    real = ct.linfnorm
+    calls = []
+
+    def first_fails(sys, tol=1e-10):
+        calls.append(1)
+        if len(calls) == 1:
+            raise ValueError("QR algorithm did not converge")
+        return real(sys, tol=tol)
+
+    monkeypatch.setattr(ct, "linfnorm", first_fails)
+    c = hinf_norm(RESONANT)
+    assert c.method == "exact" and c.certified and len(calls) == 2
+    np.testing.assert_allclose(c.norm, RESONANT_PEAK, rtol=1e-9, atol=0)
+
+
+def test_forced_slycot_failure_labels_the_design(paper, monkeypatch, capsys):
+    def fail(*args, **kwargs):
+        raise ValueError("QR algorithm did not converge")
+
+    monkeypatch.setattr(ct, "linfnorm", fail)
+    d = qd.design_socp(paper, order=12)
+    assert d.status == qd.result.UNCERTIFIED and not d.certified
+    assert d.cost_method("eq35") == "grid"
+    text = str(d)
+    assert "grid value, not certified" in text and "(certified)" not in text
+    data = d.to_dict()
+    assert data["certified"] is False and data["constraint_methods"]["eq35"] == "grid"
+    assert any("not certified" in n for n in d.info["notes"])
+    from qdesign.cli import main
+
+    assert main(["design", "paper", "--method", "socp", "--order", "12"]) == 1
+    out = capsys.readouterr()
+    assert "grid value, not certified" in out.out and "(certified)" not in out.out
+    assert "design failed: uncertified" in out.err

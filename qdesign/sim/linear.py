@@ -11,7 +11,8 @@ import numpy as np
 from scipy.optimize import brentq
 
 __all__ = ["drive_gains", "axis_model", "current_to_rate", "estimate_loop_delay",
-           "predicted_rate_response", "sampled_rate_response", "gyro_model"]
+           "predicted_rate_response", "sampled_rate_response", "gyro_model",
+           "margins_with_delay"]
 
 
 def drive_gains(P) -> tuple[float, float]:
@@ -63,14 +64,17 @@ def gyro_model(P) -> ct.TransferFunction:
     return ct.tf([wg * wg], [1.0, 2 * P.gyro_damping * wg, wg * wg])
 
 
-def _margins_with_delay(L, T, omega):
-    resp = np.asarray(L(1j * omega)).ravel() * np.exp(-1j * omega * T)
-    mag, ph = np.abs(resp), np.unwrap(np.angle(resp))
-    i = np.flatnonzero(np.diff(np.sign(mag - 1.0)))[0]
-    pm = 180.0 + np.degrees(ph[i])
-    j = np.flatnonzero(np.diff(np.sign(ph + np.pi)))
-    gm = -20 * np.log10(mag[j[0]]) if j.size else np.inf
-    return pm, gm, omega[i]
+def margins_with_delay(L, delay_s, omega):
+    """``(phase margin deg, gain margin dB, crossover rad/s)`` of ``L e^{-s delay}``.
+
+    ``control.stability_margins`` on the frequency response (magnitude, unwrapped phase),
+    since python-control has no pure delay but as a Pade approximation.
+    """
+    resp = np.asarray(L(1j * omega)).ravel() * np.exp(-1j * omega * delay_s)
+    gm, pm, _, _, wgc, _ = ct.stability_margins(
+        (np.abs(resp), np.degrees(np.unwrap(np.angle(resp))), omega))
+    gm_db = 20 * np.log10(gm) if np.isfinite(gm) and gm > 0 else np.inf
+    return float(pm), float(gm_db), float(wgc)
 
 
 def estimate_loop_delay(problem, P=None, pm_deg: float = 54.3, gm_db: float = 10.2) -> dict:
@@ -90,17 +94,17 @@ def estimate_loop_delay(problem, P=None, pm_deg: float = 54.3, gm_db: float = 10
     """
     L = ct.series(ct.ss(problem.controller), ct.ss(problem.plant))
     w = np.logspace(-1, 4, 20000)
-    pm0, _, wc = _margins_with_delay(L, 0.0, w)
-    T_pm = brentq(lambda T: _margins_with_delay(L, T, w)[0] - pm_deg, 0.0, 0.02)
-    T_gm = brentq(lambda T: _margins_with_delay(L, T, w)[1] - gm_db, 1e-4, 0.02)
+    pm0, _, wc = margins_with_delay(L, 0.0, w)
+    T_pm = brentq(lambda T: margins_with_delay(L, T, w)[0] - pm_deg, 0.0, 0.02)
+    T_gm = brentq(lambda T: margins_with_delay(L, T, w)[1] - gm_db, 1e-4, 0.02)
     out = {"delay_pm_s": T_pm, "delay_gm_s": T_gm, "crossover_hz": wc / (2 * np.pi),
-           "pm_no_delay_deg": pm0, "stated": {"pm_deg": pm_deg, "gm_db": gm_db,
-                                              "crossover_hz": 14.3}}
+           "pm_no_delay_deg": pm0, "stated": {"pm_deg": pm_deg, "gm_db": gm_db}}
     if P is not None:
         Ts = P.sample_time_s
         g = np.asarray(gyro_model(P)(1j * wc)).ravel()[0]
         gyro_lag_s = -np.angle(g) / wc
-        rest = T_pm - 1.5 * Ts - gyro_lag_s
+        # ZOH (half a sample) and the computation delay are part of the loop delay already
+        rest = T_pm - (0.5 + P.computation_delay_samples) * Ts - gyro_lag_s
         out.update({"gyro_lag_s": gyro_lag_s, "extra_delay_samples": int(max(0, round(rest / Ts)))})
     return out
 

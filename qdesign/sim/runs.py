@@ -55,7 +55,9 @@ def run_controllers(problem, params: GimbalParams | None = None, controllers=CON
     """
     from .controllers import canonical_controller
 
-    P = params or GimbalParams()
+    from .pod import params as pod_params
+
+    P = params or pod_params(problem)
     T = P.sample_time_s
     names = [canonical_controller(problem, n) for n in controllers]
     for f in freqs_hz:
@@ -98,7 +100,9 @@ def cross_coupling(problem, params=None, freqs_hz=(1.0, 2.0, 5.0, 10.0, 20.0, 30
     frequency. The coupling comes from the rigid body alone (products of inertia and the
     velocity terms), friction and noise off.
     """
-    P = (params or GimbalParams()).linear()
+    from .pod import params as pod_params
+
+    P = (params or pod_params(problem)).linear()
     T = P.sample_time_s
     from .controllers import Controller, Filter
 

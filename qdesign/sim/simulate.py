@@ -18,15 +18,14 @@ is converged to better than 0.1 dB in suppression.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
 
 from ..errors import ProblemError, SimulationDiverged
-from .friction import friction_step
-from .gimbal import accelerations, inertia_tuple
+from .friction import friction_array
+from .gimbal import inertia_tuple
 from .linear import drive_gains
 from .params import DEG
 
@@ -160,6 +159,11 @@ def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
     Returns
     -------
     SimResult
+
+    Raises
+    ------
+    SimulationDiverged
+        When a gimbal rate grows past 1e4 rad/s (the time and the loop are in the message).
     """
     if not freq_hz > 0 and amplitude_deg_s != 0.0:
         raise ProblemError(f"freq_hz must be positive, got {freq_hz}")
@@ -184,12 +188,7 @@ def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
     noise_sd = P.gyro_noise_deg_s_rthz * DEG * math.sqrt(0.5 / T)
     lsb = P.gyro_lsb_deg_s * DEG
     d = int(P.computation_delay_samples) + int(P.extra_delay_samples)
-    # after appending u_k the oldest entry is u_(k-d): applied d samples after it was computed
-    q_az = deque([0.0] * (d + 1), maxlen=d + 1)
-    q_el = deque([0.0] * (d + 1), maxlen=d + 1)
-    controller.reset()
-    if elevation_controller is not None:
-        elevation_controller.reset()
+    # commands are applied d samples after they are computed (a ring buffer in the kernel)
     noise = rng.standard_normal((n_steps, 2)) * noise_sd if noise_sd > 0 else None
     tq_axis, tq_amp, tq_hz = drive_torque if drive_torque else ("el", 0.0, 0.0)
     if tq_axis not in ("az", "el"):
@@ -198,86 +197,38 @@ def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
     tq_a = tq_amp if tq_axis == "az" else 0.0
     tq_e = tq_amp if tq_axis == "el" else 0.0
 
-    phi, theta, dphi, dtheta = 0.0, P.theta0_rad, 0.0, 0.0
-    ia = xa = ie = xe = 0.0
-    za = ze = 0.0
-    ga1 = ga2 = ge1 = ge2 = 0.0
-    out_t = np.empty(n_steps)
-    out_az = np.empty(n_steps)
-    out_ey = np.empty(n_steps)
-    out_base = np.empty(n_steps)
-    out_u = np.empty(n_steps)
-    w_az, w_ey = 0.0, 0.0
-    kind = drive[0]
-    for k in range(n_steps):
-        t = k * T
-        # sample the gyros
-        y_az, y_ey = ga1, ge1
-        if noise is not None:
-            y_az += noise[k, 0]
-            y_ey += noise[k, 1]
-        if lsb > 0:
-            y_az = round(y_az / lsb) * lsb
-            y_ey = round(y_ey / lsb) * lsb
-        u_az = controller.step(y_az)
-        u_el = elevation_controller.step(y_ey) if elevation_controller is not None else 0.0
-        out_t[k], out_az[k], out_ey[k], out_u[k] = t, w_az, w_ey, u_az
-        out_base[k] = amp * math.sin(wb * t)
-        q_az.append(u_az)
-        q_el.append(u_el)
-        ira, ire = q_az[0], q_el[0]  # applied after the computation and extra delays
-        for j in range(substeps):
-            t0 = t + j * h
-            tm = t0 + 0.5 * h
-            r0 = amp * math.sin(wb * t0)
-            dr0 = amp * wb * math.cos(wb * t0)
-            rm = amp * math.sin(wb * tm)
-            drm = amp * wb * math.cos(wb * tm)
-            # current loops, exact over the step (back EMF from the velocity at its start)
-            if kind == "pi":
-                Ad, Bd = drive[1], drive[2]
-                ia1 = Ad[0][0] * ia + Ad[0][1] * xa + Bd[0][0] * ira + Bd[0][1] * dphi
-                xa = Ad[1][0] * ia + Ad[1][1] * xa + Bd[1][0] * ira + Bd[1][1] * dphi
-                ie1 = Ad[0][0] * ie + Ad[0][1] * xe + Bd[0][0] * ire + Bd[0][1] * dtheta
-                xe = Ad[1][0] * ie + Ad[1][1] * xe + Bd[1][0] * ire + Bd[1][1] * dtheta
-            else:
-                ia1 = drive[1] * ia + drive[2] * ira
-                ie1 = drive[1] * ie + drive[2] * ire
-            sw = math.sin(wt * tm) if wt else 1.0  # freq 0: a constant torque
-            Tma = Cm * 0.5 * (ia + ia1) + tq_a * sw
-            Tme = Cm * 0.5 * (ie + ie1) + tq_e * sw
-            ia, ie = ia1, ie1
-            # friction: bristles exact, the rest held; viscous part at each stage
-            Fa, fa, za = friction_step(fp, dphi, za, h)
-            Fe, fe, ze = friction_step(fp, dtheta, ze, h)
-            # rigid body, explicit midpoint
-            k1a, k1e, wa0, _ = accelerations(I, phi, theta, dphi, dtheta, 0.0, 0.0, r0, 0.0,
-                                             0.0, dr0, Tma - Fa - fa * dphi,
-                                             Tme - Fe - fe * dtheta)
-            dphm = dphi + 0.5 * h * k1a
-            dthm = dtheta + 0.5 * h * k1e
-            k2a, k2e, _, _ = accelerations(I, phi + 0.5 * h * dphi, theta + 0.5 * h * dtheta,
-                                           dphm, dthm, 0.0, 0.0, rm, 0.0, 0.0, drm,
-                                           Tma - Fa - fa * dphm, Tme - Fe - fe * dthm)
-            phi += h * dphm
-            theta += h * dthm
-            dphi += h * k2a
-            dtheta += h * k2e
-            # gyros, exact with the mean rate over the step
-            r1 = amp * math.sin(wb * (t0 + h))
-            w_az1 = r1 + dphi
-            w_ey1 = dtheta
-            ua = 0.5 * (wa0 + w_az1)
-            ue = 0.5 * (w_ey + w_ey1)
-            ga1, ga2 = (gA[0][0] * ga1 + gA[0][1] * ga2 + gB[0] * ua,
-                        gA[1][0] * ga1 + gA[1][1] * ga2 + gB[1] * ua)
-            ge1, ge2 = (gA[0][0] * ge1 + gA[0][1] * ge2 + gB[0] * ue,
-                        gA[1][0] * ge1 + gA[1][1] * ge2 + gB[1] * ue)
-            w_az, w_ey = w_az1, w_ey1
-        if not (abs(dphi) < _RATE_LIMIT and abs(dtheta) < _RATE_LIMIT):  # NaN fails too
-            raise SimulationDiverged(
-                f"the {controller.name} loop diverged at t = {t:.3f} s ({freq_hz:g} Hz): a "
-                f"gimbal rate passed {_RATE_LIMIT:g} rad/s", t_s=t, loop=controller.name)
+    from . import kernel
+
+    if not kernel.available():
+        from ..errors import DependencyError
+
+        raise DependencyError("numba is required for the simulator; install it with "
+                              "'pip install numba'")
+    fr = friction_array(fp)
+    dkind = 0 if drive[0] == "pi" else 1
+    dA = np.asarray(drive[1] if dkind == 0 else np.zeros((2, 2)), float)
+    dB = np.asarray(drive[2] if dkind == 0 else np.zeros((2, 2)), float)
+    ds = np.array([drive[1], drive[2]] if dkind == 1 else [0.0, 0.0], float)
+    ca, xa = _controller_arrays(controller)
+    el = elevation_controller
+    ce, xe = _controller_arrays(el if el is not None else controller)
+    out_t, out_az, out_ey, out_base, out_u, k_div = kernel.run(
+        I, T, substeps, n_steps, amp, wb, Cm, dkind, dA, dB, ds,
+        np.asarray(gA, float), np.asarray(gB, float), fr,
+        noise if noise is not None else np.zeros((0, 2)), lsb, d, ca, ce, el is not None,
+        xa, xe, tq_a, tq_e, wt, float(P.theta0_rad), _RATE_LIMIT)
+    if k_div >= 0:
+        t = k_div * T
+        raise SimulationDiverged(
+            f"the {controller.name} loop diverged at t = {t:.3f} s ({freq_hz:g} Hz): a "
+            f"gimbal rate passed {_RATE_LIMIT:g} rad/s", t_s=t, loop=controller.name)
+    return _result(controller, freq_hz, out_t, out_az, out_ey, out_base, out_u, settle,
+                   amp, substeps, duration)
+
+
+def _result(controller, freq_hz, out_t, out_az, out_ey, out_base, out_u, settle, amp, substeps,
+            duration) -> SimResult:
+    """Fit the steady state of a run and wrap it."""
     win = out_t >= settle
     az = out_az[win] / DEG
     amp_fit, phase = fit_sinusoid(out_t[win], az, freq_hz) if freq_hz > 0 else (0.0, 0.0)
@@ -288,3 +239,19 @@ def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
                      float(np.max(np.abs(az))), float(settle),
                      {"substeps": substeps, "phase_rad": phase, "amplitude_deg_s": amp_fit,
                       "duration_s": duration, "base_amplitude_deg_s": base_amp})
+
+
+def _filter_arrays(f):
+    if f is None:
+        return np.zeros((0, 0)), np.zeros(0), np.zeros(0), 0.0
+    return (np.ascontiguousarray(f.A, float), np.ascontiguousarray(f.B, float),
+            np.ascontiguousarray(f.C, float), float(f.D))
+
+
+def _controller_arrays(c):
+    """``(matrices, states)`` of a Controller for the kernel (states zeroed)."""
+    mats = (*_filter_arrays(c.C), c.F_y is not None, *_filter_arrays(c.F_y),
+            *_filter_arrays(c.F_u))
+    x = tuple(np.zeros(f.A.shape[0]) if f is not None else np.zeros(0)
+              for f in (c.C, c.F_y, c.F_u))
+    return mats, x
