@@ -85,6 +85,16 @@ def sos_of(sys) -> np.ndarray:
         return np.array([[float(sys.D[0, 0]), 0.0, 0.0, 1.0, 0.0, 0.0]])
     p = np.linalg.eigvals(sys.A)
     zz = zeros(sys)
+    # fast continuous poles sample to z ~ 1e-17 and meet zeros as small: each such pair is
+    # z / z = 1 to within their size, and their zpk is ill-conditioned; they cancel here
+    tiny = 1e-9
+    p, zz = list(p), list(zz)
+    for zero in [x for x in zz if abs(x) < tiny]:
+        near = [i for i, x in enumerate(p) if abs(x) < tiny]
+        if near:
+            p.pop(near[0])
+            zz.remove(zero)
+    p, zz = np.array(p, complex), np.array(zz, complex)
     r = p.size - zz.size
     k = float(sys.D[0, 0]) if r == 0 else float(
         (sys.C @ np.linalg.matrix_power(sys.A, r - 1) @ sys.B)[0, 0])

@@ -126,6 +126,32 @@ def _seeds(Q, max_order, r):
     return out
 
 
+def _drop_cancelling_poles(problem, design, formulation, hard, q0, opt, omega, log):
+    """Re-solve without the poles a zero cancels (to 1e-3); kept if the certified cost holds."""
+    from .basis import fixed_pole_basis
+    from .lti import zpk_data
+    from .reduce import _cancellations
+    from .socp import design_on_basis
+
+    z, p, _ = zpk_data(design.Q)
+    cands = _cancellations(list(z), list(p), 1e-3)
+    if not cands:
+        return design
+    gone = [r for _, ps, _ in cands[:1] for r in ps]
+    poles = list(p)
+    for r in gone:
+        poles.pop(int(np.argmin([abs(x - r) for x in poles])))
+    if len(poles) < problem.q_relative_degree:
+        return design
+    d = design_on_basis(problem, fixed_pole_basis(np.array(poles), problem.q_relative_degree),
+                        formulation=formulation, hard=hard, q0=q0, options=opt, omega=omega)
+    keep = d.status in SOLUTION_PRESENT and d.verified_gamma <= design.verified_gamma * (1 + 1e-5)
+    log["iterations"].append({"step": "drop cancelling poles", "order": d.order,
+                              "status": d.status, "verified_gamma": d.verified_gamma,
+                              "kept": bool(keep)})
+    return d if keep else design
+
+
 def _peaks(design):
     certs = design.info.get("certificates", {})
     return [c["peak_omega_rad_s"] for c in certs.values() if c.get("peak_omega_rad_s")]
@@ -211,6 +237,8 @@ def design_low_order(problem, max_order: int, *, basis="poles", order=None, dt=N
         coarse = refine(coarse, _peaks(d), n=11)
         score = _Scorer(problem, coarse, formulation, tuple(hard), q0, opt)
         poles, _ = _relocate(score, poles, 15 * (poles.size + 1), band)
+    if design is not None:
+        design = _drop_cancelling_poles(problem, design, formulation, hard, q0, opt, omega, log)
     log["evaluations"] = score.evaluations
     log["time_s"] = time.perf_counter() - t0
     if design is None:

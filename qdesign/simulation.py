@@ -4,7 +4,7 @@ Without ``[pod]``, each controller (the problem's, with and without the DOB by d
 in the sampled-data loop of :mod:`qdesign.sim.sampled` on the nominal plant and on every
 ``[[plants]]`` entry, against each disturbance of ``[disturbance]``; the linear prediction is
 printed beside each simulated value. With ``[pod] model = "two-axes-gimbal"``, the nonlinear
-pod of :mod:`qdesign.sim.simulate` is simulated instead (the paper's four controllers).
+pod of :mod:`qdesign.sim.podsim` is simulated instead (the paper's four controllers).
 """
 
 from __future__ import annotations

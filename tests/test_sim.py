@@ -10,10 +10,10 @@ from reference_cases import paper_printed_q
 import qdesign as qd
 from qdesign import sim
 from qdesign.cli import main
-from qdesign.sim.friction import friction_step, stribeck_g
+from qdesign.sim.friction import friction_array, friction_step, stribeck_g
 from qdesign.sim.runs import cross_coupling, run_controllers
 
-P0 = sim.GimbalParams()
+P0 = sim.GimbalParams()  # the pod's parameters, with the paper's loop (1 kHz, 1 + 3 samples)
 
 
 @pytest.fixture(scope="module")
@@ -21,21 +21,10 @@ def hinf_q(paper):
     return qd.design_hinf(paper).Q
 
 
-class SineCommand:
-    """A stand-in controller that commands a sinusoidal current (open loop)."""
-
-    name = "sine"
-
-    def __init__(self, amp, f, T):
-        self.amp, self.w, self.T, self.k = amp, 2 * np.pi * f, T, 0
-
-    def reset(self):
-        self.k = 0
-
-    def step(self, y):
-        u = self.amp * math.sin(self.w * self.k * self.T)
-        self.k += 1
-        return u
+def _open():
+    """A zero controller: both loops open."""
+    return sim.controllers.Controller(
+        "open", sim.controllers.Filter(np.zeros((0, 0)), np.zeros(0), np.zeros(0), 0.0))
 
 
 def test_linearised_axis_is_G_v(paper):
@@ -52,8 +41,8 @@ def test_simulated_open_loop_is_G_v(paper, f):
     # the nonlinear simulator itself (friction viscous, base still): |omega / i_ref| = |G_v ZOH|
     P = P0.linear()
     T = P.sample_time_s
-    r = sim.simulate(P, SineCommand(0.01, f, T), f, amplitude_deg_s=0.0, settle_s=2.0,
-                     duration_s=4.0)
+    r = sim.simulate(P, _open(), f, amplitude_deg_s=0.0, settle_s=2.0, duration_s=4.0,
+                     current_command=(0.01, f))
     win = r.t_s >= 2.0
     amp, _ = sim.fit_sinusoid(r.t_s[win], r.omega_az_deg_s[win] * np.pi / 180, f)
     wj = 2j * np.pi * f
@@ -71,7 +60,7 @@ def test_halving_the_step_changes_less_than_0p1_db(paper, hinf_q, name, f):
     assert abs(a.suppression_db - b.suppression_db) < 0.1
 
 
-@pytest.mark.parametrize("name", sim.CONTROLLERS)
+@pytest.mark.parametrize("name", ["pid", "pid-i", "zero-type", "zero-type+dobc"])
 def test_linear_theory_within_0p5_db(paper, hinf_q, name):
     P = P0.linear()
     for r, pred in run_controllers(paper, P, [name], (0.5, 3.0, 10.0), Q=hinf_q):
@@ -97,8 +86,7 @@ def test_coupling_sign_and_size(paper):
     # both loops open, friction off, base still: a torque on elevation turns azimuth the other
     # way, phi'' = -(M_ae / M_aa) theta'' with M_ae = K_yz at theta = 0 (rigid body)
     P = P0.linear().with_(friction=dataclasses.replace(P0.linear().friction, model="off"))
-    open_ = sim.controllers.Controller(
-        "open", sim.controllers.Filter(np.zeros((0, 0)), np.zeros(0), np.zeros(0), 0.0))
+    open_ = _open()
     r = sim.simulate(P, open_, 1.0, amplitude_deg_s=0.0, drive_torque=("el", 0.01, 0.0),
                      settle_s=0.0, duration_s=0.2)
     ratio = r.omega_az_deg_s[-1] / r.omega_ey_deg_s[-1]
@@ -121,10 +109,10 @@ def test_coupling_below_minus_25_db_within_30_hz(paper):
 
 
 def test_friction_depends_on_direction():
-    fp = P0.friction
+    fp = friction_array(P0.friction)
     assert stribeck_g(fp, 0.1) != stribeck_g(fp, -0.1)
     for model in ("stribeck", "viscous", "lugre"):
-        f = dataclasses.replace(fp, model=model)
+        f = friction_array(dataclasses.replace(P0.friction, model=model))
         # steady sliding: LuGre's bristles settle at z = g(v)/sigma0 sign(v)
         zp = zn = 0.0
         for _ in range(2000):
@@ -148,8 +136,7 @@ def test_loop_delay_estimate(paper):
 @pytest.mark.parametrize("integrators", [1, 2])
 def test_pid_tuning_meets_crossover_and_margin(paper, integrators):
     C, info = sim.tune_pid(paper, integrators)
-    ref = sim.controllers._margins(ct.series(paper.controller, paper.plant),
-                                   np.logspace(-2, 5, 40000))
+    ref = sim.controllers._margins(ct.series(paper.controller, paper.plant))
     np.testing.assert_allclose(info["omega_c_rad_s"], ref[1], rtol=1e-3, atol=0)
     np.testing.assert_allclose(info["pm_deg"], ref[0], rtol=0, atol=0.1)
     # the closed loop with the simulation's delay is stable (discrete, with the gyro)
@@ -170,6 +157,14 @@ def test_bad_simulation_inputs(paper, hinf_q):
         run_controllers(paper, P0, ["zero-type"], (600.0,))
 
 
+def test_diverging_pod_raises_simulation_diverged(paper, hinf_q):
+    # 40 samples of extra delay destabilise the zero-type loop: a run that fails, not bad input
+    c = sim.make_controller("zero-type", paper, P0.sample_time_s)
+    with pytest.raises(qd.SimulationDiverged, match="diverged at t = ") as e:
+        sim.simulate(P0.with_(extra_delay_samples=40), c, 3.0)
+    assert not isinstance(e.value, qd.ProblemError) and e.value.t_s > 0
+
+
 def test_cli_simulate_contract(tmp_path, capsys):
     out = tmp_path / "s.json"
     rc = main(["simulate", "paper", "--controller", "zero-type", "--freq-hz", "3",
@@ -179,15 +174,17 @@ def test_cli_simulate_contract(tmp_path, capsys):
     assert set(data) >= {"runs", "params"}
     (run,) = data["runs"]
     assert set(run) == {"controller", "freq_hz", "suppression_db", "rms_deg_s", "peak_deg_s"}
+    assert data["model"] == "two-axes-gimbal"
     assert run["controller"] == "zero-type" and run["freq_hz"] == 3.0
     assert run["suppression_db"] < -10
 
 
 @pytest.mark.parametrize("args, message", [
-    (["simulate", "paper", "--controller", "lqr"], "invalid choice: 'lqr'"),
-    (["simulate", "paper", "--freq-hz", "0"], "must be a positive finite number"),
-    (["simulate", "paper", "--freq-hz", "700"], "freq_hz must lie in (0, 500) Hz"),
-    (["simulate", "paper", "--extra-delay-samples", "-1"], "must be >= 0"),
+    (["simulate", "paper", "--controller", "lqr"], "unknown controller 'lqr'"),
+    (["simulate", "paper", "--freq-hz", "0"], "a frequency in Hz must be a finite number"),
+    (["simulate", "paper", "--freq-hz", "700"], "not below the Nyquist frequency 500 Hz"),
+    (["simulate", "paper", "--freq-hz", "1e-9"], "would need a simulation of years"),
+    (["simulate", "paper", "--extra-delay-samples", "-1"], "must lie in [0, 1000]"),
 ])
 def test_cli_simulate_bad_input(tmp_path, capsys, args, message):
     out = tmp_path / "o.json"
@@ -207,3 +204,101 @@ def test_controller_as_lti_matches_K_eff(paper, hinf_q, name):
     w = np.logspace(-1, np.log10(3000.0), 40)
     K = np.asarray(c.as_lti(1e-3)(np.exp(1j * w * 1e-3))).ravel()
     np.testing.assert_allclose(K, -c.K_eff(w, 1e-3), rtol=1e-6, atol=1e-10)
+
+
+# --- the sampled-data loop of any problem (issue #9) ------------------------------------------
+
+@pytest.fixture(scope="module")
+def motor(tmp_path_factory):
+    from reference_cases import DC_MOTOR
+
+    path = tmp_path_factory.mktemp("motor") / "dc_motor.toml"
+    path.write_text(DC_MOTOR + "[[plants]]\nname = 'hot'\nnum = [40.0]\n"
+                               "den = [5e-5, 0.025, 1.0]\n")
+    return qd.load_problem(path)
+
+
+@pytest.mark.parametrize("name", ["PI", "PI+dobc"])
+def test_sampled_loop_agrees_with_its_linear_prediction(motor, name):
+    from qdesign.simulation import generic_runs
+
+    d = qd.design_socp(motor)
+    c = sim.make_controller(name, motor, motor.dt_s, Q=d.Q)
+    for plant_name, P_i in [("nominal", None), ("hot", motor.plants[0][1])]:
+        runs = generic_runs(motor, c, motor.disturbance_freqs_hz, plant=P_i,
+                            plant_name=plant_name)
+        sines = [r for r in runs if r.quantity == "gain_db"]
+        assert len(sines) == 3 and runs[-1].quantity == "final_value"
+        for r in sines:  # issue #9: simulation and sampled-data prediction within 0.1 dB
+            assert abs(r.value - r.predicted) < 0.1, (plant_name, r.disturbance.label)
+        step = runs[-1]
+        np.testing.assert_allclose(step.value, step.predicted, rtol=0, atol=1e-3)
+
+
+def test_dob_improves_the_motor_at_low_frequency(motor):
+    from qdesign.simulation import generic_predictions
+
+    d = qd.design_hinf(motor)
+    base = generic_predictions(motor, sim.make_controller("PI", motor, motor.dt_s),
+                               motor.disturbance_freqs_hz)
+    dob = generic_predictions(motor, sim.make_controller("PI+dobc", motor, motor.dt_s, Q=d.Q),
+                              motor.disturbance_freqs_hz)
+    # at 1 Hz the DOB's |1 - Q| adds its rejection to the PI's
+    assert dob["1"] < base["1"] - 10.0
+
+
+def test_sampled_loop_with_a_sensor_and_output_disturbance(write_problem):
+    from reference_cases import DC_MOTOR
+    from qdesign.simulation import generic_runs
+
+    text = DC_MOTOR.replace("[disturbance]\n", "[disturbance]\nat = 'output'\n") + \
+        "[loop.sensor]\nnum = [1.0]\nden = [2e-4, 1.0]\n"
+    p = qd.load_problem(write_problem(text))
+    d = qd.design_hinf(p)
+    c = sim.make_controller("PI+dobc", p, p.dt_s, Q=d.Q)
+    for r in generic_runs(p, c, (2.0, 20.0)):
+        if r.quantity == "gain_db":
+            assert abs(r.value - r.predicted) < 0.1
+
+
+def test_a_diverging_sampled_loop_is_a_failed_run_not_bad_input(motor):
+    from qdesign.sim.sampled import Disturbance, build_loop
+
+    c = sim.make_controller("PI", motor, motor.dt_s)
+    loop = build_loop(motor, c, extra_delay_samples=200)  # 0.1 s of delay: unstable
+    assert loop.spectral_radius() > 1
+    with pytest.raises(qd.SimulationDiverged, match="spectral radius") as e:
+        loop.simulate(Disturbance("sine", "input", 1.0, 5.0))
+    assert not isinstance(e.value, qd.ProblemError)
+
+
+def test_cli_simulate_own_plant(tmp_path, capsys, motor):
+    out = tmp_path / "s.json"
+    rc = main(["simulate", motor.source, "--json", str(out)])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "PI+dobc" in text and "hot" in text and "step at input" in text
+    data = json.loads(out.read_text())
+    assert data["model"] == "sampled-data loop" and data["dt_s"] == 5e-4
+    assert {r["plant"] for r in data["runs"]} == {"nominal", "hot"}
+    for r in data["runs"]:
+        if "gain_db" in r:
+            assert abs(r["gain_db"] - r["predicted_gain_db"]) < 0.1
+
+
+def test_cli_simulate_a_diverging_loop_exits_1(tmp_path, capsys, motor):
+    out = tmp_path / "s.json"
+    rc = main(["simulate", motor.source, "--controller", "PI", "--extra-delay-samples", "300",
+               "--json", str(out)])
+    assert rc == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("qdesign: SimulationDiverged:") and len(err.splitlines()) == 1
+    assert not out.exists()
+
+
+def test_cli_simulate_pod_with_thousands_of_samples_of_delay_exits_1(tmp_path, capsys):
+    rc = main(["simulate", "paper", "--controller", "zero-type", "--extra-delay-samples",
+               "1000", "--freq-hz", "3"])
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "SimulationDiverged" in err and "spectral radius" in err

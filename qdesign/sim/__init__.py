@@ -7,7 +7,7 @@ import the numerical stack.
 _LAZY = {
     "GimbalParams": "params", "FrictionParams": "params", "DirectionalFriction": "params",
     "params_for_problem": "params",
-    "simulate": "simulate", "SimResult": "simulate", "fit_sinusoid": "simulate",
+    "simulate": "podsim", "SimResult": "podsim", "fit_sinusoid": "podsim",
     "make_controller": "controllers", "tune_pid": "controllers", "Controller": "controllers",
     "CONTROLLERS": "controllers", "dob_filters": "controllers",
     "axis_model": "linear", "current_to_rate": "linear", "estimate_loop_delay": "linear",

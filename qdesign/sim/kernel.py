@@ -1,7 +1,7 @@
 """The pod simulation's inner loop, compiled by numba.
 
 Profiling ``qdesign compare`` showed a third of its time in the per-sample loop of
-:func:`qdesign.sim.simulate.simulate` when it was plain Python (about 40 floating-point
+:func:`qdesign.sim.podsim.simulate` when it was plain Python (about 40 floating-point
 statements per substep and three small filter updates per sample). This module is that loop
 as one ``numba.njit`` function over plain arrays; the physics it calls (friction, rigid body)
 are the functions of :mod:`qdesign.sim.friction` and :mod:`qdesign.sim.gimbal`, compiled.
@@ -58,7 +58,8 @@ def step(ctl, x, y):
 
 @jit
 def kernel(I, T, substeps, n_steps, amp, wb, Cm, drive_kind, dA, dB, ds, gA, gB, fr,
-           noise, lsb, d, ctl_a, ctl_e, has_el, xa, xe, tq_a, tq_e, wt, theta0, limit):
+           noise, lsb, d, ctl_a, ctl_e, has_el, xa, xe, tq_a, tq_e, wt, theta0, limit, cmd_a,
+           cmd_w):
     h = T / substeps
     q_az = np.zeros(d + 1)
     q_el = np.zeros(d + 1)
@@ -81,7 +82,7 @@ def kernel(I, T, substeps, n_steps, amp, wb, Cm, drive_kind, dA, dB, ds, gA, gB,
         if lsb > 0:
             y_az = round(y_az / lsb) * lsb
             y_ey = round(y_ey / lsb) * lsb
-        u_az = step(ctl_a, xa, y_az)
+        u_az = step(ctl_a, xa, y_az) + cmd_a * math.sin(cmd_w * t)
         u_el = step(ctl_e, xe, y_ey) if has_el else 0.0
         out_t[k], out_az[k], out_ey[k], out_u[k] = t, w_az, w_ey, u_az
         out_base[k] = amp * math.sin(wb * t)

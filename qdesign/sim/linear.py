@@ -1,6 +1,6 @@
 """Linear models of the simulated axis: the match with G_v, the loop delay, predictions.
 
-Everything here is the small-signal model of :mod:`qdesign.sim.simulate` with friction
+Everything here is the small-signal model of :mod:`qdesign.sim.podsim` with friction
 reduced to its viscous part: the reference the nonlinear simulation is checked against.
 """
 
@@ -93,9 +93,10 @@ def estimate_loop_delay(problem, P=None, pm_deg: float = 54.3, gm_db: float = 10
         computation and the gyro's phase lag (as a delay at crossover) to reach ``delay_pm_s``.
     """
     L = ct.series(ct.ss(problem.controller), ct.ss(problem.plant))
-    w = np.logspace(-1, 4, 20000)
-    pm0, _, wc = margins_with_delay(L, 0.0, w)
-    T_pm = brentq(lambda T: margins_with_delay(L, T, w)[0] - pm_deg, 0.0, 0.02)
+    _, pm0, _, _, wc, _ = ct.stability_margins(L)
+    # a delay turns the phase by omega T and leaves the crossover: exact for the phase margin
+    T_pm = float(np.radians(pm0 - pm_deg) / wc)
+    w = np.logspace(-1, 4, 2000)
     T_gm = brentq(lambda T: margins_with_delay(L, T, w)[1] - gm_db, 1e-4, 0.02)
     out = {"delay_pm_s": T_pm, "delay_gm_s": T_gm, "crossover_hz": wc / (2 * np.pi),
            "pm_no_delay_deg": pm0, "stated": {"pm_deg": pm_deg, "gm_db": gm_db}}

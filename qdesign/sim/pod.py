@@ -40,7 +40,7 @@ def predicted_db(P, controller, freqs_hz) -> dict:
 def run(problem, P, controller, freqs_hz, seed: int = 0) -> list:
     """Simulated runs at each frequency (the elevation held by the problem's controller)."""
     from .controllers import make_controller
-    from .simulate import simulate
+    from .podsim import simulate
 
     elev = make_controller("C", problem, P.sample_time_s)
     return [simulate(P, controller, f, elevation_controller=elev, seed=seed) for f in freqs_hz]

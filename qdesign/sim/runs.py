@@ -14,7 +14,7 @@ from ..errors import ProblemError
 from .controllers import CONTROLLERS, make_controller
 from .linear import predicted_rate_response
 from .params import GimbalParams
-from .simulate import default_timing, fit_sinusoid, simulate
+from .podsim import default_timing, fit_sinusoid, simulate
 
 __all__ = ["design_q_for_dob", "run_controllers", "sweep_suppression", "cross_coupling",
            "DEFAULT_FREQS_HZ", "SWEEP_FREQS_HZ"]

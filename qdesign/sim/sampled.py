@@ -20,7 +20,8 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..errors import ProblemError, SimulationDiverged
-from .simulate import fit_sinusoid
+from .jit import jit
+from .podsim import fit_sinusoid
 
 __all__ = ["Disturbance", "SampledLoop", "LoopRun", "build_loop", "MAX_SAMPLES"]
 
@@ -285,22 +286,17 @@ class SampledLoop:
                                "or the sample time")
         A, Bn, Cy, dyn, Cu, dun, x, _ = self.closed_loop(dist)
         rng = np.random.default_rng(seed)
-        noise = rng.standard_normal(n_steps) * self.noise_rms if self.noise_rms > 0 else None
-        y = np.empty(n_steps)
-        u = np.empty(n_steps)
+        noise = rng.standard_normal(n_steps) * self.noise_rms if self.noise_rms > 0 else \
+            np.zeros(n_steps)
         limit = _GROWTH * max(dist.amplitude, 1e-300)
-        bn = Bn[:, 0]
-        cy, cu = Cy[0], Cu[0]
-        for k in range(n_steps):
-            nk = noise[k] if noise is not None else 0.0
-            y[k] = cy @ x + dyn * nk
-            u[k] = cu @ x + dun * nk
-            x = A @ x + bn * nk
-            if k % 256 == 0 and not abs(y[k]) < limit:
-                raise SimulationDiverged(
-                    f"the {self.controller} loop on plant {self.plant_name} diverged at t = "
-                    f"{k * self.dt:.4g} s ({dist.label}; closed-loop spectral radius "
-                    f"{rho:.6g})", t_s=k * self.dt, loop=f"{self.controller}/{self.plant_name}")
+        y, u, k_div = _iterate(np.ascontiguousarray(A), np.ascontiguousarray(Bn[:, 0]),
+                               np.ascontiguousarray(Cy[0]), float(dyn),
+                               np.ascontiguousarray(Cu[0]), float(dun), x.copy(), noise, limit)
+        if k_div >= 0:
+            raise SimulationDiverged(
+                f"the {self.controller} loop on plant {self.plant_name} diverged at t = "
+                f"{k_div * self.dt:.4g} s ({dist.label}; closed-loop spectral radius "
+                f"{rho:.6g})", t_s=k_div * self.dt, loop=f"{self.controller}/{self.plant_name}")
         if rho >= 1.0:
             raise SimulationDiverged(
                 f"the {self.controller} loop on plant {self.plant_name} is unstable (closed-"
@@ -326,15 +322,43 @@ class SampledLoop:
                        float(np.max(np.abs(y[win]))), float(settle), info)
 
     def _timing(self, dist, rho, settle_s, duration_s):
-        """Settle until the slowest closed-loop mode has decayed 1e-6, then four periods."""
+        """Settle until the slowest closed-loop mode has decayed 1e-6 (at most 20 s more than
+        the two periods: slow modes of a Q's basis poles carry next to nothing), then four
+        periods."""
         tau = -self.dt / math.log(rho) if 0 < rho < 1 else 0.0
         base = 2.0 + (2.0 / dist.freq_hz if dist.kind == "sine" else 0.0)
-        settle = max(base, 14.0 * tau) if settle_s is None else settle_s
+        settle = max(base, min(14.0 * tau, base + 20.0)) if settle_s is None else settle_s
         span = max(4.0 / dist.freq_hz, 2.0) if dist.kind == "sine" else max(2.0, 4 * tau)
         duration = settle + span if duration_s is None else duration_s
         if not 0 <= settle < duration:
             raise ProblemError("need 0 <= settle_s < duration_s")
         return settle, duration
+
+
+@jit
+def _iterate(A, bn, cy, dyn, cu, dun, x, noise, limit):
+    """``x+ = A x + b n``, ``y = c_y x + d_y n``, ``u = c_u x + d_u n`` (compiled)."""
+    n_steps, n = noise.size, x.size
+    y = np.empty(n_steps)
+    u = np.empty(n_steps)
+    xn = np.empty(n)
+    for k in range(n_steps):
+        nk = noise[k]
+        yk, uk = dyn * nk, dun * nk
+        for i in range(n):
+            yk += cy[i] * x[i]
+            uk += cu[i] * x[i]
+        y[k], u[k] = yk, uk
+        if not abs(yk) < limit:
+            return y, u, k
+        for i in range(n):
+            acc = bn[i] * nk
+            for j in range(n):
+                acc += A[i, j] * x[j]
+            xn[i] = acc
+        for i in range(n):
+            x[i] = xn[i]
+    return y, u, -1
 
 
 def build_loop(problem, controller, *, plant=None, plant_name: str = "nominal",

@@ -131,7 +131,7 @@ def _gyro(P, h):
 def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
              duration_s: float | None = None, settle_s: float | None = None,
              substeps: int = 2, seed: int = 0, amplitude_deg_s: float | None = None,
-             drive_torque=None) -> SimResult:
+             drive_torque=None, current_command=None) -> SimResult:
     """Simulate the pod on the rotating platform with the given azimuth controller.
 
     Parameters
@@ -155,6 +155,9 @@ def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
     drive_torque : (str, float, float), optional
         ``(axis, amplitude_Nm, freq_hz)``: a sinusoidal (at 0 Hz constant) torque on ``"az"``
         or ``"el"`` (the cross-coupling measurement of Figs. 8-9).
+    current_command : (float, float), optional
+        ``(amplitude_A, freq_hz)``: a sinusoidal current command added to the azimuth
+        controller's (an open-loop measurement of the axis with a zero controller).
 
     Returns
     -------
@@ -205,6 +208,7 @@ def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
         raise DependencyError("numba is required for the simulator; install it with "
                               "'pip install numba'")
     fr = friction_array(fp)
+    cmd = current_command if current_command is not None else (0.0, 0.0)
     dkind = 0 if drive[0] == "pi" else 1
     dA = np.asarray(drive[1] if dkind == 0 else np.zeros((2, 2)), float)
     dB = np.asarray(drive[2] if dkind == 0 else np.zeros((2, 2)), float)
@@ -216,7 +220,8 @@ def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
         I, T, substeps, n_steps, amp, wb, Cm, dkind, dA, dB, ds,
         np.asarray(gA, float), np.asarray(gB, float), fr,
         noise if noise is not None else np.zeros((0, 2)), lsb, d, ca, ce, el is not None,
-        xa, xe, tq_a, tq_e, wt, float(P.theta0_rad), _RATE_LIMIT)
+        xa, xe, tq_a, tq_e, wt, float(P.theta0_rad), _RATE_LIMIT, float(cmd[0]),
+        2 * np.pi * float(cmd[1]))
     if k_div >= 0:
         t = k_div * T
         raise SimulationDiverged(
