@@ -157,9 +157,12 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--dt", type=_sample_time, required=True, metavar="SECONDS",
                    help="sample time of the loop the filters run in")
     e.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    e.add_argument("--method", choices=["auto", "exact", "separate"], default=None,
+                   help="DOB filters: exact (Q_d P_nd^-1, the simulator's), separate "
+                        "(ZOH(Q P_n^-1)) or auto (default: the problem's [loop] dob_filters)")
     e.add_argument("--float32", action="store_true",
                    help="single-precision C (coefficients re-certified after rounding)")
-    e.add_argument("--max-degradation", type=_positive_float, default=0.05, metavar="REL",
+    e.add_argument("--max-degradation", type=_positive_float, default=None, metavar="REL",
                    help="refuse when the re-certified eq. (35) of the implemented Q_d grows "
                         "by more than this (default 0.05)")
     e.add_argument("--force", action="store_true",
@@ -313,7 +316,10 @@ def _one_line(exc) -> str:
 
 def main(argv=None) -> int:
     """Run the CLI; returns the exit status."""
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help, --version (0) and usage errors (2), already printed
+        return int(exc.code or 0)
     import warnings
 
     try:

@@ -275,6 +275,7 @@ def _measure(problem, label, d, row, ctx):
     except ProblemError as exc:  # e.g. sampling zeros outside the unit circle at this dt
         row["notes"] = [f"the DOB cannot run at dt = {problem.dt_s:g} s: {exc}"]
         return
+    row["dob_filters"] = c.info.get("method")
     row["linear_suppression_db"] = ctx["predict"](c)
     row["monte_carlo"] = ctx["mc"](c)
     row["noise"] = noise_measures(problem, c, d.Q, ctx["sensor"])

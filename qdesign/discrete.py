@@ -1,11 +1,16 @@
 """The filters a DOB runs: ``Q_d`` and ``Q_d P_nd^-1`` at a sample time, as state space and SOS.
 
-The discretisation is the one the simulator uses (:data:`METHOD`): a continuous Q is sampled
-by ZOH, and ``Q P_n^-1`` is formed as ``Q_d P_nd^-1`` with the ZOH-sampled nominal plant
-``P_nd``, whose one sample of delay cancels ``Q_d``'s, so that the DOB is exact on the
-sampled nominal plant. It needs ``P_nd`` minimum phase: a plant of relative degree 3 or more
-has sampling zeros outside the unit circle at small sample times, and is refused with the
-zeros named.
+Two discretisations, the simulator's and the export's alike (``[loop] dob_filters``):
+
+* ``exact`` (:data:`METHOD`): a continuous Q is sampled by ZOH, and ``Q P_n^-1`` is formed as
+  ``Q_d P_nd^-1`` with the ZOH-sampled nominal plant ``P_nd``, whose one sample of delay
+  cancels ``Q_d``'s, so that the DOB is exact on the sampled nominal plant. It needs ``P_nd``
+  minimum phase: a double integrator samples to a zero at -1, a plant of relative degree 3 or
+  more to zeros outside the unit circle, and those are refused with the zeros named;
+* ``separate`` (:data:`METHOD_SEPARATE`): ``Q`` and ``Q P_n^-1`` (proper and stable, since
+  ``P_n`` is minimum phase) are sampled by ZOH each, stable at every sample time but exact on
+  the sampled plant only as ``dt -> 0``;
+* ``auto`` (the default): ``exact`` when ``P_nd`` is minimum phase, else ``separate``.
 """
 
 from __future__ import annotations
@@ -18,10 +23,13 @@ import numpy as np
 from .errors import ProblemError
 from .lti import dc_gain, zeros
 
-__all__ = ["METHOD", "DiscreteDOB", "discretize", "dob_filters", "sampled_plant", "sos_of",
-           "sos_system", "sos_response"]
+__all__ = ["METHOD", "METHOD_SEPARATE", "DiscreteDOB", "discretize", "dob_filters",
+           "sampled_plant", "sos_of", "sos_system", "sos_response", "METHODS"]
 
 METHOD = "zoh: Q_d = ZOH(Q); Q_d P_nd^-1 with P_nd = ZOH(P_n), exact on the sampled P_n"
+METHOD_SEPARATE = "zoh-separate: Q_d = ZOH(Q); ZOH(Q P_n^-1) (the sampled P_n is not minimum " \
+    "phase)"
+METHODS = ("auto", "exact", "separate")
 
 
 def sampled_plant(problem, T: float) -> ct.StateSpace:
@@ -29,17 +37,57 @@ def sampled_plant(problem, T: float) -> ct.StateSpace:
     return ct.ss(ct.c2d(ct.ss(problem.plant), T, "zoh"))
 
 
-def dob_filters(problem, Q, T: float):
+def _sampled_inverse(problem, T):
+    """``(Pinv, zeros)``: ``(z P_nd)^-1`` and the zeros of ``P_nd``; None if not biproper."""
+    Pd = sampled_plant(problem, T)
+    Dp = float((Pd.C @ Pd.B)[0, 0])
+    if abs(Dp) < 1e-12 * max(1.0, float(np.abs(Pd.C @ Pd.A @ Pd.B).max())):
+        return None, None
+    Cp = Pd.C @ Pd.A
+    Ainv = Pd.A - Pd.B @ Cp / Dp
+    return ct.ss(Ainv, Pd.B / Dp, -Cp / Dp, np.array([[1.0 / Dp]]), T), np.linalg.eigvals(Ainv)
+
+
+def resolve_method(problem, T: float, method: str | None = None) -> str:
+    """``exact`` or ``separate`` for ``method`` (default ``[loop] dob_filters``)."""
+    method = method or problem.loop.dob_filters
+    if method not in METHODS:
+        raise ProblemError(f"dob filters must be one of {', '.join(METHODS)}, got {method!r}")
+    if method != "auto":
+        return method
+    _, z = _sampled_inverse(problem, T)
+    return "exact" if z is not None and np.all(np.abs(z) < 1 - 1e-9) else "separate"
+
+
+def _separate(problem, Q, Qd, T):
+    """``ZOH(Q P_n^-1)``: the continuous product (proper, stable), sampled."""
+    from .lti import weighted
+
+    if ct.isdtime(Q, strict=True):
+        raise ProblemError("a discrete Q runs only with the exact DOB filters (Q_d P_nd^-1)")
+    num = np.atleast_1d(np.squeeze(problem.plant.den[0][0]))
+    den = np.atleast_1d(np.squeeze(problem.plant.num[0][0]))
+    Fy = ct.ss(ct.c2d(weighted(ct.tf(num, den), Q), T, "zoh"))
+    return Fy, Qd, {"Q_order": int(Qd.nstates), "method": METHOD_SEPARATE}
+
+
+def dob_filters(problem, Q, T: float, method: str | None = None):
     """``(Q_d P_nd^-1, Q_d, info)`` as discrete state-space systems for the sample time ``T``.
+
+    Parameters
+    ----------
+    method : str, optional
+        ``exact``, ``separate`` or ``auto`` (default: the problem's ``[loop] dob_filters``).
 
     Raises
     ------
     ProblemError
-        If a discrete Q has another sample time or no delay, or if the sampled nominal plant
-        has more than one sample of delay or a zero outside the unit circle (then
-        ``P_nd^-1`` is unstable).
+        If a discrete Q has another sample time or no delay, or (``exact``) if the sampled
+        nominal plant has more than one sample of delay or a zero on or outside the unit
+        circle (then ``P_nd^-1`` is unstable).
     """
     Q = ct.ss(Q)
+    method = resolve_method(problem, T, method)
     if Q.isdtime(strict=True):
         if abs(Q.dt - T) > 1e-12 * T:
             raise ProblemError(f"discrete Q has dt = {Q.dt} s, the control period is {T} s")
@@ -48,22 +96,20 @@ def dob_filters(problem, Q, T: float):
         Qd = ct.ss(ct.c2d(Q, T, "zoh"))
     if abs(Qd.D[0, 0]) > 0:
         raise ProblemError("Q needs at least one sample of delay in the DOB (D = 0)")
-    Pd = sampled_plant(problem, T)
+    if method == "separate":
+        return _separate(problem, Q, Qd, T)
     # z P_nd is biproper when P_nd has exactly one sample of delay
-    Dp = float((Pd.C @ Pd.B)[0, 0])
-    if abs(Dp) < 1e-12 * max(1.0, float(np.abs(Pd.C @ Pd.A @ Pd.B).max())):
+    Pinv, z = _sampled_inverse(problem, T)
+    if Pinv is None:
         raise ProblemError(f"the nominal plant sampled at {T:g} s has more than one sample of "
                            "delay: P_nd^-1 is not causal")
-    Cp = Pd.C @ Pd.A
-    Ainv = Pd.A - Pd.B @ Cp / Dp
-    z = np.linalg.eigvals(Ainv)
-    if np.any(np.abs(z) >= 1.0):
-        bad = z[np.abs(z) >= 1.0]
-        raise ProblemError(f"the nominal plant sampled at dt = {T:g} s has zeros outside the "
-                           f"unit circle ({', '.join(f'{x:.4g}' for x in bad)}; sampling zeros of "
-                           f"a relative-degree-{problem.relative_degree} plant): P_nd^-1 and "
-                           "Q_d P_nd^-1 would be unstable")
-    Pinv = ct.ss(Ainv, Pd.B / Dp, -Cp / Dp, np.array([[1.0 / Dp]]), T)
+    if np.any(np.abs(z) >= 1.0 - 1e-9):
+        bad = z[np.abs(z) >= 1.0 - 1e-9]
+        raise ProblemError(f"the nominal plant sampled at dt = {T:g} s has zeros on or outside "
+                           f"the unit circle ({', '.join(f'{x:.4g}' for x in bad)}; sampling "
+                           f"zeros of a relative-degree-{problem.relative_degree} plant): "
+                           "P_nd^-1 and Q_d P_nd^-1 would be unstable (use the separate "
+                           "filters: [loop] dob_filters or --method separate)")
     zQ = ct.ss(Qd.A, Qd.B, Qd.C @ Qd.A, Qd.C @ Qd.B, T)
     Fy = ct.series(Pinv, zQ)  # (z Q_d) (z P_nd)^-1 = Q_d P_nd^-1
     return Fy, Qd, {"Q_order": int(Qd.nstates), "P_nd_zeros": [complex(x) for x in z],
@@ -162,10 +208,10 @@ class DiscreteDOB:
         return dc_gain(self.Q_d)
 
 
-def discretize(problem, Q, dt: float) -> DiscreteDOB:
+def discretize(problem, Q, dt: float, method: str | None = None) -> DiscreteDOB:
     """The DOB filters of ``Q`` for ``problem`` at sample time ``dt`` (see :func:`dob_filters`)."""
     from .options import check_positive
 
     dt = check_positive(dt, "dt", upper=10.0)
-    Fy, Qd, info = dob_filters(problem, Q, dt)
-    return DiscreteDOB(dt, METHOD, Qd, Fy, info)
+    Fy, Qd, info = dob_filters(problem, Q, dt, method)
+    return DiscreteDOB(dt, info["method"], Qd, Fy, info)

@@ -110,8 +110,8 @@ def _checks(design, dob, sos, dt, precision) -> dict:
 
 
 def export_design(design, dt: float, out_dir=None, *, float32: bool = False,
-                  max_degradation: float = DEFAULT_MAX_DEGRADATION,
-                  force: bool = False) -> Export:
+                  max_degradation: float = DEFAULT_MAX_DEGRADATION, force: bool = False,
+                  method: str | None = None) -> Export:
     """Discretise, re-certify and (with ``out_dir``) write the DOB filters of ``design``.
 
     Raises
@@ -130,7 +130,7 @@ def export_design(design, dt: float, out_dir=None, *, float32: bool = False,
     if design.Q is None:
         raise ProblemError(f"the design holds no Q (status {design.status})")
     problem = design.problem_object()
-    dob = design.discretize(dt, problem=problem)
+    dob = design.discretize(dt, problem=problem, method=method)
     precision = "float32" if float32 else "float64"
     sos = {"Q": _round(sos_of(dob.Q_d), float32), "Q_Pn_inv": _round(sos_of(dob.Q_Pn_inv),
                                                                       float32)}
@@ -363,7 +363,9 @@ def run_export_command(args) -> int:
 
     design = Design.from_json(args.design)
     res = export_design(design, args.dt, args.out, float32=args.float32,
-                        max_degradation=args.max_degradation, force=args.force)
+                        max_degradation=args.max_degradation or DEFAULT_MAX_DEGRADATION,
+                        force=args.force,
+                        method=args.method)
     print(f"{design.method} design on '{design.problem}' (order {design.order}) at dt = "
           f"{res.dt:g} s, {res.precision}: Q in {res.sos['Q'].shape[0]} sections, "
           f"Q P_n^-1 in {res.sos['Q_Pn_inv'].shape[0]}")

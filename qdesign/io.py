@@ -64,12 +64,13 @@ def _writable_dir(directory: Path, what: str) -> None:
         probe = probe.parent
     if not probe.is_dir():
         raise ProblemError(f"{what}: {probe} is not a directory")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise ProblemError(f"{what}: {probe} is not writable")
-    if probe == d:
-        return
-    # the missing part will be created below a writable directory; a file on the way fails
-    # above (probe.is_dir), so nothing else can stop mkdir
+    # os.access says yes to root everywhere (even /proc): try to create a file instead
+    try:
+        fd, tmp = tempfile.mkstemp(dir=probe, prefix=".qdesign-probe.")
+    except OSError:
+        raise ProblemError(f"{what}: {probe} is not writable") from None
+    os.close(fd)
+    os.unlink(tmp)
 
 
 def check_output_file(path, what: str = "--json") -> None:
@@ -99,8 +100,11 @@ def check_output_dir(path, what: str = "--out") -> None:
 def write_bytes(path, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically, with the permissions the umask gives."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:  # e.g. the disk filled or permissions changed since the check
+        raise ProblemError(f"cannot write {path}: {exc.strerror or exc}") from None
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)

@@ -140,16 +140,19 @@ def plot_runs(runs, out_dir, *, name: str = "time_responses.png", periods: float
     for ax, key in zip(axes[:, 0], keys):
         rs = [r for r in runs if r.disturbance.label == key]
         d = rs[0].disturbance
-        span = periods / d.freq_hz if d.kind == "sine" else rs[0].t_s[-1]
+        # the last periods of each run, on a common time axis (runs settle for different times)
+        span = periods / d.freq_hz if d.kind == "sine" else min(r.t_s[-1] for r in rs)
         sel = rs[0].t_s >= rs[0].t_s[-1] - span
-        ax.plot(rs[0].t_s[sel], rs[0].d[sel], color="0.6", lw=1, label="disturbance")
+        ax.plot(rs[0].t_s[sel] - rs[0].t_s[-1], rs[0].d[sel], color="0.6", lw=1,
+                label="disturbance")
         for j, r in enumerate(rs):
             val = f"{r.value:.1f} dB" if r.quantity == "gain_db" else f"final {r.value:.3g}"
-            ax.plot(r.t_s[sel], r.y[sel], **style(j), label=f"{r.controller} on {r.plant}: "
-                                                            f"{val}")
+            sel = r.t_s >= r.t_s[-1] - span
+            ax.plot(r.t_s[sel] - r.t_s[-1], r.y[sel], **style(j),
+                    label=f"{r.controller} on {r.plant}: {val}")
         ax.set_title(f"disturbance: {key}, amplitude {d.amplitude:g}")
         ax.set_ylabel("plant output")
-    axes[-1, 0].set_xlabel("time (s)")
+    axes[-1, 0].set_xlabel("time before the end of the run (s)")
     return finish(fig, axes, Path(out_dir) / name, legend="outside")
 
 

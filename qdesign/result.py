@@ -312,7 +312,7 @@ class Design:
 
         return problem_from_dict(self.problem_data, name=self.problem, source="design JSON")
 
-    def discretize(self, dt: float, *, problem=None):
+    def discretize(self, dt: float, *, problem=None, method: str | None = None):
         """The filters the DOB runs at sample time ``dt``: see :func:`qdesign.discrete.discretize`.
 
         Returns
@@ -321,4 +321,4 @@ class Design:
         """
         from .discrete import discretize
 
-        return discretize(problem or self.problem_object(), self.Q, dt)
+        return discretize(problem or self.problem_object(), self.Q, dt, method)

@@ -76,6 +76,10 @@ class LoopSettings:
         White noise added to every measured sample (output units, standard deviation).
     sensor : Rational or None
         Sensor dynamics from the plant output to the measurement (``[loop.sensor]``).
+    dob_filters : str
+        How the DOB's filters are sampled (:mod:`qdesign.discrete`): ``exact``
+        (``Q_d P_nd^-1``), ``separate`` (``ZOH(Q P_n^-1)``) or ``auto`` (exact when the
+        sampled plant is minimum phase).
     """
 
     dt_s: float | None = None
@@ -83,6 +87,7 @@ class LoopSettings:
     extra_delay_samples: int = 0
     sensor_noise_rms: float = 0.0
     sensor: Rational | None = None
+    dob_filters: str = "auto"
 
     @property
     def delay_samples(self) -> int:
@@ -96,7 +101,10 @@ class LoopSettings:
             raise ProblemError("[loop] now holds the sampled loop's settings; the open loop L "
                                "of eqs. (27)-(33) moved to [open_loop]")
         _keys(table, "loop", ("dt_s", "computation_delay_samples", "extra_delay_samples",
-                              "sensor_noise_rms", "sensor"))
+                              "sensor_noise_rms", "sensor", "dob_filters"))
+        dob = table.get("dob_filters", "auto")
+        if dob not in ("auto", "exact", "separate"):
+            raise ProblemError(f"loop.dob_filters must be auto, exact or separate, got {dob!r}")
         dt = table.get("dt_s")
         if dt is not None:
             dt = check_positive(dt, "loop.dt_s", upper=10.0)
@@ -119,7 +127,7 @@ class LoopSettings:
                                    "loop.computation_delay_samples", lower=0, upper=100),
                    check_count(table.get("extra_delay_samples", 0), "loop.extra_delay_samples",
                                lower=0, upper=MAX_DELAY_SAMPLES),
-                   float(noise), sensor)
+                   float(noise), sensor, dob)
 
 
 @dataclass(frozen=True)

@@ -1,15 +1,18 @@
+"""The comparison harness on the paper and on problems that are not the paper's."""
+
 import csv
 import json
 
-import control as ct
 import numpy as np
 import pytest
-from reference_cases import PAPER_HINF_LIMIT, PAPER_TOML
+from reference_cases import DC_MOTOR, DOUBLE_INTEGRATOR, PAPER_HINF_LIMIT, RD3_NO_CONTROLLER
 
 import qdesign as qd
 from qdesign import comparison as cmp
+from qdesign import montecarlo as mc
 from qdesign import sim
-from qdesign.cli import CSV_COLUMNS, main
+from qdesign.cli import main
+from qdesign.costs import table_columns
 
 
 @pytest.fixture(scope="module")
@@ -19,64 +22,91 @@ def result(paper):
 
 def test_rows_and_certified_costs(paper, result):
     methods = [r["method"] for r in result.rows]
-    assert methods == list(cmp.VARIANTS)
+    assert methods == ["hinf", "socp", "nehari", "socp-closed-loop", "socp-eq35+eq31",
+                       "socp-q0"]
     by = {r["method"]: r for r in result.rows}
-    for m in ("hinf", "socp", "socp-eq35+eq31", "socp-q0"):
+    for m in ("hinf", "socp", "nehari", "socp-eq35+eq31", "socp-q0"):
         np.testing.assert_allclose(by[m]["verified_gamma"], PAPER_HINF_LIMIT, rtol=2e-3, atol=0)
+        assert by[m]["certified"]
         # the row's costs are the certificate of the design's Q, recomputed here
         certs = qd.certify(paper, result.designs[m].Q)
-        for k in ("eq27", "eq29", "eq30", "eq34", "eq35"):
+        for k in table_columns():
             np.testing.assert_allclose(by[m]["constraints"][k], certs[k].norm, rtol=1e-9, atol=0)
-        np.testing.assert_allclose(by[m]["rs_margin"], 1 / certs["eq30"].norm, rtol=1e-12, atol=0)
-    assert by["socp-eq35+eq31"]["constraints"]["eq30"] <= 1 + 1e-3
-    np.testing.assert_allclose(float(ct.dcgain(result.designs["socp-q0"].Q)), 1.0, rtol=0,
+        np.testing.assert_allclose(by[m]["rs_margin"], 1 / certs["eq31"].norm, rtol=1e-12,
+                                   atol=0)
+    assert by["socp-eq35+eq31"]["constraints"]["eq31"] <= 1 + 1e-3
+    np.testing.assert_allclose(qd.lti.dc_gain(result.designs["socp-q0"].Q), 1.0, rtol=0,
                                atol=1e-6)
 
 
-def test_linear_rejection_has_the_known_answer(paper, result):
-    # in the nominal continuous loop, S_clo = (1 - Q)/(1 + L): eq. (24)
+def test_gap_column(result):
+    by = {r["method"]: r for r in result.rows}
+    assert result.bound["certified"]
+    for m in ("hinf", "socp", "nehari"):
+        np.testing.assert_allclose(by[m]["gap"], by[m]["verified_gamma"] / result.bound["lo"] - 1,
+                                   rtol=1e-12, atol=0)
+    assert by["nehari"]["gap"] < 1e-4 < by["hinf"]["gap"]
+    # constrained variants have no bound that applies to them
+    assert by["socp-eq35+eq31"]["gap"] is None and by["socp-closed-loop"]["gap"] is None
+    assert "gap" in result.table() and "certified lower bound" in result.table()
+
+
+def test_dob_rejection_is_one_minus_q(result):
     d = result.designs["hinf"]
     row = next(r for r in result.rows if r["method"] == "hinf")
     for f in ("0.5", "3", "10"):
-        w = 2 * np.pi * float(f)
-        q = qd.lti.freqresp(d.Q, np.array([w]))[0]
-        lw = qd.lti.freqresp(paper.L, np.array([w]))[0]
-        np.testing.assert_allclose(row["s_clo_db"][f], 20 * np.log10(abs((1 - q) / (1 + lw))),
-                                   rtol=0, atol=1e-9)
-    np.testing.assert_allclose(result.baseline["s_db"]["3"],
-                               20 * np.log10(abs(1 / (1 + qd.lti.freqresp(
-                                   paper.L, np.array([2 * np.pi * 3.0]))[0]))),
-                               rtol=0, atol=1e-9)
+        q = qd.lti.freqresp(d.Q, np.array([2 * np.pi * float(f)]))[0]
+        np.testing.assert_allclose(row["dob_rejection_db"][f], 20 * np.log10(abs(1 - q)), rtol=0,
+                                   atol=1e-9)
 
 
-def test_monte_carlo_without_spread_is_the_nominal_loop(paper, monkeypatch):
-    P = sim.GimbalParams()
-    monkeypatch.setattr(cmp, "MONTE_CARLO", {"gain": (1.0, 1.0), "tau_mech": (1.0, 1.0),
-                                             "tau_elec": (1.0, 1.0),
-                                             "extra_delay_samples": (3, 3)})
-    c = sim.make_controller("zero-type", paper, P.sample_time_s)
-    mc = cmp.monte_carlo(paper, c, P.with_(drive="simple"), n=3)
-    assert mc["fraction_stable"] == 1.0
+def test_monte_carlo_without_spread_is_the_nominal_loop(paper, write_problem):
+    from reference_cases import PAPER_TOML
+
+    # the paper's problem with its loop and pod but no spread: every sample is P_n
+    text = PAPER_TOML + ("[loop]\ndt_s = 0.001\ncomputation_delay_samples = 1\n"
+                         "extra_delay_samples = 3\n[pod]\nmodel = 'two-axes-gimbal'\n"
+                         "drive = 'simple'\n[disturbance]\nat = 'base'\namplitude = 10.0\n"
+                         "freq_hz = [0.5, 3.0, 10.0]\n[monte_carlo]\nsamples = 3\n"
+                         "gain = [1.0, 1.0]\ntime_constants = [1.0, 1.0]\n"
+                         "extra_delay_samples = [3, 3]\n")
+    p = qd.load_problem(write_problem(text))
+    P = sim.pod.params(p)
+    c = sim.make_controller("C", p, P.sample_time_s)
+    res = mc.monte_carlo(p, c, response="pod")
+    assert res["fraction_stable"] == 1.0
     # the drive="simple" axis is exactly G_v, so the nominal prediction is the known answer
-    ref = sim.predicted_rate_response(P.with_(drive="simple").linear(), c, cmp.COMPARE_FREQS_HZ)
+    ref = sim.predicted_rate_response(P.linear(), c, (0.5, 3.0, 10.0))
     for f, v in zip(("0.5", "3", "10"), 20 * np.log10(np.abs(ref))):
-        np.testing.assert_allclose(mc["worst_suppression_db"][f], v, rtol=0, atol=0.05)
+        np.testing.assert_allclose(res["worst_rejection_db"][f], v, rtol=0, atol=0.05)
 
 
-def test_monte_carlo_counts_unstable_loops(paper, monkeypatch):
-    # 30 samples of delay destabilise every loop
-    monkeypatch.setattr(cmp, "MONTE_CARLO", {"gain": (1.0, 1.0), "tau_mech": (1.0, 1.0),
-                                             "tau_elec": (1.0, 1.0),
-                                             "extra_delay_samples": (30, 30)})
-    c = sim.make_controller("zero-type", paper, 1e-3)
-    assert cmp.monte_carlo(paper, c, sim.GimbalParams(), n=2)["fraction_stable"] == 0.0
+def test_monte_carlo_counts_unstable_loops(write_problem):
+    from reference_cases import PAPER_TOML
+
+    text = PAPER_TOML + ("[loop]\ndt_s = 0.001\n[monte_carlo]\nsamples = 2\n"
+                         "extra_delay_samples = [30, 30]\n")
+    p = qd.load_problem(write_problem(text))
+    c = sim.make_controller("C", p, p.dt_s)
+    assert mc.monte_carlo(p, c)["fraction_stable"] == 0.0  # 30 samples of delay: unstable
+
+
+def test_monte_carlo_draws_in_a_fixed_order(paper):
+    # gain, then each time constant (slowest first), then the delay: the paper's numbers
+    # depend on it (issue #9: they do not move)
+    a = mc.draw_samples(paper, 3, 0)
+    rng = np.random.default_rng(0)
+    for s in a:
+        assert s.gain == rng.uniform(0.7, 1.3)
+        assert s.scales == (rng.uniform(0.7, 1.3), rng.uniform(0.5, 2.0))
+        assert s.extra_delay_samples == int(rng.integers(0, 7))
 
 
 def test_noise_measures(paper, result):
     row = next(r for r in result.rows if r["method"] == "hinf")
     q500 = 20 * np.log10(abs(qd.lti.freqresp(result.designs["hinf"].Q,
-                                              np.array([2 * np.pi * 500.0]))[0]))
-    np.testing.assert_allclose(row["noise"]["q_gain_db_at_hz"]["500"], q500, rtol=0, atol=1e-9)
+                                              np.array([2 * np.pi * 499.5]))[0]))
+    np.testing.assert_allclose(row["noise"]["q_gain_db_at_hz"]["499.5"], q500, rtol=0, atol=1e-9)
     assert 0 < row["noise"]["noise_rms_gain"] < 10
 
 
@@ -85,20 +115,93 @@ def test_cli_compare_writes_everything(tmp_path, capsys):
     rc = main(["compare", "paper", "--out", str(out), "--mc-samples", "5"])
     assert rc == 0
     data = json.loads((out / "compare.json").read_text())
-    assert data["problem"] == "paper"
+    assert data["problem"] == "paper" and data["bound"]["certified"]
     row = data["rows"][0]
-    for key in ("method", "verified_gamma", "constraints", "rs_margin", "suppression_db",
-                "order", "solve_time_s"):
+    for key in ("method", "verified_gamma", "certified", "gap", "constraints", "rs_margin",
+                "suppression_db", "order", "solve_time_s"):
         assert key in row
-    assert set(row["constraints"]) == {"eq27", "eq29", "eq30", "eq34", "eq35"}
+    assert set(row["constraints"]) == set(table_columns())
     assert set(row["suppression_db"]) == {"0.5", "3", "10"}
     with open(out / "compare.csv") as fh:
         rows = list(csv.DictReader(fh))
-    assert list(rows[0]) == CSV_COLUMNS and len(rows) == len(data["rows"])
+    assert list(rows[0]) == cmp.csv_columns(_Cols(data))
+    assert len(rows) == len(data["rows"])
     for name in ("q_bounds.png", "s_clo.png", "open_loop.png", "time_responses.png"):
         assert (out / name).stat().st_size > 20_000
     captured = capsys.readouterr()
-    assert "hinf" in captured.out and "[1/5]" in captured.err  # table and progress
+    assert "hinf" in captured.out and "[1/6]" in captured.err  # table and progress
+
+
+class _Cols:
+    """Just what csv_columns reads of a Comparison."""
+
+    def __init__(self, data):
+        self.rows = data["rows"]
+        self.freqs_hz = data["freqs_hz"]
+
+
+# --- problems that are not the paper's (issue #9) ---------------------------------------------
+
+@pytest.mark.parametrize("text, closed", [(DC_MOTOR, True), (RD3_NO_CONTROLLER, False),
+                                          (DOUBLE_INTEGRATOR, True)])
+def test_compare_on_own_problems(write_problem, tmp_path, capsys, text, closed):
+    path = write_problem(text)
+    out = tmp_path / "out"
+    rc = main(["compare", str(path), "--out", str(out)])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    assert "Traceback" not in captured.err
+    data = json.loads((out / "compare.json").read_text())
+    for row in data["rows"]:
+        assert row["status"] in ("optimal", "optimal_inaccurate"), row
+        assert row["monte_carlo"]["fraction_stable"] is not None
+        assert row["dob_rejection_db"]
+        if closed:
+            assert row["suppression_db"] and row["linear_suppression_db"]
+            for f, v in row["suppression_db"].items():  # a linear plant: sim = prediction
+                assert abs(v - row["linear_suppression_db"][f]) < 0.1
+        else:
+            assert row["rs_margin"] is None and not row["suppression_db"]
+    if not closed:
+        assert "closed-loop columns" in captured.out and "need one" in captured.out
+        assert "loop" in data["rows"][0]["monte_carlo"] and "1 + Delta" in \
+            data["rows"][0]["monte_carlo"]["loop"]
+    assert (out / "q_bounds.png").exists()
+
+
+def test_compare_with_measurements_reports_the_measured_loop(write_problem, tmp_path, capsys):
+    import control as ct
+
+    f = [0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0]
+    P = ct.tf([45.0], [4.4e-5, 0.023, 1.0])
+    r = [complex(P(2j * np.pi * x)) for x in f]
+    text = DC_MOTOR + (f"[[measurements]]\nname = 'sweep'\nfreq_hz = {f}\n"
+                       f"re = {[v.real for v in r]}\nim = {[v.imag for v in r]}\n")
+    res = qd.compare(qd.load_problem(write_problem(text)), simulate=False, mc_samples=10)
+    for row in res.rows:
+        if row["status"] not in ("optimal", "optimal_inaccurate"):
+            continue
+        ml = row["measured_loops"]["sweep"]
+        assert ml["stable_on_data"] and ml["resolution"]["points"] == len(f)
+        assert "rs:sweep" in row["constraints"]
+
+
+def test_compare_exits_1_when_a_design_fails(write_problem, tmp_path, capsys):
+    from reference_cases import PAPER_TOML
+
+    # a plant 3x off in gain, as a measurement the hinf route cannot impose: it fails
+    f = [0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0]
+    import control as ct
+
+    P3 = ct.tf([6.6], [7.5e-5, 0.076, 1.0])
+    r = [complex(P3(2j * np.pi * x)) for x in f]
+    text = PAPER_TOML + ("[[measurements]]\nname = 'x3'\n"
+                         f"freq_hz = {f}\nre = {[v.real for v in r]}\nim = {[v.imag for v in r]}\n")
+    out = tmp_path / "o"
+    rc = main(["compare", str(write_problem(text)), "--out", str(out), "--no-sim",
+               "--mc-samples", "5"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "design(s) failed" in err and "hinf" in err.splitlines()[-1]
 
 
 def test_cli_compare_bad_input(tmp_path, capsys):
@@ -106,21 +209,13 @@ def test_cli_compare_bad_input(tmp_path, capsys):
     f.write_text("x")
     assert main(["compare", "paper", "--out", str(f)]) == 2
     assert "exists and is not a directory" in capsys.readouterr().err
-    p = tmp_path / "noctl.toml"
-    p.write_text(PAPER_TOML.replace("[controller]\nnum = [6.072, 157.3, 550.0]\n"
-                                    "den = [2.08, 2.9, 1.0]\n", ""))
-    out = tmp_path / "o"
-    assert main(["compare", str(p), "--out", str(out)]) == 2
-    err = capsys.readouterr().err
-    assert "needs the problem's [controller]" in err and len(err.strip().splitlines()) == 1
-    assert not out.exists()
+    assert main(["compare", "paper", "--mc-samples", "-1"]) == 2
+    assert "must be at least 1" in capsys.readouterr().err
 
 
-@pytest.mark.slow
-def test_repro_report_holds_every_number(tmp_path):
-    assert main(["repro", "--out", str(tmp_path)]) == 0
-    text = (tmp_path / "REPORT.md").read_text()
-    for needle in ("10.2 dB", "54.3 deg", "14.3 Hz", "20 Hz", "50/(0.5s+1)", "7.433e04",
-                   "59.46", "4.0451e06", "1.658e04", "-25 dB", "-11 dB"):
-        assert needle in text, needle
-    assert text.count("| differs |") >= 5
+@pytest.mark.parametrize("kwargs, message", [({"mc_samples": -1}, "mc_samples must lie in"),
+                                             ({"mc_samples": 2.5}, "must be an integer"),
+                                             ({"seed": -3}, "seed must lie in")])
+def test_library_compare_refuses_bad_arguments(paper, kwargs, message):
+    with pytest.raises(qd.ProblemError, match=message):
+        qd.compare(paper, **kwargs)

@@ -173,11 +173,16 @@ def test_cli_export_refuses_an_unstable_inverse_and_writes_nothing(tmp_path, cap
     src = tmp_path / "d.json"
     src.write_text(qd.design_socp(p).to_json())
     out = tmp_path / "o"
-    rc = main(["export", str(src), "--dt", "0.001", "--out", str(out), "--force"])
+    rc = main(["export", str(src), "--dt", "0.001", "--out", str(out), "--force", "--method",
+               "exact"])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1
-    assert "zeros outside the unit circle" in err and "Q_d P_nd^-1 would be unstable" in err
+    assert "zeros on or outside the unit circle" in err and "would be unstable" in err
     assert not out.exists()
+    # the separate filters are stable at every dt, and auto picks them here
+    assert main(["export", str(src), "--dt", "0.001", "--out", str(out)]) == 0
+    data = json.loads((out / "filters.json").read_text())
+    assert data["method"].startswith("zoh-separate")
 
 
 def test_cli_export_refuses_degradation_unless_forced(designs, tmp_path, capsys):

@@ -205,7 +205,7 @@ def dob_filters(problem, Q, T: float) -> tuple[Filter, Filter, dict]:
     """
     from ..discrete import dob_filters as discrete_filters
 
-    Fy, Fu, info = discrete_filters(problem, Q, T)
+    Fy, Fu, info = discrete_filters(problem, Q, T)  # the problem's [loop] dob_filters
     return Filter.from_lti(Fy, T), Filter.from_lti(Fu, T), info
 
 

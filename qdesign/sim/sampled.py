@@ -338,26 +338,16 @@ class SampledLoop:
 @jit
 def _iterate(A, bn, cy, dyn, cu, dun, x, noise, limit):
     """``x+ = A x + b n``, ``y = c_y x + d_y n``, ``u = c_u x + d_u n`` (compiled)."""
-    n_steps, n = noise.size, x.size
+    n_steps = noise.size
     y = np.empty(n_steps)
     u = np.empty(n_steps)
-    xn = np.empty(n)
     for k in range(n_steps):
         nk = noise[k]
-        yk, uk = dyn * nk, dun * nk
-        for i in range(n):
-            yk += cy[i] * x[i]
-            uk += cu[i] * x[i]
-        y[k], u[k] = yk, uk
+        yk = np.dot(cy, x) + dyn * nk
+        y[k], u[k] = yk, np.dot(cu, x) + dun * nk
         if not abs(yk) < limit:
             return y, u, k
-        for i in range(n):
-            acc = bn[i] * nk
-            for j in range(n):
-                acc += A[i, j] * x[j]
-            xn[i] = acc
-        for i in range(n):
-            x[i] = xn[i]
+        x = np.dot(A, x) + bn * nk  # BLAS gemv
     return y, u, -1
 
 
