@@ -23,7 +23,7 @@ from .lti import dc_gain, freqresp, zpk_data, zpk_to_ss
 from .problem import load_problem
 from .verify import certify
 
-__all__ = ["paper_numbers", "write_report", "Row", "judge", "PRINTED_Q", "PRINTED_K",
+__all__ = ["paper_numbers", "SECTIONS", "write_report", "Row", "judge", "PRINTED_Q", "PRINTED_K",
            "printed_q", "printed_design", "TOLERANCES", "report_table"]
 
 s = ct.tf("s")
@@ -292,7 +292,10 @@ def _simulation_rows(p, P, h, coup, progress):
     ]
 
 
-def paper_numbers(problem=None, progress=None) -> dict:
+SECTIONS = ("loop", "designs", "conditions", "simulation")
+
+
+def paper_numbers(problem=None, progress=None, sections=SECTIONS) -> dict:
     """Recompute every number of Section IV; returns the rows and the designs.
 
     Parameters
@@ -300,27 +303,52 @@ def paper_numbers(problem=None, progress=None) -> dict:
     problem : Problem, optional
         The paper's problem (default: the embedded one); a modified copy shows how the
         statuses follow the numbers.
+    progress : callable, optional
+        Called with a short message after each section.
+    sections : sequence of str
+        Which rows to compute, from :data:`SECTIONS` (the loop's margins, the designs against
+        the printed Q and K, the conditions (27)-(33), the simulated pod).
+
+    Returns
+    -------
+    dict
+        ``rows`` (list of :class:`Row`), ``problem``, ``params`` and, when computed, ``hinf``,
+        ``socp``, ``coupling``, ``delay``.
     """
+    from .errors import ProblemError
     from .hinf import design_hinf
     from .sim import pod
     from .sim.runs import cross_coupling
     from .socp import design_socp
 
+    unknown = sorted(set(sections) - set(SECTIONS))
+    if unknown:
+        raise ProblemError(f"unknown report sections {unknown}; choose from {list(SECTIONS)}")
     say = progress or (lambda m: None)
     p = problem or load_problem("paper")
     P = pod.params(p)
     tol = TOLERANCES
-    rows, dly = _loop_rows(p, P, tol)
-    say("margins and bandwidth done")
-    h, sc = design_hinf(p), design_socp(p)
-    say("designs done")
-    rows += _design_rows(p, h, sc, tol) + _condition_rows(p, h)
-    coup = [cross_coupling(p, P, driven=d, freqs_hz=(1.0, 3.0, 10.0, 20.0, 30.0))
+    out = {"problem": p, "params": P}
+    rows = []
+    if "loop" in sections:
+        loop_rows, out["delay"] = _loop_rows(p, P, tol)
+        rows += loop_rows
+        say("margins and bandwidth done")
+    if {"designs", "conditions", "simulation"} & set(sections):
+        out["hinf"], out["socp"] = h, sc = design_hinf(p), design_socp(p)
+        say("designs done")
+    if "designs" in sections:
+        rows += _design_rows(p, h, sc, tol)
+    if "conditions" in sections:
+        rows += _condition_rows(p, h)
+    if "simulation" in sections:
+        out["coupling"] = coup = [
+            cross_coupling(p, P, driven=d, freqs_hz=(1.0, 3.0, 10.0, 20.0, 30.0))
             for d in ("el", "az")]
-    say("coupling done")
-    rows += _simulation_rows(p, P, h, coup, say)
-    return {"rows": rows, "problem": p, "hinf": h, "socp": sc, "params": P,
-            "coupling": coup, "delay": dly}
+        say("coupling done")
+        rows += _simulation_rows(p, P, h, coup, say)
+    out["rows"] = rows
+    return out
 
 
 def report_table(rows) -> list[str]:

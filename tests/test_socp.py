@@ -404,7 +404,12 @@ def test_paper_max_order_4_within_0p1_percent(paper):
     assert log["reference"]["order"] == ref.order
     certified = [it["verified_gamma"] for it in log["iterations"] if "verified_gamma" in it]
     assert all(v is not None for v in certified)
-    assert d.verified_gamma == min(certified)
+    kept = [it for it in log["iterations"] if it.get("kept")]
+    if kept:  # a pole a zero cancels was dropped: fewer states for at most 1e-5 of the cost
+        assert d.verified_gamma == kept[-1]["verified_gamma"]
+        assert d.verified_gamma <= min(certified) * (1 + 1e-5)
+    else:  # the best certified iterate
+        assert d.verified_gamma == min(certified)
 
 
 @pytest.mark.parametrize("kwargs, message", [

@@ -75,3 +75,57 @@ def test_bad_sweeps(tmp_path):
         run_sweep(square, [{"x": 1}], tmp_path, backend="mpi")
     with pytest.raises(qd.ProblemError, match="duplicate cases"):
         run_sweep(square, [{"x": 1}, {"x": 1}], tmp_path, backend="serial")
+
+
+def test_truncated_case_file_is_recomputed(tmp_path):
+    cases = [{"x": i} for i in range(3)]
+    run_sweep(square, cases, tmp_path, backend="serial", progress=False)
+    path = tmp_path / "cases" / f"{case_id(cases[1])}.json"
+    text = path.read_text()
+    path.write_text(text[: len(text) // 2])  # cut short, as by a full disk or an editor
+    assert load_results(tmp_path, cases)[1] is None
+    again = run_sweep(square, cases, tmp_path, backend="serial", progress=False)
+    assert [r["result"]["y"] for r in again] == [0, 1, 4]
+    assert json.loads(path.read_text())["result"] == {"y": 1}
+
+
+def _group_members(pgid: int) -> list[int]:
+    """Live (non-zombie) processes of the process group ``pgid``, from /proc."""
+    members = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2:].split()  # after "pid (comm) "
+        state, pgrp = fields[0], int(fields[2])
+        if pgrp == pgid and state != "Z":
+            members.append(int(entry.name))
+    return members
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc (Linux)")
+def test_killing_only_the_parent_leaves_no_workers(tmp_path):
+    cases = [{"order": 6, "grid_points": 100, "pause_s": 30.0 + i} for i in range(2)]
+    script = (f"import sys; sys.path.insert(0, {str(HERE)!r})\n"
+              "from sweep_cases import socp_case\nfrom qdesign.sweep import run_sweep\n"
+              f"run_sweep(socp_case, {cases!r}, {str(tmp_path)!r}, backend='loky', n_jobs=2, "
+              "progress=False)\n")
+    proc = subprocess.Popen([sys.executable, "-c", script], start_new_session=True)
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline and len(_group_members(proc.pid)) < 3:
+            time.sleep(0.1)  # parent and two workers (plus loky's resource tracker)
+        assert len(_group_members(proc.pid)) >= 3, "the workers never started"
+        os.kill(proc.pid, signal.SIGKILL)  # the parent alone, as an OOM killer would
+        proc.wait(30)
+        deadline = time.time() + 15
+        while time.time() < deadline and _group_members(proc.pid):
+            time.sleep(0.1)
+        left = _group_members(proc.pid)
+        assert left == [], f"workers outlived the sweep: {left}"
+    finally:
+        for pid in _group_members(proc.pid):
+            os.kill(pid, signal.SIGKILL)
