@@ -325,9 +325,9 @@ def rigorous_sup(parts, qc: _QOnCircle, omega_lo: float, nyquist: float, rtol: f
         if total > max_intervals:
             return float(max(done_ub.max(initial=0.0), ub[bad].max())), best, w_best, \
                 done_ub.size + int(bad.sum()), False
-        l, r = lo[bad], hi[bad]
-        mid = 0.5 * (l + r)
-        lo, hi = np.concatenate([l, mid]), np.concatenate([mid, r])
+        left, right = lo[bad], hi[bad]
+        mid = 0.5 * (left + right)
+        lo, hi = np.concatenate([left, mid]), np.concatenate([mid, right])
         ub, val = _interval_bounds(parts, qc, 0.5 * (lo + hi), 0.5 * (hi - lo))
         i = int(np.argmax(val))
         if val[i] > best:

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .costs import costs_for, table_columns
+from .costs import table_columns
 from .errors import ProblemError, QDesignError
 from .lti import freqresp
 from .result import SOLUTION_PRESENT

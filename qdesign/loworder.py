@@ -36,8 +36,10 @@ SCORE_POINTS = 160
 
 
 def _encode(poles):
-    """Log-parameters of a pole set: ``log a`` per real pole, ``(log w_n, logit zeta)`` per
-    pair (the structure stays as it is)."""
+    """Log-parameters of a pole set.
+
+    ``log a`` per real pole, ``(log w_n, logit zeta)`` per pair (the structure stays as it is).
+    """
     x, kinds = [], []
     for g in pair_roots(poles):
         if g.size == 1:
@@ -52,8 +54,11 @@ def _encode(poles):
 
 
 def _decode(x, kinds, band=(-np.inf, np.inf)):
-    """Poles of the log-parameters; moduli are held inside ``band`` (log rad/s): a pole far
-    beyond every corner of the problem buys nothing a user can implement."""
+    """Poles of the log-parameters.
+
+    Moduli are held inside ``band`` (log rad/s): a pole far beyond every corner of the problem
+    buys nothing a user can implement.
+    """
     x = np.array(x, float)
     poles, i = [], 0
     for k in kinds:

@@ -113,8 +113,9 @@ def _build(name: str, columns: dict, what: str, source: str) -> Measurement:
     if n > MAX_POINTS:
         raise ProblemError(f"{what}: {n} points, more than the maximum {MAX_POINTS}")
     if np.any(f <= 0):
-        raise ProblemError(f"{what}: frequencies must be positive (freq_hz[{int(np.argmax(f <= 0))}]"
-                           f" = {f[f <= 0][0]:g})")
+        first = int(np.argmax(f <= 0))
+        raise ProblemError(f"{what}: frequencies must be positive (freq_hz[{first}]"
+                           f" = {f[first]:g})")
     step = np.diff(f)
     if np.any(step <= 0):
         i = int(np.argmax(step <= 0)) + 1

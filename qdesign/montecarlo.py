@@ -56,8 +56,10 @@ def draw_samples(problem, n: int | None = None, seed: int | None = None) -> list
 
 
 def perturbed_plant(problem, sample: Sample, base=None):
-    """``(P_i, tau_slowest)``: the perturbed plant as zeros, poles and gain, and the perturbed
-    time constant of its slowest real pole (None if it has none).
+    """The perturbed plant ``(P_i, tau_slowest)`` of one Monte Carlo sample.
+
+    ``P_i`` as zeros, poles and gain, and the perturbed time constant of its slowest real pole
+    (None if it has none).
 
     ``base``: ``P_n``'s zeros, poles and gain, when the caller has them.
     """

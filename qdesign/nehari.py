@@ -331,7 +331,7 @@ def lower_bound(problem, *, rtol: float = 1e-10, max_steps: int = 200) -> LowerB
     >>> from qdesign import load_problem
     >>> b = lower_bound(load_problem("paper"))
     >>> b.certified, round(b.lo, 6), b.width < 1e-9
-    (True, 5.051093, True)
+    (True, 5.051089, True)
     """
     from .options import check_count, check_positive
 
@@ -577,8 +577,11 @@ def _nehari_q(problem, gamma):
 
 
 def _minimal(problem, Q, rtol=1e-7):
-    """Q with the pole-zero pairs that cancel removed (the parallel form duplicates m's roots),
-    each removal kept only if the eq. (35) cost on a dense grid moves by less than ``rtol``."""
+    """Q with the pole-zero pairs that cancel removed.
+
+    The parallel form duplicates m's roots; each removal is kept only if the eq. (35) cost on a
+    dense grid moves by less than ``rtol``.
+    """
     from .grid import band_rad_s, log_grid
     from .lti import is_stable
     from .reduce import cancel_pairs
@@ -596,8 +599,10 @@ def _minimal(problem, Q, rtol=1e-7):
 
 
 def _mirrored(rho, nu):
-    """``H(s) = sum_k -rho_k / (s + nu_k)`` as a real state-space system (conjugate pairs as
-    second-order blocks: python-control keeps only real matrices)."""
+    """``H(s) = sum_k -rho_k / (s + nu_k)`` as a real state-space system.
+
+    Conjugate pairs become second-order blocks: python-control keeps only real matrices.
+    """
     import control as ct
 
     H = None

@@ -150,16 +150,22 @@ class Problem:
 
     @property
     def q_relative_degree(self) -> int:
-        """Smallest relative degree of an admissible Q: that of ``P_n`` (so that
-        ``Q P_n^-1`` is proper), the excess of W_MD (so that ``W_MD Q`` is), and at least 1."""
+        """Smallest relative degree of an admissible Q.
+
+        That of ``P_n`` (so that ``Q P_n^-1`` is proper), the excess of W_MD (so that
+        ``W_MD Q`` is), and at least 1.
+        """
         from .lti import improper_degree
 
         return max(self.relative_degree, improper_degree(self.W_MD), 1)
 
     @cached_property
     def dt_s(self) -> float:
-        """Sample time of the loop: ``[loop] dt_s``, else 20x the fastest plant/controller
-        corner on a 1-2-5 scale (:func:`qdesign.settings.nice_sample_time`)."""
+        """Sample time of the loop (s).
+
+        ``[loop] dt_s``, else 20x the fastest plant/controller corner on a 1-2-5 scale
+        (:func:`qdesign.settings.nice_sample_time`).
+        """
         if self.loop.dt_s is not None:
             return self.loop.dt_s
         from .grid import characteristic_frequencies

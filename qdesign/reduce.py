@@ -26,8 +26,11 @@ def _dt(Q):
 
 
 def _cancellations(z, p, rtol):
-    """Candidate removals ``(zeros, poles, distance)``: a root group of one kind (a real root
-    or a conjugate pair) with as many nearest roots of the other kind, closest first."""
+    """Candidate removals ``(zeros, poles, distance)``, closest first.
+
+    Each is a root group of one kind (a real root or a conjugate pair) with as many nearest
+    roots of the other kind.
+    """
     out = []
     for mine, other, as_zero in ((z, p, True), (p, z, False)):
         for g in pair_roots(mine):

@@ -193,7 +193,8 @@ def _design_rows(p, h, sc, tol):
         Row("Infimum of eq. (35)", "not stated", f"[{lb.lo:.9f}, {lb.hi:.9f}] "
             f"({'certified' if lb.certified else 'not certified'})", judge("computed", None),
             f"no Q beats {lb.lo:.9f} (Nehari's theorem, decided in ball arithmetic); hinf is "
-            f"{h.verified_gamma / lb.lo - 1:.2e} above it, socp {sc.verified_gamma / lb.lo - 1:.2e}",
+            f"{h.verified_gamma / lb.lo - 1:.2e} above it, "
+            f"socp {sc.verified_gamma / lb.lo - 1:.2e}",
             {"bound_lo": lb.lo, "bound_hi": lb.hi}),
         Row("K of Section IV", "(1.658e04 s + 4.045e06)/(s^2 + 7.434e04 s + 3.717e05)",
             f"closed with P~: Q poles {', '.join(f'{z:.3g}' for z in qk_poles[-2:])}",

@@ -1,5 +1,6 @@
-"""The sampled loop a Q runs in, and how it is tested: ``[loop]``, ``[monte_carlo]``,
-``[disturbance]`` and ``[pod]`` of a problem file.
+"""The sampled loop a Q runs in, and how it is tested.
+
+The tables ``[loop]``, ``[monte_carlo]``, ``[disturbance]`` and ``[pod]`` of a problem file.
 
 Every default assumes nothing about a particular machine: no sensor dynamics, no delay
 beyond the ZOH, a sample time from the problem's own corner frequencies, disturbances at

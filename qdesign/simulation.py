@@ -74,10 +74,10 @@ def _check_frequencies(problem, freqs, dt):
 
 def _pod_stability(problem, P, controller):
     """Refuse to report a pod run whose linearised loop is unstable."""
+    import control as ct
+
     from .sim.linear import current_to_rate, gyro_model
     from .sim.sampled import SampledLoop
-
-    import control as ct
 
     loop = SampledLoop(current_to_rate(P.linear()), ct.ss(gyro_model(P)),
                        controller.as_lti(P.sample_time_s), P.sample_time_s,

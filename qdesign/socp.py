@@ -24,7 +24,6 @@ from .options import SocpOptions, check_count, check_positive
 from .result import (
     INACCURATE,
     INFEASIBLE,
-    OPTIMAL,
     SOLUTION_PRESENT,
     SOLVER_ERROR,
     UNCERTIFIED,

@@ -1,6 +1,5 @@
 import dataclasses
 import json
-import math
 
 import control as ct
 import numpy as np
@@ -249,6 +248,7 @@ def test_dob_improves_the_motor_at_low_frequency(motor):
 
 def test_sampled_loop_with_a_sensor_and_output_disturbance(write_problem):
     from reference_cases import DC_MOTOR
+
     from qdesign.simulation import generic_runs
 
     text = DC_MOTOR.replace("[disturbance]\n", "[disturbance]\nat = 'output'\n") + \

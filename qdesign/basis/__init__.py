@@ -7,5 +7,5 @@ from .kautz import kautz_basis, kautz_basis_discrete
 from .laguerre import laguerre_basis
 from .poles import poles_basis
 
-__all__ = ["Basis", "fir_basis", "fixed_pole_basis", "kautz_basis", "kautz_basis_discrete", "laguerre_basis",
-           "poles_basis"]
+__all__ = ["Basis", "fir_basis", "fixed_pole_basis", "kautz_basis", "kautz_basis_discrete",
+           "laguerre_basis", "poles_basis"]

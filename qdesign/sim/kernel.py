@@ -57,7 +57,8 @@ def step(ctl, x, y):
     return u
 
 @jit
-def kernel(I, T, substeps, n_steps, amp, wb, Cm, drive_kind, dA, dB, ds, gA, gB, fr,
+def kernel(I, T,  # noqa: E741 (I: the inertia matrix, as in the equations)
+           substeps, n_steps, amp, wb, Cm, drive_kind, dA, dB, ds, gA, gB, fr,
            noise, lsb, d, ctl_a, ctl_e, has_el, xa, xe, tq_a, tq_e, wt, theta0, limit, cmd_a,
            cmd_w):
     h = T / substeps

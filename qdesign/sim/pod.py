@@ -1,5 +1,7 @@
-"""The two-axes gimbal pod as the plant model a problem selects (``[pod] model =
-"two-axes-gimbal"``): its parameters, sensor, linear prediction and simulated runs.
+"""The two-axes gimbal pod, as the plant model a problem selects.
+
+``[pod] model = "two-axes-gimbal"``: its parameters, sensor, linear prediction and simulated
+runs.
 
 The azimuth axis is the controlled loop; the elevation axis is held by the problem's own
 controller in every run; the disturbance is the rotating platform's azimuth rate

@@ -54,7 +54,6 @@ def run_controllers(problem, params: GimbalParams | None = None, controllers=CON
         friction reduced to its viscous part.
     """
     from .controllers import canonical_controller
-
     from .pod import params as pod_params
 
     P = params or pod_params(problem)

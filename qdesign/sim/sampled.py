@@ -172,9 +172,11 @@ class SampledLoop:
         return Phi, Gam, Cy, P.D.copy(), Cm, S.D @ P.D, x0, ng
 
     def closed_loop(self, dist: Disturbance | None = None):
-        """The closed loop at the samples, ``x+ = A x + B_n n``, ``y = C_y x + D_y n``,
-        ``u = C_u x + D_u n`` (n the measurement noise): ``(A, B_n, C_y, D_y, C_u, D_u, x0,
-        n_generator)``."""
+        """The closed loop at the samples.
+
+        ``x+ = A x + B_n n``, ``y = C_y x + D_y n``, ``u = C_u x + D_u n`` (n the measurement
+        noise), returned as ``(A, B_n, C_y, D_y, C_u, D_u, x0, n_generator)``.
+        """
         Phi, Gam, Cy, Dy, Cm, Dm, xa0, ng = self._augmented(dist)
         K = ct.ss(self.K)
         na, nk, d = Phi.shape[0], K.nstates, self.delay
@@ -186,7 +188,7 @@ class SampledLoop:
         Bn = np.zeros((n, 1))
         Cyo = np.zeros((1, n))
         Cu = np.zeros((1, n))
-        ia, idl, ik = slice(0, na), slice(na, na + d), slice(na + d, n)
+        ia, ik = slice(0, na), slice(na + d, n)
         # u_k = Ck xk + Dk y_m; y_m = Cm xa + Dm u_app + noise
         Dk, Ck = float(K.D[0, 0]), K.C
         if d:
@@ -322,9 +324,11 @@ class SampledLoop:
                        float(np.max(np.abs(y[win]))), float(settle), info)
 
     def _timing(self, dist, rho, settle_s, duration_s):
-        """Settle until the slowest closed-loop mode has decayed 1e-6 (at most 20 s more than
-        the two periods: slow modes of a Q's basis poles carry next to nothing), then four
-        periods."""
+        """Settling and recording time of one run.
+
+        Settle until the slowest closed-loop mode has decayed 1e-6 (at most 20 s more than the
+        two periods: slow modes of a Q's basis poles carry next to nothing), then four periods.
+        """
         tau = -self.dt / math.log(rho) if 0 < rho < 1 else 0.0
         base = 2.0 + (2.0 / dist.freq_hz if dist.kind == "sine" else 0.0)
         settle = max(base, min(14.0 * tau, base + 20.0)) if settle_s is None else settle_s
