@@ -216,7 +216,10 @@ class _QOnCircle:
         self.S0, self.S1, self.S2 = derivative_norms(self.Q) if self.Q.nstates else \
             (abs(float(self.Q.D[0, 0])), 0.0, 0.0)
         self.sections = None if sections is None else np.asarray(sections, float)
-        self.modal = self._modal() if (self.Q.nstates and sections is None) else None
+        # an FIR filter (nilpotent A: no modal form) is a polynomial in 1/z: Horner's rule
+        self.taps = _fir_taps(self.Q) if sections is None else None
+        self.modal = self._modal() if (self.Q.nstates and sections is None
+                                       and self.taps is None) else None
 
     def _modal(self):
         A, B, C = self.Q.A, self.Q.B, self.Q.C
@@ -268,6 +271,11 @@ class _QOnCircle:
         if self.sections is not None:
             q, d = self._eval_sections(z)
             return q, 1j * self.T * d
+        if self.taps is not None:
+            w, k = 1.0 / z, np.arange(self.taps.size)
+            # Q = sum h_k w^k, and z Q'(z) = -w dQ/dw = -sum k h_k w^k
+            q = np.polyval(self.taps[::-1], w)
+            return q, 1j * self.T * -np.polyval((k * self.taps)[::-1], w)
         if self.D1 is None:
             return ss_response(self.Q, z)[0, 0], np.zeros(z.shape, complex)
         if self.modal is not None:

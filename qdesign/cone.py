@@ -1,13 +1,20 @@
 """The cone program of the convex route: arrays on a grid in, standard-form arrays out.
 
 A constraint *term* is a list of complex affine maps ``f_j(theta) = c_j + M_j theta`` sampled
-on the grid; the term asks ``||[f_1; f_2; ...](j omega_i)||_2 <= gamma`` (soft) or ``<= 1``
-(hard) at every grid point, a second-order cone of dimension ``1 + 2 * len(term)`` per point.
-This module alone turns such arrays into cones (as cvxpy keeps canonicalisation apart from
-its solver interfaces); :mod:`qdesign.solvers` talks to the solvers.
+on the grid, and optionally a real constant ``d``; the term asks
+``||[f_1; f_2; ...; d](j omega_i)||_2 <= gamma`` (soft) or ``<= 1`` (hard) at every grid
+point, a second-order cone of dimension ``1 + 2 * len(term) (+ 1)`` per point. This module
+alone turns such arrays into cones (as cvxpy keeps canonicalisation apart from its solver
+interfaces); :mod:`qdesign.solvers` talks to the solvers.
 
 Numerics: the basis matrix is orthonormalised on the grid (pivoted QR) and every cone is
 scaled to unit size, since an unscaled power basis makes Clarabel fail at a dozen terms.
+
+Structure: every cost of the registry is ``||[c_j + g_j q]_j||`` with one scalar
+``q = phi theta`` per point, and such a sum of squares is one square plus a constant
+(:func:`complete_square`), so a cost of any number of components becomes one complex row pair
+and a constant. An interior-point iteration costs about (rows that depend on theta) x
+(coefficients)^2, so eq. (35) (two components) costs half as much in that form.
 """
 
 from __future__ import annotations
@@ -18,7 +25,8 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-__all__ = ["Term", "ConeProgram", "orthonormalize", "scaled_components", "cone_program"]
+__all__ = ["Term", "ConeProgram", "orthonormalize", "scaled_components", "cone_program",
+           "complete_square"]
 
 
 @dataclass(frozen=True)
@@ -35,12 +43,15 @@ class Term:
         ``M_j``, complex, shape ``(n_points, n)`` each.
     hard : bool
         ``<= 1`` when True, ``<= gamma`` otherwise.
+    constant : numpy.ndarray or None
+        ``d >= 0``, real, shape ``(n_points,)``: a part of the norm that no theta moves.
     """
 
     name: str
     offsets: list
     matrices: list
     hard: bool = False
+    constant: np.ndarray | None = None
 
     @property
     def n_points(self) -> int:
@@ -50,7 +61,46 @@ class Term:
     def select(self, idx) -> Term:
         """The term on a subset of its points (the exchange scheme's working set)."""
         return Term(self.name, [c[idx] for c in self.offsets], [M[idx] for M in self.matrices],
-                    self.hard)
+                    self.hard, None if self.constant is None else self.constant[idx])
+
+
+def complete_square(offsets, gains):
+    """``sum_j |c_j + g_j q|^2 = |a + r q|^2 + d^2`` at each point, for every complex ``q``.
+
+    With ``r = sqrt(sum |g_j|^2)``, ``a = sum conj(g_j) c_j / r`` and, by Lagrange's identity
+    (no cancellation), ``d^2 = sum_{i<j} |c_i g_j - c_j g_i|^2 / r^2``. Where every ``g_j``
+    vanishes, ``a = 0`` and ``d^2 = sum |c_j|^2``.
+
+    Parameters
+    ----------
+    offsets, gains : list of numpy.ndarray
+        ``c_j`` and ``g_j``, complex, one value per point each.
+
+    Returns
+    -------
+    a, r, d : numpy.ndarray
+        ``a`` complex, ``r`` and ``d`` real and non-negative.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> c = [np.array([1 + 1j]), np.array([2.0 + 0j])]
+    >>> g, q = [np.array([1j]), np.array([3.0])], 0.3 - 0.2j
+    >>> a, r, d = complete_square(c, g)
+    >>> lhs = sum(abs(cj + gj * q) ** 2 for cj, gj in zip(c, g))
+    >>> bool(np.allclose(lhs, abs(a + r * q) ** 2 + d ** 2))
+    True
+    """
+    r2 = sum(np.abs(g) ** 2 for g in gains)
+    r = np.sqrt(r2)
+    safe = np.where(r > 0, r, 1.0)
+    a = np.where(r > 0, sum(np.conj(g) * c for c, g in zip(offsets, gains)) / safe, 0.0)
+    cross = np.zeros(r.shape)
+    for i in range(len(offsets)):
+        for j in range(i + 1, len(offsets)):
+            cross = cross + np.abs(offsets[i] * gains[j] - offsets[j] * gains[i]) ** 2
+    d2 = np.where(r > 0, cross / safe**2, sum(np.abs(c) ** 2 for c in offsets))
+    return a, r, np.sqrt(d2)
 
 
 @dataclass(frozen=True)
@@ -94,7 +144,7 @@ def orthonormalize(phi: np.ndarray, rtol: float = 1e-10):
 def scaled_components(term: Term, T, keep, scale_power: float):
     """``([(c_j, M_j T), ...], inv)``: the term in orthonormal coordinates and its point scales."""
     comps = [(c, M[:, keep] @ T) for c, M in zip(term.offsets, term.matrices)]
-    size = np.zeros(comps[0][0].shape[0])
+    size = np.zeros(comps[0][0].shape[0]) if term.constant is None else term.constant.copy()
     for c, Mk in comps:
         size = np.maximum(size, np.maximum(np.abs(c), np.linalg.norm(Mk, axis=1)))
     return comps, 1.0 / np.maximum(size, 1e-300) ** scale_power
@@ -116,7 +166,7 @@ def cone_program(terms, T, keep, equalities=(), scale_power: float = 1.0) -> Con
         cones.append(("zero", len(equalities)))
     for term in terms:
         comps, inv = scaled_components(term, T, keep, scale_power)
-        n, m = inv.size, 1 + 2 * len(comps)
+        n, m = inv.size, 1 + 2 * len(comps) + (term.constant is not None)
         A = np.zeros((n, m, k + 1))
         b = np.zeros((n, m))
         if term.hard:
@@ -128,6 +178,8 @@ def cone_program(terms, T, keep, equalities=(), scale_power: float = 1.0) -> Con
             A[:, 2 + 2 * j, :k] = -inv[:, None] * Mk.imag
             b[:, 1 + 2 * j] = inv * c.real
             b[:, 2 + 2 * j] = inv * c.imag
+        if term.constant is not None:
+            b[:, m - 1] = inv * term.constant
         A_blocks.append(sp.csr_matrix(A.reshape(n * m, k + 1)))
         b_blocks.append(b.ravel())
         cones.extend([("soc", m)] * n)

@@ -188,7 +188,7 @@ class Cost:
 
     def term(self, problem, phi, omega, hard: bool):
         """The cone of this cost on the grid: ``||[c_j + m_j phi theta]|| <= gamma`` (or 1)."""
-        from .cone import Term
+        from .cone import Term, complete_square
 
         omega = np.asarray(omega, float)
         if self.grid_weight is not None:
@@ -198,8 +198,13 @@ class Cost:
             _, m = self.points(problem)
             return Term(self.key, [np.zeros(m.size, complex)], [m[:, None] * phi], True)
         comps = self.components(problem)
-        return Term(self.key, [c.offset_on(omega) for c in comps],
-                    [c.gain_on(omega)[:, None] * phi for c in comps], hard)
+        offsets = [c.offset_on(omega) for c in comps]
+        gains = [c.gain_on(omega) for c in comps]
+        if len(comps) == 1:
+            return Term(self.key, offsets, [gains[0][:, None] * phi], hard)
+        # one row pair and a constant instead of one pair per component (qdesign.cone)
+        a, r, d = complete_square(offsets, gains)
+        return Term(self.key, [a], [r[:, None] * phi], hard, d)
 
     def system(self, problem, Q):
         """The cost of a continuous Q as a state-space system (what slycot certifies)."""

@@ -209,13 +209,18 @@ def ss_response(sys, x) -> np.ndarray:
     if not np.any(np.triu(sys.A, 1)):
         # lower-triangular A (every basis network): forward substitution, O(n^2) per point
         X = np.empty((n, m, x.size), complex)
+        A = sys.A
         for j in range(n):
-            acc = np.broadcast_to(sys.B[j][:, None], (m, x.size)).astype(complex)
-            nz = np.flatnonzero(sys.A[j, :j])
-            if nz.size:
-                acc = acc + np.tensordot(sys.A[j, nz], X[nz], axes=(0, 0))
-            X[j] = acc / (x - sys.A[j, j])
-        return np.tensordot(sys.C, X, axes=(1, 0)) + sys.D[:, :, None]
+            nz = np.flatnonzero(A[j, :j])
+            if nz.size == 1:  # a chain (FIR shift register, Laguerre network): no reduction
+                acc = A[j, nz[0]] * X[nz[0]] + sys.B[j][:, None]
+            elif nz.size:
+                acc = (A[j, nz] @ X[nz].reshape(nz.size, -1)).reshape(m, x.size) \
+                    + sys.B[j][:, None]
+            else:
+                acc = np.broadcast_to(sys.B[j][:, None], (m, x.size)).astype(complex)
+            X[j] = acc / (x - A[j, j])
+        return (sys.C @ X.reshape(n, -1)).reshape(p, m, x.size) + sys.D[:, :, None]
     if n >= 8 and x.size >= 64:
         res = _modal_response(sys, x)
         if res is not None:

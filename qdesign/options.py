@@ -176,6 +176,9 @@ class SocpOptions(_Options):
         certificate is the same either way.
     exchange_min_points : int
         Grid size above which the exchange scheme is used.
+    exchange_rtol : float
+        The exchange ends when no point of the full grid exceeds the working set's gamma by
+        more than this (relative): the full grid's optimum then lies within it.
     reduction_rounds : int
         Pole-relocation rounds of ``max_order`` designs.
     """
@@ -190,6 +193,7 @@ class SocpOptions(_Options):
     pole_decades_hi: float = 3.0
     exchange: bool = True
     exchange_min_points: int = 2000
+    exchange_rtol: float = 1e-7
     reduction_rounds: int = 6
 
     _WHAT = "design.socp"
@@ -198,7 +202,7 @@ class SocpOptions(_Options):
              "solver_options": ("table",), "kautz_zeta": ("pos", 1.0),
              "pole_decades_lo": ("pos", 12.0), "pole_decades_hi": ("pos", 12.0),
              "exchange": ("bool",), "exchange_min_points": ("int", 8, MAX_GRID_POINTS),
-             "reduction_rounds": ("int", 1, 100)}
+             "exchange_rtol": ("pos", 0.1), "reduction_rounds": ("int", 1, 100)}
 
     def __hash__(self):  # solver_options is a dict
         return hash((self.grid_points, self.tol, self.max_iter, self.backend))

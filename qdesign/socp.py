@@ -296,12 +296,21 @@ def realize(b, theta):
     return zpk_to_ss(keep, p, gain)
 
 
+DISCRETE_POINTS_PER_COEF = 16
+
+
 def _design_grid(problem, b, n_grid):
     """The initial grid: the problem's band, widened to the basis' poles (or to Nyquist)."""
     lo, hi = band_rad_s(problem)
     if b.dt:
         hi = np.pi / b.dt
         lo = min(lo, hi / 1e6)
+        # a discrete Q of n coefficients varies on the scale pi / (n dt) all the way to
+        # Nyquist, where a log grid is sparse: a uniform grid of DISCRETE_POINTS_PER_COEF
+        # points per coefficient keeps the certified bound near the grid value from the start
+        uniform = np.linspace(hi / (DISCRETE_POINTS_PER_COEF * b.size), hi,
+                              DISCRETE_POINTS_PER_COEF * b.size)
+        return np.union1d(log_grid(lo, hi, n_grid), uniform), lo, hi
     else:
         p = np.abs(b.poles[np.abs(b.poles) > 0])
         if p.size:
@@ -319,47 +328,65 @@ def _check_certified(certs, objective, hard_keys, gamma, tol, costs):
     return excess
 
 
-def _solve_on(problem, b, omega, objective, hard_keys, eqs, opt, working=None):
-    """One SOCP on ``omega`` (or, with the exchange scheme, on its working subset)."""
+def _solve_on(problem, b, omega, objective, hard_keys, eqs, opt):
+    """One SOCP on the grid ``omega``; returns the result and the basis on the grid."""
     phi = b.evaluate(omega)
     terms = _terms(problem, phi, omega, objective, hard_keys, b)
     T, keep = orthonormalize(phi)
-    if working is not None:
-        costs = costs_for(problem)
-        terms = [t if costs[t.name].is_data else t.select(working) for t in terms]
     return solve(terms, b.size, T=T, keep=keep, equalities=eqs,
                  solver_options=opt.solver_options, backend=opt.backend), phi
 
 
-def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step):
-    """The exchange (active-set) scheme: solve on a coarse subset, add the violated points.
+def _peaks_of(ratio, mask):
+    """Indices of the local maxima of ``ratio`` among the points of ``mask``."""
+    r = np.where(mask, ratio, -np.inf)
+    left = np.concatenate([[-np.inf], r[:-1]])
+    right = np.concatenate([r[1:], [-np.inf]])
+    return np.flatnonzero(mask & (r >= left) & (r >= right))
 
-    The answer is that of the full grid: the loop ends only when no point of the full grid
-    violates the subset's solution beyond the solver's accuracy.
+
+def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step):
+    """The exchange (active-set) scheme: solve on a subset of the grid, add its violated peaks.
+
+    The basis is evaluated and orthonormalised once on the full grid; each round solves on
+    the working set only (the cost of an interior-point iteration grows with the number of
+    cones), then adds the local maxima of the violation on the full grid with their two
+    neighbours. The loop ends when no point of the full grid exceeds the working set's gamma
+    by more than ``opt.exchange_rtol``: since the working set's optimum is at most the full
+    grid's, the full grid's optimum is then bracketed that tightly.
     """
     n = omega.size
-    working = np.unique(np.linspace(0, n - 1, min(n, max(400, opt.exchange_min_points // 4)))
-                        .astype(int))
+    phi = b.evaluate(omega)
+    terms = _terms(problem, phi, omega, objective, hard_keys, b)
+    T, keep = orthonormalize(phi)
+    costs = costs_for(problem)
+    # an optimum of k coefficients is pinned by at most k + 1 active points: start with that
+    # many (at least an eighth of exchange_min_points), spread over the grid
+    start = min(n, max(opt.exchange_min_points // 8, len(keep) + 1))
+    working = np.unique(np.linspace(0, n - 1, start).astype(int))
     res = None
-    for rounds in range(1, 31):
-        res, phi = _solve_on(problem, b, omega, objective, hard_keys, eqs, opt, working)
+    for rounds in range(1, 51):
+        sub = [t if costs[t.name].is_data else t.select(working) for t in terms]
+        res = solve(sub, b.size, T=T, keep=keep, equalities=eqs,
+                    solver_options=opt.solver_options, backend=opt.backend)
+        step["exchange_rounds"] = rounds
+        step["working_points"] = int(working.size)
         if res.status not in SOLUTION_PRESENT:
             break
         q = phi @ res.theta
-        costs = costs_for(problem)
-        viol = np.zeros(n, bool)
+        ratio = np.zeros(n)
         for k in objective:
-            viol |= costs[k].on_grid(problem, q, omega) > res.gamma * (1 + 1e-7)
+            ratio = np.maximum(ratio, costs[k].on_grid(problem, q, omega) / res.gamma)
         for k in hard_keys:
             if not costs[k].is_data:
-                viol |= costs[k].on_grid(problem, q, omega) > 1 + 1e-7
+                ratio = np.maximum(ratio, costs[k].on_grid(problem, q, omega))
+        step["exchange_excess"] = float(ratio.max() - 1.0)
+        viol = ratio > 1.0 + opt.exchange_rtol
         viol[working] = False
-        step["exchange_rounds"] = rounds
-        step["working_points"] = int(working.size)
+        step["exchange_converged"] = not viol.any()
         if not viol.any():
             break
-        idx = np.flatnonzero(viol)
-        # the worst points, and their neighbours so that a peak is not chased point by point
+        idx = _peaks_of(ratio, viol)
         add = np.unique(np.clip(np.concatenate([idx - 1, idx, idx + 1]), 0, n - 1))
         working = np.union1d(working, add)
     return res

@@ -4,8 +4,10 @@ A cost's value is *certified* when it is
 
 * ``exact``: the H-infinity norm of the cost's LTI system by slycot's ``ab13dd`` (continuous
   Q), consistent with an independent dense grid;
-* ``bound``: a rigorous upper bound of the supremum over ``[0, Nyquist]`` (a discrete Q
-  against the continuous weights, :mod:`qdesign.bound_discrete`);
+* ``bound``: a rigorous upper bound of the supremum: over ``[0, Nyquist]`` for a discrete Q
+  against the continuous weights (:mod:`qdesign.bound_discrete`), or, where ab13dd misreads a
+  large continuous system, the exact norm of a balanced truncation plus twice the truncated
+  Hankel singular values;
 * ``data``: the exact value at the measured frequencies, where a measured cost is defined.
 
 When ab13dd fails or reads below the grid, the refined grid peak is reported with method
@@ -206,6 +208,10 @@ def hinf_norm(sys, omega=None, *, grid_gain=None, options: CertifyOptions | None
         if consistent(retry):
             peak, fpeak = retry, fretry
         else:
+            bound = _truncation_bound(sys, grid, opt, consistent)
+            if bound is not None:
+                return _bound_certificate(bound, grid, mpr,
+                                          f"ab13dd read {first:.9g} below the grid value")
             w = np.asarray(omega, float)
             refined, w_pk = _refined_peak(gain, w, float(w[int(np.argmax(gain(w)))]))
             return Certificate(True, refined, w_pk, grid, 0.0, "grid", mpr,
@@ -213,6 +219,9 @@ def hinf_norm(sys, omega=None, *, grid_gain=None, options: CertifyOptions | None
                                f"value {refined:.9g}: the refined grid peak is reported, a "
                                "lower bound of the norm, not certified")
     if failure:
+        bound = _truncation_bound(sys, grid, opt, consistent)
+        if bound is not None:
+            return _bound_certificate(bound, grid, mpr, f"ab13dd failed ({failure})")
         w = np.asarray(omega, float)
         refined, w_pk = _refined_peak(gain, w, float(w[int(np.argmax(gain(w)))]))
         return Certificate(True, refined, w_pk, grid, 0.0, "grid", mpr,
@@ -224,6 +233,58 @@ def hinf_norm(sys, omega=None, *, grid_gain=None, options: CertifyOptions | None
     gap = (peak - grid) / peak if peak > 0 else 0.0
     return Certificate(True, peak, fpeak if np.isfinite(fpeak) else None, grid, gap, "exact",
                        mpr)
+
+
+def _truncation_bound(sys, grid, opt, consistent):
+    """``(bound, omega_peak, order, tail)`` of ``||sys||`` through balanced truncation, or None.
+
+    ab13dd misreads some large, ill-conditioned realisations (a 264-state eq. (31) system of an
+    order-128 design read 0.05% below its own frequency response), and a balanced realisation
+    of the same order does not help. A balanced truncation ``S_r`` (slycot's ``ab09ad``,
+    square-root method, so the Hankel singular values come from Cholesky factors, unlike
+    python-control's ``hsvd``, which returned complex values on that system) obeys
+    ``||S - S_r|| <= 2 sum of the truncated Hankel singular values`` (Glover 1984), so
+    ``||S|| <= ||S_r|| + 2 sum(tail)``: a rigorous upper bound once ab13dd reads ``S_r``
+    consistently with the grid. The order is the smallest whose tail is within
+    ``opt.norm_tol`` of the grid value.
+    """
+    from slycot import ab09ad
+
+    if sys.ninputs == 0 or sys.noutputs == 0 or sys.nstates < 2:
+        return None
+    n, m, p = sys.nstates, sys.ninputs, sys.noutputs
+    import warnings
+
+    try:
+        with warnings.catch_warnings():  # "order greater than a minimal realisation": expected
+            warnings.simplefilter("ignore")
+            *_, hsv = ab09ad("C", "B", "S", n, m, p, sys.A, sys.B, sys.C, nr=n)
+        hsv = np.sort(np.abs(np.asarray(hsv, float)))[::-1]
+        tails = 2.0 * np.concatenate([np.cumsum(hsv[::-1])[::-1], [0.0]])
+        budget = max(grid, 1e-300) * opt.norm_tol
+        r = int(np.flatnonzero(tails <= budget)[0])
+        if r >= n:
+            return None
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            nr, Ar, Br, Cr, _ = ab09ad("C", "B", "S", n, m, p, sys.A, sys.B, sys.C, nr=r)
+    except Exception:  # noqa: BLE001 - slycot's own error types: no bound, the grid stays
+        return None
+    tail = float(tails[nr])  # ab09ad may return fewer states (the minimal order)
+    red = ct.ss(Ar[:nr, :nr], Br[:nr, :], Cr[:, :nr], sys.D)
+    peak, fpeak, failure = _linfnorm(red, opt.norm_tol)
+    if failure or peak is None or not consistent(peak + tail):
+        return None
+    return peak + tail, fpeak, int(nr), tail
+
+
+def _bound_certificate(bound, grid, mpr, why) -> Certificate:
+    value, fpeak, order, tail = bound
+    value = max(value, grid)
+    return Certificate(True, value, fpeak if np.isfinite(fpeak) else None, grid,
+                       (value - grid) / value if value > 0 else 0.0, "bound", mpr,
+                       f"{why}: bounded as ||S_r|| + 2 sum of the truncated Hankel singular "
+                       f"values ({tail:.2e}) with a balanced truncation S_r of order {order}")
 
 
 def cost_systems(problem, Q) -> dict[str, ct.StateSpace]:

@@ -63,7 +63,7 @@ def test_registry_walk_grid_against_system(paper, paper_designs):
 
 
 def test_registry_walk_cone_matches_grid(paper):
-    """The cone face is the grid face: ||c + M theta|| at each point."""
+    """The cone face is the grid face: ||[c + M theta; d]|| at each point."""
     from qdesign.socp import make_basis
 
     b = make_basis(paper, "poles", 8)
@@ -72,8 +72,10 @@ def test_registry_walk_cone_matches_grid(paper):
     q = phi @ theta
     for key, cost in costs_for(paper).items():
         term = cost.term(paper, phi, W, hard=False)
+        const = 0.0 if term.constant is None else term.constant ** 2
         vals = np.sqrt(sum(np.abs(c + M @ theta) ** 2 for c, M in zip(term.offsets,
-                                                                        term.matrices)))
+                                                                        term.matrices))
+                       + const)
         np.testing.assert_allclose(vals, cost.on_grid(paper, q, W), rtol=1e-10, atol=1e-14,
                                    err_msg=key)
 
@@ -127,3 +129,21 @@ def test_adding_a_cost_is_one_entry():
     cert = qd.hinf_norm(noise.system(p, Q))
     assert cert.certified and cert.norm >= expected.max() * (1 - 1e-9)
     assert "noise" not in REGISTRY  # defining it registered nothing behind anyone's back
+
+
+def test_square_completion_is_exact_where_a_weight_vanishes():
+    """Two components, one gain zero at some points, offsets that nearly cancel elsewhere."""
+    from qdesign.cone import complete_square
+
+    rng = np.random.default_rng(3)
+    n = 200
+    c = [rng.normal(size=n) + 1j * rng.normal(size=n) for _ in range(3)]
+    g = [rng.normal(size=n) + 1j * rng.normal(size=n) for _ in range(3)]
+    for gj in g:
+        gj[:20] = 0.0  # no Q dependence at all there
+    c[1][20:40] = c[0][20:40] * g[1][20:40] / g[0][20:40]  # c parallel to g: d -> 0 (partly)
+    a, r, d = complete_square(c, g)
+    for q in (0.0, 1.0 - 2.0j, 1e3j):
+        lhs = sum(np.abs(cj + gj * q) ** 2 for cj, gj in zip(c, g))
+        np.testing.assert_allclose(np.abs(a + r * q) ** 2 + d**2, lhs, rtol=1e-12, atol=1e-12)
+    assert np.all(d >= 0) and np.all(r >= 0)

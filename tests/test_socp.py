@@ -439,9 +439,28 @@ def test_exchange_gives_the_full_grid_answer(paper):
     full = SocpOptions(grid_points=4000, exchange=False)
     a = qd.design_socp(paper, order=16, options=big)
     b = qd.design_socp(paper, order=16, options=full)
-    assert a.info["iterations"][0]["exchange_rounds"] >= 1
-    assert a.info["iterations"][0]["working_points"] < 4000
-    np.testing.assert_allclose(a.verified_gamma, b.verified_gamma, rtol=1e-4, atol=0)
+    step = a.info["iterations"][0]
+    assert step["exchange_rounds"] >= 1 and step["exchange_converged"]
+    assert step["working_points"] < 4000
+    # the working set's optimum is below the full grid's, which no full-grid point of the
+    # exchange's answer exceeds by more than exchange_rtol (1e-7); 3e-8: Clarabel's relative
+    # gap tolerance (1e-8) on each of the two solves, with room
+    assert step["grid_gamma"] <= b.info["iterations"][0]["grid_gamma"] * (1 + 3e-8)
+    assert b.info["iterations"][0]["grid_gamma"] <= step["grid_gamma"] * (1 + 1e-7 + 3e-8)
+    # two optima of the same grid problem differ between its points: 1e-5 off the grid
+    np.testing.assert_allclose(a.verified_gamma, b.verified_gamma, rtol=1e-5, atol=0)
+
+
+def test_exchange_on_a_discrete_fir(paper):
+    """The FIR grid has a uniform part up to Nyquist; the exchange gives the full answer."""
+    from qdesign.options import SocpOptions
+
+    kw = {"basis": "fir", "order": 40, "dt": 1e-3}
+    a = qd.design_socp(paper, options=SocpOptions(exchange_min_points=400), **kw)
+    b = qd.design_socp(paper, options=SocpOptions(exchange=False), **kw)
+    assert a.status == b.status == qd.result.OPTIMAL and a.certified and b.certified
+    assert a.info["iterations"][-1]["working_points"] < a.info["iterations"][-1]["grid_points"]
+    np.testing.assert_allclose(a.verified_gamma, b.verified_gamma, rtol=1e-5, atol=0)
 
 
 def test_gap_refinement_reaches_its_target(paper):

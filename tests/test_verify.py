@@ -154,3 +154,22 @@ def test_forced_slycot_failure_labels_the_design(paper, monkeypatch, capsys):
     out = capsys.readouterr()
     assert "grid value, not certified" in out.out and "(certified)" not in out.out
     assert "design failed: uncertified" in out.err
+
+
+def test_truncation_bound_is_an_upper_bound():
+    """||S|| <= ||S_r|| + 2 sum(tail) (Glover 1984), on a system with a known norm."""
+    from qdesign.options import CertifyOptions
+    from qdesign.verify import _truncation_bound
+
+    # 1/(s^2 + 0.2 s + 1) (norm 5.02519, test_exact_norm_closed_form) in series with 20 fast,
+    # nearly uncontrollable modes: a realisation with small Hankel singular values to cut
+    base = ct.ss(ct.tf([1.0], [1.0, 0.2, 1.0]))
+    fast = ct.ss(np.diag(-np.logspace(3, 5, 20)), np.full((20, 1), 1e-6), np.ones((1, 20)),
+                 [[1.0]])
+    S = ct.series(fast, base)
+    exact = float(ct.linfnorm(S)[0])
+    opt = CertifyOptions()
+    value, w_pk, order, tail = _truncation_bound(S, exact, opt, lambda v: v >= exact * (1 - 1e-9))
+    assert order < S.nstates and tail <= exact * opt.norm_tol
+    assert exact * (1 - 1e-9) <= value <= exact * (1 + 1e-6)
+    np.testing.assert_allclose(w_pk, 1.0, rtol=0.02, atol=0)

@@ -28,6 +28,10 @@ def solve(terms, T, keep, equalities, scale_power, opts):
     cp = cone_program(terms, T, keep, equalities, scale_power)
     settings = clarabel.DefaultSettings()
     settings.verbose = False
+    # Clarabel's default (0) starts a thread per core for the factorisation; on the small,
+    # dense-column KKT systems of a grid SOCP they cost more than they give (a 4005-cone solve
+    # on two cores: 2.6 s with the default, 1.25 s with one thread). A user may set it.
+    settings.max_threads = 1
     for key, value in opts.items():
         if not hasattr(settings, key):
             raise ProblemError(f"unknown Clarabel setting {key!r}")

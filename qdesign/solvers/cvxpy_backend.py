@@ -23,6 +23,8 @@ def _problem(terms, T, keep, equalities, scale_power):
         for c, Mk in comps:
             rows.append(cp.multiply(inv, c.real + (Mk.real @ eta)))
             rows.append(cp.multiply(inv, c.imag + (Mk.imag @ eta)))
+        if term.constant is not None:
+            rows.append(inv * term.constant)
         t = inv if term.hard else cp.multiply(inv, gamma)
         cons.append(cp.SOC(t, cp.vstack(rows), axis=0))
     for row, value in equalities:
