@@ -22,7 +22,7 @@ import numpy as np
 
 from .costs import table_columns
 from .errors import ProblemError, QDesignError
-from .lti import freqresp
+from .lti import freqresp, ss_response
 from .result import SOLUTION_PRESENT
 
 __all__ = ["compare", "Comparison", "variants", "noise_measures", "measured_loops",
@@ -167,10 +167,10 @@ def noise_measures(problem, controller, Q, sensor=None) -> dict:
     z = np.exp(1j * w * T)
     S = sensor if sensor is not None else ct.ss([], [], [], [[1.0]])
     Pd = ct.c2d(ct.series(ct.ss(problem.plant), ct.ss(S)), T, "zoh")
-    pd = np.asarray(Pd(z)).ravel() * z ** (-d)
+    pd = ss_response(Pd, z)[0, 0] * z ** (-d)
     K = controller.K_eff(w, T)
     Pw = ct.c2d(ct.ss(problem.plant), T, "zoh")
-    pw = np.asarray(Pw(z)).ravel() * z ** (-d)
+    pw = ss_response(Pw, z)[0, 0] * z ** (-d)
     Tn = pw * K / (1 + pd * K)
     nyq_hz = 0.5 / T
     q = {f"{f:g}": float(20 * np.log10(abs(freqresp(Q, np.array([2 * np.pi * f]))[0])))
@@ -214,26 +214,33 @@ def measured_loops(problem, Q) -> dict:
     return out
 
 
-def _design_all(problem, say, timings):
+def _design_one(problem, method, kw):
+    """One variant's design; a failure of the route becomes a SOLVER_ERROR design."""
     from .routes import design
 
-    designs = {}
-    todo = variants(problem)
-    for i, (label, method, kw) in enumerate(todo, 1):
-        t0 = time.perf_counter()
-        try:
-            d = design(problem, method, **kw)
-        except QDesignError as exc:
-            from .result import SOLVER_ERROR, Design
+    try:
+        return design(problem, method, **kw)
+    except QDesignError as exc:
+        from .result import SOLVER_ERROR, Design
 
-            d = Design(problem.name, method, SOLVER_ERROR, None, None, None, None,
-                       info={"error": " ".join(str(exc).split())}, problem_data=problem.data)
-        designs[label] = d
-        timings[label] = time.perf_counter() - t0
-        v = d.verified_gamma
-        say(f"[{i}/{len(todo)}] {label}: {d.status}, verified gamma "
-            f"{v if v is None else round(v, 6)} ({d.solve_time_s:.2f} s)")
-    return designs
+        return Design(problem.name, method, SOLVER_ERROR, None, None, None, None,
+                      info={"error": " ".join(str(exc).split())}, problem_data=problem.data)
+
+
+def _variant(problem, todo, i, bound, ctx):
+    """Design variant ``i`` and measure it: ``(design as dict, row, runs, seconds)``.
+
+    It runs in a worker process (:func:`qdesign.parallel.fork_map`), so the design travels
+    back as its JSON dict (:meth:`qdesign.Design.to_dict`, Q at full precision).
+    """
+    label, method, kw = todo[i]
+    t0 = time.perf_counter()
+    d = _design_one(problem, method, kw)
+    row = _row(problem, label, d, bound)
+    runs = None
+    if d.Q is not None and d.status in SOLUTION_PRESENT:
+        runs = _measure(problem, d, row, ctx)
+    return d.to_dict(), row, runs, time.perf_counter() - t0
 
 
 def _row(problem, label, d, bound):
@@ -255,8 +262,8 @@ def _row(problem, label, d, bound):
             "status_reason": d.info.get("status_reason") or d.info.get("error")}
 
 
-def _measure(problem, label, d, row, ctx):
-    """Fill a design's row with what the problem allows to measure."""
+def _measure(problem, d, row, ctx):
+    """Fill a design's row with what the problem allows to measure; the simulated runs."""
     freqs = ctx["freqs"]
     w = 2 * np.pi * np.asarray(freqs, float)
     row["dob_rejection_db"] = {f"{f:g}": float(20 * np.log10(abs(v)))
@@ -267,27 +274,28 @@ def _measure(problem, label, d, row, ctx):
 
         row["monte_carlo"] = dob_loop_monte_carlo(problem, d.Q, samples=ctx["mc_samples"],
                                                   seed=ctx["seed"])
-        return
+        return None
     eq31 = d.constraints.get("eq31")
     row["rs_margin"] = 1.0 / eq31 if eq31 else None
     try:
         c = ctx["make"]("C+dobc", d.Q)
     except ProblemError as exc:  # e.g. sampling zeros outside the unit circle at this dt
         row["notes"] = [f"the DOB cannot run at dt = {problem.dt_s:g} s: {exc}"]
-        return
+        return None
     row["dob_filters"] = c.info.get("method")
     row["linear_suppression_db"] = ctx["predict"](c)
     row["monte_carlo"] = ctx["mc"](c)
     row["noise"] = noise_measures(problem, c, d.Q, ctx["sensor"])
-    if ctx["simulate"]:
-        runs = ctx["run"](c)
-        ctx["sim_runs"][label] = runs
-        row["suppression_db"] = ctx["summarize"](runs)
+    if not ctx["simulate"]:
+        return None
+    runs = ctx["run"](c)
+    row["suppression_db"] = ctx["summarize"](runs)
+    return runs
 
 
 def _context(problem, simulate, mc_samples, seed):
     """The loop every design is measured in: the pod model or the problem's own loop."""
-    from .montecarlo import monte_carlo
+    from .montecarlo import monte_carlo, plant_batch
 
     T = problem.dt_s
     freqs = tuple(problem.disturbance_freqs_hz)
@@ -306,8 +314,9 @@ def _context(problem, simulate, mc_samples, seed):
         ctx["predict"] = lambda c: pod.predicted_db(P, c, freqs)
         ctx["run"] = lambda c: pod.run(problem, P, c, freqs)
         ctx["summarize"] = lambda runs: {f"{r.freq_hz:g}": r.suppression_db for r in runs}
+        plants = plant_batch(problem, samples=mc_samples, seed=seed, response="pod")
         ctx["mc"] = lambda c: monte_carlo(problem, c, samples=mc_samples, seed=seed,
-                                          response="pod")
+                                          response="pod", plants=plants)
     else:
         from .simulation import generic_predictions, generic_runs
 
@@ -315,7 +324,9 @@ def _context(problem, simulate, mc_samples, seed):
         ctx["run"] = lambda c: generic_runs(problem, c, freqs)
         ctx["summarize"] = lambda runs: {f"{r.disturbance.freq_hz:g}": r.value for r in runs
                                          if r.disturbance.kind == "sine"}
-        ctx["mc"] = lambda c: monte_carlo(problem, c, samples=mc_samples, seed=seed)
+        plants = plant_batch(problem, samples=mc_samples, seed=seed)
+        ctx["mc"] = lambda c: monte_carlo(problem, c, samples=mc_samples, seed=seed,
+                                          plants=plants)
         if problem.loop.sensor is not None:
             import control as ct
 
@@ -362,6 +373,8 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
     """
     from .nehari import lower_bound
     from .options import check_count
+    from .parallel import fork_map
+    from .result import Design
     from .threads import blas_threads
 
     if mc_samples is not None:
@@ -378,15 +391,22 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
             bound = lower_bound(problem).to_dict()
         except QDesignError as exc:
             bound = {"certified": False, "reason": " ".join(str(exc).split())}
-        designs = _design_all(problem, say, timings)
-        rows = []
-        for label, d in designs.items():
-            t0 = time.perf_counter()
-            row = _row(problem, label, d, bound)
-            if d.Q is not None and d.status in SOLUTION_PRESENT:
-                _measure(problem, label, d, row, ctx)
-            rows.append(row)
-            timings[label] += time.perf_counter() - t0
+        todo = variants(problem)
+        done = {}
+        for i, (d, row, runs, seconds) in fork_map(
+                lambda i: _variant(problem, todo, i, bound, ctx), len(todo)):
+            label = todo[i][0]
+            done[i] = (Design.from_dict(d, source=label), row, runs)
+            timings[label] = seconds
+            v = d["verified_gamma"]
+            say(f"[{len(done)}/{len(todo)}] {label}: {d['status']}, verified gamma "
+                f"{v if v is None else round(v, 6)} (designed in {d['solve_time_s']:.2f} s, "
+                f"measured in {seconds:.1f} s)")
+        designs = {todo[i][0]: done[i][0] for i in range(len(todo))}
+        rows = [done[i][1] for i in range(len(todo))]
+        for i in range(len(todo)):
+            if done[i][2] is not None:
+                ctx["sim_runs"][todo[i][0]] = done[i][2]
         say(f"measurements done ({time.perf_counter() - t_all:.1f} s)")
     timings["total"] = time.perf_counter() - t_all
     notes = []

@@ -23,7 +23,7 @@ import numpy as np
 from .errors import ProblemError
 from .lti import dc_gain, zeros
 
-__all__ = ["METHOD", "METHOD_SEPARATE", "DiscreteDOB", "discretize", "dob_filters",
+__all__ = ["METHOD", "METHOD_SEPARATE", "DiscreteDOB", "discretize", "dob_filters", "estimator",
            "sampled_plant", "sos_of", "sos_system", "sos_response", "METHODS"]
 
 METHOD = "zoh: Q_d = ZOH(Q); Q_d P_nd^-1 with P_nd = ZOH(P_n), exact on the sampled P_n"
@@ -71,13 +71,39 @@ def _separate(problem, Q, Qd, T):
     return Fy, Qd, {"Q_order": int(Qd.nstates), "method": METHOD_SEPARATE}
 
 
-def dob_filters(problem, Q, T: float, method: str | None = None):
+def estimator(Fy, Qd, Pinv=None) -> ct.StateSpace:
+    """The DOB's estimate ``d_hat = F_y y - Q_d u`` as one system from ``[y, u]``.
+
+    With the exact filters (``F_y = z Q_d (z P_nd)^-1``, ``Pinv = (z P_nd)^-1``) both paths
+    share one copy of Q_d's states: with ``w = Pinv y`` and ``Q_d = (A, B, C, 0)``,
+    ``z Q_d w - Q_d u = C (zI - A)^-1 (A B w - B u) + C B w``, so ``x+ = A x + A B w - B u``,
+    ``d_hat = C x + C B w``: the order of Q_d plus that of Pinv, where the two filters in
+    parallel carry Q_d's states twice (a loop matrix twice the size for every eigenvalue and
+    response computed on it). With separate filters (``Pinv`` None) it is the two in parallel.
+    """
+    T = Qd.dt
+    if Pinv is None:
+        both = ct.append(ct.ss(Fy), ct.ss(Qd))  # inputs [y, u], outputs [F_y y, Q_d u]
+        return ct.ss(both.A, both.B, both.C[:1] - both.C[1:], both.D[:1] - both.D[1:], T)
+    Aw, Bw, Cw, Dw = Pinv.A, Pinv.B, Pinv.C, Pinv.D
+    Aq, Bq, Cq = Qd.A, Qd.B, Qd.C
+    nw, nq = Aw.shape[0], Aq.shape[0]
+    A = np.block([[Aw, np.zeros((nw, nq))], [Aq @ Bq @ Cw, Aq]])
+    B = np.block([[Bw, np.zeros((nw, 1))], [Aq @ Bq @ Dw, -Bq]])
+    C = np.hstack([Cq @ Bq @ Cw, Cq])
+    D = np.hstack([Cq @ Bq @ Dw, np.zeros((1, 1))])
+    return ct.ss(A, B, C, D, T)
+
+
+def dob_filters(problem, Q, T: float, method: str | None = None, *, with_estimator=False):
     """``(Q_d P_nd^-1, Q_d, info)`` as discrete state-space systems for the sample time ``T``.
 
     Parameters
     ----------
     method : str, optional
         ``exact``, ``separate`` or ``auto`` (default: the problem's ``[loop] dob_filters``).
+    with_estimator : bool
+        Also return the two filters as one system (:func:`estimator`), fourth.
 
     Raises
     ------
@@ -97,7 +123,8 @@ def dob_filters(problem, Q, T: float, method: str | None = None):
     if abs(Qd.D[0, 0]) > 0:
         raise ProblemError("Q needs at least one sample of delay in the DOB (D = 0)")
     if method == "separate":
-        return _separate(problem, Q, Qd, T)
+        Fy, Qd, info = _separate(problem, Q, Qd, T)
+        return (Fy, Qd, info, estimator(Fy, Qd)) if with_estimator else (Fy, Qd, info)
     # z P_nd is biproper when P_nd has exactly one sample of delay
     Pinv, z = _sampled_inverse(problem, T)
     if Pinv is None:
@@ -112,8 +139,9 @@ def dob_filters(problem, Q, T: float, method: str | None = None):
                            "filters: [loop] dob_filters or --method separate)")
     zQ = ct.ss(Qd.A, Qd.B, Qd.C @ Qd.A, Qd.C @ Qd.B, T)
     Fy = ct.series(Pinv, zQ)  # (z Q_d) (z P_nd)^-1 = Q_d P_nd^-1
-    return Fy, Qd, {"Q_order": int(Qd.nstates), "P_nd_zeros": [complex(x) for x in z],
-                    "method": METHOD}
+    info = {"Q_order": int(Qd.nstates), "P_nd_zeros": [complex(x) for x in z],
+            "method": METHOD}
+    return (Fy, Qd, info, estimator(Fy, Qd, Pinv)) if with_estimator else (Fy, Qd, info)
 
 
 def sos_of(sys) -> np.ndarray:

@@ -191,10 +191,56 @@ def _modal_response(sys, x):
     return modal(x)
 
 
+def _triangular_blocks(A):
+    """Diagonal blocks ``[(start, size)]`` (sizes 1 and 2) of a block lower-triangular A, or None.
+
+    Every basis network is lower triangular (Kautz: with 2x2 blocks), and so is a discrete DOB
+    filter ``(z P_nd)^-1`` in series with ``z Q_d`` (a 2x2 block of the plant first).
+    """
+    n = A.shape[0]
+    if n == 0 or np.any(np.triu(A, 2)):
+        return None
+    sup = np.flatnonzero(np.diagonal(A, 1))
+    if sup.size and np.any(np.diff(sup) < 2):
+        return None  # a 3x3 or larger coupled block
+    blocks, j = [], 0
+    starts = set(sup.tolist())
+    while j < n:
+        size = 2 if j in starts else 1
+        blocks.append((j, size))
+        j += size
+    return blocks
+
+
+def _block_forward(sys, x, blocks):
+    """``C (x I - A)^-1 B + D`` by forward substitution over 1x1 and 2x2 diagonal blocks."""
+    A = sys.A
+    n, m, p = sys.nstates, sys.ninputs, sys.noutputs
+    X = np.empty((n, m, x.size), complex)
+    for j, size in blocks:
+        rhs = np.broadcast_to(sys.B[j:j + size][:, :, None], (size, m, x.size)).astype(complex)
+        if j:
+            rows = A[j:j + size, :j]
+            nz = np.flatnonzero(np.any(rows != 0, axis=0))
+            if nz.size == 1:  # a chain (FIR shift register, Laguerre network)
+                rhs = rhs + rows[:, nz[0]][:, None, None] * X[nz[0]][None]
+            elif nz.size:
+                rhs = rhs + (rows[:, nz] @ X[nz].reshape(nz.size, -1)).reshape(size, m, x.size)
+        if size == 1:
+            X[j] = rhs[0] / (x - A[j, j])
+        else:  # (x I - [[a, b], [c, d]])^-1 = [[x - d, b], [c, x - a]] / det
+            a, b_, c, d = A[j, j], A[j, j + 1], A[j + 1, j], A[j + 1, j + 1]
+            det = (x - a) * (x - d) - b_ * c
+            X[j] = ((x - d) * rhs[0] + b_ * rhs[1]) / det
+            X[j + 1] = (c * rhs[0] + (x - a) * rhs[1]) / det
+    return (sys.C @ X.reshape(n, -1)).reshape(p, m, x.size) + sys.D[:, :, None]
+
+
 def ss_response(sys, x) -> np.ndarray:
     """``C (x I - A)^-1 B + D`` at complex points ``x``, shape ``(p, m, len(x))``.
 
-    Lower-triangular A (every basis network): forward substitution, O(n^2) per point. Larger
+    Block lower-triangular A with 1x1 and 2x2 diagonal blocks (every basis network, the DOB
+    filters): forward substitution, O(n^2) per point at most. Larger
     systems on many points: the modal form when it is accurate (checked against dense solves).
     Otherwise batched LU solves: the same accuracy as python-control's per-point evaluation
     (slycot tb05ad) at a fraction of its cost on dense grids.
@@ -206,21 +252,9 @@ def ss_response(sys, x) -> np.ndarray:
     if n == 0:
         out[:] = sys.D[:, :, None]
         return out
-    if not np.any(np.triu(sys.A, 1)):
-        # lower-triangular A (every basis network): forward substitution, O(n^2) per point
-        X = np.empty((n, m, x.size), complex)
-        A = sys.A
-        for j in range(n):
-            nz = np.flatnonzero(A[j, :j])
-            if nz.size == 1:  # a chain (FIR shift register, Laguerre network): no reduction
-                acc = A[j, nz[0]] * X[nz[0]] + sys.B[j][:, None]
-            elif nz.size:
-                acc = (A[j, nz] @ X[nz].reshape(nz.size, -1)).reshape(m, x.size) \
-                    + sys.B[j][:, None]
-            else:
-                acc = np.broadcast_to(sys.B[j][:, None], (m, x.size)).astype(complex)
-            X[j] = acc / (x - A[j, j])
-        return (sys.C @ X.reshape(n, -1)).reshape(p, m, x.size) + sys.D[:, :, None]
+    blocks = _triangular_blocks(sys.A)
+    if blocks is not None:
+        return _block_forward(sys, x, blocks)
     if n >= 8 and x.size >= 64:
         res = _modal_response(sys, x)
         if res is not None:

@@ -24,7 +24,8 @@ import scipy.linalg as sla
 
 from .settings import perturbation_groups
 
-__all__ = ["Sample", "draw_samples", "perturbed_plant", "monte_carlo", "dob_loop_monte_carlo"]
+__all__ = ["Sample", "draw_samples", "perturbed_plant", "PlantBatch", "plant_batch",
+           "monte_carlo", "dob_loop_monte_carlo"]
 
 
 @dataclass(frozen=True)
@@ -156,9 +157,16 @@ def _closed_loop_batch(Phi, Gam, Cm, Dm, K, d):
 
 
 def _spectral_radii(A, workers: int = 2):
-    """Largest |eigenvalue| of each matrix of a batch, in threads (LAPACK releases the GIL)."""
+    """Largest |eigenvalue| of each matrix of a batch, in threads (LAPACK releases the GIL).
+
+    One thread inside a :mod:`qdesign.parallel` worker, whose siblings hold the other cores.
+    """
     from concurrent.futures import ThreadPoolExecutor
 
+    from .parallel import in_worker
+
+    if in_worker() or workers < 2:
+        return np.max(np.abs(np.linalg.eigvals(A)), axis=1)
     parts = np.array_split(np.arange(A.shape[0]), max(1, min(workers, A.shape[0])))
     with ThreadPoolExecutor(len(parts)) as pool:
         radii = pool.map(lambda i: np.max(np.abs(np.linalg.eigvals(A[i])), axis=1), parts)
@@ -174,8 +182,47 @@ def _discrete_response(Phi, Gam, C, D, z):
     return (C[:, None, :, :] @ X)[..., 0, 0] + D[:, None]
 
 
+@dataclass(frozen=True)
+class PlantBatch:
+    """The perturbed plants of one Monte Carlo draw, sampled: shared by every controller.
+
+    Attributes
+    ----------
+    draws : list of Sample
+    zpks, taus : tuple
+        Each plant's zeros, poles and gain, and its slowest time constant.
+    Phi, Gam, Cm, Dm : numpy.ndarray
+        The plant (and sensor) sampled exactly at ``problem.dt_s``, stacked.
+    delays : numpy.ndarray
+        Each sample's loop delay in samples.
+    sensor : control.StateSpace or None
+    """
+
+    draws: list
+    zpks: tuple
+    taus: tuple
+    Phi: np.ndarray
+    Gam: np.ndarray
+    Cm: np.ndarray
+    Dm: np.ndarray
+    delays: np.ndarray
+    sensor: object
+
+
+def plant_batch(problem, *, samples=None, seed=None, response="sampled") -> PlantBatch:
+    """Draw and sample the perturbed plants once (see :func:`monte_carlo`)."""
+    draws = draw_samples(problem, samples, seed)
+    base = zpk_of_plant(problem)
+    zpks, taus = zip(*(perturbed_plant(problem, s, base) for s in draws))
+    sensor = _sensor(problem, response)
+    Phi, Gam, Cm, Dm = _augmented_batch(zpks, sensor, problem.dt_s)
+    delays = np.array([problem.loop.computation_delay_samples + s.extra_delay_samples
+                       for s in draws])
+    return PlantBatch(draws, zpks, taus, Phi, Gam, Cm, Dm, delays, sensor)
+
+
 def monte_carlo(problem, controller, *, samples=None, seed=None, freqs_hz=None,
-                response="sampled") -> dict:
+                response="sampled", plants: PlantBatch | None = None) -> dict:
     """Fraction of perturbed plants the loop keeps stable, and the worst rejection.
 
     Parameters
@@ -190,6 +237,9 @@ def monte_carlo(problem, controller, *, samples=None, seed=None, freqs_hz=None,
     response : str
         ``"sampled"``: the rejection at the samples of the problem's disturbance (input or
         output); ``"pod"``: the two-axes gimbal's base-rate path (:mod:`qdesign.sim.linear`).
+    plants : PlantBatch, optional
+        The draw of :func:`plant_batch` with the same ``samples``, ``seed`` and ``response``
+        (a comparison measures every design on one draw).
 
     Returns
     -------
@@ -198,14 +248,10 @@ def monte_carlo(problem, controller, *, samples=None, seed=None, freqs_hz=None,
     """
     T = problem.dt_s
     freqs = tuple(freqs_hz or problem.disturbance_freqs_hz)
-    draws = draw_samples(problem, samples, seed)
-    base = zpk_of_plant(problem)
-    zpks, taus = zip(*(perturbed_plant(problem, s, base) for s in draws))
-    sensor = _sensor(problem, response)
-    Phi, Gam, Cm, Dm = _augmented_batch(zpks, sensor, T)
+    b = plants or plant_batch(problem, samples=samples, seed=seed, response=response)
+    draws, zpks, taus, sensor, delays = b.draws, b.zpks, b.taus, b.sensor, b.delays
+    Phi, Gam, Cm, Dm = b.Phi, b.Gam, b.Cm, b.Dm
     K = ct.ss(controller.as_lti(T))
-    delays = np.array([problem.loop.computation_delay_samples + s.extra_delay_samples
-                       for s in draws])
     stable = np.zeros(len(draws), bool)
     for d in np.unique(delays):
         idx = np.flatnonzero(delays == d)

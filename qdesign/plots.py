@@ -18,7 +18,7 @@ from .lti import freqresp
 
 __all__ = ["plot_q_bounds", "plot_time_responses", "plot_suppression", "plot_coupling",
            "plot_s_clo", "plot_open_loop", "plot_weights", "plot_runs", "finish", "style",
-           "compare_figures", "simulate_figures", "db"]
+           "compare_figures", "simulate_figures", "render", "db"]
 
 _DASHES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 1)))
 
@@ -63,7 +63,7 @@ def finish(fig, axes, path, *, legend: str = "inside", fontsize: int = 8) -> Pat
             ax.legend(fontsize=fontsize, loc="best")
     fig.tight_layout()
     buf = io.BytesIO()
-    fig.savefig(buf, dpi=120, format="png", bbox_inches="tight")
+    fig.savefig(buf, dpi=120, format="png")
     plt.close(fig)
     return write_bytes(Path(path), buf.getvalue())
 
@@ -74,8 +74,8 @@ def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
 
     The analogue of the paper's Figs. 10-11 for the Q filter: a design with cost gamma has
     ``|Q| <= gamma / |W_MD|`` and ``|1 - Q| <= gamma / |W_PD|`` at every frequency (eq. (35)).
-    Each design gets its own bound at its eq. (35) value (labelled "grid value" when that is
-    not certified).
+    Designs whose eq. (35) values agree to 0.1% share one bound curve (thin, grey), labelled
+    with their names; a value that is not certified is labelled "grid value".
     """
     plt = _plt()
     designs = designs if isinstance(designs, (list, tuple)) else [designs]
@@ -85,6 +85,7 @@ def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
     f_hz = omega / (2 * np.pi)
     wpd, wmd = freqresp(problem.W_PD, omega), freqresp(problem.W_MD, omega)
     fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    bounds = []  # [gamma, [names]] with gammas 0.1% apart
     for i, (d, name_i) in enumerate(zip(designs, labels)):
         if d.Q is None:
             continue
@@ -95,11 +96,18 @@ def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
         tag = "" if d.certified else ", grid value"
         label = f"{name_i} (order {d.order}, eq. 35 = {g:.5g}{tag})"
         axes[0].semilogx(w / (2 * np.pi), db(q), **st, label=f"|Q|, {label}")
-        axes[0].semilogx(f_hz, db(g / wmd), color=st["color"], ls=":", lw=0.8,
-                         label=f"gamma/|W_MD|, {name_i}")
         axes[1].semilogx(w / (2 * np.pi), db(1 - q), **st, label=f"|1-Q|, {label}")
-        axes[1].semilogx(f_hz, db(g / wpd), color=st["color"], ls=":", lw=0.8,
-                         label=f"gamma/|W_PD|, {name_i}")
+        same = next((b for b in bounds if abs(b[0] / g - 1) <= 1e-3), None)
+        if same is None:
+            bounds.append([g, [name_i]])
+        else:
+            same[1].append(name_i)
+    for j, (g, names) in enumerate(bounds):
+        grey = {"color": f"{0.2 + 0.5 * j / max(len(bounds) - 1, 1):.2f}", "lw": 0.9,
+                "ls": (0, (1, 1.5))}
+        who = ", ".join(names)
+        axes[0].semilogx(f_hz, db(g / wmd), **grey, label=f"gamma/|W_MD|, gamma = {g:.5g} ({who})")
+        axes[1].semilogx(f_hz, db(g / wpd), **grey, label=f"gamma/|W_PD|, gamma = {g:.5g} ({who})")
     axes[0].set_ylabel("|Q| (dB)")
     axes[0].set_title(f"Q filter against the eq. (35) bounds, problem '{problem.name}'")
     axes[1].set_ylabel("|1 - Q| (dB)")
@@ -272,13 +280,43 @@ def plot_weights(problem, out_dir, *, name: str = "fig10_11_weights.png") -> Pat
     return finish(fig, (a1, a2), Path(out_dir) / name)
 
 
+def render(jobs) -> list[Path]:
+    """Draw figures (zero-argument callables returning the path written), on every core.
+
+    Drawing is single-threaded work, so the figures of one command are drawn by
+    :func:`qdesign.parallel.fork_map`; put the costliest first.
+    """
+    from .parallel import fork_map
+
+    jobs = list(jobs)
+    if len(jobs) > 1:
+        _plt()  # pyplot imported once, before the workers fork
+    out = dict(fork_map(lambda i: jobs[i](), len(jobs)))
+    return [out[i] for i in range(len(jobs))]
+
+
+class _Job:
+    """A figure to draw: ``fn(*args, **kwargs)`` writes ``path``."""
+
+    def __init__(self, path, fn, *args, **kwargs):
+        self.path, self.fn, self.args, self.kwargs = Path(path), fn, args, kwargs
+
+    def __call__(self) -> Path:
+        written = self.fn(*self.args, **self.kwargs)
+        if Path(written) != self.path:
+            raise RuntimeError(f"{self.fn.__name__} wrote {written}, not {self.path}")
+        return written
+
+
 def compare_figures(problem, result, out_dir) -> list[Path]:
-    """The figures of ``qdesign compare`` for what the problem has."""
+    """The figures of ``qdesign compare`` for what the problem has (drawn by :func:`render`)."""
+    out_dir = Path(out_dir)
     designs = {k: d for k, d in result.designs.items() if d.Q is not None}
-    out = [plot_q_bounds(problem, list(designs.values()), out_dir, labels=list(designs))]
+    jobs = [_Job(out_dir / "q_bounds.png", plot_q_bounds, problem, list(designs.values()),
+                 out_dir, labels=list(designs))]
     if problem.L is not None:
-        out.append(plot_s_clo(problem, result, out_dir))
-        out.append(plot_open_loop(problem, designs, out_dir))
+        jobs.append(_Job(out_dir / "open_loop.png", plot_open_loop, problem, designs, out_dir))
+        jobs.append(_Job(out_dir / "s_clo.png", plot_s_clo, problem, result, out_dir))
     if result.sim_runs:
         import dataclasses
 
@@ -286,9 +324,12 @@ def compare_figures(problem, result, out_dir) -> list[Path]:
         for label, rs in result.sim_runs.items():
             name = label if label == problem.controller_name else f"DOBC ({label})"
             relabelled += [dataclasses.replace(r, controller=name) for r in rs]
-        plot = plot_time_responses if problem.pod is not None else plot_runs
-        out.append(plot(relabelled, out_dir))
-    return out
+        if problem.pod is not None:
+            jobs.append(_Job(out_dir / "time_responses.png", plot_time_responses, relabelled,
+                             out_dir))
+        else:
+            jobs.append(_Job(out_dir / "time_responses.png", plot_runs, relabelled, out_dir))
+    return render(jobs)
 
 
 def simulate_figures(problem, runs, out_dir, *, params=None, names=(), Q=None) -> list[Path]:

@@ -5,8 +5,7 @@ load on the machine those threads spin against each other and a design takes ten
 long (``benchmarks/`` measures it). Every solve path of the library and every CLI command
 runs inside :func:`blas_threads`, which limits BLAS to ``QDESIGN_BLAS_THREADS`` threads
 (default 1) through threadpoolctl, the library made for this. A user who wants more sets the
-variable, or calls the routes inside their own ``threadpool_limits``: an explicit limit
-already in force is left alone.
+variable (``all``: no limit). Forked workers (:mod:`qdesign.parallel`) inherit the limit.
 """
 
 from __future__ import annotations
@@ -52,6 +51,10 @@ def blas_threads(n: int | None = None):
         finally:
             _depth -= 1
         return
+    # threadpoolctl limits only the libraries already loaded: load numpy's and scipy's BLAS
+    # first (the CLI enters this block before any numerics are imported)
+    import numpy  # noqa: F401
+    import scipy.linalg  # noqa: F401
     from threadpoolctl import threadpool_limits
 
     _depth += 1

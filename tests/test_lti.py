@@ -105,3 +105,22 @@ def test_tf_from_coeffs_strips_leading_zeros():
     assert relative_degree(G) == 1
     with pytest.raises(ProblemError, match="x.den is all zero"):
         tf_from_coeffs([1.0], [0.0], what="x")
+
+
+def test_block_triangular_response_matches_dense_solves():
+    """The forward substitution over 1x1/2x2 blocks equals a dense solve at every point."""
+    from qdesign.lti import _triangular_blocks, ss_response
+
+    rng = np.random.default_rng(7)
+    n = 9
+    A = np.tril(rng.normal(size=(n, n)))
+    A[0, 1], A[4, 5] = 2.0, -1.5  # two 2x2 blocks: (0, 1) and (4, 5)
+    B, C, D = rng.normal(size=(n, 2)), rng.normal(size=(3, n)), rng.normal(size=(3, 2))
+    sys = ct.ss(A, B, C, D)
+    assert _triangular_blocks(A) == [(0, 2), (2, 1), (3, 1), (4, 2), (6, 1), (7, 1), (8, 1)]
+    x = 1j * np.logspace(-2, 2, 50) + 0.1
+    got = ss_response(sys, x)
+    want = np.stack([C @ np.linalg.solve(xi * np.eye(n) - A, B) + D for xi in x], axis=-1)
+    np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12)
+    A[2, 3] = A[3, 4] = 1.0  # two superdiagonal entries in a row couple a 3x3 block: dense
+    assert _triangular_blocks(A) is None

@@ -9,7 +9,7 @@ _LAZY = {
     "params_for_problem": "params",
     "simulate": "podsim", "SimResult": "podsim", "fit_sinusoid": "podsim",
     "make_controller": "controllers", "tune_pid": "controllers", "Controller": "controllers",
-    "CONTROLLERS": "controllers", "dob_filters": "controllers",
+    "CONTROLLERS": "controllers",
     "axis_model": "linear", "current_to_rate": "linear", "estimate_loop_delay": "linear",
     "predicted_rate_response": "linear",
 }

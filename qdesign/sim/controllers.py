@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import ProblemError
 
-__all__ = ["Filter", "Controller", "tune_pid", "make_controller", "dob_filters",
+__all__ = ["Filter", "Controller", "tune_pid", "make_controller",
            "CONTROLLERS", "controller_names", "canonical_controller"]
 
 # canonical names; the problem's controller is "C" (labelled by its [controller] name)
@@ -84,6 +84,9 @@ class Controller:
         DOB filters ``Q P_n^-1`` (on the measured rate) and ``Q`` (on the current command).
     info : dict
         How it was made (gains, margins).
+    estimator : control.StateSpace or None
+        The two DOB filters as one system ``[y, u] -> d_hat`` with one copy of Q's states
+        (:func:`qdesign.discrete.estimator`), for :meth:`as_lti`.
     """
 
     name: str
@@ -91,6 +94,7 @@ class Controller:
     F_y: Filter | None = None
     F_u: Filter | None = None
     info: dict = field(default_factory=dict)
+    estimator: ct.StateSpace | None = None
 
     def reset(self) -> None:
         """Zero every filter's state."""
@@ -115,6 +119,20 @@ class Controller:
                 if f.A.shape[0] else ct.ss([], [], [], [[f.D]], T)
 
         K = lti(self.C)
+        if self.estimator is not None:
+            # u = C(-y) - d_hat(y, u), d_hat strictly proper in u: states [x_c; x_e]
+            E = self.estimator
+            Ac, Bc, Cc, Dc = K.A, K.B, K.C, K.D
+            Ae, Be, Ce, De = E.A, E.B, E.C, E.D
+            Bey, Beu, Dey = Be[:, :1], Be[:, 1:], De[:, :1]
+            nc, ne = Ac.shape[0], Ae.shape[0]
+            # u = Cc x_c - Ce x_e - (Dc + Dey) y
+            Cu = np.hstack([Cc, -Ce])
+            Du = -(Dc + Dey)
+            A = np.block([[Ac, np.zeros((nc, ne))], [np.zeros((ne, nc)), Ae]])
+            A = A + np.vstack([np.zeros((nc, 1)), Beu]) @ Cu
+            B = np.vstack([-Bc, Bey]) + np.vstack([np.zeros((nc, 1)), Beu]) @ Du
+            return ct.ss(A, B, Cu, Du, T)
         if self.F_y is not None:
             # u = -(C + F_y) y + F_u u, so u = -(C + F_y) / (1 - F_u) y
             one = ct.ss([], [], [], [[1.0]], T)
@@ -198,17 +216,6 @@ def tune_pid(problem, integrators: int = 1, omega_c: float | None = None,
                        "the crossover"}
 
 
-def dob_filters(problem, Q, T: float) -> tuple[Filter, Filter, dict]:
-    """Discrete DOB filters ``(Q P_n^-1, Q)`` for the control period ``T`` as :class:`Filter`.
-
-    See :func:`qdesign.discrete.dob_filters` for the discretisation and its checks.
-    """
-    from ..discrete import dob_filters as discrete_filters
-
-    Fy, Fu, info = discrete_filters(problem, Q, T)  # the problem's [loop] dob_filters
-    return Filter.from_lti(Fy, T), Filter.from_lti(Fu, T), info
-
-
 def controller_names(problem) -> dict:
     """Display name -> canonical name of every controller this problem can run."""
     name = problem.controller_name
@@ -260,5 +267,8 @@ def make_controller(name: str, problem, T: float, Q=None) -> Controller:
         return Controller(label, Cf, info=info)
     if Q is None:
         raise ProblemError(f"{label} needs a Q filter")
-    Fy, Fu, dinfo = dob_filters(problem, Q, T)
-    return Controller(label, Cf, Fy, Fu, info={**info, **dinfo})
+    from ..discrete import dob_filters as discrete_filters
+
+    Fy, Fu, dinfo, E = discrete_filters(problem, Q, T, with_estimator=True)
+    return Controller(label, Cf, Filter.from_lti(Fy, T), Filter.from_lti(Fu, T),
+                      info={**info, **dinfo}, estimator=E)

@@ -1,0 +1,72 @@
+"""Independent pieces of one command on the machine's cores, by fork.
+
+A comparison designs and measures half a dozen variants, and draws four figures; each is
+single-threaded work (BLAS is held to one thread, matplotlib holds the GIL), so two cores do
+it in about half the time. The workers are forked from the calling process, so they inherit
+the imported modules, the problem and every closure: nothing is imported again and only the
+results travel back (pickled). Where fork is not available or not safe (not Linux), with one
+core or one piece, everything runs in the calling process in order; the numbers are the same
+either way (each piece is deterministic and computed alone).
+
+``QDESIGN_JOBS`` sets the number of worker processes (default: the cores, at most 4;
+``1``: no workers).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+from .errors import ProblemError
+
+__all__ = ["fork_map", "jobs", "in_worker", "ENV"]
+
+ENV = "QDESIGN_JOBS"
+MAX_DEFAULT_JOBS = 4
+_STATE: dict = {}
+
+
+def jobs() -> int:
+    """Worker processes to use: ``QDESIGN_JOBS``, default the cores (at most 4)."""
+    text = os.environ.get(ENV, "").strip()
+    if not text:
+        return max(1, min(os.cpu_count() or 1, MAX_DEFAULT_JOBS))
+    try:
+        n = int(text)
+    except ValueError:
+        raise ProblemError(f"{ENV} must be a positive integer, got {text!r}") from None
+    if n < 1:
+        raise ProblemError(f"{ENV} must be a positive integer, got {text!r}")
+    return n
+
+
+def _call(i):
+    _STATE["worker"] = True
+    return i, _STATE["fn"](i)
+
+
+def in_worker() -> bool:
+    """True inside a worker of :func:`fork_map` (the cores are taken: no more threads)."""
+    return bool(_STATE.get("worker"))
+
+
+def fork_map(fn, n: int):
+    """Yield ``(i, fn(i))`` for ``i`` in ``range(n)``, in the order they finish.
+
+    ``fn`` runs in forked workers (see the module docstring) and its results must pickle; an
+    exception in a worker is raised here. With fork unavailable or one job, in this process
+    and in order.
+    """
+    workers = min(jobs(), n)
+    if workers < 2 or sys.platform != "linux":
+        for i in range(n):
+            yield i, fn(i)
+        return
+    import multiprocessing
+
+    _STATE["fn"] = fn
+    try:
+        with multiprocessing.get_context("fork").Pool(workers) as pool:
+            yield from pool.imap_unordered(_call, range(n))
+    finally:
+        _STATE.clear()

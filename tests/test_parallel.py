@@ -1,0 +1,71 @@
+"""Workers by fork (qdesign.parallel) and BLAS threads under control (qdesign.threads)."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+import qdesign as qd
+from qdesign.parallel import fork_map, jobs
+
+
+def _square(i):
+    return i * i
+
+
+def test_fork_map_gives_every_result_once(monkeypatch):
+    for n_jobs in ("1", "2"):
+        monkeypatch.setenv("QDESIGN_JOBS", n_jobs)
+        assert sorted(fork_map(_square, 7)) == [(i, i * i) for i in range(7)]
+
+
+def _fails(i):
+    if i == 2:
+        raise qd.ProblemError("case 2 is bad")
+    return i
+
+
+def test_an_error_in_a_worker_is_raised_here(monkeypatch):
+    monkeypatch.setenv("QDESIGN_JOBS", "2")
+    with pytest.raises(qd.ProblemError, match="case 2 is bad"):
+        list(fork_map(_fails, 4))
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "two", "1.5"])
+def test_bad_job_count_is_refused(monkeypatch, value):
+    monkeypatch.setenv("QDESIGN_JOBS", value)
+    with pytest.raises(qd.ProblemError, match="QDESIGN_JOBS must be a positive integer"):
+        jobs()
+
+
+def test_compare_is_the_same_with_and_without_workers(monkeypatch, write_problem):
+    """Every number of a comparison is the same computed in workers or in this process."""
+    from reference_cases import DC_MOTOR
+
+    p = qd.load_problem(write_problem(DC_MOTOR))
+    out = {}
+    for n_jobs in ("1", "2"):
+        monkeypatch.setenv("QDESIGN_JOBS", n_jobs)
+        r = qd.compare(p, mc_samples=20, simulate=False)
+        d = r.to_dict()
+        for row in d["rows"]:
+            row.pop("solve_time_s", None)
+        d.pop("timings_s", None)
+        out[n_jobs] = d
+    assert out["1"]["rows"] == out["2"]["rows"]
+
+
+def test_blas_is_limited_when_entered_before_numpy():
+    """The CLI enters blas_threads before any numerics are imported: the limit must hold."""
+    code = ("from qdesign.threads import blas_threads\n"
+            "with blas_threads():\n"
+            "    import numpy\n"
+            "    from threadpoolctl import threadpool_info\n"
+            "    print(sorted({i['num_threads'] for i in threadpool_info()"
+            " if i['user_api'] == 'blas'}))\n")
+    env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
+    env.pop("QDESIGN_BLAS_THREADS", None)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, check=True).stdout
+    assert out.strip() == "[1]"
