@@ -194,11 +194,15 @@ def _check_outputs(args) -> None:
             check_output_dir(getattr(args, flag), f"--{flag}")
 
 
-def _check_problem(spec) -> None:
-    """The problem file, validated with numpy alone (before any design)."""
+def _check_problem(spec, order=None, what: str = "--order") -> None:
+    """The problem file, validated with numpy alone (before any design), and ``--order``."""
     from .problem import check_problem_file
 
-    check_problem_file(spec)
+    parts = check_problem_file(spec)
+    r = parts["q_relative_degree"]
+    if order is not None and order < r:
+        raise ProblemError(f"order {order} is below the plant's relative degree {r}: "
+                           "Q P_n^-1 would be improper")
 
 
 def _design_kwargs(args):
@@ -226,7 +230,7 @@ def _design_kwargs(args):
 def _cmd_design(args) -> int:
     _check_outputs(args)
     kwargs = _design_kwargs(args)
-    _check_problem(args.problem)
+    _check_problem(args.problem, kwargs.get("order") if args.method == "hinf" else None)
     from .io import write_json
     from .problem import load_problem
     from .result import SOLUTION_PRESENT
@@ -323,14 +327,14 @@ def main(argv=None) -> int:
     import warnings
 
     try:
-        from .threads import blas_threads
+        from .threads import limit_by_environment
 
+        limit_by_environment()  # before numpy loads: no import, holds for workers too
         with warnings.catch_warnings():
             # numpy's and slycot's warnings would print before the one-line result; what
             # matters of them is in the design's notes
             warnings.simplefilter("ignore")
-            with blas_threads():
-                return COMMANDS[args.command](args)
+            return COMMANDS[args.command](args)
     except ProblemError as exc:
         print(f"qdesign: error: {_one_line(exc)}", file=sys.stderr)
         return 2

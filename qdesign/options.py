@@ -193,7 +193,7 @@ class SocpOptions(_Options):
     pole_decades_hi: float = 3.0
     exchange: bool = True
     exchange_min_points: int = 2000
-    exchange_rtol: float = 1e-7
+    exchange_rtol: float = 1e-6
     reduction_rounds: int = 6
 
     _WHAT = "design.socp"

@@ -482,11 +482,21 @@ def _locate(spec) -> tuple[str, str, str, Path | None]:
 
 
 def check_problem_file(spec) -> dict:
-    """Read, parse and validate a problem with numpy alone (fast: no python-control)."""
+    """Read, parse and validate a problem with numpy alone (fast: no python-control).
+
+    Returns
+    -------
+    dict
+        The parts of :func:`validate_data` and ``q_relative_degree``, the smallest relative
+        degree of an admissible Q (:attr:`Problem.q_relative_degree`), for argument checks
+        before any design.
+    """
     text, source, _, base_dir = _locate(spec)
     data = parse_toml(text, source)
-    validate_data(data, base_dir)
-    return data
+    parts = validate_data(data, base_dir)
+    parts["q_relative_degree"] = max(parts["plant"].relative_degree,
+                                     -parts["weights"]["W_MD"].relative_degree, 1)
+    return parts
 
 
 def load_problem(spec: str | Path) -> Problem:

@@ -79,6 +79,21 @@ def _fmt_root(r: complex, var: str) -> str:
     return f"({var} {_signed(-r.real)})"
 
 
+def _wrapped(text: str, *, indent: str, cont: str, width: int = 100) -> list[str]:
+    """``text`` in lines of at most ``width``, broken only between factors."""
+    import re
+
+    tokens = re.split(r" (?=[(/])|(?<=/) ", text)  # at the spaces between factors
+    lines, line = [], indent
+    for tok in tokens:
+        if len(line) + 1 + len(tok) > width and line.strip():
+            lines.append(line)
+            line = cont
+        line = line + ("" if line in (indent, cont) else " ") + tok
+    lines.append(line)
+    return lines
+
+
 def _factors(roots, var) -> str:
     """The factors of the roots, conjugate pairs as quadratics, repeats as powers."""
     from .lti import pair_roots
@@ -199,7 +214,7 @@ class Design:
             lines.append(f"  Q: order {self.order}, relative degree {self.relative_degree}, "
                          f"{'stable' if self.stable else 'UNSTABLE'}, {dt}, "
                          f"Q(0) = {float(np.real(ct.dcgain(self.Q))):.6g}")
-            lines.append(f"  Q = {format_q(self.Q)}")
+            lines += _wrapped(f"Q = {format_q(self.Q)}", indent="  ", cont="      ")
         if self.verified_gamma is not None:
             lines.append(self._gamma_line())
         for k, v in self.constraints.items():

@@ -24,6 +24,7 @@ from .options import SocpOptions, check_count, check_positive
 from .result import (
     INACCURATE,
     INFEASIBLE,
+    OPTIMAL,
     SOLUTION_PRESENT,
     SOLVER_ERROR,
     UNCERTIFIED,
@@ -350,7 +351,7 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step):
 
     The basis is evaluated and orthonormalised once on the full grid; each round solves on
     the working set only (the cost of an interior-point iteration grows with the number of
-    cones), then adds the local maxima of the violation on the full grid with their two
+    cones), then adds every local maximum of the violation on the full grid with its two
     neighbours. The loop ends when no point of the full grid exceeds the working set's gamma
     by more than ``opt.exchange_rtol``: since the working set's optimum is at most the full
     grid's, the full grid's optimum is then bracketed that tightly.
@@ -364,15 +365,20 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step):
     # many (at least an eighth of exchange_min_points), spread over the grid
     start = min(n, max(opt.exchange_min_points // 8, len(keep) + 1))
     working = np.unique(np.linspace(0, n - 1, start).astype(int))
+    def solve_on(idx, retry):
+        sub = [t if costs[t.name].is_data else t.select(idx) for t in terms]
+        return solve(sub, b.size, T=T, keep=keep, equalities=eqs,
+                     solver_options=opt.solver_options, backend=opt.backend, retry=retry)
+
     res = None
     for rounds in range(1, 51):
-        sub = [t if costs[t.name].is_data else t.select(working) for t in terms]
-        res = solve(sub, b.size, T=T, keep=keep, equalities=eqs,
-                    solver_options=opt.solver_options, backend=opt.backend)
+        res = solve_on(working, retry=False)
         step["exchange_rounds"] = rounds
         step["working_points"] = int(working.size)
         if res.status not in SOLUTION_PRESENT:
-            break
+            res = solve_on(working, retry=True)  # the full solve path before giving up
+            if res.status not in SOLUTION_PRESENT:
+                break
         q = phi @ res.theta
         ratio = np.zeros(n)
         for k in objective:
@@ -381,11 +387,14 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step):
             if not costs[k].is_data:
                 ratio = np.maximum(ratio, costs[k].on_grid(problem, q, omega))
         step["exchange_excess"] = float(ratio.max() - 1.0)
-        viol = ratio > 1.0 + opt.exchange_rtol
+        viol = ratio > 1.0
         viol[working] = False
-        step["exchange_converged"] = not viol.any()
-        if not viol.any():
+        step["exchange_converged"] = not np.any(ratio[viol] > 1.0 + opt.exchange_rtol)
+        if step["exchange_converged"]:
+            if res.status != OPTIMAL:  # an inaccurate last round gets the retry it skipped
+                res = solve_on(working, retry=True)
             break
+        # every violated peak goes in (not only those beyond the tolerance): fewer rounds
         idx = _peaks_of(ratio, viol)
         add = np.unique(np.clip(np.concatenate([idx - 1, idx, idx + 1]), 0, n - 1))
         working = np.union1d(working, add)

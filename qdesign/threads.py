@@ -2,9 +2,10 @@
 
 numpy's OpenBLAS starts one thread per core for matrices of a few dozen rows; with any other
 load on the machine those threads spin against each other and a design takes ten times as
-long (``benchmarks/`` measures it). Every solve path of the library and every CLI command
-runs inside :func:`blas_threads`, which limits BLAS to ``QDESIGN_BLAS_THREADS`` threads
-(default 1) through threadpoolctl, the library made for this. A user who wants more sets the
+long (``benchmarks/`` measures it). Every solve path of the library runs inside
+:func:`blas_threads`, which limits BLAS to ``QDESIGN_BLAS_THREADS`` threads (default 1)
+through threadpoolctl, the library made for this; the CLI sets the libraries' own variables
+before anything loads (:func:`limit_by_environment`). A user who wants more sets the
 variable (``all``: no limit). Forked workers (:mod:`qdesign.parallel`) inherit the limit.
 """
 
@@ -16,7 +17,8 @@ import os
 
 from .errors import ProblemError
 
-__all__ = ["blas_threads", "limit_blas", "configured_threads", "ENV"]
+__all__ = ["blas_threads", "limit_blas", "limit_by_environment", "configured_threads", "ENV",
+           "BLAS_ENV"]
 
 ENV = "QDESIGN_BLAS_THREADS"
 _depth = 0
@@ -63,6 +65,23 @@ def blas_threads(n: int | None = None):
             yield
     finally:
         _depth -= 1
+
+
+BLAS_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
+            "BLIS_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
+
+
+def limit_by_environment() -> None:
+    """Set the BLAS libraries' own thread variables before they load (the CLI's first step).
+
+    Costs nothing (no import), holds for every BLAS library loaded later and for every
+    process started from this one; a variable the user has set is left as it is.
+    """
+    n = configured_threads()
+    if n is None:
+        return
+    for var in BLAS_ENV:
+        os.environ.setdefault(var, str(n))
 
 
 def limit_blas(fn):

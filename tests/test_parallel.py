@@ -69,3 +69,15 @@ def test_blas_is_limited_when_entered_before_numpy():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          env=env, check=True).stdout
     assert out.strip() == "[1]"
+
+
+def test_cli_limits_blas_through_the_environment():
+    """The CLI sets the BLAS variables before numpy loads, and keeps the user's own."""
+    code = ("import os\nfrom qdesign.cli import main\nmain(['design', 'nope.toml'])\n"
+            "print(os.environ.get('OPENBLAS_NUM_THREADS'), os.environ.get('MKL_NUM_THREADS'))\n")
+    env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
+    env.pop("QDESIGN_BLAS_THREADS", None)
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**env, "MKL_NUM_THREADS": "3"})
+    assert run.stdout.split() == ["1", "3"]
+    assert "no problem file at nope.toml" in run.stderr

@@ -443,10 +443,11 @@ def test_exchange_gives_the_full_grid_answer(paper):
     assert step["exchange_rounds"] >= 1 and step["exchange_converged"]
     assert step["working_points"] < 4000
     # the working set's optimum is below the full grid's, which no full-grid point of the
-    # exchange's answer exceeds by more than exchange_rtol (1e-7); 3e-8: Clarabel's relative
+    # exchange's answer exceeds by more than exchange_rtol (1e-6); 3e-8: Clarabel's relative
     # gap tolerance (1e-8) on each of the two solves, with room
+    rtol = big.exchange_rtol
     assert step["grid_gamma"] <= b.info["iterations"][0]["grid_gamma"] * (1 + 3e-8)
-    assert b.info["iterations"][0]["grid_gamma"] <= step["grid_gamma"] * (1 + 1e-7 + 3e-8)
+    assert b.info["iterations"][0]["grid_gamma"] <= step["grid_gamma"] * (1 + rtol + 3e-8)
     # two optima of the same grid problem differ between its points: 1e-5 off the grid
     np.testing.assert_allclose(a.verified_gamma, b.verified_gamma, rtol=1e-5, atol=0)
 

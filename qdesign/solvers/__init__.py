@@ -71,7 +71,7 @@ def _backend(name):
 
 
 def solve(terms, n: int, *, T, keep, equalities=(), solver_options=None,
-          backend: str = "clarabel") -> SOCPResult:
+          backend: str = "clarabel", retry: bool = True) -> SOCPResult:
     """Minimise gamma subject to the terms, in the orthonormal coordinates ``(T, keep)``.
 
     Parameters
@@ -86,6 +86,9 @@ def solve(terms, n: int, *, T, keep, equalities=(), solver_options=None,
         Backend settings.
     backend : str
         ``"clarabel"`` (direct) or ``"cvxpy"``.
+    retry : bool
+        Retry an inaccurate solve with the other cone scaling (off for the intermediate rounds
+        of the exchange scheme, which only pick points).
 
     Returns
     -------
@@ -97,7 +100,7 @@ def solve(terms, n: int, *, T, keep, equalities=(), solver_options=None,
     t0 = time.perf_counter()
     opts = dict(solver_options or {})
     attempts, mapped, x = [], SOLVER_ERROR, None
-    for scale_power in SCALE_POWERS:
+    for scale_power in SCALE_POWERS if retry else SCALE_POWERS[:1]:
         raw, x, info = mod.solve(terms, T, keep, equalities, scale_power, opts)
         mapped = STATUS.get(raw, SOLVER_ERROR)
         if mapped not in (OPTIMAL, INACCURATE):

@@ -1,0 +1,374 @@
+"""The speed table: every row measured in one run, written to RESULTS.md and the README.
+
+Run: ``python benchmarks/run.py`` (about ten minutes on two cores). Options: ``--quick``
+(fewer repeats, no previous-release rows), ``--idle`` (no busy process), ``--no-readme``.
+
+Every time is the median of ``--repeat`` runs, and is shown beside a ratio taken in the same
+run: to the row it is compared with, and to the hinf route (``design_hinf`` on the paper,
+default threads, under the same load). Unless ``--idle``, one other process keeps one core
+busy for the whole run, as on a laptop doing something else; that is where BLAS threads that
+spin against each other cost most. The previous-release rows run the release before this one
+(``--baseline``, a commit of this repository checked out in a temporary git worktree) in a
+subprocess with ``OPENBLAS_NUM_THREADS=1``, its best setting, on the same problems.
+
+No test is timed; this script is how the README's speed table is made.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from contextlib import contextmanager
+from datetime import UTC, datetime
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "RESULTS.md"
+README = ROOT / "README.md"
+BEGIN, END = "<!-- speed-table:begin -->", "<!-- speed-table:end -->"
+# the last commit before the round that made the speed work (issue #12's measurements)
+BASELINE = "1b30e50"
+LARGE = {"order 128 poles, 20000-point grid": {"order": 128, "n_grid": 20000},
+         "FIR, 160 taps at 1 kHz": {"basis": "fir", "order": 160, "dt": 0.001}}
+ERRORS = [["design", "nope.toml"], ["design", "paper", "--order", "0"],
+          ["design", "paper", "--order", "1"], ["design", "paper", "--rho", "-1"],
+          ["design", "BAD", "--method", "socp"], ["simulate", "paper", "--freq-hz", "1e-9"],
+          ["compare", "paper", "--out", "/proc/x"], ["export", "nope.json"],
+          ["design", "paper", "--json", "/proc/x.json"]]
+BAD_TOML = "[plant]\nnum = [true]\nden = [1.0, 1.0]\n[weights.W_PD]\nnum = [1.0]\nden = [1.0]\n"
+
+
+def cli() -> list[str]:
+    exe = shutil.which("qdesign")
+    return [exe] if exe else [sys.executable, "-m", "qdesign.cli"]
+
+
+def median_time(fn, repeat: int) -> tuple[float, object]:
+    times, out = [], None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), out
+
+
+def run_process(argv, env=None, cwd=None, timeout=1800):
+    """``(seconds, CompletedProcess)`` of one whole process."""
+    t = time.perf_counter()
+    proc = subprocess.run(argv, env=env, cwd=cwd, capture_output=True, text=True,
+                          timeout=timeout)
+    return time.perf_counter() - t, proc
+
+
+def clean_env(**extra) -> dict:
+    """This environment without any thread setting, plus ``extra``."""
+    env = {k: v for k, v in os.environ.items()
+           if not (k.endswith("_NUM_THREADS") or k in ("QDESIGN_BLAS_THREADS", "QDESIGN_JOBS",
+                                                      "VECLIB_MAXIMUM_THREADS"))}
+    env.update(extra)
+    return env
+
+
+SINGLE = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+@contextmanager
+def busy_core(enabled: bool):
+    """One process spinning on one core for the duration."""
+    proc = None
+    if enabled:
+        proc = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        yield
+    finally:
+        if proc is not None:
+            proc.kill()
+            proc.wait()
+
+
+class Table:
+    def __init__(self):
+        self.rows = []
+
+    def add(self, what, config, seconds, vs=None, vs_label="", hinf=None, check=""):
+        ratio = f"{seconds / vs:.3g}x {vs_label}".strip() if vs else ""
+        x_hinf = f"{seconds / hinf:.2f}" if hinf else ""
+        self.rows.append([what, config, f"{seconds:.3g}", ratio, x_hinf, check])
+        print(" | ".join(self.rows[-1]), flush=True)
+
+    def markdown(self) -> list[str]:
+        head = ["what", "configuration", "time (s)", "ratio", "x hinf", "check"]
+        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        lines += ["| " + " | ".join(r) + " |" for r in self.rows]
+        return lines
+
+
+# --- in-process rows: the routes with default, single and unlimited BLAS threads ------------
+
+def route_rows(table, repeat):
+    import warnings
+
+    from threadpoolctl import threadpool_limits
+
+    import qdesign as qd
+
+    warnings.simplefilter("ignore")
+    p = qd.load_problem("paper")
+    out = {}
+    for name, fn in (("design_hinf", lambda: qd.design_hinf(p)),
+                     ("design_socp", lambda: qd.design_socp(p))):
+        fn()  # warm: imports, numba and lru caches
+        t_def, d = median_time(fn, repeat)
+        with threadpool_limits(limits=1, user_api="blas"):
+            t_one, d1 = median_time(fn, repeat)
+        os.environ["QDESIGN_BLAS_THREADS"] = "all"
+        try:
+            t_all, _ = median_time(fn, max(1, repeat // 2))
+        finally:
+            del os.environ["QDESIGN_BLAS_THREADS"]
+        hinf = out.get("design_hinf", t_def)
+        same = abs(d.verified_gamma / d1.verified_gamma - 1) <= 1e-9
+        table.add(f"{name}(paper)", "default threads", t_def, t_one, "single", hinf,
+                  f"gamma {d.verified_gamma:.6f}, same as single: {'yes' if same else 'NO'}")
+        table.add(f"{name}(paper)", "forced single thread", t_one, hinf=hinf)
+        table.add(f"{name}(paper)", "no limit (QDESIGN_BLAS_THREADS=all)", t_all, t_one,
+                  "single", hinf)
+        out[name] = t_def
+    return out["design_hinf"]
+
+
+def low_order_rows(table, hinf):
+    import warnings
+
+    import qdesign as qd
+
+    warnings.simplefilter("ignore")
+    p = qd.load_problem("paper")
+    ref = qd.design_socp(p)
+    t, d = median_time(lambda: qd.design_socp(p, max_order=4), 1)
+    table.add("design_socp(paper, max_order=4)", "this release", t, hinf=hinf,
+              check=f"{d.status}, order {d.order}, certified {d.verified_gamma:.6f}, "
+              f"{d.verified_gamma / ref.verified_gamma - 1:+.1e} from the order-{ref.order} "
+              "design")
+
+
+def large_rows(table, hinf, baseline_dir, rev):
+    import warnings
+
+    import qdesign as qd
+    from qdesign.options import SocpOptions
+
+    warnings.simplefilter("ignore")
+    p = qd.load_problem("paper")
+    for label, kw in LARGE.items():
+        t_new, d = median_time(lambda kw=kw: qd.design_socp(p, **kw), 1)
+        t_full, f = median_time(lambda kw=kw: qd.design_socp(
+            p, options=SocpOptions(exchange=False), **kw), 1)
+        table.add(f"design_socp, {label}", "this release", t_new, t_full, "full-grid solve",
+                  hinf, f"{d.status}, certified gamma {d.verified_gamma:.6f}")
+        table.add(f"design_socp, {label}", "exchange off (every grid point in one SOCP)",
+                  t_full, hinf=hinf, check=f"{f.status}, gamma {f.verified_gamma:.6f}, "
+                  f"{_rel(d.verified_gamma, f.verified_gamma)}")
+        if baseline_dir is None:
+            continue
+        t_old, old = baseline_design(baseline_dir, kw)
+        if old is None:
+            table.add(f"design_socp, {label}", f"previous release ({rev})", t_old,
+                      hinf=hinf, check="failed")
+            continue
+        table.add(f"design_socp, {label}", f"previous release ({rev})", t_old, t_new,
+                  "this release", hinf, f"{old['status']}, gamma {old['verified_gamma']:.6f}, "
+                  f"{_rel(d.verified_gamma, old['verified_gamma'])}")
+
+
+def _rel(a, b) -> str:
+    r = abs(a / b - 1)
+    return f"differs from this release by {r:.1e} ({'within' if r <= 1e-4 else 'ABOVE'} 1e-4)"
+
+
+def baseline_design(worktree, kw) -> tuple[float, dict | None]:
+    code = ("import json, time, warnings\nwarnings.simplefilter('ignore')\nimport qdesign as qd\n"
+            "p = qd.load_problem('paper')\nqd.design_socp(p)\n"
+            f"t = time.perf_counter()\nd = qd.design_socp(p, **{kw!r})\n"
+            "print(json.dumps({'t': time.perf_counter() - t, 'status': d.status, "
+            "'verified_gamma': d.verified_gamma}))\n")
+    env = clean_env(PYTHONPATH=str(worktree), **SINGLE)
+    _, proc = run_process([sys.executable, "-c", code], env=env, cwd=worktree, timeout=3600)
+    try:
+        out = json.loads(proc.stdout.strip().splitlines()[-1])
+    except (IndexError, json.JSONDecodeError):
+        return float("nan"), None
+    return out["t"], out
+
+
+# --- whole-process rows ----------------------------------------------------------------------
+
+def start_rows(table, repeat, hinf):
+    with tempfile.TemporaryDirectory() as tmp:
+        bad = Path(tmp) / "bad.toml"
+        bad.write_text(BAD_TOML)
+        t_help = statistics.median(run_process(cli() + ["--help"])[0] for _ in range(repeat))
+        table.add("qdesign --help", "whole process", t_help, hinf=hinf,
+                  check="under 0.3 s" if t_help < 0.3 else "OVER 0.3 s")
+        t_sub = statistics.median(run_process(cli() + ["design", "--help"])[0]
+                                  for _ in range(repeat))
+        table.add("qdesign design --help", "whole process", t_sub, hinf=hinf)
+        worst, which = 0.0, ""
+        for argv in ERRORS:
+            argv = [str(bad) if a == "BAD" else a for a in argv]
+            times = []
+            for _ in range(repeat):
+                t, proc = run_process(cli() + argv)
+                if proc.returncode != 2 or "Traceback" in proc.stderr:
+                    raise SystemExit(f"{argv}: expected exit 2 and one line, got "
+                                     f"{proc.returncode}: {proc.stderr}")
+                times.append(t)
+            t = statistics.median(times)
+            if t > worst:
+                worst, which = t, " ".join(a if a != str(bad) else "bad.toml" for a in argv)
+        table.add(f"slowest of {len(ERRORS)} argument errors", f"whole process ({which})",
+                  worst, hinf=hinf, check="under 0.5 s" if worst < 0.5 else "OVER 0.5 s")
+
+
+def compare_rows(table, repeat, hinf):
+    results = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for config, env, n in (("default", clean_env(), repeat),
+                               ("forced single thread (OPENBLAS_NUM_THREADS=1 ...)",
+                                clean_env(**SINGLE), repeat),
+                               ("no limit (QDESIGN_BLAS_THREADS=all)",
+                                clean_env(QDESIGN_BLAS_THREADS="all"), 1)):
+            times = []
+            for k in range(n):
+                out = Path(tmp) / f"{len(results)}-{k}"
+                t, proc = run_process(cli() + ["compare", "paper", "--out", str(out)], env=env)
+                if proc.returncode != 0:
+                    raise SystemExit(f"compare failed ({config}): {proc.stderr}")
+                times.append(t)
+            rows = json.loads((out / "compare.json").read_text())["rows"]
+            for r in rows:
+                r.pop("solve_time_s", None)
+            results[config] = (statistics.median(times), rows)
+    rows_def = results["default"][1]
+    t_one, rows_one = results["forced single thread (OPENBLAS_NUM_THREADS=1 ...)"]
+    same = rows_def == rows_one
+    for config, (t, rows) in results.items():
+        check = ""
+        if config == "default":
+            check = (f"{'under' if t < 8 else 'OVER'} 8 s; same numbers as single thread: "
+                     f"{'yes' if same else 'NO'}")
+        table.add("qdesign compare paper --out DIR", f"whole process, {config}", t,
+                  None if config.startswith("forced") else t_one,
+                  "" if config.startswith("forced") else "single", hinf, check)
+
+
+def sim_rows(table, hinf):
+    import warnings
+
+    import qdesign as qd
+    from qdesign import sim
+    from qdesign.sim import pod
+
+    warnings.simplefilter("ignore")
+    p = qd.load_problem("paper")
+    P = pod.params(p)
+    Q = qd.design_hinf(p).Q
+    elev = sim.make_controller("C", p, P.sample_time_s)
+    c = sim.make_controller("C+dobc", p, P.sample_time_s, Q=Q)
+
+    def run():
+        return sim.simulate(P, c, 3.0, elevation_controller=elev, settle_s=2.0,
+                            duration_s=10.0)
+
+    run()  # numba compiles (or loads its cache) once
+    t, r = median_time(run, 3)
+    table.add("pod simulation, 12 s of simulated time at 1 kHz (C+dobc, hinf Q)",
+              "numba kernel", t, 12.0, "real time", hinf, f"suppression {r.suppression_db:.2f} dB")
+
+
+def worktree_of(rev):
+    tmp = Path(tempfile.mkdtemp(prefix="qdesign-baseline-"))
+    proc = subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tmp), rev],
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        shutil.rmtree(tmp, ignore_errors=True)
+        print(f"no previous-release rows: {proc.stderr.strip()}", file=sys.stderr)
+        return None
+    return tmp
+
+
+def remove_worktree(path):
+    if path is not None:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(path)],
+                       capture_output=True)
+        shutil.rmtree(path, ignore_errors=True)
+
+
+def write(table, args, t_total):
+    import numpy
+    from threadpoolctl import threadpool_info
+
+    blas = sorted({f"{i['internal_api']} {i.get('version')}" for i in threadpool_info()
+                   if i["user_api"] == "blas"})
+    cpu = platform.processor() or platform.machine()
+    head = (f"Measured {datetime.now(UTC):%Y-%m-%d} by `python benchmarks/run.py"
+            f"{' --quick' if args.quick else ''}{' --idle' if args.idle else ''}` in "
+            f"{t_total / 60:.0f} min: {os.cpu_count()} cores ({cpu}), "
+            f"Python {platform.python_version()}, numpy {numpy.__version__} ({', '.join(blas)}); "
+            f"{'no other load' if args.idle else 'one other process busy on one core throughout'}"
+            f"; medians of {args.repeat} runs (1 for the large problems and the unlimited "
+            "rows). `x hinf`: the time over `design_hinf(paper)`'s with default threads in the "
+            "same run.")
+    table_md = table.markdown()
+    RESULTS.write_text("# Speed\n\n" + head + "\n\n" + "\n".join(table_md) + "\n\n"
+                       + "Generated by `benchmarks/run.py`; do not edit by hand.\n")
+    print(f"wrote {RESULTS}")
+    if args.no_readme:
+        return
+    text = README.read_text()
+    if BEGIN not in text or END not in text:
+        print(f"README has no {BEGIN} ... {END} block: not updated", file=sys.stderr)
+        return
+    block = "\n".join([BEGIN, head, "", *table_md, END])
+    text = re.sub(re.escape(BEGIN) + r".*?" + re.escape(END), lambda m: block, text,
+                  flags=re.S)
+    README.write_text(text)
+    print(f"updated {README}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="3 repeats, no previous release")
+    ap.add_argument("--idle", action="store_true", help="no busy process")
+    ap.add_argument("--repeat", type=int, default=None)
+    ap.add_argument("--baseline", default=BASELINE, help="commit of the previous release")
+    ap.add_argument("--no-readme", action="store_true")
+    args = ap.parse_args()
+    args.repeat = args.repeat or (3 if args.quick else 5)
+    t0 = time.perf_counter()
+    table = Table()
+    base = None if args.quick else worktree_of(args.baseline)
+    try:
+        with busy_core(not args.idle):
+            hinf = route_rows(table, args.repeat)
+            start_rows(table, args.repeat, hinf)
+            compare_rows(table, max(3, args.repeat // 2 + 1), hinf)
+            sim_rows(table, hinf)
+            low_order_rows(table, hinf)
+            large_rows(table, hinf, base, args.baseline)
+    finally:
+        remove_worktree(base)
+    write(table, args, time.perf_counter() - t0)
+
+
+if __name__ == "__main__":
+    main()
