@@ -19,6 +19,10 @@ import qdesign as qd
 def case(problem, route, max_order=None):
     warnings.simplefilter("ignore")
     p = qd.load_problem(problem if problem == "paper" else str(HERE / "problems" / problem))
+    if route == "socp" and max_order is not None and max_order < p.q_relative_degree:
+        return {"status": f"below the relative degree {p.q_relative_degree}",
+                "certified": False, "verified_gamma": None, "order": None, "gap": None,
+                "lower_bound": None, "solve_time_s": 0.0}
     if route == "socp":
         d = qd.design_socp(p, max_order=max_order)
     elif route == "hinf":
@@ -49,7 +53,8 @@ def table(records, orders):
                 continue
             gap = f", gap {v['gap']:.1e}" if v["gap"] is not None else ""
             tag = "" if v["certified"] else " (grid value)"
-            cells.append(f"{v['verified_gamma']:.6g}{tag} (order {v['order']}{gap})")
+            status = "" if v["status"] == "optimal" else f", {v['status']}"
+            cells.append(f"{v['verified_gamma']:.6g}{tag} (order {v['order']}{gap}{status})")
         lines.append("| " + " | ".join(cells) + " |")
     return lines
 
