@@ -216,8 +216,14 @@ def recover_q(K, P_tilde) -> ct.StateSpace:
     """
     K = balance(K)
     if K.nstates and is_stable(K):
+        import warnings
+
         try:
-            K = ct.balred(K, K.nstates)  # balanced realisation, no state removed
+            with warnings.catch_warnings():
+                # slycot warns when K is not minimal and drops the states that do not count
+                # (the same transfer function; the Q formed from it is certified afresh)
+                warnings.simplefilter("ignore")
+                K = ct.balred(K, K.nstates)  # balanced realisation
         except Exception:  # noqa: BLE001 - keep the diagonally scaled K
             pass
     L = ct.series(K, ct.ss(P_tilde))

@@ -121,8 +121,12 @@ def _seeds(Q, max_order, r):
 
     out = []
     for k in range(min(max_order, Q.nstates), r - 1, -1):
+        import warnings
+
         try:
-            Qk = ct.balred(Q, k, method="truncate")
+            with warnings.catch_warnings():  # "order above the minimal one": k is capped
+                warnings.simplefilter("ignore")
+                Qk = ct.balred(Q, k, method="truncate")
         except Exception:  # noqa: BLE001 - a truncation slycot refuses is skipped
             continue
         p = np.linalg.eigvals(Qk.A)
