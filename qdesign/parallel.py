@@ -17,8 +17,6 @@ from __future__ import annotations
 import os
 import sys
 
-from .errors import ProblemError
-
 __all__ = ["fork_map", "jobs", "in_worker", "ENV"]
 
 ENV = "QDESIGN_JOBS"
@@ -28,16 +26,9 @@ _STATE: dict = {}
 
 def jobs() -> int:
     """Worker processes to use: ``QDESIGN_JOBS``, default the cores (at most 4)."""
-    text = os.environ.get(ENV, "").strip()
-    if not text:
-        return max(1, min(os.cpu_count() or 1, MAX_DEFAULT_JOBS))
-    try:
-        n = int(text)
-    except ValueError:
-        raise ProblemError(f"{ENV} must be a positive integer, got {text!r}") from None
-    if n < 1:
-        raise ProblemError(f"{ENV} must be a positive integer, got {text!r}")
-    return n
+    from .threads import env_count
+
+    return env_count(ENV, str(max(1, min(os.cpu_count() or 1, MAX_DEFAULT_JOBS))))
 
 
 def _call(i):

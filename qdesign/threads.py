@@ -18,24 +18,36 @@ import os
 from .errors import ProblemError
 
 __all__ = ["blas_threads", "limit_blas", "limit_by_environment", "configured_threads", "ENV",
-           "BLAS_ENV"]
+           "BLAS_ENV", "env_count"]
 
 ENV = "QDESIGN_BLAS_THREADS"
 _depth = 0
 
 
-def configured_threads() -> int | None:
-    """Threads asked for by ``QDESIGN_BLAS_THREADS`` (default 1); ``0`` or ``all``: no limit."""
-    text = os.environ.get(ENV, "1").strip().lower()
-    if text in ("0", "all", "none", ""):
+def env_count(var: str, default: str, *, unlimited=()) -> int | None:
+    """A positive whole number from the environment variable ``var`` (None for ``unlimited``).
+
+    Raises
+    ------
+    ProblemError
+        On anything else, naming the variable.
+    """
+    text = os.environ.get(var, "").strip().lower() or default
+    if text in unlimited:
         return None
+    what = "a positive integer" + (f" or '{unlimited[0]}'" if unlimited else "")
     try:
         n = int(text)
     except ValueError:
-        raise ProblemError(f"{ENV} must be a positive integer or 'all', got {text!r}") from None
+        raise ProblemError(f"{var} must be {what}, got {text!r}") from None
     if n < 1:
-        raise ProblemError(f"{ENV} must be a positive integer or 'all', got {text!r}")
+        raise ProblemError(f"{var} must be {what}, got {text!r}")
     return n
+
+
+def configured_threads() -> int | None:
+    """Threads asked for by ``QDESIGN_BLAS_THREADS`` (default 1); ``0`` or ``all``: no limit."""
+    return env_count(ENV, "1", unlimited=("all", "0", "none"))
 
 
 @contextlib.contextmanager

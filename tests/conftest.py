@@ -25,3 +25,26 @@ def write_problem(tmp_path):
         return path
 
     return _write
+
+
+@pytest.fixture
+def unreadable_problem(tmp_path):
+    """``(path, message)``: a problem file this process cannot read, and what the error says.
+
+    Root reads every file whatever its mode, so there the path is a directory instead.
+    """
+    import os
+
+    from reference_cases import PAPER_TOML
+
+    path = tmp_path / "p.toml"
+    path.write_text(PAPER_TOML)
+    path.chmod(0)
+    if os.access(path, os.R_OK):
+        path.chmod(0o644)
+        path = tmp_path / "dir.toml"
+        path.mkdir()
+        yield path, "is a directory"
+    else:
+        yield path, "permission denied"
+        path.chmod(0o644)

@@ -114,24 +114,11 @@ def test_hostile_problem_files(tmp_path, name, command):
     assert_contract(rc, err, [out])
 
 
-def test_unreadable_problem_file(tmp_path):
-    path = tmp_path / "p.toml"
-    path.write_text(PAPER_TOML)
-    path.chmod(0)
-    try:
-        if os.access(path, os.R_OK):  # root reads everything: use a directory instead
-            path.chmod(0o644)
-            path = tmp_path / "dir.toml"
-            path.mkdir()
-            message = "is a directory"
-        else:
-            message = "permission denied"
-        rc, _, err = run(["design", str(path)])
-        assert_contract(rc, err)
-        assert rc == 2 and message in err
-    finally:
-        if path.is_file():
-            path.chmod(0o644)
+def test_unreadable_problem_file(unreadable_problem):
+    path, message = unreadable_problem
+    rc, _, err = run(["design", str(path)])
+    assert_contract(rc, err)
+    assert rc == 2 and message in err
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -81,3 +81,21 @@ def test_cli_limits_blas_through_the_environment():
                          env={**env, "MKL_NUM_THREADS": "3"})
     assert run.stdout.split() == ["1", "3"]
     assert "no problem file at nope.toml" in run.stderr
+
+
+@pytest.mark.parametrize("value", ["-2", "many", "1.5"])
+def test_bad_blas_thread_count_is_refused(monkeypatch, value):
+    from qdesign.threads import configured_threads
+
+    monkeypatch.setenv("QDESIGN_BLAS_THREADS", value)
+    with pytest.raises(qd.ProblemError,
+                       match="QDESIGN_BLAS_THREADS must be a positive integer or 'all'"):
+        configured_threads()
+
+
+def test_blas_thread_count_words(monkeypatch):
+    from qdesign.threads import configured_threads
+
+    for value, n in (("", 1), ("3", 3), ("all", None), ("0", None)):
+        monkeypatch.setenv("QDESIGN_BLAS_THREADS", value)
+        assert configured_threads() == n

@@ -214,25 +214,10 @@ def test_undecodable_files(tmp_path, content, message):
         load_problem(path)
 
 
-def test_unreadable_file(tmp_path):
-    import os
-
-    path = tmp_path / "p.toml"
-    path.write_text(PAPER_TOML)
-    path.chmod(0o000)
-    try:
-        if os.access(path, os.R_OK):  # root reads everything: use a directory instead
-            path.chmod(0o644)
-            path = tmp_path / "dir.toml"
-            path.mkdir()
-            match = "is a directory"
-        else:
-            match = "permission denied"
-        with pytest.raises(ProblemError, match=match):
-            load_problem(path)
-    finally:
-        if path.is_file():
-            path.chmod(0o644)
+def test_unreadable_file(unreadable_problem):
+    path, message = unreadable_problem
+    with pytest.raises(ProblemError, match=message):
+        load_problem(path)
 
 
 def test_problem_error_is_value_error():
