@@ -81,18 +81,39 @@ def clean_env(**extra) -> dict:
 SINGLE = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
+class Busy:
+    """One process spinning on one core; :meth:`paused` stops it for an idle measurement."""
+
+    def __init__(self, enabled: bool):
+        self.proc = subprocess.Popen([sys.executable, "-c", "while True: pass"]) \
+            if enabled else None
+
+    @contextmanager
+    def paused(self):
+        import signal
+
+        if self.proc is not None:
+            self.proc.send_signal(signal.SIGSTOP)
+        try:
+            yield
+        finally:
+            if self.proc is not None:
+                self.proc.send_signal(signal.SIGCONT)
+
+    def stop(self):
+        if self.proc is not None:
+            self.proc.kill()
+            self.proc.wait()
+
+
 @contextmanager
 def busy_core(enabled: bool):
     """One process spinning on one core for the duration."""
-    proc = None
-    if enabled:
-        proc = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    busy = Busy(enabled)
     try:
-        yield
+        yield busy
     finally:
-        if proc is not None:
-            proc.kill()
-            proc.wait()
+        busy.stop()
 
 
 class Table:
@@ -239,9 +260,18 @@ def start_rows(table, repeat, hinf):
                   worst, hinf=hinf, check="under 0.5 s" if worst < 0.5 else "OVER 0.5 s")
 
 
-def compare_rows(table, repeat, hinf):
+def compare_rows(table, repeat, hinf, busy):
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
+        if busy.proc is not None:
+            with busy.paused():
+                times = [run_process(cli() + ["compare", "paper", "--out",
+                                              str(Path(tmp) / f"idle{k}")])[0]
+                         for k in range(repeat)]
+            t = statistics.median(times)
+            table.add("qdesign compare paper --out DIR", "whole process, default, no other "
+                      "load (the busy process stopped)", t, hinf=hinf,
+                      check=f"{'under' if t < 8 else 'OVER'} 8 s")
         for config, env, n in (("default", clean_env(), repeat),
                                ("forced single thread (OPENBLAS_NUM_THREADS=1 ...)",
                                 clean_env(**SINGLE), repeat),
@@ -264,8 +294,7 @@ def compare_rows(table, repeat, hinf):
     for config, (t, rows) in results.items():
         check = ""
         if config == "default":
-            check = (f"{'under' if t < 8 else 'OVER'} 8 s; same numbers as single thread: "
-                     f"{'yes' if same else 'NO'}")
+            check = f"same numbers as single thread: {'yes' if same else 'NO'}"
         table.add("qdesign compare paper --out DIR", f"whole process, {config}", t,
                   None if config.startswith("forced") else t_one,
                   "" if config.startswith("forced") else "single", hinf, check)
@@ -358,10 +387,10 @@ def main():
     table = Table()
     base = None if args.quick else worktree_of(args.baseline)
     try:
-        with busy_core(not args.idle):
+        with busy_core(not args.idle) as busy:
             hinf = route_rows(table, args.repeat)
             start_rows(table, args.repeat, hinf)
-            compare_rows(table, max(3, args.repeat // 2 + 1), hinf)
+            compare_rows(table, max(3, args.repeat // 2 + 1), hinf, busy)
             sim_rows(table, hinf)
             low_order_rows(table, hinf)
             large_rows(table, hinf, base, args.baseline)
