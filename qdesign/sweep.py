@@ -19,7 +19,7 @@ import threading
 import time
 from pathlib import Path
 
-from .errors import ProblemError
+from .errors import DependencyError, ProblemError
 
 __all__ = ["case_id", "run_sweep", "load_results", "BACKENDS", "MAX_JOBS"]
 
@@ -79,7 +79,11 @@ def _watch_parent(parent: int) -> None:
 def _run_loky(todo, fn, out, n_jobs, bar) -> None:
     from concurrent.futures import as_completed
 
-    from joblib.externals.loky import get_reusable_executor
+    try:
+        from joblib.externals.loky import get_reusable_executor
+    except ImportError:
+        raise DependencyError("backend 'loky' needs joblib: pip install 'qdesign[experiments]'"
+                              ) from None
 
     ex = get_reusable_executor(max_workers=n_jobs, initializer=_watch_parent,
                                initargs=(os.getpid(),), reuse=False)
@@ -159,7 +163,11 @@ def run_sweep(fn, cases, out_dir, *, backend: str = "loky", n_jobs: int = 2,
 
 
 def _run_dask(todo, fn, out, n_jobs, scheduler, bar) -> None:
-    from dask.distributed import Client, LocalCluster, as_completed
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise DependencyError("backend 'dask' needs dask.distributed: pip install "
+                              "'qdesign[experiments]'") from None
 
     cluster = None
     if scheduler is None:

@@ -50,6 +50,35 @@ def configured_threads() -> int | None:
     return env_count(ENV, "1", unlimited=("all", "0", "none"))
 
 
+# modules that bring a BLAS library of their own (slycot's and scs's wheels bundle OpenBLAS)
+BLAS_MODULES = ("numpy", "scipy.linalg", "slycot", "scs")
+_cache: dict = {}
+
+
+def _controller():
+    """A threadpoolctl controller over every BLAS library loaded, rebuilt when one is added.
+
+    threadpoolctl limits only the libraries already loaded, and scanning them costs ~3 ms; so
+    numpy's, scipy's and slycot's are loaded first (the CLI may get here before any numerics
+    are imported) and the scan is kept until another BLAS-bringing module appears.
+    """
+    import numpy  # noqa: F401
+    import scipy.linalg  # noqa: F401
+
+    try:
+        import slycot  # noqa: F401
+    except Exception:  # noqa: BLE001 - missing or broken: require_slycot says so where needed
+        pass
+    import sys
+
+    from threadpoolctl import ThreadpoolController
+
+    key = tuple(m in sys.modules for m in BLAS_MODULES)
+    if _cache.get("key") != key:
+        _cache.update(key=key, controller=ThreadpoolController())
+    return _cache["controller"]
+
+
 @contextlib.contextmanager
 def blas_threads(n: int | None = None):
     """Limit BLAS to ``n`` threads (default :func:`configured_threads`) inside the block.
@@ -65,15 +94,9 @@ def blas_threads(n: int | None = None):
         finally:
             _depth -= 1
         return
-    # threadpoolctl limits only the libraries already loaded: load numpy's and scipy's BLAS
-    # first (the CLI enters this block before any numerics are imported)
-    import numpy  # noqa: F401
-    import scipy.linalg  # noqa: F401
-    from threadpoolctl import threadpool_limits
-
     _depth += 1
     try:
-        with threadpool_limits(limits=limit, user_api="blas"):
+        with _controller().limit(limits=limit, user_api="blas"):
             yield
     finally:
         _depth -= 1
