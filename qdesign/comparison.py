@@ -299,7 +299,7 @@ def _context(problem, simulate, mc_samples, seed):
 
     T = problem.dt_s
     freqs = tuple(problem.disturbance_freqs_hz)
-    ctx = {"freqs": freqs, "simulate": simulate, "sim_runs": {}, "mc_samples": mc_samples,
+    ctx = {"freqs": freqs, "simulate": simulate, "mc_samples": mc_samples,
            "seed": seed, "sensor": None}
     if problem.controller is None:
         return ctx
@@ -334,18 +334,16 @@ def _context(problem, simulate, mc_samples, seed):
     return ctx
 
 
-def _baseline(problem, ctx, say, t_all):
-    if problem.controller is None:
-        return {}
+def _baseline(problem, ctx):
+    """The loop without the DOB: ``(row, simulated runs or None)``."""
     c = ctx["make"]("C")
     b = {"controller": problem.controller_name, "linear_suppression_db": ctx["predict"](c),
          "monte_carlo": ctx["mc"](c), "suppression_db": {}}
+    runs = None
     if ctx["simulate"]:
         runs = ctx["run"](c)
-        ctx["sim_runs"][problem.controller_name] = runs
         b["suppression_db"] = ctx["summarize"](runs)
-    say(f"baseline {problem.controller_name} loop done ({time.perf_counter() - t_all:.1f} s)")
-    return b
+    return b, runs
 
 
 def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
@@ -386,15 +384,28 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
     with blas_threads():
         ctx = _context(problem, simulate, mc_samples, seed)
         timings = {}
-        baseline = _baseline(problem, ctx, say, t_all)
         try:
             bound = lower_bound(problem).to_dict()
         except QDesignError as exc:
             bound = {"certified": False, "reason": " ".join(str(exc).split())}
         todo = variants(problem)
-        done = {}
-        for i, (d, row, runs, seconds) in fork_map(
-                lambda i: _variant(problem, todo, i, bound, ctx), len(todo)):
+        # the loop without DOB (None) and every variant, each in a worker where there are cores
+        pieces = ([None] if problem.controller is not None else []) + list(range(len(todo)))
+
+        def run_piece(j):
+            i = pieces[j]
+            return _baseline(problem, ctx) if i is None else \
+                _variant(problem, todo, i, bound, ctx)
+
+        done, baseline, base_runs = {}, {}, None
+        for j, out in fork_map(run_piece, len(pieces)):
+            i = pieces[j]
+            if i is None:
+                baseline, base_runs = out
+                say(f"baseline {problem.controller_name} loop done "
+                    f"({time.perf_counter() - t_all:.1f} s)")
+                continue
+            d, row, runs, seconds = out
             label = todo[i][0]
             done[i] = (Design.from_dict(d, source=label), row, runs)
             timings[label] = seconds
@@ -404,16 +415,16 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
                 f"measured in {seconds:.1f} s)")
         designs = {todo[i][0]: done[i][0] for i in range(len(todo))}
         rows = [done[i][1] for i in range(len(todo))]
-        for i in range(len(todo)):
-            if done[i][2] is not None:
-                ctx["sim_runs"][todo[i][0]] = done[i][2]
+        sim_runs = {} if base_runs is None else {problem.controller_name: base_runs}
+        sim_runs.update({todo[i][0]: done[i][2] for i in range(len(todo))
+                         if done[i][2] is not None})
         say(f"measurements done ({time.perf_counter() - t_all:.1f} s)")
     timings["total"] = time.perf_counter() - t_all
     notes = []
     if problem.dt_is_default:
         notes.append(f"dt = {problem.dt_s:g} s derived from the plant's corners ([loop] dt_s "
                      "not given)")
-    return Comparison(problem.name, rows, designs, ctx["sim_runs"], baseline, bound, timings,
+    return Comparison(problem.name, rows, designs, sim_runs, baseline, bound, timings,
                       notes, ctx["freqs"], problem.controller_name)
 
 
