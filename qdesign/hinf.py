@@ -402,16 +402,16 @@ def _reduce(problem, Q, order, info):
     return Qr
 
 
-def _status(problem, certs, converged, info):
-    """The status earned from the certificates and the sweep."""
+def _status(problem, certs, converged, info, route: str = "hinf"):
+    """The status earned from the certificates and the sweep (``route`` names the route)."""
     costs = costs_for(problem)
     violated = [k for k, c in certs.items() if costs[k].condition and c.norm is not None
                 and c.norm > 1.0]
     if violated:
         parts = [f"{k} = {certs[k].norm:.6g} > 1" for k in violated]
         data = [k for k in violated if costs[k].is_data]
-        hint = ("; the hinf route cannot impose measured data: use --method socp" if data else
-                "; --method socp imposes it exactly")
+        hint = (f"; the {route} route cannot impose measured data: use --method socp" if data
+                else "; --method socp imposes it exactly")
         info["status_reason"] = "the problem's condition fails: " + ", ".join(parts) + hint
         return VIOLATED
     if not all(c.certified for c in certs.values()):

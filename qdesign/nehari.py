@@ -747,7 +747,7 @@ def _design_nehari(problem, gamma_margin, rolloff_factors):
     info["certificates"] = {kk: c.to_dict() for kk, c in certs.items()}
     from .hinf import _status
 
-    status = _status(problem, certs, True, info)
+    status = _status(problem, certs, True, info, route="nehari")
     return Design(problem.name, "nehari", status, Q, gamma, certs["eq35"].norm, lb.lo,
                   constraints={kk: c.norm for kk, c in certs.items()}, stable=True,
                   relative_degree=relative_degree(Q), solve_time_s=time.perf_counter() - t0,

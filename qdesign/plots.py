@@ -68,6 +68,13 @@ def finish(fig, axes, path, *, legend: str = "inside", fontsize: int = 8) -> Pat
     return write_bytes(Path(path), buf.getvalue())
 
 
+def _poles(sys) -> np.ndarray:
+    """Poles of a system (python-control)."""
+    import control as ct
+
+    return np.atleast_1d(ct.poles(sys))
+
+
 def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
                   labels=None) -> Path:
     """|Q| and |1 - Q| in dB against Hz with the bounds gamma/|W_MD| and gamma/|W_PD|.
@@ -81,6 +88,11 @@ def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
     designs = designs if isinstance(designs, (list, tuple)) else [designs]
     labels = labels or [d.method for d in designs]
     lo, hi = band_rad_s(problem, margin_decades=1.0)
+    # up to two decades further where a design's Q rolls off beyond the band (a Nehari Q's
+    # fast poles): a curve cut off flat would hide where its bandwidth ends
+    fast = [np.max(np.abs(_poles(d.Q))) for d in designs if d.Q is not None
+            and not d.Q.isdtime(strict=True) and d.Q.nstates]
+    hi = min(max([hi] + [3.0 * w for w in fast]), 100.0 * hi)
     omega = log_grid(lo, hi, 1500)
     f_hz = omega / (2 * np.pi)
     wpd, wmd = freqresp(problem.W_PD, omega), freqresp(problem.W_MD, omega)
@@ -94,7 +106,10 @@ def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
         q = freqresp(d.Q, w)
         g = d.constraints.get("eq35", d.verified_gamma)
         tag = "" if d.certified else ", grid value"
-        label = f"{name_i} (order {d.order}, eq. 35 = {g:.5g}{tag})"
+        pole = ""
+        if d.Q.nstates and not d.Q.isdtime(strict=True):
+            pole = f", fastest pole {np.max(np.abs(_poles(d.Q))) / (2 * np.pi):.2g} Hz"
+        label = f"{name_i} (order {d.order}{pole}, eq. 35 = {g:.5g}{tag})"
         axes[0].semilogx(w / (2 * np.pi), db(q), **st, label=f"|Q|, {label}")
         axes[1].semilogx(w / (2 * np.pi), db(1 - q), **st, label=f"|1-Q|, {label}")
         same = next((b for b in bounds if abs(b[0] / g - 1) <= 1e-3), None)

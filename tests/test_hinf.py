@@ -150,9 +150,13 @@ def test_a_measured_condition_the_route_cannot_impose_is_violated(write_problem)
     r = [complex(P3(2j * np.pi * x)) for x in f]
     text = PAPER_TOML + ("[[measurements]]\nname = 'x3'\n"
                          f"freq_hz = {f}\nre = {[v.real for v in r]}\nim = {[v.imag for v in r]}\n")
-    d = qd.design_hinf(qd.load_problem(write_problem(text)))
+    p = qd.load_problem(write_problem(text))
+    d = qd.design_hinf(p)
     assert d.status == qd.result.VIOLATED and d.constraints["rs:x3"] > 1
-    assert "cannot impose measured data" in d.info["status_reason"]
+    assert "the hinf route cannot impose measured data" in d.info["status_reason"]
+    n = qd.design_nehari(p)  # nor can the Nehari route, and it says so under its own name
+    assert n.status == qd.result.VIOLATED and n.constraints["rs:x3"] > 1
+    assert "the nehari route cannot impose measured data" in n.info["status_reason"]
 
 
 @pytest.mark.parametrize("name", ["paper", "rd1_lag", "rd2_double_integrator",
