@@ -11,6 +11,15 @@ Two discretisations, the simulator's and the export's alike (``[loop] dob_filter
   ``P_n`` is minimum phase) are sampled by ZOH each, stable at every sample time but exact on
   the sampled plant only as ``dt -> 0``;
 * ``auto`` (the default): ``exact`` when ``P_nd`` is minimum phase, else ``separate``.
+
+A Q designed in z for the loop (:func:`loop_model`) needs neither: it is
+``Q_d = z^-d B_u(z^-1) X(z)``, with ``B_u`` the zeros of ``P_nd`` on or outside the unit circle
+(normalised to unit DC gain) and ``d`` the delay the DOB models (``[loop] dob_delay_samples``),
+so that ``Q_d (z^-d P_nd)^-1 = X(z) R(z)`` with the unstable zeros cancelled in the algebra,
+never numerically: the filters are exact on the sampled nominal loop at every sample time.
+
+Whatever the route, the DOB's nominal model is ``z^-d P_nd``: the filter on the command is
+``z^-d Q_d``, the one on the measurement ``Q_d P_nd^-1``.
 """
 
 from __future__ import annotations
@@ -23,18 +32,153 @@ import numpy as np
 from .errors import ProblemError
 from .lti import dc_gain, zeros
 
-__all__ = ["METHOD", "METHOD_SEPARATE", "DiscreteDOB", "discretize", "dob_filters", "estimator",
-           "sampled_plant", "sos_of", "sos_system", "sos_response", "METHODS"]
+__all__ = ["METHOD", "METHOD_SEPARATE", "METHOD_LOOP", "DiscreteDOB", "discretize",
+           "dob_filters", "estimator", "sampled_plant", "sos_of", "sos_system", "sos_response",
+           "METHODS", "LoopModel", "loop_model", "loop_filters", "delay_line", "ZERO_RADIUS"]
 
 METHOD = "zoh: Q_d = ZOH(Q); Q_d P_nd^-1 with P_nd = ZOH(P_n), exact on the sampled P_n"
 METHOD_SEPARATE = "zoh-separate: Q_d = ZOH(Q); ZOH(Q P_n^-1) (the sampled P_n is not minimum " \
     "phase)"
+METHOD_LOOP = "z: Q_d = z^-d B_u X designed in z; Q_d (z^-d P_nd)^-1 = X R, exact on the " \
+    "sampled nominal loop"
 METHODS = ("auto", "exact", "separate")
+# a sampled zero at least this far out is carried by Q_d (P_nd^-1 would be unstable or
+# marginal); the zero at -1 of a sampled double integrator lands here up to rounding
+ZERO_RADIUS = 1.0 - 1e-6
 
 
 def sampled_plant(problem, T: float) -> ct.StateSpace:
     """The ZOH-sampled nominal plant ``P_nd``."""
     return ct.ss(ct.c2d(ct.ss(problem.plant), T, "zoh"))
+
+
+def delay_line(d: int, T: float) -> ct.StateSpace:
+    """``z^-d`` as a shift register (the identity for ``d = 0``)."""
+    if d == 0:
+        return ct.ss([], [], [], [[1.0]], T)
+    B = np.zeros((d, 1))
+    B[0, 0] = 1.0
+    C = np.zeros((1, d))
+    C[0, -1] = 1.0
+    return ct.ss(np.eye(d, k=-1), B, C, [[0.0]], T)
+
+
+def _fir(taps, T: float) -> ct.StateSpace:
+    """``sum_k taps[k] z^-k`` as a shift register."""
+    taps = np.asarray(taps, float)
+    n = taps.size - 1
+    if n == 0:
+        return ct.ss([], [], [], [[taps[0]]], T)
+    B = np.zeros((n, 1))
+    B[0, 0] = 1.0
+    return ct.ss(np.eye(n, k=-1), B, taps[1:].reshape(1, -1), [[taps[0]]], T)
+
+
+@dataclass(frozen=True)
+class LoopModel:
+    """The DOB's sampled nominal model ``z^-d P_nd`` at one sample time, factored for design.
+
+    ``P_nd = c z^-delta b_u(z) b_s(z) / (z^-? a(z))`` as polynomials in z: ``b_u`` holds the
+    zeros on or outside the unit circle (:data:`ZERO_RADIUS`), ``b_s`` the others, ``delta``
+    the samples of delay of ``P_nd`` (1 for a strictly proper plant).
+
+    Attributes
+    ----------
+    dt : float
+    delay_samples : int
+        ``d``, the loop delay the DOB models.
+    zeros : numpy.ndarray
+        The zeros of ``P_nd`` that Q_d must carry.
+    prefilter : control.StateSpace
+        The fixed factor of every admissible ``Q_d``: ``z^-d prod (1 - z_i z^-1)/(1 - z_i)``.
+    inverse : control.StateSpace
+        ``z^-1 R``, proper and stable, with ``Q_d (z^-d P_nd)^-1 = (z X) (z^-1 R)``.
+    plant_zeros : numpy.ndarray
+        Every zero of ``P_nd``.
+    """
+
+    dt: float
+    delay_samples: int
+    zeros: np.ndarray
+    prefilter: ct.StateSpace
+    inverse: ct.StateSpace
+    plant_zeros: np.ndarray
+
+    def describe(self) -> str:
+        """One line: the delay and the zeros Q_d carries."""
+        z = ", ".join(f"{complex(x).real:.4g}" if abs(complex(x).imag) < 1e-12 else
+                      f"{complex(x):.4g}" for x in self.zeros)
+        zeros = f"the sampled plant's zeros {z}" if self.zeros.size else \
+            "no sampled plant zero on or outside the unit circle"
+        return f"Q_d carries z^-{self.delay_samples} and {zeros} (dt = {self.dt:g} s)"
+
+
+def _poly_coeffs(tf_part) -> np.ndarray:
+    c = np.atleast_1d(np.squeeze(np.asarray(tf_part, float)))
+    nz = np.flatnonzero(np.abs(c) > 1e-14 * np.abs(c).max(initial=0.0))
+    return c[nz[0]:] if nz.size else np.zeros(1)
+
+
+def loop_model(problem, T: float, delay_samples: int | None = None) -> LoopModel:
+    """The factored sampled model of the DOB's nominal loop (see :class:`LoopModel`).
+
+    Parameters
+    ----------
+    problem : Problem
+    T : float
+        Sample time (s).
+    delay_samples : int, optional
+        Default ``[loop] dob_delay_samples`` (the computation delay unless stated).
+
+    Raises
+    ------
+    ProblemError
+        If the sampled plant has more than one sample of delay.
+    """
+    d = problem.loop.dob_delay if delay_samples is None else int(delay_samples)
+    Pd = ct.tf(ct.c2d(ct.ss(problem.plant), T, "zoh"))
+    b = _poly_coeffs(Pd.num[0][0])
+    a = _poly_coeffs(Pd.den[0][0])
+    a, b = a / a[0], b / a[0]
+    delta = a.size - b.size
+    if delta > 1:
+        raise ProblemError(f"the nominal plant sampled at {T:g} s has {delta} samples of "
+                           "delay: its inverse is not causal")
+    c = float(b[0])
+    z = np.roots(b) if b.size > 1 else np.zeros(0, complex)
+    out = np.abs(z) >= ZERO_RADIUS
+    zu, zs = z[out], z[~out]
+    bu = np.real(np.poly(zu)) if zu.size else np.ones(1)
+    bs = np.real(np.poly(zs)) if zs.size else np.ones(1)
+    g = float(np.sum(bu))  # b_u(1)
+    # prefilter z^-d prod(1 - z_i z^-1)/(1 - z_i): taps in ascending powers of z^-1
+    taps = np.concatenate([np.zeros(d), bu / g])
+    prefilter = _fir(taps, T)
+    # z^-1 R = a(z) / (g c z^(n_u + 1) b_s(z))
+    den = g * c * np.concatenate([bs, np.zeros(zu.size + 1)])
+    inverse = ct.ss(ct.tf(a, den, T))
+    return LoopModel(T, d, zu, prefilter, inverse, z)
+
+
+def loop_filters(problem, X, model: LoopModel):
+    """``(F_y, Q_d, info)`` of a Q designed in z: ``Q_d = prefilter X``, ``F_y = (z X)(z^-1 R)``.
+
+    ``X`` is the free part (strictly proper, discrete at ``model.dt``).
+    """
+    X = ct.ss(X)
+    T = model.dt
+    if not X.isdtime(strict=True) or abs(X.dt - T) > 1e-12 * T:
+        raise ProblemError(f"the free part of Q_d must be discrete with dt = {T:g} s")
+    if abs(X.D[0, 0]) > 0:
+        raise ProblemError("the free part of Q_d needs one sample of delay (D = 0)")
+    Qd = ct.series(X, model.prefilter)
+    zX = ct.ss(X.A, X.B, X.C @ X.A, X.C @ X.B, T)
+    Fy = ct.series(zX, model.inverse)
+    info = {"Q_order": int(Qd.nstates), "method": METHOD_LOOP,
+            "dob_delay_samples": model.delay_samples,
+            "P_nd_zeros": [complex(x) for x in model.plant_zeros],
+            "zeros_in_Q_d": [complex(x) for x in model.zeros]}
+    return Fy, Qd, info
 
 
 def _sampled_inverse(problem, T):
@@ -114,9 +258,14 @@ def dob_filters(problem, Q, T: float, method: str | None = None, *, with_estimat
     """
     Q = ct.ss(Q)
     method = resolve_method(problem, T, method)
+    d = problem.loop.dob_delay
     if Q.isdtime(strict=True):
         if abs(Q.dt - T) > 1e-12 * T:
             raise ProblemError(f"discrete Q has dt = {Q.dt} s, the control period is {T} s")
+        if d:
+            raise ProblemError(f"a discrete Q given without its structure cannot model the "
+                               f"{d}-sample delay of the DOB: pass the Design (or its "
+                               "discretize()) instead, or set [loop] dob_delay_samples = 0")
         Qd = Q
     else:
         Qd = ct.ss(ct.c2d(Q, T, "zoh"))
@@ -124,6 +273,8 @@ def dob_filters(problem, Q, T: float, method: str | None = None, *, with_estimat
         raise ProblemError("Q needs at least one sample of delay in the DOB (D = 0)")
     if method == "separate":
         Fy, Qd, info = _separate(problem, Q, Qd, T)
+        info["dob_delay_samples"] = d
+        Qd = ct.series(Qd, delay_line(d, T)) if d else Qd
         return (Fy, Qd, info, estimator(Fy, Qd)) if with_estimator else (Fy, Qd, info)
     # z P_nd is biproper when P_nd has exactly one sample of delay
     Pinv, z = _sampled_inverse(problem, T)
@@ -140,7 +291,10 @@ def dob_filters(problem, Q, T: float, method: str | None = None, *, with_estimat
     zQ = ct.ss(Qd.A, Qd.B, Qd.C @ Qd.A, Qd.C @ Qd.B, T)
     Fy = ct.series(Pinv, zQ)  # (z Q_d) (z P_nd)^-1 = Q_d P_nd^-1
     info = {"Q_order": int(Qd.nstates), "P_nd_zeros": [complex(x) for x in z],
-            "method": METHOD}
+            "method": METHOD, "dob_delay_samples": d}
+    if d:  # the model z^-d P_nd: the command's filter carries the delay, Q_d's states apart
+        Qd = ct.series(Qd, delay_line(d, T))
+        return (Fy, Qd, info, estimator(Fy, Qd)) if with_estimator else (Fy, Qd, info)
     return (Fy, Qd, info, estimator(Fy, Qd, Pinv)) if with_estimator else (Fy, Qd, info)
 
 
@@ -215,9 +369,10 @@ class DiscreteDOB:
     method : str
         How they were obtained (:data:`METHOD`).
     Q_d : control.StateSpace
-        ``Q`` sampled (applied to the command u).
+        The filter on the command u (``Q`` sampled, or designed in z, with the DOB's delay).
     Q_Pn_inv : control.StateSpace
-        ``Q_d P_nd^-1`` (applied to the measurement y); ``d_hat = Q_Pn_inv y - Q_d u``.
+        ``Q_d (z^-d P_nd)^-1`` (applied to the measurement y);
+        ``d_hat = Q_Pn_inv y - Q_d u``.
     info : dict
     """
 
@@ -235,11 +390,36 @@ class DiscreteDOB:
         """``Q_d(1)``."""
         return dc_gain(self.Q_d)
 
+    def estimator(self) -> ct.StateSpace:
+        """Both filters as one system ``[y, u] -> d_hat`` (:func:`estimator`)."""
+        return estimator(self.Q_Pn_inv, self.Q_d)
 
-def discretize(problem, Q, dt: float, method: str | None = None) -> DiscreteDOB:
-    """The DOB filters of ``Q`` for ``problem`` at sample time ``dt`` (see :func:`dob_filters`)."""
+
+def discretize(problem, Q, dt: float, method: str | None = None, *, free=None,
+               delay_samples: int | None = None) -> DiscreteDOB:
+    """The DOB filters of ``Q`` for ``problem`` at sample time ``dt``.
+
+    Parameters
+    ----------
+    problem : Problem
+    Q : control.StateSpace
+        A continuous Q (sampled by :func:`dob_filters`), or the ``Q_d`` of a design in z.
+    dt : float
+    method : str, optional
+        For a continuous Q: ``exact``, ``separate`` or ``auto``.
+    free : control.StateSpace, optional
+        The free part X of a Q designed in z (``Q_d = prefilter X``, :func:`loop_filters`).
+    delay_samples : int, optional
+        The DOB delay that design was made with (default: the problem's).
+    """
     from .options import check_positive
 
     dt = check_positive(dt, "dt", upper=10.0)
-    Fy, Qd, info = dob_filters(problem, Q, dt, method)
+    if free is not None:
+        if method not in (None, "auto", "exact"):
+            raise ProblemError(f"a Q designed in z runs with its own exact filters, not "
+                               f"--method {method}")
+        Fy, Qd, info = loop_filters(problem, free, loop_model(problem, dt, delay_samples))
+    else:
+        Fy, Qd, info = dob_filters(problem, Q, dt, method)
     return DiscreteDOB(dt, info["method"], Qd, Fy, info)

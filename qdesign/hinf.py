@@ -22,6 +22,7 @@ import numpy as np
 
 from .costs import costs_for
 from .errors import ProblemError, SolverError, SolverTimeout
+from .loopcheck import checks_loop
 from .lti import balance, is_stable, relative_degree, weighted
 from .options import HinfOptions, check_count, check_positive
 from .reduce import cancel_pairs, near_cancellations, truncate_fast_modes
@@ -437,6 +438,7 @@ def _check_args(problem, rho, order, opt):
     return order
 
 
+@checks_loop
 def design_hinf(problem, *, rho: float | None = None, order: int | None = None,
                 timeout_s: float | None = None, options: HinfOptions | None = None) -> Design:
     """Design Q by the paper's route: hinfsyn on eq. (36), then ``Q = L / (1 + L)``.

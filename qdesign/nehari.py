@@ -57,6 +57,7 @@ from functools import lru_cache
 import numpy as np
 
 from .errors import DependencyError, ProblemError, SolverError
+from .loopcheck import checks_loop
 
 __all__ = ["lower_bound", "LowerBound", "design_nehari", "bound_applies", "reference_bound"]
 
@@ -425,10 +426,16 @@ def _decide_at(flint, ex, gamma_q, phi_pk, w_inf_sq):
     return None
 
 
-def bound_applies(problem, objective, hard) -> str | None:
+DISCRETE_NO_BOUND = ("no bound: a design in z is judged on [0, Nyquist] only, where the "
+                     "continuous infimum of eq. (35) does not bound it")
+
+
+def bound_applies(problem, objective, hard, dt=None) -> str | None:
     """None when the eq. (35) bound is the right reference for a design, else why not."""
     from .costs import costs_for
 
+    if dt:
+        return DISCRETE_NO_BOUND
     if list(objective) != ["eq35"]:
         return f"no bound: the objective is {', '.join(objective)}, not eq. (35)"
     if any(c.condition for c in costs_for(problem).values()):
@@ -438,7 +445,7 @@ def bound_applies(problem, objective, hard) -> str | None:
     return None
 
 
-def reference_bound(problem, objective, hard) -> tuple:
+def reference_bound(problem, objective, hard, dt=None) -> tuple:
     """``(value, info)``: the certified lower bound a design is judged by, or None and why.
 
     ``info["bound"]`` is the bound's record, or the reason none applies; the design's
@@ -446,7 +453,7 @@ def reference_bound(problem, objective, hard) -> tuple:
     """
     from .errors import QDesignError
 
-    why = bound_applies(problem, objective, hard)
+    why = bound_applies(problem, objective, hard, dt)
     if why:
         return None, {"bound": why}
     try:
@@ -624,6 +631,7 @@ def _mirrored(rho, nu):
     return H
 
 
+@checks_loop
 def design_nehari(problem, *, gamma_margin: float = 1e-6, rolloff_factors=None) -> object:
     """The exact eq. (35) optimum (Nehari), rolled off to the plant's relative degree.
 

@@ -21,6 +21,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
 
+import numpy as np
+
 from .errors import ProblemError
 
 __all__ = ["HinfOptions", "SocpOptions", "CertifyOptions", "DesignOptions", "check_positive",
@@ -45,6 +47,8 @@ def check_positive(value, what: str, *, upper: float = math.inf) -> float:
 
 def check_count(value, what: str, *, lower: int = 1, upper: int = MAX_ITERATIONS) -> int:
     """``value`` as an int in ``[lower, upper]`` (not a bool, not a float), else ProblemError."""
+    if isinstance(value, np.integer):  # numpy's integers are integers (an order from arange)
+        value = int(value)
     if isinstance(value, bool) or not isinstance(value, int):
         if isinstance(value, float) and value.is_integer():
             value = int(value)

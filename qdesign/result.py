@@ -21,6 +21,7 @@ __all__ = [
     "VIOLATED",
     "INFEASIBLE",
     "UNSTABLE",
+    "LOOP_UNSTABLE",
     "SOLVER_ERROR",
     "TIMEOUT",
     "SOLUTION_PRESENT",
@@ -35,10 +36,11 @@ UNCERTIFIED = "uncertified"  # a Q, but a reported cost rests on a grid value on
 VIOLATED = "constraint_violated"  # a Q that breaks a condition the problem states
 INFEASIBLE = "infeasible"
 UNSTABLE = "unstable"
+LOOP_UNSTABLE = "loop_unstable"  # a certified Q whose DOB destabilises the problem's sampled loop
 SOLVER_ERROR = "solver_error"
 TIMEOUT = "timeout"
-STATUSES = {OPTIMAL, INACCURATE, UNCERTIFIED, VIOLATED, INFEASIBLE, UNSTABLE, SOLVER_ERROR,
-            TIMEOUT}
+STATUSES = {OPTIMAL, INACCURATE, UNCERTIFIED, VIOLATED, INFEASIBLE, UNSTABLE, LOOP_UNSTABLE,
+            SOLVER_ERROR, TIMEOUT}
 SOLUTION_PRESENT = {OPTIMAL, INACCURATE}  # a certified Q that meets the problem's conditions
 # the JSON keys renamed in 0.2, written beside the new ones for one release
 JSON_ALIASES = {"eq30": "eq31", "eq18": "rs:W_T"}
@@ -180,6 +182,13 @@ class Design:
     def order(self) -> int:
         """Number of states of Q (0 when there is none)."""
         return 0 if self.Q is None else int(self.Q.nstates)
+
+    @property
+    def dt(self) -> float | None:
+        """Sample time of a Q designed in z (None for a continuous Q)."""
+        if self.Q is None or not self.Q.isdtime(strict=True):
+            return None
+        return float(self.Q.dt)
 
     @property
     def gap(self) -> float | None:
@@ -327,13 +336,35 @@ class Design:
 
         return problem_from_dict(self.problem_data, name=self.problem, source="design JSON")
 
-    def discretize(self, dt: float, *, problem=None, method: str | None = None):
+    def discretize(self, dt: float | None = None, *, problem=None, method: str | None = None):
         """The filters the DOB runs at sample time ``dt``: see :func:`qdesign.discrete.discretize`.
+
+        A Q designed in z runs with its own filters, unchanged, at its own sample time (the
+        default); a continuous Q at ``dt``, default the problem's.
 
         Returns
         -------
         qdesign.discrete.DiscreteDOB
+
+        Raises
+        ------
+        ProblemError
+            If a Q designed in z is asked for at another sample time.
         """
         from .discrete import discretize
+        from .errors import ProblemError
+        from .lti import ss_from_dict
 
-        return discretize(problem or self.problem_object(), self.Q, dt, method)
+        problem = problem or self.problem_object()
+        if self.Q is None:
+            raise ProblemError(f"the design holds no Q (status {self.status})")
+        if self.dt is not None:
+            if dt is not None and abs(dt - self.dt) > 1e-12 * self.dt:
+                raise ProblemError(f"this Q was designed in z at dt = {self.dt:g} s and runs "
+                                   f"only there, not at {dt:g} s: design it at that sample "
+                                   "time (qdesign design P --dt SECONDS)")
+            st = self.info.get("q_structure")
+            free = ss_from_dict(st["x_ss"], self.dt) if st else None
+            return discretize(problem, self.Q, self.dt, method, free=free,
+                              delay_samples=st["delay_samples"] if st else None)
+        return discretize(problem, self.Q, problem.dt_s if dt is None else dt, method)

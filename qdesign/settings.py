@@ -78,9 +78,15 @@ class LoopSettings:
     sensor : Rational or None
         Sensor dynamics from the plant output to the measurement (``[loop.sensor]``).
     dob_filters : str
-        How the DOB's filters are sampled (:mod:`qdesign.discrete`): ``exact``
-        (``Q_d P_nd^-1``), ``separate`` (``ZOH(Q P_n^-1)``) or ``auto`` (exact when the
-        sampled plant is minimum phase).
+        How the DOB's filters are sampled for a continuous Q (:mod:`qdesign.discrete`):
+        ``exact`` (``Q_d P_nd^-1``), ``separate`` (``ZOH(Q P_n^-1)``) or ``auto`` (exact when
+        the sampled plant is minimum phase). A Q designed in z is always exact.
+    dob_delay_samples : int or None
+        Samples of the loop's delay the DOB's model carries: its nominal plant is
+        ``z^-d P_nd`` and ``Q_d`` carries ``z^-d``, so the estimate is exact on the sampled
+        nominal loop with that delay. None (the default): the computation delay
+        (``computation_delay_samples``), known exactly; the rest of the delay is model error.
+        0 leaves the whole delay as model error (the DOB of the paper's Fig. 5).
     """
 
     dt_s: float | None = None
@@ -89,6 +95,13 @@ class LoopSettings:
     sensor_noise_rms: float = 0.0
     sensor: Rational | None = None
     dob_filters: str = "auto"
+    dob_delay_samples: int | None = None
+
+    @property
+    def dob_delay(self) -> int:
+        """Samples of delay in the DOB's nominal model (``dob_delay_samples``, resolved)."""
+        return self.computation_delay_samples if self.dob_delay_samples is None \
+            else self.dob_delay_samples
 
     @property
     def delay_samples(self) -> int:
@@ -102,7 +115,8 @@ class LoopSettings:
             raise ProblemError("[loop] now holds the sampled loop's settings; the open loop L "
                                "of eqs. (27)-(33) moved to [open_loop]")
         _keys(table, "loop", ("dt_s", "computation_delay_samples", "extra_delay_samples",
-                              "sensor_noise_rms", "sensor", "dob_filters"))
+                              "sensor_noise_rms", "sensor", "dob_filters",
+                              "dob_delay_samples"))
         dob = table.get("dob_filters", "auto")
         if dob not in ("auto", "exact", "separate"):
             raise ProblemError(f"loop.dob_filters must be auto, exact or separate, got {dob!r}")
@@ -124,11 +138,18 @@ class LoopSettings:
             if sensor.is_zero:
                 raise ProblemError("loop.sensor is identically zero")
             sensor.require_stable("poles", "a sensor must be stable")
-        return cls(dt, check_count(table.get("computation_delay_samples", 0),
-                                   "loop.computation_delay_samples", lower=0, upper=100),
-                   check_count(table.get("extra_delay_samples", 0), "loop.extra_delay_samples",
-                               lower=0, upper=MAX_DELAY_SAMPLES),
-                   float(noise), sensor, dob)
+        comp = check_count(table.get("computation_delay_samples", 0),
+                           "loop.computation_delay_samples", lower=0, upper=100)
+        extra = check_count(table.get("extra_delay_samples", 0), "loop.extra_delay_samples",
+                            lower=0, upper=MAX_DELAY_SAMPLES)
+        dob_delay = None
+        if "dob_delay_samples" in table:
+            dob_delay = check_count(table["dob_delay_samples"], "loop.dob_delay_samples",
+                                    lower=0, upper=100)
+            if dob_delay > comp + extra:
+                raise ProblemError(f"loop.dob_delay_samples = {dob_delay} is more than the "
+                                   f"loop's delay ({comp} + {extra} samples)")
+        return cls(dt, comp, extra, float(noise), sensor, dob, dob_delay)
 
 
 @dataclass(frozen=True)

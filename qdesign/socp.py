@@ -14,11 +14,19 @@ import time
 
 import numpy as np
 
-from .basis import fir_basis, kautz_basis, kautz_basis_discrete, laguerre_basis, poles_basis
+from .basis import (
+    fir_basis,
+    kautz_basis,
+    kautz_basis_discrete,
+    laguerre_basis,
+    poles_basis,
+    prefixed,
+)
 from .cone import orthonormalize
 from .costs import costs_for, resolve_key
 from .errors import ProblemError
 from .grid import band_rad_s, log_grid, refine
+from .loopcheck import checks_loop
 from .lti import is_stable, relative_degree
 from .options import SocpOptions, check_count, check_positive
 from .result import (
@@ -41,6 +49,9 @@ __all__ = ["design_socp", "design_on_basis", "make_basis", "auto_pole", "GridSOC
 
 BASES = ("poles", "laguerre", "kautz", "fir")
 DEFAULT_ORDER = {"poles": 24, "laguerre": 32, "kautz": 32, "fir": 64}
+# the basis of a design in z when none is asked for (on the paper at 1 kHz, laguerre reaches
+# 5.3665 with 32 functions where kautz reaches 5.413)
+DEFAULT_DISCRETE_BASIS = "laguerre"
 # Largest basis size (free coefficients): the SOCP's memory grows with order x grid points.
 MAX_ORDER = 1024
 
@@ -95,8 +106,10 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
     -------
     qdesign.basis.Basis
         Continuous bases have the relative degree of admissible Qs
-        (:attr:`Problem.q_relative_degree`); discrete ones one sample of delay (that of a
-        ZOH-discretised ``P_n``).
+        (:attr:`Problem.q_relative_degree`). Discrete ones carry the structure the sampled
+        DOB needs (:func:`qdesign.discrete.loop_model`): ``Q_d = z^-d B_u(z^-1) X(z)``, the
+        free part X with one sample of delay, so that ``Q_d (z^-d P_nd)^-1`` is causal and
+        stable whatever zeros the sampled plant has.
     """
     opt = options or problem.options.socp
     if family not in BASES:
@@ -112,16 +125,25 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
     if family == "fir":
         if dt is None:
             raise ProblemError("the fir basis is discrete: give --dt SECONDS")
-        return fir_basis(n, dt)
+        return _in_loop(problem, fir_basis(n, dt), dt)
     if family == "poles":
         if dt is not None:
             raise ProblemError("the poles basis is continuous; discrete designs use fir, "
-                               "laguerre or kautz")
+                               "laguerre or kautz (a continuous design: --continuous)")
         return poles_basis(lo / 10**opt.pole_decades_lo, hi * 10**opt.pole_decades_hi, n, r)
     if dt is not None and pole is not None and not pole < np.pi / dt:
         raise ProblemError(f"pole {pole:g} rad/s is above Nyquist ({np.pi / dt:g} rad/s)")
     a = pole if pole is not None else auto_pole(problem, family, dt, opt)
-    return _family(family, a, n, r, dt, opt.kautz_zeta)
+    b = _family(family, a, n, r, dt, opt.kautz_zeta)
+    return _in_loop(problem, b, dt) if dt else b
+
+
+def _in_loop(problem, b, dt):
+    """The discrete basis ``b`` as the free part X of ``Q_d = z^-d B_u X`` (loop_model)."""
+    from .discrete import loop_model
+
+    m = loop_model(problem, dt)
+    return prefixed(b, m.prefilter, m.delay_samples)
 
 
 def _family(family, a, n, r, dt, zeta):
@@ -154,7 +176,8 @@ def auto_pole(problem, family: str, dt: float | None = None,
         a = m * w_c
         if dt and not a < 0.5 * np.pi / dt:
             continue
-        res = GridSOCP(problem, _family(family, a, 16, r, dt, opt.kautz_zeta), omega,
+        b = _family(family, a, 16, r, dt, opt.kautz_zeta)
+        res = GridSOCP(problem, _in_loop(problem, b, dt) if dt else b, omega,
                        options=opt).solve()
         if res.gamma is not None and res.status in SOLUTION_PRESENT and res.gamma < best[0]:
             best = (res.gamma, a)
@@ -448,8 +471,10 @@ def _finish(problem, b, res, certs, objective, hard_keys, opt, info, t0):
     )
 
 
-def design_socp(problem, *, basis: str = "poles", order: int | None = None,
-                dt: float | None = None, formulation: str = "eq35", hard=(), q0: bool = False,
+@checks_loop
+def design_socp(problem, *, basis: str | None = None, order: int | None = None,
+                dt: float | None = None, continuous: bool = False, formulation: str = "eq35",
+                hard=(), q0: bool = False,
                 n_grid: int | None = None, tol: float | None = None,
                 max_iter: int | None = None, pole: float | None = None, solver_options=None,
                 backend: str | None = None, max_order: int | None = None,
@@ -459,12 +484,19 @@ def design_socp(problem, *, basis: str = "poles", order: int | None = None,
     Parameters
     ----------
     problem : Problem
-    basis : str
-        ``poles`` (default), ``laguerre``, ``kautz`` or ``fir`` (see :func:`make_basis`).
+    basis : str, optional
+        ``poles``, ``laguerre``, ``kautz`` or ``fir`` (see :func:`make_basis`). Default:
+        ``laguerre`` for a design in z, ``poles`` for a continuous one.
     order : int, optional
         Number of basis functions.
     dt : float, optional
-        Sample time (s) for a discrete design (certified by a rigorous bound up to Nyquist).
+        Sample time (s) of a design in z (default: the problem's ``[loop] dt_s``, when it
+        states one). The Q returned is the ``Q_d`` the sampled DOB runs, with the structure
+        of :func:`qdesign.discrete.loop_model`; every cost is certified by a rigorous bound
+        up to Nyquist against the continuous weights.
+    continuous : bool
+        Design a continuous Q even when the problem has a sample time (today's route; its
+        Q is sampled by :func:`qdesign.discrete.dob_filters` when it runs).
     formulation : str
         One of :data:`FORMULATIONS`: ``eq35`` (default, the problem the paper solves with
         hinfsyn), ``separate``, ``closed_loop`` or ``pointwise``.
@@ -515,6 +547,7 @@ def design_socp(problem, *, basis: str = "poles", order: int | None = None,
     opt = (options or problem.options.socp).with_(
         grid_points=n_grid, tol=tol, max_iter=max_iter, backend=backend,
         solver_options=solver_options)
+    dt, basis = design_domain(problem, dt, continuous, basis)
     if gap is not None:
         gap = check_positive(gap, "gap", upper=1.0)
         with blas_threads():
@@ -530,6 +563,29 @@ def design_socp(problem, *, basis: str = "poles", order: int | None = None,
         b = make_basis(problem, basis, order, dt, pole, opt)
         return design_on_basis(problem, b, formulation=formulation, hard=tuple(hard), q0=q0,
                                options=opt)
+
+
+def design_domain(problem, dt=None, continuous: bool = False, basis: str | None = None):
+    """``(dt, basis)`` of a socp design: in z at the problem's sample time unless continuous.
+
+    Raises
+    ------
+    ProblemError
+        On ``dt`` together with ``continuous``, or a continuous basis asked for in z.
+    """
+    if continuous and dt is not None:
+        raise ProblemError("--dt and --continuous contradict each other")
+    if dt is None and not continuous:
+        dt = problem.loop.dt_s
+    if dt is not None:
+        dt = check_positive(dt, "dt", upper=10.0)
+    if basis is None:
+        basis = DEFAULT_DISCRETE_BASIS if dt is not None else "poles"
+    elif basis == "poles" and dt is not None:
+        raise ProblemError(f"the poles basis is continuous and this design is in z at dt = "
+                           f"{dt:g} s (the problem's [loop] dt_s or --dt); add --continuous "
+                           "for a continuous design")
+    return dt, basis
 
 
 def _refine_to_gap(problem, gap, basis, order, dt, formulation, hard, q0, pole, opt):
@@ -565,6 +621,17 @@ def _refine_to_gap(problem, gap, basis, order, dt, formulation, hard, q0, pole, 
     return dataclasses.replace(d, solve_time_s=time.perf_counter() - t0)
 
 
+def q_structure(problem, dt, X) -> dict:
+    """The record of a Q designed in z: ``Q_d = z^-d B_u X`` (JSON-ready; see Design.discretize)."""
+    from .discrete import loop_model
+    from .lti import ss_to_dict
+
+    m = loop_model(problem, dt)
+    return {"dt_s": float(dt), "delay_samples": m.delay_samples,
+            "zeros": [[float(z.real), float(z.imag)] for z in m.zeros],
+            "x_ss": ss_to_dict(X), "doc": m.describe()}
+
+
 def design_on_basis(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = False,
                     options: SocpOptions | None = None, omega=None) -> Design:
     """The convex route on a given basis (see :func:`design_socp`): solve, certify, refine.
@@ -582,14 +649,15 @@ def design_on_basis(problem, b, *, formulation: str = "eq35", hard=(), q0: bool 
     # any constraint beyond eq. (35) (hard costs, the problem's conditions, Q(0) = 1) leaves
     # the design without a bound that applies to it
     own = [k for k in hard_keys if not costs_for(problem)[k].condition]
-    bound, bound_info = reference_bound(problem, objective, own + (["q0"] if q0 else []))
+    bound, bound_info = reference_bound(problem, objective, own + (["q0"] if q0 else []), b.dt)
     info = {"basis": b.family, "backend": opt.backend, "order": b.size,
             "formulation": formulation, "objective": objective, "hard": hard_keys, "q0": q0,
             "gamma_asymptote": lb, "notes": list(lb["notes"]), "iterations": [],
             "options": opt.to_dict(), **bound_info, "_bound": bound}
     if b.dt:
-        info["notes"].append("discrete Q: each cost is a rigorous upper bound over [0, "
-                             "Nyquist] against the continuous weights at s = j omega")
+        info["notes"].append(f"designed in z at dt = {b.dt:g} s: each cost is a rigorous upper "
+                             "bound over [0, Nyquist] against the continuous weights at "
+                             "s = j omega")
     reason = _infeasibility_reason(problem, hard_keys)
     if reason:
         info["error"] = reason
@@ -613,6 +681,8 @@ def design_on_basis(problem, b, *, formulation: str = "eq35", hard=(), q0: bool 
         Q = realize(b, res.theta)
         certs = certify(problem, Q, options=problem.options.certify)
         info["_Q"] = Q
+        if b.free is not None:
+            info["q_structure"] = q_structure(problem, b.dt, b.realize_free(res.theta))
         if not all(c.stable for c in certs.values()):
             step["certified"] = None
             break

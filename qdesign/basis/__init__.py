@@ -1,6 +1,6 @@
 """Bases for Q, one family per module; each evaluates as plain arrays and realises exactly."""
 
-from ._network import Basis
+from ._network import Basis, prefixed
 from .fir import fir_basis
 from .fixed import fixed_pole_basis
 from .kautz import kautz_basis, kautz_basis_discrete
@@ -8,4 +8,4 @@ from .laguerre import laguerre_basis
 from .poles import poles_basis
 
 __all__ = ["Basis", "fir_basis", "fixed_pole_basis", "kautz_basis", "kautz_basis_discrete",
-           "laguerre_basis", "poles_basis"]
+           "laguerre_basis", "poles_basis", "prefixed"]

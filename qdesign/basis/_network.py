@@ -15,7 +15,7 @@ import numpy as np
 
 from ..lti import ss_response
 
-__all__ = ["Basis"]
+__all__ = ["Basis", "prefixed"]
 
 
 @dataclass(frozen=True)
@@ -37,6 +37,9 @@ class Basis:
     equalities : tuple of (numpy.ndarray, float)
         Linear equalities ``row @ theta = value`` every admissible combination must meet
         (a fixed-pole basis holds the relative degree this way).
+    free : Basis or None
+        For a basis with a fixed factor in front (:func:`prefixed`): the basis of the free
+        part, so that ``Q = F X`` and ``X`` are both realised from the same coefficients.
     """
 
     family: str
@@ -48,6 +51,7 @@ class Basis:
     relative_degree: int
     poles: np.ndarray
     equalities: tuple = ()
+    free: Basis | None = None
 
     @property
     def size(self) -> int:
@@ -72,9 +76,43 @@ class Basis:
         theta = np.asarray(theta, float).reshape(1, -1)
         return ct.ss(self.A, self.B, theta @ self.C, theta @ self.D, self.dt if self.dt else 0)
 
+    def realize_free(self, theta) -> ct.StateSpace:
+        """The free part ``X`` of :func:`prefixed` (``Q`` itself for a plain basis)."""
+        return (self.free or self).realize(theta)
+
     def dc_row(self) -> np.ndarray:
         """Row ``r`` with ``Q(0) = r @ theta`` (z = 1 for a discrete basis)."""
         return np.real(self.evaluate(np.array([0.0]))[0])
+
+
+def prefixed(basis: Basis, F, delay: int) -> Basis:
+    """The basis ``F phi_k``: a fixed discrete factor ``F`` in front of every function.
+
+    Parameters
+    ----------
+    basis : Basis
+        A discrete basis (the free part X).
+    F : control.StateSpace
+        The factor, discrete at the basis' sample time, SISO.
+    delay : int
+        Samples of delay ``F`` adds (the relative degree grows by it).
+
+    Notes
+    -----
+    Input ``u -> F -> v -> network``: states ``[x_F; x_N]``, ``A = [[A_F, 0], [B_N C_F, A_N]]``,
+    ``B = [B_F; B_N D_F]``, ``C = [D_N C_F, C_N]``, ``D = D_N D_F``: still one network, so
+    evaluation and realisation stay exact.
+    """
+    F = ct.ss(F)
+    Af, Bf, Cf, Df = (np.asarray(M, float) for M in (F.A, F.B, F.C, F.D))
+    nf, nn = Af.shape[0], basis.A.shape[0]
+    A = np.block([[Af, np.zeros((nf, nn))], [basis.B @ Cf, basis.A]])
+    B = np.vstack([Bf, basis.B @ Df])
+    C = np.hstack([basis.D @ Cf, basis.C])
+    D = basis.D @ Df
+    poles = np.concatenate([np.linalg.eigvals(Af) if nf else np.zeros(0), basis.poles])
+    return Basis(basis.family, A, B, C, D, basis.dt, basis.relative_degree + int(delay), poles,
+                 basis.equalities, basis)
 
 
 def lag_chain(p: float, r: int):

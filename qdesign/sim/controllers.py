@@ -251,7 +251,9 @@ def display_name(problem, canonical: str) -> str:
 def make_controller(name: str, problem, T: float, Q=None) -> Controller:
     """A controller of :func:`controller_names`, discretised for the control period ``T`` (s).
 
-    The DOB variant needs ``Q`` (continuous, or discrete with ``dt = T``).
+    The DOB variant needs ``Q``: a continuous Q (sampled by
+    :func:`qdesign.discrete.dob_filters`), a :class:`qdesign.Design` (its own filters:
+    :meth:`qdesign.Design.discretize`) or the :class:`qdesign.discrete.DiscreteDOB` itself.
     """
     canon = canonical_controller(problem, name)
     if problem.controller is None:
@@ -267,8 +269,17 @@ def make_controller(name: str, problem, T: float, Q=None) -> Controller:
         return Controller(label, Cf, info=info)
     if Q is None:
         raise ProblemError(f"{label} needs a Q filter")
+    from ..discrete import DiscreteDOB
     from ..discrete import dob_filters as discrete_filters
 
-    Fy, Fu, dinfo, E = discrete_filters(problem, Q, T, with_estimator=True)
+    if hasattr(Q, "discretize"):  # a Design: the filters it ships
+        Q = Q.discretize(T)
+    if isinstance(Q, DiscreteDOB):
+        if abs(Q.dt - T) > 1e-12 * T:
+            raise ProblemError(f"the DOB's filters run at dt = {Q.dt:g} s, the control "
+                               f"period is {T:g} s")
+        Fy, Fu, dinfo, E = Q.Q_Pn_inv, Q.Q_d, Q.info, Q.estimator()
+    else:
+        Fy, Fu, dinfo, E = discrete_filters(problem, Q, T, with_estimator=True)
     return Controller(label, Cf, Filter.from_lti(Fy, T), Filter.from_lti(Fu, T),
                       info={**info, **dinfo}, estimator=E)

@@ -1,0 +1,87 @@
+"""The loop that runs: a design's DOB in the problem's own sampled loop, checked at design time.
+
+Every route ends here (:func:`checked`): the filters the design ships
+(:meth:`qdesign.Design.discretize`: a Q designed in z unchanged, a continuous Q sampled) are
+closed with the problem's controller, sample time and delays
+(:func:`qdesign.sim.sampled.build_loop`), and the closed loop's spectral radius is recorded
+in ``info["sampled_loop"]``. A radius at or above 1 makes the design
+:data:`qdesign.result.LOOP_UNSTABLE`, with the radius in its reason: a Q that would
+destabilise the user's loop is found here, not by a diverging simulation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+from .errors import ProblemError
+from .result import LOOP_UNSTABLE, SOLUTION_PRESENT
+from .sim.controllers import make_controller
+from .sim.sampled import build_loop
+
+__all__ = ["sampled_loop_check", "checked", "checks_loop"]
+
+
+def sampled_loop_check(problem, design) -> dict:
+    """The spectral radius of the problem's sampled loop with and without the design's DOB.
+
+    Returns
+    -------
+    dict
+        ``checked`` (bool), ``reason`` when not checked; else ``dt_s``, ``delay_samples``,
+        ``dob_delay_samples``, ``dob_filters`` (how the filters were made),
+        ``spectral_radius`` (with the DOB), ``spectral_radius_without_dob``, ``stable`` and
+        ``plants`` (the radius on each ``[[plants]]`` entry, the DOB on P_n).
+    """
+    if problem.controller is None:
+        return {"checked": False, "reason": "the problem has no [controller]: there is no "
+                                            "sampled loop to close"}
+    T = design.dt or problem.dt_s
+    try:
+        dob = design.discretize(T, problem=problem)
+        with_dob = make_controller("C+dobc", problem, T, Q=dob)
+    except ProblemError as exc:
+        return {"checked": False, "reason": f"the DOB cannot run at dt = {T:g} s: "
+                                            f"{' '.join(str(exc).split())}", "stable": False}
+    without = make_controller("C", problem, T)
+    rho = build_loop(problem, with_dob, dt=T).spectral_radius()
+    rho0 = build_loop(problem, without, dt=T).spectral_radius()
+    plants = {name: build_loop(problem, with_dob, plant=Pi, plant_name=name, dt=T)
+              .spectral_radius() for name, Pi, _ in problem.plants}
+    return {"checked": True, "dt_s": T, "dt_is_default": problem.dt_is_default and
+            design.dt is None, "delay_samples": problem.loop.delay_samples,
+            "dob_delay_samples": dob.info.get("dob_delay_samples", 0),
+            "dob_filters": dob.method, "spectral_radius": rho,
+            "spectral_radius_without_dob": rho0, "stable": bool(rho < 1.0),
+            "plants": plants, "model": "the linear plant P_n" + (
+                " (the [pod] model's nonlinear loop is judged by simulate and compare)"
+                if problem.pod is not None else "")}
+
+
+def checked(problem, design):
+    """``design`` with ``info["sampled_loop"]``; ``loop_unstable`` when its loop is unstable."""
+    if design.Q is None:
+        return design
+    rec = sampled_loop_check(problem, design)
+    info = {**design.info, "sampled_loop": rec}
+    status = design.status
+    if rec.get("checked") and not rec["stable"] and status in SOLUTION_PRESENT:
+        status = LOOP_UNSTABLE
+        info["status_reason"] = (
+            f"the DOB destabilises the problem's sampled loop ({problem.controller_name}, dt "
+            f"= {rec['dt_s']:g} s, {rec['delay_samples']} samples of delay): closed-loop "
+            f"spectral radius {rec['spectral_radius']:.6g} >= 1 (without the DOB "
+            f"{rec['spectral_radius_without_dob']:.6g})")
+    elif not rec.get("checked") and rec.get("stable") is False and status in SOLUTION_PRESENT:
+        status = LOOP_UNSTABLE
+        info["status_reason"] = rec["reason"]
+    return dataclasses.replace(design, status=status, info=info)
+
+
+def checks_loop(route):
+    """Decorator of a route's entry: its Design comes back checked in the sampled loop."""
+    @functools.wraps(route)
+    def wrapper(problem, *args, **kwargs):
+        return checked(problem, route(problem, *args, **kwargs))
+
+    return wrapper
