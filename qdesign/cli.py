@@ -82,12 +82,18 @@ def _add_design_args(d) -> None:
     from .costs import hardable_keys
 
     d.add_argument("problem", help="'paper' or the path of a problem TOML file")
-    d.add_argument("--method", choices=METHODS, default="hinf",
-                   help="design route: hinf (the paper's eq. (36) via hinfsyn), socp (convex), "
-                        "nehari (the exact eq. (35) optimum, rolled off)")
-    d.add_argument("--basis", choices=BASES, default=None, help="socp: basis for Q")
+    d.add_argument("--method", choices=METHODS, default=None,
+                   help="design route: socp (convex, the default: it imposes every condition "
+                        "a problem states and designs in z at the problem's sample time), "
+                        "hinf (the paper's eq. (36) via hinfsyn), nehari (the exact eq. (35) "
+                        "optimum, rolled off)")
+    d.add_argument("--basis", choices=BASES, default=None,
+                   help="socp: basis for Q (default laguerre in z, poles continuous)")
     d.add_argument("--dt", type=_sample_time, default=None, metavar="SECONDS",
-                   help="socp: sample time of a discrete design (fir, laguerre, kautz)")
+                   help="socp: design Q_d in z at this sample time (default: the problem's "
+                        "[loop] dt_s when it states one)")
+    d.add_argument("--continuous", action="store_true",
+                   help="socp: a continuous Q even when the problem has a sample time")
     d.add_argument("--formulation", choices=FORMULATIONS, default=None,
                    help="socp: eq35 (stacked cost), separate (eqs. 29, 34), closed_loop "
                         "(27, 31), pointwise (27 with the bound of eq. 32)")
@@ -127,8 +133,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "with and without the DOB; all four for a [pod] problem)")
     m.add_argument("--freq-hz", action="append", type=_freq_hz, default=None, metavar="F",
                    help="disturbance frequency in Hz (repeatable; default: [disturbance])")
-    m.add_argument("--q-method", choices=METHODS, default="hinf",
-                   help="route that designs the DOB's Q")
+    m.add_argument("--q-method", choices=METHODS, default="socp",
+                   help="route that designs the DOB's Q (default socp: in z at the problem's "
+                        "sample time)")
     m.add_argument("--friction", choices=["lugre", "stribeck", "viscous", "off"], default=None,
                    help="[pod] problems: friction model")
     m.add_argument("--extra-delay-samples", type=_int_in(0, 1000), default=None, metavar="N",
@@ -145,8 +152,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Monte Carlo samples per design (default: [monte_carlo])")
     c.add_argument("--no-sim", action="store_true", help="skip the time-domain simulation")
     c.add_argument("--seed", type=_int_in(0, 2**31 - 1), default=None)
-    c.add_argument("--jobs", type=_int_in(1, 64), default=2,
-                   help="processes for the independent designs and simulations")
+    c.add_argument("--strict", action="store_true",
+                   help="exit 1 when any design has no admissible Q (default: exit 0 once the "
+                        "comparison is made and written, each design's status in its row)")
+    c.add_argument("--jobs", type=_int_in(1, 64), default=None,
+                   help="processes for the independent designs and simulations (default: "
+                        "QDESIGN_JOBS, else the cores, at most 4; 1: no worker processes)")
 
     r = sub.add_parser("repro", help="regenerate paper_repro/REPORT.md and its figures")
     r.add_argument("--out", type=Path, default=Path("paper_repro"), metavar="DIR",
@@ -154,8 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("export", help="discrete filters of a design: JSON, C99 and numpy")
     e.add_argument("design", type=Path, help="a design JSON (qdesign design --json)")
-    e.add_argument("--dt", type=_sample_time, required=True, metavar="SECONDS",
-                   help="sample time of the loop the filters run in")
+    e.add_argument("--dt", type=_sample_time, default=None, metavar="SECONDS",
+                   help="sample time of the loop the filters run in (default: the design's "
+                        "own for a Q designed in z, else the problem's [loop] dt_s)")
     e.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     e.add_argument("--method", choices=["auto", "exact", "separate"], default=None,
                    help="DOB filters: exact (Q_d P_nd^-1, the simulator's), separate "
@@ -166,8 +178,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="refuse when the re-certified eq. (35) of the implemented Q_d grows "
                         "by more than this (default 0.05)")
     e.add_argument("--force", action="store_true",
-                   help="write even when the degradation is above the limit (an unstable "
-                        "Q_d P_n^-1 is refused all the same)")
+                   help="write a continuous design even when the degradation is above the "
+                        "limit (a filter that fails its own check, breaks a condition of the "
+                        "problem or destabilises its sampled loop is refused all the same)")
 
     b = sub.add_parser("bound", help="certified lower bound of eq. (35) for a problem")
     b.add_argument("problem", help="'paper' or the path of a problem TOML file")
@@ -208,11 +221,12 @@ def _check_problem(spec, order=None, what: str = "--order") -> None:
 def _design_kwargs(args):
     """The keyword arguments of the chosen route, refusing flags of another route."""
     own = {"hinf": {"rho", "order", "timeout_s"},
-           "socp": {"basis", "dt", "formulation", "hard", "q0", "grid_points", "order",
-                    "max_order", "gap"},
+           "socp": {"basis", "dt", "continuous", "formulation", "hard", "q0", "grid_points",
+                    "order", "max_order", "gap"},
            "nehari": set()}[args.method]
     flags = {"rho": args.rho, "order": args.order, "timeout_s": args.timeout_s,
-             "basis": args.basis, "dt": args.dt, "formulation": args.formulation,
+             "basis": args.basis, "dt": args.dt, "continuous": args.continuous or None,
+             "formulation": args.formulation,
              "hard": args.hard or None, "q0": args.q0 or None, "grid_points": args.grid_points,
              "max_order": args.max_order, "gap": args.gap}
     for k, v in flags.items():
@@ -229,6 +243,8 @@ def _design_kwargs(args):
 
 def _cmd_design(args) -> int:
     _check_outputs(args)
+    default_route = args.method is None
+    args.method = args.method or "socp"
     kwargs = _design_kwargs(args)
     _check_problem(args.problem, kwargs.get("order") if args.method == "hinf" else None)
     from .io import write_json
@@ -237,6 +253,10 @@ def _cmd_design(args) -> int:
     from .routes import design
 
     problem = load_problem(args.problem)
+    if default_route:
+        print("route: socp (the default: it imposes every condition the problem states and "
+              "designs Q_d in z at the problem's sample time; the paper's hinfsyn route is "
+              "--method hinf)")
     d = design(problem, args.method, **kwargs)
     print(d)
     if d.status not in SOLUTION_PRESENT:

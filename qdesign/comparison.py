@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .costs import table_columns
-from .errors import ProblemError, QDesignError
+from .errors import ProblemError, QDesignError, SimulationDiverged
 from .lti import freqresp, ss_response
 from .result import SOLUTION_PRESENT
 
@@ -32,6 +32,8 @@ __all__ = ["compare", "Comparison", "variants", "noise_measures", "measured_loop
 def variants(problem) -> list:
     """``(label, method, kwargs)`` of the designs compared on this problem."""
     out = [("hinf", "hinf", {}), ("socp", "socp", {}), ("nehari", "nehari", {})]
+    if problem.loop.dt_s is not None:  # the socp default designs in z; its continuous twin
+        out.insert(2, ("socp-continuous", "socp", {"continuous": True}))
     closed = problem.L is not None and {"W_P", "W_M"} <= set(problem.weights)
     if closed:
         # eqs. (27)/(31) directly: minimise eq. (27) with eq. (31) held, and eq. (35) with
@@ -122,6 +124,9 @@ class Comparison:
                      + f" {r['order']:5d} {r['solve_time_s']:7.3f}")
             if r["status"] not in SOLUTION_PRESENT:
                 line += f"  {r['status']}"
+                loop = r.get("sampled_loop") or {}
+                if r["status"] == "loop_unstable" and loop.get("spectral_radius") is not None:
+                    line += f" (sampled-loop spectral radius {loop['spectral_radius']:.4g})"
             lines.append(line)
         if closed:
             b = self.baseline
@@ -258,6 +263,8 @@ def _row(problem, label, d, bound):
             "suppression_db": {}, "linear_suppression_db": {}, "dob_rejection_db": {},
             "noise": {}, "measured_loops": {}, "closed_loop": problem.controller is not None,
             "order": d.order, "relative_degree": d.relative_degree,
+            "dt_s": d.dt, "sampled_loop": d.info.get("sampled_loop"),
+            "implemented": d.info.get("implemented"),
             "solve_time_s": d.solve_time_s,
             "status_reason": d.info.get("status_reason") or d.info.get("error")}
 
@@ -278,7 +285,7 @@ def _measure(problem, d, row, ctx):
     eq31 = d.constraints.get("eq31")
     row["rs_margin"] = 1.0 / eq31 if eq31 else None
     try:
-        c = ctx["make"]("C+dobc", d.Q)
+        c = ctx["make"]("C+dobc", d)
     except ProblemError as exc:  # e.g. sampling zeros outside the unit circle at this dt
         row["notes"] = [f"the DOB cannot run at dt = {problem.dt_s:g} s: {exc}"]
         return None
@@ -288,7 +295,13 @@ def _measure(problem, d, row, ctx):
     row["noise"] = noise_measures(problem, c, d.Q, ctx["sensor"])
     if not ctx["simulate"]:
         return None
-    runs = ctx["run"](c)
+    try:
+        runs = ctx["run"](c)
+    except SimulationDiverged as exc:  # a row that says so; the other designs go on
+        row["simulation"] = {"diverged": True, "t_s": exc.t_s, "message": " ".join(
+            str(exc).split())}
+        row["notes"] = [*row.get("notes", []), row["simulation"]["message"]]
+        return None
     row["suppression_db"] = ctx["summarize"](runs)
     return runs
 
@@ -347,7 +360,7 @@ def _baseline(problem, ctx):
 
 
 def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
-            seed: int | None = None, progress=None) -> Comparison:
+            seed: int | None = None, progress=None, jobs: int | None = None) -> Comparison:
     """Design by every route, certify, and measure side by side.
 
     Parameters
@@ -359,6 +372,9 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
         Override ``[monte_carlo]``.
     progress : callable, optional
         Called with one line of text per step (the CLI prints them).
+    jobs : int, optional
+        Worker processes (default ``QDESIGN_JOBS``, else the cores, at most 4); 1 runs
+        everything in this process.
 
     Returns
     -------
@@ -398,7 +414,7 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
                 _variant(problem, todo, i, bound, ctx)
 
         done, baseline, base_runs = {}, {}, None
-        for j, out in fork_map(run_piece, len(pieces)):
+        for j, out in fork_map(run_piece, len(pieces), jobs):
             i = pieces[j]
             if i is None:
                 baseline, base_runs = out
@@ -475,7 +491,7 @@ def run_compare_command(problem, args) -> int:
         print(msg, file=sys.stderr, flush=True)
 
     result = compare(problem, simulate=not args.no_sim, mc_samples=args.mc_samples,
-                     seed=args.seed, progress=say)
+                     seed=args.seed, progress=say, jobs=args.jobs)
     print(result.table())
     for note in result.notes:
         print(f"note: {note}")
@@ -492,7 +508,9 @@ def run_compare_command(problem, args) -> int:
     for path in written:
         print(f"wrote {path}")
     if result.failed:
-        print(f"qdesign: {len(result.failed)} design(s) failed: {', '.join(result.failed)}",
-              file=sys.stderr)
-        return 1
+        print(f"qdesign: {len(result.failed)} design(s) without an admissible Q: "
+              + ", ".join(f"{r['method']} ({r['status']})" for r in result.rows
+                          if r["method"] in result.failed), file=sys.stderr)
+        if getattr(args, "strict", False):
+            return 1
     return 0

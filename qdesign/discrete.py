@@ -30,7 +30,7 @@ import control as ct
 import numpy as np
 
 from .errors import ProblemError
-from .lti import dc_gain, zeros
+from .lti import dc_gain, pair_roots, zeros
 
 __all__ = ["METHOD", "METHOD_SEPARATE", "METHOD_LOOP", "DiscreteDOB", "discretize",
            "dob_filters", "estimator", "sampled_plant", "sos_of", "sos_system", "sos_response",
@@ -322,7 +322,10 @@ def sos_of(sys) -> np.ndarray:
         if near:
             p.pop(near[0])
             zz.remove(zero)
-    p, zz = np.array(p, complex), np.array(zz, complex)
+    # exact conjugates: roots from an eigen-solver pair only to rounding, and zpk2sos fails
+    # ("no matching conjugate") on a pair it does not recognise
+    p = np.concatenate(pair_roots(p)) if p else np.zeros(0, complex)
+    zz = np.concatenate(pair_roots(zz)) if zz else np.zeros(0, complex)
     r = p.size - zz.size
     k = float(sys.D[0, 0]) if r == 0 else float(
         (sys.C @ np.linalg.matrix_power(sys.A, r - 1) @ sys.B)[0, 0])
@@ -354,8 +357,9 @@ def sos_response(sos: np.ndarray, z) -> np.ndarray:
     z = np.asarray(z, complex)
     zi = 1.0 / z
     h = np.ones_like(z)
-    for b0, b1, b2, a0, a1, a2 in np.asarray(sos, float):
-        h = h * (b0 + b1 * zi + b2 * zi * zi) / (a0 + a1 * zi + a2 * zi * zi)
+    with np.errstate(divide="ignore", invalid="ignore"):  # a pole on the circle: inf, said so
+        for b0, b1, b2, a0, a1, a2 in np.asarray(sos, float):
+            h = h * (b0 + b1 * zi + b2 * zi * zi) / (a0 + a1 * zi + a2 * zi * zi)
     return h
 
 

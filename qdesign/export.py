@@ -95,6 +95,7 @@ def _checks(design, dob, sos, dt, precision) -> dict:
         radius = [float(np.max(np.abs(p), initial=0.0)) for p in _section_poles(s)]
         out[f"{name}_max_section_pole_radius"] = max(radius)
         out[f"{name}_sections_stable"] = bool(max(radius) < 1.0)
+        out[f"{name}_coefficients_finite"] = bool(np.all(np.isfinite(s)))
     z = np.exp(1j * np.linspace(1e-6, np.pi, 4000))
     ref_q = np.asarray(dob.Q_d(z)).ravel()
     ref_f = np.asarray(dob.Q_Pn_inv(z)).ravel()
@@ -109,53 +110,151 @@ def _checks(design, dob, sos, dt, precision) -> dict:
     return out
 
 
-def export_design(design, dt: float, out_dir=None, *, float32: bool = False,
+# the cascades must reproduce the state-space filters to this (relative, on the unit circle):
+# float64 sections of a design in z leave ~1e-13, those of a sampled continuous Q with poles
+# far beyond Nyquist ~1e-6; float32 ~1e-5 on well-placed sections. (What ships is certified
+# from the cascade's own coefficients all the same; this catches a broken factorisation.)
+RESPONSE_RTOL = {"float64": 1e-5, "float32": 1e-2}
+# a design in z exports unchanged: its re-certified costs may move by rounding only
+UNCHANGED_RTOL = 1e-6
+
+
+def _refuse_bad_sections(checks, dt, precision) -> None:
+    """No filter that fails its own check is written, ``force`` or not."""
+    for name in ("Q", "Q_Pn_inv"):
+        if not checks[f"{name}_coefficients_finite"]:
+            raise ProblemError(f"{name}: a section coefficient is not finite in {precision} at "
+                               f"dt = {dt:g} s; nothing written")
+        if not checks[f"{name}_sections_stable"]:
+            raise ProblemError(f"{name} has a section with a pole on or outside the unit "
+                               f"circle after rounding to {precision} (radius "
+                               f"{checks[f'{name}_max_section_pole_radius']:.12g}) at dt = "
+                               f"{dt:g} s; nothing written")
+        err = checks[f"{name}_response_max_rel_error"]
+        if not err <= RESPONSE_RTOL[precision]:
+            raise ProblemError(f"{name}: the second-order sections reproduce the filter only to "
+                               f"{err:.2g} (relative) in {precision}, above "
+                               f"{RESPONSE_RTOL[precision]:g}; nothing written"
+                               + (" (try float64)" if precision == "float32" else ""))
+
+
+def _sampled_loop_radius(problem, sos, dt) -> float | None:
+    """Spectral radius of the problem's sampled loop with the DOB built from the cascades."""
+    if problem.controller is None:
+        return None
+    from .discrete import DiscreteDOB, sos_system
+    from .sim.controllers import make_controller
+    from .sim.sampled import build_loop
+
+    dob = DiscreteDOB(dt, "sos", sos_system(sos["Q"], dt), sos_system(sos["Q_Pn_inv"], dt))
+    return build_loop(problem, make_controller("C+dobc", problem, dt, Q=dob),
+                      dt=dt).spectral_radius()
+
+
+def export_design(design, dt: float | None = None, out_dir=None, *, float32: bool = False,
                   max_degradation: float = DEFAULT_MAX_DEGRADATION, force: bool = False,
                   method: str | None = None) -> Export:
     """Discretise, re-certify and (with ``out_dir``) write the DOB filters of ``design``.
 
+    Parameters
+    ----------
+    design : Design
+    dt : float, optional
+        Sample time (s). Default: the design's own (a Q designed in z runs only there), else
+        the problem's ``[loop] dt_s``.
+    out_dir : path, optional
+        Where to write; nothing is written without it.
+    float32 : bool
+        Single-precision coefficients (re-certified after rounding).
+    max_degradation : float
+        A continuous design is refused when the implemented ``Q_d`` raises a cost by more
+        than this (relative), unless ``force``.
+    force : bool
+        Write a continuous design above ``max_degradation`` all the same. It never writes a
+        filter that fails its own check, breaks a condition of the problem or destabilises
+        the problem's sampled loop.
+    method : str, optional
+        DOB filters of a continuous Q: ``exact``, ``separate`` or ``auto``.
+
     Raises
     ------
     ProblemError
-        If ``Q_d P_nd^-1`` is unstable at ``dt`` (sampling zeros outside the unit circle), a
-        section is unstable after rounding, or a cost degrades by more than
-        ``max_degradation`` without ``force``; nothing is written then.
+        Without a sample time; if a section is unstable or not finite after rounding, the
+        cascades miss the state-space filters, a condition of the problem (``rs:<name>``,
+        ``rs:W_T``) is above 1 on the implemented ``Q_d``, the sampled loop with the exported
+        filters is unstable, a design in z changes a certified cost beyond rounding, or a
+        cost degrades by more than ``max_degradation`` without ``force``; nothing is written
+        then.
     """
-    from .bound_discrete import certify_discrete
+    from .costs import costs_for
     from .discrete import sos_of, sos_system
     from .options import check_positive
+    from .verify import certify
 
-    dt = check_positive(dt, "dt", upper=10.0)
     max_degradation = check_positive(max_degradation, "max_degradation")
     if design.Q is None:
         raise ProblemError(f"the design holds no Q (status {design.status})")
     problem = design.problem_object()
+    if dt is None:
+        dt = design.dt or problem.loop.dt_s
+        if dt is None:
+            raise ProblemError("the design is continuous and its problem states no [loop] "
+                               "dt_s: give --dt SECONDS")
+    dt = check_positive(dt, "dt", upper=10.0)
     dob = design.discretize(dt, problem=problem, method=method)
     precision = "float32" if float32 else "float64"
     sos = {"Q": _round(sos_of(dob.Q_d), float32), "Q_Pn_inv": _round(sos_of(dob.Q_Pn_inv),
                                                                       float32)}
     checks = _checks(design, dob, sos, dt, precision)
-    for name in sos:
-        if not checks[f"{name}_sections_stable"]:
-            raise ProblemError(f"{name} has a section with a pole on or outside the unit "
-                               f"circle after rounding to {precision} (radius "
-                               f"{checks[f'{name}_max_section_pole_radius']:.12g}) at dt = "
-                               f"{dt:g} s")
+    _refuse_bad_sections(checks, dt, precision)
     Qi = sos_system(sos["Q"], dt)
-    certs = certify_discrete(problem, Qi, list(EXPORTED_COSTS), problem.options.certify,
-                             sections=sos["Q"])
-    cont = {k: design.constraints.get(k) for k in EXPORTED_COSTS}
-    disc = {k: certs[k].norm for k in EXPORTED_COSTS}
-    change = {k: (disc[k] / cont[k] - 1.0) if cont[k] else None for k in EXPORTED_COSTS}
-    costs = {"continuous": cont, "discrete": disc, "change": change,
-             "discrete_method": {k: certs[k].method for k in EXPORTED_COSTS},
-             "max_degradation": max_degradation}
-    worst = "eq35"  # the objective; the parts' changes are reported beside it
-    if change[worst] is not None and change[worst] > max_degradation and not force:
-        raise ProblemError(f"refused: at dt = {dt:g} s eq. (35) of the implemented Q_d is "
-                           f"{disc[worst]:.6g} against {cont[worst]:.6g} continuous "
-                           f"({change[worst]:+.2%}, more than the limit {max_degradation:g}); "
-                           "lower dt, or pass --force")
+    costs_all = costs_for(problem)
+    certs = certify(problem, Qi, sections=sos["Q"], options=problem.options.certify)
+    keys = [k for k in certs if k in design.constraints or costs_all[k].condition]
+    cont = {k: design.constraints.get(k) for k in keys}
+    disc = {k: certs[k].norm for k in keys}
+    change = {k: (disc[k] / cont[k] - 1.0) if cont[k] else None for k in keys}
+    peak_hz = {k: (certs[k].peak_omega_rad_s / (2 * np.pi) if certs[k].peak_omega_rad_s
+                   else None) for k in keys}
+    in_z = design.dt is not None
+    costs = {"design": cont, "implemented": disc, "change": change,
+             "implemented_method": {k: certs[k].method for k in keys},
+             "peak_hz": peak_hz, "max_degradation": max_degradation,
+             "designed_in_z": in_z,
+             # the names of 0.1, for one release
+             "continuous": cont, "discrete": disc,
+             "discrete_method": {k: certs[k].method for k in keys}}
+    broken = [k for k in keys if costs_all[k].condition and disc[k] is not None and disc[k] > 1]
+    if broken:
+        raise ProblemError("refused: the implemented Q_d breaks the problem's condition "
+                           + ", ".join(f"{k} = {disc[k]:.6g} > 1 at {peak_hz[k]:.4g} Hz"
+                                       for k in broken)
+                           + f" at dt = {dt:g} s; design it at this dt (qdesign design P, "
+                             "which designs in z at the problem's [loop] dt_s)")
+    rho = _sampled_loop_radius(problem, sos, dt)
+    checks["sampled_loop_spectral_radius"] = rho
+    if rho is not None and not rho < 1.0:
+        raise ProblemError(f"refused: with the exported filters the problem's sampled loop "
+                           f"({problem.controller_name}, dt = {dt:g} s, "
+                           f"{problem.loop.delay_samples} samples of delay) has spectral radius "
+                           f"{rho:.6g} >= 1; design it at this dt (qdesign design P)")
+    if in_z:
+        moved = [k for k in keys if change[k] is not None and abs(change[k]) > UNCHANGED_RTOL
+                 and not float32]
+        if moved:
+            raise ProblemError("the exported cascades change the design's certified costs ("
+                               + ", ".join(f"{k} {change[k]:+.2e}" for k in moved)
+                               + "); nothing written")
+    else:
+        worse = [k for k in EXPORTED_COSTS if k in change and change[k] is not None
+                 and change[k] > max_degradation]
+        if worse and not force:
+            k = "eq35" if "eq35" in worse else worse[0]
+            raise ProblemError(
+                f"refused: at dt = {dt:g} s the sampled continuous Q raises {k} to "
+                f"{disc[k]:.6g} against {cont[k]:.6g} ({change[k]:+.2%} at "
+                f"{peak_hz[k]:.4g} Hz, above the limit {max_degradation:g}); design it at this "
+                f"dt instead (qdesign design P without --continuous), or pass --force")
     taps = None
     if design.info.get("basis") == "fir":
         taps = [float(x) for x in _impulse(dob.Q_d, dob.Q_d.nstates + 1)]
@@ -358,7 +457,7 @@ def _write(res: Export, out: Path) -> Export:
 
 
 def run_export_command(args) -> int:
-    """``qdesign export DESIGN.json --dt S --out DIR``: the table of costs moved, the files."""
+    """``qdesign export DESIGN.json [--dt S] --out DIR``: the table of costs moved, the files."""
     from .result import Design
 
     design = Design.from_json(args.design)
@@ -369,15 +468,23 @@ def run_export_command(args) -> int:
     print(f"{design.method} design on '{design.problem}' (order {design.order}) at dt = "
           f"{res.dt:g} s, {res.precision}: Q in {res.sos['Q'].shape[0]} sections, "
           f"Q P_n^-1 in {res.sos['Q_Pn_inv'].shape[0]}")
-    print(f"{'cost':6s} {'continuous':>12s} {'discrete (bound)':>17s} {'change':>9s}")
-    for k in EXPORTED_COSTS:
-        c, d, ch = res.costs["continuous"][k], res.costs["discrete"][k], res.costs["change"][k]
-        print(f"{k:6s} {c:12.6g} {d:17.6g} {ch:+9.2%}")
+    kind = "designed in z" if res.costs["designed_in_z"] else "continuous"
+    print(f"{'cost':12s} {'design (' + kind + ')':>26s} {'implemented (bound)':>20s} "
+          f"{'change':>10s}")
+    for k, c in res.costs["design"].items():
+        d, ch = res.costs["implemented"][k], res.costs["change"][k]
+        cs = f"{c:.6g}" if c is not None else "-"
+        ds = f"{d:.6g}" if d is not None else "-"
+        chs = f"{ch:+.2e}" if ch is not None else "-"
+        print(f"{k:12s} {cs:>26s} {ds:>20s} {chs:>10s}")
     ck = res.checks
     print(f"Q_d(1) = {ck['Q_d_dc_gain']:.6g} (design Q(0) = {ck['Q_dc_gain_design']:.6g}); "
           f"sections stable: Q {ck['Q_sections_stable']}, Q_Pn_inv "
           f"{ck['Q_Pn_inv_sections_stable']}; SOS vs state space: "
           f"{ck['Q_response_max_rel_error']:.1e}, {ck['Q_Pn_inv_response_max_rel_error']:.1e}")
+    if ck.get("sampled_loop_spectral_radius") is not None:
+        print(f"sampled loop with the exported filters: spectral radius "
+              f"{ck['sampled_loop_spectral_radius']:.6g} (stable)")
     for path in res.written:
         print(f"wrote {path}")
     return 0

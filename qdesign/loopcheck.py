@@ -18,6 +18,7 @@ from .errors import ProblemError
 from .result import LOOP_UNSTABLE, SOLUTION_PRESENT
 from .sim.controllers import make_controller
 from .sim.sampled import build_loop
+from .verify import certify
 
 __all__ = ["sampled_loop_check", "checked", "checks_loop"]
 
@@ -58,12 +59,44 @@ def sampled_loop_check(problem, design) -> dict:
                 if problem.pod is not None else "")}
 
 
+def implemented_costs(problem, design, dt: float) -> dict:
+    """How a continuous Q reaches a sampled loop, and the certified costs of what runs there.
+
+    The Q-path filter ``Q_d`` of :meth:`qdesign.Design.discretize` is certified by the
+    rigorous discrete bound against the continuous weights up to Nyquist, beside the
+    design's own (continuous) values.
+    """
+    dob = design.discretize(dt, problem=problem)
+    certs = certify(problem, dob.Q_d, options=problem.options.certify)
+    costs = {k: c.norm for k, c in certs.items()}
+    change = {k: (v / design.constraints[k] - 1.0) if design.constraints.get(k) else None
+              for k, v in costs.items()}
+    return {"dt_s": dt, "how": dob.method, "costs": costs, "change": change,
+            "methods": {k: c.method for k, c in certs.items()},
+            "certified": all(c.certified for c in certs.values())}
+
+
 def checked(problem, design):
-    """``design`` with ``info["sampled_loop"]``; ``loop_unstable`` when its loop is unstable."""
+    """``design`` with ``info["sampled_loop"]``; ``loop_unstable`` when its loop is unstable.
+
+    A continuous Q on a problem that states its sample time also gets
+    ``info["implemented"]`` (:func:`implemented_costs`) and a note saying what it costs there.
+    """
     if design.Q is None:
         return design
     rec = sampled_loop_check(problem, design)
     info = {**design.info, "sampled_loop": rec}
+    if design.dt is None and problem.loop.dt_s is not None:
+        try:
+            imp = implemented_costs(problem, design, problem.loop.dt_s)
+        except ProblemError as exc:
+            imp = {"dt_s": problem.loop.dt_s, "error": " ".join(str(exc).split())}
+        info["implemented"] = imp
+        if "costs" in imp and "eq35" in imp["costs"] and imp["change"].get("eq35") is not None:
+            info["notes"] = [*info.get("notes", []), (
+                f"a continuous Q: it runs sampled at dt = {imp['dt_s']:g} s ({imp['how']}), "
+                f"where eq35 is {imp['costs']['eq35']:.6g} (certified bound, "
+                f"{imp['change']['eq35']:+.2%}); the socp route designs Q_d in z for this loop")]
     status = design.status
     if rec.get("checked") and not rec["stable"] and status in SOLUTION_PRESENT:
         status = LOOP_UNSTABLE

@@ -41,14 +41,14 @@ def in_worker() -> bool:
     return bool(_STATE.get("worker"))
 
 
-def fork_map(fn, n: int):
+def fork_map(fn, n: int, workers: int | None = None):
     """Yield ``(i, fn(i))`` for ``i`` in ``range(n)``, in the order they finish.
 
     ``fn`` runs in forked workers (see the module docstring) and its results must pickle; an
     exception in a worker is raised here. With fork unavailable or one job, in this process
-    and in order.
+    and in order. ``workers`` (default :func:`jobs`) caps the processes.
     """
-    workers = min(jobs(), n)
+    workers = min(jobs() if workers is None else max(1, int(workers)), n)
     if workers < 2 or sys.platform != "linux":
         for i in range(n):
             yield i, fn(i)

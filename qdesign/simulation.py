@@ -105,8 +105,8 @@ def _simulate_pod(problem, args, names, freqs, q):
         P = P.with_(friction=dataclasses.replace(P.friction, model=args.friction))
     for n in names:
         _pod_stability(problem, P, make_controller(n, problem, P.sample_time_s,
-                                                   Q=q.Q if q else None))
-    runs = run_controllers(problem, P, names, freqs, Q=q.Q if q else None, seed=args.seed)
+                                                   Q=q if q else None))
+    runs = run_controllers(problem, P, names, freqs, Q=q if q else None, seed=args.seed)
     print(f"{'controller':16s} {'freq (Hz)':>9s} {'suppression (dB)':>17s} {'linear (dB)':>12s} "
           f"{'rms (deg/s)':>12s} {'peak (deg/s)':>13s}")
     for r, pred in runs:
@@ -123,12 +123,17 @@ def _simulate_generic(problem, args, names, freqs, q):
     from .sim.controllers import make_controller
 
     plants = [("nominal", None)] + [(n, P_i) for n, P_i, _ in problem.plants]
-    runs = []
+    runs, diverged = [], []
     for n in names:
-        c = make_controller(n, problem, problem.dt_s, Q=q.Q if q else None)
+        c = make_controller(n, problem, problem.dt_s, Q=q if q else None)
         for pname, P_i in plants:
-            runs += generic_runs(problem, c, freqs, plant=P_i, plant_name=pname,
-                                 extra_delay_samples=args.extra_delay_samples, seed=args.seed)
+            try:
+                runs += generic_runs(problem, c, freqs, plant=P_i, plant_name=pname,
+                                     extra_delay_samples=args.extra_delay_samples,
+                                     seed=args.seed)
+            except SimulationDiverged as exc:  # a row that says so; the other loops go on
+                diverged.append({"controller": c.name, "plant": pname, "t_s": exc.t_s,
+                                 "message": " ".join(str(exc).split())})
     print(f"{'controller':14s} {'plant':10s} {'disturbance':22s} {'simulated':>11s} "
           f"{'linear':>11s} {'rms':>10s} {'peak':>10s}")
     for r in runs:
@@ -136,20 +141,22 @@ def _simulate_generic(problem, args, names, freqs, q):
         print(f"{r.controller:14s} {r.plant:10s} {r.disturbance.label:22s} "
               f"{r.value:8.3f}{unit or '   '} {r.predicted:8.3f}{unit or '   '} "
               f"{r.rms:10.4g} {r.peak:10.4g}")
+    for dv in diverged:
+        print(f"{dv['controller']:14s} {dv['plant']:10s} diverged: {dv['message']}")
     print("simulated = gain of the output at the samples over the disturbance (sinusoid, dB) "
           "or its final value over the step; linear = the sampled-data prediction")
     payload = {"model": "sampled-data loop", "dt_s": problem.dt_s,
                "dt_default": problem.dt_is_default,
                "delay_samples": problem.loop.delay_samples if args.extra_delay_samples is None
                else problem.loop.computation_delay_samples + args.extra_delay_samples,
-               "runs": [r.summary() for r in runs]}
+               "runs": [r.summary() for r in runs], "diverged": diverged}
     return payload, runs, None
 
 
 def run_simulate_command(problem, args) -> int:
     """``qdesign simulate``: every input checked first, then the design, then the runs."""
     from .io import write_json
-    from .result import clean
+    from .result import SOLUTION_PRESENT, clean
     from .sim.runs import design_q_for_dob
 
     names = _controllers(problem, args.controller)
@@ -158,13 +165,22 @@ def run_simulate_command(problem, args) -> int:
     freqs = list(args.freq_hz or problem.disturbance_freqs_hz)
     _check_frequencies(problem, freqs, problem.dt_s)
     q = design_q_for_dob(problem, args.q_method) if "C+dobc" in names else None
+    skipped = {}
+    if q is not None and q.status not in SOLUTION_PRESENT:  # its loop is unstable: say so
+        skipped = {n: q.info.get("status_reason", q.status) for n in names if n == "C+dobc"}
+        names = [n for n in names if n != "C+dobc"]
+        for why in skipped.values():
+            print(f"{problem.controller_name}+dobc ({args.q_method} Q): not simulated: {why}")
     if problem.pod is not None:
         payload, runs, P = _simulate_pod(problem, args, names, freqs, q)
     else:
         payload, runs, P = _simulate_generic(problem, args, names, freqs, q)
-    payload["q"] = None if q is None else {"method": q.method, "verified_gamma":
-                                          q.verified_gamma, "order": q.order,
-                                          "certified": q.certified}
+    payload["q"] = None if q is None else {"method": q.method, "status": q.status,
+                                          "verified_gamma": q.verified_gamma,
+                                          "order": q.order, "certified": q.certified,
+                                          "dt_s": q.dt,
+                                          "sampled_loop": q.info.get("sampled_loop")}
+    payload["not_simulated"] = skipped
     if args.plot is not None:
         from .plots import simulate_figures
 

@@ -324,8 +324,8 @@ def _data_certificate(problem, Q, cost) -> Certificate:
                        max_pole_real(Q), note)
 
 
-def certify(problem, Q, keys=None, *, options: CertifyOptions | None = None
-            ) -> dict[str, Certificate]:
+def certify(problem, Q, keys=None, *, options: CertifyOptions | None = None,
+            sections=None) -> dict[str, Certificate]:
     """Certify every cost of ``Q`` the problem defines (stability first).
 
     Parameters
@@ -338,6 +338,9 @@ def certify(problem, Q, keys=None, *, options: CertifyOptions | None = None
         certificate of its own).
     options : CertifyOptions, optional
         Default: the problem's ``[design.certify]``.
+    sections : numpy.ndarray, optional
+        Second-order sections of the same discrete Q: the bound evaluates the cascade from its
+        own coefficients, as it is implemented (:mod:`qdesign.export`).
 
     Returns
     -------
@@ -357,7 +360,8 @@ def certify(problem, Q, keys=None, *, options: CertifyOptions | None = None
         if discrete:
             from .bound_discrete import certify_discrete
 
-            out = certify_discrete(problem, Q, [k for k in keys if not costs[k].is_data], opt)
+            out = certify_discrete(problem, Q, [k for k in keys if not costs[k].is_data], opt,
+                                   sections=sections)
         else:
             omega = system_grid(Q, opt.grid_points, band_rad_s(problem))
             q_on = _memo_response(Q)

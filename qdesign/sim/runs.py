@@ -26,16 +26,21 @@ SWEEP_FREQS_HZ = (0.5, 0.7, 1.0, 1.5, 2.0, 3.0, 5.0, 7.0, 10.0)
 def design_q_for_dob(problem, method: str = "hinf"):
     """A certified Q for the DOB from the chosen route (its default settings).
 
+    A design whose DOB destabilises the problem's sampled loop (``loop_unstable``) is
+    returned as it is, for the caller to report.
+
     Raises
     ------
     SolverError
         If the route returns no certified, admissible Q.
     """
     from ..errors import SolverError
-    from ..result import SOLUTION_PRESENT
+    from ..result import LOOP_UNSTABLE, SOLUTION_PRESENT
     from ..routes import design
 
     d = design(problem, method)
+    if d.status == LOOP_UNSTABLE:  # a Q all the same: simulate reports it, runs the others
+        return d
     if d.status not in SOLUTION_PRESENT:
         raise SolverError(f"the {method} design failed ({d.status}: "
                           f"{d.info.get('status_reason') or d.info.get('error', '')}): no Q "
