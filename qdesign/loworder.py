@@ -23,10 +23,11 @@ import time
 
 import numpy as np
 
+from .basis import fixed_pole_basis, fixed_pole_basis_discrete
 from .errors import ProblemError
 from .lti import pair_roots
 from .options import check_count
-from .result import SOLUTION_PRESENT
+from .result import SOLUTION_PRESENT, SOLVER_ERROR, Design
 
 __all__ = ["design_low_order", "MAX_LOW_ORDER"]
 
@@ -78,18 +79,18 @@ def _decode(x, kinds, band=(-np.inf, np.inf)):
 class _Scorer:
     """The grid optimum of the residues for a pole set (one small SOCP), remembered."""
 
-    def __init__(self, problem, omega, formulation, hard, q0, options):
+    def __init__(self, problem, omega, formulation, hard, q0, options, make=None):
         self.args = (problem, omega, formulation, hard, q0, options)
+        self.make = make or (lambda poles: fixed_pole_basis(poles, problem.q_relative_degree))
         self.evaluations = 0
 
     def __call__(self, poles) -> float:
-        from .basis import fixed_pole_basis
         from .socp import GridSOCP
 
         problem, omega, formulation, hard, q0, options = self.args
         self.evaluations += 1
         try:
-            b = fixed_pole_basis(poles, problem.q_relative_degree)
+            b = self.make(poles)
             res = GridSOCP(problem, b, omega, formulation, hard, q0, options).solve()
         except (ValueError, np.linalg.LinAlgError, ProblemError):
             return np.inf
@@ -137,7 +138,6 @@ def _seeds(Q, max_order, r):
 
 def _drop_cancelling_poles(problem, design, formulation, hard, q0, opt, omega, log):
     """Re-solve without the poles a zero cancels (to 1e-3); kept if the certified cost holds."""
-    from .basis import fixed_pole_basis
     from .lti import zpk_data
     from .reduce import _cancellations
     from .socp import design_on_basis
@@ -182,19 +182,19 @@ def design_low_order(problem, max_order: int, *, basis="poles", order=None, dt=N
         If ``max_order`` is below the relative degree Q needs, or ``dt`` is given (discretise
         a continuous low-order design with :meth:`qdesign.Design.discretize` instead).
     """
-    from .basis import fixed_pole_basis
     from .grid import band_rad_s, refine
     from .socp import _design_grid, design_on_basis, design_socp, make_basis
 
     opt = options or problem.options.socp
     r = problem.q_relative_degree
     max_order = check_count(max_order, "max_order", upper=MAX_LOW_ORDER)
+    if dt is not None:  # in z the delay is carried aside: no relative degree to reach
+        return _design_low_order_z(problem, max_order, dt, basis=basis, order=order,
+                                   formulation=formulation, hard=hard, q0=q0, pole=pole,
+                                   options=opt)
     if max_order < r:
         raise ProblemError(f"max_order {max_order} is below the relative degree {r} an "
                            "admissible Q needs")
-    if dt is not None:
-        raise ProblemError("max_order designs are continuous; discretise the result with "
-                           "qdesign export (Design.discretize)")
     t0 = time.perf_counter()
     high = design_socp(problem, basis=basis, order=order, formulation=formulation, hard=hard,
                        q0=q0, pole=pole, options=opt)
@@ -220,8 +220,8 @@ def design_low_order(problem, max_order: int, *, basis="poles", order=None, dt=N
            "seeds": [{"order": int(p.size), "grid_gamma": g} for g, p in seeds],
            "iterations": []}
     if not seeds:
-        high.info["low_order"] = {**log, "error": "no balanced truncation gave a stable seed"}
-        return high
+        return _no_low_order(problem, high, max_order, {**log, "error": "no balanced "
+                                                        "truncation gave a stable seed"}, t0)
     best = None
     for g0, p0 in seeds[:2]:
         poles, g = _relocate(score, p0, 25 * (p0.size + 1), band)
@@ -251,10 +251,8 @@ def design_low_order(problem, max_order: int, *, basis="poles", order=None, dt=N
     log["evaluations"] = score.evaluations
     log["time_s"] = time.perf_counter() - t0
     if design is None:
-        high.info["low_order"] = {**log, "error": "no certified low-order iterate"}
-        high.info.setdefault("notes", []).append(f"no certified Q of order <= {max_order}: "
-                                                 "the high-order design is returned")
-        return high
+        return _no_low_order(problem, high, max_order, {**log, "error": "no certified "
+                                                        "low-order iterate"}, t0)
     design.info["low_order"] = log
     design.info.setdefault("notes", []).append(
         f"order {design.order} <= {max_order}: certified {design.verified_gamma:.6g}, "
@@ -262,4 +260,144 @@ def design_low_order(problem, max_order: int, *, basis="poles", order=None, dt=N
         f"design ({high.verified_gamma:.6g})")
     import dataclasses
 
+    return dataclasses.replace(design, solve_time_s=time.perf_counter() - t0)
+
+
+def _no_low_order(problem, high, max_order, log, t0) -> Design:
+    """A failed design (never the high-order one in its place): no certified Q of that order."""
+    why = (f"no certified Q of at most {max_order} states found ({log.get('error')}); the "
+           f"order-{high.order} design certifies {high.verified_gamma:.6g}")
+    return Design(problem.name, "socp", SOLVER_ERROR, None, None, None, None,
+                  solve_time_s=time.perf_counter() - t0,
+                  info={"error": why, "status_reason": why, "low_order": log},
+                  problem_data=problem.data)
+
+
+def _w_poles(X, k):
+    """z-poles of a balanced truncation of the discrete X to order k.
+
+    python-control 0.10's ``balred`` returns a discrete system unreduced (and as continuous),
+    so X is mapped by the bilinear transform ``z = (1 + w)/(1 - w)``, which keeps the Hankel
+    singular values, truncated there, and its poles mapped back.
+    """
+    import warnings
+
+    import control as ct
+
+    A, B, C, D = X.A, X.B, X.C, X.D
+    n = A.shape[0]
+    M = np.linalg.inv(A + np.eye(n))
+    Xw = ct.ss(M @ (A - np.eye(n)), np.sqrt(2) * M @ B, np.sqrt(2) * C @ M, D - C @ M @ B)
+    with warnings.catch_warnings():  # "order above the minimal one": k is capped
+        warnings.simplefilter("ignore")
+        Xk = ct.balred(Xw, k, method="truncate")
+    w = np.linalg.eigvals(Xk.A)
+    return (1 + w) / (1 - w)
+
+
+def _s_of_z(zp, dt):
+    """Continuous-equivalent poles ``log(z)/dt`` (a negative real z by its modulus)."""
+    zp = np.asarray(zp, complex)
+    out = []
+    for z in zp:
+        if abs(z.imag) < 1e-12 and z.real <= 0:
+            z = complex(max(abs(z.real), 1e-6), 0.0)
+        out.append(np.log(z) / dt)
+    return np.array(out)
+
+
+def _design_low_order_z(problem, max_order, dt, *, basis, order, formulation, hard, q0, pole,
+                        options) -> Design:
+    """The low-order search in z: ``Q_d = z^-d B_u X`` with X on relocated z-poles.
+
+    ``max_order`` counts the states of Q_d but the d samples of pure delay the DOB's model
+    carries (stated in the result); the zeros Q_d must carry take their share, X the rest.
+    """
+    import dataclasses
+
+    from .discrete import loop_model
+    from .grid import refine
+    from .lti import ss_from_dict
+    from .socp import _design_grid, _in_loop, design_on_basis, design_socp, make_basis
+
+    opt = options
+    t0 = time.perf_counter()
+    m = loop_model(problem, dt)
+    kx = max_order - m.zeros.size
+    if kx < 1:
+        raise ProblemError(f"max_order {max_order} leaves no state for Q_d beyond the "
+                           f"{m.zeros.size} sampled plant zero(s) it must carry")
+    high = design_socp(problem, basis=basis, order=order, dt=dt, formulation=formulation,
+                       hard=hard, q0=q0, pole=pole, options=opt)
+    if high.status not in SOLUTION_PRESENT:
+        high.info.setdefault("notes", []).append(f"max_order {max_order}: the high-order "
+                                                 "design it starts from failed")
+        return high
+    if high.order - m.delay_samples <= max_order:
+        return high
+    X = ss_from_dict(high.info["q_structure"]["x_ss"], dt)
+
+    def make(poles_s):
+        return _in_loop(problem, fixed_pole_basis_discrete(np.exp(np.asarray(poles_s) * dt),
+                                                           dt), dt)
+
+    b0 = make_basis(problem, basis, order, dt, pole, opt)
+    omega = refine(_design_grid(problem, b0, opt.grid_points)[0], _peaks(high))
+    omega = omega[omega <= np.pi / dt]
+    coarse = refine(_design_grid(problem, b0, SCORE_POINTS)[0], _peaks(high), n=11)
+    coarse = coarse[coarse <= np.pi / dt]
+    band = (np.log(1e-6 * np.pi / dt), np.log(np.pi / dt))
+    score = _Scorer(problem, coarse, formulation, tuple(hard), q0, opt, make)
+    seeds = []
+    for k in range(min(kx, X.nstates), 0, -1):
+        try:
+            s = _s_of_z(_w_poles(X, k), dt)
+        except Exception:  # noqa: BLE001 - a truncation slycot refuses is skipped
+            continue
+        if s.size == k and np.all(s.real < 0):
+            seeds.append((score(s), s))
+    seeds = sorted([x for x in seeds if np.isfinite(x[0])], key=lambda x: x[0])
+    log = {"reference": {"verified_gamma": high.verified_gamma, "order": high.order},
+           "seeds": [{"order": int(p.size), "grid_gamma": g} for g, p in seeds],
+           "iterations": [], "domain": f"z, dt = {dt:g} s"}
+    if not seeds:
+        return _no_low_order(problem, high, max_order, {**log, "error": "no balanced "
+                                                        "truncation gave a stable seed"}, t0)
+    best = None
+    for g0, p0 in seeds[:2]:
+        poles, g = _relocate(score, p0, 25 * (p0.size + 1), band)
+        log["iterations"].append({"step": "relocate", "order": int(poles.size),
+                                  "grid_gamma": g, "from": g0})
+        if best is None or g < best[0]:
+            best = (g, poles)
+    poles, design, prev = best[1], None, np.inf
+    for rnd in range(opt.reduction_rounds):
+        d = design_on_basis(problem, make(poles), formulation=formulation, hard=hard, q0=q0,
+                            options=opt, omega=omega)
+        v = d.verified_gamma if d.status in SOLUTION_PRESENT else None
+        log["iterations"].append({"step": f"certify {rnd + 1}", "order": d.order,
+                                  "status": d.status, "verified_gamma": v})
+        if v is not None and (design is None or v < design.verified_gamma):
+            design = d
+        if v is None or v >= prev * (1 - 1e-9):
+            break
+        prev = v
+        omega = refine(omega, _peaks(d))
+        omega = omega[omega <= np.pi / dt]
+        coarse = refine(coarse, _peaks(d), n=11)
+        coarse = coarse[coarse <= np.pi / dt]
+        score = _Scorer(problem, coarse, formulation, tuple(hard), q0, opt, make)
+        poles, _ = _relocate(score, poles, 15 * (poles.size + 1), band)
+    log["evaluations"] = score.evaluations
+    log["time_s"] = time.perf_counter() - t0
+    if design is None:
+        return _no_low_order(problem, high, max_order, {**log, "error": "no certified "
+                                                        "low-order iterate"}, t0)
+    design.info["low_order"] = log
+    design.info["order_without_delays"] = design.order - m.delay_samples
+    design.info.setdefault("notes", []).append(
+        f"order {design.order - m.delay_samples} <= {max_order} in z (plus "
+        f"{m.delay_samples} sample(s) of pure delay the DOB's model carries): certified "
+        f"{design.verified_gamma:.6g}, {design.verified_gamma / high.verified_gamma - 1:+.2e} "
+        f"from the order-{high.order} design ({high.verified_gamma:.6g})")
     return dataclasses.replace(design, solve_time_s=time.perf_counter() - t0)

@@ -2,10 +2,10 @@
 
 from ._network import Basis, prefixed
 from .fir import fir_basis
-from .fixed import fixed_pole_basis
+from .fixed import fixed_pole_basis, fixed_pole_basis_discrete
 from .kautz import kautz_basis, kautz_basis_discrete
 from .laguerre import laguerre_basis
 from .poles import poles_basis
 
-__all__ = ["Basis", "fir_basis", "fixed_pole_basis", "kautz_basis", "kautz_basis_discrete",
-           "laguerre_basis", "poles_basis", "prefixed"]
+__all__ = ["Basis", "fir_basis", "fixed_pole_basis", "fixed_pole_basis_discrete",
+           "kautz_basis", "kautz_basis_discrete", "laguerre_basis", "poles_basis", "prefixed"]

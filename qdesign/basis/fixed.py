@@ -17,7 +17,7 @@ import numpy as np
 from ..lti import pair_roots
 from ._network import Basis
 
-__all__ = ["fixed_pole_basis"]
+__all__ = ["fixed_pole_basis", "fixed_pole_basis_discrete"]
 
 
 def fixed_pole_basis(poles, relative_degree: int) -> Basis:
@@ -85,3 +85,43 @@ def fixed_pole_basis(poles, relative_degree: int) -> Basis:
         x = A @ x
     return Basis("fixed", A, B, C, np.zeros((N, 1)), None, int(relative_degree),
                  np.concatenate(groups), tuple(eqs))
+
+
+def fixed_pole_basis_discrete(poles, dt: float) -> Basis:
+    """The strictly proper functions with the given z-plane poles (one sample of delay each).
+
+    Real poles ``p`` give ``1/(z - p)``, conjugate pairs ``1/(z^2 + a_1 z + a_2)`` and
+    ``z/(z^2 + a_1 z + a_2)``: their span is every strictly proper rational function with
+    these poles (the grid SOCP orthonormalises the basis, so it needs no orthonormal form).
+    The free part X of a low-order design in z (:mod:`qdesign.loworder`).
+
+    Examples
+    --------
+    >>> b = fixed_pole_basis_discrete([0.5, 0.9 + 0.1j, 0.9 - 0.1j], 1e-3)
+    >>> b.size, b.relative_degree
+    (3, 1)
+    """
+    groups = pair_roots(poles)
+    if not groups or any(np.any(np.abs(g) >= 1.0) for g in groups):
+        raise ValueError("a fixed-pole basis needs poles inside the unit circle")
+    N = sum(g.size for g in groups)
+    A = np.zeros((N, N))
+    B = np.zeros((N, 1))
+    C = np.zeros((N, N))
+    i = 0
+    for g in groups:
+        if g.size == 1:
+            A[i, i] = g[0].real
+            B[i, 0] = 1.0
+            C[i, i] = 1.0
+            i += 1
+        else:  # companion block of z^2 + a1 z + a2: outputs 1/(.) and z/(.)
+            a1, a2 = -2 * g[0].real, abs(g[0]) ** 2
+            A[i, i + 1] = 1.0
+            A[i + 1, i], A[i + 1, i + 1] = -a2, -a1
+            B[i + 1, 0] = 1.0
+            C[i, i] = 1.0
+            C[i + 1, i + 1] = 1.0
+            i += 2
+    return Basis("fixed", A, B, C, np.zeros((N, 1)), dt, 1,
+                 np.concatenate(groups).astype(complex))
