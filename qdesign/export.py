@@ -246,10 +246,12 @@ def export_design(design, dt: float | None = None, out_dir=None, *, float32: boo
                                + ", ".join(f"{k} {change[k]:+.2e}" for k in moved)
                                + "); nothing written")
     else:
-        worse = [k for k in EXPORTED_COSTS if k in change and change[k] is not None
-                 and change[k] > max_degradation]
+        # the objective, eq. (35), decides; its parts' changes are reported beside it (the
+        # ZOH raises |Q_d| near Nyquist, where an improper W_MD is largest: eq. (34) alone
+        # grows by 55% on the paper at 1 kHz)
+        worse = [k for k in ("eq35",) if change.get(k) is not None and change[k] > max_degradation]
         if worse and not force:
-            k = "eq35" if "eq35" in worse else worse[0]
+            k = worse[0]
             raise ProblemError(
                 f"refused: at dt = {dt:g} s the sampled continuous Q raises {k} to "
                 f"{disc[k]:.6g} against {cont[k]:.6g} ({change[k]:+.2%} at "

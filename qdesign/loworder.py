@@ -197,7 +197,7 @@ def design_low_order(problem, max_order: int, *, basis="poles", order=None, dt=N
                            "admissible Q needs")
     t0 = time.perf_counter()
     high = design_socp(problem, basis=basis, order=order, formulation=formulation, hard=hard,
-                       q0=q0, pole=pole, options=opt)
+                       q0=q0, pole=pole, options=opt, continuous=True)
     if high.status not in SOLUTION_PRESENT:
         high.info.setdefault("notes", []).append(f"max_order {max_order}: the high-order "
                                                  "design it starts from failed")

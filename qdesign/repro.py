@@ -336,7 +336,7 @@ def paper_numbers(problem=None, progress=None, sections=SECTIONS) -> dict:
         rows += loop_rows
         say("margins and bandwidth done")
     if {"designs", "conditions", "simulation"} & set(sections):
-        out["hinf"], out["socp"] = h, sc = design_hinf(p), design_socp(p)
+        out["hinf"], out["socp"] = h, sc = design_hinf(p), design_socp(p, continuous=True)
         say("designs done")
     if "designs" in sections:
         rows += _design_rows(p, h, sc, tol)

@@ -22,11 +22,17 @@ def result(paper):
 
 def test_rows_and_certified_costs(paper, result):
     methods = [r["method"] for r in result.rows]
-    assert methods == ["hinf", "socp", "nehari", "socp-closed-loop", "socp-eq35+eq31",
-                       "socp-q0"]
+    assert methods == ["hinf", "socp", "socp-continuous", "nehari", "socp-closed-loop",
+                       "socp-eq35+eq31", "socp-q0"]
     by = {r["method"]: r for r in result.rows}
-    for m in ("hinf", "socp", "nehari", "socp-eq35+eq31", "socp-q0"):
+    for m in ("hinf", "socp-continuous", "nehari"):
         np.testing.assert_allclose(by[m]["verified_gamma"], PAPER_HINF_LIMIT, rtol=2e-3, atol=0)
+    # in z at 1 kHz with the computation delay inside the DOB: 5.3665 (qdesign's own discrete
+    # SOCP, 32 Laguerre functions; the independent discrete SOCP reached 5.367)
+    for m in ("socp", "socp-eq35+eq31", "socp-q0"):
+        np.testing.assert_allclose(by[m]["verified_gamma"], 5.3665, rtol=1e-2, atol=0)
+        assert by[m]["dt_s"] == 0.001 and by[m]["sampled_loop"]["stable"]
+    for m in ("hinf", "socp", "socp-continuous", "nehari", "socp-eq35+eq31", "socp-q0"):
         assert by[m]["certified"]
         # the row's costs are the certificate of the design's Q, recomputed here
         certs = qd.certify(paper, result.designs[m].Q)
@@ -42,10 +48,12 @@ def test_rows_and_certified_costs(paper, result):
 def test_gap_column(result):
     by = {r["method"]: r for r in result.rows}
     assert result.bound["certified"]
-    for m in ("hinf", "socp", "nehari"):
+    for m in ("hinf", "socp-continuous", "nehari"):
         np.testing.assert_allclose(by[m]["gap"], by[m]["verified_gamma"] / result.bound["lo"] - 1,
                                    rtol=1e-12, atol=0)
     assert by["nehari"]["gap"] < 1e-4 < by["hinf"]["gap"]
+    # a design in z is judged up to Nyquist only: the continuous infimum does not bound it
+    assert by["socp"]["gap"] is None and "design in z" in by["socp"]["bound_note"]
     # constrained variants have no bound that applies to them
     assert by["socp-eq35+eq31"]["gap"] is None and by["socp-closed-loop"]["gap"] is None
     assert "gap" in result.table() and "certified lower bound" in result.table()
@@ -129,7 +137,7 @@ def test_cli_compare_writes_everything(tmp_path, capsys):
     for name in ("q_bounds.png", "s_clo.png", "open_loop.png", "time_responses.png"):
         assert (out / name).stat().st_size > 20_000
     captured = capsys.readouterr()
-    assert "hinf" in captured.out and "[1/6]" in captured.err  # table and progress
+    assert "hinf" in captured.out and "[1/7]" in captured.err  # table and progress
 
 
 class _Cols:
@@ -186,7 +194,7 @@ def test_compare_with_measurements_reports_the_measured_loop(write_problem, tmp_
         assert "rs:sweep" in row["constraints"]
 
 
-def test_compare_exits_1_when_a_design_fails(write_problem, tmp_path, capsys):
+def test_compare_exit_rule_and_strict(write_problem, tmp_path, capsys):
     from reference_cases import PAPER_TOML
 
     # a plant 3x off in gain, as a measurement the hinf route cannot impose: it fails
@@ -198,10 +206,15 @@ def test_compare_exits_1_when_a_design_fails(write_problem, tmp_path, capsys):
     text = PAPER_TOML + ("[[measurements]]\nname = 'x3'\n"
                          f"freq_hz = {f}\nre = {[v.real for v in r]}\nim = {[v.imag for v in r]}\n")
     out = tmp_path / "o"
-    rc = main(["compare", str(write_problem(text)), "--out", str(out), "--no-sim",
-               "--mc-samples", "5"])
+    path = str(write_problem(text))
+    rc = main(["compare", path, "--out", str(out), "--no-sim", "--mc-samples", "5"])
     err = capsys.readouterr().err
-    assert rc == 1 and "design(s) failed" in err and "hinf" in err.splitlines()[-1]
+    # made and written: exit 0, the failed designs named with their status
+    assert rc == 0 and (out / "compare.json").exists()
+    assert "without an admissible Q" in err and "hinf (constraint_violated)" in err
+    rc = main(["compare", path, "--out", str(out), "--no-sim", "--mc-samples", "5",
+               "--strict"])
+    assert rc == 1 and "hinf (constraint_violated)" in capsys.readouterr().err
 
 
 def test_cli_compare_bad_input(tmp_path, capsys):

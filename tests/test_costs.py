@@ -30,7 +30,8 @@ MEASURED = PAPER_TOML + (
 
 
 def _designs(problem):
-    return [paper_printed_q(), qd.design_hinf(problem).Q, qd.design_socp(problem, order=12).Q]
+    return [paper_printed_q(), qd.design_hinf(problem).Q,
+            qd.design_socp(problem, order=12, continuous=True).Q]
 
 
 @pytest.fixture(scope="module")
@@ -111,7 +112,7 @@ def test_keys_name_their_equation_and_aliases_stay_in_json(paper):
     assert data["constraints"]["eq30"] == data["constraints"]["eq31"]
     assert data["key_aliases"] == {"eq30": "eq31"}
     # the old key still works where a user names a cost
-    d = qd.design_socp(paper, order=8, hard=["eq30"])
+    d = qd.design_socp(paper, continuous=True, order=8, hard=["eq30"])
     assert d.info["hard"] == ["eq31"]
 
 

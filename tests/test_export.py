@@ -22,8 +22,13 @@ N = 10_000
 
 @pytest.fixture(scope="module")
 def designs(paper):
+    # socp designs in z at the paper's 1 kHz; hinf and the continuous low-order Q are sampled
     return {"hinf": qd.design_hinf(paper), "socp": qd.design_socp(paper),
-            "socp4": qd.design_socp(paper, max_order=4)}
+            "socp4": qd.design_socp(paper, max_order=4, continuous=True)}
+
+
+# the sampled hinf Q costs 8% more on eq. (35) at 1 kHz with the DOB's computation delay
+CONT = {"max_degradation": 0.2}
 
 
 def test_json_round_trip(designs, tmp_path):
@@ -84,7 +89,7 @@ int main(void) {{
     ("hinf", False, 1e-12), ("socp", False, 1e-12), ("hinf", True, 1e-5), ("socp4", True, 1e-5)])
 def test_c_implementation_matches_sosfilt(designs, tmp_path, name, float32, rtol):
     out = tmp_path / "out"
-    res = export_design(designs[name], DT, out, float32=float32)
+    res = export_design(designs[name], DT, out, float32=float32, max_degradation=0.2)
     assert {p.name for p in res.written} == {"filters.json", "qdesign_filters.h",
                                              "qdesign_filters.c", "qdesign_filters.py"}
     impulse, step = _compile(out, tmp_path, "float" if float32 else "double")
@@ -101,7 +106,7 @@ def test_c_implementation_matches_sosfilt(designs, tmp_path, name, float32, rtol
 
 def test_numpy_reference_matches_sosfilt(designs, tmp_path):
     out = tmp_path / "out"
-    res = export_design(designs["hinf"], DT, out)
+    res = export_design(designs["hinf"], DT, out, **CONT)
     spec = importlib.util.spec_from_file_location("qdesign_filters", out / "qdesign_filters.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
@@ -109,25 +114,27 @@ def test_numpy_reference_matches_sosfilt(designs, tmp_path):
     for sos, arr in ((res.sos["Q"], mod.Q_SOS), (res.sos["Q_Pn_inv"], mod.Q_PN_INV_SOS)):
         np.testing.assert_allclose(mod.Cascade(arr).filter(x), ss.sosfilt(sos, x), rtol=1e-12,
                                    atol=1e-14)
-    # the DOB: d_hat of the nominal sampled loop with no disturbance is zero
+    # the DOB: d_hat of the nominal sampled loop (its one sample of computation delay, which
+    # the DOB's model carries) with no disturbance is zero
     dob = mod.DOB()
     Pd = qd.discrete.sampled_plant(qd.load_problem("paper"), DT)
-    xs, est = np.zeros(Pd.nstates), []
+    xs, est, u_prev = np.zeros(Pd.nstates), [], 0.0
     for k in range(500):
         y = float((Pd.C @ xs)[0])
         u = np.sin(0.05 * k)
         est.append(dob.estimate(y))
         dob.update(u)
-        xs = Pd.A @ xs + Pd.B[:, 0] * u
+        xs = Pd.A @ xs + Pd.B[:, 0] * u_prev
+        u_prev = u
     assert np.max(np.abs(est)) < 1e-9
 
 
 @pytest.mark.parametrize("name", ["hinf", "socp"])
 def test_recertified_costs_agree_with_a_dense_grid_of_the_cascade(designs, tmp_path, name):
     out = tmp_path / "out"
-    export_design(designs[name], DT, out)
+    export_design(designs[name], DT, out, **CONT)
     data = json.loads((out / "filters.json").read_text())
-    assert data["dt"] == DT and data["method"].startswith("zoh")
+    assert data["dt"] == DT and data["method"].startswith("zoh" if name == "hinf" else "z:")
     p = qd.load_problem("paper")
     sos = np.array(data["filters"]["Q"]["sos"])
     w = np.linspace(0.0, np.pi / DT, 200_001)
@@ -151,17 +158,19 @@ def test_fir_design_exports_its_taps(paper, tmp_path):
     res = export_design(d, DT, tmp_path / "fir")
     data = json.loads((tmp_path / "fir" / "filters.json").read_text())
     taps = np.array(data["filters"]["Q"]["taps"])
-    assert taps[0] == 0.0 and taps.size == 33  # one sample of delay, 32 taps
+    # 32 taps after one sample of delay, behind the DOB's one sample of computation delay
+    assert taps[0] == taps[1] == 0.0 and taps.size == 34
     imp = np.zeros(40)
     imp[0] = 1.0
-    np.testing.assert_allclose(ss.sosfilt(res.sos["Q"], imp)[:33], taps, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(ss.sosfilt(res.sos["Q"], imp)[:34], taps, rtol=1e-9, atol=1e-12)
 
 
 def test_cli_export(designs, tmp_path, capsys):
     src = tmp_path / "h.json"
     src.write_text(designs["hinf"].to_json())
     out = tmp_path / "o"
-    assert main(["export", str(src), "--dt", "0.001", "--out", str(out)]) == 0
+    assert main(["export", str(src), "--dt", "0.001", "--out", str(out), "--max-degradation",
+                 "0.2"]) == 0
     text = capsys.readouterr().out
     assert "eq35" in text and "change" in text and "wrote" in text
     assert (out / "qdesign_filters.c").exists()

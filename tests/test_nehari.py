@@ -22,7 +22,7 @@ def test_paper_bracket_is_certified_and_narrow(paper):
     assert b.certified and b.kind == "nehari"
     assert b.width < 1e-9
     # within 0.01% of the socp default (issue #11), which it must lie below
-    s = qd.design_socp(paper)
+    s = qd.design_socp(paper, continuous=True)
     assert b.lo <= s.verified_gamma <= b.lo * (1 + 1e-4)
     # hinfsyn's own gamma as rho -> 0 (5.05109 at rho = 1e-6, issue #3) is the same infimum
     np.testing.assert_allclose(b.lo, 5.0511, rtol=2e-5, atol=0)
@@ -36,7 +36,8 @@ def test_bound_lies_below_every_certified_design(name):
     for method in ("hinf", "socp", "nehari"):
         from qdesign.routes import design
 
-        d = design(p, method)
+        # the bound is of continuous Qs (a design in z is judged up to Nyquist only)
+        d = design(p, method, **({"continuous": True} if method == "socp" else {}))
         if d.certified and d.verified_gamma is not None:
             assert d.verified_gamma >= b.lo, (name, method)
             # and it is the bound the design reports its gap against
@@ -122,7 +123,7 @@ def test_paper_nehari_q_is_the_papers_shape(paper):
 def test_no_bound_where_it_does_not_apply(paper, write_problem):
     from reference_cases import PAPER_TOML
 
-    d = qd.design_socp(paper, formulation="closed_loop", hard=["eq31"])
+    d = qd.design_socp(paper, continuous=True, formulation="closed_loop", hard=["eq31"])
     assert d.gamma_lower_bound is None and d.gap is None
     assert "objective is eq27" in d.info["bound"]
     multi = qd.load_problem(write_problem(

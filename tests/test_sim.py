@@ -202,7 +202,9 @@ def test_controller_as_lti_matches_K_eff(paper, hinf_q, name):
     c = sim.make_controller(name, paper, 1e-3, Q=hinf_q)
     w = np.logspace(-1, np.log10(3000.0), 40)
     K = np.asarray(c.as_lti(1e-3)(np.exp(1j * w * 1e-3))).ravel()
-    np.testing.assert_allclose(K, -c.K_eff(w, 1e-3), rtol=1e-6, atol=1e-10)
+    # 1e-4: with the DOB's delay in the command's filter the two DOB filters no longer share
+    # Q_d's states, and the hinf Q's pole at 7.4e4 rad/s (z ~ 1e-32) conditions the closure
+    np.testing.assert_allclose(K, -c.K_eff(w, 1e-3), rtol=1e-4, atol=1e-10)
 
 
 # --- the sampled-data loop of any problem (issue #9) ------------------------------------------
@@ -221,8 +223,8 @@ def motor(tmp_path_factory):
 def test_sampled_loop_agrees_with_its_linear_prediction(motor, name):
     from qdesign.simulation import generic_runs
 
-    d = qd.design_socp(motor)
-    c = sim.make_controller(name, motor, motor.dt_s, Q=d.Q)
+    d = qd.design_socp(motor)  # in z at the motor's 2 kHz: the Design carries its filters
+    c = sim.make_controller(name, motor, motor.dt_s, Q=d)
     for plant_name, P_i in [("nominal", None), ("hot", motor.plants[0][1])]:
         runs = generic_runs(motor, c, motor.disturbance_freqs_hz, plant=P_i,
                             plant_name=plant_name)
@@ -286,14 +288,16 @@ def test_cli_simulate_own_plant(tmp_path, capsys, motor):
             assert abs(r["gain_db"] - r["predicted_gain_db"]) < 0.1
 
 
-def test_cli_simulate_a_diverging_loop_exits_1(tmp_path, capsys, motor):
+def test_cli_simulate_a_diverging_loop_is_a_row(tmp_path, capsys, motor):
     out = tmp_path / "s.json"
     rc = main(["simulate", motor.source, "--controller", "PI", "--extra-delay-samples", "300",
                "--json", str(out)])
-    assert rc == 1
-    err = capsys.readouterr().err.strip()
-    assert err.startswith("qdesign: SimulationDiverged:") and len(err.splitlines()) == 1
-    assert not out.exists()
+    assert rc == 0  # a loop that diverges is reported, the others are run and written
+    text = capsys.readouterr().out
+    assert "diverged" in text and "spectral radius" in text
+    data = json.loads(out.read_text())
+    assert {d["plant"] for d in data["diverged"]} == {"nominal", "hot"}
+    assert all(d["t_s"] > 0 for d in data["diverged"]) and data["runs"] == []
 
 
 def test_cli_simulate_pod_with_thousands_of_samples_of_delay_exits_1(tmp_path, capsys):

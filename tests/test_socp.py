@@ -32,7 +32,7 @@ def _dense_check(problem, d, factor=10):
 
 
 def test_paper_default_within_0p1_percent(paper):
-    d = qd.design_socp(paper)
+    d = qd.design_socp(paper, continuous=True)
     assert d.status == qd.result.OPTIMAL and d.stable
     assert d.relative_degree >= paper.relative_degree
     # issue #3: within 0.1% of the hinfsyn optimum with rho -> 0 (about 5.051)
@@ -71,7 +71,8 @@ def test_own_problems_against_hinf(own):
     ("laguerre", {"dt": 1e-3}),
 ])
 def test_64_terms_solve(paper, basis, kwargs):
-    d = qd.design_socp(paper, basis=basis, order=64, **kwargs)
+    d = qd.design_socp(paper, basis=basis, order=64, **kwargs, **(
+        {} if "dt" in kwargs else {"continuous": True}))
     assert d.status in qd.result.SOLUTION_PRESENT, d.info
     assert d.stable and d.verified_gamma >= PAPER_HINF_LIMIT * (1 - 1e-3)
     if kwargs.get("dt"):
@@ -81,27 +82,27 @@ def test_64_terms_solve(paper, basis, kwargs):
 
 
 def test_hard_eq29_is_infeasible_and_says_why(paper):
-    d = qd.design_socp(paper, formulation="separate", hard=["eq29"])
+    d = qd.design_socp(paper, continuous=True, formulation="separate", hard=["eq29"])
     assert d.status == qd.result.INFEASIBLE and d.Q is None
     assert "|W_PD(inf)| = 5" in d.info["error"]
 
 
 def test_separate_soft_matches_eq29(paper):
-    d = qd.design_socp(paper, formulation="separate", hard=["eq34"])
+    d = qd.design_socp(paper, continuous=True, formulation="separate", hard=["eq34"])
     assert d.status == qd.result.OPTIMAL
     assert d.constraints["eq34"] <= 1 + 1e-3
     np.testing.assert_allclose(d.verified_gamma, d.constraints["eq29"], rtol=1e-12, atol=0)
 
 
 def test_q0_equals_one(paper):
-    d = qd.design_socp(paper, q0=True)
+    d = qd.design_socp(paper, continuous=True, q0=True)
     assert d.status == qd.result.OPTIMAL
     np.testing.assert_allclose(float(ct.dcgain(d.Q)), 1.0, rtol=0, atol=1e-6)
     assert d.verified_gamma >= PAPER_HINF_LIMIT
 
 
 def test_closed_loop_formulation(paper):
-    d = qd.design_socp(paper, formulation="closed_loop", hard=["eq31"])
+    d = qd.design_socp(paper, continuous=True, formulation="closed_loop", hard=["eq31"])
     # Clarabel may end this one optimal_inaccurate; it is reported so, and certified
     assert d.status in qd.result.SOLUTION_PRESENT
     assert d.constraints["eq31"] <= 1 + 1e-3
@@ -111,11 +112,11 @@ def test_closed_loop_formulation(paper):
 
 def test_unknown_basis_and_formulation(paper):
     with pytest.raises(qd.ProblemError, match="unknown basis 'foo'"):
-        qd.design_socp(paper, basis="foo")
+        qd.design_socp(paper, continuous=True, basis="foo")
     with pytest.raises(qd.ProblemError, match="unknown formulation 'bar'"):
-        qd.design_socp(paper, formulation="bar")
+        qd.design_socp(paper, continuous=True, formulation="bar")
     with pytest.raises(qd.ProblemError, match="the fir basis is discrete"):
-        qd.design_socp(paper, basis="fir")
+        qd.design_socp(paper, continuous=True, basis="fir")
 
 
 def test_bases_have_their_relative_degree():
@@ -145,7 +146,7 @@ def test_inaccurate_is_not_success_cvxpy(paper, monkeypatch):
         return 5.0
 
     monkeypatch.setattr(cp.Problem, "solve", fake_solve)
-    d = qd.design_socp(paper, order=8, backend="cvxpy")
+    d = qd.design_socp(paper, continuous=True, order=8, backend="cvxpy")
     assert d.status != qd.result.OPTIMAL
     attempts = d.info["iterations"][0]["attempts"]
     assert [a["status"] for a in attempts] == ["optimal_inaccurate", "optimal_inaccurate"]
@@ -175,7 +176,7 @@ def _clarabel_reporting(status, monkeypatch):
 
 def test_inaccurate_is_not_success_clarabel(paper, monkeypatch):
     _clarabel_reporting("AlmostSolved", monkeypatch)
-    d = qd.design_socp(paper, order=8)
+    d = qd.design_socp(paper, continuous=True, order=8)
     assert d.status == qd.result.INACCURATE
     assert [a["status"] for a in d.info["iterations"][0]["attempts"]] == ["AlmostSolved"] * 2
     assert "inaccurate" in d.info["status_reason"]
@@ -183,7 +184,7 @@ def test_inaccurate_is_not_success_clarabel(paper, monkeypatch):
 
 def test_solver_failure_is_reported(paper, monkeypatch):
     _clarabel_reporting("NumericalError", monkeypatch)
-    d = qd.design_socp(paper, order=8)
+    d = qd.design_socp(paper, continuous=True, order=8)
     assert d.status == qd.result.SOLVER_ERROR and d.Q is None and d.verified_gamma is None
     assert "NumericalError" in d.info["error"]
 
@@ -199,8 +200,9 @@ def test_grid_socp_goes_through_the_retry(paper, monkeypatch):
 
 @pytest.mark.parametrize("formulation, hard", [("eq35", ()), ("separate", ("eq34",))])
 def test_backends_agree(paper, formulation, hard):
-    a = qd.design_socp(paper, order=12, formulation=formulation, hard=hard)
-    b = qd.design_socp(paper, order=12, formulation=formulation, hard=hard, backend="cvxpy")
+    a = qd.design_socp(paper, continuous=True, order=12, formulation=formulation, hard=hard)
+    b = qd.design_socp(paper, continuous=True, order=12, formulation=formulation, hard=hard,
+                       backend="cvxpy")
     # the same grid optimum; the certified values of (possibly different) optimal theta agree
     # to the certificate tolerance (the separate optimum is degenerate: eq29 sits at 5)
     np.testing.assert_allclose(a.gamma, b.gamma, rtol=1e-6, atol=0)
@@ -254,7 +256,7 @@ def test_bad_extra_plants(extra, message):
 
 
 def test_pointwise_formulation_implies_eq31(paper):
-    d = qd.design_socp(paper, formulation="pointwise")
+    d = qd.design_socp(paper, continuous=True, formulation="pointwise")
     assert d.status in qd.result.SOLUTION_PRESENT
     # eq. (32) pointwise bounds |W_M T_clo| <= 1 by the triangle inequality
     assert d.constraints["eq31"] <= 1 + 1e-3
@@ -395,8 +397,8 @@ def test_measurement_from_frd(paper):
 # --- low order (issue #10) ------------------------------------------------------------------
 
 def test_paper_max_order_4_within_0p1_percent(paper):
-    ref = qd.design_socp(paper)
-    d = qd.design_socp(paper, max_order=4)
+    ref = qd.design_socp(paper, continuous=True)
+    d = qd.design_socp(paper, continuous=True, max_order=4)
     assert d.status == qd.result.OPTIMAL and d.certified and d.order <= 4
     assert d.relative_degree >= paper.relative_degree
     assert d.verified_gamma <= ref.verified_gamma * (1 + 1e-3)
@@ -420,12 +422,17 @@ def test_paper_max_order_4_within_0p1_percent(paper):
     ({"tol": -1.0}, "tol must be positive"),
     ({"max_iter": 0}, "max_iter must lie in"),
     ({"max_order": 1}, "max_order 1 is below the relative degree 2"),
-    ({"max_order": 4, "dt": 1e-3, "basis": "fir"}, "max_order designs are continuous"),
+    ({"max_order": 1, "dt": 1e-3, "continuous": False},
+     "--dt and --continuous contradict each other"),
+    ({"basis": "poles", "continuous": False}, "the poles basis is continuous"),
     ({"gap": 0.0}, "gap must be positive"),
     ({"hard": ["rs:W_T"]}, "not a cost|needs"),
     ({"hard": ["eq99"]}, "not a cost qdesign knows"),
 ])
 def test_bad_arguments(paper, kwargs, message):
+    kwargs = {"continuous": True, **kwargs}
+    if "dt" in kwargs and kwargs["continuous"] is False:
+        kwargs["continuous"] = True  # both given: the contradiction is the error
     with pytest.raises(qd.ProblemError, match=message):
         qd.design_socp(paper, **kwargs)
 
@@ -437,8 +444,8 @@ def test_exchange_gives_the_full_grid_answer(paper):
 
     big = SocpOptions(grid_points=4000, exchange=True, exchange_min_points=2000)
     full = SocpOptions(grid_points=4000, exchange=False)
-    a = qd.design_socp(paper, order=16, options=big)
-    b = qd.design_socp(paper, order=16, options=full)
+    a = qd.design_socp(paper, continuous=True, order=16, options=big)
+    b = qd.design_socp(paper, continuous=True, order=16, options=full)
     step = a.info["iterations"][0]
     assert step["exchange_rounds"] >= 1 and step["exchange_converged"]
     assert step["working_points"] < 4000
@@ -465,12 +472,12 @@ def test_exchange_on_a_discrete_fir(paper):
 
 
 def test_gap_refinement_reaches_its_target(paper):
-    d = qd.design_socp(paper, gap=3e-5)
+    d = qd.design_socp(paper, continuous=True, gap=3e-5)
     assert d.gap is not None and d.gap <= 3e-5 and len(d.info["gap_refinement"]["rounds"]) >= 2
     assert d.info["gap_refinement"]["rounds"][-1]["gap"] == d.gap
 
 
 def test_gap_without_a_bound_says_why(paper):
-    d = qd.design_socp(paper, gap=1e-4, hard=["eq31"], order=12)
+    d = qd.design_socp(paper, continuous=True, gap=1e-4, hard=["eq31"], order=12)
     assert d.gap is None and d.gamma_lower_bound is None
     assert any("no bound" in n for n in d.info["notes"])

@@ -140,7 +140,7 @@ def test_forced_slycot_failure_labels_the_design(paper, monkeypatch, capsys):
         raise ValueError("QR algorithm did not converge")
 
     monkeypatch.setattr(ct, "linfnorm", fail)
-    d = qd.design_socp(paper, order=12)
+    d = qd.design_socp(paper, continuous=True, order=12)
     assert d.status == qd.result.UNCERTIFIED and not d.certified
     assert d.cost_method("eq35") == "grid"
     text = str(d)
@@ -150,7 +150,7 @@ def test_forced_slycot_failure_labels_the_design(paper, monkeypatch, capsys):
     assert any("not certified" in n for n in d.info["notes"])
     from qdesign.cli import main
 
-    assert main(["design", "paper", "--method", "socp", "--order", "12"]) == 1
+    assert main(["design", "paper", "--method", "socp", "--continuous", "--order", "12"]) == 1
     out = capsys.readouterr()
     assert "grid value, not certified" in out.out and "(certified)" not in out.out
     assert "design failed: uncertified" in out.err

@@ -1,0 +1,145 @@
+"""Designs for the loop that runs them (issue #16): Q_d in z, checked in the sampled loop,
+exported unchanged, and the exported cascades closed with the problem's controller here,
+independently of the design code (python-control and scipy only)."""
+
+import json
+from pathlib import Path
+
+import control as ct
+import numpy as np
+import pytest
+
+import qdesign as qd
+from qdesign.cli import main
+
+PROBLEMS = Path(__file__).resolve().parents[1] / "experiments" / "problems"
+# the paper at 1 kHz with its delays; problems that are not the paper's: a relative-degree-3
+# belt axis and a double integrator with 1 kHz loops and one sample of computation delay
+# (their sampled plants have zeros at -2.0 and -1), a measured axis at 2 kHz
+CASES = ["paper", "belt_axis_rd3.toml", "double_integrator_1khz.toml", "measured_axis.toml"]
+
+
+def _spec(name):
+    return name if name == "paper" else str(PROBLEMS / name)
+
+
+def _ss_of_sos(sos, dt):
+    sys = ct.ss([], [], [], [[1.0]], dt)
+    for b0, b1, b2, a0, a1, a2 in sos:
+        sys = ct.series(sys, ct.ss(ct.tf([b0, b1, b2], [a0, a1, a2], dt)))
+    return sys
+
+
+def _loop_radius_from_export(problem, data):
+    """Spectral radius of the problem's sampled loop closed with the exported cascades.
+
+    Built here from the SOS with python-control alone: ZOH plant, Tustin controller,
+    ``z^-delay`` on the command, ``u = C(-y) - d_hat``, ``d_hat = F_y y - F_u u``, i.e.
+    ``u = -(C + F_y) / (1 - F_u) y``; every state of every factor is kept (internal
+    stability).
+    """
+    dt = data["dt"]
+    Fu = _ss_of_sos(data["filters"]["Q"]["sos"], dt)
+    Fy = _ss_of_sos(data["filters"]["Q_Pn_inv"]["sos"], dt)
+    Pd = ct.c2d(ct.ss(problem.plant), dt, "zoh")
+    C = ct.c2d(ct.ss(problem.controller), dt, "tustin")
+    one = ct.ss([], [], [], [[1.0]], dt)
+    n = problem.loop.delay_samples
+    delay = ct.ss(np.eye(n, k=-1), np.eye(n, 1), np.eye(1, n, n - 1), [[0.0]], dt) if n \
+        else one
+    K = ct.series(ct.parallel(C, Fy), ct.feedback(one, Fu, sign=1))
+    loop = ct.feedback(ct.series(delay, Pd), K)
+    return float(np.max(np.abs(np.linalg.eigvals(loop.A))))
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_design_export_and_the_loop_from_the_exported_sections(name, tmp_path):
+    problem = qd.load_problem(_spec(name))
+    design_json = tmp_path / "d.json"
+    assert main(["design", _spec(name), "--json", str(design_json)]) == 0
+    out = tmp_path / "exp"
+    assert main(["export", str(design_json), "--out", str(out)]) == 0  # no --dt, no --force
+    d = qd.Design.from_json(design_json)
+    assert d.dt == problem.loop.dt_s and d.info["sampled_loop"]["stable"]
+    data = json.loads((out / "filters.json").read_text())
+    assert data["dt"] == problem.loop.dt_s and data["method"].startswith("z:")
+    # export changes no certified cost (rounding of the coefficients only)
+    for k, v in data["costs"]["implemented"].items():
+        np.testing.assert_allclose(v, d.constraints[k], rtol=1e-6, atol=0, err_msg=k)
+    rho = _loop_radius_from_export(problem, data)
+    assert rho < 1.0
+    # the same radius as the design reported (one loop, two independent constructions); the
+    # double integrator's loop has a cluster of poles near z = 1, which moves as the square
+    # root of the realisations' rounding (1e-3 between the two)
+    np.testing.assert_allclose(rho, d.info["sampled_loop"]["spectral_radius"], rtol=0,
+                               atol=2e-3)
+
+
+def test_continuous_optimum_that_destabilises_the_loop_is_found_at_design_time():
+    p = qd.load_problem(_spec("belt_axis_rd3.toml"))
+    d = qd.design_nehari(p)
+    loop = d.info["sampled_loop"]
+    assert d.status == qd.result.LOOP_UNSTABLE and loop["spectral_radius"] >= 1.0
+    assert "spectral radius" in d.info["status_reason"]
+    assert loop["spectral_radius_without_dob"] < 1.0
+    z = qd.design_socp(p)  # the design in z holds the same loop
+    assert z.status == qd.result.OPTIMAL and z.info["sampled_loop"]["spectral_radius"] < 1.0
+    # the zero outside the unit circle of the sampled plant is carried by Q_d
+    zeros = np.array([complex(*x) for x in z.info["q_structure"]["zeros"]])
+    assert zeros.size == 1 and abs(zeros[0]) > 1.0
+    np.testing.assert_allclose(abs(qd.lti.freqresp(z.Q, np.array([0.0]))[0]), 1.0, rtol=0.05,
+                               atol=0)
+
+
+def test_export_refuses_what_breaks_the_loop_and_writes_nothing(tmp_path, capsys):
+    p = qd.load_problem(_spec("belt_axis_rd3.toml"))
+    src = tmp_path / "h.json"
+    src.write_text(qd.design_hinf(p).to_json())
+    out = tmp_path / "o"
+    rc = main(["export", str(src), "--out", str(out), "--force"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and not out.exists()
+    assert "spectral radius" in err and "design it at this dt" in err
+
+
+def test_a_design_in_z_runs_only_at_its_sample_time(paper):
+    d = qd.design_socp(paper, order=8)
+    with pytest.raises(qd.ProblemError, match="designed in z at dt = 0.001 s and runs only"):
+        d.discretize(5e-4)
+
+
+def test_dob_delay_setting(write_problem):
+    from reference_cases import DC_MOTOR
+
+    base = qd.load_problem(write_problem(DC_MOTOR))
+    assert base.loop.dob_delay == base.loop.computation_delay_samples == 1
+    d1 = qd.design_socp(base, order=12)
+    none = qd.load_problem(write_problem(DC_MOTOR.replace(
+        "computation_delay_samples = 1", "computation_delay_samples = 1\ndob_delay_samples = 0")))
+    d0 = qd.design_socp(none, order=12)
+    # the delay inside the DOB costs rejection: Q_d carries it
+    assert d1.info["q_structure"]["delay_samples"] == 1 and d0.info["q_structure"][
+        "delay_samples"] == 0
+    assert d0.verified_gamma < d1.verified_gamma
+    with pytest.raises(qd.ProblemError, match="dob_delay_samples = 9 is more than"):
+        qd.load_problem(write_problem(DC_MOTOR.replace(
+            "computation_delay_samples = 1", "computation_delay_samples = 1\n"
+                                             "dob_delay_samples = 9")))
+
+
+@pytest.mark.parametrize("K", [2, 4])
+def test_max_order_in_z_never_returns_more_states(K):
+    p = qd.load_problem(_spec("belt_axis_rd3.toml"))
+    d = qd.design_socp(p, max_order=K)
+    assert d.status in qd.result.SOLUTION_PRESENT and d.certified
+    delays = d.info["q_structure"]["delay_samples"]
+    assert d.order - delays <= K and d.info["order_without_delays"] <= K
+    assert d.info["sampled_loop"]["stable"]
+
+
+def test_low_order_in_z_reaches_the_high_order_design(paper):
+    # on the paper at 1 kHz, 4 states in z come within 1e-3 of the 32-function design
+    ref = qd.design_socp(paper)
+    d = qd.design_socp(paper, max_order=4)
+    assert d.info["order_without_delays"] <= 4
+    assert d.verified_gamma <= ref.verified_gamma * (1 + 1e-3)
