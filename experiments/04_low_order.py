@@ -24,7 +24,7 @@ def case(problem, route, max_order=None):
                 "certified": False, "verified_gamma": None, "order": None, "gap": None,
                 "lower_bound": None, "solve_time_s": 0.0}
     if route == "socp":
-        d = qd.design_socp(p, max_order=max_order)
+        d = qd.design_socp(p, max_order=max_order, continuous=True)  # the continuous table
     elif route == "hinf":
         d = qd.design_hinf(p)
     else:
