@@ -540,9 +540,11 @@ def design_socp(problem, *, basis: str | None = None, order: int | None = None,
     Examples
     --------
     >>> from qdesign import load_problem
-    >>> d = design_socp(load_problem("paper"))
-    >>> d.stable, round(d.verified_gamma, 2), d.certified
-    (True, 5.05, True)
+    >>> d = design_socp(load_problem("paper"))  # in z at the paper's 1 kHz
+    >>> d.stable, round(d.verified_gamma, 2), d.certified, d.dt
+    (True, 5.37, True, 0.001)
+    >>> round(design_socp(load_problem("paper"), continuous=True).verified_gamma, 2)
+    5.05
     """
     opt = (options or problem.options.socp).with_(
         grid_points=n_grid, tol=tol, max_iter=max_iter, backend=backend,
