@@ -37,7 +37,8 @@ README = ROOT / "README.md"
 BEGIN, END = "<!-- speed-table:begin -->", "<!-- speed-table:end -->"
 # the last commit before the round that made the speed work (issue #12's measurements)
 BASELINE = "1b30e50"
-LARGE = {"order 128 poles, 20000-point grid": {"order": 128, "n_grid": 20000},
+LARGE = {"order 128 poles, 20000-point grid": {"order": 128, "n_grid": 20000,
+                                               "continuous": True},
          "FIR, 160 taps at 1 kHz": {"basis": "fir", "order": 160, "dt": 0.001}}
 ERRORS = [["design", "nope.toml"], ["design", "paper", "--order", "0"],
           ["design", "paper", "--order", "1"], ["design", "paper", "--rho", "-1"],
@@ -167,19 +168,25 @@ def route_rows(table, repeat):
     return out["design_hinf"]
 
 
-def low_order_rows(table, hinf):
+def low_order_rows(table, hinf, repeat):
+    """``--max-order 4`` on the paper over one default socp design, both timed here."""
     import warnings
 
     import qdesign as qd
 
     warnings.simplefilter("ignore")
     p = qd.load_problem("paper")
-    ref = qd.design_socp(p)
-    t, d = median_time(lambda: qd.design_socp(p, max_order=4), 1)
-    table.add("design_socp(paper, max_order=4)", "this release", t, hinf=hinf,
-              check=f"{d.status}, order {d.order}, certified {d.verified_gamma:.6f}, "
-              f"{d.verified_gamma / ref.verified_gamma - 1:+.1e} from the order-{ref.order} "
-              "design")
+    for label, kw in (("in z at 1 kHz (the default)", {}), ("continuous", {"continuous": True})):
+        qd.design_socp(p, **kw)  # warm
+        t_ref, ref = median_time(lambda kw=kw: qd.design_socp(p, **kw), repeat)
+        t, d = median_time(lambda kw=kw: qd.design_socp(p, max_order=4, **kw),
+                           max(1, repeat // 2))
+        states = d.info.get("order_without_delays", d.order)
+        table.add("design_socp(paper, max_order=4)", label, t, t_ref,
+                  "one default socp design", hinf,
+                  f"{d.status}, {states} states, certified {d.verified_gamma:.6f}, "
+                  f"{d.verified_gamma / ref.verified_gamma - 1:+.1e} from the order-"
+                  f"{ref.order} design")
 
 
 def large_rows(table, hinf, baseline_dir, rev):
@@ -217,9 +224,10 @@ def _rel(a, b) -> str:
 
 
 def baseline_design(worktree, kw) -> tuple[float, dict | None]:
+    old = {k: v for k, v in kw.items() if k != "continuous"}  # that release was continuous
     code = ("import json, time, warnings\nwarnings.simplefilter('ignore')\nimport qdesign as qd\n"
             "p = qd.load_problem('paper')\nqd.design_socp(p)\n"
-            f"t = time.perf_counter()\nd = qd.design_socp(p, **{kw!r})\n"
+            f"t = time.perf_counter()\nd = qd.design_socp(p, **{old!r})\n"
             "print(json.dumps({'t': time.perf_counter() - t, 'status': d.status, "
             "'verified_gamma': d.verified_gamma}))\n")
     env = clean_env(PYTHONPATH=str(worktree), **SINGLE)
@@ -392,7 +400,7 @@ def main():
             start_rows(table, args.repeat, hinf)
             compare_rows(table, max(3, args.repeat // 2 + 1), hinf, busy)
             sim_rows(table, hinf)
-            low_order_rows(table, hinf)
+            low_order_rows(table, hinf, args.repeat)
             large_rows(table, hinf, base, args.baseline)
     finally:
         remove_worktree(base)

@@ -20,6 +20,7 @@ iterations in ``info["low_order"]``.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -166,24 +167,97 @@ def _peaks(design):
     return [c["peak_omega_rad_s"] for c in certs.values() if c.get("peak_omega_rad_s")]
 
 
+@dataclass(frozen=True)
+class Budget:
+    """How hard the pole search works: Nelder-Mead evaluations and certify rounds.
+
+    Attributes
+    ----------
+    seeds : int
+        Best-scored seeds relocated.
+    first_evals, round_evals : int
+        Evaluations per pole parameter (+1) of the first relocation and of each later one.
+    stop_rtol : float
+        The certify rounds stop when the certified cost falls by less than this (relative).
+    """
+
+    seeds: int = 2
+    first_evals: int = 25
+    round_evals: int = 15
+    stop_rtol: float = 1e-9
+
+
+# continuous: the search behind the README's low-order table; in z, a search sized to cost a
+# few default designs (each score is one small SOCP on the coarse grid)
+CONTINUOUS_BUDGET = Budget()
+Z_BUDGET = Budget(seeds=1, first_evals=8, round_evals=4, stop_rtol=1e-5)
+
+
+def _search(problem, seeds, make, score_of, band, omega, coarse, formulation, hard, q0, opt,
+            log, budget: Budget, keep=None):
+    """Relocate the best seeds, then certify and re-relocate while the certified cost falls.
+
+    ``make(poles)`` is the basis of a pole set, ``score_of(grid)`` a scorer on a grid,
+    ``keep(grid)`` trims a grid (to Nyquist in z). Returns the best certified design or None.
+    """
+    from .grid import refine
+    from .socp import design_on_basis
+
+    keep = keep or (lambda w: w)
+    score = score_of(coarse)
+    best = None
+    for g0, p0 in seeds[:budget.seeds]:
+        poles, g = _relocate(score, p0, budget.first_evals * (p0.size + 1), band)
+        log["iterations"].append({"step": "relocate", "order": int(poles.size),
+                                  "grid_gamma": g, "from": g0})
+        if best is None or g < best[0]:
+            best = (g, poles)
+    poles, design, prev = best[1], None, np.inf
+    evaluations = score.evaluations
+    for rnd in range(opt.reduction_rounds):
+        d = design_on_basis(problem, make(poles), formulation=formulation, hard=hard, q0=q0,
+                            options=opt, omega=omega)
+        v = d.verified_gamma if d.status in SOLUTION_PRESENT else None
+        log["iterations"].append({"step": f"certify {rnd + 1}", "order": d.order,
+                                  "status": d.status, "verified_gamma": v,
+                                  "poles": [[float(p.real), float(p.imag)] for p in poles]})
+        if v is not None and (design is None or v < design.verified_gamma):
+            design = d
+        if v is None or v >= prev * (1 - budget.stop_rtol):
+            break
+        prev = v
+        omega = keep(refine(omega, _peaks(d)))
+        coarse = keep(refine(coarse, _peaks(d), n=11))
+        score = score_of(coarse)
+        poles, _ = _relocate(score, poles, budget.round_evals * (poles.size + 1), band)
+        evaluations += score.evaluations
+    log["evaluations"] = evaluations
+    return design, omega
+
+
 def design_low_order(problem, max_order: int, *, basis="poles", order=None, dt=None,
                      formulation="eq35", hard=(), q0=False, pole=None, options=None):
     """A certified Q of at most ``max_order`` states from the convex route (module docstring).
+
+    With ``dt`` the search is in z (:func:`_design_low_order_z`): ``max_order`` counts the
+    states of Q_d but the samples of pure delay the DOB's model carries.
 
     Returns
     -------
     Design
         The best certified iterate; ``info["low_order"]`` holds the reference high-order
-        design's certified cost and order, the seeds, and every iterate.
+        design's certified cost and order, the seeds, and every iterate. When no certified Q
+        of that order is found, a failed design (``solver_error``) that says so, never the
+        high-order design in its place.
 
     Raises
     ------
     ProblemError
-        If ``max_order`` is below the relative degree Q needs, or ``dt`` is given (discretise
-        a continuous low-order design with :meth:`qdesign.Design.discretize` instead).
+        If ``max_order`` is below the relative degree Q needs (continuous), or leaves no
+        state beyond the sampled plant zeros Q_d must carry (in z).
     """
     from .grid import band_rad_s, refine
-    from .socp import _design_grid, design_on_basis, design_socp, make_basis
+    from .socp import _design_grid, design_socp, make_basis
 
     opt = options or problem.options.socp
     r = problem.q_relative_degree
@@ -213,53 +287,53 @@ def design_low_order(problem, max_order: int, *, basis="poles", order=None, dt=N
     lo_b, hi_b = band_rad_s(problem, margin_decades=0.0)
     band = (np.log(lo_b) - opt.pole_decades_lo * np.log(10),
             np.log(hi_b) + opt.pole_decades_hi * np.log(10))
-    score = _Scorer(problem, coarse, formulation, tuple(hard), q0, opt)
+
+    def make(poles):
+        return fixed_pole_basis(poles, r)
+
+    def score_of(grid):
+        return _Scorer(problem, grid, formulation, tuple(hard), q0, opt, make)
+
+    score = score_of(coarse)
     seeds = [(score(p), p) for p in _seeds(high.Q, max_order, r)]
-    seeds = sorted([s for s in seeds if np.isfinite(s[0])], key=lambda s: s[0])
-    log = {"reference": {"verified_gamma": high.verified_gamma, "order": high.order},
-           "seeds": [{"order": int(p.size), "grid_gamma": g} for g, p in seeds],
-           "iterations": []}
+    log = _seed_log(high, seeds)
+    seeds = sorted([x for x in seeds if np.isfinite(x[0])], key=lambda x: x[0])
     if not seeds:
         return _no_low_order(problem, high, max_order, {**log, "error": "no balanced "
                                                         "truncation gave a stable seed"}, t0)
-    best = None
-    for g0, p0 in seeds[:2]:
-        poles, g = _relocate(score, p0, 25 * (p0.size + 1), band)
-        log["iterations"].append({"step": "relocate", "order": int(poles.size),
-                                  "grid_gamma": g, "from": g0})
-        if best is None or g < best[0]:
-            best = (g, poles)
-    poles, design, prev = best[1], None, np.inf
-    for rnd in range(opt.reduction_rounds):
-        d = design_on_basis(problem, fixed_pole_basis(poles, r), formulation=formulation,
-                            hard=hard, q0=q0, options=opt, omega=omega)
-        v = d.verified_gamma if d.status in SOLUTION_PRESENT else None
-        log["iterations"].append({"step": f"certify {rnd + 1}", "order": d.order,
-                                  "status": d.status, "verified_gamma": v,
-                                  "poles": [[float(p.real), float(p.imag)] for p in poles]})
-        if v is not None and (design is None or v < design.verified_gamma):
-            design = d
-        if v is None or v >= prev * (1 - 1e-9):
-            break
-        prev = v
-        omega = refine(omega, _peaks(d))
-        coarse = refine(coarse, _peaks(d), n=11)
-        score = _Scorer(problem, coarse, formulation, tuple(hard), q0, opt)
-        poles, _ = _relocate(score, poles, 15 * (poles.size + 1), band)
+    design, omega = _search(problem, seeds, make, score_of, band, omega, coarse, formulation,
+                            hard, q0, opt, log, CONTINUOUS_BUDGET)
+    log["evaluations"] += score.evaluations
     if design is not None:
         design = _drop_cancelling_poles(problem, design, formulation, hard, q0, opt, omega, log)
-    log["evaluations"] = score.evaluations
+    return _finish_low_order(problem, high, design, max_order, log, t0)
+
+
+def _seed_log(high, seeds) -> dict:
+    return {"reference": {"verified_gamma": high.verified_gamma, "order": high.order},
+            "seeds": [{"order": int(p.size), "grid_gamma": g} for g, p in seeds
+                      if np.isfinite(g)], "iterations": []}
+
+
+def _finish_low_order(problem, high, design, max_order, log, t0, delays: int = 0):
+    """The best certified iterate with its log and a note, or the failed design."""
+    import dataclasses
+
     log["time_s"] = time.perf_counter() - t0
     if design is None:
         return _no_low_order(problem, high, max_order, {**log, "error": "no certified "
                                                         "low-order iterate"}, t0)
     design.info["low_order"] = log
+    if delays:
+        design.info["order_without_delays"] = design.order - delays
+        where = (f"order {design.order - delays} <= {max_order} in z (plus {delays} sample(s) "
+                 "of pure delay the DOB's model carries)")
+    else:
+        where = f"order {design.order} <= {max_order}"
     design.info.setdefault("notes", []).append(
-        f"order {design.order} <= {max_order}: certified {design.verified_gamma:.6g}, "
+        f"{where}: certified {design.verified_gamma:.6g}, "
         f"{design.verified_gamma / high.verified_gamma - 1:+.2e} from the order-{high.order} "
         f"design ({high.verified_gamma:.6g})")
-    import dataclasses
-
     return dataclasses.replace(design, solve_time_s=time.perf_counter() - t0)
 
 
@@ -310,15 +384,16 @@ def _design_low_order_z(problem, max_order, dt, *, basis, order, formulation, ha
                         options) -> Design:
     """The low-order search in z: ``Q_d = z^-d B_u X`` with X on relocated z-poles.
 
-    ``max_order`` counts the states of Q_d but the d samples of pure delay the DOB's model
-    carries (stated in the result); the zeros Q_d must carry take their share, X the rest.
+    The poles are relocated as their continuous equivalents ``log(z)/dt`` (the same
+    parameters as the continuous search), inside ``[1e-6, 1] x Nyquist``. ``max_order``
+    counts the states of Q_d but the d samples of pure delay the DOB's model carries
+    (stated in the result); the zeros Q_d must carry take their share, X the rest.
     """
-    import dataclasses
-
+    from .basis import prefixed
     from .discrete import loop_model
     from .grid import refine
     from .lti import ss_from_dict
-    from .socp import _design_grid, _in_loop, design_on_basis, design_socp, make_basis
+    from .socp import _design_grid, design_socp, make_basis
 
     opt = options
     t0 = time.perf_counter()
@@ -337,17 +412,21 @@ def _design_low_order_z(problem, max_order, dt, *, basis, order, formulation, ha
         return high
     X = ss_from_dict(high.info["q_structure"]["x_ss"], dt)
 
-    def make(poles_s):
-        return _in_loop(problem, fixed_pole_basis_discrete(np.exp(np.asarray(poles_s) * dt),
-                                                           dt), dt)
+    def make(poles_s):  # the loop model is computed once: each score builds only the basis
+        b = fixed_pole_basis_discrete(np.exp(np.asarray(poles_s) * dt), dt)
+        return prefixed(b, m.prefilter, m.delay_samples)
+
+    def keep(w):
+        return w[w <= np.pi / dt]
+
+    def score_of(grid):
+        return _Scorer(problem, grid, formulation, tuple(hard), q0, opt, make)
 
     b0 = make_basis(problem, basis, order, dt, pole, opt)
-    omega = refine(_design_grid(problem, b0, opt.grid_points)[0], _peaks(high))
-    omega = omega[omega <= np.pi / dt]
-    coarse = refine(_design_grid(problem, b0, SCORE_POINTS)[0], _peaks(high), n=11)
-    coarse = coarse[coarse <= np.pi / dt]
+    omega = keep(refine(_design_grid(problem, b0, opt.grid_points)[0], _peaks(high)))
+    coarse = keep(refine(_design_grid(problem, b0, SCORE_POINTS)[0], _peaks(high), n=11))
     band = (np.log(1e-6 * np.pi / dt), np.log(np.pi / dt))
-    score = _Scorer(problem, coarse, formulation, tuple(hard), q0, opt, make)
+    score = score_of(coarse)
     seeds = []
     for k in range(min(kx, X.nstates), 0, -1):
         try:
@@ -356,48 +435,12 @@ def _design_low_order_z(problem, max_order, dt, *, basis, order, formulation, ha
             continue
         if s.size == k and np.all(s.real < 0):
             seeds.append((score(s), s))
+    log = {**_seed_log(high, seeds), "domain": f"z, dt = {dt:g} s"}
     seeds = sorted([x for x in seeds if np.isfinite(x[0])], key=lambda x: x[0])
-    log = {"reference": {"verified_gamma": high.verified_gamma, "order": high.order},
-           "seeds": [{"order": int(p.size), "grid_gamma": g} for g, p in seeds],
-           "iterations": [], "domain": f"z, dt = {dt:g} s"}
     if not seeds:
         return _no_low_order(problem, high, max_order, {**log, "error": "no balanced "
                                                         "truncation gave a stable seed"}, t0)
-    best = None
-    for g0, p0 in seeds[:2]:
-        poles, g = _relocate(score, p0, 25 * (p0.size + 1), band)
-        log["iterations"].append({"step": "relocate", "order": int(poles.size),
-                                  "grid_gamma": g, "from": g0})
-        if best is None or g < best[0]:
-            best = (g, poles)
-    poles, design, prev = best[1], None, np.inf
-    for rnd in range(opt.reduction_rounds):
-        d = design_on_basis(problem, make(poles), formulation=formulation, hard=hard, q0=q0,
-                            options=opt, omega=omega)
-        v = d.verified_gamma if d.status in SOLUTION_PRESENT else None
-        log["iterations"].append({"step": f"certify {rnd + 1}", "order": d.order,
-                                  "status": d.status, "verified_gamma": v})
-        if v is not None and (design is None or v < design.verified_gamma):
-            design = d
-        if v is None or v >= prev * (1 - 1e-9):
-            break
-        prev = v
-        omega = refine(omega, _peaks(d))
-        omega = omega[omega <= np.pi / dt]
-        coarse = refine(coarse, _peaks(d), n=11)
-        coarse = coarse[coarse <= np.pi / dt]
-        score = _Scorer(problem, coarse, formulation, tuple(hard), q0, opt, make)
-        poles, _ = _relocate(score, poles, 15 * (poles.size + 1), band)
-    log["evaluations"] = score.evaluations
-    log["time_s"] = time.perf_counter() - t0
-    if design is None:
-        return _no_low_order(problem, high, max_order, {**log, "error": "no certified "
-                                                        "low-order iterate"}, t0)
-    design.info["low_order"] = log
-    design.info["order_without_delays"] = design.order - m.delay_samples
-    design.info.setdefault("notes", []).append(
-        f"order {design.order - m.delay_samples} <= {max_order} in z (plus "
-        f"{m.delay_samples} sample(s) of pure delay the DOB's model carries): certified "
-        f"{design.verified_gamma:.6g}, {design.verified_gamma / high.verified_gamma - 1:+.2e} "
-        f"from the order-{high.order} design ({high.verified_gamma:.6g})")
-    return dataclasses.replace(design, solve_time_s=time.perf_counter() - t0)
+    design, _ = _search(problem, seeds, make, score_of, band, omega, coarse, formulation, hard,
+                        q0, opt, log, Z_BUDGET, keep)
+    log["evaluations"] += score.evaluations
+    return _finish_low_order(problem, high, design, max_order, log, t0, m.delay_samples)
