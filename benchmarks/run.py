@@ -41,7 +41,8 @@ LARGE = {"order 128 poles, 20000-point grid": {"order": 128, "n_grid": 20000,
                                                "continuous": True},
          "FIR, 160 taps at 1 kHz": {"basis": "fir", "order": 160, "dt": 0.001}}
 ERRORS = [["design", "nope.toml"], ["design", "paper", "--order", "0"],
-          ["design", "paper", "--order", "1"], ["design", "paper", "--rho", "-1"],
+          ["design", "paper", "--method", "hinf", "--order", "1"],
+          ["design", "paper", "--method", "hinf", "--rho", "-1"],
           ["design", "BAD", "--method", "socp"], ["simulate", "paper", "--freq-hz", "1e-9"],
           ["compare", "paper", "--out", "/proc/x"], ["export", "nope.json"],
           ["design", "paper", "--json", "/proc/x.json"]]

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
+from .certificate import Certificate, max_pole_real
 from .costs import costs_for
 from .lti import ss_response
 
@@ -349,7 +350,6 @@ def certify_discrete(problem, Q, keys, options, sections=None) -> dict:
     from its own coefficients, as it is implemented.
     """
     from .grid import band_rad_s
-    from .verify import Certificate, max_pole_real
 
     Q = ct.ss(Q)
     nyq = np.pi / Q.dt

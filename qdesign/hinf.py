@@ -20,13 +20,12 @@ import time
 import control as ct
 import numpy as np
 
-from .costs import costs_for
 from .errors import ProblemError, SolverError, SolverTimeout
 from .loopcheck import checks_loop
 from .lti import balance, is_stable, relative_degree, weighted
 from .options import HinfOptions, check_count, check_positive
 from .reduce import cancel_pairs, near_cancellations, truncate_fast_modes
-from .result import INACCURATE, OPTIMAL, SOLVER_ERROR, UNCERTIFIED, UNSTABLE, VIOLATED, Design
+from .result import SOLVER_ERROR, UNSTABLE, Design, status_from_certificates
 from .threads import blas_threads
 from .verify import asymptotic_bounds, certify, require_slycot
 
@@ -403,30 +402,6 @@ def _reduce(problem, Q, order, info):
     return Qr
 
 
-def _status(problem, certs, converged, info, route: str = "hinf"):
-    """The status earned from the certificates and the sweep (``route`` names the route)."""
-    costs = costs_for(problem)
-    violated = [k for k, c in certs.items() if costs[k].condition and c.norm is not None
-                and c.norm > 1.0]
-    if violated:
-        parts = [f"{k} = {certs[k].norm:.6g} > 1" for k in violated]
-        data = [k for k in violated if costs[k].is_data]
-        hint = (f"; the {route} route cannot impose measured data: use --method socp" if data
-                else "; --method socp imposes it exactly")
-        info["status_reason"] = "the problem's condition fails: " + ", ".join(parts) + hint
-        return VIOLATED
-    if not all(c.certified for c in certs.values()):
-        info["status_reason"] = "a reported cost is a grid value, not certified: " + \
-            ", ".join(k for k, c in certs.items() if not c.certified)
-        return UNCERTIFIED
-    if not converged:
-        info["status_reason"] = ("the rho sweep stopped before hinfsyn's gamma converged "
-                                 "(the recovered Q broke down at small rho): the design may be "
-                                 "above the eq. (35) optimum")
-        return INACCURATE
-    return OPTIMAL
-
-
 def _check_args(problem, rho, order, opt):
     if rho is not None:
         check_positive(rho, "rho", upper=1e6)
@@ -539,7 +514,7 @@ def _design_hinf(problem, rho, order, opt) -> Design:
         return failed(UNSTABLE, "the returned Q is unstable", best["gamma"])
     info["certificates"] = {k: c.to_dict() for k, c in certs.items()}
     info["notes"] += [f"{k}: {c.note}" for k, c in certs.items() if c.note]
-    status = _status(problem, certs, converged, info)
+    status = status_from_certificates(problem, certs, converged, info)
     return Design(
         problem=problem.name, method="hinf", status=status, Q=Q, gamma=best["gamma"],
         verified_gamma=certs["eq35"].norm, gamma_lower_bound=bound,

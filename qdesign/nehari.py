@@ -706,7 +706,7 @@ def _design_nehari(problem, gamma_margin, rolloff_factors):
     import control as ct
 
     from .lti import is_stable, relative_degree
-    from .result import INFEASIBLE, SOLVER_ERROR, UNSTABLE, Design
+    from .result import INFEASIBLE, SOLVER_ERROR, UNSTABLE, Design, status_from_certificates
     from .verify import asymptotic_bounds, certify
 
     t0 = time.perf_counter()
@@ -753,9 +753,8 @@ def _design_nehari(problem, gamma_margin, rolloff_factors):
     info["rolloff_spread"] = spread
     info["bandwidth_rad_s"] = float(np.max(np.abs(ct.poles(Q))))
     info["certificates"] = {kk: c.to_dict() for kk, c in certs.items()}
-    from .hinf import _status
 
-    status = _status(problem, certs, True, info, route="nehari")
+    status = status_from_certificates(problem, certs, True, info, route="nehari")
     return Design(problem.name, "nehari", status, Q, gamma, certs["eq35"].norm, lb.lo,
                   constraints={kk: c.norm for kk, c in certs.items()}, stable=True,
                   relative_degree=relative_degree(Q), solve_time_s=time.perf_counter() - t0,

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .costs import costs_for
+
 __all__ = [
     "Design",
     "OPTIMAL",
@@ -28,6 +30,7 @@ __all__ = [
     "STATUSES",
     "clean",
     "format_q",
+    "status_from_certificates",
 ]
 
 OPTIMAL = "optimal"
@@ -368,3 +371,32 @@ class Design:
             return discretize(problem, self.Q, self.dt, method, free=free,
                               delay_samples=st["delay_samples"] if st else None)
         return discretize(problem, self.Q, problem.dt_s if dt is None else dt, method)
+
+
+def status_from_certificates(problem, certs, converged, info, route: str = "hinf") -> str:
+    """The status a continuous route earns from its certificates and its own convergence.
+
+    ``violated`` when a condition of the problem is above 1, ``uncertified`` when a cost is a
+    grid value, ``optimal_inaccurate`` when the route did not converge, else ``optimal``; the
+    reason goes into ``info["status_reason"]`` (``route`` names the route in it).
+    """
+    costs = costs_for(problem)
+    violated = [k for k, c in certs.items() if costs[k].condition and c.norm is not None
+                and c.norm > 1.0]
+    if violated:
+        parts = [f"{k} = {certs[k].norm:.6g} > 1" for k in violated]
+        data = [k for k in violated if costs[k].is_data]
+        hint = (f"; the {route} route cannot impose measured data: use --method socp" if data
+                else "; --method socp imposes it exactly")
+        info["status_reason"] = "the problem's condition fails: " + ", ".join(parts) + hint
+        return VIOLATED
+    if not all(c.certified for c in certs.values()):
+        info["status_reason"] = "a reported cost is a grid value, not certified: " + \
+            ", ".join(k for k, c in certs.items() if not c.certified)
+        return UNCERTIFIED
+    if not converged:
+        info["status_reason"] = ("the rho sweep stopped before hinfsyn's gamma converged "
+                                 "(the recovered Q broke down at small rho): the design may be "
+                                 "above the eq. (35) optimum")
+        return INACCURATE
+    return OPTIMAL

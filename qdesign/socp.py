@@ -590,36 +590,58 @@ def design_domain(problem, dt=None, continuous: bool = False, basis: str | None 
     return dt, basis
 
 
+# --gap stops before a round that would end past this (s); the round at twice the order is
+# predicted from the last one (an interior-point iteration grows with the coefficients squared)
+GAP_TIME_LIMIT_S = 300.0
+GAP_ROUND_GROWTH = 3.0
+
+
 def _refine_to_gap(problem, gap, basis, order, dt, formulation, hard, q0, pole, opt):
-    """Double the order and tighten the tolerance until the certified gap is below ``gap``."""
+    """Double the order and tighten the tolerance until the certified gap is below ``gap``.
+
+    Stops, with the reason in the notes and ``info["gap_refinement"]["reached"] = False``,
+    when the gap cannot be measured, a round fails, doubling no longer helps, or the next
+    round would pass :data:`MAX_ORDER` or :data:`GAP_TIME_LIMIT_S` (predicted from the last
+    round's time, so the limit holds rather than being checked after the fact).
+    """
     t0 = time.perf_counter()
     n = DEFAULT_ORDER[basis] if order is None else order
     opt = opt.with_(tol=min(opt.tol, gap / 4))
-    rounds, d = [], None
+    rounds, d, reached = [], None, False
     while True:
+        t_round = time.perf_counter()
         d = design_on_basis(problem, make_basis(problem, basis, n, dt, pole, opt),
                             formulation=formulation, hard=hard, q0=q0, options=opt)
+        t_round = time.perf_counter() - t_round
         rounds.append({"order": n, "status": d.status, "verified_gamma": d.verified_gamma,
-                       "gap": d.gap})
+                       "gap": d.gap, "time_s": t_round})
+        elapsed = time.perf_counter() - t0
         why = None
         if d.gamma_lower_bound is None:
             why = f"{d.info.get('bound', 'no bound applies')}: the gap cannot be measured"
         elif d.status not in SOLUTION_PRESENT:
             why = f"the order-{n} design failed ({d.status})"
         elif d.gap is not None and d.gap <= gap:
+            reached = True
             break
-        elif 2 * n > MAX_ORDER or time.perf_counter() - t0 > 300:
-            why = (f"stopped at order {n}: the gap {d.gap:.3g} is above {gap:g} and a larger "
-                   f"basis would pass the order limit {MAX_ORDER} or five minutes")
+        elif 2 * n > MAX_ORDER:
+            why = (f"target gap {gap:g} not reached: stopped at order {n}, gap {d.gap:.3g}; "
+                   f"twice the order would pass the order limit {MAX_ORDER}")
+        elif elapsed + GAP_ROUND_GROWTH * t_round > GAP_TIME_LIMIT_S:
+            why = (f"target gap {gap:g} not reached: stopped at order {n}, gap {d.gap:.3g}, "
+                   f"after {elapsed:.0f} s; the round at order {2 * n} would end past the "
+                   f"{GAP_TIME_LIMIT_S:.0f} s limit")
         elif len(rounds) > 1 and rounds[-2]["verified_gamma"] is not None and \
                 d.verified_gamma >= rounds[-2]["verified_gamma"] * (1 - gap / 10):
-            why = (f"stopped at order {n}: doubling the basis no longer lowers the certified "
-                   f"cost (gap {d.gap:.3g} above {gap:g}); try another basis or a grid option")
+            why = (f"target gap {gap:g} not reached: stopped at order {n}, where doubling the "
+                   f"basis no longer lowers the certified cost (gap {d.gap:.3g}); try another "
+                   "basis or a grid option")
         if why:
             d.info.setdefault("notes", []).append(why)
             break
         n *= 2
-    d.info["gap_refinement"] = {"target": gap, "rounds": rounds}
+    d.info["gap_refinement"] = {"target": gap, "reached": reached, "rounds": rounds,
+                                "time_limit_s": GAP_TIME_LIMIT_S}
     return dataclasses.replace(d, solve_time_s=time.perf_counter() - t0)
 
 

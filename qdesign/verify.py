@@ -16,11 +16,11 @@ When ab13dd fails or reads below the grid, the refined grid peak is reported wit
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
-
 import control as ct
 import numpy as np
 
+from .bound_discrete import certify_discrete
+from .certificate import CERTIFIED_METHODS, Certificate, max_pole_real, unstable_certificate
 from .costs import costs_for
 from .errors import DependencyError
 from .grid import band_rad_s, log_grid, refine, system_grid
@@ -39,9 +39,6 @@ __all__ = [
     "CERTIFIED_METHODS",
 ]
 
-CERTIFIED_METHODS = ("exact", "bound", "data")
-
-
 def require_slycot() -> None:
     """Raise :class:`DependencyError` unless slycot imports (hinfsyn and exact norms need it)."""
     try:
@@ -51,64 +48,6 @@ def require_slycot() -> None:
             f"slycot is required for hinfsyn and exact H-inf norms but failed to import ({exc}); "
             "install it with 'pip install slycot'"
         ) from None
-
-
-@dataclass(frozen=True)
-class Certificate:
-    """The certified value of one cost, or the grid value with the reason it is not.
-
-    Attributes
-    ----------
-    stable : bool
-        Stability was checked first; an unstable system has ``norm = None``.
-    norm : float or None
-        The value reported (see ``method``).
-    peak_omega_rad_s : float or None
-        Frequency of the peak.
-    grid_norm : float or None
-        Largest value on an independent grid (never above ``norm`` beyond tolerance).
-    gap : float or None
-        ``(norm - grid_norm) / norm``.
-    method : str
-        ``exact``, ``bound``, ``data`` (certified) or ``grid`` (not certified).
-    max_pole_real : float
-        Largest real part of the poles (log-modulus / dt for discrete systems).
-    note : str
-        What happened when the value is not an exact norm.
-    """
-
-    stable: bool
-    norm: float | None
-    peak_omega_rad_s: float | None
-    grid_norm: float | None
-    gap: float | None
-    method: str
-    max_pole_real: float
-    note: str = ""
-
-    @property
-    def certified(self) -> bool:
-        """True when ``norm`` is an exact norm, a rigorous bound or exact data."""
-        return self.stable and self.method in CERTIFIED_METHODS
-
-    def to_dict(self) -> dict:
-        """Plain-dict form (JSON-ready; None for missing values)."""
-        return {**asdict(self), "certified": self.certified}
-
-
-def max_pole_real(sys) -> float:
-    """Largest real part of the poles (discrete: largest ``log|z| / dt``)."""
-    p = np.atleast_1d(ct.poles(sys))
-    if p.size == 0:
-        return -np.inf
-    if ct.isdtime(sys, strict=True):
-        return float(np.max(np.log(np.maximum(np.abs(p), 1e-300))) / sys.dt)
-    return float(np.max(p.real))
-
-
-def unstable_certificate(sys, method: str = "exact") -> Certificate:
-    """The certificate of an unstable system: no norm."""
-    return Certificate(False, None, None, None, None, method, max_pole_real(sys))
 
 
 def _gain_on(sys, omega) -> np.ndarray:
@@ -358,8 +297,6 @@ def certify(problem, Q, keys=None, *, options: CertifyOptions | None = None,
         return {k: unstable_certificate(Q, "bound" if discrete else "exact") for k in keys}
     with blas_threads():
         if discrete:
-            from .bound_discrete import certify_discrete
-
             out = certify_discrete(problem, Q, [k for k in keys if not costs[k].is_data], opt,
                                    sections=sections)
         else:

@@ -475,6 +475,17 @@ def test_gap_refinement_reaches_its_target(paper):
     d = qd.design_socp(paper, continuous=True, gap=3e-5)
     assert d.gap is not None and d.gap <= 3e-5 and len(d.info["gap_refinement"]["rounds"]) >= 2
     assert d.info["gap_refinement"]["rounds"][-1]["gap"] == d.gap
+    assert d.info["gap_refinement"]["reached"] is True
+
+
+def test_gap_stops_before_a_round_past_its_time_limit(paper, monkeypatch):
+    import qdesign.socp as socp_mod
+
+    monkeypatch.setattr(socp_mod, "GAP_TIME_LIMIT_S", 1e-3)  # any round predicts past it
+    d = qd.design_socp(paper, continuous=True, gap=1e-9, order=12)
+    ref = d.info["gap_refinement"]
+    assert ref["reached"] is False and len(ref["rounds"]) == 1 and d.gap > 1e-9
+    assert any("target gap 1e-09 not reached" in n and "limit" in n for n in d.info["notes"])
 
 
 def test_gap_without_a_bound_says_why(paper):
