@@ -180,10 +180,10 @@ def low_order_rows(table, hinf, repeat):
     for label, kw in (("in z at 1 kHz (the default)", {}), ("continuous", {"continuous": True})):
         qd.design_socp(p, **kw)  # warm
         t_ref, ref = median_time(lambda kw=kw: qd.design_socp(p, **kw), repeat)
-        t, d = median_time(lambda kw=kw: qd.design_socp(p, max_order=4, **kw),
+        t, d = median_time(lambda kw=kw: qd.design_low_order(p, 4, **kw),
                            max(1, repeat // 2))
         states = d.info.get("order_without_delays", d.order)
-        table.add("design_socp(paper, max_order=4)", label, t, t_ref,
+        table.add("design_low_order(paper, 4)", label, t, t_ref,
                   "one default socp design", hinf,
                   f"{d.status}, {states} states, certified {d.verified_gamma:.6f}, "
                   f"{d.verified_gamma / ref.verified_gamma - 1:+.1e} from the order-"

@@ -25,6 +25,7 @@ _LAZY = {
     "design_hinf": "hinf",
     "design_socp": "socp",
     "design_nehari": "nehari",
+    "design_low_order": "loworder",
     "lower_bound": "nehari",
     "compare": "comparison",
     "certify": "verify", "hinf_norm": "verify", "gamma_lower_bound": "verify",

@@ -196,15 +196,55 @@ def build_parser() -> argparse.ArgumentParser:
 
 # --- checks before any work ---------------------------------------------------------------
 
+# the files each command may write into its --out / --plot directory
+_WRITES = {"design": {"q_bounds.png"},
+           "simulate": {"time_responses.png", "suppression.png", "coupling.png"},
+           "compare": {"compare.json", "compare.csv", "q_bounds.png", "open_loop.png",
+                       "s_clo.png", "time_responses.png", "report.md"},
+           "export": {"filters.json", "qdesign_filters.h", "qdesign_filters.c",
+                      "qdesign_filters.py"},
+           "repro": {"REPORT.md", "report_values.json"}}
+
+
+def _inputs(args) -> list:
+    """The files a command reads: its problem file, the problem's measurement files, a design."""
+    out = []
+    spec = getattr(args, "problem", None)
+    if spec is not None and Path(spec).is_file():
+        out.append(Path(spec))
+        try:
+            from .problem import check_problem_file
+
+            out += [Path(m.source) for m in check_problem_file(spec)["measurements"]
+                    if m.source not in ("inline", "frd")]
+        except ProblemError:
+            pass  # the problem's own check reports it, with its message
+    if getattr(args, "design", None) is not None:
+        out.append(Path(args.design))
+    return [p.resolve() for p in out if p.exists()]
+
+
 def _check_outputs(args) -> None:
+    """Outputs writable, and none of them an input of the same command."""
     from .io import check_output_dir, check_output_file
 
+    inputs = _inputs(args)
     for flag in ("json",):
         if getattr(args, flag, None) is not None:
-            check_output_file(getattr(args, flag), f"--{flag}")
+            path = Path(getattr(args, flag))
+            check_output_file(path, f"--{flag}")
+            if path.resolve() in inputs:
+                raise ProblemError(f"--{flag} {path} is an input of this command: it would be "
+                                   "overwritten; write the output elsewhere")
     for flag in ("plot", "out"):
         if getattr(args, flag, None) is not None:
-            check_output_dir(getattr(args, flag), f"--{flag}")
+            directory = Path(getattr(args, flag))
+            check_output_dir(directory, f"--{flag}")
+            names = _WRITES.get(args.command, set())
+            hit = [p for p in inputs if p.parent == directory.resolve() and p.name in names]
+            if hit:
+                raise ProblemError(f"--{flag} {directory} holds {hit[0].name}, an input of this "
+                                   "command that it would overwrite; write the output elsewhere")
 
 
 def _check_problem(spec, order=None, what: str = "--order") -> None:

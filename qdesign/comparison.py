@@ -23,6 +23,7 @@ import numpy as np
 from .costs import table_columns
 from .errors import ProblemError, QDesignError, SimulationDiverged
 from .lti import freqresp, ss_response
+from .problem import as_problem
 from .result import SOLUTION_PRESENT
 
 __all__ = ["compare", "Comparison", "variants", "noise_measures", "measured_loops",
@@ -385,6 +386,7 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
     ProblemError
         On a bad argument.
     """
+    problem = as_problem(problem)
     from .nehari import lower_bound
     from .options import check_count
     from .parallel import fork_map
@@ -500,12 +502,15 @@ def run_compare_command(problem, args) -> int:
     w.writeheader()
     for row in csv_rows(result):
         w.writerow({k: ("" if v is None else v) for k, v in clean(row).items()})
+    from .io import publish
     from .plots import compare_figures
 
-    figures = compare_figures(problem, result, args.out)
-    written = [write_json(args.out / "compare.json", result.to_dict()),
-               write_text(args.out / "compare.csv", buf.getvalue()), *figures]
-    for path in written:
+    def write_all(tmp):
+        figures = compare_figures(problem, result, tmp)
+        return [write_text(tmp / "compare.csv", buf.getvalue()), *figures,
+                write_json(tmp / "compare.json", result.to_dict())]
+
+    for path in publish(args.out, write_all, last="compare.json"):
         print(f"wrote {path}")
     if result.failed:
         print(f"qdesign: {len(result.failed)} design(s) without an admissible Q: "

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ProblemError
+from .result import SOLUTION_PRESENT
 
 __all__ = ["export_design", "Export", "run_export_command", "EXPORTED_COSTS"]
 
@@ -194,6 +195,10 @@ def export_design(design, dt: float | None = None, out_dir=None, *, float32: boo
     max_degradation = check_positive(max_degradation, "max_degradation")
     if design.Q is None:
         raise ProblemError(f"the design holds no Q (status {design.status})")
+    if design.status not in SOLUTION_PRESENT:
+        why = design.info.get("status_reason") if isinstance(design.info, dict) else None
+        raise ProblemError(f"the design is {design.status}, not an admissible Q: nothing to "
+                           "export" + (f" ({why})" if why else ""))
     problem = design.problem_object()
     if dt is None:
         dt = design.dt or problem.loop.dt_s

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from .errors import ProblemError
 
-__all__ = ["read_text", "write_text", "write_bytes", "write_json", "check_output_file",
+__all__ = ["read_text", "publish", "write_text", "write_bytes", "write_json", "check_output_file",
            "check_output_dir", "umask_mode"]
 
 
@@ -26,17 +26,41 @@ def umask_mode() -> int:
     return 0o666 & ~mask
 
 
+# no problem, measurement or design file is near this; a larger one (or /dev/zero) is refused
+MAX_INPUT_BYTES = 64 * 2**20
+
+
 def read_text(path, what: str = "file") -> str:
     """The UTF-8 text of ``path``, with every way of failing turned into a one-line error.
+
+    Only regular files are read (a FIFO would block, a device never end), at most
+    :data:`MAX_INPUT_BYTES` of them.
 
     Raises
     ------
     ProblemError
-        If the file is missing, a directory, unreadable, or not UTF-8 text.
+        If the file is missing, a directory, not a regular file, larger than
+        :data:`MAX_INPUT_BYTES`, unreadable, or not UTF-8 text.
     """
+    import os
+    import stat
+
     path = Path(path)
     try:
-        data = path.read_bytes()
+        st = os.stat(path)
+        if stat.S_ISDIR(st.st_mode):
+            raise IsADirectoryError
+        if not stat.S_ISREG(st.st_mode):
+            raise ProblemError(f"{what} {path} is not a regular file (a device, FIFO or "
+                               "socket is not read)")
+        if st.st_size > MAX_INPUT_BYTES:
+            raise ProblemError(f"{what} {path} is {st.st_size / 2**20:.0f} MiB, more than the "
+                               f"{MAX_INPUT_BYTES // 2**20} MiB an input may be")
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_INPUT_BYTES + 1)  # a file that grows, or lies about its size
+        if len(data) > MAX_INPUT_BYTES:
+            raise ProblemError(f"{what} {path} holds more than the {MAX_INPUT_BYTES // 2**20} "
+                               "MiB an input may be")
     except FileNotFoundError:
         raise ProblemError(f"{what} {path} does not exist") from None
     except IsADirectoryError:
@@ -124,3 +148,34 @@ def write_text(path, text: str) -> Path:
 def write_json(path, payload, *, indent: int | None = 2) -> Path:
     """Write ``payload`` as JSON (no NaN: ``allow_nan=False``) atomically."""
     return write_text(path, json.dumps(payload, indent=indent, allow_nan=False) + "\n")
+
+
+def publish(out_dir, write_all, *, last: str) -> list:
+    """Write a command's set of outputs into ``out_dir`` as one set.
+
+    ``write_all(tmp)`` writes every file into a fresh directory beside them and returns their
+    paths; only when it has finished are they moved into ``out_dir`` (each move atomic), the
+    old ``last`` file (the set's record, e.g. ``compare.json``) removed first and the new one
+    moved last. An interrupted run therefore leaves the old set, or files without their
+    record, never a record beside figures of another run; nothing half-written.
+    """
+    import os
+    import shutil
+    import tempfile
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".qdesign-", dir=out))
+    try:
+        paths = [Path(p) for p in write_all(tmp)]
+        rec = out / last
+        if rec.exists():
+            rec.unlink()
+        done = []
+        for p in sorted(paths, key=lambda q: q.name == last):
+            target = out / p.name
+            os.replace(p, target)
+            done.append(target)
+        return done
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

@@ -15,6 +15,7 @@ import dataclasses
 import functools
 
 from .errors import ProblemError
+from .problem import as_problem
 from .result import LOOP_UNSTABLE, SOLUTION_PRESENT
 from .sim.controllers import make_controller
 from .sim.sampled import build_loop
@@ -112,9 +113,13 @@ def checked(problem, design):
 
 
 def checks_loop(route):
-    """Decorator of a route's entry: its Design comes back checked in the sampled loop."""
+    """Decorator of a route's entry: the problem resolved, the Design checked in the loop.
+
+    A problem name or path is loaded at the door (:func:`qdesign.problem.as_problem`).
+    """
     @functools.wraps(route)
     def wrapper(problem, *args, **kwargs):
+        problem = as_problem(problem)
         return checked(problem, route(problem, *args, **kwargs))
 
     return wrapper

@@ -24,11 +24,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .basis import fixed_pole_basis, fixed_pole_basis_discrete
+from .basis import fixed_pole_basis, fixed_pole_basis_discrete, prefixed
+from .discrete import loop_model
 from .errors import ProblemError
-from .lti import pair_roots
+from .grid import band_rad_s, refine
+from .loopcheck import checks_loop
+from .lti import pair_roots, ss_from_dict, zpk_data
 from .options import check_count
+from .reduce import _cancellations
 from .result import SOLUTION_PRESENT, SOLVER_ERROR, Design
+from .socp import (
+    GridSOCP,
+    _design_grid,
+    design_domain,
+    design_on_basis,
+    design_socp,
+    make_basis,
+)
+from .threads import blas_threads
 
 __all__ = ["design_low_order", "MAX_LOW_ORDER"]
 
@@ -86,8 +99,6 @@ class _Scorer:
         self.evaluations = 0
 
     def __call__(self, poles) -> float:
-        from .socp import GridSOCP
-
         problem, omega, formulation, hard, q0, options = self.args
         self.evaluations += 1
         try:
@@ -139,10 +150,6 @@ def _seeds(Q, max_order, r):
 
 def _drop_cancelling_poles(problem, design, formulation, hard, q0, opt, omega, log):
     """Re-solve without the poles a zero cancels (to 1e-3); kept if the certified cost holds."""
-    from .lti import zpk_data
-    from .reduce import _cancellations
-    from .socp import design_on_basis
-
     z, p, _ = zpk_data(design.Q)
     cands = _cancellations(list(z), list(p), 1e-3)
     if not cands:
@@ -200,9 +207,6 @@ def _search(problem, seeds, make, score_of, band, omega, coarse, formulation, ha
     ``make(poles)`` is the basis of a pole set, ``score_of(grid)`` a scorer on a grid,
     ``keep(grid)`` trims a grid (to Nyquist in z). Returns the best certified design or None.
     """
-    from .grid import refine
-    from .socp import design_on_basis
-
     keep = keep or (lambda w: w)
     score = score_of(coarse)
     best = None
@@ -235,12 +239,25 @@ def _search(problem, seeds, make, score_of, band, omega, coarse, formulation, ha
     return design, omega
 
 
-def design_low_order(problem, max_order: int, *, basis="poles", order=None, dt=None,
-                     formulation="eq35", hard=(), q0=False, pole=None, options=None):
+@checks_loop
+def design_low_order(problem, max_order: int, *, basis=None, order=None, dt=None,
+                     continuous=False, formulation="eq35", hard=(), q0=False, pole=None,
+                     options=None, **socp_options):
     """A certified Q of at most ``max_order`` states from the convex route (module docstring).
 
-    With ``dt`` the search is in z (:func:`_design_low_order_z`): ``max_order`` counts the
-    states of Q_d but the samples of pure delay the DOB's model carries.
+    Parameters
+    ----------
+    problem : Problem
+    max_order : int
+        At most this many states.
+    basis, order, dt, continuous, formulation, hard, q0, pole, options :
+        Of the high-order design it starts from (:func:`qdesign.socp.design_socp`); as
+        there, a problem with a sample time is designed in z unless ``continuous``, and
+        ``max_order`` then counts the states of Q_d but the samples of pure delay the DOB's
+        model carries.
+    **socp_options :
+        ``n_grid``, ``tol``, ``max_iter``, ``solver_options``, ``backend``: fields of
+        ``options`` overridden.
 
     Returns
     -------
@@ -256,19 +273,32 @@ def design_low_order(problem, max_order: int, *, basis="poles", order=None, dt=N
         If ``max_order`` is below the relative degree Q needs (continuous), or leaves no
         state beyond the sampled plant zeros Q_d must carry (in z).
     """
-    from .grid import band_rad_s, refine
-    from .socp import _design_grid, design_socp, make_basis
-
-    opt = options or problem.options.socp
+    unknown = set(socp_options) - {"n_grid", "tol", "max_iter", "solver_options", "backend"}
+    if unknown:
+        raise ProblemError(f"design_low_order got unknown options: {', '.join(sorted(unknown))}")
+    n_grid = socp_options.pop("n_grid", None)
+    opt = (options or problem.options.socp).with_(grid_points=n_grid, **socp_options)
+    dt, basis = design_domain(problem, dt, continuous, basis)
     r = problem.q_relative_degree
     max_order = check_count(max_order, "max_order", upper=MAX_LOW_ORDER)
-    if dt is not None:  # in z the delay is carried aside: no relative degree to reach
-        return _design_low_order_z(problem, max_order, dt, basis=basis, order=order,
+    with blas_threads():
+        if dt is not None:  # in z the delay is carried aside: no relative degree to reach
+            return _design_low_order_z(problem, max_order, dt, basis=basis, order=order,
+                                       formulation=formulation, hard=hard, q0=q0, pole=pole,
+                                       options=opt)
+        if max_order < r:
+            raise ProblemError(f"max_order {max_order} is below the relative degree {r} an "
+                               "admissible Q needs")
+        return _design_low_order_s(problem, max_order, basis=basis, order=order,
                                    formulation=formulation, hard=hard, q0=q0, pole=pole,
                                    options=opt)
-    if max_order < r:
-        raise ProblemError(f"max_order {max_order} is below the relative degree {r} an "
-                           "admissible Q needs")
+
+
+def _design_low_order_s(problem, max_order, *, basis, order, formulation, hard, q0, pole,
+                        options) -> Design:
+    """The continuous search: relocated s-poles seeded by balanced truncations of Q."""
+    opt = options
+    r = problem.q_relative_degree
     t0 = time.perf_counter()
     high = design_socp(problem, basis=basis, order=order, formulation=formulation, hard=hard,
                        q0=q0, pole=pole, options=opt, continuous=True)
@@ -389,12 +419,6 @@ def _design_low_order_z(problem, max_order, dt, *, basis, order, formulation, ha
     counts the states of Q_d but the d samples of pure delay the DOB's model carries
     (stated in the result); the zeros Q_d must carry take their share, X the rest.
     """
-    from .basis import prefixed
-    from .discrete import loop_model
-    from .grid import refine
-    from .lti import ss_from_dict
-    from .socp import _design_grid, design_socp, make_basis
-
     opt = options
     t0 = time.perf_counter()
     m = loop_model(problem, dt)

@@ -58,6 +58,7 @@ import numpy as np
 
 from .errors import DependencyError, ProblemError, SolverError
 from .loopcheck import checks_loop
+from .problem import as_problem
 
 __all__ = ["lower_bound", "LowerBound", "design_nehari", "bound_applies", "reference_bound"]
 
@@ -334,6 +335,7 @@ def lower_bound(problem, *, rtol: float = 1e-10, max_steps: int = 200) -> LowerB
     >>> b.certified, round(b.lo, 6), b.width < 1e-9
     (True, 5.051089, True)
     """
+    problem = as_problem(problem)
     from .options import check_count, check_positive
 
     rtol = check_positive(rtol, "rtol", upper=0.1)

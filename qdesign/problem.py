@@ -57,7 +57,7 @@ from .settings import (
 )
 
 __all__ = ["Problem", "load_problem", "problem_from_dict", "problem_from_toml_text",
-           "embedded_data", "EMBEDDED_PROBLEMS", "validate_data"]
+           "embedded_data", "EMBEDDED_PROBLEMS", "validate_data", "as_problem"]
 
 EMBEDDED_PROBLEMS = ("paper",)
 TOP_LEVEL_KEYS = {"name", "description", "plant", "controller", "pseudo_plant", "open_loop",
@@ -65,6 +65,9 @@ TOP_LEVEL_KEYS = {"name", "description", "plant", "controller", "pseudo_plant", 
                   "disturbance", "pod"}
 WEIGHT_NAMES = ("W_PD", "W_MD", "W_P", "W_M", "W_T")
 REQUIRED_WEIGHTS = ("W_PD", "W_MD")
+# a [[plants]] or [[measurements]] entry names its condition rs:<name>: these would take the
+# place of the W_T condition (rs:W_T) or of the nominal plant in the simulation's tables
+RESERVED_NAMES = (*WEIGHT_NAMES, "nominal")
 MAX_EXTRA_PLANTS = 50
 
 
@@ -306,6 +309,10 @@ def _extra_plants(data, P: Rational) -> list:
         if not isinstance(pname, str) or not pname:
             raise ProblemError(f"plants[{i}].name must be a non-empty string")
         what = f"plants[{i}] ({pname})"
+        if pname in RESERVED_NAMES:
+            raise ProblemError(f"plants[{i}].name {pname!r} is reserved "
+                               f"({', '.join(RESERVED_NAMES)}): its condition would stand in "
+                               "for another")
         if any(pname == n for n, _, _ in out):
             raise ProblemError(f"plants[{i}]: duplicate name {pname!r}")
         Pi = rational_table({k: v for k, v in table.items() if k != "name"}, what)
@@ -333,6 +340,10 @@ def _measurements(data, base_dir, taken) -> list:
     out = []
     for i, t in enumerate(raw):
         m = parse_measurement(t, i, base_dir)
+        if m.name in RESERVED_NAMES:
+            raise ProblemError(f"measurements[{i}].name {m.name!r} is reserved "
+                               f"({', '.join(RESERVED_NAMES)}): its condition would stand in "
+                               "for another")
         if m.name in taken or any(m.name == x.name for x in out):
             raise ProblemError(f"measurements[{i}]: duplicate name {m.name!r}")
         out.append(m)
@@ -370,6 +381,12 @@ def validate_data(data: dict, base_dir: Path | None = None) -> dict:
                            f"the plant has {len(groups)} non-zero poles or pole pairs (give "
                            "one range for all, or one per group, slowest first)")
     dist = DisturbanceSettings.from_table(data.get("disturbance", {}))
+    if loop.dt_s is not None and dist.freq_hz is not None:
+        nyq = 0.5 / loop.dt_s
+        above = [f for f in dist.freq_hz if not f < nyq]
+        if above:
+            raise ProblemError(f"disturbance.freq_hz {above[0]:g} is not below the Nyquist "
+                               f"frequency {nyq:g} Hz of loop.dt_s = {loop.dt_s:g} s")
     pod = PodSettings.from_table(data["pod"]) if "pod" in data else None
     if dist.at == "base" and pod is None:
         raise ProblemError("disturbance.at = 'base' is the rotating platform of a [pod] model; "
@@ -460,6 +477,8 @@ def parse_toml(text: str, source: str) -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ProblemError(f"{source} is not valid TOML: {' '.join(str(exc).split())}") from None
+    except RecursionError:
+        raise ProblemError(f"{source} is nested too deeply to be a problem file") from None
 
 
 def problem_from_toml_text(text: str, *, name: str = "problem", source: str = "",
@@ -525,3 +544,22 @@ def load_problem(spec: str | Path) -> Problem:
     """
     text, source, stem, base_dir = _locate(spec)
     return problem_from_toml_text(text, name=stem, source=source, base_dir=base_dir)
+
+
+def as_problem(problem) -> Problem:
+    """``problem`` itself, or the problem a name (``"paper"``) or a file path names.
+
+    The library's entries (every route, :func:`qdesign.certify`, :func:`qdesign.lower_bound`,
+    :func:`qdesign.compare`) take either.
+
+    Raises
+    ------
+    ProblemError
+        If it is neither a Problem nor a name or path of one.
+    """
+    if isinstance(problem, Problem):
+        return problem
+    if isinstance(problem, (str, Path)):
+        return load_problem(problem)
+    raise ProblemError(f"expected a qdesign Problem, a problem name or a file path, got "
+                       f"{type(problem).__name__}")

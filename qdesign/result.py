@@ -307,6 +307,8 @@ class Design:
             d = json.loads(text)
         except json.JSONDecodeError as exc:
             raise ProblemError(f"{path} is not JSON ({exc.msg} at line {exc.lineno})") from None
+        except RecursionError:
+            raise ProblemError(f"{path} is nested too deeply to be a design JSON") from None
         return cls.from_dict(d, source=str(path))
 
     @classmethod
@@ -319,12 +321,39 @@ class Design:
         if not isinstance(d, dict) or any(k not in d for k in need):
             raise ProblemError(f"{source} is not a qdesign design JSON (it needs "
                                f"{', '.join(need)})")
+        if d["status"] not in STATUSES:
+            raise ProblemError(f"{source}: status {str(d['status'])[:40]!r} is not a qdesign "
+                               "status")
         if d["q_ss"] is None:
             raise ProblemError(f"{source} holds no Q (status {d['status']})")
+        if not isinstance(d["q_ss"], dict) or not isinstance(d["q"], dict):
+            raise ProblemError(f"{source}: q and q_ss must be tables")
+        dt = d["q"].get("dt")
+        if dt is not None and (isinstance(dt, bool) or not isinstance(dt, (int, float))
+                               or not math.isfinite(dt) or not 0 < dt <= 10):
+            raise ProblemError(f"{source}: q.dt must be a sample time in (0, 10] s")
         try:
-            Q = ss_from_dict(d["q_ss"], d["q"].get("dt"))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ProblemError(f"{source}: q_ss is not a state-space system ({exc})") from None
+            Q = ss_from_dict(d["q_ss"], dt)
+        except (KeyError, TypeError, ValueError, RecursionError) as exc:
+            raise ProblemError(f"{source}: q_ss is not a state-space system "
+                               f"({' '.join(str(exc).split())[:120]})") from None
+        if Q.ninputs != 1 or Q.noutputs != 1:
+            raise ProblemError(f"{source}: q_ss must be SISO, it has {Q.ninputs} inputs and "
+                               f"{Q.noutputs} outputs")
+        if not all(np.all(np.isfinite(M)) and np.all(np.abs(M) < 1e150)
+                   for M in (Q.A, Q.B, Q.C, Q.D)):
+            raise ProblemError(f"{source}: q_ss holds a coefficient that is not a finite "
+                               "number of sane size")
+        if not isinstance(d["constraints"], dict) or not all(
+                v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)
+                              and math.isfinite(v) and v >= 0)
+                for v in d["constraints"].values()):
+            raise ProblemError(f"{source}: constraints must map cost keys to finite numbers "
+                               ">= 0")
+        if not isinstance(d["problem_data"], dict):
+            raise ProblemError(f"{source}: problem_data must be a table")
+        if d.get("info") is not None and not isinstance(d["info"], dict):
+            raise ProblemError(f"{source}: info must be a table")
         constraints = {k: v for k, v in d["constraints"].items() if k not in JSON_ALIASES}
         return cls(problem=d.get("problem", "problem"), method=d["method"], status=d["status"],
                    Q=Q, gamma=d.get("gamma"), verified_gamma=d.get("verified_gamma"),

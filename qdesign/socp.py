@@ -477,8 +477,8 @@ def design_socp(problem, *, basis: str | None = None, order: int | None = None,
                 hard=(), q0: bool = False,
                 n_grid: int | None = None, tol: float | None = None,
                 max_iter: int | None = None, pole: float | None = None, solver_options=None,
-                backend: str | None = None, max_order: int | None = None,
-                gap: float | None = None, options: SocpOptions | None = None) -> Design:
+                backend: str | None = None, gap: float | None = None,
+                options: SocpOptions | None = None) -> Design:
     """Design Q as a basis expansion by an SOCP on a frequency grid, certified off the grid.
 
     Parameters
@@ -508,8 +508,6 @@ def design_socp(problem, *, basis: str | None = None, order: int | None = None,
         Override the fields of ``options`` (:class:`qdesign.options.SocpOptions`).
     pole : float, optional
         Laguerre / Kautz pole (rad/s).
-    max_order : int, optional
-        Return a Q of at most this order (:func:`qdesign.loworder.design_low_order`).
     gap : float, optional
         Refine the basis order (doubling) and the certificate tolerance until the certified
         gap to the eq. (35) lower bound is below ``gap``, or say why it stops.
@@ -527,6 +525,10 @@ def design_socp(problem, *, basis: str | None = None, order: int | None = None,
     ProblemError
         On a bad argument (order, grid size, tolerance, iteration count, basis, formulation,
         a hard cost the problem cannot have).
+
+    See Also
+    --------
+    qdesign.loworder.design_low_order : a certified Q of at most K states on this route.
 
     Notes
     -----
@@ -556,12 +558,6 @@ def design_socp(problem, *, basis: str | None = None, order: int | None = None,
             return _refine_to_gap(problem, gap, basis, order, dt, formulation, tuple(hard), q0,
                                   pole, opt)
     with blas_threads():
-        if max_order is not None:
-            from .loworder import design_low_order
-
-            return design_low_order(problem, max_order, basis=basis, order=order, dt=dt,
-                                    formulation=formulation, hard=hard, q0=q0, pole=pole,
-                                    options=opt)
         b = make_basis(problem, basis, order, dt, pole, opt)
         return design_on_basis(problem, b, formulation=formulation, hard=tuple(hard), q0=q0,
                                options=opt)

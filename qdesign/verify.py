@@ -22,10 +22,11 @@ import numpy as np
 from .bound_discrete import certify_discrete
 from .certificate import CERTIFIED_METHODS, Certificate, max_pole_real, unstable_certificate
 from .costs import costs_for
-from .errors import DependencyError
+from .errors import DependencyError, ProblemError
 from .grid import band_rad_s, log_grid, refine, system_grid
 from .lti import balance, freqresp, is_stable, ss_response
 from .options import CertifyOptions
+from .problem import as_problem
 
 __all__ = [
     "require_slycot",
@@ -288,10 +289,17 @@ def certify(problem, Q, keys=None, *, options: CertifyOptions | None = None,
     """
     from .threads import blas_threads
 
+    problem = as_problem(problem)
     opt = options or problem.options.certify
-    Q = ct.ss(Q)
+    Q = _as_siso(Q)
     costs = costs_for(problem)
-    keys = [k for k in (keys or costs) if k in costs and costs[k].certified_by is None]
+    if keys is not None:
+        keys = [keys] if isinstance(keys, str) else list(keys)
+        unknown = [k for k in keys if k not in costs]
+        if unknown:
+            raise ProblemError(f"certify: {', '.join(map(str, unknown))} is not a cost of this "
+                               f"problem; its costs: {', '.join(costs)}")
+    keys = [k for k in (keys or costs) if costs[k].certified_by is None]
     discrete = ct.isdtime(Q, strict=True)
     if not is_stable(Q):
         return {k: unstable_certificate(Q, "bound" if discrete else "exact") for k in keys}
@@ -313,6 +321,23 @@ def certify(problem, Q, keys=None, *, options: CertifyOptions | None = None,
             if costs[k].is_data:
                 out[k] = _data_certificate(problem, Q, costs[k])
     return {k: out[k] for k in keys}
+
+
+def _as_siso(Q) -> ct.StateSpace:
+    """Q as a SISO state-space system, or a one-line ProblemError saying what it is."""
+    if Q is None:
+        raise ProblemError("certify: Q is None (a design without a Q has nothing to certify)")
+    try:
+        Q = ct.ss(Q)
+    except Exception as exc:  # noqa: BLE001 - python-control's conversions raise several types
+        raise ProblemError(f"certify: Q is not an LTI system ({type(Q).__name__}: "
+                           f"{' '.join(str(exc).split())})") from None
+    if Q.ninputs != 1 or Q.noutputs != 1:
+        raise ProblemError(f"certify: Q must be SISO, got {Q.noutputs} outputs and {Q.ninputs} "
+                           "inputs")
+    if not all(np.all(np.isfinite(M)) for M in (Q.A, Q.B, Q.C, Q.D)):
+        raise ProblemError("certify: Q has a coefficient that is not finite")
+    return Q
 
 
 def _memo_response(Q):

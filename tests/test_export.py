@@ -24,7 +24,7 @@ N = 10_000
 def designs(paper):
     # socp designs in z at the paper's 1 kHz; hinf and the continuous low-order Q are sampled
     return {"hinf": qd.design_hinf(paper), "socp": qd.design_socp(paper),
-            "socp4": qd.design_socp(paper, max_order=4, continuous=True)}
+            "socp4": qd.design_low_order(paper, 4, continuous=True)}
 
 
 # the sampled hinf Q costs 8% more on eq. (35) at 1 kHz with the DOB's computation delay

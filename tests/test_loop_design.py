@@ -130,7 +130,7 @@ def test_dob_delay_setting(write_problem):
 @pytest.mark.parametrize("K", [2, 4])
 def test_max_order_in_z_never_returns_more_states(K):
     p = qd.load_problem(_spec("belt_axis_rd3.toml"))
-    d = qd.design_socp(p, max_order=K)
+    d = qd.design_low_order(p, K)
     assert d.status in qd.result.SOLUTION_PRESENT and d.certified
     delays = d.info["q_structure"]["delay_samples"]
     assert d.order - delays <= K and d.info["order_without_delays"] <= K
@@ -140,6 +140,6 @@ def test_max_order_in_z_never_returns_more_states(K):
 def test_low_order_in_z_reaches_the_high_order_design(paper):
     # on the paper at 1 kHz, 4 states in z come within 1e-3 of the 32-function design
     ref = qd.design_socp(paper)
-    d = qd.design_socp(paper, max_order=4)
+    d = qd.design_low_order(paper, 4)
     assert d.info["order_without_delays"] <= 4
     assert d.verified_gamma <= ref.verified_gamma * (1 + 1e-3)

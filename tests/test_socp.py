@@ -398,7 +398,7 @@ def test_measurement_from_frd(paper):
 
 def test_paper_max_order_4_within_0p1_percent(paper):
     ref = qd.design_socp(paper, continuous=True)
-    d = qd.design_socp(paper, continuous=True, max_order=4)
+    d = qd.design_low_order(paper, 4, continuous=True)
     assert d.status == qd.result.OPTIMAL and d.certified and d.order <= 4
     assert d.relative_degree >= paper.relative_degree
     assert d.verified_gamma <= ref.verified_gamma * (1 + 1e-3)
@@ -421,9 +421,7 @@ def test_paper_max_order_4_within_0p1_percent(paper):
     ({"n_grid": 0}, "grid_points must lie in"),
     ({"tol": -1.0}, "tol must be positive"),
     ({"max_iter": 0}, "max_iter must lie in"),
-    ({"max_order": 1}, "max_order 1 is below the relative degree 2"),
-    ({"max_order": 1, "dt": 1e-3, "continuous": False},
-     "--dt and --continuous contradict each other"),
+    ({"dt": 1e-3, "continuous": False}, "--dt and --continuous contradict each other"),
     ({"basis": "poles", "continuous": False}, "the poles basis is continuous"),
     ({"gap": 0.0}, "gap must be positive"),
     ({"hard": ["rs:W_T"]}, "not a cost|needs"),
@@ -435,6 +433,18 @@ def test_bad_arguments(paper, kwargs, message):
         kwargs["continuous"] = True  # both given: the contradiction is the error
     with pytest.raises(qd.ProblemError, match=message):
         qd.design_socp(paper, **kwargs)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"max_order": 1, "continuous": True}, "max_order 1 is below the relative degree 2"),
+    ({"max_order": 0}, "max_order must lie in"),
+    ({"max_order": 4, "dt": 1e-3, "continuous": True},
+     "--dt and --continuous contradict each other"),
+    ({"max_order": 4, "frobnicate": 1}, "unknown options: frobnicate"),
+])
+def test_bad_low_order_arguments(paper, kwargs, message):
+    with pytest.raises(qd.ProblemError, match=message):
+        qd.design_low_order(paper, kwargs.pop("max_order"), **kwargs)
 
 
 # --- the exchange scheme and the gap (issues #11, #12) ----------------------------------------

@@ -173,3 +173,32 @@ def test_truncation_bound_is_an_upper_bound():
     assert order < S.nstates and tail <= exact * opt.norm_tol
     assert exact * (1 - 1e-9) <= value <= exact * (1 + 1e-6)
     np.testing.assert_allclose(w_pk, 1.0, rtol=0.02, atol=0)
+
+
+# --- the library's door (issue #20): names resolved, arguments checked at the entry ----------
+
+def test_entries_take_a_problem_name():
+    assert qd.design_socp("paper", order=8).status == qd.result.OPTIMAL
+    assert qd.lower_bound("paper").certified
+    assert set(qd.certify("paper", ct.tf([10.0], [1.0, 10.0]) * ct.tf([50.0], [1.0, 50.0]),
+                          keys=["eq35"])) == {"eq35"}
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda: qd.certify("paper", None), "Q is None"),
+    (lambda: qd.certify("paper", ct.ss(-np.eye(2), np.eye(2), np.eye(2), np.zeros((2, 2)))),
+     "Q must be SISO, got 2 outputs and 2 inputs"),
+    (lambda: qd.certify("paper", ct.tf([1.0], [1.0, 1.0]), keys=["eq99"]),
+     "eq99 is not a cost of this problem"),
+    (lambda: qd.certify("paper", "not a system"), "Q is not an LTI system"),
+    (lambda: qd.design_socp(3.0), "expected a qdesign Problem, a problem name or a file path"),
+    (lambda: qd.design_hinf(["paper"]), "expected a qdesign Problem"),
+])
+def test_bad_library_arguments(call, message):
+    with pytest.raises(qd.ProblemError, match=message):
+        call()
+
+
+def test_numpy_integers_are_orders():
+    d = qd.design_socp("paper", order=np.int64(8), continuous=True)
+    assert d.status == qd.result.OPTIMAL and d.info["order"] == 8
