@@ -374,6 +374,14 @@ COMMANDS = {"design": _cmd_design, "simulate": _cmd_simulate, "compare": _cmd_co
             "repro": _cmd_repro, "export": _cmd_export, "bound": _cmd_bound, "init": _cmd_init}
 
 
+class _Terminated(BaseException):  # noqa: N818 - a signal, like KeyboardInterrupt
+    """SIGTERM or SIGHUP received: unwinds like an interrupt (workers end with the pool)."""
+
+    def __init__(self, signum):
+        super().__init__(signum)
+        self.signum = signum
+
+
 def _one_line(exc) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
@@ -384,8 +392,14 @@ def main(argv=None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # --help, --version (0) and usage errors (2), already printed
         return int(exc.code or 0)
+    import signal
     import warnings
 
+    def terminated(signum, frame):  # SIGTERM / SIGHUP end the run as an interrupt does
+        raise _Terminated(signum)
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, terminated)
     try:
         from .threads import limit_by_environment
 
@@ -408,6 +422,13 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("qdesign: interrupted", file=sys.stderr)
         return 130
+    except _Terminated as exc:
+        import signal
+
+        name = signal.Signals(exc.signum).name
+        print(f"qdesign: terminated ({name}); nothing of this run's outputs is left "
+              "half-written", file=sys.stderr)
+        return 128 + exc.signum
     except BrokenPipeError:  # the reader of stdout went away (qdesign ... | head)
         import os
 

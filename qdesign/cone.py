@@ -25,8 +25,13 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-__all__ = ["Term", "ConeProgram", "orthonormalize", "scaled_components", "cone_program",
-           "complete_square"]
+# a hard constraint is held at this level on the grid, not at 1: what is certified off the grid
+# (or exactly, at measured points) must be <= 1 to be called met, and the solver's own
+# tolerance (about 1e-8) would otherwise leave conditions at 1.0000000004
+HARD_LEVEL = 1.0 - 1e-6
+
+__all__ = ["HARD_LEVEL", "Term", "ConeProgram", "orthonormalize", "scaled_components",
+           "cone_program", "complete_square"]
 
 
 @dataclass(frozen=True)
@@ -170,7 +175,7 @@ def cone_program(terms, T, keep, equalities=(), scale_power: float = 1.0) -> Con
         A = np.zeros((n, m, k + 1))
         b = np.zeros((n, m))
         if term.hard:
-            b[:, 0] = inv
+            b[:, 0] = inv * HARD_LEVEL
         else:
             A[:, 0, k] = -inv
         for j, (c, Mk) in enumerate(comps):

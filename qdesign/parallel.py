@@ -31,6 +31,14 @@ def jobs() -> int:
     return env_count(ENV, str(max(1, min(os.cpu_count() or 1, MAX_DEFAULT_JOBS))))
 
 
+def _worker_init():
+    """Workers take the default SIGTERM/SIGHUP (the pool ends them with the parent)."""
+    import signal
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_DFL)
+
+
 def _call(i):
     _STATE["worker"] = True
     return i, _STATE["fn"](i)
@@ -57,7 +65,7 @@ def fork_map(fn, n: int, workers: int | None = None):
 
     _STATE["fn"] = fn
     try:
-        with multiprocessing.get_context("fork").Pool(workers) as pool:
+        with multiprocessing.get_context("fork").Pool(workers, initializer=_worker_init) as pool:
             yield from pool.imap_unordered(_call, range(n))
     finally:
         _STATE.clear()

@@ -343,12 +343,16 @@ def _design_grid(problem, b, n_grid):
 
 
 def _check_certified(certs, objective, hard_keys, gamma, tol, costs):
-    """Costs whose certificate exceeds the grid value (objective) or 1 (hard) beyond ``tol``."""
+    """Costs whose certificate exceeds the grid value beyond ``tol`` (objective) or 1 (hard).
+
+    A hard cost is held at :data:`qdesign.cone.HARD_LEVEL` on the grid; above 1 off it, the
+    grid is refined (a condition above 1 is never called met).
+    """
     def cert_of(k):
         return certs[costs[k].certified_by or k]
 
     excess = [k for k in objective if cert_of(k).norm > gamma * (1 + tol)]
-    excess += [k for k in hard_keys if cert_of(k).norm > 1 + tol]
+    excess += [k for k in hard_keys if cert_of(k).norm > 1.0]
     return excess
 
 
@@ -442,7 +446,7 @@ def _finish(problem, b, res, certs, objective, hard_keys, opt, info, t0):
             info["notes"].append(f"{k}: {c.note}")
     info["grid_gap"] = v / res.gamma - 1.0 if (v is not None and res.gamma) else None
     excess = _check_certified(certs, objective, hard_keys, res.gamma or np.inf, opt.tol, costs)
-    violated = [k for k in hard_keys if certs[costs[k].certified_by or k].norm > 1 + opt.tol]
+    violated = [k for k in hard_keys if certs[costs[k].certified_by or k].norm > 1.0]
     info["within_tolerance"] = not excess
     status = res.status
     if violated:

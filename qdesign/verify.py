@@ -40,6 +40,10 @@ __all__ = [
     "CERTIFIED_METHODS",
 ]
 
+# relative margin every exact norm is rounded up by (see hinf_norm)
+EXACT_MARGIN = 1e-8
+
+
 def require_slycot() -> None:
     """Raise :class:`DependencyError` unless slycot imports (hinfsyn and exact norms need it)."""
     try:
@@ -168,8 +172,11 @@ def hinf_norm(sys, omega=None, *, grid_gain=None, options: CertifyOptions | None
                            f"slycot ab13dd failed ({failure}), also on a balanced realisation: "
                            "the refined grid peak is reported, a lower bound of the norm, not "
                            "certified")
-    # the supremum is at least any grid value: keep the larger of the two (rounding-level)
-    peak = max(peak, grid)
+    # the supremum is at least any grid value: keep the larger of the two (rounding-level);
+    # then round up: ab13dd's value of an ill-conditioned realisation can sit a few 1e-9
+    # below the norm evaluated in 256-bit arithmetic (the nehari Q's eq. (31) did), and a
+    # certified number must be an upper bound
+    peak = max(peak, grid) * (1.0 + max(opt.norm_tol, EXACT_MARGIN))
     gap = (peak - grid) / peak if peak > 0 else 0.0
     return Certificate(True, peak, fpeak if np.isfinite(fpeak) else None, grid, gap, "exact",
                        mpr)
@@ -220,7 +227,7 @@ def _truncation_bound(sys, grid, opt, consistent):
 
 def _bound_certificate(bound, grid, mpr, why) -> Certificate:
     value, fpeak, order, tail = bound
-    value = max(value, grid)
+    value = max(value, grid) * (1.0 + EXACT_MARGIN)  # ab13dd's value of S_r, rounded up
     return Certificate(True, value, fpeak if np.isfinite(fpeak) else None, grid,
                        (value - grid) / value if value > 0 else 0.0, "bound", mpr,
                        f"{why}: bounded as ||S_r|| + 2 sum of the truncated Hankel singular "

@@ -99,7 +99,8 @@ def test_export_refuses_what_breaks_the_loop_and_writes_nothing(tmp_path, capsys
     rc = main(["export", str(src), "--out", str(out), "--force"])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and not out.exists()
-    assert "spectral radius" in err and "design it at this dt" in err
+    # the design says so itself (loop_unstable, with the radius): nothing to export
+    assert "loop_unstable, not an admissible Q" in err and "spectral radius 5.56" in err
 
 
 def test_a_design_in_z_runs_only_at_its_sample_time(paper):
@@ -143,3 +144,15 @@ def test_low_order_in_z_reaches_the_high_order_design(paper):
     d = qd.design_low_order(paper, 4)
     assert d.info["order_without_delays"] <= 4
     assert d.verified_gamma <= ref.verified_gamma * (1 + 1e-3)
+
+
+def test_export_closes_the_loop_with_the_exported_sections(paper, tmp_path, capsys):
+    # the paper's hinf Q is admissible at 1 kHz; at 5 ms the same loop (4 samples of delay,
+    # now 20 ms) is unstable with its DOB: refused even with --force, nothing written
+    src = tmp_path / "h.json"
+    src.write_text(qd.design_hinf(paper).to_json())
+    out = tmp_path / "o"
+    rc = main(["export", str(src), "--dt", "0.005", "--out", str(out), "--force"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and not out.exists()
+    assert "spectral radius 1.136" in err and "design it at this dt" in err

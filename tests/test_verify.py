@@ -20,7 +20,8 @@ s = ct.tf("s")
 def test_exact_norm_closed_form():
     c = hinf_norm(RESONANT)
     assert c.stable and c.method == "exact" and c.certified
-    np.testing.assert_allclose(c.norm, RESONANT_PEAK, rtol=1e-9, atol=0)
+    # an upper bound: rounded up by EXACT_MARGIN (1e-8), never below the closed form
+    assert RESONANT_PEAK <= c.norm <= RESONANT_PEAK * (1 + 1.1e-8)
     np.testing.assert_allclose(c.peak_omega_rad_s, RESONANT_PEAK_OMEGA, rtol=1e-5, atol=0)
     assert c.grid_norm <= c.norm * (1 + 1e-9)
     assert 0 <= c.gap < 1e-4
@@ -35,7 +36,7 @@ def test_unstable_has_no_norm():
 def test_multi_output_norm():
     sys = ct.ss(ct.tf([[[1.0]], [[2.0]]], [[[1.0, 1.0]], [[1.0, 1.0]]]))
     c = hinf_norm(sys)
-    np.testing.assert_allclose(c.norm, np.sqrt(5.0), rtol=1e-9, atol=0)
+    assert np.sqrt(5.0) <= c.norm <= np.sqrt(5.0) * (1 + 1.1e-8)
 
 
 def test_paper_asymptotic_bound(paper):
@@ -132,7 +133,7 @@ def test_balanced_retry_is_kept(monkeypatch):
     monkeypatch.setattr(ct, "linfnorm", first_fails)
     c = hinf_norm(RESONANT)
     assert c.method == "exact" and c.certified and len(calls) == 2
-    np.testing.assert_allclose(c.norm, RESONANT_PEAK, rtol=1e-9, atol=0)
+    assert RESONANT_PEAK <= c.norm <= RESONANT_PEAK * (1 + 1.1e-8)
 
 
 def test_forced_slycot_failure_labels_the_design(paper, monkeypatch, capsys):
@@ -202,3 +203,41 @@ def test_bad_library_arguments(call, message):
 def test_numpy_integers_are_orders():
     d = qd.design_socp("paper", order=np.int64(8), continuous=True)
     assert d.status == qd.result.OPTIMAL and d.info["order"] == 8
+
+
+def _hp_gain(S, w, prec=256):
+    """``|S(j w)|`` (single output) in ball arithmetic: the upper end of the enclosure."""
+    import flint
+    from flint import acb, acb_mat
+
+    old, flint.ctx.prec = flint.ctx.prec, prec
+    try:
+        n = S.nstates
+        A = acb_mat([[acb(float(x)) for x in row] for row in S.A])
+        B = acb_mat([[acb(float(x))] for x in S.B[:, 0]])
+        C = acb_mat([[acb(float(x)) for x in S.C[0]]])
+        M = acb_mat([[acb(0, float(w)) if i == j else acb(0) for j in range(n)]
+                     for i in range(n)]) - A
+        v = (C * M.solve(B))[0, 0] + acb(float(S.D[0, 0]))
+        return float(abs(v).upper())
+    finally:
+        flint.ctx.prec = old
+
+
+@pytest.mark.parametrize("route", ["nehari", "hinf"])
+def test_no_certified_value_below_a_256_bit_evaluation(paper, route):
+    """Issue #20: an exact norm is rounded up; it is never below the cost in 256-bit arithmetic
+    at and around its own peak (the same float system, evaluated as enclosures)."""
+    from qdesign.costs import costs_for
+    from qdesign.routes import design
+
+    d = design(paper, route)
+    costs = costs_for(paper)
+    for key in ("eq31", "eq29"):  # single-output costs, one of them decided at a finite peak
+        cert = d.info["certificates"][key]
+        assert cert["method"] == "exact"
+        S = costs[key].system(paper, d.Q)
+        w0 = cert["peak_omega_rad_s"]
+        ws = [w0] if not w0 else w0 * np.logspace(-0.02, 0.02, 21)
+        worst = max(_hp_gain(S, w) for w in ws) if w0 else 0.0
+        assert cert["norm"] >= worst, (route, key, cert["norm"], worst)

@@ -1,0 +1,206 @@
+"""The second hostile round (issue #20): reserved names, inputs that are not files or are too
+large, outputs that would overwrite inputs, tampered design JSONs, outputs written as one set."""
+
+import copy
+import json
+import os
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from reference_cases import DC_MOTOR, PAPER_TOML
+from test_cli import assert_contract, run
+
+import qdesign as qd
+from qdesign.io import publish
+
+
+@pytest.mark.parametrize("table, message", [
+    ("[[plants]]\nname = 'W_T'\nnum = [2.0]\nden = [9e-5, 0.091, 1.0]\n",
+     "plants\\[0\\].name 'W_T' is reserved"),
+    ("[[measurements]]\nname = 'nominal'\nfreq_hz = [1, 2, 3, 4, 5, 6, 7, 8]\n"
+     "re = [2.2, 2.1, 2.0, 1.9, 1.8, 1.7, 1.6, 1.5]\n"
+     "im = [-0.1, -0.2, -0.3, -0.4, -0.5, -0.6, -0.7, -0.8]\n",
+     "measurements\\[0\\].name 'nominal' is reserved"),
+    ("[loop]\ndt_s = 0.001\n[disturbance]\nfreq_hz = [1.0, 500.0]\n",
+     "disturbance.freq_hz 500 is not below the Nyquist frequency 500 Hz"),
+])
+def test_problem_file_refusals(table, message):
+    with pytest.raises(qd.ProblemError, match=message):
+        qd.problem_from_toml_text(PAPER_TOML + table)
+
+
+@pytest.mark.parametrize("make", ["fifo", "device", "huge"])
+def test_inputs_that_are_not_regular_files_or_too_large(tmp_path, make, monkeypatch):
+    if make == "fifo":
+        path = tmp_path / "p.toml"
+        os.mkfifo(path)
+        message = "is not a regular file"
+    elif make == "device":
+        path, message = Path("/dev/zero"), "is not a regular file"
+    else:
+        import qdesign.io as qio
+
+        monkeypatch.setattr(qio, "MAX_INPUT_BYTES", 1000)
+        path = tmp_path / "p.toml"
+        path.write_text(PAPER_TOML + "#" * 2000 + "\n")
+        message = "more than the 0 MiB an input may be"
+    rc, _, err = run(["design", str(path)])  # a FIFO would block here: it is never opened
+    assert rc == 2 and message in err
+    assert_contract(rc, err)
+
+
+def test_outputs_never_overwrite_inputs(tmp_path):
+    problem = tmp_path / "p.toml"
+    problem.write_text(PAPER_TOML)
+    before = problem.read_text()
+    rc, _, err = run(["design", str(problem), "--order", "8", "--json", str(problem)])
+    assert rc == 2 and "is an input of this command" in err and problem.read_text() == before
+    # a measurement CSV the problem reads, as simulate's --json
+    csv = tmp_path / "sweep.csv"
+    csv.write_text("freq_hz,re,im\n" + "".join(f"{k},{50 - k},{-k}\n" for k in range(1, 9)))
+    measured = tmp_path / "m.toml"
+    measured.write_text(DC_MOTOR + "[[measurements]]\nname = 'bench'\nfile = 'sweep.csv'\n")
+    rc, _, err = run(["simulate", str(measured), "--json", str(csv)])
+    assert rc == 2 and "is an input of this command" in err and csv.read_text().startswith(
+        "freq_hz")
+    # export into the directory that holds its design, under a name it writes
+    d = qd.design_socp(qd.load_problem(problem), order=8)
+    src = tmp_path / "filters.json"
+    src.write_text(d.to_json())
+    rc, _, err = run(["export", str(src), "--out", str(tmp_path)])
+    assert rc == 2 and "holds filters.json, an input" in err
+    assert json.loads(src.read_text())["method"] == "socp"
+
+
+def test_publish_writes_one_set(tmp_path):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "compare.json").write_text("old")
+    (out / "a.png").write_text("old")
+
+    def failing(tmp):
+        (tmp / "a.png").write_text("new")
+        raise KeyboardInterrupt  # interrupted before the set is complete
+
+    with pytest.raises(KeyboardInterrupt):
+        publish(out, failing, last="compare.json")
+    assert (out / "compare.json").read_text() == "old" and (out / "a.png").read_text() == "old"
+    assert sorted(p.name for p in out.iterdir()) == ["a.png", "compare.json"]  # no temp left
+
+    def ok(tmp):
+        return [tmp / n for n in ("a.png", "compare.json") if (tmp / n).write_text("new")]
+
+    written = publish(out, ok, last="compare.json")
+    assert [p.name for p in written] == ["a.png", "compare.json"]  # the record last
+    assert (out / "compare.json").read_text() == "new"
+
+
+@pytest.fixture(scope="module")
+def design_dict():
+    return qd.design_socp(qd.load_problem("paper"), order=8).to_dict()
+
+
+def _tamper(d, where, value):
+    d = copy.deepcopy(d)
+    keys = where.split(".")
+    node = d
+    for k in keys[:-1]:
+        node = node[k]
+    node[keys[-1]] = value
+    return d
+
+
+TAMPERED = [
+    ("q", None, "q and q_ss must be tables"),
+    ("q_ss", [1, 2], "q and q_ss must be tables"),
+    ("q_ss.A", [[float("nan")]], "not a finite number|not a state-space system"),
+    ("q_ss.D", [[1e308]], "not a finite number of sane size|not a state-space system"),
+    ("q_ss.C", "x", "not a state-space system"),
+    ("constraints.eq35", -1.0, "constraints must map cost keys to finite numbers >= 0"),
+    ("constraints", [1], "constraints must map"),
+    ("status", "infeasible", "the design is infeasible, not an admissible Q"),
+    ("status", "great", "is not a qdesign status"),
+    ("q.dt", -1.0, "q.dt must be a sample time"),
+    ("problem_data", 3, "problem_data must be a table"),
+    ("info", [], "info must be a table"),
+]
+
+
+@pytest.mark.parametrize("where, value, message", TAMPERED)
+def test_tampered_design_json_is_refused_before_anything_is_written(
+        design_dict, tmp_path, where, value, message):
+    src = tmp_path / "d.json"
+    src.write_text(json.dumps(_tamper(design_dict, where, value)).replace("NaN", "NaN"))
+    out = tmp_path / "out"
+    rc, _, err = run(["export", str(src), "--out", str(out)])
+    assert rc == 2, err
+    assert_contract(rc, err, [out])
+    import re
+
+    assert re.search(message, err), err
+
+
+def test_deeply_nested_design_json(tmp_path):
+    src = tmp_path / "d.json"
+    src.write_text("[" * 100_000 + "]" * 100_000)
+    rc, _, err = run(["export", str(src), "--out", str(tmp_path / "o")])
+    assert rc == 2 and ("nested too deeply" in err or "not a qdesign design JSON" in err)
+    assert_contract(rc, err, [tmp_path / "o"])
+
+
+LEAVES = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6),
+                   st.floats(allow_nan=False), st.text(max_size=5), st.just([]),
+                   st.just({}))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                 HealthCheck.function_scoped_fixture])
+@given(st.sampled_from(["q", "q_ss", "q_ss.A", "q_ss.B", "q_ss.C", "q_ss.D", "q.dt",
+                        "constraints", "status", "method", "problem_data", "info"]), LEAVES)
+def test_property_tampered_designs_keep_the_contract(design_dict, tmp_path, where, value):
+    src = tmp_path / "d.json"
+    src.write_text(json.dumps(_tamper(design_dict, where, value)))
+    out = tmp_path / "prop_out"
+    rc, _, err = run(["export", str(src), "--out", str(out)])
+    if rc == 0:  # a harmless change (a method label): the export is the design's own
+        assert (out / "filters.json").exists()
+        for p in out.iterdir():
+            p.unlink()
+        out.rmdir()
+    else:
+        assert_contract(rc, err, [out])
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGHUP"])
+def test_a_signal_ends_compare_and_its_workers_with_one_line(tmp_path, sig):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import psutil
+
+    out = tmp_path / "o"
+    proc = subprocess.Popen([sys.executable, "-m", "qdesign.cli", "compare", "paper", "--out",
+                             str(out), "--mc-samples", "5"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    parent = psutil.Process(proc.pid)
+    children = []
+    t0 = time.time()
+    while time.time() - t0 < 60 and not children:  # wait until the workers run
+        children = parent.children(recursive=True)
+        time.sleep(0.05)
+    assert children, "compare started no worker"
+    time.sleep(0.3)
+    proc.send_signal(getattr(signal, sig))
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + getattr(signal, sig)
+    lines = err.strip().splitlines()
+    assert lines[-1].startswith(f"qdesign: terminated ({sig})") and "Traceback" not in err
+    gone, alive = psutil.wait_procs(children, timeout=5)
+    assert not alive, alive
+    assert not (out / "compare.json").exists()
+    assert not any(p.name.startswith(".qdesign-") for p in out.iterdir()) if out.exists() \
+        else True
