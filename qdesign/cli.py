@@ -352,13 +352,23 @@ def _cmd_bound(args) -> int:
     _check_outputs(args)
     _check_problem(args.problem)
     from .io import write_json
-    from .nehari import lower_bound
+    from .nehari import bound_applies, lower_bound
     from .problem import load_problem
 
-    res = lower_bound(load_problem(args.problem), rtol=args.rtol)
+    problem = load_problem(args.problem)
+    res = lower_bound(problem, rtol=args.rtol)
     print(res)
+    why = bound_applies(problem, ["eq35"], [], problem.loop.dt_s)
+    cond = bound_applies(problem, ["eq35"], [])
+    if cond:  # the problem's conditions: no design of it is judged against the bound
+        print(f"  applies to this problem's designs: none ({cond})")
+    elif why:  # a sample time: the designs in z are not, the continuous ones are
+        print(f"  applies to this problem's continuous designs (--continuous, hinf, nehari); "
+              f"not to its designs in z ({why})")
+    payload = {**res.to_dict(), "applies_to_designs": None if cond else
+               ("continuous only" if why else "all"), "why_not": cond or why}
     if args.json is not None:
-        write_json(args.json, res.to_dict())
+        write_json(args.json, payload)
         print(f"wrote {args.json}")
     return 0 if res.certified else 1
 

@@ -141,8 +141,13 @@ class Comparison:
 
     def _legend(self, closed) -> str:
         bound = self.bound or {}
-        lb = (f"gap = gamma / {bound.get('lo', float('nan')):.9g} - 1 (certified lower bound of "
-              "eq. 35)") if bound.get("certified") else "gap: no certified bound"
+        if bound.get("applies") is False:
+            lb = f"gap: none applies ({bound.get('why_not')})"
+        elif bound.get("certified"):
+            lb = (f"gap = gamma / {bound.get('lo', float('nan')):.9g} - 1 (certified lower "
+                  "bound of eq. 35 over continuous Q; none applies to a design in z)")
+        else:
+            lb = "gap: no certified bound"
         text = [f"gamma = certified norm of the design's objective (eq. 35; eq. 27 for "
                 f"socp-closed-loop); * = grid value, not certified; {lb}"]
         if closed:
@@ -387,7 +392,7 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
         On a bad argument.
     """
     problem = as_problem(problem)
-    from .nehari import lower_bound
+    from .nehari import bound_applies, lower_bound
     from .options import check_count
     from .parallel import fork_map
     from .result import Design
@@ -406,6 +411,9 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
             bound = lower_bound(problem).to_dict()
         except QDesignError as exc:
             bound = {"certified": False, "reason": " ".join(str(exc).split())}
+        # the same word as design and bound: a problem's conditions leave no design judged by it
+        cond = bound_applies(problem, ["eq35"], [])
+        bound.update(applies=not cond, why_not=cond)
         todo = variants(problem)
         # the loop without DOB (None) and every variant, each in a worker where there are cores
         pieces = ([None] if problem.controller is not None else []) + list(range(len(todo)))

@@ -300,12 +300,12 @@ def _design_low_order_s(problem, max_order, *, basis, order, formulation, hard, 
     opt = options
     r = problem.q_relative_degree
     t0 = time.perf_counter()
-    high = design_socp(problem, basis=basis, order=order, formulation=formulation, hard=hard,
-                       q0=q0, pole=pole, options=opt, continuous=True)
+    high = _seed_design(problem, basis=basis, order=order, formulation=formulation, hard=hard,
+                        q0=q0, pole=pole, options=opt, continuous=True)
     if high.status not in SOLUTION_PRESENT:
-        high.info.setdefault("notes", []).append(f"max_order {max_order}: the high-order "
-                                                 "design it starts from failed")
-        return high
+        return _no_low_order(problem, high, max_order, {
+            "error": f"the high-order design it starts from is {high.status}: "
+                     f"{high.info.get('status_reason') or high.info.get('error', '')}"}, t0)
     if high.order <= max_order:
         return high
     b0 = make_basis(problem, basis, order, None, pole, opt)
@@ -339,6 +339,11 @@ def _design_low_order_s(problem, max_order, *, basis, order, formulation, hard, 
     return _finish_low_order(problem, high, design, max_order, log, t0)
 
 
+# the high-order design the search starts from, not checked in the sampled loop: it only seeds
+# the poles, and the low-order design returned is checked (design_low_order's decorator)
+_seed_design = design_socp.__wrapped__
+
+
 def _seed_log(high, seeds) -> dict:
     return {"reference": {"verified_gamma": high.verified_gamma, "order": high.order},
             "seeds": [{"order": int(p.size), "grid_gamma": g} for g, p in seeds
@@ -369,8 +374,9 @@ def _finish_low_order(problem, high, design, max_order, log, t0, delays: int = 0
 
 def _no_low_order(problem, high, max_order, log, t0) -> Design:
     """A failed design (never the high-order one in its place): no certified Q of that order."""
-    why = (f"no certified Q of at most {max_order} states found ({log.get('error')}); the "
-           f"order-{high.order} design certifies {high.verified_gamma:.6g}")
+    ref = (f"; the order-{high.order} design certifies {high.verified_gamma:.6g}"
+           if high.verified_gamma is not None else "")
+    why = f"no certified Q of at most {max_order} states found ({log.get('error')}){ref}"
     return Design(problem.name, "socp", SOLVER_ERROR, None, None, None, None,
                   solve_time_s=time.perf_counter() - t0,
                   info={"error": why, "status_reason": why, "low_order": log},
@@ -426,12 +432,12 @@ def _design_low_order_z(problem, max_order, dt, *, basis, order, formulation, ha
     if kx < 1:
         raise ProblemError(f"max_order {max_order} leaves no state for Q_d beyond the "
                            f"{m.zeros.size} sampled plant zero(s) it must carry")
-    high = design_socp(problem, basis=basis, order=order, dt=dt, formulation=formulation,
-                       hard=hard, q0=q0, pole=pole, options=opt)
+    high = _seed_design(problem, basis=basis, order=order, dt=dt, formulation=formulation,
+                        hard=hard, q0=q0, pole=pole, options=opt)
     if high.status not in SOLUTION_PRESENT:
-        high.info.setdefault("notes", []).append(f"max_order {max_order}: the high-order "
-                                                 "design it starts from failed")
-        return high
+        return _no_low_order(problem, high, max_order, {
+            "error": f"the high-order design it starts from is {high.status}: "
+                     f"{high.info.get('status_reason') or high.info.get('error', '')}"}, t0)
     if high.order - m.delay_samples <= max_order:
         return high
     X = ss_from_dict(high.info["q_structure"]["x_ss"], dt)
