@@ -200,7 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
 _WRITES = {"design": {"q_bounds.png"},
            "simulate": {"time_responses.png", "suppression.png", "coupling.png"},
            "compare": {"compare.json", "compare.csv", "q_bounds.png", "open_loop.png",
-                       "s_clo.png", "time_responses.png", "report.md"},
+                       "s_clo.png", "time_responses.png", "margins.png", "report.md"},
            "export": {"filters.json", "qdesign_filters.h", "qdesign_filters.c",
                       "qdesign_filters.py"},
            "repro": {"REPORT.md", "report_values.json"}}

@@ -23,6 +23,7 @@ import numpy as np
 from .costs import table_columns
 from .errors import ProblemError, QDesignError, SimulationDiverged
 from .lti import freqresp, ss_response
+from .margins import loop_margins
 from .problem import as_problem
 from .result import SOLUTION_PRESENT
 
@@ -96,10 +97,13 @@ class Comparison:
         rs = sorted({k for r in self.rows for k in r["constraints"] if k.startswith("rs:")})
         f = [f"{x:g}" for x in self.freqs_hz]
         closed = any(r["closed_loop"] for r in self.rows)
+        data = any(r.get("margins", {}).get("data") for r in self.rows)
         sim_head = "S" if closed else "|1-Q|"
         head = (f"{'method':18s} {'gamma':>8s} {'gap':>8s} " + " ".join(f"{k:>8s}" for k in keys)
                 + "".join(f" {k[:9]:>9s}" for k in rs)
-                + (f" {'rs_margin':>9s}" if closed else "") + f" {'stable_mc':>9s} "
+                + (f" {'rs_margin':>9s} {'GM_dB':>6s} {'PM_deg':>6s} {'disk':>6s}"
+                   + (f" {'disk_data':>9s}" if data else "") if closed else "")
+                + f" {'stable_mc':>9s} "
                 + " ".join(f"{sim_head + ' ' + x + 'Hz':>10s}" for x in f)
                 + f" {'order':>5s} {'time_s':>7s}")
         lines = [head]
@@ -118,7 +122,7 @@ class Comparison:
                     + " ".join(fmt(c.get(k), star=star.get(k, False)) for k in keys)
                     + "".join(f" {fmt(c.get(k), 9, star=star.get(k, False))}" for k in rs))
             if closed:
-                line += f" {fmt(r['rs_margin'], 9)}"
+                line += f" {fmt(r['rs_margin'], 9)}" + _margin_cells(r.get("margins"), data, fmt)
             rej = r["suppression_db"] if closed else r["dob_rejection_db"]
             line += (f" {fmt(r['monte_carlo'].get('fraction_stable'), 9, 3)} "
                      + " ".join(fmt(rej.get(x), 10, 4) for x in f)
@@ -132,9 +136,10 @@ class Comparison:
         if closed:
             b = self.baseline
             mc = b.get("monte_carlo", {}).get("fraction_stable")
-            pad = 8 + 1 + 8 + 1 + 9 * len(keys) + 10 * len(rs) + 10
+            pad = 8 + 1 + 8 + 1 + 9 * len(keys) + 10 * len(rs)
             lines.append(f"{self.controller_name + ', no DOB':18s} {'':{pad}s}"
-                         f"{fmt(mc, 9, 3)} " + " ".join(
+                         f"{'':9s}" + _margin_cells(b.get("margins"), data, fmt) +
+                         f" {fmt(mc, 9, 3)} " + " ".join(
                              fmt(b.get("suppression_db", {}).get(x), 10, 4) for x in f))
         lines.append(self._legend(closed))
         return "\n".join(lines)
@@ -155,12 +160,28 @@ class Comparison:
                         "(simulated; see compare.json for the linear prediction); rs_margin = "
                         "1/||W_M T_clo|| (eq. 31); stable_mc = fraction of perturbed plants "
                         "the sampled loop keeps stable")
+            text.append("GM_dB, PM_deg, disk = gain, phase and disk margin (skew 0) of the "
+                        "sampled nominal loop broken at the plant input (DOB included); "
+                        "disk_data = the smallest disk margin on the measured responses, at "
+                        "their points; each loop's margins in compare.json")
         else:
             text.append("no [controller]: the closed-loop columns (eq. 27, eq. 31, rs_margin, "
                         "simulated suppression) need one; |1-Q| = the DOB's own rejection in "
                         "dB (eq. 24 without the controller); stable_mc = fraction of "
                         "perturbed plants for which 1 + Delta Q (eq. 17) is stable")
         return "\n".join(text)
+
+
+def _margin_cells(margins, data: bool, fmt) -> str:
+    """GM (dB), PM (deg) and disk margin of the nominal loop; the smallest disk margin on data."""
+    nom = (margins or {}).get("nominal") or {}
+    cells = (f" {fmt(nom.get('gain_margin_db'), 6, 3)} {fmt(nom.get('phase_margin_deg'), 6, 3)}"
+             f" {fmt(nom.get('disk_margin'), 6, 3)}")
+    if data:
+        vals = [v.get("disk_margin") for v in (margins or {}).get("data", {}).values()
+                if v.get("disk_margin") is not None]
+        cells += f" {fmt(min(vals) if vals else None, 9, 3)}"
+    return cells
 
 
 def noise_measures(problem, controller, Q, sensor=None) -> dict:
@@ -193,6 +214,8 @@ def noise_measures(problem, controller, Q, sensor=None) -> dict:
 def measured_loops(problem, Q) -> dict:
     """Nyquist on the data: the loop with each measured plant, judged on its points.
 
+    ``Q`` None judges the loop without the DOB.
+
     With the controller the loop is ``1 + Delta_i T_clo`` (eq. (25): the closed loop of the
     measured plant over the nominal one), else the DOB's ``1 + Delta_i Q`` (eq. 17). Its
     winding number around the origin over the measured band is counted from the unwrapped
@@ -203,7 +226,7 @@ def measured_loops(problem, Q) -> dict:
     for m in problem.measurements:
         w = m.omega_rad_s
         delta = m.response / freqresp(problem.plant, w) - 1.0
-        q = freqresp(Q, w)
+        q = np.zeros(w.size, complex) if Q is None else freqresp(Q, w)  # None: no DOB
         if problem.L is not None:
             lw = freqresp(problem.L, w)
             tcl, which = (lw + q) / (1 + lw), "1 + Delta T_clo"
@@ -299,6 +322,7 @@ def _measure(problem, d, row, ctx):
     row["linear_suppression_db"] = ctx["predict"](c)
     row["monte_carlo"] = ctx["mc"](c)
     row["noise"] = noise_measures(problem, c, d.Q, ctx["sensor"])
+    row["margins"] = loop_margins(problem, c)
     if not ctx["simulate"]:
         return None
     try:
@@ -357,7 +381,8 @@ def _baseline(problem, ctx):
     """The loop without the DOB: ``(row, simulated runs or None)``."""
     c = ctx["make"]("C")
     b = {"controller": problem.controller_name, "linear_suppression_db": ctx["predict"](c),
-         "monte_carlo": ctx["mc"](c), "suppression_db": {}}
+         "monte_carlo": ctx["mc"](c), "suppression_db": {}, "margins": loop_margins(problem, c),
+         "measured_loops": measured_loops(problem, None)}
     runs = None
     if ctx["simulate"]:
         runs = ctx["run"](c)
@@ -463,9 +488,21 @@ def csv_columns(result) -> list:
     rs = sorted({k for r in result.rows for k in r["constraints"] if k.startswith("rs:")})
     f = [f"{x:g}" for x in result.freqs_hz]
     return (CSV_BASE_COLUMNS + table_columns() + rs + [f"{k}_method" for k in table_columns()]
-            + ["rs_margin", "mc_fraction_stable"] + [f"mc_worst_{x}" for x in f]
+            + ["rs_margin", "gain_margin_db", "phase_margin_deg", "delay_margin_s",
+               "disk_margin", "disk_margin_data", "sampled_loop_spectral_radius",
+               "mc_fraction_stable"] + [f"mc_worst_{x}" for x in f]
             + [f"suppression_{x}" for x in f] + [f"linear_{x}" for x in f]
             + [f"dob_rejection_{x}" for x in f] + ["noise_rms_gain", "order", "solve_time_s"])
+
+
+def _margin_fields(margins) -> dict:
+    nom = (margins or {}).get("nominal") or {}
+    data = [v.get("disk_margin") for v in (margins or {}).get("data", {}).values()
+            if v.get("disk_margin") is not None]
+    return {"gain_margin_db": nom.get("gain_margin_db"),
+            "phase_margin_deg": nom.get("phase_margin_deg"),
+            "delay_margin_s": nom.get("delay_margin_s"), "disk_margin": nom.get("disk_margin"),
+            "disk_margin_data": min(data) if data else None}
 
 
 def csv_rows(result):
@@ -479,7 +516,10 @@ def csv_rows(result):
                "gamma_lower_bound": r["gamma_lower_bound"], "gap": r["gap"],
                **r["constraints"],
                **{f"{k}_method": r["constraint_methods"].get(k) for k in table_columns()},
-               "rs_margin": r["rs_margin"], "mc_fraction_stable": mc.get("fraction_stable"),
+               "rs_margin": r["rs_margin"], **_margin_fields(r.get("margins")),
+               "sampled_loop_spectral_radius": (r.get("sampled_loop") or {}).get(
+                   "spectral_radius"),
+               "mc_fraction_stable": mc.get("fraction_stable"),
                **{f"mc_worst_{x}": worst.get(x) for x in f},
                **{f"suppression_{x}": r["suppression_db"].get(x) for x in f},
                **{f"linear_{x}": r["linear_suppression_db"].get(x) for x in f},

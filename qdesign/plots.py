@@ -249,6 +249,76 @@ def plot_s_clo(problem, comparison, out_dir, *, name: str = "s_clo.png") -> Path
     return finish(fig, ax, Path(out_dir) / name, legend="outside", fontsize=7)
 
 
+def plot_margins(problem, comparison, out_dir, *, name: str = "margins.png") -> Path:
+    """Disk margin against frequency of each loop; with data, the measured loops' Nyquist.
+
+    Left: the disk margin (skew 0, :mod:`qdesign.margins`) of the sampled nominal loop of each
+    design and of the loop without DOB, against frequency up to Nyquist (lines), and at the
+    measured points (markers). Right, when the problem has measurements: the measured loops
+    ``L`` with the DOB near -1, and the boundaries ``|1/(1 + L) - 1/2| = 1/alpha`` of the
+    critical disks for disk margins 0.5 and 1 (a loop whose points stay outside the disk of
+    ``alpha`` has at least that disk margin there).
+    """
+    from .margins import loop_margins
+    from .sim.controllers import make_controller
+
+    plt = _plt()
+    T = problem.dt_s
+    data = bool(problem.measurements)
+    fig, axes = plt.subplots(1, 2 if data else 1, figsize=(12 if data else 8, 4.8),
+                             squeeze=False)
+    axd = axes[0, 0]
+    loops = [(f"{problem.controller_name}, no DOB", make_controller("C", problem, T))]
+    for label, d in comparison.designs.items():
+        row = next(r for r in comparison.rows if r["method"] == label)
+        if d.Q is None or row["status"] not in ("optimal", "optimal_inaccurate"):
+            continue
+        loops.append((label, make_controller("C+dobc", problem, T, Q=d)))
+    for i, (label, c) in enumerate(loops):
+        st = {"color": "k", "ls": "-", "lw": 1.8} if i == 0 else style(i - 1)
+        m = loop_margins(problem, c, curves=True)
+        nom = m["nominal"]
+        if "_curve" in nom:
+            w, a = nom["_curve"]
+            axd.semilogx(w / (2 * np.pi), a, **st, label=f"{label} (min {nom['disk_margin']:.3g})")
+        for mname, rec in m["data"].items():
+            if "_curve" in rec:
+                w, a = rec["_curve"]
+                axd.semilogx(w / (2 * np.pi), a, "o", ms=3, color=st["color"],
+                             label=f"{label}, data {mname}")
+        if data and i:
+            ax = axes[0, 1]
+            for mname, rec in m["data"].items():
+                if "_nyquist" in rec:
+                    _, lv = rec["_nyquist"]
+                    ax.plot(lv.real, lv.imag, ".-", ms=3, lw=0.8, color=st["color"],
+                            label=f"{label}: {mname}")
+    axd.set_xlabel("frequency (Hz)")
+    axd.set_ylabel("disk margin alpha (skew 0)")
+    axd.set_title("Disk margin, sampled loop (model: lines, data: markers)", fontsize=10)
+    axd.set_ylim(0, 2.5)
+    axd.axvline(0.5 / T, color="0.6", lw=0.8, ls=":")
+    ax_list = [axd]
+    if data:
+        ax = axes[0, 1]
+        th = np.linspace(0, 2 * np.pi, 400)
+        for alpha, ls in ((0.5, "--"), (1.0, ":")):  # |1/(1+L) - 1/2| = 1/alpha
+            s = 0.5 + np.exp(1j * th) / alpha
+            lv = 1 / s - 1
+            ax.plot(lv.real, lv.imag, color="0.5", ls=ls, lw=0.8,
+                    label=f"disk margin {alpha:g} boundary")
+        ax.plot([-1], [0], "k+", ms=10)
+        ax.set_xlim(-3, 1)
+        ax.set_ylim(-2, 2)
+        ax.set_aspect("equal")
+        ax.set_xlabel("Re L")
+        ax.set_ylabel("Im L")
+        ax.set_title("Measured loops with the DOB near -1")
+        ax_list.append(ax)
+    return finish(fig, ax_list if len(ax_list) > 1 else axd, Path(out_dir) / name,
+                  legend="outside", fontsize=7)
+
+
 def plot_open_loop(problem, designs, out_dir, *, name: str = "open_loop.png",
                    approximation=None) -> Path:
     """Open loop C P_n and each design's pseudo open loop Q/(1-Q) (Fig. 12 analogue)."""
@@ -332,6 +402,8 @@ def compare_figures(problem, result, out_dir) -> list[Path]:
     if problem.L is not None:
         jobs.append(_Job(out_dir / "open_loop.png", plot_open_loop, problem, designs, out_dir))
         jobs.append(_Job(out_dir / "s_clo.png", plot_s_clo, problem, result, out_dir))
+    if problem.controller is not None:
+        jobs.append(_Job(out_dir / "margins.png", plot_margins, problem, result, out_dir))
     if result.sim_runs:
         import dataclasses
 
