@@ -21,7 +21,13 @@ from .sim.controllers import make_controller
 from .sim.sampled import build_loop
 from .verify import certify
 
-__all__ = ["sampled_loop_check", "checked", "checks_loop"]
+__all__ = ["sampled_loop_check", "checked", "checks_loop", "implemented_costs",
+           "IMPLEMENTED_MAX_ORDER"]
+
+# a continuous Q's certified cost as it runs sampled is computed at design time up to this
+# order: the rigorous discrete bound needs H-inf norms of systems of 2x and 3x Q's order (18 s
+# for an order-256 Q, 0.2 s for order 48)
+IMPLEMENTED_MAX_ORDER = 64
 
 
 def sampled_loop_check(problem, design) -> dict:
@@ -88,10 +94,16 @@ def checked(problem, design):
     rec = sampled_loop_check(problem, design)
     info = {**design.info, "sampled_loop": rec}
     if design.dt is None and problem.loop.dt_s is not None:
-        try:
-            imp = implemented_costs(problem, design, problem.loop.dt_s)
-        except ProblemError as exc:
-            imp = {"dt_s": problem.loop.dt_s, "error": " ".join(str(exc).split())}
+        if design.order > IMPLEMENTED_MAX_ORDER:
+            imp = {"dt_s": problem.loop.dt_s, "error": (
+                f"not computed at design time for a Q of order {design.order} (the bound "
+                f"costs seconds above order {IMPLEMENTED_MAX_ORDER}): qdesign export "
+                "certifies the sampled Q")}
+        else:
+            try:
+                imp = implemented_costs(problem, design, problem.loop.dt_s)
+            except ProblemError as exc:
+                imp = {"dt_s": problem.loop.dt_s, "error": " ".join(str(exc).split())}
         info["implemented"] = imp
         if "costs" in imp and "eq35" in imp["costs"] and imp["change"].get("eq35") is not None:
             info["notes"] = [*info.get("notes", []), (
