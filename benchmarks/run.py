@@ -40,6 +40,9 @@ BASELINE = "1b30e50"
 LARGE = {"order 128 poles, 20000-point grid": {"order": 128, "n_grid": 20000,
                                                "continuous": True},
          "FIR, 160 taps at 1 kHz": {"basis": "fir", "order": 160, "dt": 0.001}}
+# the previous release had no delay inside the DOB: its FIR problem is the paper's with
+# [loop] dob_delay_samples = 0 (the same basis, so the same optimum)
+SAME_AS_BEFORE = {"FIR, 160 taps at 1 kHz": {"dob_delay_samples": 0}}
 ERRORS = [["design", "nope.toml"], ["design", "paper", "--order", "0"],
           ["design", "paper", "--method", "hinf", "--order", "1"],
           ["design", "paper", "--method", "hinf", "--rho", "-1"],
@@ -197,10 +200,12 @@ def large_rows(table, hinf, baseline_dir, rev):
     from qdesign.options import SocpOptions
 
     warnings.simplefilter("ignore")
-    p = qd.load_problem("paper")
     for label, kw in LARGE.items():
-        t_new, d = median_time(lambda kw=kw: qd.design_socp(p, **kw), 1)
-        t_full, f = median_time(lambda kw=kw: qd.design_socp(
+        data = qd.embedded_data("paper")
+        data["loop"].update(SAME_AS_BEFORE.get(label, {}))
+        p = qd.problem_from_dict(data, name="paper")
+        t_new, d = median_time(lambda kw=kw, p=p: qd.design_socp(p, **kw), 1)
+        t_full, f = median_time(lambda kw=kw, p=p: qd.design_socp(
             p, options=SocpOptions(exchange=False), **kw), 1)
         table.add(f"design_socp, {label}", "this release", t_new, t_full, "full-grid solve",
                   hinf, f"{d.status}, certified gamma {d.verified_gamma:.6f}")

@@ -160,10 +160,12 @@ class Comparison:
                         "(simulated; see compare.json for the linear prediction); rs_margin = "
                         "1/||W_M T_clo|| (eq. 31); stable_mc = fraction of perturbed plants "
                         "the sampled loop keeps stable")
+            data = any(r.get("margins", {}).get("data") for r in self.rows)
             text.append("GM_dB, PM_deg, disk = gain, phase and disk margin (skew 0) of the "
-                        "sampled nominal loop broken at the plant input (DOB included); "
-                        "disk_data = the smallest disk margin on the measured responses, at "
-                        "their points; each loop's margins in compare.json")
+                        "sampled nominal loop broken at the plant input (DOB included)"
+                        + ("; disk_data = the smallest disk margin on the measured responses, "
+                           "at their points" if data else "")
+                        + "; each loop's margins in compare.json")
         else:
             text.append("no [controller]: the closed-loop columns (eq. 27, eq. 31, rs_margin, "
                         "simulated suppression) need one; |1-Q| = the DOB's own rejection in "

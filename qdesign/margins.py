@@ -12,8 +12,9 @@ aliasing neglected, which holds well below Nyquist; points at or above Nyquist a
 
 For each loop:
 
-* the classical margins of :func:`control.stability_margins` (gain margin in dB, phase margin
-  in degrees, and the delay margin ``PM / w_c`` in seconds and samples);
+* the classical margins (gain margin in dB, phase margin in degrees, the delay margin
+  ``PM / w_c`` in seconds and samples), read from the loop's response on a dense grid up to
+  Nyquist, as ``control.stability_margins`` reads them from frequency-response data;
 * the disk margin of :func:`control.disk_margins` with skew 0 (the balanced sensitivity
   ``(S - T)/2``, Blight, Dailey and Gangsaas 1994; Seiler, Packard and Gahinet 2020): the
   largest ``alpha`` such that the loop stays stable for every gain perturbation in the disk of
@@ -85,54 +86,61 @@ def _classical(gm, pm, wg, wp, T) -> dict:
             "delay_margin_samples": None if delay is None else delay / T}
 
 
+def _model_grid(T: float) -> np.ndarray:
+    """A grid up to Nyquist: log-spaced over six decades and linear near Nyquist."""
+    nyq = np.pi / T
+    w = np.unique(np.concatenate([np.logspace(np.log10(nyq) - 6, np.log10(nyq), 3000),
+                                  np.linspace(nyq / 3000, nyq, 2000)]))
+    return w[w <= nyq * (1 - 1e-9)]
+
+
 def margins_of_system(L, omega=None) -> dict:
-    """Classical and disk margins of a discrete loop ``L`` (grid up to Nyquist for the disk)."""
+    """Classical and disk margins of a discrete loop ``L`` on a dense grid up to Nyquist.
+
+    The response is evaluated once (:func:`qdesign.lti.freqresp`, the block-triangular
+    evaluation) and both margins are read from it (:func:`margins_on_points`): the disk
+    margin is ``control.disk_margins``' formula (tests/test_margins.py holds them equal), and
+    crossovers are located between grid points. python-control's own calls cost 0.65 s per
+    loop here (``disk_margins`` evaluates the loop again by slycot, and
+    ``stability_margins``' polynomial method finds crossings that are not there on a 70-state
+    loop in z, its FRD method interpolates by splines), 16 loops for one compare.
+    """
+    from .lti import freqresp
+
     T = float(L.dt)
-    if omega is None:
-        nyq = np.pi / T
-        omega = np.unique(np.concatenate([np.logspace(np.log10(nyq) - 6, np.log10(nyq), 3000),
-                                          np.linspace(nyq / 3000, nyq, 2000)]))
-        omega = omega[omega <= nyq * (1 - 1e-9)]
-    # python-control's order: gm, pm, sm, w at the phase crossover, w at the gain crossover.
-    # On frequency-response data: its polynomial method roots the loop's characteristic
-    # polynomial, which for a DOB loop of 70 states in z finds crossings that are not there
-    # (a "gain margin" of -0.0007 dB beside a disk margin of 1.01)
-    gm, pm, _, w_pc, w_gc, _ = ct.stability_margins(ct.frd(L, omega))
-    out = _classical(gm, pm, w_pc, w_gc, T)
-    dm = ct.disk_margins(L, omega, skew=0.0, returnall=True)[0]
-    i = int(np.argmin(dm))
-    alpha = float(dm[i])
-    dgm, dpm = disk_gain_phase(alpha)
-    out.update(disk_margin=alpha, disk_gain_margin_db=dgm, disk_phase_margin_deg=dpm,
-               disk_margin_hz=float(omega[i] / (2 * np.pi)), judged_on="model")
-    out["_curve"] = (omega, np.asarray(dm, float))
+    omega = _model_grid(T) if omega is None else np.asarray(omega, float)
+    out = margins_on_points(freqresp(L, omega), omega, T)
+    out["judged_on"] = f"model, {omega.size} frequencies up to Nyquist"
     return out
 
 
 def margins_on_points(lv, omega, T: float) -> dict:
     """The same margins from loop values ``lv`` at the points ``omega`` (rad/s) only.
 
-    Crossovers are located between neighbouring points (linear in log frequency); the
-    margins hold at the data, not between the points.
+    Every gain crossover (``|L| = 1``) and phase crossover (``L`` on the negative real axis)
+    is located between neighbouring points (linear in log frequency); the phase margin is the
+    smallest in magnitude, the gain margin the one nearest 0 dB (negative: a gain reduction
+    destabilises). The margins hold at the points, not between them.
     """
     lv = np.asarray(lv, complex)
     w = np.asarray(omega, float)
     mag, ph = np.abs(lv), np.unwrap(np.angle(lv))
-    pm = wp = gm = wg = None
+    lw = np.log(w)
+    pms, gms = [], []
     for i in range(w.size - 1):
-        if (mag[i] - 1.0) * (mag[i + 1] - 1.0) <= 0 and mag[i] != mag[i + 1] and pm is None:
+        if (mag[i] - 1.0) * (mag[i + 1] - 1.0) <= 0 and mag[i] != mag[i + 1]:
             f = (1.0 - mag[i]) / (mag[i + 1] - mag[i])
-            wp = float(np.exp(np.log(w[i]) + f * (np.log(w[i + 1]) - np.log(w[i]))))
             phase = ph[i] + f * (ph[i + 1] - ph[i])
             pm = float(np.degrees((phase + 2 * np.pi) % (2 * np.pi) - np.pi))  # 180 + angle
-        # phase crossover: the loop crosses the negative real axis
+            pms.append((pm, float(np.exp(lw[i] + f * (lw[i + 1] - lw[i])))))
         a, b = lv[i], lv[i + 1]
-        if gm is None and a.imag * b.imag <= 0 and (a.real < 0 or b.real < 0) and a.imag != b.imag:
+        if a.imag * b.imag <= 0 and a.imag != b.imag:
             f = a.imag / (a.imag - b.imag)
             x = a.real + f * (b.real - a.real)
             if x < 0:
-                gm = 1.0 / -x
-                wg = float(np.exp(np.log(w[i]) + f * (np.log(w[i + 1]) - np.log(w[i]))))
+                gms.append((1.0 / -x, float(np.exp(lw[i] + f * (lw[i + 1] - lw[i])))))
+    pm, wp = min(pms, key=lambda t: abs(t[0])) if pms else (None, None)
+    gm, wg = min(gms, key=lambda t: abs(np.log(t[0]))) if gms else (None, None)
     out = _classical(gm, pm, wg, wp, T)
     alpha = disk_alpha(lv)
     i = int(np.argmin(alpha))
@@ -142,6 +150,23 @@ def margins_on_points(lv, omega, T: float) -> dict:
                judged_on=f"data at {w.size} points")
     out["_curve"] = (w, alpha)
     return out
+
+
+def _loop_response(loop, controller, w) -> np.ndarray:
+    """``L(e^{j w T}) = K z^-D P_d`` from its factors' responses (each small, unlike L's).
+
+    The same loop as :func:`sampled_open_loop` (``tests/test_margins.py``), a tenth of the
+    time: the factors are evaluated apart, no 70-state resolvent.
+    """
+    from .lti import ss_response
+
+    T = loop.dt
+    P = ct.ss(loop.plant)
+    if loop.sensor is not None:
+        P = ct.series(P, ct.ss(loop.sensor))
+    z = np.exp(1j * w * T)
+    pd = ss_response(ct.ss(ct.c2d(P, T, "zoh")), z)[0, 0]
+    return controller.K_eff(w, T) * pd * z ** (-loop.delay)
 
 
 def _measured_loop(problem, controller, m, T, delay):
@@ -174,10 +199,13 @@ def loop_margins(problem, controller, *, curves: bool = False) -> dict:
     loops = [("nominal", None)] + [(n, P) for n, P, _ in problem.plants]
     out = {"nominal": None, "plants": {}, "data": {}}
     for name, P in loops:
-        rho = build_loop(problem, controller, plant=P).spectral_radius()
+        loop = build_loop(problem, controller, plant=P)
+        rho = loop.spectral_radius()
         rec = {"stable": bool(rho < 1.0), "spectral_radius": rho}
         if rho < 1.0:
-            rec.update(margins_of_system(sampled_open_loop(problem, controller, plant=P)))
+            w = _model_grid(loop.dt)
+            rec.update(margins_on_points(_loop_response(loop, controller, w), w, loop.dt))
+            rec["judged_on"] = f"model, {w.size} frequencies up to Nyquist"
         if not curves:
             rec.pop("_curve", None)
         if name == "nominal":

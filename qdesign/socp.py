@@ -219,10 +219,14 @@ def _terms(problem, phi, omega, objective, hard_keys, basis):
     for k in hard_keys:
         c = costs[k]
         if c.is_data:  # measured costs live on their own frequencies, not on the grid
-            w = c.points(problem)[0]
+            w, m = c.points(problem)
+            keep = np.abs(m) > 1e-12 * max(1.0, float(np.max(np.abs(m), initial=0.0)))
             if basis.dt:
-                w = w[w <= np.pi / basis.dt]
-            terms.append(c.term(problem, basis.evaluate(w), w, True))
+                keep &= w <= np.pi / basis.dt
+            if not np.any(keep):  # a measurement equal to P_n: |Delta Q| = 0 holds for any Q
+                continue
+            terms.append(c.term(problem, basis.evaluate(w), w, True).select(np.flatnonzero(
+                keep)))
         else:
             terms.append(c.term(problem, phi, omega, True))
     return terms

@@ -204,3 +204,29 @@ def test_a_signal_ends_compare_and_its_workers_with_one_line(tmp_path, sig):
     assert not (out / "compare.json").exists()
     assert not any(p.name.startswith(".qdesign-") for p in out.iterdir()) if out.exists() \
         else True
+
+
+def test_a_measurement_equal_to_the_nominal_plant_designs():
+    import control as ct
+    import numpy as np
+
+    f = [0.5, 1, 2, 5, 10, 20, 50, 100]
+    P = ct.tf([2.2], [7.5e-5, 0.076, 1.0])
+    r = [complex(P(2j * np.pi * x)) for x in f]
+    p = qd.problem_from_toml_text(PAPER_TOML + (
+        f"[[measurements]]\nname = 'same'\nfreq_hz = {f}\nre = {[v.real for v in r]}\n"
+        f"im = {[v.imag for v in r]}\n"))
+    d = qd.design_socp(p, order=8)  # |Delta Q| = 0 at every point: the condition holds for any Q
+    assert d.status == qd.result.OPTIMAL and d.constraints["rs:same"] < 1e-9
+
+
+@pytest.mark.parametrize("setting, message", [
+    ("max_iter = 'many'", "Clarabel setting max_iter = 'many' is not valid"),
+    ("no_such = 1", "unknown Clarabel setting 'no_such'"),
+])
+def test_bad_solver_options_are_one_line(tmp_path, setting, message):
+    path = tmp_path / "p.toml"
+    path.write_text(PAPER_TOML + f"[design.socp.solver_options]\n{setting}\n")
+    rc, _, err = run(["design", str(path), "--order", "8"])
+    assert rc == 2 and message in err
+    assert_contract(rc, err)

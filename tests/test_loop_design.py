@@ -156,3 +156,25 @@ def test_export_closes_the_loop_with_the_exported_sections(paper, tmp_path, caps
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and not out.exists()
     assert "spectral radius 1.136" in err and "design it at this dt" in err
+
+
+@pytest.mark.parametrize("name", ["belt_axis_rd3.toml", "double_integrator_1khz.toml"])
+def test_compare_and_simulate_exit_0_on_loops_that_are_not_the_papers(name, tmp_path, capsys):
+    spec = _spec(name)
+    out = tmp_path / "cmp"
+    assert main(["compare", spec, "--out", str(out), "--mc-samples", "5", "--jobs", "1"]) == 0
+    data = json.loads((out / "compare.json").read_text())
+    by = {r["method"]: r for r in data["rows"]}
+    assert by["socp"]["status"] == "optimal" and by["socp"]["sampled_loop"]["stable"]
+    assert by["socp"]["margins"]["nominal"]["disk_margin"] > 0
+    # a design whose DOB destabilises the loop is a row that says so, with its radius
+    for r in data["rows"]:
+        if r["status"] == "loop_unstable":
+            assert r["sampled_loop"]["spectral_radius"] >= 1.0 and r["suppression_db"] == {}
+    assert (out / "margins.png").exists()
+    assert main(["simulate", spec, "--json", str(tmp_path / "s.json")]) == 0
+    runs = json.loads((tmp_path / "s.json").read_text())
+    assert runs["q"]["dt_s"] == 0.001 and runs["q"]["status"] == "optimal"
+    assert {r["controller"] for r in runs["runs"]} == {qd.load_problem(spec).controller_name,
+                                                       qd.load_problem(spec).controller_name
+                                                       + "+dobc"}

@@ -45,7 +45,7 @@ def _radius(problem, controller, gain=1.0, extra=0):
 
 def test_sampled_gain_and_delay_margins_are_those_of_the_perturbed_loop(paper_loop):
     p, c, m = paper_loop
-    assert m["stable"] and m["judged_on"] == "model"
+    assert m["stable"] and m["judged_on"].startswith("model, ")
     gm = 10 ** (m["gain_margin_db"] / 20)
     # the gain margin: stable just below it, unstable just above (the loop's own poles)
     assert _radius(p, c, gain=gm * 0.98) < 1.0 < _radius(p, c, gain=gm * 1.02)
@@ -88,3 +88,14 @@ def test_measured_loops_have_margins_on_their_points():
         assert rec["judged_on"].startswith("data at ") and 0 < rec["disk_margin"] < 2
     base = loop_margins(p, make_controller("C", p, p.dt_s))
     assert set(base["data"]) == {"cw", "ccw"}
+
+
+def test_loop_response_from_factors_is_the_open_loop(paper_loop):
+    from qdesign.lti import freqresp
+    from qdesign.margins import _loop_response, _model_grid
+
+    p, c, _ = paper_loop
+    loop = build_loop(p, c)
+    w = _model_grid(loop.dt)[::50]
+    np.testing.assert_allclose(_loop_response(loop, c, w), freqresp(sampled_open_loop(p, c), w),
+                               rtol=1e-7, atol=1e-12)

@@ -35,7 +35,11 @@ def solve(terms, T, keep, equalities, scale_power, opts):
     for key, value in opts.items():
         if not hasattr(settings, key):
             raise ProblemError(f"unknown Clarabel setting {key!r}")
-        setattr(settings, key, value)
+        try:
+            setattr(settings, key, value)
+        except (TypeError, ValueError, OverflowError) as exc:  # the binding checks the type
+            raise ProblemError(f"Clarabel setting {key} = {value!r} is not valid "
+                               f"({' '.join(str(exc).split())})") from None
     P = sp.csc_matrix((cp.q.size, cp.q.size))
     sol = clarabel.DefaultSolver(P, cp.q, cp.A, cp.b, _cones(cp.cones), settings).solve()
     status = str(sol.status).split(".")[-1]
