@@ -133,6 +133,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "with and without the DOB; all four for a [pod] problem)")
     m.add_argument("--freq-hz", action="append", type=_freq_hz, default=None, metavar="F",
                    help="disturbance frequency in Hz (repeatable; default: [disturbance])")
+    m.add_argument("--design", type=Path, default=None, metavar="DESIGN.json",
+                   help="run the DOB with this saved design's Q exactly (instead of designing "
+                        "one with --q-method)")
     m.add_argument("--q-method", choices=METHODS, default="socp",
                    help="route that designs the DOB's Q (default socp: in z at the problem's "
                         "sample time)")
@@ -152,6 +155,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Monte Carlo samples per design (default: [monte_carlo])")
     c.add_argument("--no-sim", action="store_true", help="skip the time-domain simulation")
     c.add_argument("--seed", type=_int_in(0, 2**31 - 1), default=None)
+    c.add_argument("--design", action="append", default=None, metavar="NAME=DESIGN.json",
+                   help="also judge a saved design (qdesign design --json), its Q exactly as "
+                        "saved, as row NAME (repeatable)")
     c.add_argument("--strict", action="store_true",
                    help="exit 1 when any design has no admissible Q (default: exit 0 once the "
                         "comparison is made and written, each design's status in its row)")
@@ -188,6 +194,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="relative width of the bracket to reach")
     b.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the bound JSON")
 
+    rp = sub.add_parser("report", help="the report.md of a comparison, from its compare.json")
+    rp.add_argument("compare_json", type=Path, metavar="COMPARE.json")
+    rp.add_argument("--out", type=Path, default=None, metavar="FILE",
+                    help="write it here (default: print it)")
+
     i = sub.add_parser("init", help="write a commented problem-file template that designs")
     i.add_argument("path", type=Path, help="the TOML file to write")
     i.add_argument("--force", action="store_true", help="overwrite an existing file")
@@ -219,8 +230,11 @@ def _inputs(args) -> list:
                     if m.source not in ("inline", "frd")]
         except ProblemError:
             pass  # the problem's own check reports it, with its message
-    if getattr(args, "design", None) is not None:
-        out.append(Path(args.design))
+    design = getattr(args, "design", None)
+    if isinstance(design, list):  # compare --design NAME=PATH
+        out += [Path(spec.partition("=")[2]) for spec in design if "=" in spec]
+    elif design is not None:
+        out.append(Path(design))
     return [p.resolve() for p in out if p.exists()]
 
 
@@ -373,6 +387,22 @@ def _cmd_bound(args) -> int:
     return 0 if res.certified else 1
 
 
+def _cmd_report(args) -> int:
+    from .io import check_output_file, write_text
+    from .report import report_from_json
+
+    if args.out is not None:
+        check_output_file(args.out, "--out")
+        if args.out.resolve() == args.compare_json.resolve():
+            raise ProblemError("--out is the compare.json it reads")
+    text = report_from_json(args.compare_json)
+    if args.out is None:
+        print(text, end="")
+    else:
+        print(f"wrote {write_text(args.out, text)}")
+    return 0
+
+
 def _cmd_init(args) -> int:
     from .template import write_template
 
@@ -381,7 +411,8 @@ def _cmd_init(args) -> int:
 
 
 COMMANDS = {"design": _cmd_design, "simulate": _cmd_simulate, "compare": _cmd_compare,
-            "repro": _cmd_repro, "export": _cmd_export, "bound": _cmd_bound, "init": _cmd_init}
+            "repro": _cmd_repro, "export": _cmd_export, "bound": _cmd_bound, "init": _cmd_init,
+            "report": _cmd_report}
 
 
 class _Terminated(BaseException):  # noqa: N818 - a signal, like KeyboardInterrupt

@@ -25,7 +25,9 @@ from .errors import ProblemError, QDesignError, SimulationDiverged
 from .lti import freqresp, ss_response
 from .margins import loop_margins
 from .problem import as_problem
+from .report import compare_report
 from .result import SOLUTION_PRESENT
+from .saved import judge_saved
 
 __all__ = ["compare", "Comparison", "variants", "noise_measures", "measured_loops",
            "CSV_BASE_COLUMNS", "run_compare_command"]
@@ -77,6 +79,7 @@ class Comparison:
     notes: list = field(default_factory=list)
     freqs_hz: tuple = ()
     controller_name: str = "C"
+    settings: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         """The public JSON contract."""
@@ -84,7 +87,8 @@ class Comparison:
 
         return clean({"problem": self.problem, "rows": self.rows, "baseline": self.baseline,
                       "bound": self.bound, "freqs_hz": list(self.freqs_hz),
-                      "notes": self.notes, "timings_s": self.timings})
+                      "notes": self.notes, "timings_s": self.timings,
+                      "controller": self.controller_name, "settings": self.settings})
 
     @property
     def failed(self) -> list:
@@ -271,12 +275,27 @@ def _variant(problem, todo, i, bound, ctx):
     """
     label, method, kw = todo[i]
     t0 = time.perf_counter()
-    d = _design_one(problem, method, kw)
+    d = judge_saved(problem, kw["design"], label) if method == "saved" else \
+        _design_one(problem, method, kw)
     row = _row(problem, label, d, bound)
     runs = None
     if d.Q is not None and d.status in SOLUTION_PRESENT:
         runs = _measure(problem, d, row, ctx)
     return d.to_dict(), row, runs, time.perf_counter() - t0
+
+
+def _q_record(d) -> dict | None:
+    """The row's Q: a summary to read, and the factors and state space to rebuild it."""
+    if d.Q is None:
+        return None
+    full = d.to_dict()
+    poles = np.array([complex(*p) for p in full["q"]["poles"]])
+    if d.dt:  # the continuous equivalent log(z)/dt of the poles that are not pure delays
+        poles = np.log(poles[np.abs(poles) > 1e-12].astype(complex)) / d.dt
+    fast = float(np.max(np.abs(poles))) if poles.size else None
+    return {"order": d.order, "dt_s": d.dt, "dc_gain": float(np.real(freqresp(
+        d.Q, np.array([0.0]))[0])), "fastest_pole_rad_s": fast, "zpk": full["q"],
+        "q_ss": full["q_ss"], "q_structure": d.info.get("q_structure")}
 
 
 def _row(problem, label, d, bound):
@@ -295,6 +314,7 @@ def _row(problem, label, d, bound):
             "noise": {}, "measured_loops": {}, "closed_loop": problem.controller is not None,
             "order": d.order, "relative_degree": d.relative_degree,
             "dt_s": d.dt, "sampled_loop": d.info.get("sampled_loop"),
+            "q": _q_record(d),
             "implemented": d.info.get("implemented"),
             "solve_time_s": d.solve_time_s,
             "status_reason": d.info.get("status_reason") or d.info.get("error")}
@@ -393,7 +413,8 @@ def _baseline(problem, ctx):
 
 
 def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
-            seed: int | None = None, progress=None, jobs: int | None = None) -> Comparison:
+            seed: int | None = None, progress=None, jobs: int | None = None,
+            saved=None) -> Comparison:
     """Design by every route, certify, and measure side by side.
 
     Parameters
@@ -408,6 +429,9 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
     jobs : int, optional
         Worker processes (default ``QDESIGN_JOBS``, else the cores, at most 4); 1 runs
         everything in this process.
+    saved : dict, optional
+        ``{label: Design}``: saved designs judged beside the routes, their Q exactly as saved
+        (:func:`qdesign.saved.judge_saved`).
 
     Returns
     -------
@@ -441,7 +465,8 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
         # the same word as design and bound: a problem's conditions leave no design judged by it
         cond = bound_applies(problem, ["eq35"], [])
         bound.update(applies=not cond, why_not=cond)
-        todo = variants(problem)
+        todo = variants(problem) + [(label, "saved", {"design": d})
+                                    for label, d in (saved or {}).items()]
         # the loop without DOB (None) and every variant, each in a worker where there are cores
         pieces = ([None] if problem.controller is not None else []) + list(range(len(todo)))
 
@@ -477,8 +502,22 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
     if problem.dt_is_default:
         notes.append(f"dt = {problem.dt_s:g} s derived from the plant's corners ([loop] dt_s "
                      "not given)")
+    loop = problem.loop
+    settings = {"dt_s": problem.dt_s, "dt_is_default": problem.dt_is_default,
+                "computation_delay_samples": loop.computation_delay_samples,
+                "extra_delay_samples": loop.extra_delay_samples,
+                "dob_delay_samples": loop.dob_delay, "dob_filters": loop.dob_filters,
+                "sensor_noise_rms": loop.sensor_noise_rms,
+                "monte_carlo": {**problem.monte_carlo.to_dict(),
+                                **({"samples": mc_samples} if mc_samples else {}),
+                                **({"seed": seed} if seed is not None else {})},
+                "disturbance": {"freq_hz": list(ctx["freqs"]),
+                                "amplitude": problem.disturbance.amplitude,
+                                "at": problem.disturbance.at},
+                "simulated": simulate, "model": "pod" if problem.pod is not None else
+                "sampled-data loop", "source": problem.source}
     return Comparison(problem.name, rows, designs, sim_runs, baseline, bound, timings,
-                      notes, ctx["freqs"], problem.controller_name)
+                      notes, ctx["freqs"], problem.controller_name, settings)
 
 
 CSV_BASE_COLUMNS = ["method", "status", "certified", "verified_gamma", "gamma_lower_bound",
@@ -537,13 +576,21 @@ def run_compare_command(problem, args) -> int:
     import sys
 
     from .io import write_json, write_text
-    from .result import clean
+    from .result import Design, clean
 
     def say(msg):
         print(msg, file=sys.stderr, flush=True)
 
+    saved = {}
+    for spec in args.design or []:
+        label, _, path = spec.partition("=")
+        if not label or not path:
+            raise ProblemError(f"--design {spec!r}: give NAME=DESIGN.json")
+        if label in saved or label in {v[0] for v in variants(problem)}:
+            raise ProblemError(f"--design {label}: the name is taken")
+        saved[label] = Design.from_json(path)
     result = compare(problem, simulate=not args.no_sim, mc_samples=args.mc_samples,
-                     seed=args.seed, progress=say, jobs=args.jobs)
+                     seed=args.seed, progress=say, jobs=args.jobs, saved=saved)
     print(result.table())
     for note in result.notes:
         print(f"note: {note}")
@@ -557,8 +604,10 @@ def run_compare_command(problem, args) -> int:
 
     def write_all(tmp):
         figures = compare_figures(problem, result, tmp)
+        payload = result.to_dict()
+        report = compare_report(payload, [f.name for f in figures])
         return [write_text(tmp / "compare.csv", buf.getvalue()), *figures,
-                write_json(tmp / "compare.json", result.to_dict())]
+                write_text(tmp / "report.md", report), write_json(tmp / "compare.json", payload)]
 
     for path in publish(args.out, write_all, last="compare.json"):
         print(f"wrote {path}")

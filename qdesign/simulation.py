@@ -164,7 +164,14 @@ def run_simulate_command(problem, args) -> int:
         raise ProblemError("--friction applies to a [pod] model; this problem's plant is linear")
     freqs = list(args.freq_hz or problem.disturbance_freqs_hz)
     _check_frequencies(problem, freqs, problem.dt_s)
-    q = design_q_for_dob(problem, args.q_method) if "C+dobc" in names else None
+    q = None
+    if "C+dobc" in names:
+        if getattr(args, "design", None) is not None:  # the saved Q, judged again, as saved
+            from .saved import judge_saved, load_saved
+
+            q = judge_saved(problem, load_saved(args.design))
+        else:
+            q = design_q_for_dob(problem, args.q_method)
     skipped = {}
     if q is not None and q.status not in SOLUTION_PRESENT:  # its loop is unstable: say so
         skipped = {n: q.info.get("status_reason", q.status) for n in names if n == "C+dobc"}

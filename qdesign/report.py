@@ -1,0 +1,176 @@
+"""The page an engineer hands on: ``report.md`` of a comparison, made from ``compare.json`` alone.
+
+``qdesign compare P --out DIR`` writes ``DIR/report.md`` beside ``compare.json``;
+:func:`compare_report` makes the same text from the JSON again (``qdesign report
+DIR/compare.json``), so every number on the page is one of the JSON's, formatted, and every
+verdict (a status, "none applies", stable or not) is read from it, never typed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["compare_report", "STATUS_MEANING", "FIGURES"]
+
+# what each status means for the engineer reading the page
+STATUS_MEANING = {
+    "optimal": "certified; every condition of the problem holds and the route converged",
+    "optimal_inaccurate": "certified and admissible; the route itself did not fully converge "
+                          "(see its reason)",
+    "uncertified": "a reported cost is a grid value, not a certificate",
+    "constraint_violated": "a condition of the problem (W_T, [[plants]], measurements) is "
+                           "above 1",
+    "loop_unstable": "a certified Q whose DOB destabilises the problem's sampled loop",
+    "infeasible": "no admissible Q meets the specification",
+    "unstable": "the Q returned is unstable",
+    "solver_error": "the route failed",
+    "timeout": "the route ran out of time",
+}
+# the figures compare writes, and what each shows
+FIGURES = {
+    "s_clo.png": "closed-loop sensitivity |S_clo| of each design (lines) and the simulated "
+                 "suppression (markers)",
+    "margins.png": "disk margin of the sampled loop against frequency (and the measured loops "
+                   "near -1)",
+    "q_bounds.png": "|Q| and |1 - Q| of each design against the bounds of eqs. (29) and (34)",
+    "open_loop.png": "the open loop with each DOB",
+    "time_responses.png": "simulated time responses",
+}
+
+
+def _f(v, fmt="{:.4g}") -> str:
+    return "-" if v is None else fmt.format(v)
+
+
+def _row_cells(r, freqs, data) -> list[str]:
+    c = r["constraints"]
+    m = (r.get("margins") or {}).get("nominal") or {}
+    dm = [v.get("disk_margin") for v in (r.get("margins") or {}).get("data", {}).values()
+          if v.get("disk_margin") is not None]
+    loop = r.get("sampled_loop") or {}
+    star = "" if r["certified"] else " (grid value)"
+    cells = [f"`{r['method']}`", r["status"], _f(r["verified_gamma"], "{:.6g}") + star,
+             _f(r.get("gap"), "{:.2e}"), _f(c.get("eq29")), _f(c.get("eq34")),
+             _f(r.get("rs_margin")), _f(m.get("gain_margin_db"), "{:.3g}"),
+             _f(m.get("phase_margin_deg"), "{:.3g}"), _f(m.get("disk_margin"), "{:.3g}")]
+    if data:
+        cells.append(_f(min(dm) if dm else None, "{:.3g}"))
+    cells += [_f(loop.get("spectral_radius"), "{:.6g}"),
+              _f(r["monte_carlo"].get("fraction_stable"), "{:.3g}")]
+    sup = r["suppression_db"] if r.get("closed_loop") else r["dob_rejection_db"]
+    cells += [_f(sup.get(f"{x:g}"), "{:.2f}") for x in freqs]
+    cells.append(str(r["order"]) + (f" (dt {r['dt_s']:g} s)" if r.get("dt_s") else ""))
+    return cells
+
+
+def compare_report(data: dict, figures=()) -> str:
+    """The Markdown report of a comparison (``compare.json`` as a dict).
+
+    Parameters
+    ----------
+    data : dict
+        The payload of :meth:`qdesign.comparison.Comparison.to_dict`.
+    figures : iterable of str
+        The figure file names written beside it (linked in the report).
+    """
+    rows, freqs = data["rows"], data["freqs_hz"]
+    st = data.get("settings", {})
+    closed = any(r.get("closed_loop") for r in rows)
+    data_m = any((r.get("margins") or {}).get("data") for r in rows)
+    rs = sorted({k for r in rows for k in r["constraints"] if k.startswith("rs:")})
+    sup = "suppression" if closed else "DOB rejection |1 - Q|"
+    out = [f"# Q-filter comparison: problem `{data['problem']}`", ""]
+    if st:
+        mc = st.get("monte_carlo", {})
+        out += ["## Settings", "",
+                f"- sample time {st['dt_s']:g} s"
+                + (" (derived from the plant's corners)" if st.get("dt_is_default") else "")
+                + f"; delay {st['computation_delay_samples']} + {st['extra_delay_samples']} "
+                  f"samples (computation + extra), {st['dob_delay_samples']} of them inside "
+                  f"the DOB's model; DOB filters of a continuous Q: {st['dob_filters']}",
+                f"- controller `{data.get('controller', 'C')}`; loop judged: {st['model']}"
+                + ("" if st.get("simulated") else " (not simulated)"),
+                f"- disturbances {', '.join(f'{x:g}' for x in freqs)} Hz at the "
+                f"{st['disturbance']['at']}, amplitude {st['disturbance']['amplitude']:g}",
+                f"- Monte Carlo: {mc.get('samples')} plants (seed {mc.get('seed')}), gain "
+                f"{mc.get('gain')}, time constants {mc.get('time_constants')}, extra delay "
+                f"{mc.get('extra_delay_samples')}", ""]
+    head = ["design", "status", "gamma, eq. (35) (lower is better)", "gap to bound",
+            "||W_PD (1-Q)||, eq. (29)", "||W_MD Q||, eq. (34)", "rs margin, eq. (31) (>= 1)",
+            "GM (dB)", "PM (deg)", "disk margin"]
+    if data_m:
+        head.append("disk margin on data")
+    head += ["sampled-loop radius (< 1)", "MC fraction stable"]
+    head += [f"{sup} {x:g} Hz (dB)" for x in freqs] + ["order"]
+    out += ["## Designs", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        out.append("| " + " | ".join(_row_cells(r, freqs, data_m)) + " |")
+    b = data.get("baseline") or {}
+    if b:
+        m = (b.get("margins") or {}).get("nominal") or {}
+        dm = [v.get("disk_margin") for v in (b.get("margins") or {}).get("data", {}).values()
+              if v.get("disk_margin") is not None]
+        cells = [f"`{b.get('controller', 'C')}`, no DOB", "-", "-", "-", "-", "-", "-",
+                 _f(m.get("gain_margin_db"), "{:.3g}"), _f(m.get("phase_margin_deg"), "{:.3g}"),
+                 _f(m.get("disk_margin"), "{:.3g}")]
+        if data_m:
+            cells.append(_f(min(dm) if dm else None, "{:.3g}"))
+        cells += ["-", _f((b.get("monte_carlo") or {}).get("fraction_stable"), "{:.3g}")]
+        cells += [_f(b.get("suppression_db", {}).get(f"{x:g}"), "{:.2f}") for x in freqs]
+        cells.append("-")
+        out.append("| " + " | ".join(cells) + " |")
+    out.append("")
+    if rs:
+        out += ["Conditions of the problem (each must be at most 1):", ""]
+        for r in rows:
+            vals = ", ".join(f"{k} = {_f(r['constraints'].get(k), '{:.6g}')}" for k in rs)
+            out.append(f"- `{r['method']}`: {vals}")
+        out.append("")
+    bound = data.get("bound") or {}
+    out += ["## The bound", ""]
+    if bound.get("applies") is False:
+        out.append(f"None applies to this problem's designs: {bound.get('why_not')}.")
+    elif bound.get("certified"):
+        out.append(f"The certified infimum of eq. (35) over continuous Q is in "
+                   f"[{bound['lo']:.10g}, {bound['hi']:.10g}]; `gap` is each continuous "
+                   "design's distance to it (none applies to a design in z, judged up to "
+                   "Nyquist only).")
+    else:
+        out.append(f"No certified bound: {bound.get('reason', 'not computed')}.")
+    out += ["", "## Statuses", ""]
+    for r in rows:
+        why = r.get("status_reason")
+        out.append(f"- `{r['method']}`: **{r['status']}**: "
+                   f"{STATUS_MEANING.get(r['status'], r['status'])}"
+                   + (f" ({why})" if why and r["status"] != "optimal" else ""))
+    figs = [f for f in FIGURES if f in set(figures)]
+    if figs:
+        out += ["", "## Figures", ""]
+        out += [f"- [{f}]({f}): {FIGURES[f]}" for f in figs]
+    if data.get("notes"):
+        out += ["", "## Notes", ""] + [f"- {n}" for n in data["notes"]]
+    out += ["", "Every number above is read from `compare.json` (regenerate this page with "
+            "`qdesign report compare.json`); gamma and the eq. columns are certified unless "
+            "marked (grid value).", ""]
+    return "\n".join(out)
+
+
+def report_from_json(path) -> str:
+    """:func:`compare_report` of a ``compare.json`` file, with the figures found beside it."""
+    import json
+
+    from .errors import ProblemError
+    from .io import read_text
+
+    path = Path(path)
+    try:
+        data = json.loads(read_text(path, "compare JSON"))
+    except (json.JSONDecodeError, RecursionError):
+        raise ProblemError(f"{path} is not JSON") from None
+    if not isinstance(data, dict) or not {"rows", "freqs_hz", "problem"} <= set(data):
+        raise ProblemError(f"{path} is not a qdesign compare.json")
+    figures = [f for f in FIGURES if (path.parent / f).exists()]
+    try:
+        return compare_report(data, figures)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ProblemError(f"{path}: not a compare.json of this release ({exc})") from None

@@ -1,0 +1,96 @@
+"""Saved designs judged exactly, compare.json holding each Q, and report.md made from
+compare.json alone (issue #19 items 4 and 5)."""
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+import qdesign as qd
+from qdesign.cli import main
+from qdesign.report import STATUS_MEANING, report_from_json
+
+
+@pytest.fixture(scope="module")
+def compared(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cmp")
+    low = qd.design_low_order(qd.load_problem("paper"), 3)  # a saved order-3 Q in z
+    saved = d / "low.json"
+    saved.write_text(low.to_json())
+    out = d / "out"
+    rc = main(["compare", "paper", "--out", str(out), "--mc-samples", "5", "--no-sim",
+               "--design", f"mine={saved}"])
+    assert rc == 0
+    return low, saved, out, json.loads((out / "compare.json").read_text())
+
+
+def test_a_saved_design_is_judged_exactly_as_saved(compared):
+    low, _, _, data = compared
+    row = next(r for r in data["rows"] if r["method"] == "mine")
+    # the same Q (its state space as saved), certified again: the same costs
+    q = row["q"]
+    assert q["order"] == low.order and q["dt_s"] == 0.001
+    np.testing.assert_allclose(np.array(q["q_ss"]["A"], float), low.Q.A, rtol=0, atol=0)
+    for k in ("eq29", "eq34", "eq35"):
+        np.testing.assert_allclose(row["constraints"][k], low.constraints[k], rtol=1e-9, atol=0)
+    assert row["status"] == "optimal" and row["sampled_loop"]["stable"]
+
+
+def test_compare_json_holds_each_q(compared):
+    _, _, _, data = compared
+    for r in data["rows"]:
+        if r["status"] in ("optimal", "optimal_inaccurate"):
+            q = r["q"]
+            assert set(q) >= {"order", "dc_gain", "fastest_pole_rad_s", "zpk", "q_ss"}
+            Q = qd.lti.ss_from_dict(q["q_ss"], q["dt_s"])
+            np.testing.assert_allclose(qd.lti.freqresp(Q, np.array([0.0]))[0].real,
+                                       q["dc_gain"], rtol=1e-9, atol=1e-12)
+
+
+def test_report_is_regenerated_identically_from_compare_json(compared, tmp_path):
+    _, _, out, data = compared
+    written = (out / "report.md").read_text()
+    assert report_from_json(out / "compare.json") == written
+    assert main(["report", str(out / "compare.json"), "--out", str(tmp_path / "r.md")]) == 0
+    assert (tmp_path / "r.md").read_text() == written
+    # every design, its status and what it means; the numbers are compare.json's
+    for r in data["rows"]:
+        assert f"`{r['method']}`" in written
+        assert STATUS_MEANING[r["status"]] in written
+        assert f"{r['verified_gamma']:.6g}" in written
+        m = r["margins"]["nominal"]
+        assert f"{m['disk_margin']:.3g}" in written
+    assert "None applies" not in written and "[5.051089163" in written
+    assert "- [margins.png](margins.png)" in written
+    assert re.search(r"sample time 0\.001 s; delay 1 \+ 3 samples", written)
+
+
+@pytest.mark.parametrize("content, message", [
+    ("{}", "is not a qdesign compare.json"),
+    ("[", "is not JSON"),
+])
+def test_report_of_a_bad_file(tmp_path, capsys, content, message):
+    f = tmp_path / "c.json"
+    f.write_text(content)
+    assert main(["report", str(f)]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_simulate_runs_the_saved_q(compared, tmp_path):
+    low, saved, _, _ = compared
+    out = tmp_path / "s.json"
+    assert main(["simulate", "paper", "--design", str(saved), "--freq-hz", "3",
+                 "--controller", "zero-type+dobc", "--json", str(out)]) == 0
+    q = json.loads(out.read_text())["q"]
+    assert q["order"] == low.order and q["dt_s"] == 0.001
+    np.testing.assert_allclose(q["verified_gamma"], low.verified_gamma, rtol=1e-9, atol=0)
+
+
+def test_compare_design_flag_errors(tmp_path, capsys, compared):
+    _, saved, _, _ = compared
+    assert main(["compare", "paper", "--out", str(tmp_path / "o"), "--design", "nope"]) == 2
+    assert "give NAME=DESIGN.json" in capsys.readouterr().err
+    assert main(["compare", "paper", "--out", str(tmp_path / "o"), "--design",
+                 f"socp={saved}"]) == 2
+    assert "the name is taken" in capsys.readouterr().err
