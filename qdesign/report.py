@@ -96,7 +96,9 @@ def compare_report(data: dict, figures=()) -> str:
                 f"{mc.get('gain')}, time constants {mc.get('time_constants')}, extra delay "
                 f"{mc.get('extra_delay_samples')}", ""]
     head = ["design", "status", "gamma, eq. (35) (lower is better)", "gap to bound",
-            "||W_PD (1-Q)||, eq. (29)", "||W_MD Q||, eq. (34)", "rs margin, eq. (31) (>= 1)",
+            # "|" would end a Markdown table cell: the norms are written with U+2016
+            "\u2016W_PD (1-Q)\u2016, eq. (29)", "\u2016W_MD Q\u2016, eq. (34)",
+            "rs margin, eq. (31) (>= 1)",
             "GM (dB)", "PM (deg)", "disk margin"]
     if data_m:
         head.append("disk margin on data")
