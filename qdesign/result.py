@@ -115,6 +115,30 @@ def _factors(roots, var) -> str:
     return " ".join(out)
 
 
+# a Q of more states than this is summarised in the text, its factors left to the JSON
+SHOW_FACTORS_UP_TO = 8
+
+
+def _pole_summary(Q) -> str:
+    """``poles from 12.3 to 4.5e3 rad/s`` (continuous equivalents for a discrete Q)."""
+    import control as ct
+
+    p = np.linalg.eigvals(Q.A) if Q.nstates else np.zeros(0)
+    if ct.isdtime(Q, strict=True):
+        delays = int(np.sum(np.abs(p) < 1e-12))
+        w = np.abs(np.log(p[np.abs(p) >= 1e-12].astype(complex))) / Q.dt
+        extra = f" and {delays} at z = 0" if delays else ""
+    else:
+        w, extra = np.abs(p), ""
+    if not w.size:
+        return f"poles: {delays} at z = 0" if extra else "no poles"
+    if w.max() <= w.min() * (1 + 1e-6):
+        return (f"{w.size} poles at {w.min():.4g} rad/s ({w.min() / (2 * np.pi):.3g} Hz)"
+                f"{extra}")
+    return (f"{w.size} poles from {w.min():.4g} to {w.max():.4g} rad/s "
+            f"({w.min() / (2 * np.pi):.3g} to {w.max() / (2 * np.pi):.3g} Hz){extra}")
+
+
 def format_q(Q) -> str:
     """Q in factored form, ``k (s - z)... / ((s - p)...)`` (z for a discrete Q)."""
     import control as ct
@@ -226,7 +250,11 @@ class Design:
             lines.append(f"  Q: order {self.order}, relative degree {self.relative_degree}, "
                          f"{'stable' if self.stable else 'UNSTABLE'}, {dt}, "
                          f"Q(0) = {float(np.real(ct.dcgain(self.Q))):.6g}")
-            lines += _wrapped(f"Q = {format_q(self.Q)}", indent="  ", cont="      ")
+            if self.order <= SHOW_FACTORS_UP_TO:
+                lines += _wrapped(f"Q = {format_q(self.Q)}", indent="  ", cont="      ")
+            else:  # thirty lines of factors say less than their range; the JSON has them
+                lines.append(f"  {_pole_summary(self.Q)}; factors in the JSON (q.zeros, "
+                             "q.poles, q.gain)")
         if self.verified_gamma is not None:
             lines.append(self._gamma_line())
         for k, v in self.constraints.items():
@@ -415,8 +443,11 @@ def status_from_certificates(problem, certs, converged, info, route: str = "hinf
     if violated:
         parts = [f"{k} = {certs[k].norm:.6g} > 1" for k in violated]
         data = [k for k in violated if costs[k].is_data]
-        hint = (f"; the {route} route cannot impose measured data: use --method socp" if data
-                else "; --method socp imposes it exactly")
+        # the flag that picks the route: --method in design, --q-method in simulate
+        hint = (f"; the {route} route cannot impose measured data: the socp route does "
+                "(design --method socp, simulate --q-method socp)" if data
+                else "; the socp route imposes it exactly (design --method socp, simulate "
+                     "--q-method socp)")
         info["status_reason"] = "the problem's condition fails: " + ", ".join(parts) + hint
         return VIOLATED
     if not all(c.certified for c in certs.values()):
