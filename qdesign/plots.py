@@ -216,37 +216,97 @@ def plot_coupling(couplings, out_dir, *, name: str = "coupling.png") -> Path:
     return finish(fig, axes, Path(out_dir) / name)
 
 
-def plot_s_clo(problem, comparison, out_dir, *, name: str = "s_clo.png") -> Path:
-    """|S_clo| of each design against the loop without DOB (Fig. 13 analogue).
+# designs whose curves differ by less than this (dB, everywhere on the figure's grid) are drawn
+# once and named together
+COINCIDE_DB = 0.1
 
-    Lines: linear ``|S_clo| = |1 - Q| / |1 + L|`` (eq. (24)) and ``|1 / (1 + L)|``; markers:
-    the simulated rejection (which for a pod also carries the base coupling and friction).
+
+def group_curves(curves: dict, tol_db: float = COINCIDE_DB) -> list:
+    """``[(labels, curve), ...]``: curves (in dB) within ``tol_db`` of a group's first, merged."""
+    groups = []
+    for label, c in curves.items():
+        for g in groups:
+            if np.max(np.abs(g[1] - c)) < tol_db:
+                g[0].append(label)
+                break
+        else:
+            groups.append([[label], c])
+    return [(labels, c) for labels, c in groups]
+
+
+def s_clo_data(problem, comparison) -> dict:
+    """What :func:`plot_s_clo` draws, as data (the tests read it, not pixels).
+
+    The frequency grid (Hz, to Nyquist), the baseline, the grouped linear |S_clo| curves (dB)
+    and the simulated suppression markers (dB).
     """
-    plt = _plt()
     nyq_hz = 0.5 / problem.dt_s
     f = np.logspace(np.log10(min(comparison.freqs_hz) / 10), np.log10(nyq_hz), 600)
     w = 2 * np.pi * f
     L = freqresp(problem.L, w)
-    fig, ax = plt.subplots(figsize=(9, 5))
-    ax.semilogx(f, db(1 / (1 + L)), "k-", lw=1.8, label="no DOB: |1/(1+L)|")
-    base = comparison.baseline.get("suppression_db", {})
-    if base:
-        ax.semilogx([float(k) for k in base], list(base.values()), "ks",
-                    label="no DOB, simulated")
-    for i, (label, d) in enumerate(comparison.designs.items()):
-        if d.Q is None:
-            continue
-        st = style(i)
-        ax.semilogx(f, db((1 - freqresp(d.Q, w)) / (1 + L)), **st, label=f"{label}: |S_clo|")
+    curves, sims = {}, {}
+    for label, d in comparison.designs.items():
         row = next(r for r in comparison.rows if r["method"] == label)
-        sim = row["suppression_db"]
-        if sim:
-            ax.semilogx([float(k) for k in sim], list(sim.values()), "o", color=st["color"],
-                        label=f"{label}, simulated")
-    ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("magnitude (dB)")
-    ax.set_title(f"Closed-loop sensitivity with the DOB, problem '{problem.name}'")
-    return finish(fig, ax, Path(out_dir) / name, legend="outside", fontsize=7)
+        if d.Q is None or row["status"] not in ("optimal", "optimal_inaccurate"):
+            continue
+        curves[label] = db((1 - freqresp(d.Q, w)) / (1 + L))
+        if row["suppression_db"]:
+            sims[label] = {float(k): v for k, v in row["suppression_db"].items()}
+    base = {float(k): v for k, v in comparison.baseline.get("suppression_db", {}).items()}
+    return {"f_hz": f, "nyquist_hz": nyq_hz, "baseline": db(1 / (1 + L)),
+            "groups": group_curves(curves), "simulated": sims, "simulated_baseline": base}
+
+
+def plot_s_clo(problem, comparison, out_dir, *, name: str = "s_clo.png") -> Path:
+    """The closed loop's rejection with each DOB: linear |S_clo| above, simulated below.
+
+    Top: the linear ``|S_clo| = |1 - Q| / |1 + L|`` (eq. (24)) of each design against
+    ``|1 / (1 + L)|`` without the DOB, to Nyquist; designs within :data:`COINCIDE_DB` of each
+    other are one curve, named together. Bottom: the simulated suppression (output over
+    disturbance in the simulated loop, which for a pod also carries the base coupling and
+    friction), one marker per design and frequency: another quantity, on its own axis.
+    """
+    plt = _plt()
+    data = s_clo_data(problem, comparison)
+    f = data["f_hz"]
+    sim = bool(data["simulated"])
+    fig, axes = plt.subplots(2 if sim else 1, 1, figsize=(9, 7 if sim else 4.6), sharex=True,
+                             squeeze=False)
+    ax = axes[0, 0]
+    ax.semilogx(f, data["baseline"], "k-", lw=1.8, label="no DOB: |1/(1+L)|")
+    colour = {}
+    for i, (labels, c) in enumerate(data["groups"]):
+        st = style(i)
+        ax.semilogx(f, c, **st, label=" = ".join(labels))
+        colour.update({lb: st["color"] for lb in labels})
+    ax.set_ylabel("|S_clo| (dB), linear")
+    ax.set_title(f"Rejection with the DOB, problem '{problem.name}' (to Nyquist, "
+                 f"{data['nyquist_hz']:g} Hz)", fontsize=10)
+    axs = [ax]
+    if sim:
+        ax2 = axes[1, 0]
+        base = data["simulated_baseline"]
+        if base:
+            ax2.semilogx(list(base), list(base.values()), "ks", label="no DOB")
+        # one marker set per group of coinciding designs whose simulations agree as well
+        sets = []
+        for labels, _ in data["groups"]:
+            members = [lb for lb in labels if lb in data["simulated"]]
+            while members:
+                first = data["simulated"][members[0]]
+                same = [lb for lb in members if all(abs(data["simulated"][lb][x] - v)
+                                                    < COINCIDE_DB for x, v in first.items())]
+                sets.append((same, first))
+                members = [lb for lb in members if lb not in same]
+        n = max(1, len(sets))
+        for k, (labels, pts) in enumerate(sets):
+            x = np.array(list(pts)) * 10 ** (0.03 * (k - (n - 1) / 2))  # side by side
+            ax2.semilogx(x, list(pts.values()), "o", color=colour.get(labels[0], "C0"),
+                         label=" = ".join(labels))
+        ax2.set_ylabel("suppression (dB), simulated")
+        axs.append(ax2)
+    axs[-1].set_xlabel("frequency (Hz)")
+    return finish(fig, axs, Path(out_dir) / name, legend="outside", fontsize=7)
 
 
 def plot_margins(problem, comparison, out_dir, *, name: str = "margins.png") -> Path:

@@ -103,3 +103,23 @@ def test_a_high_order_q_is_summarised_in_the_text():
     assert "16 poles at" in text and "1 at z = 0" in text  # the Laguerre pole and the delay
     low = qd.design_hinf(qd.load_problem("paper"))
     assert "Q = " in str(low)  # a low order keeps its factors
+
+
+def test_s_clo_figure_data_one_quantity_per_axis_grouped_to_nyquist(tmp_path):
+    """Issue #19: the figure's data, not its pixels: the grid ends at Nyquist, coinciding
+    designs are one curve named together, each curve is the |S_clo| of its design."""
+    from qdesign.plots import COINCIDE_DB, s_clo_data
+
+    p = qd.load_problem("paper")
+    res = qd.compare(p, simulate=False, mc_samples=2, jobs=1)
+    data = s_clo_data(p, res)
+    np.testing.assert_allclose(data["f_hz"][-1], 0.5 / p.dt_s, rtol=1e-12, atol=0)
+    labels = [lb for g, _ in data["groups"] for lb in g]
+    assert len(data["groups"]) < len(labels)  # hinf, socp-continuous and nehari coincide
+    w = 2 * np.pi * data["f_hz"]
+    L = qd.lti.freqresp(p.L, w)
+    for group, curve in data["groups"]:
+        for lb in group:
+            own = 20 * np.log10(np.abs((1 - qd.lti.freqresp(res.designs[lb].Q, w)) / (1 + L)))
+            assert np.max(np.abs(own - curve)) < COINCIDE_DB, lb
+    assert data["simulated"] == {}  # not simulated: no markers of another quantity
