@@ -39,6 +39,8 @@ __all__ = ["Measurement", "parse_measurement", "from_frd", "MIN_POINTS", "MAX_PO
 # Fewer points cannot say anything about a loop between them; more are not a sine sweep.
 MIN_POINTS = 8
 MAX_POINTS = 100_000
+# no servo sweep reaches this; 2 pi f must stay a finite number of rad/s with room to spare
+MAX_FREQ_HZ = 1e9
 COLUMN_SETS = (("freq_hz", "re", "im"), ("freq_hz", "mag_db", "phase_deg"))
 
 
@@ -116,6 +118,10 @@ def _build(name: str, columns: dict, what: str, source: str) -> Measurement:
         first = int(np.argmax(f <= 0))
         raise ProblemError(f"{what}: frequencies must be positive (freq_hz[{first}]"
                            f" = {f[first]:g})")
+    if np.any(f > MAX_FREQ_HZ):
+        first = int(np.argmax(f > MAX_FREQ_HZ))
+        raise ProblemError(f"{what}: freq_hz[{first}] = {f[first]:g} is above the supported "
+                           f"{MAX_FREQ_HZ:g} Hz")
     step = np.diff(f)
     if np.any(step <= 0):
         i = int(np.argmax(step <= 0)) + 1

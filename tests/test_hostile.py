@@ -230,3 +230,11 @@ def test_bad_solver_options_are_one_line(tmp_path, setting, message):
     rc, _, err = run(["design", str(path), "--order", "8"])
     assert rc == 2 and message in err
     assert_contract(rc, err)
+
+
+def test_a_measured_frequency_of_1e308_is_refused():
+    f = [1, 2, 3, 4, 5, 6, 7, 1e308]
+    with pytest.raises(qd.ProblemError, match="freq_hz\\[7\\] = 1e\\+308 is above the supported"):
+        qd.problem_from_toml_text(PAPER_TOML + (
+            f"[[measurements]]\nname = 'far'\nfreq_hz = {f}\nre = {[2.0] * 8}\n"
+            f"im = {[-0.1] * 8}\n"))
