@@ -238,3 +238,15 @@ def test_a_measured_frequency_of_1e308_is_refused():
         qd.problem_from_toml_text(PAPER_TOML + (
             f"[[measurements]]\nname = 'far'\nfreq_hz = {f}\nre = {[2.0] * 8}\n"
             f"im = {[-0.1] * 8}\n"))
+
+
+@pytest.mark.parametrize("setting, message", [
+    ("gyro_bandwidth_hz = 0.0", "pod.gyro_bandwidth_hz must be positive"),
+    ("L_H = 0.0", "pod.L_H must be positive"),
+    ("J_az = -0.01", "pod.J_az must be positive"),
+    ("gyro_noise_deg_s_rthz = -1.0", "pod.gyro_noise_deg_s_rthz must be >= 0"),
+])
+def test_pod_parameters_are_range_checked(setting, message):
+    text = PAPER_TOML + f"[pod]\nmodel = 'two-axes-gimbal'\n{setting}\n"
+    with pytest.raises(qd.ProblemError, match=message):
+        qd.problem_from_toml_text(text)

@@ -149,6 +149,11 @@ class GimbalParams:
 
 
 _STRING_FIELDS = {"drive": ("pi", "simple")}
+# physical parameters that must be positive (a zero inductance or inertia divides by zero; a
+# zero gyro bandwidth measures nothing) and those that may be zero but not negative
+_POSITIVE = {"J_ax", "J_ay", "J_az", "J_ex", "J_ey", "J_ez", "C_m_Nm_A", "R_ohm", "L_H",
+             "K_pwm_V", "tau_i_s", "gyro_bandwidth_hz", "gyro_damping"}
+_NON_NEGATIVE = {"K_b_V_s_rad", "gyro_noise_deg_s_rthz", "gyro_lsb_deg_s"}
 FRICTION_MODELS = ("lugre", "stribeck", "viscous", "off")
 
 
@@ -187,6 +192,10 @@ def pod_overrides(table: dict) -> dict:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or \
                     not math.isfinite(value):
                 raise ProblemError(f"pod.{key} must be a finite number, got {value!r}")
+            if key in _POSITIVE and not value > 0:
+                raise ProblemError(f"pod.{key} must be positive, got {value!r}")
+            if key in _NON_NEGATIVE and value < 0:
+                raise ProblemError(f"pod.{key} must be >= 0, got {value!r}")
         else:
             raise ProblemError(f"pod has no parameter {key!r}; see qdesign/sim/params.py")
         out[key] = value
