@@ -23,6 +23,11 @@ __all__ = ["plot_q_bounds", "plot_time_responses", "plot_suppression", "plot_cou
 _DASHES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 1)))
 
 
+# designs whose curves differ by less than this (dB, everywhere on the figure's grid) are drawn
+# once and named together
+COINCIDE_DB = 0.1
+
+
 def _plt():
     import matplotlib
 
@@ -51,6 +56,9 @@ def finish(fig, axes, path, *, legend: str = "inside", fontsize: int = 8) -> Pat
 
     plt = _plt()
     axes = np.atleast_1d(axes).ravel()
+    # the layout first, the legends after: an outside legend then widens the saved canvas
+    # (bbox_inches="tight") instead of squeezing the axes
+    fig.tight_layout()
     for ax in axes:
         ax.grid(True, which="both", alpha=0.3)
         handles, _ = ax.get_legend_handles_labels()
@@ -61,9 +69,8 @@ def finish(fig, axes, path, *, legend: str = "inside", fontsize: int = 8) -> Pat
                       borderaxespad=0.0)
         else:
             ax.legend(fontsize=fontsize, loc="best")
-    fig.tight_layout()
     buf = io.BytesIO()
-    fig.savefig(buf, dpi=120, format="png")
+    fig.savefig(buf, dpi=120, format="png", bbox_inches="tight")  # legends outside the axes
     plt.close(fig)
     return write_bytes(Path(path), buf.getvalue())
 
@@ -93,15 +100,18 @@ def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
     fast = [np.max(np.abs(_poles(d.Q))) for d in designs if d.Q is not None
             and not d.Q.isdtime(strict=True) and d.Q.nstates]
     hi = min(max([hi] + [3.0 * w for w in fast]), 100.0 * hi)
+    if problem.loop.dt_s is not None:  # the loop's sample time bounds what a Q can do there
+        hi = min(hi, np.pi / problem.loop.dt_s)
     omega = log_grid(lo, hi, 1500)
     f_hz = omega / (2 * np.pi)
     wpd, wmd = freqresp(problem.W_PD, omega), freqresp(problem.W_MD, omega)
     fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
     bounds = []  # [gamma, [names]] with gammas 0.1% apart
-    for i, (d, name_i) in enumerate(zip(designs, labels)):
+    # designs whose |Q| and |1 - Q| coincide (COINCIDE_DB) on the whole grid: one curve
+    drawn = []  # [[names], q_db, one_minus_q_db, w, label parts]
+    for d, name_i in zip(designs, labels):
         if d.Q is None:
             continue
-        st = style(i)
         w = omega if not d.Q.isdtime(strict=True) else omega[omega < np.pi / d.Q.dt]
         q = freqresp(d.Q, w)
         g = d.constraints.get("eq35", d.verified_gamma)
@@ -109,14 +119,26 @@ def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
         pole = ""
         if d.Q.nstates and not d.Q.isdtime(strict=True):
             pole = f", fastest pole {np.max(np.abs(_poles(d.Q))) / (2 * np.pi):.2g} Hz"
-        label = f"{name_i} (order {d.order}{pole}, eq. 35 = {g:.5g}{tag})"
-        axes[0].semilogx(w / (2 * np.pi), db(q), **st, label=f"|Q|, {label}")
-        axes[1].semilogx(w / (2 * np.pi), db(1 - q), **st, label=f"|1-Q|, {label}")
+        part = f"{name_i} (order {d.order}{pole}{tag})"  # its eq. 35 value: the bounds' legend
+        short = f"{name_i} (order {d.order}{tag})"
+        same_curve = next((c for c in drawn if c[3].size == w.size
+                           and np.max(np.abs(c[1] - db(q))) < COINCIDE_DB
+                           and np.max(np.abs(c[2] - db(1 - q))) < COINCIDE_DB), None)
+        if same_curve is None:
+            drawn.append([[part], db(q), db(1 - q), w, [short]])
+        else:
+            same_curve[4].append(short)  # a group names its members, their poles left out
+            same_curve[0] = same_curve[4]
         same = next((b for b in bounds if abs(b[0] / g - 1) <= 1e-3), None)
         if same is None:
             bounds.append([g, [name_i]])
         else:
             same[1].append(name_i)
+    for i, (parts, qd_db, omq_db, w, _) in enumerate(drawn):
+        st = style(i)
+        label = " = ".join(parts)
+        axes[0].semilogx(w / (2 * np.pi), qd_db, **st, label=f"|Q|, {label}")
+        axes[1].semilogx(w / (2 * np.pi), omq_db, **st, label=f"|1-Q|, {label}")
     for j, (g, names) in enumerate(bounds):
         grey = {"color": f"{0.2 + 0.5 * j / max(len(bounds) - 1, 1):.2f}", "lw": 0.9,
                 "ls": (0, (1, 1.5))}
@@ -214,11 +236,6 @@ def plot_coupling(couplings, out_dir, *, name: str = "coupling.png") -> Path:
         ax.set_ylabel("coupling (dB)")
         ax.set_title(f"cross-coupling into the {other} axis")
     return finish(fig, axes, Path(out_dir) / name)
-
-
-# designs whose curves differ by less than this (dB, everywhere on the figure's grid) are drawn
-# once and named together
-COINCIDE_DB = 0.1
 
 
 def group_curves(curves: dict, tol_db: float = COINCIDE_DB) -> list:
