@@ -298,6 +298,16 @@ def _q_record(d) -> dict | None:
         "q_ss": full["q_ss"], "q_structure": d.info.get("q_structure")}
 
 
+def _step_record(runs) -> dict | None:
+    """A step run's peak and recovery (from its onset, output units), or None."""
+    from .sim.sampled import STEP_KEYS
+
+    step = [r for r in runs if getattr(getattr(r, "disturbance", None), "kind", "") == "step"]
+    if not step:
+        return None
+    return {k: step[0].info.get(k) for k in STEP_KEYS}
+
+
 def _row(problem, label, d, bound):
     keys = table_columns()
     certs = d.info.get("certificates", {})
@@ -355,6 +365,7 @@ def _measure(problem, d, row, ctx):
         row["notes"] = [*row.get("notes", []), row["simulation"]["message"]]
         return None
     row["suppression_db"] = ctx["summarize"](runs)
+    row["step"] = _step_record(runs)
     return runs
 
 
@@ -409,6 +420,7 @@ def _baseline(problem, ctx):
     if ctx["simulate"]:
         runs = ctx["run"](c)
         b["suppression_db"] = ctx["summarize"](runs)
+        b["step"] = _step_record(runs)
     return b, runs
 
 
@@ -533,7 +545,8 @@ def csv_columns(result) -> list:
                "disk_margin", "disk_margin_data", "sampled_loop_spectral_radius",
                "mc_fraction_stable"] + [f"mc_worst_{x}" for x in f]
             + [f"suppression_{x}" for x in f] + [f"linear_{x}" for x in f]
-            + [f"dob_rejection_{x}" for x in f] + ["noise_rms_gain", "order", "solve_time_s"])
+            + [f"dob_rejection_{x}" for x in f] + ["step_peak", "step_recovery_time_s",
+                                                   "noise_rms_gain", "order", "solve_time_s"])
 
 
 def _margin_fields(margins) -> dict:
@@ -565,6 +578,8 @@ def csv_rows(result):
                **{f"suppression_{x}": r["suppression_db"].get(x) for x in f},
                **{f"linear_{x}": r["linear_suppression_db"].get(x) for x in f},
                **{f"dob_rejection_{x}": r["dob_rejection_db"].get(x) for x in f},
+               "step_peak": (r.get("step") or {}).get("step_peak"),
+               "step_recovery_time_s": (r.get("step") or {}).get("step_recovery_time_s"),
                "noise_rms_gain": r["noise"].get("noise_rms_gain"), "order": r["order"],
                "solve_time_s": r["solve_time_s"]}
 

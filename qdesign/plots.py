@@ -177,27 +177,62 @@ def plot_time_responses(results, out_dir, *, name: str = "time_responses.png",
     return finish(fig, axes, Path(out_dir) / name, legend="outside")
 
 
-def plot_runs(runs, out_dir, *, name: str = "time_responses.png", periods: float = 3.0) -> Path:
-    """Output against time of sampled-loop runs (:class:`qdesign.sim.sampled.LoopRun`)."""
-    plt = _plt()
-    keys = list(dict.fromkeys(r.disturbance.label for r in runs))
-    fig, axes = plt.subplots(len(keys), 1, figsize=(10, 3.0 * len(keys)), squeeze=False)
-    for ax, key in zip(axes[:, 0], keys):
+def runs_panels(runs, periods: float = 3.0) -> list:
+    """What :func:`plot_runs` draws, as data: one panel per disturbance.
+
+    A sinusoid's panel holds the last ``periods`` periods of every run (in steady state,
+    time before the end of the run); a step's panel every run from the step's onset (time
+    after the step, t = 0 at the onset) over the shortest run's length, with its peak and
+    recovery time. Returns ``[{"key", "kind", "x_label", "disturbance": (t, d),
+    "curves": [(label, t, y)]}]``.
+    """
+    panels = []
+    for key in dict.fromkeys(r.disturbance.label for r in runs):
         rs = [r for r in runs if r.disturbance.label == key]
         d = rs[0].disturbance
-        # the last periods of each run, on a common time axis (runs settle for different times)
-        span = periods / d.freq_hz if d.kind == "sine" else min(r.t_s[-1] for r in rs)
-        sel = rs[0].t_s >= rs[0].t_s[-1] - span
-        ax.plot(rs[0].t_s[sel] - rs[0].t_s[-1], rs[0].d[sel], color="0.6", lw=1,
-                label="disturbance")
-        for j, r in enumerate(rs):
-            val = f"{r.value:.1f} dB" if r.quantity == "gain_db" else f"final {r.value:.3g}"
-            sel = r.t_s >= r.t_s[-1] - span
-            ax.plot(r.t_s[sel] - r.t_s[-1], r.y[sel], **style(j),
-                    label=f"{r.controller} on {r.plant}: {val}")
-        ax.set_title(f"disturbance: {key}, amplitude {d.amplitude:g}")
+        curves = []
+        if d.kind == "sine":
+            span = periods / d.freq_hz
+            sel = rs[0].t_s >= rs[0].t_s[-1] - span
+            dist = (rs[0].t_s[sel] - rs[0].t_s[-1], rs[0].d[sel])
+            for r in rs:
+                sel = r.t_s >= r.t_s[-1] - span
+                curves.append((f"{r.controller} on {r.plant}: {r.value:.1f} dB",
+                               r.t_s[sel] - r.t_s[-1], r.y[sel]))
+            x_label = "time before the end of the run (s)"
+        else:
+            span = min(r.t_s[-1] - r.t_s[0] for r in rs)
+            sel = rs[0].t_s - rs[0].t_s[0] <= span
+            dist = (rs[0].t_s[sel] - rs[0].t_s[0], rs[0].d[sel])
+            for r in rs:
+                sel = r.t_s - r.t_s[0] <= span
+                rec = r.info.get("step_recovery_time_s")
+                rec = "not within the run" if rec is None else f"{rec:.3g} s"
+                curves.append((f"{r.controller} on {r.plant}: peak "
+                               f"{r.info.get('step_peak', float('nan')):.3g}, recovered {rec}",
+                               r.t_s[sel] - r.t_s[0], r.y[sel]))
+            x_label = "time after the step (s)"
+        panels.append({"key": key, "kind": d.kind, "x_label": x_label,
+                       "amplitude": d.amplitude, "disturbance": dist, "curves": curves})
+    return panels
+
+
+def plot_runs(runs, out_dir, *, name: str = "time_responses.png", periods: float = 3.0) -> Path:
+    """Output against time of sampled-loop runs (:class:`qdesign.sim.sampled.LoopRun`).
+
+    One panel per disturbance (:func:`runs_panels`): sinusoids in steady state, steps from
+    their onset with each run's peak and recovery time (to 2% of its peak deviation).
+    """
+    plt = _plt()
+    panels = runs_panels(runs, periods)
+    fig, axes = plt.subplots(len(panels), 1, figsize=(10, 3.0 * len(panels)), squeeze=False)
+    for ax, pan in zip(axes[:, 0], panels):
+        ax.plot(*pan["disturbance"], color="0.6", lw=1, label="disturbance")
+        for j, (label, t, y) in enumerate(pan["curves"]):
+            ax.plot(t, y, **style(j), label=label)
+        ax.set_title(f"disturbance: {pan['key']}, amplitude {pan['amplitude']:g}", fontsize=10)
         ax.set_ylabel("plant output")
-    axes[-1, 0].set_xlabel("time before the end of the run (s)")
+        ax.set_xlabel(pan["x_label"])
     return finish(fig, axes, Path(out_dir) / name, legend="outside")
 
 

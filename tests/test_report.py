@@ -123,3 +123,38 @@ def test_s_clo_figure_data_one_quantity_per_axis_grouped_to_nyquist(tmp_path):
             own = 20 * np.log10(np.abs((1 - qd.lti.freqresp(res.designs[lb].Q, w)) / (1 + L)))
             assert np.max(np.abs(own - curve)) < COINCIDE_DB, lb
     assert data["simulated"] == {}  # not simulated: no markers of another quantity
+
+
+def test_step_response_peak_and_recovery_from_its_onset():
+    from qdesign.sim.sampled import RECOVERY_BAND, step_response
+
+    t = np.linspace(0.0, 5.0, 5001)
+    y = np.exp(-t) * np.sin(4 * t)  # a known transient that settles to 0
+    rec = step_response(t, y, 0.0)
+    i = int(np.argmax(np.abs(y)))
+    np.testing.assert_allclose(rec["step_peak"], abs(y[i]), rtol=0, atol=0)
+    np.testing.assert_allclose(rec["step_peak_time_s"], t[i], rtol=0, atol=0)
+    band = RECOVERY_BAND * abs(y[i])
+    after = t >= rec["step_recovery_time_s"]
+    assert np.all(np.abs(y[after]) <= band) and np.abs(y[~after]).max() > band
+
+
+def test_step_panel_starts_at_the_step(write_problem):
+    from reference_cases import DC_MOTOR
+
+    from qdesign.plots import runs_panels
+    from qdesign.sim.controllers import make_controller
+    from qdesign.simulation import generic_runs
+
+    p = qd.load_problem(write_problem(DC_MOTOR))
+    d = qd.design_socp(p, order=12)
+    runs = generic_runs(p, make_controller("PI", p, p.dt_s), p.disturbance_freqs_hz) + \
+        generic_runs(p, make_controller("PI+dobc", p, p.dt_s, Q=d), p.disturbance_freqs_hz)
+    step = next(pan for pan in runs_panels(runs) if pan["kind"] == "step")
+    assert step["x_label"] == "time after the step (s)"
+    for label, t, y in step["curves"]:
+        assert t[0] == 0.0 and y[0] == 0.0 and "peak" in label and "recovered" in label
+    # the runs last differently long: each is drawn from its onset over the shortest
+    assert len({round(t[-1], 9) for _, t, _ in step["curves"]}) == 1
+    r = next(r for r in runs if r.disturbance.kind == "step")
+    assert {"step_peak", "step_recovery_time_s", "step_recovery_band"} <= set(r.summary())

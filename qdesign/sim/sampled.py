@@ -97,11 +97,41 @@ class LoopRun:
     info: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
-        """The public JSON record of a run."""
-        return {"controller": self.controller, "plant": self.plant,
-                "disturbance": self.disturbance.label, "freq_hz": self.disturbance.freq_hz,
-                self.quantity: float(self.value), f"predicted_{self.quantity}":
-                float(self.predicted), "rms": float(self.rms), "peak": float(self.peak)}
+        """The public JSON record of a run (a step's peak and recovery from its onset)."""
+        out = {"controller": self.controller, "plant": self.plant,
+               "disturbance": self.disturbance.label, "freq_hz": self.disturbance.freq_hz,
+               self.quantity: float(self.value), f"predicted_{self.quantity}":
+               float(self.predicted), "rms": float(self.rms), "peak": float(self.peak)}
+        if self.disturbance.kind == "step":
+            out.update({k: self.info[k] for k in STEP_KEYS if k in self.info})
+        return out
+
+
+# a step's recovery: the output back within this fraction of its peak deviation for good
+RECOVERY_BAND = 0.02
+STEP_KEYS = ("step_peak", "step_peak_time_s", "step_recovery_time_s", "step_recovery_band")
+
+
+def step_response(t, y, y_final) -> dict:
+    """Peak and recovery of a step response measured from the step's onset (``t[0]``).
+
+    ``step_peak``: the largest ``|y|`` (output units); ``step_recovery_time_s``: the time after
+    which ``|y - y_final|`` stays within :data:`RECOVERY_BAND` of the peak deviation (None if
+    it never does within the run); ``step_recovery_band``: that band, in output units.
+    """
+    y = np.asarray(y, float)
+    t = np.asarray(t, float) - t[0]
+    i = int(np.argmax(np.abs(y)))
+    dev = np.abs(y - y_final)
+    band = RECOVERY_BAND * float(np.max(dev)) if dev.size else 0.0
+    out = np.flatnonzero(dev > band)
+    recovery = None
+    if out.size == 0:
+        recovery = 0.0
+    elif out[-1] + 1 < t.size:
+        recovery = float(t[out[-1] + 1])
+    return {"step_peak": float(abs(y[i])), "step_peak_time_s": float(t[i]),
+            "step_recovery_time_s": recovery, "step_recovery_band": band}
 
 
 def _generator(d: Disturbance):
@@ -318,7 +348,8 @@ class SampledLoop:
             quantity = "final_value"
             value = float(np.mean(y[win][-max(1, int(win.sum()) // 10):])) / dist.amplitude
             pred = float(self.predict(dist).real)
-            info["peak_ratio"] = float(np.max(np.abs(y)) / dist.amplitude)
+            info.update(step_response(t, y, value * dist.amplitude))
+            info["peak_ratio"] = info["step_peak"] / dist.amplitude
         return LoopRun(self.controller, self.plant_name, dist, t, y, u, d, quantity, value,
                        pred, float(np.sqrt(np.mean(y[win] ** 2))),
                        float(np.max(np.abs(y[win]))), float(settle), info)
