@@ -250,3 +250,26 @@ def test_pod_parameters_are_range_checked(setting, message):
     text = PAPER_TOML + f"[pod]\nmodel = 'two-axes-gimbal'\n{setting}\n"
     with pytest.raises(qd.ProblemError, match=message):
         qd.problem_from_toml_text(text)
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.floats(0.05, 3.0), st.floats(0.5, 2.0), st.floats(0.5, 3.0),
+       st.sampled_from(["socp", "hinf", "nehari"]))
+def test_property_nothing_above_1_is_called_met(wt_gain, plant_gain, plant_lag, method):
+    """Issue #20: whatever the weights, a design whose status carries a Q has every condition
+    of the problem (W_T, [[plants]]) at most 1 by its certificate; above 1 it says violated."""
+    from qdesign.costs import costs_for
+    from qdesign.routes import design
+
+    text = PAPER_TOML + (
+        f"[weights.W_T]\nnum = [{wt_gain * 0.002}, {wt_gain}]\nden = [0.002, 1.0]\n"
+        f"[[plants]]\nname = 'other'\nnum = [{2.2 * plant_gain}]\n"
+        f"den = [{7.5e-5 * plant_lag}, {0.075 * plant_lag + 0.001}, 1.0]\n")
+    p = qd.problem_from_toml_text(text)
+    kw = {"order": 8} if method == "socp" else {}
+    d = design(p, method, **kw)
+    conds = [k for k, c in costs_for(p).items() if c.condition]
+    if d.status in qd.result.SOLUTION_PRESENT:
+        assert all(d.constraints[k] <= 1.0 for k in conds), (d.status, d.constraints)
+    if any(d.constraints.get(k) is not None and d.constraints[k] > 1.0 for k in conds):
+        assert d.status not in qd.result.SOLUTION_PRESENT
