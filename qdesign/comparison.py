@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .costs import table_columns
+from .costs import COST_COLUMNS, COST_LABELS, table_columns
 from .errors import ProblemError, QDesignError, SimulationDiverged
 from .lti import freqresp, ss_response
 from .margins import loop_margins
@@ -96,59 +96,47 @@ class Comparison:
         return [r["method"] for r in self.rows if r["status"] not in SOLUTION_PRESENT]
 
     def table(self) -> str:
-        """A readable table of the rows (``*`` marks a grid value, not certified)."""
-        keys = table_columns()
-        rs = sorted({k for r in self.rows for k in r["constraints"] if k.startswith("rs:")})
-        f = [f"{x:g}" for x in self.freqs_hz]
+        """A readable table of the rows (``*`` marks a grid value, not certified).
+
+        Two header lines: what each column is, then its equation or unit and which way is
+        good (``<=1``: at most 1 holds the condition; ``low``/``high``: lower/higher is
+        better). The legend under the table spells the abbreviations out.
+        """
         closed = any(r["closed_loop"] for r in self.rows)
         data = any(r.get("margins", {}).get("data") for r in self.rows)
-        sim_head = "S" if closed else "|1-Q|"
-        head = (f"{'method':18s} {'gamma':>8s} {'gap':>8s} " + " ".join(f"{k:>8s}" for k in keys)
-                + "".join(f" {k[:9]:>9s}" for k in rs)
-                + (f" {'rs_margin':>9s} {'GM_dB':>6s} {'PM_deg':>6s} {'disk':>6s}"
-                   + (f" {'disk_data':>9s}" if data else "") if closed else "")
-                + f" {'stable_mc':>9s} "
-                + " ".join(f"{sim_head + ' ' + x + 'Hz':>10s}" for x in f)
-                + f" {'order':>5s} {'time_s':>7s}")
-        lines = [head]
+        steps = any(r.get("step") for r in self.rows) or bool(self.baseline.get("step"))
+        cols = _table_spec(self.rows, self.freqs_hz, closed, data, steps)
+        width = max([18] + [len(r["method"]) for r in self.rows]
+                    + [len(self.controller_name + ", no DOB")])
+        swidth = max([6] + [len(r["status"]) for r in self.rows])
 
-        def fmt(v, w=8, p=4, star=False):
-            if not isinstance(v, (int, float)) or v is None:
+        def fmt(v, star, w, p):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
                 return f"{'-':>{w}s}"
             return f"{v:{w - 1 if star else w}.{p}g}" + ("*" if star else "")
 
+        def line(name, status, cells):
+            return f"{name:{width}s} {status:{swidth}s} " + " ".join(cells)
+
+        lines = [line("", "", [f"{c.what:>{c.width}s}" for c in cols]),
+                 line("method", "status", [f"{c.how:>{c.width}s}" for c in cols])]
         for r in self.rows:
-            c, m = r["constraints"], r.get("constraint_methods", {})
-            star = {k: m.get(k) == "grid" for k in c}
-            gap = r.get("gap")
-            line = (f"{r['method']:18s} {fmt(r['verified_gamma'], star=not r['certified'])} "
-                    f"{fmt(gap, 8, 3)} "
-                    + " ".join(fmt(c.get(k), star=star.get(k, False)) for k in keys)
-                    + "".join(f" {fmt(c.get(k), 9, star=star.get(k, False))}" for k in rs))
-            if closed:
-                line += f" {fmt(r['rs_margin'], 9)}" + _margin_cells(r.get("margins"), data, fmt)
-            rej = r["suppression_db"] if closed else r["dob_rejection_db"]
-            line += (f" {fmt(r['monte_carlo'].get('fraction_stable'), 9, 3)} "
-                     + " ".join(fmt(rej.get(x), 10, 4) for x in f)
-                     + f" {r['order']:5d} {r['solve_time_s']:7.3f}")
-            if r["status"] not in SOLUTION_PRESENT:
-                line += f"  {r['status']}"
-                loop = r.get("sampled_loop") or {}
-                if r["status"] == "loop_unstable" and loop.get("spectral_radius") is not None:
-                    line += f" (sampled-loop spectral radius {loop['spectral_radius']:.4g})"
-            lines.append(line)
+            cells = [fmt(*c.get(r), c.width, c.digits) for c in cols]
+            extra = ""
+            loop = r.get("sampled_loop") or {}
+            if r["status"] == "loop_unstable" and loop.get("spectral_radius") is not None:
+                extra = f"  (sampled-loop spectral radius {loop['spectral_radius']:.4g})"
+            lines.append(line(r["method"], r["status"], cells) + extra)
         if closed:
-            b = self.baseline
-            mc = b.get("monte_carlo", {}).get("fraction_stable")
-            pad = 8 + 1 + 8 + 1 + 9 * len(keys) + 10 * len(rs)
-            lines.append(f"{self.controller_name + ', no DOB':18s} {'':{pad}s}"
-                         f"{'':9s}" + _margin_cells(b.get("margins"), data, fmt) +
-                         f" {fmt(mc, 9, 3)} " + " ".join(
-                             fmt(b.get("suppression_db", {}).get(x), 10, 4) for x in f))
-        lines.append(self._legend(closed))
+            b = dict(self.baseline, method="", status="", closed_loop=True, constraints={},
+                     constraint_methods={}, certified=True, verified_gamma=None, gap=None,
+                     rs_margin=None, order=None, solve_time_s=None)
+            cells = [fmt(*c.get(b), c.width, c.digits) for c in cols]
+            lines.append(line(self.controller_name + ", no DOB", "", cells))
+        lines.append(self._legend(closed, steps))
         return "\n".join(lines)
 
-    def _legend(self, closed) -> str:
+    def _legend(self, closed, steps=False) -> str:
         bound = self.bound or {}
         if bound.get("applies") is False:
             lb = f"gap: none applies ({bound.get('why_not')})"
@@ -158,36 +146,95 @@ class Comparison:
         else:
             lb = "gap: no certified bound"
         text = [f"gamma = certified norm of the design's objective (eq. 35; eq. 27 for "
-                f"socp-closed-loop); * = grid value, not certified; {lb}"]
+                f"socp-closed-loop); * = grid value, not certified; {lb}",
+                "cost columns: the certified H-infinity norm of " + "; ".join(
+                    f"{COST_COLUMNS[k]} = {COST_LABELS[k]}" for k in table_columns())
+                + "; rs:<name> = robust stability against plant or measurement <name>; "
+                "'<=1' marks a condition met at or below 1"]
         if closed:
-            text.append("S = suppression in dB of the loop with its controller and the DOB "
-                        "(simulated; see compare.json for the linear prediction); rs_margin = "
-                        "1/||W_M T_clo|| (eq. 31); stable_mc = fraction of perturbed plants "
-                        "the sampled loop keeps stable")
+            text.append("S = suppression of the disturbance in dB by the loop with its "
+                        "controller and the DOB (simulated; compare.json holds the linear "
+                        "prediction), lower is better; rs marg = 1/||W_M T_clo|| (eq. 31), "
+                        ">= 1 is robustly stable; MC stable = fraction of perturbed plants "
+                        "the sampled loop keeps stable"
+                        + ("; step peak and recovery (to 2% of the peak) of the output "
+                           "after the step load, in the output's units and s" if steps else ""))
             data = any(r.get("margins", {}).get("data") for r in self.rows)
-            text.append("GM_dB, PM_deg, disk = gain, phase and disk margin (skew 0) of the "
-                        "sampled nominal loop broken at the plant input (DOB included)"
-                        + ("; disk_data = the smallest disk margin on the measured responses, "
+            text.append("GM, PM, disk = gain (dB), phase (deg) and disk margin (skew 0) of "
+                        "the sampled nominal loop broken at the plant input (DOB included), "
+                        "higher is better"
+                        + ("; disk data = the smallest disk margin on the measured responses, "
                            "at their points" if data else "")
                         + "; each loop's margins in compare.json")
         else:
-            text.append("no [controller]: the closed-loop columns (eq. 27, eq. 31, rs_margin, "
+            text.append("no [controller]: the closed-loop columns (eq. 27, eq. 31, rs marg, "
                         "simulated suppression) need one; |1-Q| = the DOB's own rejection in "
-                        "dB (eq. 24 without the controller); stable_mc = fraction of "
-                        "perturbed plants for which 1 + Delta Q (eq. 17) is stable")
+                        "dB (eq. 24 without the controller), lower is better; MC stable = "
+                        "fraction of perturbed plants for which 1 + Delta Q (eq. 17) is stable")
         return "\n".join(text)
 
 
-def _margin_cells(margins, data: bool, fmt) -> str:
-    """GM (dB), PM (deg) and disk margin of the nominal loop; the smallest disk margin on data."""
-    nom = (margins or {}).get("nominal") or {}
-    cells = (f" {fmt(nom.get('gain_margin_db'), 6, 3)} {fmt(nom.get('phase_margin_deg'), 6, 3)}"
-             f" {fmt(nom.get('disk_margin'), 6, 3)}")
-    if data:
-        vals = [v.get("disk_margin") for v in (margins or {}).get("data", {}).values()
-                if v.get("disk_margin") is not None]
-        cells += f" {fmt(min(vals) if vals else None, 9, 3)}"
-    return cells
+@dataclass(frozen=True)
+class _Col:
+    """A column of :meth:`Comparison.table`: two header lines, width, digits, getter.
+
+    ``get(row) -> (value, star)``; star marks a grid value, not certified.
+    """
+
+    what: str
+    how: str
+    width: int
+    digits: int
+    get: object
+
+
+def _nominal_margin(key):
+    return lambda r: (((r.get("margins") or {}).get("nominal") or {}).get(key), False)
+
+
+def _data_disk(r):
+    vals = [v.get("disk_margin") for v in ((r.get("margins") or {}).get("data") or {}).values()
+            if v.get("disk_margin") is not None]
+    return (min(vals) if vals else None), False
+
+
+def _cost_col(key, what, how, width=9):
+    def get(r):
+        star = (r.get("constraint_methods") or {}).get(key) == "grid"
+        return r["constraints"].get(key), star
+
+    return _Col(what, how, width, 4, get)
+
+
+def _table_spec(rows, freqs_hz, closed, data, steps) -> list:
+    """The columns of the table, in order, for what the rows hold."""
+    rs = sorted({k for r in rows for k in r["constraints"] if k.startswith("rs:")})
+    cols = [_Col("gamma", "low", 8, 4, lambda r: (r["verified_gamma"], not r["certified"])),
+            _Col("gap", "to bound", 8, 3, lambda r: (r.get("gap"), False))]
+    cols += [_cost_col(k, COST_COLUMNS[k], f"{k} <=1") for k in table_columns()]
+    cols += [_cost_col(k, k[:10], "<=1", 10) for k in rs]
+    if closed:
+        cols += [_Col("rs marg", "eq31 >=1", 8, 4, lambda r: (r.get("rs_margin"), False)),
+                 _Col("GM", "dB", 6, 3, _nominal_margin("gain_margin_db")),
+                 _Col("PM", "deg", 6, 3, _nominal_margin("phase_margin_deg")),
+                 _Col("disk", "margin", 6, 3, _nominal_margin("disk_margin"))]
+        if data:
+            cols.append(_Col("disk", "on data", 7, 3, _data_disk))
+    cols.append(_Col("MC", "stable", 6, 3, lambda r: (
+        (r.get("monte_carlo") or {}).get("fraction_stable"), False)))
+    key = "suppression_db" if closed else "dob_rejection_db"
+    what = "S" if closed else "|1-Q|"
+    for x in (f"{v:g}" for v in freqs_hz):
+        cols.append(_Col(f"{what} {x}Hz", "dB low", 10, 4,
+                         lambda r, x=x: ((r.get(key) or {}).get(x), False)))
+    if steps:
+        cols += [_Col("step", "peak", 9, 3, lambda r: ((r.get("step") or {}).get(
+                     "step_peak"), False)),
+                 _Col("recovery", "s", 8, 3, lambda r: ((r.get("step") or {}).get(
+                     "step_recovery_time_s"), False))]
+    cols += [_Col("order", "", 5, 4, lambda r: (r.get("order"), False)),
+             _Col("time", "s", 7, 3, lambda r: (r.get("solve_time_s"), False))]
+    return cols
 
 
 def noise_measures(problem, controller, Q, sensor=None) -> dict:

@@ -155,6 +155,9 @@ class Cost:
         certified through ``certified_by``.
     certified_by : str, optional
         The cost whose certificate stands for this one.
+    column : str
+        What the cost measures, in at most 9 characters: the first header line of a table
+        column (the key is the second).
     """
 
     key: str
@@ -168,6 +171,7 @@ class Cost:
     points: Callable | None = None
     grid_weight: Callable | None = None
     certified_by: str | None = None
+    column: str = ""
 
     @property
     def is_data(self) -> bool:
@@ -302,15 +306,16 @@ def _eq32_infeasible(p):
 
 REGISTRY: dict[str, Cost] = {c.key: c for c in (
     Cost("eq35", "||[W_PD (1-Q); W_MD Q]||, eq. (35)",
-         components=lambda p: _eq29(p) + _eq34(p)),
-    Cost("eq29", "||W_PD (1-Q)||, eq. (29)", components=_eq29, infeasible=_eq29_infeasible),
-    Cost("eq34", "||W_MD Q||, eq. (34)", components=_eq34),
+         components=lambda p: _eq29(p) + _eq34(p), column="perf+rob"),
+    Cost("eq29", "||W_PD (1-Q)||, eq. (29)", components=_eq29, infeasible=_eq29_infeasible,
+         column="W_PD(1-Q)"),
+    Cost("eq34", "||W_MD Q||, eq. (34)", components=_eq34, column="W_MD Q"),
     Cost("eq27", "||W_P (1-Q)/(1+L)||, eq. (27)", components=_eq27,
          applies=_has_loop_and("W_P"), needs="a controller (or [open_loop]) and W_P",
-         infeasible=_eq27_infeasible),
+         infeasible=_eq27_infeasible, column="W_P S_clo"),
     Cost("eq31", "||W_M (L+Q)/(1+L)||, eqs. (30)-(31)", components=_eq31,
          applies=_has_loop_and("W_M"), needs="a controller (or [open_loop]) and W_M",
-         aliases=("eq30",)),
+         aliases=("eq30",), column="W_M T_clo"),
     Cost("eq32", "|Q| <= |W_M^-1 (1+L)| - |L| pointwise, eq. (32)", grid_weight=_eq32_weight,
          applies=_has_loop_and("W_M"), needs="a controller (or [open_loop]) and W_M",
          infeasible=_eq32_infeasible, certified_by="eq31"),
@@ -325,6 +330,7 @@ _RS_PLANT = Cost("rs:<plant>", "||Delta_i Q||, Delta_i = P_i/P_n - 1", condition
 _RS_DATA = Cost("rs:<measurement>", "max |Delta_i Q| at the measured points", condition=True)
 
 ALIASES = {a: c.key for c in REGISTRY.values() for a in c.aliases}
+COST_COLUMNS = {k: c.column or k for k, c in REGISTRY.items()}
 COST_LABELS = {**{k: c.label for k, c in REGISTRY.items()},
                "rs:<name>": "||Delta_i Q||, Delta_i = P_i/P_n - 1: robust stability for plant "
                             "or measurement <name>"}

@@ -16,7 +16,8 @@ import numpy as np
 from .grid import band_rad_s, log_grid
 from .lti import freqresp
 
-__all__ = ["plot_q_bounds", "plot_time_responses", "plot_suppression", "plot_coupling",
+__all__ = ["plot_q_bounds", "q_bounds_data", "pod_panels", "group_traces",
+           "plot_time_responses", "plot_suppression", "plot_coupling",
            "plot_s_clo", "plot_open_loop", "plot_weights", "plot_runs", "finish", "style",
            "compare_figures", "simulate_figures", "render", "db"]
 
@@ -26,6 +27,10 @@ _DASHES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 1)))
 # designs whose curves differ by less than this (dB, everywhere on the figure's grid) are drawn
 # once and named together
 COINCIDE_DB = 0.1
+COINCIDE_TRACE = 0.01  # time traces within 1% of the panel's largest output: one curve
+# a design whose eq. (35) bound is this many times the lowest (judged by another objective,
+# socp-closed-loop's eq. (27)) is marked an outlier and does not set a figure's scale
+OUTLIER_RATIO = 3.0
 
 
 def _plt():
@@ -82,16 +87,16 @@ def _poles(sys) -> np.ndarray:
     return np.atleast_1d(ct.poles(sys))
 
 
-def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
-                  labels=None) -> Path:
-    """|Q| and |1 - Q| in dB against Hz with the bounds gamma/|W_MD| and gamma/|W_PD|.
+def q_bounds_data(problem, designs, labels=None) -> dict:
+    """What :func:`plot_q_bounds` draws, as data (the tests read it, not pixels).
 
-    The analogue of the paper's Figs. 10-11 for the Q filter: a design with cost gamma has
-    ``|Q| <= gamma / |W_MD|`` and ``|1 - Q| <= gamma / |W_PD|`` at every frequency (eq. (35)).
-    Designs whose eq. (35) values agree to 0.1% share one bound curve (thin, grey), labelled
-    with their names; a value that is not certified is labelled "grid value".
+    Returns ``{"f_hz", "curves": [(names, w_rad_s, |Q| dB, |1-Q| dB)], "bounds": [(gamma,
+    names, outlier, gamma/|W_MD| dB, gamma/|W_PD| dB)], "ylim": ((lo, hi), (lo, hi))}``.
+    Designs whose |Q| and |1 - Q| coincide within :data:`COINCIDE_DB` on the whole grid are
+    one curve; eq. (35) values 0.1% apart share one bound. A bound more than
+    :data:`OUTLIER_RATIO` times the lowest (a design judged by another objective) is drawn but
+    marked an outlier and does not set the scale.
     """
-    plt = _plt()
     designs = designs if isinstance(designs, (list, tuple)) else [designs]
     labels = labels or [d.method for d in designs]
     lo, hi = band_rad_s(problem, margin_decades=1.0)
@@ -103,12 +108,9 @@ def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
     if problem.loop.dt_s is not None:  # the loop's sample time bounds what a Q can do there
         hi = min(hi, np.pi / problem.loop.dt_s)
     omega = log_grid(lo, hi, 1500)
-    f_hz = omega / (2 * np.pi)
     wpd, wmd = freqresp(problem.W_PD, omega), freqresp(problem.W_MD, omega)
-    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
     bounds = []  # [gamma, [names]] with gammas 0.1% apart
-    # designs whose |Q| and |1 - Q| coincide (COINCIDE_DB) on the whole grid: one curve
-    drawn = []  # [[names], q_db, one_minus_q_db, w, label parts]
+    drawn = []  # [[names], q_db, one_minus_q_db, w, short names]
     for d, name_i in zip(designs, labels):
         if d.Q is None:
             continue
@@ -119,7 +121,7 @@ def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
         pole = ""
         if d.Q.nstates and not d.Q.isdtime(strict=True):
             pole = f", fastest pole {np.max(np.abs(_poles(d.Q))) / (2 * np.pi):.2g} Hz"
-        part = f"{name_i} (order {d.order}{pole}{tag})"  # its eq. 35 value: the bounds' legend
+        part = f"{name_i} (order {d.order}{pole}{tag})"
         short = f"{name_i} (order {d.order}{tag})"
         same_curve = next((c for c in drawn if c[3].size == w.size
                            and np.max(np.abs(c[1] - db(q))) < COINCIDE_DB
@@ -134,46 +136,130 @@ def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
             bounds.append([g, [name_i]])
         else:
             same[1].append(name_i)
-    for i, (parts, qd_db, omq_db, w, _) in enumerate(drawn):
+    g_min = min([g for g, _ in bounds] + [np.inf])
+    out_bounds = [(g, names, bool(g > OUTLIER_RATIO * g_min), db(g / wmd), db(g / wpd))
+                  for g, names in bounds]
+    ylim = []
+    for k, floor in ((0, -120.0), (1, -80.0)):
+        vals = [c[1 + k] for c in drawn] + [b[3 + k] for b in out_bounds if not b[2]]
+        vals = np.concatenate([v[np.isfinite(v)] for v in vals]) if vals else np.zeros(1)
+        ylim.append((max(float(vals.min()) - 5.0, floor), float(vals.max()) + 5.0))
+    return {"f_hz": omega / (2 * np.pi), "curves": [(c[0], c[3], c[1], c[2]) for c in drawn],
+            "bounds": out_bounds, "ylim": tuple(ylim)}
+
+
+def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
+                  labels=None) -> Path:
+    """|Q| and |1 - Q| in dB against Hz with the bounds gamma/|W_MD| and gamma/|W_PD|.
+
+    The analogue of the paper's Figs. 10-11 for the Q filter: a design with cost gamma has
+    ``|Q| <= gamma / |W_MD|`` and ``|1 - Q| <= gamma / |W_PD|`` at every frequency (eq. (35)).
+    Designs whose eq. (35) values agree to 0.1% share one bound curve (thin, grey), labelled
+    with their names; a value that is not certified is labelled "grid value"; an outlier's
+    bound is marked and does not set the scale (:func:`q_bounds_data`).
+    """
+    plt = _plt()
+    data = q_bounds_data(problem, designs, labels)
+    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    for i, (parts, w, qd_db, omq_db) in enumerate(data["curves"]):
         st = style(i)
         label = " = ".join(parts)
         axes[0].semilogx(w / (2 * np.pi), qd_db, **st, label=f"|Q|, {label}")
         axes[1].semilogx(w / (2 * np.pi), omq_db, **st, label=f"|1-Q|, {label}")
-    for j, (g, names) in enumerate(bounds):
-        grey = {"color": f"{0.2 + 0.5 * j / max(len(bounds) - 1, 1):.2f}", "lw": 0.9,
+    nb = len(data["bounds"])
+    for j, (g, names, outlier, b_q, b_omq) in enumerate(data["bounds"]):
+        grey = {"color": f"{0.2 + 0.5 * j / max(nb - 1, 1):.2f}", "lw": 0.9,
                 "ls": (0, (1, 1.5))}
-        who = ", ".join(names)
-        axes[0].semilogx(f_hz, db(g / wmd), **grey, label=f"gamma/|W_MD|, gamma = {g:.5g} ({who})")
-        axes[1].semilogx(f_hz, db(g / wpd), **grey, label=f"gamma/|W_PD|, gamma = {g:.5g} ({who})")
+        who = ", ".join(names) + ("; an outlier, off the scale" if outlier else "")
+        axes[0].semilogx(data["f_hz"], b_q, **grey,
+                         label=f"gamma/|W_MD|, gamma = {g:.5g} ({who})")
+        axes[1].semilogx(data["f_hz"], b_omq, **grey,
+                         label=f"gamma/|W_PD|, gamma = {g:.5g} ({who})")
     axes[0].set_ylabel("|Q| (dB)")
     axes[0].set_title(f"Q filter against the eq. (35) bounds, problem '{problem.name}'")
     axes[1].set_ylabel("|1 - Q| (dB)")
     axes[1].set_xlabel("frequency (Hz)")
-    axes[0].set_ylim(bottom=max(axes[0].get_ylim()[0], -120))
-    axes[1].set_ylim(bottom=max(axes[1].get_ylim()[0], -80))
+    for ax, lim in zip(axes, data["ylim"]):
+        ax.set_ylim(*lim)
     return finish(fig, axes, Path(out_dir) / name,
-                  legend="outside" if len(designs) > 1 else "inside", fontsize=7)
+                  legend="outside" if len(data["curves"]) > 1 else "inside", fontsize=7)
+
+
+def group_traces(traces, rel_tol: float = COINCIDE_TRACE) -> list:
+    """Time traces that coincide, merged: ``[(names, texts, t, y), ...]``.
+
+    ``traces`` is ``[(name, text, t, y)]`` on one time axis; a trace within ``rel_tol`` of
+    the panel's largest ``|y|`` of a group's first trace, at every sample, joins that group
+    (drawn once, named together, each member's text kept).
+    """
+    scale = max([float(np.max(np.abs(y))) for *_, y in traces if len(y)] + [1e-300])
+    groups = []
+    for name, text, t, y in traces:
+        g = next((g for g in groups if g[3].shape == y.shape
+                  and np.max(np.abs(g[3] - y)) <= rel_tol * scale), None)
+        if g is None:
+            groups.append([[name], [text], t, y])
+        else:
+            g[0].append(name)
+            g[1].append(text)
+    return [tuple(g) for g in groups]
+
+
+def _group_label(names, texts) -> str:
+    """One legend entry for a group: ``DOBC (a = b): text`` (distinct texts joined by /)."""
+    heads = {n.split(" (", 1)[0] for n in names}
+    if len(names) > 1 and len(heads) == 1 and all(" (" in n and n.endswith(")") for n in names):
+        who = f"{heads.pop()} ({' = '.join(n.split(' (', 1)[1][:-1] for n in names)})"
+    else:
+        who = " = ".join(names)
+    return f"{who}: {' / '.join(dict.fromkeys(texts))}"
+
+
+def pod_panels(results, periods: float = 3.0) -> list:
+    """What :func:`plot_time_responses` draws, as data: one panel per disturbance frequency.
+
+    Each panel holds the last ``periods`` periods of every run (steady state), time before
+    the end of the run, with the base rate; runs that coincide within
+    :data:`COINCIDE_TRACE` of the largest rate are one curve named together
+    (:func:`group_traces`). Returns ``[{"freq_hz", "amplitude", "base": (t, rate),
+    "curves": [(label, t, rate)]}]``.
+    """
+    panels = []
+    for f in sorted({r.freq_hz for r in results}):
+        rs = [r for r in results if r.freq_hz == f]
+        span = periods / f
+        traces = []
+        for r in rs:
+            sel = r.t_s >= r.t_s[-1] - span
+            traces.append((r.controller, f"{r.suppression_db:.1f} dB", r.t_s[sel] - r.t_s[-1],
+                           r.omega_az_deg_s[sel]))
+        sel = rs[0].t_s >= rs[0].t_s[-1] - span
+        panels.append({"freq_hz": f, "amplitude": rs[0].info.get("base_amplitude_deg_s", 10),
+                       "base": (rs[0].t_s[sel] - rs[0].t_s[-1], rs[0].base_deg_s[sel]),
+                       "curves": [(_group_label(n, x), t, y)
+                                  for n, x, t, y in group_traces(traces)]})
+    return panels
 
 
 def plot_time_responses(results, out_dir, *, name: str = "time_responses.png",
                         periods: float = 3.0, unit: str = "deg/s",
                         what: str = "azimuth rate") -> Path:
-    """Output against time for each controller and frequency (Fig. 14 analogue, pod runs)."""
+    """Output against time for each controller and frequency (Fig. 14 analogue, pod runs).
+
+    Steady state, the last ``periods`` periods of each run (:func:`pod_panels`); runs that
+    coincide are drawn once and named together.
+    """
     plt = _plt()
-    freqs = sorted({r.freq_hz for r in results})
-    fig, axes = plt.subplots(len(freqs), 1, figsize=(10, 3.0 * len(freqs)), squeeze=False)
-    for ax, f in zip(axes[:, 0], freqs):
-        rs = [r for r in results if r.freq_hz == f]
-        t0 = rs[0].t_s[-1] - periods / f
-        sel = rs[0].t_s >= t0
-        ax.plot(rs[0].t_s[sel], rs[0].base_deg_s[sel], color="0.6", lw=1, label="base rate")
-        for j, r in enumerate(rs):
-            ax.plot(r.t_s[sel], r.omega_az_deg_s[sel], **style(j),
-                    label=f"{r.controller}: {r.suppression_db:.1f} dB")
-        ax.set_title(f"disturbance {f:g} Hz, {rs[0].info.get('base_amplitude_deg_s', 10):g} "
-                     f"{unit} amplitude")
+    panels = pod_panels(results, periods)
+    fig, axes = plt.subplots(len(panels), 1, figsize=(10, 3.0 * len(panels)), squeeze=False)
+    for ax, pan in zip(axes[:, 0], panels):
+        ax.plot(*pan["base"], color="0.6", lw=1, label="base rate")
+        for j, (label, t, y) in enumerate(pan["curves"]):
+            ax.plot(t, y, **style(j), label=label)
+        ax.set_title(f"{what} in steady state against a {pan['freq_hz']:g} Hz base rotation "
+                     f"of {pan['amplitude']:g} {unit}", fontsize=10)
         ax.set_ylabel(f"{what} ({unit})")
-    axes[-1, 0].set_xlabel("time (s)")
+        ax.set_xlabel("time before the end of the run (s)")
     return finish(fig, axes, Path(out_dir) / name, legend="outside")
 
 
@@ -183,8 +269,9 @@ def runs_panels(runs, periods: float = 3.0) -> list:
     A sinusoid's panel holds the last ``periods`` periods of every run (in steady state,
     time before the end of the run); a step's panel every run from the step's onset (time
     after the step, t = 0 at the onset) over the shortest run's length, with its peak and
-    recovery time. Returns ``[{"key", "kind", "x_label", "disturbance": (t, d),
-    "curves": [(label, t, y)]}]``.
+    recovery time. Runs that coincide within :data:`COINCIDE_TRACE` of the panel's largest
+    output are one curve named together (:func:`group_traces`). Returns ``[{"key", "kind",
+    "x_label", "disturbance": (t, d), "curves": [(label, t, y)]}]``.
     """
     panels = []
     for key in dict.fromkeys(r.disturbance.label for r in runs):
@@ -197,7 +284,7 @@ def runs_panels(runs, periods: float = 3.0) -> list:
             dist = (rs[0].t_s[sel] - rs[0].t_s[-1], rs[0].d[sel])
             for r in rs:
                 sel = r.t_s >= r.t_s[-1] - span
-                curves.append((f"{r.controller} on {r.plant}: {r.value:.1f} dB",
+                curves.append((f"{r.controller} on {r.plant}", f"{r.value:.1f} dB",
                                r.t_s[sel] - r.t_s[-1], r.y[sel]))
             x_label = "time before the end of the run (s)"
         else:
@@ -208,12 +295,14 @@ def runs_panels(runs, periods: float = 3.0) -> list:
                 sel = r.t_s - r.t_s[0] <= span
                 rec = r.info.get("step_recovery_time_s")
                 rec = "not within the run" if rec is None else f"{rec:.3g} s"
-                curves.append((f"{r.controller} on {r.plant}: peak "
-                               f"{r.info.get('step_peak', float('nan')):.3g}, recovered {rec}",
-                               r.t_s[sel] - r.t_s[0], r.y[sel]))
+                curves.append((f"{r.controller} on {r.plant}",
+                               f"peak {r.info.get('step_peak', float('nan')):.3g}, "
+                               f"recovered {rec}", r.t_s[sel] - r.t_s[0], r.y[sel]))
             x_label = "time after the step (s)"
         panels.append({"key": key, "kind": d.kind, "x_label": x_label,
-                       "amplitude": d.amplitude, "disturbance": dist, "curves": curves})
+                       "amplitude": d.amplitude, "disturbance": dist,
+                       "curves": [(_group_label(n, x), t, y)
+                                  for n, x, t, y in group_traces(curves)]})
     return panels
 
 

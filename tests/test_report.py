@@ -105,13 +105,18 @@ def test_a_high_order_q_is_summarised_in_the_text():
     assert "Q = " in str(low)  # a low order keeps its factors
 
 
-def test_s_clo_figure_data_one_quantity_per_axis_grouped_to_nyquist(tmp_path):
+@pytest.fixture(scope="module")
+def paper_compared():
+    p = qd.load_problem("paper")
+    return p, qd.compare(p, simulate=False, mc_samples=2, jobs=1)
+
+
+def test_s_clo_figure_data_one_quantity_per_axis_grouped_to_nyquist(paper_compared):
     """Issue #19: the figure's data, not its pixels: the grid ends at Nyquist, coinciding
     designs are one curve named together, each curve is the |S_clo| of its design."""
     from qdesign.plots import COINCIDE_DB, s_clo_data
 
-    p = qd.load_problem("paper")
-    res = qd.compare(p, simulate=False, mc_samples=2, jobs=1)
+    p, res = paper_compared
     data = s_clo_data(p, res)
     np.testing.assert_allclose(data["f_hz"][-1], 0.5 / p.dt_s, rtol=1e-12, atol=0)
     labels = [lb for g, _ in data["groups"] for lb in g]
@@ -158,3 +163,91 @@ def test_step_panel_starts_at_the_step(write_problem):
     assert len({round(t[-1], 9) for _, t, _ in step["curves"]}) == 1
     r = next(r for r in runs if r.disturbance.kind == "step")
     assert {"step_peak", "step_recovery_time_s", "step_recovery_band"} <= set(r.summary())
+
+
+def test_q_bounds_data_grouped_to_nyquist_outlier_off_the_scale(paper_compared):
+    """The eq. (35) bound of socp-closed-loop (judged by eq. (27), 26.1 against 5.05) is
+    drawn and marked but does not set the scale; every |Q| curve is inside the scale."""
+    from qdesign.plots import COINCIDE_DB, OUTLIER_RATIO, q_bounds_data
+
+    p, res = paper_compared
+    designs = {k: d for k, d in res.designs.items() if d.Q is not None}
+    data = q_bounds_data(p, list(designs.values()), list(designs))
+    np.testing.assert_allclose(data["f_hz"][-1], 0.5 / p.dt_s, rtol=1e-12, atol=0)
+    names = [n for c in data["curves"] for n in c[0]]
+    assert len(data["curves"]) < len(names) == len(designs)  # coinciding designs grouped
+    for parts, w, q_db, _ in data["curves"]:
+        for part in parts:
+            own = qd.plots.db(qd.lti.freqresp(designs[part.split(" (")[0]].Q, w))
+            assert np.max(np.abs(own - q_db)) < COINCIDE_DB, part
+    (lo0, hi0), (lo1, hi1) = data["ylim"]
+    gmin = min(b[0] for b in data["bounds"])
+    outliers = [b for b in data["bounds"] if b[2]]
+    assert [b[1] for b in outliers] == [["socp-closed-loop"]]
+    assert all(b[0] > OUTLIER_RATIO * gmin for b in outliers)
+    assert np.max(outliers[0][3]) > hi0 and np.max(outliers[0][4]) > hi1  # off the scale
+    for _, _, q_db, omq_db in data["curves"]:
+        assert lo0 <= q_db.min() and q_db.max() <= hi0
+        assert lo1 <= omq_db.min() and omq_db.max() <= hi1
+    for b in data["bounds"]:
+        if not b[2]:
+            assert b[3].max() <= hi0 and b[4].max() <= hi1
+
+
+def test_coinciding_time_traces_are_one_curve_named_together():
+    from types import SimpleNamespace
+
+    from qdesign.plots import COINCIDE_TRACE, pod_panels
+
+    t = np.linspace(0.0, 4.0, 4001)
+    base = 10 * np.sin(2 * np.pi * t)
+
+    def run(name, y, s_db):
+        return SimpleNamespace(freq_hz=1.0, t_s=t, omega_az_deg_s=y, base_deg_s=base,
+                               controller=name, suppression_db=s_db, info={})
+
+    y = np.sin(2 * np.pi * t - 1)
+    runs = [run("zero-type", 3 * y, -10.0), run("DOBC (a)", y, -20.0),
+            run("DOBC (b)", y + 0.5 * COINCIDE_TRACE * 3, -20.04),  # within 1% of the largest
+            run("DOBC (c)", y + 2.0 * COINCIDE_TRACE * 3, -19.0)]  # not
+    (pan,) = pod_panels(runs, periods=2.0)
+    labels = [lb for lb, _, _ in pan["curves"]]
+    assert labels == ["zero-type: -10.0 dB", "DOBC (a = b): -20.0 dB", "DOBC (c): -19.0 dB"]
+    for _, tt, _ in pan["curves"]:  # steady state: the last two periods, before the end
+        np.testing.assert_allclose([tt[0], tt[-1]], [-2.0, 0.0], rtol=0, atol=1e-12)
+
+
+def test_table_headers_say_what_each_column_is(paper_compared):
+    """Two header lines: what the column is, then its equation or unit and which way is good;
+    a status column with a header; the legend decodes every cost column."""
+    from qdesign.costs import COST_COLUMNS, COST_LABELS, table_columns
+
+    _, res = paper_compared
+    lines = res.table().splitlines()
+    how = lines[1].split()
+    assert how[:2] == ["method", "status"]
+    for k in table_columns():
+        assert COST_COLUMNS[k] in lines[0] and f"{k} <=1" in lines[1]
+        assert f"{COST_COLUMNS[k]} = {COST_LABELS[k]}" in res.table()
+    assert "rs marg" in lines[0] and "eq31 >=1" in lines[1]
+    for r in res.rows:
+        row = next(ln for ln in lines[2:] if ln.startswith(r["method"] + " "))
+        assert row.split()[1] == r["status"]
+
+
+def test_table_shows_each_step_peak_and_recovery(write_problem):
+    """A problem with a step load: the table's step columns are each row's step record."""
+    from reference_cases import DC_MOTOR
+
+    res = qd.compare(qd.load_problem(write_problem(DC_MOTOR)), mc_samples=2, jobs=1)
+    lines = res.table().splitlines()
+    assert "step" in lines[0].split() and "recovery" in lines[0].split()
+    end = lines[0].index(" step ") + len(" step")  # columns are right-aligned to their heads
+    seen = 0
+    for r in res.rows:
+        if r.get("step"):
+            row = next(ln for ln in lines[2:] if ln.startswith(r["method"] + " "))
+            np.testing.assert_allclose(float(row[end - 9:end]), r["step"]["step_peak"],
+                                       rtol=5e-3, atol=0)  # printed to 3 digits
+            seen += 1
+    assert seen >= 3
