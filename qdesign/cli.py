@@ -199,9 +199,29 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--out", type=Path, default=None, metavar="FILE",
                     help="write it here (default: print it)")
 
-    i = sub.add_parser("init", help="write a commented problem-file template that designs")
+    i = sub.add_parser("init", help="write a commented problem file that designs: a template, "
+                                    "or fitted to measured sweeps (--from)")
     i.add_argument("path", type=Path, help="the TOML file to write")
     i.add_argument("--force", action="store_true", help="overwrite an existing file")
+    i.add_argument("--from", dest="sweeps", type=Path, action="append", default=None,
+                   metavar="SWEEP.csv", help="a measured sweep (freq_hz,re,im or "
+                   "freq_hz,mag_db,phase_deg), repeatable: fit P_n and W_MD to them and write "
+                   "them as [[measurements]]; also writes <name>_measured.png beside the file")
+    i.add_argument("--order", type=_int_in(1, 6), default=None,
+                   help="--from: poles of P_n (default: the lowest that explains the band "
+                   "within 5%% rms)")
+    i.add_argument("--rel-degree", type=_int_in(1, 6), default=None,
+                   help="--from: relative degree of P_n (default: estimated)")
+    i.add_argument("--band-hz", type=_positive_float, nargs=2, default=None,
+                   metavar=("LO", "HI"), help="--from: the band P_n is fitted in (default: "
+                   "to a third of the first resonance)")
+    i.add_argument("--cover-order", type=_int_in(1, 6), default=2,
+                   help="--from: order of the covering weight W_MD (default 2)")
+    i.add_argument("--controller", default=None, metavar="NUM/DEN",
+                   help="--from: the loop's controller, coefficients in descending powers of "
+                   "s, comma-separated (e.g. 0.001,0.05/0.02,0); W_PD follows its crossover")
+    i.add_argument("--dt-s", type=_positive_float, default=None,
+                   help="--from: the loop's sample time (s), written to [loop]")
     return p
 
 
@@ -211,7 +231,8 @@ def build_parser() -> argparse.ArgumentParser:
 _WRITES = {"design": {"q_bounds.png"},
            "simulate": {"time_responses.png", "suppression.png", "coupling.png"},
            "compare": {"compare.json", "compare.csv", "q_bounds.png", "open_loop.png",
-                       "s_clo.png", "time_responses.png", "margins.png", "report.md"},
+                       "s_clo.png", "time_responses.png", "margins.png", "measured.png",
+                       "report.md"},
            "export": {"filters.json", "qdesign_filters.h", "qdesign_filters.c",
                       "qdesign_filters.py"},
            "repro": {"REPORT.md", "report_values.json"}}
@@ -406,7 +427,21 @@ def _cmd_report(args) -> int:
 def _cmd_init(args) -> int:
     from .template import write_template
 
-    print(f"wrote {write_template(args.path, force=args.force)}")
+    fit_flags = [f for f, v in (("--order", args.order), ("--rel-degree", args.rel_degree),
+                                ("--band-hz", args.band_hz), ("--controller", args.controller),
+                                ("--dt-s", args.dt_s)) if v is not None]
+    if not args.sweeps:
+        if fit_flags or args.cover_order != 2:
+            raise ProblemError(f"{(fit_flags or ['--cover-order'])[0]} needs --from SWEEP.csv")
+        print(f"wrote {write_template(args.path, force=args.force)}")
+        return 0
+    from .fromsweep import write_fitted
+
+    for line in write_fitted(args.path, args.sweeps, force=args.force, order=args.order,
+                             rel_degree=args.rel_degree, band_hz=args.band_hz,
+                             cover_order=args.cover_order, controller=args.controller,
+                             dt_s=args.dt_s):
+        print(line)
     return 0
 
 

@@ -16,7 +16,8 @@ import numpy as np
 from .grid import band_rad_s, log_grid
 from .lti import freqresp
 
-__all__ = ["plot_q_bounds", "q_bounds_data", "pod_panels", "group_traces",
+__all__ = ["plot_q_bounds", "q_bounds_data", "plot_measured", "measured_data", "pod_panels",
+           "group_traces",
            "plot_time_responses", "plot_suppression", "plot_coupling",
            "plot_s_clo", "plot_open_loop", "plot_weights", "plot_runs", "finish", "style",
            "compare_figures", "simulate_figures", "render", "db"]
@@ -144,8 +145,69 @@ def q_bounds_data(problem, designs, labels=None) -> dict:
         vals = [c[1 + k] for c in drawn] + [b[3 + k] for b in out_bounds if not b[2]]
         vals = np.concatenate([v[np.isfinite(v)] for v in vals]) if vals else np.zeros(1)
         ylim.append((max(float(vals.min()) - 5.0, floor), float(vals.max()) + 5.0))
+    # the small-gain bound of each measurement, |Q| <= 1/|Delta_i| at its points (eq. (17))
+    small_gain = {m.name: (m.freq_hz, db(1.0 / np.maximum(np.abs(
+        m.response / freqresp(problem.plant, m.omega_rad_s) - 1), 1e-300)))
+        for m in problem.measurements}
     return {"f_hz": omega / (2 * np.pi), "curves": [(c[0], c[3], c[1], c[2]) for c in drawn],
-            "bounds": out_bounds, "ylim": tuple(ylim)}
+            "bounds": out_bounds, "ylim": tuple(ylim), "small_gain": small_gain}
+
+
+def measured_data(problem, band_hz=None) -> dict:
+    """What :func:`plot_measured` draws, as data: each measurement beside ``P_n``.
+
+    Returns ``{"band_hz", "measured": {name: (f_hz, response)}, "model": (f_hz, P_n),
+    "delta": {name: (f_hz, |Delta|)}, "w_md": (f_hz, |W_MD|)}``, with ``Delta = P_meas / P_n
+    - 1`` at the measured points and the model on a grid over the measured band.
+    """
+    ms = problem.measurements
+    lo = min(m.omega_rad_s[0] for m in ms)
+    hi = max(m.omega_rad_s[-1] for m in ms)
+    w = log_grid(lo, hi, 800)
+    return {"band_hz": band_hz,
+            "measured": {m.name: (m.freq_hz, m.response) for m in ms},
+            "model": (w / (2 * np.pi), freqresp(problem.plant, w)),
+            "delta": {m.name: (m.freq_hz, np.abs(m.response / freqresp(problem.plant,
+                                                                        m.omega_rad_s) - 1))
+                      for m in ms},
+            "w_md": (w / (2 * np.pi), np.abs(freqresp(problem.W_MD, w)))}
+
+
+def plot_measured(problem, out_dir, *, name: str = "measured.png", band_hz=None) -> Path:
+    """The measured responses beside ``P_n`` and ``|Delta_i|`` against ``|W_MD|``.
+
+    Bode (Hz, dB, degrees) of the data the problem's ``[[measurements]]`` hold; the errors
+    and the weight in dB.
+
+    ``band_hz`` (the band ``P_n`` was fitted in, :func:`qdesign.fit.nominal`) is shaded.
+    """
+    plt = _plt()
+    data = measured_data(problem, band_hz)
+    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
+    fm, pm = data["model"]
+    for j, (mname, (f, resp)) in enumerate(data["measured"].items()):
+        c = f"C{(j + 1) % 10}"
+        axes[0].semilogx(f, db(resp), ".", color=c, ms=4, label=f"measured: {mname}")
+        axes[1].semilogx(f, np.degrees(np.unwrap(np.angle(resp))), ".", color=c, ms=4,
+                         label=f"measured: {mname}")
+        fd, dd = data["delta"][mname]
+        axes[2].semilogx(fd, db(dd), ".", color=c, ms=4, label=f"|Delta|, {mname}")
+    axes[0].semilogx(fm, db(pm), color="C0", lw=1.4, label="P_n (model)")
+    axes[1].semilogx(fm, np.degrees(np.unwrap(np.angle(pm))), color="C0", lw=1.4,
+                     label="P_n (model)")
+    axes[2].semilogx(*[data["w_md"][0], db(data["w_md"][1])], color="k", lw=1.4,
+                     label="|W_MD| (must lie above every |Delta|)")
+    if band_hz is not None:
+        for ax in axes:
+            ax.axvspan(*band_hz, color="0.85", alpha=0.5, lw=0,
+                       label="band P_n is fitted in" if ax is axes[0] else None)
+    axes[0].set_ylabel("|P| (dB)")
+    axes[1].set_ylabel("phase of P (deg)")
+    axes[2].set_ylabel("|Delta| = |P_meas/P_n - 1| (dB)")
+    axes[2].set_xlabel("frequency (Hz)")
+    axes[0].set_title(f"Measured responses against the nominal model, problem "
+                      f"'{problem.name}'", fontsize=10)
+    return finish(fig, axes, Path(out_dir) / name, legend="outside")
 
 
 def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
@@ -175,6 +237,10 @@ def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
                          label=f"gamma/|W_MD|, gamma = {g:.5g} ({who})")
         axes[1].semilogx(data["f_hz"], b_omq, **grey,
                          label=f"gamma/|W_PD|, gamma = {g:.5g} ({who})")
+    for j, (mname, (f, bound)) in enumerate(data["small_gain"].items()):
+        keep = f <= data["f_hz"][-1]
+        axes[0].semilogx(f[keep], bound[keep], "v", ms=3, color=f"C{(j + 6) % 10}",
+                         label=f"1/|Delta|, {mname} (|Q| must stay below, eq. (17))")
     axes[0].set_ylabel("|Q| (dB)")
     axes[0].set_title(f"Q filter against the eq. (35) bounds, problem '{problem.name}'")
     axes[1].set_ylabel("|1 - Q| (dB)")
@@ -605,6 +671,8 @@ def compare_figures(problem, result, out_dir) -> list[Path]:
         jobs.append(_Job(out_dir / "s_clo.png", plot_s_clo, problem, result, out_dir))
     if problem.controller is not None:
         jobs.append(_Job(out_dir / "margins.png", plot_margins, problem, result, out_dir))
+    if problem.measurements:
+        jobs.append(_Job(out_dir / "measured.png", plot_measured, problem, out_dir))
     if result.sim_runs:
         import dataclasses
 

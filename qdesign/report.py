@@ -35,6 +35,7 @@ FIGURES = {
     "q_bounds.png": "|Q| and |1 - Q| of each design against the bounds of eqs. (29) and (34)",
     "open_loop.png": "the open loop with each DOB",
     "time_responses.png": "simulated time responses",
+    "measured.png": "the measured responses beside P_n, and |Delta| of each against |W_MD|",
 }
 
 

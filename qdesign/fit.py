@@ -1,0 +1,560 @@
+"""From measured frequency responses to a problem: the nominal model and the uncertainty weight.
+
+A servo engineer starts from a sine sweep, not from a transfer function. This module gives
+the two models a problem file needs (the analogues of MATLAB's ``tfest`` and ``ucover``):
+
+* :func:`nominal`: ``P_n``, a stable, minimum-phase rational model of the sweeps in the band
+  where a low-order model is trusted (below the first resonance), by a Sanathanan-Koerner
+  iteration, with an optional pure delay; its relative error per band is reported;
+* :func:`cover`: ``W_MD``, a stable, minimum-phase weight whose magnitude covers
+  ``|Delta_i(j w)| = |P_i(j w) / P_n(j w) - 1|`` at every measured point of every sweep (and on
+  a grid for every extra plant), as tight as its order allows: a convex (quasi-convex, by
+  bisection) fit of ``|W|^2`` as a ratio of polynomials in ``w^2``, then a spectral factor;
+  the covering is checked point by point on the realised weight;
+* :func:`suggest_weights`: ``W_PD`` from the controller's crossover (or the trusted band),
+  with ``W_MD`` from the cover, for eq. (35).
+
+Each accepts :class:`qdesign.measurement.Measurement` or ``control.FrequencyResponseData``.
+``qdesign init AXIS.toml --from SWEEP.csv`` is the command on top (:mod:`qdesign.initfile`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import control as ct
+import numpy as np
+
+from .errors import ProblemError
+from .lti import freqresp
+from .measurement import Measurement, from_frd
+
+__all__ = ["nominal", "cover", "suggest_weights", "trusted_band_hz", "NominalFit", "Cover",
+           "as_measurements", "FIT_TOLERANCE", "MAX_ORDER"]
+
+# the default relative error (rms over the fitted band) a nominal model must reach
+FIT_TOLERANCE = 0.05
+MAX_ORDER = 6
+# a resonance or antiresonance: a local extremum of |P| standing out by this much (dB)
+FEATURE_DB = 3.0
+# the trusted band ends this factor below the first resonance or antiresonance
+BELOW_FEATURE = 3.0
+# the cover's tightness is judged against the local maximum of |Delta| over +-1/6 decade
+ENVELOPE_DECADES = 1.0 / 6.0
+
+
+def as_measurements(data) -> list[Measurement]:
+    """A list of measurements from a Measurement, an FRD, or a list of either."""
+    items = data if isinstance(data, (list, tuple)) else [data]
+    out = []
+    for i, m in enumerate(items):
+        if isinstance(m, Measurement):
+            out.append(m)
+        elif isinstance(m, ct.FrequencyResponseData):
+            out.append(from_frd(f"frd{i}", m))
+        else:
+            raise ProblemError(f"data[{i}] is a {type(m).__name__}: give a qdesign Measurement "
+                               "or a control.FrequencyResponseData")
+    if not out:
+        raise ProblemError("no measured response given")
+    return out
+
+
+def _stack(ms) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every point of every measurement, sorted by frequency, and the index of its sweep."""
+    w = np.concatenate([m.omega_rad_s for m in ms])
+    p = np.concatenate([m.response for m in ms])
+    g = np.concatenate([np.full(m.omega_rad_s.size, i) for i, m in enumerate(ms)])
+    order = np.argsort(w, kind="stable")
+    return w[order], p[order], g[order]
+
+
+def trusted_band_hz(data) -> tuple[float, float]:
+    """The band a low-order model is trusted in: to a third of the first resonance.
+
+    The first resonance or antiresonance is the lowest local extremum of ``|P|`` (dB) of
+    any sweep standing out by :data:`FEATURE_DB` (``scipy.signal.find_peaks`` prominence);
+    without one, the whole measured band.
+    """
+    from scipy.signal import find_peaks
+
+    ms = as_measurements(data)
+    lo = min(m.freq_hz[0] for m in ms)
+    hi = max(m.freq_hz[-1] for m in ms)
+    first = np.inf
+    for m in ms:
+        mag = 20 * np.log10(np.abs(m.response))
+        for sign in (1.0, -1.0):
+            peaks, _ = find_peaks(sign * mag, prominence=FEATURE_DB)
+            if peaks.size:
+                first = min(first, m.freq_hz[peaks[0]])
+    if np.isfinite(first):
+        hi = min(hi, first / BELOW_FEATURE)
+    if hi <= lo:
+        raise ProblemError(f"the first resonance ({first:.4g} Hz) is too close to the lowest "
+                           f"measured frequency ({lo:.4g} Hz) to trust a low-order model "
+                           "below it; give --band-hz")
+    return float(lo), float(hi)
+
+
+@dataclass(frozen=True)
+class NominalFit:
+    """A fitted nominal model.
+
+    Attributes
+    ----------
+    P : control.TransferFunction
+        Stable and minimum phase (every pole and zero in the closed left half plane, poles
+        at the origin allowed for integrating plants).
+    order, rel_degree : int
+        Its number of poles and its relative degree.
+    band_hz : (float, float)
+        The band it was fitted in.
+    delay_s : float
+        The pure delay fitted beside it (0 without): the data are ``P e^{-s delay_s}``; the
+        delay is not in ``P`` (it becomes part of ``Delta``).
+    errors : list of dict
+        Relative error ``|P e^{-j w delay} / P_meas - 1|`` per band: ``band_hz``,
+        ``points``, ``rms``, ``max``; the fitted band first, then the data above it.
+    tolerance : float
+        The rms relative error asked for in the fitted band, each sweep with its own gain
+        factor (the gain spread between sweeps is uncertainty, not shape).
+    shape_rms : float
+        That error.
+    explained : bool
+        It is within the tolerance.
+    """
+
+    P: ct.TransferFunction
+    order: int
+    rel_degree: int
+    band_hz: tuple
+    delay_s: float
+    errors: list
+    tolerance: float
+    shape_rms: float
+    explained: bool
+
+
+def _sk(w, p, n, r, iters: int = 40):
+    """Sanathanan-Koerner iteration: ``N/D`` of ``n`` poles and ``n - r`` zeros.
+
+    Fits ``p`` at ``w`` in relative error; ``s`` scaled by the geometric centre of ``w``.
+    Returns ``(zeros, poles)`` in rad/s (any half plane).
+    """
+    w0 = float(np.exp(np.mean(np.log(w))))
+    s = 1j * w / w0
+    m = n - r
+    base = 1.0 / np.abs(p)  # relative error
+    d_prev = np.ones_like(s)
+    for _ in range(iters):
+        wt = base / np.abs(d_prev)
+        # N(s) - p (D(s) - s^n) = p s^n, D monic: unknowns b_0..b_m, a_0..a_{n-1}
+        cols = [s ** j for j in range(m + 1)] + [-p * s ** j for j in range(n)]
+        M = np.stack(cols, 1) * wt[:, None]
+        rhs = p * s ** n * wt
+        A = np.vstack([M.real, M.imag])
+        b = np.concatenate([rhs.real, rhs.imag])
+        scale = np.linalg.norm(A, axis=0)
+        scale[scale == 0] = 1.0
+        x = np.linalg.lstsq(A / scale, b, rcond=None)[0] / scale
+        den = np.concatenate([[1.0], x[m + 1:][::-1]])
+        d_new = np.polyval(den, s)
+        done = np.max(np.abs(d_new - d_prev) / np.abs(d_new)) < 1e-10
+        d_prev = d_new
+        if done:
+            break
+    num = x[:m + 1][::-1]
+    zeros = np.roots(num) * w0 if m > 0 else np.zeros(0, complex)
+    return zeros, np.roots(den) * w0
+
+
+def _left(roots) -> np.ndarray:
+    """Roots reflected into the closed left half plane (same magnitude response)."""
+    r = np.array(roots, complex)
+    right = r.real > 0
+    r[right] = -r[right].conj()
+    return r
+
+
+def _model(zeros, poles, w, p) -> ct.TransferFunction:
+    """The real-coefficient model with these roots and the gain that fits ``p`` best."""
+    num = np.real(np.poly(zeros)) if len(zeros) else np.ones(1)
+    den = np.real(np.poly(poles))
+    g = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
+    wt = 1.0 / np.abs(p) ** 2
+    k = float(np.real(np.sum(np.conj(g) * p * wt)) / np.sum(np.abs(g) ** 2 * wt))
+    return ct.tf(k * num, den)
+
+
+def _rel_error(P, w, p, delay) -> np.ndarray:
+    return np.abs(freqresp(P, w) * np.exp(-1j * w * delay) / p - 1.0)
+
+
+def _shape_rms(P, w, p, tau, groups) -> float:
+    """The rms relative error once each sweep has its own real gain factor.
+
+    Sweeps of one axis differ in gain (load, temperature, direction): that spread is the
+    uncertainty W_MD covers, not a shape the nominal model misses, so the order is chosen on
+    this error.
+    """
+    model = freqresp(P, w) * np.exp(-1j * w * tau)
+    err = np.empty(w.size)
+    for g in np.unique(groups):
+        sel = groups == g
+        r = model[sel] / p[sel]
+        k = float(np.real(np.sum(r)) / np.sum(np.abs(r) ** 2))  # least squares in rel. error
+        err[sel] = np.abs(k * r - 1.0)
+    return float(np.sqrt(np.mean(err ** 2)))
+
+
+def _fit_one(w, p, n, r, delay: bool, groups):
+    """One (order, relative degree): stable minimum-phase model and delay; shape error."""
+    tau = 0.0
+    best = None
+    for _ in range(6 if delay else 1):
+        zeros, poles = _sk(w, p * np.exp(1j * w * tau), n, r)
+        P = _model(_left(zeros), _left(poles), w, p * np.exp(1j * w * tau))
+        rms = _shape_rms(P, w, p, tau, groups)
+        if best is None or rms < best[2]:
+            best = (P, tau, rms)
+        if not delay:
+            break
+        # the phase a minimum-phase model cannot give is the delay's: -w tau
+        excess = np.unwrap(np.angle(p / freqresp(P, w)))
+        new = max(0.0, -float(np.sum(w * excess) / np.sum(w ** 2)))
+        if abs(new - tau) <= 1e-3 * max(new, 1e-12):
+            break
+        tau = new
+    return best
+
+
+def nominal(data, *, order: int | None = None, rel_degree: int | None = None,
+            band_hz=None, tolerance: float = FIT_TOLERANCE, max_order: int = MAX_ORDER,
+            delay: bool = True) -> NominalFit:
+    """A stable, minimum-phase nominal model ``P_n`` of measured responses.
+
+    Parameters
+    ----------
+    data : Measurement, control.FrequencyResponseData, or a list of them
+        Every point of every response is fitted together.
+    order : int, optional
+        The number of poles; default: the lowest (up to ``max_order``) whose rms relative
+        error in the band is within ``tolerance``.
+    rel_degree : int, optional
+        Poles minus zeros; default: the one of least error at that order.
+    band_hz : (float, float), optional
+        The band to fit; default :func:`trusted_band_hz` (to a third of the first resonance).
+    tolerance : float
+        The rms relative error that "explains the data" (default :data:`FIT_TOLERANCE`),
+        each sweep with its own gain factor (:attr:`NominalFit.shape_rms`).
+    delay : bool
+        Fit a pure delay beside the rational model (reported, not in ``P``).
+
+    Returns
+    -------
+    NominalFit
+
+    Raises
+    ------
+    ProblemError
+        Bad arguments, a band with fewer than four points, or (without ``order``) no model
+        up to ``max_order`` that explains the band within ``tolerance``.
+    """
+    ms = as_measurements(data)
+    w_all, p_all, g_all = _stack(ms)
+    if band_hz is None:
+        band_hz = trusted_band_hz(ms)
+    lo, hi = (float(b) for b in band_hz)
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+        raise ProblemError(f"band_hz must be two increasing positive frequencies, got "
+                           f"{band_hz!r}")
+    sel = (w_all >= 2 * np.pi * lo) & (w_all <= 2 * np.pi * hi)
+    if sel.sum() < 4:
+        raise ProblemError(f"{int(sel.sum())} measured points in {lo:.4g}-{hi:.4g} Hz: a "
+                           "model needs at least 4; widen --band-hz")
+    for name, v, top in (("order", order, max_order), ("rel_degree", rel_degree, max_order)):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer))
+                              or not 1 <= v <= top):
+            raise ProblemError(f"{name} must be an integer from 1 to {top}, got {v!r}")
+    if order is not None and rel_degree is not None and rel_degree > order:
+        raise ProblemError(f"rel_degree {rel_degree} exceeds order {order}")
+    if not (isinstance(tolerance, (int, float)) and 0 < tolerance < 1):
+        raise ProblemError(f"tolerance must be in (0, 1), got {tolerance!r}")
+    w, p, groups = w_all[sel], p_all[sel], g_all[sel]
+    orders = [int(order)] if order is not None else list(range(1, max_order + 1))
+    # rational models first, at every order; a delay only where none explains the band (a
+    # delay and a low order otherwise trade for a pole: the order that is there is kept)
+    found, tried = None, []
+    for with_delay in ((False, True) if delay else (False,)):
+        for n in orders:
+            rs = [int(rel_degree)] if rel_degree is not None else list(range(1, n + 1))
+            fits = {r: _fit_one(w, p, n, r, with_delay, groups) for r in rs if r <= n}
+            if not fits:
+                continue
+            least = min(f[2] for f in fits.values())
+            # of the relative degrees that fit about as well, the highest: physical plants
+            # roll off, and the noise decides between the others
+            r = max(r for r, f in fits.items() if f[2] <= max(1.25 * least, least + 1e-12)
+                    and (f[2] <= tolerance or f[2] == least))
+            P, tau, rms = fits[r]
+            tried.append((n, rms))
+            if found is None or rms < found[2]:
+                found = (P, tau, rms, n, r)
+            if rms <= tolerance:
+                found = (P, tau, rms, n, r)
+                break
+        if found[2] <= tolerance:
+            break
+    P, tau, rms, n, r = found
+    explained = rms <= tolerance
+    if not explained and order is None:
+        best = min(tried, key=lambda t: t[1])
+        raise ProblemError(f"no model of up to {max_order} poles explains the data in "
+                           f"{lo:.4g}-{hi:.4g} Hz within {tolerance:.0%} rms (best: "
+                           f"{best[1]:.1%} with {best[0]}); narrow --band-hz or give --order")
+    errors = [_band_error(P, w_all, p_all, tau, lo, hi)]
+    if hi < w_all[-1] / (2 * np.pi):
+        errors.append(_band_error(P, w_all, p_all, tau, hi, w_all[-1] / (2 * np.pi),
+                                  closed_lo=False))
+    return NominalFit(P=P, order=n, rel_degree=r, band_hz=(lo, hi), delay_s=tau,
+                      errors=errors, tolerance=float(tolerance), shape_rms=rms,
+                      explained=explained)
+
+
+def _band_error(P, w, p, tau, lo, hi, closed_lo: bool = True) -> dict:
+    f = w / (2 * np.pi)
+    sel = ((f >= lo) if closed_lo else (f > lo)) & (f <= hi)
+    e = _rel_error(P, w[sel], p[sel], tau)
+    return {"band_hz": (float(lo), float(hi)), "points": int(sel.sum()),
+            "rms": float(np.sqrt(np.mean(e ** 2))), "max": float(e.max())}
+
+
+@dataclass(frozen=True)
+class Cover:
+    """A weight covering the relative model errors.
+
+    Attributes
+    ----------
+    W : control.TransferFunction
+        Stable and minimum phase, ``|W(j w)| >= |Delta_i(j w)|`` at every point.
+    order : int
+        Its number of poles (a lower order is returned when it is as tight).
+    tightness : float
+        ``max |W| / envelope`` over the points, the envelope the local maximum of
+        ``|Delta|`` over +-1/6 decade: 1 is a weight on the envelope itself.
+    margin : dict
+        Per source, ``min |W| / |Delta_i|`` over its points (each >= 1: the covering
+        checked point by point).
+    """
+
+    W: ct.TransferFunction
+    order: int
+    tightness: float
+    margin: dict = field(default_factory=dict)
+
+
+def _envelope(w, mag) -> np.ndarray:
+    lw = np.log10(w)
+    return np.array([mag[np.abs(lw - x) <= ENVELOPE_DECADES].max() for x in lw])
+
+
+def _spectral_factor(c, k) -> np.ndarray:
+    """Left-half-plane roots of ``sum_j c_j x^j`` with ``x = -s^2`` (scaled s)."""
+    poly = np.zeros(2 * k + 1)
+    for j, cj in enumerate(c):
+        poly[2 * k - 2 * j] += cj * (-1) ** j
+    poly = np.trim_zeros(poly, "f")
+    if poly.size <= 1:
+        return np.zeros(0, complex)
+    r = np.roots(poly)
+    # the roots come in pairs (r, -r); the left one of each (the most negative half)
+    return r[np.argsort(r.real)[:r.size // 2]]
+
+
+def _cover_lp(w, d, env, k, t, ext_decades):
+    """One bisection step of the cover: a weight within ``t`` of the envelope, or None.
+
+    Is there ``|W|^2 = A/B`` (degree k in x = (w/w0)^2) with ``d^2 <= A/B <= t env^2`` at
+    the points, ``A, B > 0`` on a grid ``ext_decades`` beyond them, ``A/B`` outside the
+    data at least the nearest envelope value (the error there is unknown), and the end
+    coefficients of ``A`` and ``B`` non-negative (positive at 0 and at infinity)? Returns
+    ``(a, b, w0)`` or None.
+
+    An LP solved by HiGHS (simplex): Clarabel's interior point reports these
+    ill-conditioned feasibility problems (x spans ten decades) infeasible at random above
+    order 2, which makes a higher order look worse; the simplex decides them.
+    """
+    from scipy.optimize import linprog
+
+    w0 = float(np.exp(np.mean(np.log(w))))
+    wg = np.logspace(np.log10(w[0]) - ext_decades, np.log10(w[-1]) + ext_decades, 400)
+    envg = np.exp(np.interp(np.log(wg), np.log(w), np.log(env)))
+
+    def basis(x):  # x^j / (1 + x)^k: the Bernstein form, bounded rows
+        return np.stack([x ** j for j in range(k + 1)], 1) / ((1 + x) ** k)[:, None]
+
+    vs, vg = basis((w / w0) ** 2), basis((wg / w0) ** 2)
+    zero = np.zeros_like(vg)
+    out = (wg > w[-1]) | (wg < w[0])
+    near = np.where(wg > w[-1], env[-1], env[0])[out]
+    rows = [np.hstack([-vs, (d ** 2)[:, None] * vs]) / (env ** 2)[:, None],   # A >= d^2 B
+            np.hstack([vs, -t * (env ** 2)[:, None] * vs]) / (t * env ** 2)[:, None],  # tight
+            np.hstack([-vg, zero]) / (envg ** 2)[:, None], np.hstack([zero, -vg]),  # > 0
+            np.hstack([-vg[out], (near ** 2)[:, None] * vg[out]]) / (near ** 2)[:, None]]
+    a_ub = np.vstack(rows)
+    b_ub = np.zeros(a_ub.shape[0])
+    # A and B positive with room (1e-6 of their scale): a root of B touching the axis
+    # would give W a pole on it
+    b_ub[2 * w.size:2 * w.size + 2 * wg.size] = -1e-6
+    a_eq = np.concatenate([np.zeros(k + 1), np.ones(k + 1)])[None]
+    free = (None, None)
+    bounds = [(0, None)] + [free] * (k - 1) + [(0, None)]
+    res = linprog(np.zeros(2 * k + 2), A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=[1.0],
+                  bounds=bounds + bounds, method="highs")
+    return (res.x[:k + 1], res.x[k + 1:], w0) if res.status == 0 else None
+
+
+def _realise(a, b, k, w0, w, d):
+    """The spectral factor of ``A/B``, its gain set so that it covers ``d`` at every point."""
+    z, p = _spectral_factor(a, k) * w0, _spectral_factor(b, k) * w0
+    if p.size == 0 or np.any(p.real >= -1e-6 * w0) or np.any(z.real >= -1e-6 * w0):
+        return None  # not stable and minimum phase with room: not a weight
+    W = ct.tf(np.real(np.poly(z)) if z.size else np.ones(1), np.real(np.poly(p)))
+    mag = np.abs(freqresp(W, w))
+    if not np.all(np.isfinite(mag)) or np.any(mag <= 0):
+        return None
+    return W * float(np.max(d / mag) * (1.0 + 1e-9))
+
+
+def cover(data, P_n, order: int = 2, *, plants=(), ext_decades: float = 2.0) -> Cover:
+    """A stable, minimum-phase ``W_MD`` with ``|W_MD| >= |P_i / P_n - 1|`` at every point.
+
+    Parameters
+    ----------
+    data : Measurement, control.FrequencyResponseData, or a list of them
+        The measured responses ``P_i``.
+    P_n : LTI system
+        The nominal model (:func:`nominal`).
+    order : int
+        The weight's order, 1 to :data:`MAX_ORDER`; a lower order is returned where it is
+        as tight (the spectral factor of a high order loses accuracy).
+    plants : sequence of LTI systems
+        Further plants whose ``|Delta|`` the weight must cover, on a 200-point grid over
+        the measured band.
+    ext_decades : float
+        Decades beyond the data where ``A, B > 0`` is imposed; outside the data the weight
+        stays at least at the nearest envelope value (the error there is unknown).
+
+    Returns
+    -------
+    Cover
+        Tightness and the covering margin of each source, checked on the realised weight.
+
+    Raises
+    ------
+    ProblemError
+        A bad order, or no order up to ``order`` gives a covering weight.
+    """
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or \
+            not 1 <= order <= MAX_ORDER:
+        raise ProblemError(f"the cover's order must be an integer from 1 to {MAX_ORDER}, "
+                           f"got {order!r}")
+    ms = as_measurements(data)
+    sources = {m.name: (m.omega_rad_s, np.abs(m.response / freqresp(P_n, m.omega_rad_s) - 1))
+               for m in ms}
+    w_lo = min(m.omega_rad_s[0] for m in ms)
+    w_hi = max(m.omega_rad_s[-1] for m in ms)
+    grid = np.logspace(np.log10(w_lo), np.log10(w_hi), 200)
+    for i, P in enumerate(plants):
+        sources[f"plant{i}"] = (grid, np.abs(freqresp(P, grid) / freqresp(P_n, grid) - 1))
+    w = np.concatenate([v[0] for v in sources.values()])
+    d = np.concatenate([v[1] for v in sources.values()])
+    idx = np.argsort(w, kind="stable")
+    w, d = w[idx], np.maximum(d[idx], 1e-12)
+    env = _envelope(w, d)
+    best = None
+    # a constant weight at the largest error is within this of the envelope: the bisection's
+    # upper end, feasible at every order
+    top = 1.01 * float(np.max(d) / np.min(env)) ** 2
+    for k in range(1, int(order) + 1):
+        lo, hi = 1.0, top
+        if _cover_lp(w, d, env, k, hi, ext_decades) is None:
+            continue
+        while hi / lo > 1.01:
+            mid = float(np.sqrt(lo * hi))
+            sol = _cover_lp(w, d, env, k, mid, ext_decades)
+            if sol is None:
+                lo = mid
+                continue
+            W = _realise(*sol[:2], k, sol[2], w, d)
+            if W is None:  # feasible on the grid, not a weight off it: not reached
+                lo = mid
+                continue
+            hi = mid
+            tight = float(np.max(np.abs(freqresp(W, w)) / env))
+            if best is None or tight < best[1] * (1 - 1e-3):
+                best = (W, tight, k)
+    if best is None:
+        raise ProblemError(f"no weight of order up to {order} covers the model errors")
+    W, tight, k = best
+    margin = {name: float(np.min(np.abs(freqresp(W, ww)) / np.maximum(dd, 1e-12)))
+              for name, (ww, dd) in sources.items()}
+    return Cover(W=W, order=k, tightness=tight, margin=margin)
+
+
+def _crossing(sys, w_lo, w_hi, level=1.0) -> float | None:
+    """The lowest frequency in [w_lo, w_hi] where |sys| crosses ``level`` (rad/s)."""
+    from scipy.optimize import brentq
+
+    w = np.logspace(np.log10(w_lo), np.log10(w_hi), 2000)
+    mag = np.abs(freqresp(sys, w)) - level
+    idx = np.nonzero(np.diff(np.sign(mag)))[0]
+    if not idx.size:
+        return None
+    i = int(idx[0])
+    gap = lambda lw: float(np.abs(freqresp(sys, np.array([np.exp(lw)]))[0]) - level)  # noqa
+    return float(np.exp(brentq(gap, np.log(w[i]), np.log(w[i + 1]), xtol=1e-13)))
+
+
+def suggest_weights(P_n, W_MD, *, controller=None, band_hz=None, rejection_db: float = 40.0,
+                    w_pd_inf: float = 0.5) -> dict:
+    """``W_PD`` for eq. (35) from the loop's bandwidth; ``W_MD`` as given (the cover).
+
+    ``W_PD = w_inf (s + M w_1 / w_inf) / (s + w_1)``: ``M`` (``rejection_db``) below ``w_1``,
+    ``w_inf`` (< 1, as every strictly proper Q needs) above; its magnitude crosses 1 near
+    ``M w_1``, the DOB bandwidth asked for: the crossover of ``P_n C`` with a controller,
+    else the top of the trusted band, and in either case at most a third of the frequency
+    where ``|W_MD|`` reaches 1 (there Q must already be small).
+
+    Returns
+    -------
+    dict
+        ``{"W_PD", "W_MD", "bandwidth_rad_s", "why"}``.
+    """
+    if not 0 < w_pd_inf < 1:
+        raise ProblemError(f"w_pd_inf must be in (0, 1), got {w_pd_inf!r}")
+    if not 0 < rejection_db <= 120:
+        raise ProblemError(f"rejection_db must be in (0, 120], got {rejection_db!r}")
+    M = 10 ** (rejection_db / 20)
+    lo_hz, hi_hz = band_hz if band_hz is not None else (0.1, 1e3)
+    span = (2 * np.pi * lo_hz / 100, 2 * np.pi * hi_hz * 100)
+    if controller is not None:
+        wc = _crossing(ct.tf(P_n) * ct.tf(controller), *span)
+        if wc is None:
+            raise ProblemError("|P_n C| does not cross 1 near the measured band: no crossover "
+                               "to take the DOB bandwidth from")
+        why = f"the crossover of P_n C, {wc / (2 * np.pi):.3g} Hz"
+    else:
+        wc = 2 * np.pi * hi_hz
+        why = f"the top of the trusted band, {hi_hz:.3g} Hz"
+    wd = _crossing(W_MD, *span)
+    if wd is not None and wc > wd / 3:
+        wc = wd / 3
+        why += f", lowered to a third of where |W_MD| reaches 1 ({wd / (2 * np.pi):.3g} Hz)"
+    w1 = wc / M
+    W_PD = ct.tf([w_pd_inf, M * w1], [1.0, w1])
+    return {"W_PD": W_PD, "W_MD": W_MD, "bandwidth_rad_s": float(wc),
+            "why": f"W_PD: {rejection_db:g} dB of rejection asked below {w1 / (2 * np.pi):.3g} "
+                   f"Hz, |W_PD| = 1 near {wc / (2 * np.pi):.3g} Hz ({why}); "
+                   f"|W_PD(inf)| = {w_pd_inf:g}"}

@@ -1,0 +1,279 @@
+"""``qdesign init AXIS.toml --from SWEEP.csv``: a problem file fitted to measured sweeps.
+
+The path from a measured frequency response to a problem that designs: the sweeps are read
+as measurements (:mod:`qdesign.measurement`), ``P_n`` is fitted in the band a low-order
+model is trusted in (:func:`qdesign.fit.nominal`), ``W_MD`` covers every sweep's relative
+error (:func:`qdesign.fit.cover`), ``W_PD`` follows the loop's bandwidth
+(:func:`qdesign.fit.suggest_weights`), and the sweeps become ``[[measurements]]``, so every
+design holds ``|Delta_i Q| <= 1`` at their points. The file says in its comments how well the
+fit explains the data, band by band, and how the weight covers each sweep.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import control as ct
+import numpy as np
+
+from .errors import ProblemError
+from .fit import cover, nominal, suggest_weights
+from .io import check_output_file, publish, write_text
+from .measurement import Measurement, parse_measurement
+from .plots import plot_measured
+from .problem import RESERVED_NAMES, Problem, problem_from_toml_text
+from .settings import nice_sample_time
+
+__all__ = ["SweepFit", "fit_sweeps", "write_fitted", "problem_text", "parse_controller"]
+
+
+@dataclass(frozen=True)
+class SweepFit:
+    """What ``init --from`` fitted: the sweeps, the models and the file text."""
+
+    measurements: list
+    nominal: object
+    cover: object
+    weights: dict
+    controller: object
+    text: str
+    problem: Problem
+
+
+def parse_controller(text: str) -> ct.TransferFunction:
+    """``"NUM/DEN"``, each a comma-separated list of coefficients in descending powers of s.
+
+    >>> parse_controller("0.001,0.05/0.02,0")
+    TransferFunction(array([0.001, 0.05 ]), array([0.02, 0.  ]))
+    """
+    parts = str(text).split("/")
+    if len(parts) != 2:
+        raise ProblemError(f"--controller {text!r}: give NUM/DEN, each a comma-separated list "
+                           "of coefficients in descending powers of s (e.g. 0.001,0.05/0.02,0)")
+    coeffs = []
+    for what, part in zip(("numerator", "denominator"), parts):
+        try:
+            c = [float(x) for x in part.split(",")]
+        except ValueError:
+            raise ProblemError(f"--controller {text!r}: its {what} is not a list of numbers"
+                               ) from None
+        if not c or not all(np.isfinite(c)) or not any(c):
+            raise ProblemError(f"--controller {text!r}: its {what} must be finite and not "
+                               "all zero")
+        coeffs.append(c)
+    return ct.tf(*coeffs)
+
+
+def _names(paths) -> list[str]:
+    """Measurement names from the files' stems: word characters, unique, not reserved."""
+    out = []
+    for p in paths:
+        base = re.sub(r"[^A-Za-z0-9_-]", "_", Path(p).stem) or "sweep"
+        if base in RESERVED_NAMES:
+            base = f"sweep_{base}"
+        name, i = base, 2
+        while name in out:
+            name, i = f"{base}_{i}", i + 1
+        out.append(name)
+    return out
+
+
+def _coeffs(values) -> str:
+    """A TOML array of floats that reads back exactly (repr is the shortest round trip)."""
+    return "[" + ", ".join(repr(float(v)) for v in values) + "]"
+
+
+def _tf_table(sys) -> tuple[str, str]:
+    tf = ct.tf(sys)
+    return _coeffs(np.atleast_1d(np.squeeze(tf.num[0][0]))), \
+        _coeffs(np.atleast_1d(np.squeeze(tf.den[0][0])))
+
+
+def _hz_list(roots) -> str:
+    f = sorted({float(f"{abs(r) / (2 * np.pi):.4g}") for r in np.atleast_1d(roots)})
+    return ", ".join(f"{x:g}" for x in f) or "none"
+
+
+def problem_text(name, fit, cov, weights, measurement_files, *, controller=None,
+                 dt_s=None, dt_derived: bool = False, delay_steps=None) -> str:
+    """The commented TOML text of the fitted problem."""
+    pn, pd = _tf_table(fit.P)
+    wn, wd = _tf_table(weights["W_MD"])
+    qn, qd = _tf_table(weights["W_PD"])
+    lo, hi = fit.band_hz
+    lines = [
+        "# A qdesign problem file fitted to measured sweeps by `qdesign init --from`.",
+        "# Transfer functions: `num` and `den`, coefficients in descending powers of s.",
+        "#",
+        f"#   qdesign design {name}.toml                 # a Q filter, certified",
+        f"#   qdesign compare {name}.toml --out out      # every route; measured.png shows the "
+        "data",
+        f"name = {name!r}".replace("'", '"'),
+        f'description = "fitted to {len(measurement_files)} measured sweep(s) by qdesign init"',
+        "",
+        f"# P_n: {fit.order} pole(s), relative degree {fit.rel_degree}, stable and minimum "
+        "phase (Sanathanan-Koerner",
+        f"# fit in {lo:.4g}-{hi:.4g} Hz, the band below a third of the first resonance unless "
+        "--band-hz).",
+        f"# poles at {_hz_list(ct.poles(fit.P))} Hz; "
+        + (f"zeros at {_hz_list(ct.zeros(fit.P))} Hz." if fit.order > fit.rel_degree
+           else "no zeros."),
+        "# relative error |P_n e^(-j w delay) / P_meas - 1| per band (stated tolerance "
+        f"{fit.tolerance:.0%} rms):",
+    ]
+    for e in fit.errors:
+        b0, b1 = e["band_hz"]
+        lines.append(f"#   {b0:9.4g} - {b1:<9.4g} Hz: rms {e['rms']:.2%}, max {e['max']:.2%} "
+                     f"({e['points']} points)")
+    if fit.delay_s > 0:
+        lines.append(f"# a pure delay of {fit.delay_s * 1e3:.4g} ms is fitted beside P_n (not "
+                     "in it: |Delta| and W_MD hold it).")
+    lines += ["[plant]", f"num = {pn}", f"den = {pd}", ""]
+    if controller is not None:
+        cn, cd = _tf_table(controller)
+        lines += ["[controller]       # as given by --controller", 'name = "C"',
+                  f"num = {cn}", f"den = {cd}", ""]
+    lines += [
+        f"# {weights['why']}.",
+        "[weights.W_PD]",
+        f"num = {qn}", f"den = {qd}", "",
+        f"# W_MD: order {cov.order}, stable and minimum phase; |W_MD| >= |P_meas / P_n - 1| "
+        "at every measured",
+        "# point (smallest |W_MD| / |Delta| per sweep: "
+        + ", ".join(f"{k} {v:.6f}" for k, v in cov.margin.items())
+        + f"), within {cov.tightness:.3g}x of",
+        "# the errors' local envelope (+-1/6 decade); above the data it stays at least at the "
+        "last value.",
+        "[weights.W_MD]",
+        f"num = {wn}", f"den = {wd}", "",
+        "[loop]             # the digital loop Q runs in (every key optional)",
+    ]
+    if dt_s is not None and dt_derived:
+        lines.append(f"dt_s = {dt_s!r}" + " " * max(1, 31 - len(f"dt_s = {dt_s!r}"))
+                     + "# 4x the sweeps' last frequency or 20x P_n's fastest corner: "
+                     "set your loop's (init --dt-s)")
+    elif dt_s is not None:
+        lines.append(f"dt_s = {dt_s!r}" + " " * max(1, 31 - len(f"dt_s = {dt_s!r}"))
+                     + "# the loop's sample time, as given")
+    lines.append("# computation_delay_samples = 1  # measurement to command (default 0)")
+    if fit.delay_s > 0:
+        steps = "" if delay_steps is None else f" = {delay_steps} samples at dt_s"
+        lines.append(f"# extra_delay_samples = ...     # the fitted delay is "
+                     f"{fit.delay_s * 1e3:.4g} ms{steps}; if it is the loop's own (not the "
+                     "plant's), set it here")
+    lines.append("")
+    for (mname, path) in measurement_files:
+        lines += ["[[measurements]]   # |Delta Q| <= 1 at its points, Delta = P_meas / P_n - 1",
+                  f'name = "{mname}"', f"file = {str(path)!r}".replace("'", '"'), ""]
+    return "\n".join(lines)
+
+
+def fit_sweeps(out_path, sweeps, *, order=None, rel_degree=None, band_hz=None,
+               cover_order: int = 2, controller=None, dt_s=None) -> SweepFit:
+    """Fit the models of ``init --from`` and build the problem text (nothing written).
+
+    Parameters
+    ----------
+    out_path : path
+        The problem file to be written (measurement paths are made relative to it).
+    sweeps : list of paths
+        CSV files (``freq_hz,re,im`` or ``freq_hz,mag_db,phase_deg``).
+    order, rel_degree, band_hz
+        For :func:`qdesign.fit.nominal`.
+    cover_order : int
+        The order of ``W_MD`` (:func:`qdesign.fit.cover`).
+    controller : str or LTI, optional
+        ``"NUM/DEN"`` (:func:`parse_controller`) or a system: ``W_PD`` then follows its
+        crossover, and the file holds it.
+    dt_s : float, optional
+        The loop's sample time, written to ``[loop]``.
+
+    Raises
+    ------
+    ProblemError
+        A bad sweep, a fit that explains nothing, or a file that does not load.
+    """
+    out_path = Path(out_path)
+    if out_path.suffix != ".toml":
+        raise ProblemError(f"{out_path}: a problem file ends in .toml")
+    paths = [Path(p) for p in sweeps]
+    if not paths:
+        raise ProblemError("no sweep given (--from SWEEP.csv)")
+    for p in paths:
+        if not p.is_file():
+            raise ProblemError(f"sweep {p} does not exist or is not a file")
+    names = _names(paths)
+    ms: list[Measurement] = [parse_measurement({"name": n, "file": str(p.resolve())}, i, None)
+                             for i, (n, p) in enumerate(zip(names, paths))]
+    if isinstance(controller, str):
+        controller = parse_controller(controller)
+    fit = nominal(ms, order=order, rel_degree=rel_degree, band_hz=band_hz)
+    cov = cover(ms, fit.P, cover_order)
+    weights = suggest_weights(fit.P, cov.W, controller=controller, band_hz=fit.band_hz)
+    base = out_path.resolve().parent
+    files = [(n, Path(os.path.relpath(p.resolve(), base)).as_posix())
+             for n, p in zip(names, paths)]
+    def build(dt, derived):
+        steps = None if dt is None or fit.delay_s <= 0 else round(fit.delay_s / dt, 2)
+        text = problem_text(out_path.stem, fit, cov, weights, files, controller=controller,
+                            dt_s=dt, dt_derived=derived, delay_steps=steps)
+        try:
+            return text, problem_from_toml_text(text, name=out_path.stem,
+                                                source=str(out_path), base_dir=base)
+        except ProblemError as exc:  # a fit the loader refuses is ours to report
+            raise ProblemError(f"the fitted problem does not load: {exc}") from None
+
+    derived = dt_s is None
+    if derived:  # the loop runs sampled, and the sweeps were taken in it: its Nyquist lies
+        # above their last point; the problem's own default (Problem.dt_s) if faster
+        f_top = max(float(m.freq_hz[-1]) for m in ms)
+        dt_s = min(build(None, True)[1].dt_s, nice_sample_time(f_top / 5.0))
+    text, problem = build(dt_s, derived)
+    return SweepFit(measurements=ms, nominal=fit, cover=cov, weights=weights,
+                    controller=controller, text=text, problem=problem)
+
+
+def write_fitted(path, sweeps, *, force: bool = False, **fit_options) -> list[str]:
+    """Fit, then write the problem file and ``<stem>_measured.png`` beside it, as one set.
+
+    Nothing is written when a check or the fit fails; the TOML is moved in last
+    (:func:`qdesign.io.publish`). Returns the lines ``init`` prints: the fit's summary and
+    what was written.
+
+    Raises
+    ------
+    ProblemError
+        An existing file (without ``force``), an output that is one of the sweeps, or what
+        :func:`fit_sweeps` raises.
+    """
+    path = Path(path)
+    if path.suffix != ".toml":
+        raise ProblemError(f"{path}: a problem file ends in .toml")
+    if path.exists() and not force:
+        raise ProblemError(f"{path} exists; pass --force to overwrite it")
+    check_output_file(path, "init")
+    figure = path.with_name(f"{path.stem}_measured.png")
+    for p in sweeps:
+        if Path(p).exists() and Path(p).resolve() in (path.resolve(), figure.resolve()):
+            raise ProblemError(f"{p} is a sweep init reads; write the problem elsewhere")
+    res = fit_sweeps(path, sweeps, **fit_options)
+
+    def write_all(tmp):
+        fig = plot_measured(res.problem, tmp, name=figure.name, band_hz=res.nominal.band_hz)
+        return [fig, write_text(Path(tmp) / path.name, res.text)]
+
+    written = publish(path.parent if str(path.parent) else Path("."), write_all,
+                      last=path.name)
+    fit, cov = res.nominal, res.cover
+    err = fit.errors[0]
+    lines = [f"P_n: {fit.order} pole(s), relative degree {fit.rel_degree}, fitted in "
+             f"{fit.band_hz[0]:.4g}-{fit.band_hz[1]:.4g} Hz: rms error {err['rms']:.2%}, max "
+             f"{err['max']:.2%}" + (f"; delay {fit.delay_s * 1e3:.4g} ms beside it"
+                                    if fit.delay_s > 0 else ""),
+             f"W_MD: order {cov.order}, covers every measured point (smallest |W_MD|/|Delta| "
+             f"{min(cov.margin.values()):.6f}), within {cov.tightness:.3g}x of the errors' "
+             "envelope"]
+    return lines + [f"wrote {p}" for p in sorted(written, key=lambda q: q.suffix != ".png")]

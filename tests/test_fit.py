@@ -1,0 +1,240 @@
+"""From a sweep to a problem file (issue #18): P_n and W_MD fitted to noisy sweeps of known
+models, checked against the truth; ``qdesign init --from`` and the file it writes."""
+
+import json
+
+import control as ct
+import numpy as np
+import pytest
+
+import qdesign as qd
+from qdesign import fit
+from qdesign.cli import main
+from qdesign.errors import ProblemError
+from qdesign.measurement import from_frd
+
+NOISE = 0.01  # complex Gaussian noise, relative, per point (1% in each of re and im)
+
+
+def _rigid(s):
+    return 50.0 / ((0.02 * s + 1) * (0.002 * s + 1))
+
+
+def _two_mass(s, k=1.0):
+    # the rigid body times a resonance at 1500 rad/s (239 Hz), zeta 0.05
+    wr = 1500.0
+    return k * _rigid(s) * wr ** 2 / (s ** 2 + 2 * 0.05 * wr * s + wr ** 2)
+
+
+def _rd3(s):
+    return 20.0 / ((s / 30 + 1) * (s / 200 + 1) * (s / 900 + 1))
+
+
+def _delayed(s):
+    return _rigid(s) * np.exp(-s * 1e-3)
+
+
+TRUTHS = {"two_mass": _two_mass, "rd3": _rd3, "delay": _delayed}
+
+
+def sweep(truth, *, seed=0, f_lo=0.5, f_hi=800.0, n=80, noise=NOISE, k=1.0):
+    """A noisy sweep of a known model: ``(freq_hz, measured, true)``."""
+    rng = np.random.default_rng(seed)
+    f = np.logspace(np.log10(f_lo), np.log10(f_hi), n)
+    s = 2j * np.pi * f
+    true = truth(s) * k
+    meas = true * (1 + noise * (rng.standard_normal(n) + 1j * rng.standard_normal(n)))
+    return f, meas, true
+
+
+def write_sweep(path, f, p):
+    rows = [f"{float(a)!r},{float(b.real)!r},{float(b.imag)!r}\n" for a, b in zip(f, p)]
+    path.write_text("freq_hz,re,im\n" + "".join(rows))
+    return path
+
+
+def _stable_minimum_phase(sys):
+    return (np.all(np.real(ct.poles(sys)) < 0)
+            and np.all(np.real(np.atleast_1d(ct.zeros(sys))) < 0))
+
+
+@pytest.mark.parametrize("name", sorted(TRUTHS))
+def test_nominal_fit_against_the_truth(name):
+    f, meas, true = sweep(TRUTHS[name], seed=1)
+    m = from_frd(name, ct.frd(meas, 2 * np.pi * f))
+    res = fit.nominal(m)
+    assert res.explained and _stable_minimum_phase(res.P)
+    lo, hi = res.band_hz
+    band = (f >= lo) & (f <= hi)
+    w = 2 * np.pi * f[band]
+    # against the noiseless truth (with the fitted delay): within the stated tolerance
+    err = np.abs(qd.lti.freqresp(res.P, w) * np.exp(-1j * w * res.delay_s) / true[band] - 1)
+    assert np.sqrt(np.mean(err ** 2)) <= res.tolerance, name
+    assert err.max() <= 2 * res.tolerance, name
+    if name == "two_mass":  # the trusted band stops at least a third below the 239 Hz
+        # resonance (a third of the dip where |P| turns up into it, 163 Hz)
+        assert 1500 / (2 * np.pi) / 6 <= hi <= 1500 / (2 * np.pi) / 3
+        assert res.delay_s == 0.0 and (res.order, res.rel_degree) == (2, 2)
+    if name == "rd3":
+        assert (res.order, res.rel_degree) == (3, 3) and res.delay_s == 0.0
+    if name == "delay":  # 1 ms (make_sweeps' truth)
+        np.testing.assert_allclose(res.delay_s, 1e-3, rtol=0.05, atol=0)
+        assert res.rel_degree == 2
+
+
+@pytest.mark.parametrize("name", sorted(TRUTHS))
+@pytest.mark.parametrize("order", [1, 2, 4])
+def test_cover_holds_at_every_point(name, order):
+    sweeps = [sweep(TRUTHS[name], seed=s, k=k) for s, k in ((2, 1.1), (3, 0.95))]
+    ms = [from_frd(f"s{i}", ct.frd(p, 2 * np.pi * f)) for i, (f, p, _) in enumerate(sweeps)]
+    P_n = fit.nominal(ms).P
+    cov = fit.cover(ms, P_n, order)
+    assert cov.order <= order and _stable_minimum_phase(cov.W)
+    for m in ms:  # recomputed here, not read from the cover
+        delta = np.abs(m.response / qd.lti.freqresp(P_n, m.omega_rad_s) - 1)
+        ratio = np.abs(qd.lti.freqresp(cov.W, m.omega_rad_s)) / delta
+        assert ratio.min() >= 1.0 - 1e-12, (name, m.name)
+        np.testing.assert_allclose(cov.margin[m.name], ratio.min(), rtol=1e-9, atol=0)
+    assert 1.0 <= cov.tightness < 20.0
+
+
+def test_a_higher_order_cover_is_never_looser():
+    f, meas, _ = sweep(_two_mass, seed=4)
+    m = from_frd("m", ct.frd(meas, 2 * np.pi * f))
+    P_n = fit.nominal(m).P
+    t = [fit.cover(m, P_n, k).tightness for k in (1, 2, 3, 4)]
+    assert all(b <= a * (1 + 1e-9) for a, b in zip(t, t[1:])), t
+    assert t[1] < 0.5 * t[0]  # a resonance needs the complex pair of order 2
+
+
+def test_cover_includes_extra_plants():
+    f, meas, _ = sweep(_rigid, seed=5)
+    m = from_frd("m", ct.frd(meas, 2 * np.pi * f))
+    P_n = fit.nominal(m).P
+    hot = ct.tf([40.0], [5e-5, 0.025, 1.0])
+    cov = fit.cover(m, P_n, 2, plants=[hot])
+    grid = np.logspace(np.log10(2 * np.pi * f[0]), np.log10(2 * np.pi * f[-1]), 200)
+    delta = np.abs(qd.lti.freqresp(hot, grid) / qd.lti.freqresp(P_n, grid) - 1)
+    assert np.min(np.abs(qd.lti.freqresp(cov.W, grid)) / delta) >= 1.0 - 1e-12
+
+
+def test_suggest_weights_follows_the_crossover():
+    P_n = ct.tf([50.0], [4e-5, 0.022, 1.0])
+    C = ct.tf([0.001, 0.05], [0.02, 0.0])  # crossover about 125 rad/s (the template's)
+    W_MD = ct.tf([1 / 3000, 0.05], [1.0])  # reaches 1 at about 57000 rad/s
+    out = fit.suggest_weights(P_n, W_MD, controller=C, band_hz=(0.5, 800))
+    wc = ct.stability_margins(P_n * C)[4]  # python-control's gain crossover
+    np.testing.assert_allclose(out["bandwidth_rad_s"], wc, rtol=1e-6, atol=0)
+    W_PD = out["W_PD"]
+    np.testing.assert_allclose(abs(qd.lti.freqresp(W_PD, np.array([0.0]))[0]), 100.0,
+                               rtol=1e-12, atol=0)  # 40 dB of rejection asked
+    np.testing.assert_allclose(abs(qd.lti.freqresp(W_PD, np.array([1e9]))[0]), 0.5,
+                               rtol=1e-6, atol=0)
+    # |W_PD| crosses 1 near the bandwidth (within the first-order corner's factor 2)
+    assert 0.5 * wc < fit._crossing(W_PD, 1e-2, 1e6) < 2 * wc
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"order": 0}, "order must be an integer from 1 to 6"),
+    ({"order": 2, "rel_degree": 3}, "rel_degree 3 exceeds order 2"),
+    ({"band_hz": (100.0, 10.0)}, "two increasing positive frequencies"),
+    ({"band_hz": (700.0, 710.0)}, "a model needs at least 4"),
+    ({"tolerance": 2.0}, "tolerance must be in (0, 1)"),
+    ({"max_order": 1, "delay": False}, "no model of up to 1 poles explains the data"),
+])
+def test_nominal_refuses_bad_arguments(kwargs, message):
+    f, meas, _ = sweep(_rd3, seed=6)
+    m = from_frd("m", ct.frd(meas, 2 * np.pi * f))
+    with pytest.raises(ProblemError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        fit.nominal(m, **kwargs)
+
+
+def test_fit_refuses_what_is_not_data():
+    with pytest.raises(ProblemError, match="give a qdesign Measurement"):
+        fit.nominal([1, 2, 3])
+    with pytest.raises(ProblemError, match="order must be an integer from 1 to 6"):
+        fit.cover(from_frd("m", ct.frd(np.ones(10), np.logspace(0, 2, 10))),
+                  ct.tf([1], [1, 1]), 7)
+
+
+@pytest.fixture(scope="module")
+def initialised(tmp_path_factory):
+    """Two noisy sweeps of the two-mass drive, init --from both, with a PI controller."""
+    d = tmp_path_factory.mktemp("init")
+    paths = []
+    for seed, k, nm in ((7, 1.1, "cw.csv"), (8, 0.95, "ccw.csv")):
+        f, meas, _ = sweep(_two_mass, seed=seed, k=k)
+        paths.append(write_sweep(d / nm, f, meas))
+    axis = d / "axis.toml"
+    rc = main(["init", str(axis), "--from", str(paths[0]), "--from", str(paths[1]),
+               "--controller", "0.001,0.05/0.02,0", "--dt-s", "0.0005"])
+    assert rc == 0
+    return d, axis, paths
+
+
+def test_init_from_writes_a_problem_that_designs_compares_and_exports(initialised, capsys):
+    d, axis, paths = initialised
+    text = axis.read_text()
+    p = qd.load_problem(axis)
+    assert [m.name for m in p.measurements] == ["cw", "ccw"] and p.loop.dt_s == 0.0005
+    assert "rms" in text and "smallest |W_MD| / |Delta| per sweep" in text
+    # the covering holds in the file as written (coefficients read back exactly)
+    for m in p.measurements:
+        delta = np.abs(m.response / qd.lti.freqresp(p.plant, m.omega_rad_s) - 1)
+        assert np.min(np.abs(qd.lti.freqresp(p.W_MD, m.omega_rad_s)) / delta) >= 1 - 1e-12
+    assert (d / "axis_measured.png").stat().st_size > 0
+    assert main(["design", str(axis), "--json", str(d / "q.json")]) == 0
+    q = json.loads((d / "q.json").read_text())
+    assert q["status"] == "optimal" and all(q["constraints"][f"rs:{n}"] <= 1
+                                            for n in ("cw", "ccw"))
+    assert main(["compare", str(axis), "--out", str(d / "cmp"), "--mc-samples", "5",
+                 "--no-sim"]) == 0
+    assert (d / "cmp" / "measured.png").stat().st_size > 0
+    assert main(["export", str(d / "q.json"), "--out", str(d / "exp")]) == 0
+
+
+def test_measured_figure_data_is_the_problem_data(initialised):
+    from qdesign.plots import measured_data, q_bounds_data
+
+    _, axis, _ = initialised
+    p = qd.load_problem(axis)
+    data = measured_data(p)
+    for m in p.measurements:
+        f, delta = data["delta"][m.name]
+        np.testing.assert_allclose(f, m.freq_hz, rtol=0, atol=0)
+        np.testing.assert_allclose(
+            delta, np.abs(m.response / qd.lti.freqresp(p.plant, m.omega_rad_s) - 1),
+            rtol=1e-12, atol=0)
+    d = qd.design_socp(p, order=12)
+    sg = q_bounds_data(p, [d])["small_gain"]
+    for m in p.measurements:  # 1/|Delta| on the |Q| panel: the small-gain bound
+        np.testing.assert_allclose(10 ** (sg[m.name][1] / 20) * data["delta"][m.name][1],
+                                   1.0, rtol=1e-9, atol=0)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--order", "2"], "--order needs --from SWEEP.csv"),
+    (["--from", "{missing}"], "does not exist or is not a file"),
+    (["--from", "{cw}", "--controller", "1,2"], "give NUM/DEN"),
+    (["--from", "{cw}", "--controller", "1,x/1,0"], "its numerator is not a list of numbers"),
+    (["--from", "{cw}", "--band-hz", "700", "710"], "a model needs at least 4"),
+    (["--from", "{cw}", "--order", "9"], "argument --order: must lie in [1, 6], got 9"),
+])
+def test_init_from_bad_input_exit_2_nothing_written(initialised, tmp_path, capsys, args,
+                                                     message):
+    _, _, paths = initialised
+    out = tmp_path / "new.toml"
+    args = [a.format(cw=paths[0], missing=tmp_path / "none.csv") for a in args]
+    assert main(["init", str(out), *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and len(err.strip().splitlines()) <= 2
+    assert not out.exists() and not list(tmp_path.iterdir())
+
+
+def test_init_from_refuses_to_overwrite(initialised, capsys):
+    _, axis, paths = initialised
+    before = axis.read_text()
+    assert main(["init", str(axis), "--from", str(paths[0])]) == 2
+    assert "exists; pass --force" in capsys.readouterr().err and axis.read_text() == before
+    assert main(["init", str(paths[0].with_suffix(".toml")), "--from",
+                 str(paths[0].with_suffix(".toml"))]) == 2  # not a sweep: nothing written
