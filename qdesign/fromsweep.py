@@ -46,8 +46,9 @@ class SweepFit:
 def parse_controller(text: str) -> ct.TransferFunction:
     """``"NUM/DEN"``, each a comma-separated list of coefficients in descending powers of s.
 
-    >>> parse_controller("0.001,0.05/0.02,0")
-    TransferFunction(array([0.001, 0.05 ]), array([0.02, 0.  ]))
+    >>> C = parse_controller("0.001,0.05/0.02,0")
+    >>> C.num[0][0].tolist(), C.den[0][0].tolist()
+    ([0.001, 0.05], [0.02, 0.0])
     """
     parts = str(text).split("/")
     if len(parts) != 2:
