@@ -32,6 +32,7 @@ COINCIDE_TRACE = 0.01  # time traces within 1% of the panel's largest output: on
 # a design whose eq. (35) bound is this many times the lowest (judged by another objective,
 # socp-closed-loop's eq. (27)) is marked an outlier and does not set a figure's scale
 OUTLIER_RATIO = 3.0
+COINCIDE_MARGIN = 0.01  # disk margins (alpha) this close at every frequency: one curve
 
 
 def _plt():
@@ -532,7 +533,7 @@ def plot_margins(problem, comparison, out_dir, *, name: str = "margins.png") -> 
     plt = _plt()
     T = problem.dt_s
     data = bool(problem.measurements)
-    fig, axes = plt.subplots(1, 2 if data else 1, figsize=(12 if data else 8, 4.8),
+    fig, axes = plt.subplots(2 if data else 1, 1, figsize=(10, 9.5 if data else 4.8),
                              squeeze=False)
     axd = axes[0, 0]
     loops = [(f"{problem.controller_name}, no DOB", make_controller("C", problem, T))]
@@ -541,9 +542,23 @@ def plot_margins(problem, comparison, out_dir, *, name: str = "margins.png") -> 
         if d.Q is None or row["status"] not in ("optimal", "optimal_inaccurate"):
             continue
         loops.append((label, make_controller("C+dobc", problem, T, Q=d)))
-    for i, (label, c) in enumerate(loops):
-        st = {"color": "k", "ls": "-", "lw": 1.8} if i == 0 else style(i - 1)
+    # loops whose disk margin agrees within COINCIDE_MARGIN at every frequency and every
+    # measured point: drawn once, named together
+    groups = []  # [[labels], margins]
+    for label, c in loops:
         m = loop_margins(problem, c, curves=True)
+        curves = [m["nominal"].get("_curve", (None, np.zeros(0)))[1]] + [
+            rec["_curve"][1] for rec in m["data"].values() if "_curve" in rec]
+        g = next((g for g in groups if len(g[2]) == len(curves) and all(
+            a.shape == b.shape and (a.size == 0 or np.nanmax(np.abs(a - b)) < COINCIDE_MARGIN)
+            for a, b in zip(g[2], curves))), None) if groups else None
+        if g is None or label == loops[0][0]:
+            groups.append([[label], m, curves])
+        else:
+            g[0].append(label)
+    for i, (labels, m, _) in enumerate(groups):
+        st = {"color": "k", "ls": "-", "lw": 1.8} if i == 0 else style(i - 1)
+        label = " = ".join(labels)
         nom = m["nominal"]
         if "_curve" in nom:
             w, a = nom["_curve"]
@@ -554,7 +569,7 @@ def plot_margins(problem, comparison, out_dir, *, name: str = "margins.png") -> 
                 axd.semilogx(w / (2 * np.pi), a, "o", ms=3, color=st["color"],
                              label=f"{label}, data {mname}")
         if data and i:
-            ax = axes[0, 1]
+            ax = axes[1, 0]
             for mname, rec in m["data"].items():
                 if "_nyquist" in rec:
                     _, lv = rec["_nyquist"]
@@ -567,7 +582,7 @@ def plot_margins(problem, comparison, out_dir, *, name: str = "margins.png") -> 
     axd.axvline(0.5 / T, color="0.6", lw=0.8, ls=":")
     ax_list = [axd]
     if data:
-        ax = axes[0, 1]
+        ax = axes[1, 0]
         th = np.linspace(0, 2 * np.pi, 400)
         for alpha, ls in ((0.5, "--"), (1.0, ":")):  # |1/(1+L) - 1/2| = 1/alpha
             s = 0.5 + np.exp(1j * th) / alpha
@@ -580,7 +595,7 @@ def plot_margins(problem, comparison, out_dir, *, name: str = "margins.png") -> 
         ax.set_aspect("equal")
         ax.set_xlabel("Re L")
         ax.set_ylabel("Im L")
-        ax.set_title("Measured loops with the DOB near -1")
+        ax.set_title("Measured loops with the DOB near -1", fontsize=10)
         ax_list.append(ax)
     return finish(fig, ax_list if len(ax_list) > 1 else axd, Path(out_dir) / name,
                   legend="outside", fontsize=7)
