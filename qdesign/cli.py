@@ -22,7 +22,7 @@ __all__ = ["main", "build_parser"]
 METHODS = ("hinf", "socp", "nehari")
 BASES = ("poles", "laguerre", "kautz", "fir")
 FORMULATIONS = ("eq35", "separate", "closed_loop", "pointwise")
-MAX_ORDER_ARG = 1024
+MAX_ORDER_ARG = 128  # qdesign.socp.MAX_ORDER (the CLI imports no numerics at its door)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -25,7 +25,7 @@ from .basis import (
 from .cone import orthonormalize
 from .costs import costs_for, resolve_key
 from .errors import ProblemError
-from .grid import band_rad_s, log_grid, refine
+from .grid import band_rad_s, characteristic_frequencies, log_grid, refine
 from .loopcheck import checks_loop
 from .lti import is_stable, relative_degree
 from .options import SocpOptions, check_count, check_positive
@@ -52,8 +52,11 @@ DEFAULT_ORDER = {"poles": 24, "laguerre": 32, "kautz": 32, "fir": 64}
 # the basis of a design in z when none is asked for (on the paper at 1 kHz, laguerre reaches
 # 5.3665 with 32 functions where kautz reaches 5.413)
 DEFAULT_DISCRETE_BASIS = "laguerre"
-# Largest basis size (free coefficients): the SOCP's memory grows with order x grid points.
-MAX_ORDER = 1024
+# Largest basis size (free coefficients). The SOCP grows with order x grid points and the
+# certificate (ab13dd on the realised Q) with order^3: on the paper at 1 kHz, 2 cores, order
+# 128 designs and certifies in 14 s, 256 in 92 s, 1024 in over 15 minutes; 128 keeps every
+# accepted order within the documented quarter minute.
+MAX_ORDER = 128
 
 
 @dataclasses.dataclass(frozen=True)
@@ -571,13 +574,23 @@ def design_socp(problem, *, basis: str | None = None, order: int | None = None,
                                options=opt)
 
 
+# A design in z whose Nyquist lies this far above the problem's fastest corner has its
+# basis poles crowded at z = 1 and a certificate over [0, Nyquist] that needs ever more
+# intervals: on the paper, Nyquist at 63x designs in 2 s, at 157x in 67 s (inaccurate), at
+# 3142x (dt = 1e-6 s) in 200 s with a certified eq. (35) of 17908. Every problem file of the
+# repository lies below 32x.
+MAX_NYQUIST_RATIO = 100.0
+
+
 def design_domain(problem, dt=None, continuous: bool = False, basis: str | None = None):
     """``(dt, basis)`` of a socp design: in z at the problem's sample time unless continuous.
 
     Raises
     ------
     ProblemError
-        On ``dt`` together with ``continuous``, or a continuous basis asked for in z.
+        On ``dt`` together with ``continuous``, a continuous basis asked for in z, or a
+        ``dt`` whose Nyquist is more than :data:`MAX_NYQUIST_RATIO` times the problem's
+        fastest corner.
     """
     if continuous and dt is not None:
         raise ProblemError("--dt and --continuous contradict each other")
@@ -585,6 +598,16 @@ def design_domain(problem, dt=None, continuous: bool = False, basis: str | None 
         dt = problem.loop.dt_s
     if dt is not None:
         dt = check_positive(dt, "dt", upper=10.0)
+        fast = float(characteristic_frequencies(
+            problem.plant, problem.controller, problem.pseudo_plant, problem.open_loop,
+            *problem.weights.values()).max(initial=0.0))
+        if fast > 0 and np.pi / dt > MAX_NYQUIST_RATIO * fast:
+            raise ProblemError(
+                f"dt = {dt:g} s puts Nyquist ({0.5 / dt:.4g} Hz) {np.pi / dt / fast:.0f}x above "
+                f"the problem's fastest corner ({fast / (2 * np.pi):.4g} Hz); a design in z is "
+                f"supported to {MAX_NYQUIST_RATIO:g}x (dt >= "
+                f"{np.pi / (MAX_NYQUIST_RATIO * fast):.2g} s): give a larger dt (--dt or [loop] "
+                "dt_s), or --continuous")
     if basis is None:
         basis = DEFAULT_DISCRETE_BASIS if dt is not None else "poles"
     elif basis == "poles" and dt is not None:

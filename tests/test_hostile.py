@@ -6,6 +6,7 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -273,3 +274,26 @@ def test_property_nothing_above_1_is_called_met(wt_gain, plant_gain, plant_lag, 
         assert all(d.constraints[k] <= 1.0 for k in conds), (d.status, d.constraints)
     if any(d.constraints.get(k) is not None and d.constraints[k] > 1.0 for k in conds):
         assert d.status not in qd.result.SOLUTION_PRESENT
+
+
+@pytest.mark.parametrize("args, message", [
+    # each ran for minutes before (order 1024: over 15 min; laguerre at dt 1e-7: 208 s)
+    (["design", "paper", "--method", "socp", "--order", "1024"], "must lie in [1, 128]"),
+    (["design", "paper", "--basis", "laguerre", "--dt", "1e-7"],
+     "dt = 1e-07 s puts Nyquist (5e+06 Hz) 31416x above the problem's fastest corner"),
+    (["design", "paper", "--dt", "1e-5"], "a design in z is supported to 100x"),
+])
+def test_arguments_that_would_run_for_minutes_are_refused_at_the_door(args, message):
+    rc, _, err = run(args)
+    assert rc == 2 and message in err
+    assert_contract(rc, err)
+
+
+def test_the_nyquist_limit_is_in_the_library_too():
+    from qdesign.socp import MAX_NYQUIST_RATIO
+
+    p = qd.load_problem("paper")  # fastest corner 1000 rad/s
+    dt_ok = np.pi / (MAX_NYQUIST_RATIO * 1000.0) * 1.01
+    assert qd.socp.design_domain(p, dt=dt_ok)[0] == dt_ok
+    with pytest.raises(qd.ProblemError, match="supported to 100x"):
+        qd.design_socp(p, dt=dt_ok / 1.02)
