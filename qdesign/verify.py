@@ -7,11 +7,12 @@ A cost's value is *certified* when it is
 * ``bound``: a rigorous upper bound of the supremum: over ``[0, Nyquist]`` for a discrete Q
   against the continuous weights (:mod:`qdesign.bound_discrete`), or, where ab13dd misreads a
   large continuous system, the exact norm of a balanced truncation plus twice the truncated
-  Hankel singular values;
+  Hankel singular values, or else a level the Hamiltonian test shows the norm below;
 * ``data``: the exact value at the measured frequencies, where a measured cost is defined.
 
-When ab13dd fails or reads below the grid, the refined grid peak is reported with method
-``grid``: a *lower* bound of the truth, never called certified.
+When ab13dd fails or reads below the grid and neither second method settles it, the refined
+grid peak is reported with method ``grid``: a *lower* bound of the truth, never called
+certified.
 """
 
 from __future__ import annotations
@@ -152,12 +153,15 @@ def hinf_norm(sys, omega=None, *, grid_gain=None, options: CertifyOptions | None
         if consistent(retry):
             peak, fpeak = retry, fretry
         else:
+            why = f"ab13dd read {first:.9g} below the grid value"
             bound = _truncation_bound(sys, grid, opt, consistent)
             if bound is not None:
-                return _bound_certificate(bound, grid, mpr,
-                                          f"ab13dd read {first:.9g} below the grid value")
+                return _bound_certificate(bound, grid, mpr, why)
             w = np.asarray(omega, float)
             refined, w_pk = _refined_peak(gain, w, float(w[int(np.argmax(gain(w)))]))
+            ham = _hamiltonian_bound(sys, max(refined, grid), w_pk, opt, gain)
+            if ham is not None:
+                return _hamiltonian_certificate(ham, grid, mpr, why)
             return Certificate(True, refined, w_pk, grid, 0.0, "grid", mpr,
                                f"slycot ab13dd gave {first:.9g} (retry {retry}) below the grid "
                                f"value {refined:.9g}: the refined grid peak is reported, a "
@@ -168,6 +172,9 @@ def hinf_norm(sys, omega=None, *, grid_gain=None, options: CertifyOptions | None
             return _bound_certificate(bound, grid, mpr, f"ab13dd failed ({failure})")
         w = np.asarray(omega, float)
         refined, w_pk = _refined_peak(gain, w, float(w[int(np.argmax(gain(w)))]))
+        ham = _hamiltonian_bound(sys, max(refined, grid), w_pk, opt, gain)
+        if ham is not None:
+            return _hamiltonian_certificate(ham, grid, mpr, f"ab13dd failed ({failure})")
         return Certificate(True, refined, w_pk, grid, 0.0, "grid", mpr,
                            f"slycot ab13dd failed ({failure}), also on a balanced realisation: "
                            "the refined grid peak is reported, a lower bound of the norm, not "
@@ -223,6 +230,72 @@ def _truncation_bound(sys, grid, opt, consistent):
     if failure or peak is None or not consistent(peak + tail):
         return None
     return peak + tail, fpeak, int(nr), tail
+
+
+def _hamiltonian_bound(sys, lo, w_lo, opt, gain, max_rounds: int = 40):
+    """``(bound, omega)``: an upper bound of ``||sys||`` by the Hamiltonian test, or None.
+
+    The second method where ab13dd and the grid disagree and the balanced truncation does
+    not settle it. For a stable continuous system and ``g > sigma_max(D)``, ``g`` is a
+    singular value of ``G(j w)`` at some ``w`` exactly when the Hamiltonian
+
+        H(g) = [[A + B R^-1 D' C, B R^-1 B'], [-C' (I + D R^-1 D') C, -(A + B R^-1 D' C)']]
+
+    (``R = g^2 I - D' D``) has the eigenvalue ``j w`` (Boyd, Balakrishnan and Kabamba 1989).
+    Starting from the largest gain known, ``lo``, the level ``g = lo (1 + tol)`` is tested:
+    no eigenvalue near the imaginary axis means ``||G|| < g``, the bound; eigenvalues there
+    give the frequencies where the gain reaches ``g``, and the gain at them and between them
+    (Bruinsma and Steinbuch 1990) is the new ``lo``. An eigenvalue counts as imaginary within
+    its rounding (``100 eps ||H||``) or ``1e-8 |lambda|``; a level is accepted only if the gain
+    at every eigenvalue's frequency, around and between them, stays below it. When the
+    rounds stop finding a larger gain the test cannot decide and returns None.
+    """
+    if ct.isdtime(sys, strict=True):
+        return None
+    A, B, C, D = (np.asarray(x, float) for x in (sys.A, sys.B, sys.C, sys.D))
+    tol = max(opt.norm_tol, 1e-9)
+    d_norm = float(np.linalg.norm(D, 2))
+    lo = max(float(lo), d_norm * (1 + 1e-12), 1e-300)
+    w_best = w_lo
+    for _ in range(max_rounds):
+        # a level just above sigma_max(D) makes R nearly singular and H's eigenvalues
+        # meaningless: there (a norm reached at infinity) the bound is 1e-6 above it
+        g = max(lo * (1.0 + tol), d_norm * (1.0 + 1e-6))
+        R = g * g * np.eye(D.shape[1]) - D.T @ D
+        Ri = np.linalg.inv(R)
+        Ah = A + B @ Ri @ D.T @ C
+        H = np.block([[Ah, B @ Ri @ B.T],
+                      [-C.T @ (np.eye(D.shape[0]) + D @ Ri @ D.T) @ C, -Ah.T]])
+        ev = np.linalg.eigvals(H)
+        if not np.all(np.isfinite(ev)):
+            return None
+        # on the axis within the eigenvalues' rounding (100 eps ||H||) or 1e-8 of |lambda|
+        fuzz = np.maximum(1e-8 * np.abs(ev), 100 * np.finfo(float).eps * np.linalg.norm(H, 2))
+        ws = np.unique(np.abs(ev[np.abs(ev.real) <= fuzz].imag))
+        if ws.size == 0:
+            # a check the eigenvalue test cannot fool itself on: the gain at every
+            # eigenvalue's frequency, around it and between them stays below g
+            near = np.unique(np.abs(ev.imag))
+            probe = np.concatenate([near, near * (1 - 1e-3), near * (1 + 1e-3),
+                                    0.5 * (near[1:] + near[:-1]), [0.0]])
+            if np.max(gain(probe)) > g:
+                return None
+            return g, w_best
+        pts = np.concatenate([ws, 0.5 * (ws[1:] + ws[:-1]), [0.0]])
+        vals = gain(pts)
+        k = int(np.argmax(vals))
+        if vals[k] <= lo * (1.0 + 0.5 * tol):
+            return None  # crossings at g, no larger gain between them: undecided
+        lo, w_best = float(vals[k]), float(pts[k])
+    return None
+
+
+def _hamiltonian_certificate(ham, grid, mpr, why) -> Certificate:
+    value, w_pk = ham
+    value = max(value, grid) * (1.0 + EXACT_MARGIN)
+    return Certificate(True, value, w_pk, grid, (value - grid) / value if value > 0 else 0.0,
+                       "bound", mpr, f"{why}: bounded by the Hamiltonian test (no eigenvalue of "
+                       "H(gamma) on the imaginary axis at the reported value)")
 
 
 def _bound_certificate(bound, grid, mpr, why) -> Certificate:

@@ -112,6 +112,14 @@ def test_slycot_failure_is_a_grid_value_not_certified(monkeypatch):
         raise ValueError("QR algorithm did not converge")
 
     monkeypatch.setattr(ct, "linfnorm", fail)
+    # the Hamiltonian test decides where ab13dd fails: a bound, above the closed-form peak
+    c = hinf_norm(RESONANT)
+    assert c.method == "bound" and c.certified and "did not converge" in c.note
+    assert RESONANT_PEAK <= c.norm <= RESONANT_PEAK * (1 + 1e-9) * (1 + 1e-8) * (1 + 1e-12)
+    # where it cannot decide either, the grid value, labelled
+    import qdesign.verify as v
+
+    monkeypatch.setattr(v, "_hamiltonian_bound", lambda *a, **k: None)
     c = hinf_norm(RESONANT)
     assert c.stable and c.method == "grid" and not c.certified
     assert "did not converge" in c.note and "not certified" in c.note
@@ -241,3 +249,48 @@ def test_no_certified_value_below_a_256_bit_evaluation(paper, route):
         ws = [w0] if not w0 else w0 * np.logspace(-0.02, 0.02, 21)
         worst = max(_hp_gain(S, w) for w in ws) if w0 else 0.0
         assert cert["norm"] >= worst, (route, key, cert["norm"], worst)
+
+
+def _lightly_damped(seed):
+    """A stable single-input, two-output system with a sharp resonance (known from ab13dd)."""
+    rng = np.random.default_rng(seed)
+    wn, z = 10 ** rng.uniform(-1, 3), 10 ** rng.uniform(-3, -1)
+    G = ct.tf([rng.uniform(0.5, 2), wn], [1, 2 * z * wn, wn ** 2]) * ct.tf([1], [1 / (3 * wn), 1])
+    H = ct.tf([rng.uniform(0.1, 1), 1], [1 / wn, 1])
+    return ct.ss(ct.tf([[G.num[0][0]], [H.num[0][0]]], [[G.den[0][0]], [H.den[0][0]]]))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_hamiltonian_bound_is_an_upper_bound_at_the_norm(seed):
+    """The second method (issue #20): from a coarse lower start it climbs to the norm, and the
+    level it certifies is above ab13dd's value by at most its tolerance."""
+    from qdesign.grid import system_grid
+    from qdesign.options import CertifyOptions
+    from qdesign.verify import _gain_on, _hamiltonian_bound, _linfnorm
+
+    sys = _lightly_damped(seed)
+    exact, _, failure = _linfnorm(sys, 1e-12)
+    assert not failure
+    opt = CertifyOptions()
+    start = float(np.max(_gain_on(sys, system_grid(sys, 300))))  # a grid value: below
+    bound, _ = _hamiltonian_bound(sys, start, None, opt, lambda w: _gain_on(sys, w))
+    tol = max(opt.norm_tol, 1e-9)
+    top = max(exact * (1 + tol) ** 2, np.linalg.norm(sys.D, 2) * (1 + 1e-6))  # see the level
+    assert exact * (1 - 1e-12) <= bound <= top * (1 + 1e-12)
+
+
+def test_where_ab13dd_misreads_the_hamiltonian_test_decides(monkeypatch):
+    """ab13dd made to read 10% low and the balanced truncation made to give up: the norm is
+    still certified (method bound), above the true norm and within 1e-8 of it."""
+    import qdesign.verify as v
+
+    sys = _lightly_damped(3)
+    true, _, _ = v._linfnorm(sys, 1e-12)
+    real = v._linfnorm
+    monkeypatch.setattr(v, "_linfnorm", lambda s, tol: (lambda r: (0.9 * r[0], r[1], r[2]))(
+        real(s, tol)))
+    monkeypatch.setattr(v, "_truncation_bound", lambda *a, **k: None)
+    c = v.hinf_norm(sys)
+    assert c.method == "bound" and c.certified and "Hamiltonian test" in c.note
+    # above by at most the test's level step (norm_tol, 1e-9 at least) and EXACT_MARGIN (1e-8)
+    assert true <= c.norm <= true * (1 + 1e-9) * (1 + 1e-8) * (1 + 1e-12)
