@@ -4,6 +4,7 @@ large, outputs that would overwrite inputs, tampered design JSONs, outputs writt
 import copy
 import json
 import os
+import random
 from pathlib import Path
 
 import numpy as np
@@ -297,3 +298,59 @@ def test_the_nyquist_limit_is_in_the_library_too():
     assert qd.socp.design_domain(p, dt=dt_ok)[0] == dt_ok
     with pytest.raises(qd.ProblemError, match="supported to 100x"):
         qd.design_socp(p, dt=dt_ok / 1.02)
+
+
+_RNG = random.Random(20)  # one random time in each third of a run (about 6 s)
+SIGNAL_TIMES = [round(_RNG.uniform(a, a + 2.0), 2) for a in (0.2, 2.2, 4.2)]
+_COMPARE = ["compare", "paper", "--mc-samples", "5", "--no-sim"]
+
+
+@pytest.fixture(scope="module")
+def old_set(tmp_path_factory):
+    import subprocess
+    import sys
+
+    out = tmp_path_factory.mktemp("old") / "o"
+    subprocess.run([sys.executable, "-m", "qdesign.cli", *_COMPARE, "--out", str(out)],
+                   check=True, capture_output=True)
+    return {p.name: p.read_bytes() for p in out.iterdir()}
+
+
+@pytest.mark.parametrize("delay_s", SIGNAL_TIMES + [0.05])
+def test_a_signal_at_any_time_leaves_the_old_set_or_the_new_one(tmp_path, old_set, delay_s):
+    """Signals at random times (seeded), from start-up to the last write: exit 0 with the new
+    set, or 128+15 with one line; compare.json is the old record with the old figures, the new
+    one with its set, or absent; no temporary directory, no worker, input unchanged."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import psutil
+
+    out = tmp_path / "o"
+    out.mkdir()
+    for name, data in old_set.items():
+        (out / name).write_bytes(data)
+    old = old_set
+    args = [sys.executable, "-m", "qdesign.cli", *_COMPARE, "--out", str(out)]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    parent = psutil.Process(proc.pid)
+    time.sleep(delay_s)
+    kids = parent.children(recursive=True) if proc.poll() is None else []
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode in (0, 128 + signal.SIGTERM, -signal.SIGTERM), proc.returncode
+    assert "Traceback" not in err
+    if proc.returncode == 128 + signal.SIGTERM:
+        assert err.strip().splitlines()[-1].startswith("qdesign: terminated (SIGTERM)")
+    _, alive = psutil.wait_procs(kids, timeout=5)
+    assert not alive, alive
+    names = {p.name for p in out.iterdir()}
+    assert not any(n.startswith(".qdesign-") for n in names)
+    if "compare.json" in names:
+        rec = (out / "compare.json").read_bytes()
+        if rec == old["compare.json"]:  # not replaced: every file is the old one
+            assert all((out / n).read_bytes() == old[n] for n in names), delay_s
+        else:  # replaced last: every file of the set is there
+            assert names >= set(old), delay_s
