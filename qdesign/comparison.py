@@ -328,6 +328,14 @@ def _variant(problem, todo, i, bound, ctx):
     runs = None
     if d.Q is not None and d.status in SOLUTION_PRESENT:
         runs = _measure(problem, d, row, ctx)
+    elif d.Q is not None and problem.controller is not None and \
+            (d.info.get("sampled_loop") or {}).get("stable", True):
+        # a Q that fails a condition of the problem (a measurement, W_T, a plant): its margins
+        # say how far off it is, on the model and on the data; nothing else is measured
+        try:
+            row["margins"] = loop_margins(problem, ctx["make"]("C+dobc", d))
+        except ProblemError as exc:
+            row["notes"] = [f"no margins: {exc}"]
     return d.to_dict(), row, runs, time.perf_counter() - t0
 
 

@@ -158,6 +158,11 @@ class Cost:
     column : str
         What the cost measures, in at most 9 characters: the first header line of a table
         column (the key is the second).
+    point_value : callable, optional
+        A data cost's value at its points other than ``|g q|``: ``point_value(g, q)`` with
+        ``g`` of :attr:`points` (the Nyquist condition on data).
+    point_term : callable, optional
+        Its cone: ``point_term(g, phi) -> Term`` (hard).
     """
 
     key: str
@@ -172,6 +177,8 @@ class Cost:
     grid_weight: Callable | None = None
     certified_by: str | None = None
     column: str = ""
+    point_value: Callable | None = None
+    point_term: Callable | None = None
 
     @property
     def is_data(self) -> bool:
@@ -184,11 +191,17 @@ class Cost:
         if self.grid_weight is not None:
             return self.grid_weight(problem, omega) * np.abs(q)
         if self.points is not None:
-            return np.abs(self.points(problem)[1] * q)
+            return self.point_values(self.points(problem)[1], q)
         total = np.zeros(omega.shape)
         for comp in self.components(problem):
             total = total + np.abs(comp.offset_on(omega) + comp.gain_on(omega) * q) ** 2
         return np.sqrt(total)
+
+    def point_values(self, g, q) -> np.ndarray:
+        """A data cost's value at its points from ``g`` (of :attr:`points`) and ``q``."""
+        if self.point_value is not None:
+            return self.point_value(g, q)
+        return np.abs(g * q)
 
     def term(self, problem, phi, omega, hard: bool):
         """The cone of this cost on the grid: ``||[c_j + m_j phi theta]|| <= gamma`` (or 1)."""
@@ -200,6 +213,8 @@ class Cost:
             return Term(self.key, [np.zeros(omega.size, complex)], [w[:, None] * phi], True)
         if self.points is not None:
             _, m = self.points(problem)
+            if self.point_term is not None:
+                return self.point_term(self.key, m, phi)
             return Term(self.key, [np.zeros(m.size, complex)], [m[:, None] * phi], True)
         comps = self.components(problem)
         offsets = [c.offset_on(omega) for c in comps]
@@ -325,6 +340,9 @@ REGISTRY: dict[str, Cost] = {c.key: c for c in (
          aliases=("eq18",)),
 )}
 
+# a half-plane data condition's cone allows y = 1 + Re(m q) up to 2 R (see Cost.term)
+HALF_PLANE_RANGE = 100.0
+
 # the family of per-plant and per-measurement conditions (eq. (17) small gain)
 _RS_PLANT = Cost("rs:<plant>", "||Delta_i Q||, Delta_i = P_i/P_n - 1", condition=True)
 _RS_DATA = Cost("rs:<measurement>", "max |Delta_i Q| at the measured points", condition=True)
@@ -341,15 +359,77 @@ def _plant_cost(name, Delta) -> Cost:
                               components=lambda p, D=Delta: [Component(D)])
 
 
+def _nyquist_value(m):
+    """The Nyquist condition's value at the points: ``<= 1`` holds.
+
+    ``r = N / N_c = 1 + g q`` (``g = Delta / N_c``) along the points in frequency order: its
+    phase, unwrapped from the first point, must stay within 180 degrees (N then winds around
+    0 as N_c, the loop without the DOB, does: the same closed-loop stability on the data),
+    and with ``margin`` its modulus at least ``1 - 1/margin``. The value is the larger of
+    ``|arg r| / 180 deg`` and ``(1 - 1/margin) / |r|``.
+    """
+    floor = 1.0 - 1.0 / m.margin
+
+    def value(g, q):
+        r = 1.0 + g * q
+        turn = np.abs(np.unwrap(np.angle(r))) / np.pi
+        with np.errstate(divide="ignore"):
+            near = floor / np.abs(r) if floor > 0 else np.zeros(r.shape)
+        return np.maximum(turn, near)
+
+    return value
+
+
+def _nyquist_term(m):
+    """The half plane of one round of the Nyquist condition (Karimi's data-driven form).
+
+    ``Re(N / N_ref) >= 1 - 1/margin`` at every point, ``N_ref`` the reference of the round
+    (``m.reference = N_ref / N_c``, 1 in the first round: the loop without the DOB). Linear
+    in the coefficients: ``y = margin (Re(1/rho) - 1) + 1 + margin Re(g/rho q) >= 0``
+    (``y = 1`` at the reference itself), as the cone ``|1 - y/R| <= 1`` of a real ``y``:
+    ``0 <= y <= 2R``, the upper side never active for ``R = HALF_PLANE_RANGE``.
+    """
+    from .cone import Term
+
+    def term(key, g, phi):
+        rho = np.ones(g.shape, complex) if m.reference is None else np.asarray(m.reference)
+        c0 = m.margin * (np.real(1.0 / rho) - 1.0) + 1.0
+        row = m.margin * np.real((g / rho)[:, None] * phi)
+        r = HALF_PLANE_RANGE
+        return Term(key, [(1.0 - c0 / r).astype(complex)], [(-row / r).astype(complex)], True)
+
+    return term
+
+
 def _data_cost(m) -> Cost:
+    """The condition of one measurement at its points (:class:`qdesign.measurement.Measurement`).
+
+    ``small_gain``: ``margin |Delta Q| <= 1`` (eq. (17)); ``nyquist``: the characteristic
+    ``N = N_c + Q Delta`` of the loop with the DOB, ``N_c = 1 + P_meas C`` (1 without a
+    controller; the controller's continuous response at the points), kept by each round's half
+    plane (:func:`_nyquist_term`) and judged by its winding and distance
+    (:func:`_nyquist_value`).
+    """
     def points(p, m=m):
         from .lti import freqresp
 
         delta = m.response / freqresp(p.plant, m.omega_rad_s) - 1.0
-        return m.omega_rad_s, delta
+        if m.condition == "nyquist":
+            n_c = 1.0 + (m.response * freqresp(p.controller, m.omega_rad_s)
+                         if p.controller is not None else 0.0)
+            return m.omega_rad_s, delta / n_c
+        return m.omega_rad_s, m.margin * delta
 
-    return _RS_DATA.with_key(f"rs:{m.name}", f"max |Delta Q| at the {m.omega_rad_s.size} "
-                                             f"measured points of {m.name}", points=points)
+    more = "" if m.margin == 1.0 else f" with margin {m.margin:g}"
+    if m.condition == "nyquist":
+        return _RS_DATA.with_key(
+            f"rs:{m.name}", f"Nyquist condition{more} at the {m.omega_rad_s.size} measured "
+                            f"points of {m.name}: N = 1 + P C + Q Delta turns less than 180 "
+                            "deg from the loop without the DOB", points=points,
+            point_value=_nyquist_value(m), point_term=_nyquist_term(m))
+    return _RS_DATA.with_key(f"rs:{m.name}", f"max |Delta Q|{more} at the "
+                                             f"{m.omega_rad_s.size} measured points of {m.name}",
+                             points=points)
 
 
 def costs_for(problem) -> dict[str, Cost]:

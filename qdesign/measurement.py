@@ -11,8 +11,9 @@ Three ways to give one::
     name = "ccw"
     file = "axis_ccw.csv"         # header: freq_hz,re,im  or  freq_hz,mag_db,phase_deg
 
-    [[measurements]]              # inline arrays
+    [[measurements]]              # inline arrays, and the loop condition on them
     name = "cw"
+    condition = "nyquist"         # or "small_gain" (the default); margin = 2 asks for more
     freq_hz = [1.0, 2.0, ...]
     re = [...]
     im = [...]                    # (or mag_db and phase_deg)
@@ -23,6 +24,7 @@ and in the library :func:`from_frd` with a ``control.FrequencyResponseData``.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 from dataclasses import dataclass
@@ -42,6 +44,8 @@ MAX_POINTS = 100_000
 # no servo sweep reaches this; 2 pi f must stay a finite number of rad/s with room to spare
 MAX_FREQ_HZ = 1e9
 COLUMN_SETS = (("freq_hz", "re", "im"), ("freq_hz", "mag_db", "phase_deg"))
+CONDITIONS = ("small_gain", "nyquist")
+MAX_MARGIN = 100.0  # a margin of 100 asks |Delta Q| <= 0.01: beyond, ask for a smaller Q
 
 
 @dataclass(frozen=True)
@@ -58,12 +62,27 @@ class Measurement:
         Complex plant response at those frequencies.
     source : str
         Where it came from (a file path, ``inline`` or ``frd``).
+    condition : str
+        What the design must hold at its points (``condition = ...`` in the table):
+        ``"small_gain"``, ``|Delta Q| <= 1/margin`` (eq. (17), the DOB's own loop), or
+        ``"nyquist"``, the characteristic ``N = (1 + P C) + Q Delta`` of the loop with the DOB,
+        affine in Q, which must turn less than 180 degrees from ``N_c = 1 + P C`` (the loop
+        without the DOB) along the points, so that it winds around 0 as N_c does, and with
+        ``margin`` keep ``|N / N_c| >= 1 - 1/margin``.
+    margin : float
+        ``>= 1``; 1 asks for the condition itself.
+    reference : numpy.ndarray or None
+        ``nyquist``: ``N_ref / N_c`` at the points, the half plane's centre in the current
+        round of the socp route (None: the loop without the DOB).
     """
 
     name: str
     omega_rad_s: np.ndarray
     response: np.ndarray
     source: str = "inline"
+    condition: str = "small_gain"
+    margin: float = 1.0
+    reference: np.ndarray | None = None
 
     @property
     def freq_hz(self) -> np.ndarray:
@@ -80,8 +99,11 @@ class Measurement:
 
     def to_dict(self) -> dict:
         """Inline form (``freq_hz``, ``re``, ``im``), for the JSON of a design."""
-        return {"name": self.name, "freq_hz": self.freq_hz.tolist(),
-                "re": self.response.real.tolist(), "im": self.response.imag.tolist()}
+        out = {"name": self.name, "freq_hz": self.freq_hz.tolist(),
+               "re": self.response.real.tolist(), "im": self.response.imag.tolist()}
+        if self.condition != "small_gain" or self.margin != 1.0:
+            out.update(condition=self.condition, margin=self.margin)
+        return out
 
 
 def _numbers(values, what: str) -> np.ndarray:
@@ -178,7 +200,16 @@ def parse_measurement(table, index: int, base_dir: Path | None) -> Measurement:
     if not isinstance(name, str) or not name.strip():
         raise ProblemError(f"measurements[{index}] needs a non-empty string 'name'")
     what = f"measurements[{index}] ({name})"
-    body = {k: v for k, v in table.items() if k != "name"}
+    body = {k: v for k, v in table.items() if k not in ("name", "condition", "margin")}
+    condition = table.get("condition", "small_gain")
+    if condition not in CONDITIONS:
+        raise ProblemError(f"{what}: condition {str(condition)[:40]!r} is not one of "
+                           f"{', '.join(CONDITIONS)}")
+    margin = table.get("margin", 1.0)
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or \
+            not math.isfinite(margin) or not 1.0 <= margin <= MAX_MARGIN:
+        raise ProblemError(f"{what}: margin must be a number from 1 to {MAX_MARGIN:g}, got "
+                           f"{margin!r}")
     if "file" in body:
         if set(body) != {"file"}:
             raise ProblemError(f"{what}: give either 'file' or inline arrays, not both")
@@ -187,9 +218,11 @@ def parse_measurement(table, index: int, base_dir: Path | None) -> Measurement:
         path = Path(body["file"])
         if not path.is_absolute() and base_dir is not None:
             path = base_dir / path
-        return _build(name, _read_csv(path, what), what, str(path))
-    columns = {k: _numbers(v, f"{what}.{k}") for k, v in body.items()}
-    return _build(name, columns, what, "inline")
+        m = _build(name, _read_csv(path, what), what, str(path))
+    else:
+        columns = {k: _numbers(v, f"{what}.{k}") for k, v in body.items()}
+        m = _build(name, columns, what, "inline")
+    return dataclasses.replace(m, condition=condition, margin=float(margin))
 
 
 def from_frd(name: str, frd) -> Measurement:

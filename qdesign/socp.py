@@ -27,7 +27,7 @@ from .costs import costs_for, resolve_key
 from .errors import ProblemError
 from .grid import band_rad_s, characteristic_frequencies, log_grid, refine
 from .loopcheck import checks_loop
-from .lti import is_stable, relative_degree
+from .lti import freqresp, is_stable, relative_degree
 from .options import SocpOptions, check_count, check_positive
 from .result import (
     INACCURATE,
@@ -683,12 +683,53 @@ def q_structure(problem, dt, X) -> dict:
             "x_ss": ss_to_dict(X), "doc": m.describe()}
 
 
+# rounds of the Nyquist condition on data: the half plane moves to the last design until the
+# objective improves by less than NYQUIST_RTOL
+NYQUIST_ROUNDS = 8
+NYQUIST_RTOL = 1e-3
+
+
 def design_on_basis(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = False,
                     options: SocpOptions | None = None, omega=None) -> Design:
     """The convex route on a given basis (see :func:`design_socp`): solve, certify, refine.
 
-    ``omega`` replaces the initial grid (rad/s).
+    ``omega`` replaces the initial grid (rad/s). With ``condition = "nyquist"`` measurements
+    the design is iterated (Karimi's data-driven scheme): the first round keeps the loop's
+    characteristic on the data in the half plane around the loop without the DOB, each next
+    round around the last design's, while the certified objective improves by more than
+    :data:`NYQUIST_RTOL` (at most :data:`NYQUIST_ROUNDS`); the best design whose conditions
+    are certified on the data is returned, its rounds in ``info["nyquist_rounds"]``.
     """
+    kw = dict(formulation=formulation, hard=hard, q0=q0, options=options, omega=omega)
+    d = _design_once(problem, b, **kw)
+    nyq = [m for m in problem.measurements if m.condition == "nyquist"]
+    if not nyq or d.Q is None or d.status not in SOLUTION_PRESENT:
+        return d
+    best, rounds = d, [d.verified_gamma]
+    for _ in range(NYQUIST_ROUNDS - 1):
+        refs = {}
+        for m in nyq:  # N / N_c of the best design so far at the points: the new centre
+            _, g = costs_for(problem)[f"rs:{m.name}"].points(problem)
+            refs[m.name] = 1.0 + g * freqresp(best.Q, m.omega_rad_s)
+        moved = dataclasses.replace(problem, measurements=tuple(
+            dataclasses.replace(m, reference=refs[m.name]) if m.name in refs else m
+            for m in problem.measurements))
+        nxt = _design_once(moved, b, **kw)
+        rounds.append(nxt.verified_gamma)
+        if nxt.Q is None or nxt.status not in SOLUTION_PRESENT or \
+                nxt.verified_gamma > best.verified_gamma * (1 - NYQUIST_RTOL):
+            break
+        best = nxt
+    best.info["nyquist_rounds"] = rounds
+    best.info.setdefault("notes", []).append(
+        f"Nyquist condition on data: {len(rounds)} round(s) of half planes, certified gamma "
+        + " -> ".join(f"{g:.6g}" if g is not None else "-" for g in rounds))
+    return best
+
+
+def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = False,
+                 options: SocpOptions | None = None, omega=None) -> Design:
+    """One design of :func:`design_on_basis` (one round of the Nyquist condition)."""
     opt = options or problem.options.socp
     t0 = time.perf_counter()
     objective, hard_keys = _plan(problem, formulation, tuple(hard))

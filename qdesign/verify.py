@@ -338,8 +338,16 @@ def _data_certificate(problem, Q, cost) -> Certificate:
     if omega.size == 0:
         return Certificate(True, 0.0, None, 0.0, 0.0, "data", max_pole_real(Q),
                            "no measured point below Nyquist")
-    vals = np.abs(m * freqresp(Q, omega))
+    q = freqresp(Q, omega)
+    vals = cost.point_values(m, q)
     i = int(np.argmax(vals))
+    if cost.point_value is not None:  # the Nyquist condition: its winding and distance
+        rel = 1.0 + m * q  # N / N_c: the loop with the DOB against the loop without
+        turn = float(np.degrees(np.max(np.abs(np.unwrap(np.angle(rel))))))
+        note = "; ".join(filter(None, [note, (
+            f"on the data N = 1 + P C + Q Delta turns at most {turn:.4g} deg from the loop "
+            f"without the DOB (under 180: it winds around 0 as that loop does), min |N/N_c| = "
+            f"{float(np.min(np.abs(rel))):.4g}")]))
     return Certificate(True, float(vals[i]), float(omega[i]), float(vals[i]), 0.0, "data",
                        max_pole_real(Q), note)
 

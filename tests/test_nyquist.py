@@ -1,0 +1,120 @@
+"""Measured data as a loop condition (issue #17): the Nyquist condition on data, a margin on
+either condition, and every route judged by the same conditions."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import qdesign as qd
+from qdesign.lti import freqresp
+
+PROBLEMS = Path(__file__).resolve().parent.parent / "experiments" / "problems"
+
+
+def _with(condition=None, margin=None):
+    """measured_axis.toml with its two sweeps under another condition or margin."""
+    text = (PROBLEMS / "measured_axis.toml").read_text()
+    extra = "".join([f'condition = "{condition}"\n' if condition else "",
+                     f"margin = {margin}\n" if margin else ""])
+    for f in ("sweep_cw.csv", "sweep_ccw.csv"):
+        text = text.replace(f'file = "{f}"\n', f'file = "{f}"\n{extra}')
+    return qd.problem_from_toml_text(text, name="measured_axis", base_dir=PROBLEMS)
+
+
+def _on_data(p, Q, m):
+    """Delta, N_c and N = N_c + Q Delta at the points below Nyquist, computed here."""
+    w = m.omega_rad_s
+    keep = w <= np.pi / Q.dt if Q.isdtime(strict=True) else np.ones(w.size, bool)
+    w, P = w[keep], m.response[keep]
+    delta = P / freqresp(p.plant, w) - 1
+    n_c = 1 + P * freqresp(p.controller, w)
+    return delta, n_c, n_c + freqresp(Q, w) * delta
+
+
+@pytest.fixture(scope="module")
+def pair():
+    small, nyq = _with(), _with("nyquist")
+    return small, nyq, qd.design_socp(small), qd.design_socp(nyq)
+
+
+def test_the_nyquist_condition_reaches_a_lower_eq35_certified_on_the_data(pair):
+    small, nyq, d_small, d_nyq = pair
+    assert d_small.status == d_nyq.status == "optimal"
+    # the reference problem's own sweeps: lower than with small gain on the same data
+    assert d_nyq.constraints["eq35"] < d_small.constraints["eq35"] * (1 - 1e-3)
+    assert len(d_nyq.info["nyquist_rounds"]) >= 2
+    used = False
+    for m in nyq.measurements:
+        delta, n_c, N = _on_data(nyq, d_nyq.Q, m)
+        turn = np.abs(np.unwrap(np.angle(N / n_c)))
+        assert turn.max() < np.pi and np.abs(N).min() > 0  # winds as the loop without DOB
+        np.testing.assert_allclose(d_nyq.constraints[f"rs:{m.name}"], turn.max() / np.pi,
+                                   rtol=1e-9, atol=0)
+        used |= np.abs(delta * freqresp(d_nyq.Q, m.omega_rad_s[:delta.size])).max() > 1
+    assert used  # where |Delta Q| > 1: small gain would have refused this Q
+    # and the sampled loop on the data, by qdesign.margins: stable there, with a disk margin
+    from qdesign.margins import loop_margins
+    from qdesign.sim.controllers import make_controller
+
+    c = make_controller("C+dobc", nyq, nyq.dt_s, Q=d_nyq)
+    for rec in loop_margins(nyq, c)["data"].values():
+        assert rec["disk_margin"] > 0
+
+
+def test_a_margin_on_small_gain_is_held():
+    p = _with(margin=2)
+    d = qd.design_socp(p)
+    assert d.status == "optimal"
+    for m in p.measurements:
+        delta, _, _ = _on_data(p, d.Q, m)
+        q = freqresp(d.Q, m.omega_rad_s[:delta.size])
+        assert np.abs(delta * q).max() <= 0.5  # |Delta Q| <= 1/margin
+        np.testing.assert_allclose(d.constraints[f"rs:{m.name}"], 2 * np.abs(delta * q).max(),
+                                   rtol=1e-9, atol=0)
+
+
+def test_a_margin_on_the_nyquist_condition_keeps_the_distance():
+    p = _with("nyquist", margin=2)
+    d = qd.design_socp(p)
+    assert d.status == "optimal"
+    for m in p.measurements:
+        _, n_c, N = _on_data(p, d.Q, m)
+        assert np.abs(N / n_c).min() >= 0.5  # 1 - 1/margin
+        assert np.abs(np.unwrap(np.angle(N / n_c))).max() < np.pi
+
+
+def test_every_route_is_judged_by_the_same_conditions(pair):
+    """hinf designs without the data; its Q is judged on them exactly as socp's."""
+    _, nyq, _, _ = pair
+    h = qd.design_hinf(nyq)
+    for m in nyq.measurements:
+        _, n_c, N = _on_data(nyq, h.Q, m)
+        turn = np.abs(np.unwrap(np.angle(N / n_c))).max() / np.pi
+        np.testing.assert_allclose(h.constraints[f"rs:{m.name}"], turn, rtol=1e-9, atol=0)
+    # the small-gain form of the same data refuses hinf's Q; the loop's own condition not
+    small = _with()
+    assert qd.design_hinf(small).status == "constraint_violated"
+    assert h.status == "optimal"
+
+
+@pytest.mark.parametrize("line, message", [
+    ('condition = "bode"', "condition 'bode' is not one of small_gain, nyquist"),
+    ("margin = 0.5", "margin must be a number from 1 to 100, got 0.5"),
+    ("margin = true", "margin must be a number from 1 to 100, got True"),
+    ("margin = 1e3", "margin must be a number from 1 to 100, got 1000.0"),
+])
+def test_bad_conditions_are_refused(line, message):
+    text = (PROBLEMS / "measured_axis.toml").read_text().replace(
+        'file = "sweep_cw.csv"\n', f'file = "sweep_cw.csv"\n{line}\n')
+    with pytest.raises(qd.ProblemError, match=message.replace("(", r"\(")):
+        qd.problem_from_toml_text(text, base_dir=PROBLEMS)
+
+
+def test_designs_without_an_admissible_q_get_their_margins():
+    res = qd.compare(_with(), simulate=False, mc_samples=2, jobs=1)
+    bad = [r for r in res.rows if r["status"] == "constraint_violated"]
+    assert bad  # hinf and nehari cannot impose the data
+    for r in bad:
+        nom = r["margins"]["nominal"]
+        assert nom["disk_margin"] > 0 and set(r["margins"]["data"]) == {"cw", "ccw"}
