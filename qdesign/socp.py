@@ -497,7 +497,8 @@ def design_socp(problem, *, basis: str | None = None, order: int | None = None,
     problem : Problem
     basis : str, optional
         ``poles``, ``laguerre``, ``kautz`` or ``fir`` (see :func:`make_basis`). Default:
-        ``laguerre`` for a design in z, ``poles`` for a continuous one.
+        ``laguerre`` for a design in z, ``poles`` for a continuous one (``laguerre`` when the
+        problem has measurements).
     order : int, optional
         Number of basis functions.
     dt : float, optional
@@ -609,7 +610,11 @@ def design_domain(problem, dt=None, continuous: bool = False, basis: str | None 
                 f"{np.pi / (MAX_NYQUIST_RATIO * fast):.2g} s): give a larger dt (--dt or [loop] "
                 "dt_s), or --continuous")
     if basis is None:
-        basis = DEFAULT_DISCRETE_BASIS if dt is not None else "poles"
+        # continuous: the fixed poles, except with measured data, whose resonances need
+        # notches the fixed poles shape poorly (on measured_axis without its dt, 1.5% above
+        # an independent 60-function SOCP; Laguerre 0.5%)
+        basis = DEFAULT_DISCRETE_BASIS if dt is not None else (
+            "laguerre" if problem.measurements else "poles")
     elif basis == "poles" and dt is not None:
         raise ProblemError(f"the poles basis is continuous and this design is in z at dt = "
                            f"{dt:g} s (the problem's [loop] dt_s or --dt); add --continuous "

@@ -118,3 +118,43 @@ def test_designs_without_an_admissible_q_get_their_margins():
     for r in bad:
         nom = r["margins"]["nominal"]
         assert nom["disk_margin"] > 0 and set(r["margins"]["data"]) == {"cw", "ccw"}
+
+
+def _independent_socp(p, n=60, pole=1500.0):
+    """eq. (35) with |Delta Q| <= 1 at the measured points, from scratch in cvxpy: a Laguerre
+    basis of its own (relative degree 2), 800 log points, no qdesign numerics but freqresp."""
+    import cvxpy as cp
+
+    w = np.logspace(-2, 5, 800)
+
+    def basis(s):
+        return np.stack([(pole / (s + pole)) ** 2 * ((pole - s) / (pole + s)) ** k
+                         for k in range(n)], 1)
+
+    th, t = cp.Variable(n), cp.Variable()
+    q = basis(1j * w) @ th
+    a, b = cp.multiply(freqresp(p.W_PD, w), 1 - q), cp.multiply(freqresp(p.W_MD, w), q)
+    cons = [cp.norm(cp.vstack([cp.real(a), cp.imag(a), cp.real(b), cp.imag(b)]), 2, axis=0)
+            <= t]
+    for m in p.measurements:
+        d = m.response / freqresp(p.plant, m.omega_rad_s) - 1
+        cons.append(cp.abs(cp.multiply(d, basis(1j * m.omega_rad_s) @ th)) <= 1)
+    prob = cp.Problem(cp.Minimize(t), cons)
+    prob.solve(solver=cp.CLARABEL)
+    assert prob.status == "optimal"
+    return prob.value
+
+
+def test_with_data_the_route_is_near_an_independent_socp():
+    """measured_axis as a continuous problem (its [loop] taken out, so that an independent
+    SOCP needs no DOB structure in z): the default design within 1% of the independent
+    optimum's grid value, --max-order 6 within 3% (issue #17)."""
+    text = (PROBLEMS / "measured_axis.toml").read_text().replace(
+        "dt_s = 0.0005\n", "").replace("computation_delay_samples = 1\n", "")
+    p = qd.problem_from_toml_text(text, name="measured_axis_s", base_dir=PROBLEMS)
+    ref = _independent_socp(p)
+    d = qd.design_socp(p)
+    assert d.status == "optimal" and d.constraints["eq35"] <= ref * 1.01
+    low = qd.design_low_order(p, 6)
+    assert low.order <= 6 and low.status in ("optimal", "optimal_inaccurate")
+    assert low.constraints["eq35"] <= ref * 1.03
