@@ -552,7 +552,7 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
                 continue
             d, row, runs, seconds = out
             label = todo[i][0]
-            done[i] = (Design.from_dict(d, source=label), row, runs)
+            done[i] = (Design.from_dict(d, source=label, allow_empty=True), row, runs)
             timings[label] = seconds
             v = d["verified_gamma"]
             say(f"[{len(done)}/{len(todo)}] {label}: {d['status']}, verified gamma "

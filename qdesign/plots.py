@@ -603,7 +603,10 @@ def plot_margins(problem, comparison, out_dir, *, name: str = "margins.png") -> 
 
 def plot_open_loop(problem, designs, out_dir, *, name: str = "open_loop.png",
                    approximation=None) -> Path:
-    """Open loop C P_n and each design's pseudo open loop Q/(1-Q) (Fig. 12 analogue)."""
+    """Open loop C P_n and each design's pseudo open loop Q/(1-Q) (Fig. 12 analogue).
+
+    Designs whose Q/(1-Q) agree within :data:`COINCIDE_DB` and 1 degree are one curve.
+    """
     plt = _plt()
     f = np.logspace(-2, np.log10(0.5 / problem.dt_s), 800)
     w = 2 * np.pi * f
@@ -611,13 +614,22 @@ def plot_open_loop(problem, designs, out_dir, *, name: str = "open_loop.png",
     L = freqresp(problem.L, w)
     a1.semilogx(f, db(L), "k", lw=1.8, label="C P_n")
     a2.semilogx(f, np.degrees(np.unwrap(np.angle(L))), "k", lw=1.8, label="C P_n")
-    for i, (label, d) in enumerate(designs.items()):
+    groups = []  # designs whose Q/(1-Q) agree within COINCIDE_DB and 1 degree: one curve
+    for label, d in designs.items():
         if d.Q is None:
             continue
         q = freqresp(d.Q, w)
-        Lq = q / (1 - q)
-        a1.semilogx(f, db(Lq), **style(i), label=f"{label}: Q/(1-Q)")
-        a2.semilogx(f, np.degrees(np.unwrap(np.angle(Lq))), **style(i), label=label)
+        mag, ph = db(q / (1 - q)), np.degrees(np.unwrap(np.angle(q / (1 - q))))
+        g = next((g for g in groups if np.max(np.abs(g[1] - mag)) < COINCIDE_DB
+                  and np.max(np.abs(g[2] - ph)) < 1.0), None)
+        if g is None:
+            groups.append([[label], mag, ph])
+        else:
+            g[0].append(label)
+    for i, (labels, mag, ph) in enumerate(groups):
+        label = " = ".join(labels)
+        a1.semilogx(f, mag, **style(i), label=f"{label}: Q/(1-Q)")
+        a2.semilogx(f, ph, **style(i), label=label)
     if approximation is not None:
         lab, sys = approximation
         a1.semilogx(f, db(freqresp(sys, w)), color="0.4", ls=(0, (1, 1)), label=lab)

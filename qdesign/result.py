@@ -340,8 +340,12 @@ class Design:
         return cls.from_dict(d, source=str(path))
 
     @classmethod
-    def from_dict(cls, d: dict, source: str = "design") -> Design:
-        """Inverse of :meth:`to_dict` (see :meth:`from_json`)."""
+    def from_dict(cls, d: dict, source: str = "design", *, allow_empty: bool = False) -> Design:
+        """Inverse of :meth:`to_dict` (see :meth:`from_json`).
+
+        ``allow_empty`` accepts a design without a Q (a failed route's record, as compare's
+        workers send them); a file a user gives must hold one.
+        """
         from .errors import ProblemError
         from .lti import ss_from_dict
 
@@ -352,6 +356,14 @@ class Design:
         if d["status"] not in STATUSES:
             raise ProblemError(f"{source}: status {str(d['status'])[:40]!r} is not a qdesign "
                                "status")
+        if d["q_ss"] is None and allow_empty and d["status"] not in SOLUTION_PRESENT:
+            return cls(problem=d.get("problem", "problem"), method=d["method"],
+                       status=d["status"], Q=None, gamma=None, verified_gamma=None,
+                       gamma_lower_bound=d.get("gamma_lower_bound"), constraints={},
+                       stable=False, relative_degree=None,
+                       solve_time_s=float(d.get("solve_time_s") or 0.0),
+                       info=d.get("info") or {}, certified=False,
+                       problem_data=d["problem_data"])
         if d["q_ss"] is None:
             raise ProblemError(f"{source} holds no Q (status {d['status']})")
         if not isinstance(d["q_ss"], dict) or not isinstance(d["q"], dict):
