@@ -275,8 +275,8 @@ def monte_carlo(problem, controller, *, samples=None, seed=None, freqs_hz=None,
 
 def _sensor(problem, response):
     if response == "pod":
+        from .podparams import params_for_problem
         from .sim.linear import gyro_model
-        from .sim.params import params_for_problem
 
         return ct.ss(gyro_model(params_for_problem(problem)))
     if problem.loop.sensor is not None:

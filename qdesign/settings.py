@@ -19,6 +19,7 @@ import numpy as np
 from .coeffs import Rational, rational_table
 from .errors import ProblemError
 from .options import check_count, check_positive
+from .podparams import pod_overrides
 
 __all__ = ["LoopSettings", "MonteCarloSettings", "DisturbanceSettings", "PodSettings",
            "POD_MODELS", "DISTURBANCE_AT", "nice_sample_time", "MAX_DELAY_SAMPLES"]
@@ -269,7 +270,7 @@ class PodSettings:
     ----------
     model : str
         ``"two-axes-gimbal"``: the pod of the paper's Section II (rigid body, friction per
-        direction, current loop, gyro); see :mod:`qdesign.sim.params`.
+        direction, current loop, gyro); see :mod:`qdesign.podparams`.
     params : dict
         Overrides of :class:`qdesign.sim.GimbalParams` fields (numbers, ``drive``,
         ``friction_model``).
@@ -287,8 +288,6 @@ class PodSettings:
         if model not in POD_MODELS:
             raise ProblemError(f"pod.model must be one of {', '.join(POD_MODELS)}, got "
                                f"{model!r}")
-        from .sim.params import pod_overrides
-
         params = pod_overrides({k: v for k, v in table.items() if k != "model"})
         return cls(model, params)
 

@@ -76,3 +76,17 @@ def test_no_import_cycle():
 def test_the_cycle_finder_finds_a_cycle():
     edges = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
     assert _cycles(edges) == [["a", "b", "c"]]
+
+
+def test_the_problem_layer_does_not_reach_the_simulator():
+    """Reading a problem (its modules and all they import, at any depth) never imports
+    qdesign.sim: the pod's parameters live in qdesign.podparams, below both."""
+    edges = _edges(_modules())
+    seen, todo = set(), ["qdesign.problem"]
+    while todo:
+        m = todo.pop()
+        if m not in seen:
+            seen.add(m)
+            todo += sorted(edges[m])
+    assert "qdesign.podparams" in seen
+    assert not [m for m in seen if m == "qdesign.sim" or m.startswith("qdesign.sim.")]

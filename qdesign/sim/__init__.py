@@ -5,8 +5,8 @@ import the numerical stack.
 """
 
 _LAZY = {
-    "GimbalParams": "params", "FrictionParams": "params", "DirectionalFriction": "params",
-    "params_for_problem": "params",
+    "GimbalParams": ".podparams", "FrictionParams": ".podparams",
+    "DirectionalFriction": ".podparams", "params_for_problem": ".podparams",
     "simulate": "podsim", "SimResult": "podsim", "fit_sinusoid": "podsim",
     "make_controller": "controllers", "tune_pid": "controllers", "Controller": "controllers",
     "CONTROLLERS": "controllers",

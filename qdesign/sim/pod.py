@@ -18,7 +18,7 @@ __all__ = ["params", "sensor", "predicted_db", "run"]
 
 def params(problem, **changes):
     """The pod's :class:`qdesign.sim.GimbalParams` for ``problem`` (``[pod]``, ``[loop]``)."""
-    from .params import params_for_problem
+    from ..podparams import params_for_problem
 
     P = params_for_problem(problem)
     return P.with_(**changes) if changes else P

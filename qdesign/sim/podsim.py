@@ -24,10 +24,10 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..errors import ProblemError, SimulationDiverged
+from ..podparams import DEG
 from .friction import friction_array
 from .gimbal import inertia_tuple
 from .linear import drive_gains
-from .params import DEG
 
 __all__ = ["SimResult", "simulate", "fit_sinusoid", "default_timing"]
 

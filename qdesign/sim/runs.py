@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ProblemError
+from ..podparams import GimbalParams
 from .controllers import CONTROLLERS, make_controller
 from .linear import predicted_rate_response
-from .params import GimbalParams
 from .podsim import default_timing, fit_sinusoid, simulate
 
 __all__ = ["design_q_for_dob", "run_controllers", "sweep_suppression", "cross_coupling",

@@ -1,5 +1,9 @@
 """Parameters of the two-axes gimbal simulation, each with its unit and where it comes from.
 
+A problem-layer module (numpy only): a problem's ``[pod]`` table holds overrides of these
+parameters, checked here (:func:`pod_overrides`) when the problem is read; the simulator
+(:mod:`qdesign.sim`) reads them from here.
+
 The paper gives the azimuth velocity plant ``G_v = 2.2 / ((0.075 s + 1)(0.001 s + 1))``
 (Section IV) and the structure of Figs. 1-3 and eqs. (1)-(15), but no physical values. The
 values here are *chosen* so that the linearised azimuth axis, current command to inertial
@@ -171,7 +175,7 @@ def pod_overrides(table: dict) -> dict:
     import math
     from dataclasses import fields
 
-    from ..errors import ProblemError
+    from .errors import ProblemError
 
     loop_keys = {"sample_time_s", "computation_delay_samples", "extra_delay_samples",
                  "base_amplitude_deg_s"}
@@ -197,7 +201,7 @@ def pod_overrides(table: dict) -> dict:
             if key in _NON_NEGATIVE and value < 0:
                 raise ProblemError(f"pod.{key} must be >= 0, got {value!r}")
         else:
-            raise ProblemError(f"pod has no parameter {key!r}; see qdesign/sim/params.py")
+            raise ProblemError(f"pod has no parameter {key!r}; see qdesign/podparams.py")
         out[key] = value
     return out
 
