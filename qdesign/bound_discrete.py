@@ -32,6 +32,7 @@ import numpy as np
 
 from .certificate import Certificate, max_pole_real
 from .costs import costs_for
+from .grid import band_rad_s
 from .lti import ss_response
 
 __all__ = ["certify_discrete", "derivative_norms"]
@@ -349,8 +350,6 @@ def certify_discrete(problem, Q, keys, options, sections=None) -> dict:
     ``sections`` (second-order sections of the same Q) makes the bound evaluate the cascade
     from its own coefficients, as it is implemented.
     """
-    from .grid import band_rad_s
-
     Q = ct.ss(Q)
     nyq = np.pi / Q.dt
     lo = min(band_rad_s(problem)[0], nyq * 1e-6)

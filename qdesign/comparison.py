@@ -22,12 +22,24 @@ import numpy as np
 
 from .costs import COST_COLUMNS, COST_LABELS, table_columns
 from .errors import ProblemError, QDesignError, SimulationDiverged
+from .io import publish, write_json, write_text
 from .lti import freqresp, ss_response
 from .margins import loop_margins
+from .montecarlo import dob_loop_monte_carlo, monte_carlo, plant_batch
+from .nehari import bound_applies, lower_bound
+from .options import check_count
+from .parallel import fork_map
+from .plots import compare_figures
 from .problem import as_problem
 from .report import compare_report
-from .result import SOLUTION_PRESENT
+from .result import SOLUTION_PRESENT, SOLVER_ERROR, Design, clean
+from .routes import design
 from .saved import judge_saved
+from .sim import pod
+from .sim.controllers import make_controller
+from .sim.sampled import STEP_KEYS
+from .simulation import generic_predictions, generic_runs
+from .threads import blas_threads
 
 __all__ = ["compare", "Comparison", "variants", "noise_measures", "measured_loops",
            "CSV_BASE_COLUMNS", "run_compare_command"]
@@ -83,8 +95,6 @@ class Comparison:
 
     def to_dict(self) -> dict:
         """The public JSON contract."""
-        from .result import clean
-
         return clean({"problem": self.problem, "rows": self.rows, "baseline": self.baseline,
                       "bound": self.bound, "freqs_hz": list(self.freqs_hz),
                       "notes": self.notes, "timings_s": self.timings,
@@ -303,13 +313,9 @@ def measured_loops(problem, Q) -> dict:
 
 def _design_one(problem, method, kw):
     """One variant's design; a failure of the route becomes a SOLVER_ERROR design."""
-    from .routes import design
-
     try:
         return design(problem, method, **kw)
     except QDesignError as exc:
-        from .result import SOLVER_ERROR, Design
-
         return Design(problem.name, method, SOLVER_ERROR, None, None, None, None,
                       info={"error": " ".join(str(exc).split())}, problem_data=problem.data)
 
@@ -355,8 +361,6 @@ def _q_record(d) -> dict | None:
 
 def _step_record(runs) -> dict | None:
     """A step run's peak and recovery (from its onset, output units), or None."""
-    from .sim.sampled import STEP_KEYS
-
     step = [r for r in runs if getattr(getattr(r, "disturbance", None), "kind", "") == "step"]
     if not step:
         return None
@@ -393,8 +397,6 @@ def _measure(problem, d, row, ctx):
                                for f, v in zip(freqs, 1 - freqresp(d.Q, w))}
     row["measured_loops"] = measured_loops(problem, d.Q)
     if problem.controller is None:
-        from .montecarlo import dob_loop_monte_carlo
-
         row["monte_carlo"] = dob_loop_monte_carlo(problem, d.Q, samples=ctx["mc_samples"],
                                                   seed=ctx["seed"])
         return None
@@ -426,20 +428,15 @@ def _measure(problem, d, row, ctx):
 
 def _context(problem, simulate, mc_samples, seed):
     """The loop every design is measured in: the pod model or the problem's own loop."""
-    from .montecarlo import monte_carlo, plant_batch
-
     T = problem.dt_s
     freqs = tuple(problem.disturbance_freqs_hz)
     ctx = {"freqs": freqs, "simulate": simulate, "mc_samples": mc_samples,
            "seed": seed, "sensor": None}
     if problem.controller is None:
         return ctx
-    from .sim.controllers import make_controller
 
     ctx["make"] = lambda name, Q=None: make_controller(name, problem, T, Q=Q)
     if problem.pod is not None:
-        from .sim import pod
-
         P = pod.params(problem)
         ctx["sensor"] = pod.sensor(P)
         ctx["predict"] = lambda c: pod.predicted_db(P, c, freqs)
@@ -449,8 +446,6 @@ def _context(problem, simulate, mc_samples, seed):
         ctx["mc"] = lambda c: monte_carlo(problem, c, samples=mc_samples, seed=seed,
                                           response="pod", plants=plants)
     else:
-        from .simulation import generic_predictions, generic_runs
-
         ctx["predict"] = lambda c: generic_predictions(problem, c, freqs)
         ctx["run"] = lambda c: generic_runs(problem, c, freqs)
         ctx["summarize"] = lambda runs: {f"{r.disturbance.freq_hz:g}": r.value for r in runs
@@ -510,11 +505,6 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
         On a bad argument.
     """
     problem = as_problem(problem)
-    from .nehari import bound_applies, lower_bound
-    from .options import check_count
-    from .parallel import fork_map
-    from .result import Design
-    from .threads import blas_threads
 
     if mc_samples is not None:
         mc_samples = check_count(mc_samples, "mc_samples", upper=100_000)
@@ -645,8 +635,6 @@ def run_compare_command(problem, args) -> int:
     import io
     import sys
 
-    from .io import write_json, write_text
-    from .result import Design, clean
 
     def say(msg):
         print(msg, file=sys.stderr, flush=True)
@@ -669,8 +657,6 @@ def run_compare_command(problem, args) -> int:
     w.writeheader()
     for row in csv_rows(result):
         w.writerow({k: ("" if v is None else v) for k, v in clean(row).items()})
-    from .io import publish
-    from .plots import compare_figures
 
     def write_all(tmp):
         figures = compare_figures(problem, result, tmp)

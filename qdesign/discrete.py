@@ -30,7 +30,8 @@ import control as ct
 import numpy as np
 
 from .errors import ProblemError
-from .lti import dc_gain, pair_roots, zeros
+from .lti import dc_gain, pair_roots, weighted, zeros
+from .options import check_positive
 
 __all__ = ["METHOD", "METHOD_SEPARATE", "METHOD_LOOP", "DiscreteDOB", "discretize",
            "dob_filters", "estimator", "sampled_plant", "sos_of", "sos_system", "sos_response",
@@ -205,8 +206,6 @@ def resolve_method(problem, T: float, method: str | None = None) -> str:
 
 def _separate(problem, Q, Qd, T):
     """``ZOH(Q P_n^-1)``: the continuous product (proper, stable), sampled."""
-    from .lti import weighted
-
     if ct.isdtime(Q, strict=True):
         raise ProblemError("a discrete Q runs only with the exact DOB filters (Q_d P_nd^-1)")
     num = np.atleast_1d(np.squeeze(problem.plant.den[0][0]))
@@ -416,8 +415,6 @@ def discretize(problem, Q, dt: float, method: str | None = None, *, free=None,
     delay_samples : int, optional
         The DOB delay that design was made with (default: the problem's).
     """
-    from .options import check_positive
-
     dt = check_positive(dt, "dt", upper=10.0)
     if free is not None:
         if method not in (None, "auto", "exact"):

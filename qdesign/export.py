@@ -24,8 +24,16 @@ from pathlib import Path
 
 import numpy as np
 
+from .costs import costs_for
+from .discrete import DiscreteDOB, sos_of, sos_response, sos_system
 from .errors import ProblemError
-from .result import SOLUTION_PRESENT
+from .io import check_output_dir, write_json, write_text
+from .lti import dc_gain, freqresp
+from .options import check_positive
+from .result import SOLUTION_PRESENT, Design, clean
+from .sim.controllers import make_controller
+from .sim.sampled import build_loop
+from .verify import certify
 
 __all__ = ["export_design", "Export", "run_export_command", "EXPORTED_COSTS"]
 
@@ -88,9 +96,6 @@ def _section_poles(sos) -> list:
 
 def _checks(design, dob, sos, dt, precision) -> dict:
     """Section stability, DC gain and the cascade's match with the state-space filters."""
-    from .discrete import sos_response
-    from .lti import dc_gain, freqresp
-
     out = {}
     for name, s in sos.items():
         radius = [float(np.max(np.abs(p), initial=0.0)) for p in _section_poles(s)]
@@ -143,9 +148,6 @@ def _sampled_loop_radius(problem, sos, dt) -> float | None:
     """Spectral radius of the problem's sampled loop with the DOB built from the cascades."""
     if problem.controller is None:
         return None
-    from .discrete import DiscreteDOB, sos_system
-    from .sim.controllers import make_controller
-    from .sim.sampled import build_loop
 
     dob = DiscreteDOB(dt, "sos", sos_system(sos["Q"], dt), sos_system(sos["Q_Pn_inv"], dt))
     return build_loop(problem, make_controller("C+dobc", problem, dt, Q=dob),
@@ -187,11 +189,6 @@ def export_design(design, dt: float | None = None, out_dir=None, *, float32: boo
         cost degrades by more than ``max_degradation`` without ``force``; nothing is written
         then.
     """
-    from .costs import costs_for
-    from .discrete import sos_of, sos_system
-    from .options import check_positive
-    from .verify import certify
-
     max_degradation = check_positive(max_degradation, "max_degradation")
     if design.Q is None:
         raise ProblemError(f"the design holds no Q (status {design.status})")
@@ -450,9 +447,6 @@ class DOB:
 
 def _write(res: Export, out: Path) -> Export:
     """Write the four files (each atomically) once everything has passed."""
-    from .io import check_output_dir, write_json, write_text
-    from .result import clean
-
     check_output_dir(out, "--out")
     written = [write_json(out / "filters.json", clean(res.to_dict())),
                write_text(out / "qdesign_filters.h", _header(res)),
@@ -465,8 +459,6 @@ def _write(res: Export, out: Path) -> Export:
 
 def run_export_command(args) -> int:
     """``qdesign export DESIGN.json [--dt S] --out DIR``: the table of costs moved, the files."""
-    from .result import Design
-
     design = Design.from_json(args.design)
     res = export_design(design, args.dt, args.out, float32=args.float32,
                         max_degradation=args.max_degradation or DEFAULT_MAX_DEGRADATION,

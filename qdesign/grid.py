@@ -5,6 +5,8 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
+from .lti import freqresp
+
 __all__ = ["characteristic_frequencies", "band_rad_s", "log_grid", "refine", "system_grid",
            "weight_crossover_rad_s", "crossover_rad_s"]
 
@@ -91,8 +93,6 @@ def weight_crossover_rad_s(problem) -> float:
     Falls back to the geometric mean of the problem's corner frequencies when the weights
     do not cross.
     """
-    from .lti import freqresp
-
     lo, hi = band_rad_s(problem, margin_decades=0.0)
     w = log_grid(lo, hi, 2000) if hi > lo else np.array([lo])
     d = np.log(np.abs(freqresp(problem.W_PD, w))) - np.log(np.abs(freqresp(problem.W_MD, w)))
@@ -102,8 +102,6 @@ def weight_crossover_rad_s(problem) -> float:
 
 def crossover_rad_s(L) -> float | None:
     """Lowest frequency (rad/s) where ``|L(j omega)| = 1``, or None if it never crosses."""
-    from .lti import freqresp
-
     f = characteristic_frequencies(L)
     lo, hi = (f.min() / 1e3, f.max() * 1e3) if f.size else (1e-3, 1e3)
     w = log_grid(lo, hi, 4000)

@@ -21,13 +21,15 @@ import control as ct
 import numpy as np
 
 from .errors import ProblemError, SolverError, SolverTimeout
+from .grid import band_rad_s, log_grid, weight_crossover_rad_s
 from .loopcheck import checks_loop
-from .lti import balance, is_stable, relative_degree, weighted
+from .lti import balance, freqresp, is_stable, relative_degree, weighted
+from .nehari import reference_bound
 from .options import HinfOptions, check_count, check_positive
 from .reduce import cancel_pairs, near_cancellations, truncate_fast_modes
 from .result import SOLVER_ERROR, UNSTABLE, Design, status_from_certificates
 from .threads import blas_threads
-from .verify import asymptotic_bounds, certify, require_slycot
+from .verify import asymptotic_bounds, certify, grid_costs, require_slycot
 
 __all__ = ["default_pseudo_plant", "normalize_pseudo_plant", "generalized_plant",
            "hinfsyn_with_timeout", "recover_q", "clean_q", "design_hinf", "MAX_ORDER"]
@@ -44,8 +46,6 @@ def default_pseudo_plant(problem) -> ct.TransferFunction:
     extra first-order poles at the top of the band raise its relative degree to the excess
     of W_MD where that is larger.
     """
-    from .grid import band_rad_s
-
     P = problem.plant
     z = np.atleast_1d(ct.zeros(P))
     p = np.atleast_1d(ct.poles(P)).astype(complex)
@@ -68,9 +68,6 @@ def normalize_pseudo_plant(problem, P_tilde) -> ct.TransferFunction:
     ``|P~| = 1`` where Q rolls off, K is of order one there and one rho sweep fits plants of
     any gain (a double integrator 1/(J s^2) needs rho 1e5 times smaller unscaled).
     """
-    from .grid import weight_crossover_rad_s
-    from .lti import freqresp
-
     w_m = weight_crossover_rad_s(problem)
     g = abs(complex(freqresp(P_tilde, np.array([w_m]))[0]))
     return ct.tf(P_tilde) * (1.0 / g)
@@ -232,9 +229,6 @@ def recover_q(K, P_tilde) -> ct.StateSpace:
 
 def _dense_cost(problem, opt):
     """``cost(Q)``: the eq. (35) peak on a dense grid of the band (to judge simplifications)."""
-    from .grid import band_rad_s, log_grid
-    from .verify import grid_costs
-
     lo, hi = band_rad_s(problem)
     omega = log_grid(lo, hi * opt.fast_factor, 4000)
     return lambda q: float(np.max(grid_costs(problem, q, omega, keys=("eq35",))["eq35"])), hi
@@ -476,7 +470,6 @@ def _design_hinf(problem, rho, order, opt) -> Design:
         else default_pseudo_plant(problem)
     P_tilde = normalize_pseudo_plant(problem, P_tilde)
     lb = asymptotic_bounds(problem)
-    from .nehari import reference_bound
 
     bound, bound_info = reference_bound(problem, ["eq35"], ())
     best, sweep, converged, last_error = _rho_sweep(

@@ -32,6 +32,7 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
+from .lti import freqresp, ss_response
 from .sim.sampled import build_loop
 
 __all__ = ["sampled_open_loop", "margins_of_system", "margins_on_points", "loop_margins",
@@ -105,8 +106,6 @@ def margins_of_system(L, omega=None) -> dict:
     ``stability_margins``' polynomial method finds crossings that are not there on a 70-state
     loop in z, its FRD method interpolates by splines), 16 loops for one compare.
     """
-    from .lti import freqresp
-
     T = float(L.dt)
     omega = _model_grid(T) if omega is None else np.asarray(omega, float)
     out = margins_on_points(freqresp(L, omega), omega, T)
@@ -158,8 +157,6 @@ def _loop_response(loop, controller, w) -> np.ndarray:
     The same loop as :func:`sampled_open_loop` (``tests/test_margins.py``), a tenth of the
     time: the factors are evaluated apart, no 70-state resolvent.
     """
-    from .lti import ss_response
-
     T = loop.dt
     P = ct.ss(loop.plant)
     if loop.sensor is not None:
@@ -178,8 +175,6 @@ def _measured_loop(problem, controller, m, T, delay):
     zoh = (1 - 1 / z) / (1j * w * T)
     S = 1.0
     if problem.loop.sensor is not None:
-        from .lti import freqresp
-
         S = freqresp(ct.tf(problem.loop.sensor.num, problem.loop.sensor.den), w)
     K = controller.K_eff(w, T)
     return w, K * m.response[keep] * S * zoh * z ** (-delay)

@@ -22,7 +22,11 @@ import control as ct
 import numpy as np
 import scipy.linalg as sla
 
+from .lti import freqresp, zpk_data, zpk_to_ss
+from .parallel import in_worker
+from .podparams import params_for_problem
 from .settings import perturbation_groups
+from .sim.linear import gyro_model
 
 __all__ = ["Sample", "draw_samples", "perturbed_plant", "PlantBatch", "plant_batch",
            "monte_carlo", "dob_loop_monte_carlo"]
@@ -163,7 +167,6 @@ def _spectral_radii(A, workers: int = 2):
     """
     from concurrent.futures import ThreadPoolExecutor
 
-    from .parallel import in_worker
 
     if in_worker() or workers < 2:
         return np.max(np.abs(np.linalg.eigvals(A)), axis=1)
@@ -275,8 +278,6 @@ def monte_carlo(problem, controller, *, samples=None, seed=None, freqs_hz=None,
 
 def _sensor(problem, response):
     if response == "pod":
-        from .podparams import params_for_problem
-        from .sim.linear import gyro_model
 
         return ct.ss(gyro_model(params_for_problem(problem)))
     if problem.loop.sensor is not None:
@@ -324,7 +325,6 @@ def dob_loop_monte_carlo(problem, Q, *, samples=None, seed=None) -> dict:
         return {"samples": 0, "fraction_stable": None,
                 "note": "the DOB-loop Monte Carlo is defined for a continuous Q"}
     draws = draw_samples(problem, samples, seed)
-    from .lti import zpk_to_ss
 
     z0, p0, k0 = zpk_of_plant(problem)
     stable = []
@@ -340,7 +340,6 @@ def dob_loop_monte_carlo(problem, Q, *, samples=None, seed=None) -> dict:
         poles = np.linalg.eigvals(cl.A) if cl.nstates else np.zeros(0)
         stable.append(bool(np.all(poles.real < 0)))
         w = np.logspace(-3, 7, 400)
-        from .lti import freqresp
 
         max_gain.append(float(np.max(np.abs(freqresp(Delta, w) * freqresp(Q, w)))))
     return {"samples": len(draws), "fraction_stable": float(np.mean(stable)),
@@ -351,6 +350,4 @@ def dob_loop_monte_carlo(problem, Q, *, samples=None, seed=None) -> dict:
 
 def zpk_of_plant(problem):
     """Zeros, poles and gain of ``P_n``."""
-    from .lti import zpk_data
-
     return zpk_data(ct.ss(problem.plant))

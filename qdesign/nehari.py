@@ -56,9 +56,17 @@ from functools import lru_cache
 
 import numpy as np
 
-from .errors import DependencyError, ProblemError, SolverError
+from .costs import costs_for
+from .errors import DependencyError, ProblemError, QDesignError, SolverError
+from .grid import band_rad_s, log_grid
 from .loopcheck import checks_loop
+from .lti import balance, freqresp, is_stable, relative_degree, zpk_to_ss
+from .options import check_count, check_positive
 from .problem import as_problem
+from .reduce import cancel_pairs
+from .result import INFEASIBLE, SOLVER_ERROR, UNSTABLE, Design, status_from_certificates
+from .threads import blas_threads
+from .verify import asymptotic_bounds, certify, grid_costs
 
 __all__ = ["lower_bound", "LowerBound", "design_nehari", "bound_applies", "reference_bound"]
 
@@ -216,9 +224,6 @@ def _phi(ex, flint, w):
 
 def _pointwise_peak(problem):
     """``(omega, value)`` maximising ``Phi`` (float search, golden-section refined)."""
-    from .grid import band_rad_s, log_grid
-    from .lti import freqresp
-
     lo, hi = band_rad_s(problem)
     w = np.concatenate([[0.0], log_grid(lo, hi * 1e3, 20000)])
 
@@ -336,7 +341,6 @@ def lower_bound(problem, *, rtol: float = 1e-10, max_steps: int = 200) -> LowerB
     (True, 5.051089, True)
     """
     problem = as_problem(problem)
-    from .options import check_count, check_positive
 
     rtol = check_positive(rtol, "rtol", upper=0.1)
     max_steps = check_count(max_steps, "max_steps", upper=10_000)
@@ -434,8 +438,6 @@ DISCRETE_NO_BOUND = ("no bound: a design in z is judged on [0, Nyquist] only, wh
 
 def bound_applies(problem, objective, hard, dt=None) -> str | None:
     """None when the eq. (35) bound is the right reference for a design, else why not."""
-    from .costs import costs_for
-
     if dt:
         return DISCRETE_NO_BOUND
     if list(objective) != ["eq35"]:
@@ -453,8 +455,6 @@ def reference_bound(problem, objective, hard, dt=None) -> tuple:
     ``info["bound"]`` is the bound's record, or the reason none applies; the design's
     ``gamma_lower_bound`` is ``value`` and its ``gap`` follows from it.
     """
-    from .errors import QDesignError
-
     why = bound_applies(problem, objective, hard, dt)
     if why:
         return None, {"bound": why}
@@ -579,7 +579,6 @@ def _nehari_q(problem, gamma):
                      np.polymul(np.polymul(b, d), np.polymul(f, Nx)))
     den = np.polymul(np.polymul(m, m), Dx)
     num = num[np.flatnonzero(np.abs(num) > 1e-14 * np.abs(num).max())[0]:]
-    from .lti import zpk_to_ss
 
     Q = zpk_to_ss(np.roots(num), np.roots(den), float(num[0] / den[0]))
     return Q, sigma, float(np.max(np.abs(rem), initial=0.0))
@@ -591,11 +590,6 @@ def _minimal(problem, Q, rtol=1e-7):
     The parallel form duplicates m's roots; each removal is kept only if the eq. (35) cost on a
     dense grid moves by less than ``rtol``.
     """
-    from .grid import band_rad_s, log_grid
-    from .lti import is_stable
-    from .reduce import cancel_pairs
-    from .verify import grid_costs
-
     lo, hi = band_rad_s(problem)
     omega = log_grid(lo, hi * 1e3, 4000)
 
@@ -659,9 +653,6 @@ def design_nehari(problem, *, gamma_margin: float = 1e-6, rolloff_factors=None) 
     >>> d.status, d.gap < 1e-4
     ('optimal', True)
     """
-    from .options import check_positive
-    from .threads import blas_threads
-
     gamma_margin = check_positive(gamma_margin, "gamma_margin", upper=0.1)
     with blas_threads():
         return _design_nehari(problem, gamma_margin, rolloff_factors)
@@ -676,7 +667,6 @@ def _rolled_off(Q, k: int, a1: float, spread: float):
     """
     import control as ct
 
-    from .lti import balance
 
     for i in range(k):
         p = a1 * spread**i
@@ -686,9 +676,6 @@ def _rolled_off(Q, k: int, a1: float, spread: float):
 
 def _rolloff_candidates(problem, Q0, k, factors):
     """Roll-off candidates, cheapest first: ``(a1, spread, Q)`` ranked by a dense-grid cost."""
-    from .grid import band_rad_s, log_grid
-    from .verify import grid_costs
-
     fast = float(np.max(np.abs(np.linalg.eigvals(Q0.A)))) if Q0.nstates else 1.0
     firsts = factors or (1e2, 1e3, 1e4, 1e5, 1e6)
     spreads = (1.0,) if k == 1 else (1.0, 1e2, 1e3, 1e4, 1e5)
@@ -707,9 +694,6 @@ def _rolloff_candidates(problem, Q0, k, factors):
 def _design_nehari(problem, gamma_margin, rolloff_factors):
     import control as ct
 
-    from .lti import is_stable, relative_degree
-    from .result import INFEASIBLE, SOLVER_ERROR, UNSTABLE, Design, status_from_certificates
-    from .verify import asymptotic_bounds, certify
 
     t0 = time.perf_counter()
     lb = lower_bound(problem)

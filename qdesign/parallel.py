@@ -17,6 +17,8 @@ from __future__ import annotations
 import os
 import sys
 
+from .threads import env_count
+
 __all__ = ["fork_map", "jobs", "in_worker", "ENV"]
 
 ENV = "QDESIGN_JOBS"
@@ -26,8 +28,6 @@ _STATE: dict = {}
 
 def jobs() -> int:
     """Worker processes to use: ``QDESIGN_JOBS``, default the cores (at most 4)."""
-    from .threads import env_count
-
     return env_count(ENV, str(max(1, min(os.cpu_count() or 1, MAX_DEFAULT_JOBS))))
 
 

@@ -14,7 +14,12 @@ from pathlib import Path
 import numpy as np
 
 from .grid import band_rad_s, log_grid
+from .io import write_bytes
 from .lti import freqresp
+from .margins import loop_margins
+from .parallel import fork_map
+from .sim.controllers import make_controller
+from .sim.runs import cross_coupling, sweep_suppression
 
 __all__ = ["plot_q_bounds", "q_bounds_data", "plot_measured", "measured_data", "pod_panels",
            "group_traces",
@@ -59,8 +64,6 @@ def finish(fig, axes, path, *, legend: str = "inside", fontsize: int = 8) -> Pat
 
     The PNG is written atomically (qdesign.io) with the umask's permissions.
     """
-    from .io import write_bytes
-
     plt = _plt()
     axes = np.atleast_1d(axes).ravel()
     # the layout first, the legends after: an outside legend then widens the saved canvas
@@ -527,9 +530,6 @@ def plot_margins(problem, comparison, out_dir, *, name: str = "margins.png") -> 
     critical disks for disk margins 0.5 and 1 (a loop whose points stay outside the disk of
     ``alpha`` has at least that disk margin there).
     """
-    from .margins import loop_margins
-    from .sim.controllers import make_controller
-
     plt = _plt()
     T = problem.dt_s
     data = bool(problem.measurements)
@@ -665,8 +665,6 @@ def render(jobs) -> list[Path]:
     Drawing is single-threaded work, so the figures of one command are drawn by
     :func:`qdesign.parallel.fork_map`; put the costliest first.
     """
-    from .parallel import fork_map
-
     jobs = list(jobs)
     if len(jobs) > 1:
         _plt()  # pyplot imported once, before the workers fork
@@ -719,7 +717,6 @@ def simulate_figures(problem, runs, out_dir, *, params=None, names=(), Q=None) -
     """The figures of ``qdesign simulate --plot``."""
     if problem.pod is None:
         return [plot_runs(runs, out_dir)]
-    from .sim.runs import cross_coupling, sweep_suppression
 
     out = [plot_time_responses(runs, out_dir)]
     out.append(plot_suppression(sweep_suppression(problem, params, names, Q=Q), out_dir))

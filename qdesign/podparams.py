@@ -26,6 +26,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .errors import ProblemError
+
 __all__ = ["DirectionalFriction", "FrictionParams", "GimbalParams", "DEG", "pod_overrides",
            "params_for_problem"]
 
@@ -175,7 +177,6 @@ def pod_overrides(table: dict) -> dict:
     import math
     from dataclasses import fields
 
-    from .errors import ProblemError
 
     loop_keys = {"sample_time_s", "computation_delay_samples", "extra_delay_samples",
                  "base_amplitude_deg_s"}

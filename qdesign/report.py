@@ -10,6 +10,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .errors import ProblemError
+from .io import read_text
+
 __all__ = ["compare_report", "STATUS_MEANING", "FIGURES"]
 
 # what each status means for the engineer reading the page
@@ -162,8 +165,6 @@ def report_from_json(path) -> str:
     """:func:`compare_report` of a ``compare.json`` file, with the figures found beside it."""
     import json
 
-    from .errors import ProblemError
-    from .io import read_text
 
     path = Path(path)
     try:

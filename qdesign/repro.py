@@ -19,8 +19,26 @@ import control as ct
 import numpy as np
 
 from .dob import check_eq28, check_eq33
-from .lti import dc_gain, freqresp, zpk_data, zpk_to_ss
+from .errors import ProblemError
+from .hinf import design_hinf
+from .io import write_json, write_text
+from .lti import dc_gain, freqresp, relative_degree, zpk_data, zpk_to_ss
+from .nehari import lower_bound
+from .plots import (
+    plot_coupling,
+    plot_open_loop,
+    plot_q_bounds,
+    plot_suppression,
+    plot_time_responses,
+    plot_weights,
+)
 from .problem import load_problem
+from .result import OPTIMAL, Design, clean
+from .sim import estimate_loop_delay, make_controller, pod
+from .sim import simulate as run_sim
+from .sim.linear import margins_with_delay, predicted_rate_response
+from .sim.runs import cross_coupling, run_controllers, sweep_suppression
+from .socp import design_socp
 from .verify import certify
 
 __all__ = ["paper_numbers", "SECTIONS", "write_report", "Row", "judge", "PRINTED_Q", "PRINTED_K",
@@ -85,9 +103,6 @@ def printed_q():
 
 def printed_design(p):
     """The printed Q wrapped as a certified Design, for the figures."""
-    from .lti import relative_degree
-    from .result import OPTIMAL, Design
-
     Q = printed_q()
     certs = certify(p, Q)
     return Design(p.name, "printed", OPTIMAL, Q, None, certs["eq35"].norm, None,
@@ -105,9 +120,6 @@ def _bandwidth_hz(L, delay_s=0.0):
 
 def _loop_rows(p, P, tol):
     """Margins, crossover, bandwidth and the approximation of L (Section IV's loop)."""
-    from .sim import estimate_loop_delay
-    from .sim.linear import margins_with_delay
-
     L = ct.series(ct.ss(p.controller), ct.ss(p.plant))
     w = np.logspace(-2, 5, 40000)
     pm0, gm0, wc = margins_with_delay(L, 0.0, w)
@@ -157,8 +169,6 @@ def _loop_rows(p, P, tol):
 
 def _design_rows(p, h, sc, tol):
     """The printed Q and K against qdesign's designs, and the certified bound."""
-    from .nehari import lower_bound
-
     z_h, p_h, k_h = zpk_data(h.Q)
     dominant = float(-p_h[np.argmin(np.abs(p_h))].real)
     fast = float(-p_h[np.argmax(np.abs(p_h))].real) if p_h.size > 1 else np.nan
@@ -243,10 +253,6 @@ def _condition_rows(p, h):
 
 def _simulation_rows(p, P, h, coup, progress):
     """Cross-coupling and the 0.5 Hz improvement in the simulated pod."""
-    from .sim import make_controller
-    from .sim import simulate as run_sim
-    from .sim.linear import predicted_rate_response
-
     worst_coupling = max(max(c["coupling_db"]) for c in coup)
     T = P.sample_time_s
     elev = make_controller("C", p, T)
@@ -316,12 +322,6 @@ def paper_numbers(problem=None, progress=None, sections=SECTIONS) -> dict:
         ``rows`` (list of :class:`Row`), ``problem``, ``params`` and, when computed, ``hinf``,
         ``socp``, ``coupling``, ``delay``.
     """
-    from .errors import ProblemError
-    from .hinf import design_hinf
-    from .sim import pod
-    from .sim.runs import cross_coupling
-    from .socp import design_socp
-
     unknown = sorted(set(sections) - set(SECTIONS))
     if unknown:
         raise ProblemError(f"unknown report sections {unknown}; choose from {list(SECTIONS)}")
@@ -362,19 +362,6 @@ def report_table(rows) -> list[str]:
 
 def write_report(out_dir, progress=None) -> list[Path]:
     """Regenerate REPORT.md, its numbers (report_values.json) and the figures in ``out_dir``."""
-    from .hinf import design_hinf
-    from .io import write_json, write_text
-    from .plots import (
-        plot_coupling,
-        plot_open_loop,
-        plot_q_bounds,
-        plot_suppression,
-        plot_time_responses,
-        plot_weights,
-    )
-    from .result import clean
-    from .sim.runs import run_controllers, sweep_suppression
-
     say = progress or (lambda m: None)
     t0 = time.perf_counter()
     out = Path(out_dir)

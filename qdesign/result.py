@@ -14,6 +14,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .costs import costs_for
+from .errors import ProblemError
+from .io import read_text
+from .problem import problem_from_dict
 
 __all__ = [
     "Design",
@@ -327,9 +330,6 @@ class Design:
         ProblemError
             If the file is not a qdesign design JSON or its problem does not validate.
         """
-        from .errors import ProblemError
-        from .io import read_text
-
         text = read_text(path, "design JSON")
         try:
             d = json.loads(text)
@@ -346,7 +346,6 @@ class Design:
         ``allow_empty`` accepts a design without a Q (a failed route's record, as compare's
         workers send them); a file a user gives must hold one.
         """
-        from .errors import ProblemError
         from .lti import ss_from_dict
 
         need = ("method", "status", "q_ss", "q", "problem_data", "constraints")
@@ -404,8 +403,6 @@ class Design:
 
     def problem_object(self):
         """The :class:`qdesign.Problem` this design was made for (from ``problem_data``)."""
-        from .problem import problem_from_dict
-
         return problem_from_dict(self.problem_data, name=self.problem, source="design JSON")
 
     def discretize(self, dt: float | None = None, *, problem=None, method: str | None = None):
@@ -424,7 +421,6 @@ class Design:
             If a Q designed in z is asked for at another sample time.
         """
         from .discrete import discretize
-        from .errors import ProblemError
         from .lti import ss_from_dict
 
         problem = problem or self.problem_object()

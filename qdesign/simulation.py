@@ -14,14 +14,21 @@ import sys
 import numpy as np
 
 from .errors import ProblemError, SimulationDiverged
+from .io import write_json
+from .plots import simulate_figures
+from .result import SOLUTION_PRESENT, clean
+from .saved import judge_saved, load_saved
+from .sim import pod
+from .sim.controllers import canonical_controller, make_controller
+from .sim.linear import current_to_rate, gyro_model
+from .sim.runs import design_q_for_dob, run_controllers
+from .sim.sampled import MAX_SAMPLES, Disturbance, SampledLoop, build_loop
 
 __all__ = ["generic_runs", "generic_predictions", "run_simulate_command", "disturbances"]
 
 
 def disturbances(problem, freqs_hz):
     """The :class:`qdesign.sim.sampled.Disturbance` list: sinusoids, then a step if asked."""
-    from .sim.sampled import Disturbance
-
     at = problem.disturbance.at if problem.disturbance.at != "base" else "input"
     out = [Disturbance("sine", at, problem.disturbance.amplitude, float(f)) for f in freqs_hz]
     if problem.disturbance.step:
@@ -32,8 +39,6 @@ def disturbances(problem, freqs_hz):
 def generic_runs(problem, controller, freqs_hz, *, plant=None, plant_name="nominal",
                  extra_delay_samples=None, seed: int = 0) -> list:
     """Simulated runs of the problem's own loop with ``controller``."""
-    from .sim.sampled import build_loop
-
     loop = build_loop(problem, controller, plant=plant, plant_name=plant_name,
                       extra_delay_samples=extra_delay_samples)
     return [loop.simulate(d, seed=seed) for d in disturbances(problem, freqs_hz)]
@@ -41,8 +46,6 @@ def generic_runs(problem, controller, freqs_hz, *, plant=None, plant_name="nomin
 
 def generic_predictions(problem, controller, freqs_hz) -> dict:
     """The linear sampled-data prediction (dB) of the problem's loop at each frequency."""
-    from .sim.sampled import Disturbance, build_loop
-
     loop = build_loop(problem, controller)
     at = problem.disturbance.at
     return {f"{f:g}": float(20 * np.log10(abs(loop.predict(Disturbance(
@@ -50,8 +53,6 @@ def generic_predictions(problem, controller, freqs_hz) -> dict:
 
 
 def _controllers(problem, requested):
-    from .sim.controllers import canonical_controller
-
     if problem.controller is None:
         raise ProblemError("simulate needs the problem's [controller] (the loop to close)")
     default = ["pid", "pid-i", "C", "C+dobc"] if problem.pod is not None else ["C", "C+dobc"]
@@ -59,8 +60,6 @@ def _controllers(problem, requested):
 
 
 def _check_frequencies(problem, freqs, dt):
-    from .sim.sampled import MAX_SAMPLES
-
     nyq = 0.5 / dt
     for f in freqs:
         if not f < nyq:
@@ -76,8 +75,6 @@ def _pod_stability(problem, P, controller):
     """Refuse to report a pod run whose linearised loop is unstable."""
     import control as ct
 
-    from .sim.linear import current_to_rate, gyro_model
-    from .sim.sampled import SampledLoop
 
     loop = SampledLoop(current_to_rate(P.linear()), ct.ss(gyro_model(P)),
                        controller.as_lti(P.sample_time_s), P.sample_time_s,
@@ -93,9 +90,6 @@ def _pod_stability(problem, P, controller):
 def _simulate_pod(problem, args, names, freqs, q):
     import dataclasses
 
-    from .sim import pod
-    from .sim.controllers import make_controller
-    from .sim.runs import run_controllers
 
     changes = {}
     if args.extra_delay_samples is not None:
@@ -120,8 +114,6 @@ def _simulate_pod(problem, args, names, freqs, q):
 
 
 def _simulate_generic(problem, args, names, freqs, q):
-    from .sim.controllers import make_controller
-
     plants = [("nominal", None)] + [(n, P_i) for n, P_i, _ in problem.plants]
     runs, diverged = [], []
     for n in names:
@@ -155,10 +147,6 @@ def _simulate_generic(problem, args, names, freqs, q):
 
 def run_simulate_command(problem, args) -> int:
     """``qdesign simulate``: every input checked first, then the design, then the runs."""
-    from .io import write_json
-    from .result import SOLUTION_PRESENT, clean
-    from .sim.runs import design_q_for_dob
-
     names = _controllers(problem, args.controller)
     if args.friction is not None and problem.pod is None:
         raise ProblemError("--friction applies to a [pod] model; this problem's plant is linear")
@@ -167,7 +155,6 @@ def run_simulate_command(problem, args) -> int:
     q = None
     if "C+dobc" in names:
         if getattr(args, "design", None) is not None:  # the saved Q, judged again, as saved
-            from .saved import judge_saved, load_saved
 
             q = judge_saved(problem, load_saved(args.design))
         else:
@@ -189,8 +176,6 @@ def run_simulate_command(problem, args) -> int:
                                           "sampled_loop": q.info.get("sampled_loop")}
     payload["not_simulated"] = skipped
     if args.plot is not None:
-        from .plots import simulate_figures
-
         for path in simulate_figures(problem, runs, args.plot, params=P, names=names,
                                      Q=q.Q if q else None):
             print(f"wrote {path}")

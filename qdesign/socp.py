@@ -23,11 +23,13 @@ from .basis import (
     prefixed,
 )
 from .cone import orthonormalize
-from .costs import costs_for, resolve_key
+from .costs import REGISTRY, costs_for, resolve_key
+from .discrete import loop_model
 from .errors import ProblemError
-from .grid import band_rad_s, characteristic_frequencies, log_grid, refine
+from .grid import band_rad_s, characteristic_frequencies, log_grid, refine, weight_crossover_rad_s
 from .loopcheck import checks_loop
-from .lti import freqresp, is_stable, relative_degree
+from .lti import freqresp, is_stable, relative_degree, ss_to_dict, zpk_data, zpk_to_ss
+from .nehari import reference_bound
 from .options import SocpOptions, check_count, check_positive
 from .result import (
     INACCURATE,
@@ -143,8 +145,6 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
 
 def _in_loop(problem, b, dt):
     """The discrete basis ``b`` as the free part X of ``Q_d = z^-d B_u X`` (loop_model)."""
-    from .discrete import loop_model
-
     m = loop_model(problem, dt)
     return prefixed(b, m.prefilter, m.delay_samples)
 
@@ -165,8 +165,6 @@ def auto_pole(problem, family: str, dt: float | None = None,
     Nyquist for a discrete basis); each is scored by the eq. (35) grid optimum of a 16-term
     basis on a 100-point grid (a few tens of milliseconds), and the lowest wins.
     """
-    from .grid import weight_crossover_rad_s
-
     opt = options or problem.options.socp
     w_c = weight_crossover_rad_s(problem)
     r = problem.q_relative_degree
@@ -200,8 +198,6 @@ def _plan(problem, formulation: str, hard) -> tuple[list, list]:
     requested = [resolve_key(h) for h in hard]
     for key in [*f.objective, *f.hard, *requested]:
         if key not in costs:
-            from .costs import REGISTRY
-
             c = REGISTRY.get(key)
             if c is None:
                 raise ProblemError(f"--hard {key}: not a cost qdesign knows")
@@ -314,7 +310,6 @@ def realize(b, theta):
     """
     if not b.equalities:
         return b.realize(theta)
-    from .lti import zpk_data, zpk_to_ss
 
     E = np.array([row for row, _ in b.equalities])
     v = np.array([val for _, val in b.equalities])
@@ -679,9 +674,6 @@ def _refine_to_gap(problem, gap, basis, order, dt, formulation, hard, q0, pole, 
 
 def q_structure(problem, dt, X) -> dict:
     """The record of a Q designed in z: ``Q_d = z^-d B_u X`` (JSON-ready; see Design.discretize)."""
-    from .discrete import loop_model
-    from .lti import ss_to_dict
-
     m = loop_model(problem, dt)
     return {"dt_s": float(dt), "delay_samples": m.delay_samples,
             "zeros": [[float(z.real), float(z.imag)] for z in m.zeros],
@@ -741,7 +733,6 @@ def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = F
     omega0, lo, hi = _design_grid(problem, b, opt.grid_points)
     omega = omega0 if omega is None else np.asarray(omega, float)
     lb = asymptotic_bounds(problem)
-    from .nehari import reference_bound
 
     # any constraint beyond eq. (35) (hard costs, the problem's conditions, Q(0) = 1) leaves
     # the design without a bound that applies to it

@@ -20,6 +20,9 @@ import time
 from pathlib import Path
 
 from .errors import DependencyError, ProblemError
+from .io import check_output_dir, write_text
+from .options import check_count
+from .threads import blas_threads
 
 __all__ = ["case_id", "run_sweep", "load_results", "BACKENDS", "MAX_JOBS"]
 
@@ -39,9 +42,6 @@ def _path(out_dir: Path, case: dict) -> Path:
 
 def _run_one(fn, case: dict, out_dir: str) -> str:
     """Run one case (one BLAS thread) and write its result atomically; returns the case id."""
-    from .io import write_text
-    from .threads import blas_threads
-
     t0 = time.perf_counter()
     with blas_threads():
         result = fn(**case)
@@ -130,8 +130,6 @@ def run_sweep(fn, cases, out_dir, *, backend: str = "loky", n_jobs: int = 2,
     """
     from tqdm import tqdm
 
-    from .io import check_output_dir
-    from .options import check_count
 
     if backend not in BACKENDS:
         raise ProblemError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")

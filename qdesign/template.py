@@ -11,6 +11,7 @@ from importlib import resources
 from pathlib import Path
 
 from .errors import ProblemError
+from .io import check_output_file, write_text
 
 __all__ = ["template_text", "write_template"]
 
@@ -28,8 +29,6 @@ def write_template(path, *, force: bool = False) -> Path:
     ProblemError
         If ``path`` exists (without ``force``) or cannot be written.
     """
-    from .io import check_output_file, write_text
-
     path = Path(path)
     if path.suffix != ".toml":
         raise ProblemError(f"{path}: a problem file ends in .toml")

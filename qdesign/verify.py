@@ -28,6 +28,7 @@ from .grid import band_rad_s, log_grid, refine, system_grid
 from .lti import balance, freqresp, is_stable, ss_response
 from .options import CertifyOptions
 from .problem import as_problem
+from .threads import blas_threads
 
 __all__ = [
     "require_slycot",
@@ -375,8 +376,6 @@ def certify(problem, Q, keys=None, *, options: CertifyOptions | None = None,
     dict[str, Certificate]
         An unstable Q gives ``stable=False`` everywhere and no values.
     """
-    from .threads import blas_threads
-
     problem = as_problem(problem)
     opt = options or problem.options.certify
     Q = _as_siso(Q)

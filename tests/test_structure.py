@@ -90,3 +90,53 @@ def test_the_problem_layer_does_not_reach_the_simulator():
             todo += sorted(edges[m])
     assert "qdesign.podparams" in seen
     assert not [m for m in seen if m == "qdesign.sim" or m.startswith("qdesign.sim.")]
+
+
+# The documented places where qdesign imports its own modules inside functions, and why.
+LAZY_PLACES = {
+    # the door: --help, argument errors and a bad problem file answer before any numerics
+    "qdesign/cli.py": None,
+    # the problem layer is read by the door with numpy alone (a bad file is refused before
+    # python-control loads); it builds its LTI objects with lti/grid/dob/cone/discrete only
+    # when asked for them
+    "qdesign/problem.py": {"lti", "grid"},
+    "qdesign/costs.py": {"lti", "grid", "dob", "cone"},
+    "qdesign/result.py": {"lti", "discrete"},
+    # solver back ends, imported when chosen (as cvxpy imports its solver interfaces)
+    "qdesign/solvers/__init__.py": {None},
+    # the pod's numba kernel, compiled only when a pod is simulated
+    "qdesign/sim/podsim.py": {None},
+}
+
+
+def test_own_module_imports_inside_functions_only_in_the_documented_places():
+    found = []
+    for p in sorted(ROOT.rglob("*.py")):
+        rel = p.relative_to(ROOT.parent).as_posix()
+        tree = ast.parse(p.read_text())
+        for fn in (n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef,
+                                                                ast.AsyncFunctionDef))):
+            for x in ast.walk(fn):
+                if not (isinstance(x, ast.ImportFrom) and x.level):
+                    continue
+                allowed = LAZY_PLACES.get(rel, set())
+                if allowed is None or x.module in allowed:
+                    continue
+                found.append(f"{rel}:{x.lineno} from {'.' * x.level}{x.module or ''}")
+    assert not found, found
+
+
+def test_the_problem_layer_reads_a_file_without_the_numerical_stack():
+    """Why the places above are lazy: reading and checking a problem file, the registry's
+    keys and the door load none of python-control, cvxpy, scipy, matplotlib or numba."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom qdesign.problem import check_problem_file\n"
+            "from qdesign.costs import hardable_keys\nimport qdesign.cli, qdesign.result\n"
+            "check_problem_file('paper'); hardable_keys()\n"
+            "print(sorted(m for m in ('control', 'cvxpy', 'scipy', 'matplotlib', 'numba') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"

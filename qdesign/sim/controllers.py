@@ -18,7 +18,10 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
+from ..discrete import DiscreteDOB
+from ..discrete import dob_filters as discrete_filters
 from ..errors import ProblemError
+from ..lti import ss_response
 
 __all__ = ["Filter", "Controller", "tune_pid", "make_controller",
            "CONTROLLERS", "controller_names", "canonical_controller"]
@@ -63,8 +66,6 @@ class Filter:
 
     def freq(self, z) -> np.ndarray:
         """Response at the complex points ``z``."""
-        from ..lti import ss_response
-
         sys = ct.ss(self.A, self.B.reshape(-1, 1), self.C.reshape(1, -1), [[self.D]]) \
             if self.A.shape[0] else ct.ss([], [], [], [[self.D]])
         return ss_response(sys, np.ravel(z))[0, 0]
@@ -269,8 +270,6 @@ def make_controller(name: str, problem, T: float, Q=None) -> Controller:
         return Controller(label, Cf, info=info)
     if Q is None:
         raise ProblemError(f"{label} needs a Q filter")
-    from ..discrete import DiscreteDOB
-    from ..discrete import dob_filters as discrete_filters
 
     if hasattr(Q, "discretize"):  # a Design: the filters it ships
         Q = Q.discretize(T)

@@ -13,36 +13,32 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
+from ..podparams import params_for_problem
+from .controllers import make_controller
+from .linear import gyro_model, predicted_rate_response
+from .podsim import simulate
+
 __all__ = ["params", "sensor", "predicted_db", "run"]
 
 
 def params(problem, **changes):
     """The pod's :class:`qdesign.sim.GimbalParams` for ``problem`` (``[pod]``, ``[loop]``)."""
-    from ..podparams import params_for_problem
-
     P = params_for_problem(problem)
     return P.with_(**changes) if changes else P
 
 
 def sensor(P) -> ct.StateSpace:
     """The gyro of the pod, the loop's sensor."""
-    from .linear import gyro_model
-
     return ct.ss(gyro_model(P))
 
 
 def predicted_db(P, controller, freqs_hz) -> dict:
     """Linear prediction of the azimuth suppression (dB) at each frequency, delays included."""
-    from .linear import predicted_rate_response
-
     resp = predicted_rate_response(P.linear(), controller, np.asarray(freqs_hz, float))
     return {f"{f:g}": float(20 * np.log10(abs(r))) for f, r in zip(freqs_hz, resp)}
 
 
 def run(problem, P, controller, freqs_hz, seed: int = 0) -> list:
     """Simulated runs at each frequency (the elevation held by the problem's controller)."""
-    from .controllers import make_controller
-    from .podsim import simulate
-
     elev = make_controller("C", problem, P.sample_time_s)
     return [simulate(P, controller, f, elevation_controller=elev, seed=seed) for f in freqs_hz]

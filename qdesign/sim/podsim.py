@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from ..errors import ProblemError, SimulationDiverged
+from ..errors import DependencyError, ProblemError, SimulationDiverged
 from ..podparams import DEG
 from .friction import friction_array
 from .gimbal import inertia_tuple
@@ -203,8 +203,6 @@ def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
     from . import kernel
 
     if not kernel.available():
-        from ..errors import DependencyError
-
         raise DependencyError("numba is required for the simulator; install it with "
                               "'pip install numba'")
     fr = friction_array(fp)

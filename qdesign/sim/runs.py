@@ -10,10 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import ProblemError
+from ..errors import ProblemError, SolverError
 from ..podparams import GimbalParams
-from .controllers import CONTROLLERS, make_controller
+from ..result import LOOP_UNSTABLE, SOLUTION_PRESENT
+from ..routes import design
+from .controllers import CONTROLLERS, Controller, Filter, canonical_controller, make_controller
 from .linear import predicted_rate_response
+from .pod import params as pod_params
 from .podsim import default_timing, fit_sinusoid, simulate
 
 __all__ = ["design_q_for_dob", "run_controllers", "sweep_suppression", "cross_coupling",
@@ -34,10 +37,6 @@ def design_q_for_dob(problem, method: str = "hinf"):
     SolverError
         If the route returns no certified, admissible Q.
     """
-    from ..errors import SolverError
-    from ..result import LOOP_UNSTABLE, SOLUTION_PRESENT
-    from ..routes import design
-
     d = design(problem, method)
     if d.status == LOOP_UNSTABLE:  # a Q all the same: simulate reports it, runs the others
         return d
@@ -58,9 +57,6 @@ def run_controllers(problem, params: GimbalParams | None = None, controllers=CON
         Each run and the linear prediction of its suppression (dB) for the same loop with
         friction reduced to its viscous part.
     """
-    from .controllers import canonical_controller
-    from .pod import params as pod_params
-
     P = params or pod_params(problem)
     T = P.sample_time_s
     names = [canonical_controller(problem, n) for n in controllers]
@@ -104,11 +100,8 @@ def cross_coupling(problem, params=None, freqs_hz=(1.0, 2.0, 5.0, 10.0, 20.0, 30
     frequency. The coupling comes from the rigid body alone (products of inertia and the
     velocity terms), friction and noise off.
     """
-    from .pod import params as pod_params
-
     P = (params or pod_params(problem)).linear()
     T = P.sample_time_s
-    from .controllers import Controller, Filter
 
     none = Controller("open", Filter(np.zeros((0, 0)), np.zeros(0), np.zeros(0), 0.0))
     held = make_controller("C", problem, T)
