@@ -22,7 +22,9 @@ __all__ = ["main", "build_parser"]
 METHODS = ("hinf", "socp", "nehari")
 BASES = ("poles", "laguerre", "kautz", "fir")
 FORMULATIONS = ("eq35", "separate", "closed_loop", "pointwise")
-MAX_ORDER_ARG = 128  # qdesign.socp.MAX_ORDER (the CLI imports no numerics at its door)
+# the largest of qdesign.socp's basis limits (the CLI imports no numerics at its door); the
+# route refuses an order above its basis' own limit
+MAX_ORDER_ARG = 256
 
 
 class _Parser(argparse.ArgumentParser):

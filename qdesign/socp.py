@@ -47,7 +47,8 @@ from .threads import blas_threads
 from .verify import asymptotic_bounds, certify
 
 __all__ = ["design_socp", "design_on_basis", "make_basis", "auto_pole", "GridSOCP",
-           "FORMULATIONS", "BASES", "DEFAULT_ORDER", "MAX_ORDER", "Formulation", "realize"]
+           "FORMULATIONS", "BASES", "DEFAULT_ORDER", "MAX_ORDER", "MAX_FIR_ORDER", "max_order",
+           "Formulation", "realize"]
 
 BASES = ("poles", "laguerre", "kautz", "fir")
 DEFAULT_ORDER = {"poles": 24, "laguerre": 32, "kautz": 32, "fir": 64}
@@ -57,8 +58,15 @@ DEFAULT_DISCRETE_BASIS = "laguerre"
 # Largest basis size (free coefficients). The SOCP grows with order x grid points and the
 # certificate (ab13dd on the realised Q) with order^3: on the paper at 1 kHz, 2 cores, order
 # 128 designs and certifies in 14 s, 256 in 92 s, 1024 in over 15 minutes; 128 keeps every
-# accepted order within the documented quarter minute.
+# accepted order within the documented quarter minute. An FIR basis is cheaper per function
+# (160 taps at 1 kHz: 3 s, 256: 6 s, 512: 36 s): its own limit.
 MAX_ORDER = 128
+MAX_FIR_ORDER = 256
+
+
+def max_order(family: str) -> int:
+    """The largest basis size of a family (:data:`MAX_ORDER`, :data:`MAX_FIR_ORDER`)."""
+    return MAX_FIR_ORDER if family == "fir" else MAX_ORDER
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,7 +107,8 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
     family : str
         One of :data:`BASES`.
     order : int, optional
-        Number of basis functions (default :data:`DEFAULT_ORDER`), at most :data:`MAX_ORDER`.
+        Number of basis functions (default :data:`DEFAULT_ORDER`), at most
+        :func:`max_order` of the family.
     dt : float, optional
         Sample time (s) for a discrete design (``fir`` always is; ``laguerre`` and ``kautz``
         may be).
@@ -119,8 +128,8 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
     opt = options or problem.options.socp
     if family not in BASES:
         raise ProblemError(f"unknown basis {family!r}; choose from {', '.join(BASES)}")
-    n = check_count(DEFAULT_ORDER[family] if order is None else order, "order",
-                    upper=MAX_ORDER)
+    n = check_count(DEFAULT_ORDER[family] if order is None else order,
+                    f"order of the {family} basis", upper=max_order(family))
     if dt is not None:
         dt = check_positive(dt, "dt", upper=10.0)
     if pole is not None:
@@ -651,9 +660,9 @@ def _refine_to_gap(problem, gap, basis, order, dt, formulation, hard, q0, pole, 
         elif d.gap is not None and d.gap <= gap:
             reached = True
             break
-        elif 2 * n > MAX_ORDER:
+        elif 2 * n > max_order(basis):
             why = (f"target gap {gap:g} not reached: stopped at order {n}, gap {d.gap:.3g}; "
-                   f"twice the order would pass the order limit {MAX_ORDER}")
+                   f"twice the order would pass the order limit {max_order(basis)}")
         elif elapsed + GAP_ROUND_GROWTH * t_round > GAP_TIME_LIMIT_S:
             why = (f"target gap {gap:g} not reached: stopped at order {n}, gap {d.gap:.3g}, "
                    f"after {elapsed:.0f} s; the round at order {2 * n} would end past the "

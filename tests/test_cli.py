@@ -127,8 +127,8 @@ def test_unreadable_problem_file(unreadable_problem):
     (["design", "paper", "--rho", "-1"], "must be a finite number in (0, 1e+12]"),
     (["design", "paper", "--rho", "nan"], "must be a finite number"),
     (["design", "paper", "--order", "0"], "must be at least 1"),
-    (["design", "paper", "--order", "100000"], "must lie in [1, 128]"),
-    (["design", "paper", "--order", "1024"], "must lie in [1, 128]"),
+    (["design", "paper", "--order", "100000"], "must lie in [1, 256]"),
+    (["design", "paper", "--order", "1024"], "must lie in [1, 256]"),
     (["design", "paper", "--method", "hinf", "--order", "1"],
      "below the plant's relative degree 2"),
     (["design", "paper", "--grid-points", "0"], "must lie in [8, 200000]"),
@@ -311,4 +311,4 @@ def test_property_arguments_keep_the_contract(command, args):
 def test_the_cli_order_limit_is_the_routes():
     from qdesign import cli, socp
 
-    assert cli.MAX_ORDER_ARG == socp.MAX_ORDER
+    assert cli.MAX_ORDER_ARG == max(socp.max_order(b) for b in socp.BASES)

@@ -415,9 +415,9 @@ def test_paper_max_order_4_within_0p1_percent(paper):
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"order": 0}, "order must lie in"),
-    ({"order": 2.7}, "order must be an integer"),
-    ({"order": 10_000}, "order must lie in"),
+    ({"order": 0}, "order of the poles basis must lie in"),
+    ({"order": 2.7}, "order of the poles basis must be an integer"),
+    ({"order": 10_000}, "order of the poles basis must lie in \\[1, 128\\]"),
     ({"n_grid": 0}, "grid_points must lie in"),
     ({"tol": -1.0}, "tol must be positive"),
     ({"max_iter": 0}, "max_iter must lie in"),
