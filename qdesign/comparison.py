@@ -377,6 +377,8 @@ def _row(problem, label, d, bound):
             "gamma_lower_bound": d.gamma_lower_bound, "gap": d.gap,
             "bound_note": d.info.get("bound") if isinstance(d.info.get("bound"), str) else None,
             "constraints": constraints,
+            # what gamma is the norm of (eq35 but for the closed-loop formulation's eq27)
+            "objective": list(d.info.get("objective") or ["eq35"]),
             "constraint_methods": {k: certs.get(k, {}).get("method") for k in constraints},
             "rs_margin": None, "monte_carlo": {"fraction_stable": None},
             "suppression_db": {}, "linear_suppression_db": {}, "dob_rejection_db": {},

@@ -53,8 +53,11 @@ def _row_cells(r, freqs, data) -> list[str]:
           if v.get("disk_margin") is not None]
     loop = r.get("sampled_loop") or {}
     star = "" if r["certified"] else " (grid value)"
-    cells = [f"`{r['method']}`", r["status"], _f(r["verified_gamma"], "{:.6g}") + star,
-             _f(r.get("gap"), "{:.2e}"), _f(c.get("eq29")), _f(c.get("eq34")),
+    objective = "+".join(r.get("objective") or ["eq35"])
+    gamma = _f(r["verified_gamma"], "{:.6g}") + star
+    cells = [f"`{r['method']}`", r["status"],
+             gamma + ("" if objective == "eq35" or gamma == "-" else f" ({objective})"),
+             _f(r.get("gap"), "{:.2e}"), _f(c.get("eq35")), _f(c.get("eq29")), _f(c.get("eq34")),
              _f(r.get("rs_margin")), _f(m.get("gain_margin_db"), "{:.3g}"),
              _f(m.get("phase_margin_deg"), "{:.3g}"), _f(m.get("disk_margin"), "{:.3g}")]
     if data:
@@ -99,7 +102,8 @@ def compare_report(data: dict, figures=()) -> str:
                 f"- Monte Carlo: {mc.get('samples')} plants (seed {mc.get('seed')}), gain "
                 f"{mc.get('gain')}, time constants {mc.get('time_constants')}, extra delay "
                 f"{mc.get('extra_delay_samples')}", ""]
-    head = ["design", "status", "gamma, eq. (35) (lower is better)", "gap to bound",
+    head = ["design", "status", "gamma: the certified objective, eq. (35) unless named (lower "
+            "is better)", "gap to bound", "\u2016[W_PD (1-Q); W_MD Q]\u2016, eq. (35)",
             # "|" would end a Markdown table cell: the norms are written with U+2016
             "\u2016W_PD (1-Q)\u2016, eq. (29)", "\u2016W_MD Q\u2016, eq. (34)",
             "rs margin, eq. (31) (>= 1)",
@@ -116,7 +120,7 @@ def compare_report(data: dict, figures=()) -> str:
         m = (b.get("margins") or {}).get("nominal") or {}
         dm = [v.get("disk_margin") for v in (b.get("margins") or {}).get("data", {}).values()
               if v.get("disk_margin") is not None]
-        cells = [f"`{b.get('controller', 'C')}`, no DOB", "-", "-", "-", "-", "-", "-",
+        cells = [f"`{b.get('controller', 'C')}`, no DOB", "-", "-", "-", "-", "-", "-", "-",
                  _f(m.get("gain_margin_db"), "{:.3g}"), _f(m.get("phase_margin_deg"), "{:.3g}"),
                  _f(m.get("disk_margin"), "{:.3g}")]
         if data_m:

@@ -59,6 +59,10 @@ def test_report_is_regenerated_identically_from_compare_json(compared, tmp_path)
         assert f"`{r['method']}`" in written
         assert STATUS_MEANING[r["status"]] in written
         assert f"{r['verified_gamma']:.6g}" in written
+        if r["objective"] != ["eq35"]:  # gamma names what it is the norm of
+            assert f"{r['verified_gamma']:.6g} ({'+'.join(r['objective'])})" in written
+        if r["constraints"].get("eq35") is not None:
+            assert f"{r['constraints']['eq35']:.4g}" in written
         m = r["margins"]["nominal"]
         assert f"{m['disk_margin']:.3g}" in written
     assert "None applies" not in written and "[5.051089163" in written
