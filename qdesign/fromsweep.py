@@ -215,8 +215,10 @@ def fit_sweeps(out_path, sweeps, *, order=None, rel_degree=None, band_hz=None,
     cov = cover(ms, fit.P, cover_order)
     weights = suggest_weights(fit.P, cov.W, controller=controller, band_hz=fit.band_hz)
     base = out_path.resolve().parent
-    files = [(n, Path(os.path.relpath(p.resolve(), base)).as_posix())
-             for n, p in zip(names, paths)]
+    # paths relative to the file, so that the pair moves together; absolute when its
+    # directory does not exist yet (a relative path through it cannot be checked now)
+    files = [(n, Path(os.path.relpath(p.resolve(), base)).as_posix() if base.is_dir()
+              else p.resolve().as_posix()) for n, p in zip(names, paths)]
     def build(dt, derived):
         steps = None if dt is None or fit.delay_s <= 0 else round(fit.delay_s / dt, 2)
         text = problem_text(out_path.stem, fit, cov, weights, files, controller=controller,

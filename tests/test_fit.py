@@ -238,3 +238,12 @@ def test_init_from_refuses_to_overwrite(initialised, capsys):
     assert "exists; pass --force" in capsys.readouterr().err and axis.read_text() == before
     assert main(["init", str(paths[0].with_suffix(".toml")), "--from",
                  str(paths[0].with_suffix(".toml"))]) == 2  # not a sweep: nothing written
+
+
+def test_init_from_into_a_directory_that_does_not_exist_yet(initialised, tmp_path):
+    _, _, paths = initialised
+    out = tmp_path / "new" / "deeper" / "axis.toml"
+    assert main(["init", str(out), "--from", str(paths[0])]) == 0
+    p = qd.load_problem(out)  # the sweep found from where the file is
+    assert [m.name for m in p.measurements] == ["cw"]
+    assert (out.parent / "axis_measured.png").exists()
