@@ -627,6 +627,10 @@ def _mirrored(rho, nu):
     return H
 
 
+# a Nehari design more than this above the certified infimum is not called optimal
+NEHARI_GAP_RTOL = 0.05
+
+
 @checks_loop
 def design_nehari(problem, *, gamma_margin: float = 1e-6, rolloff_factors=None) -> object:
     """The exact eq. (35) optimum (Nehari), rolled off to the plant's relative degree.
@@ -740,7 +744,16 @@ def _design_nehari(problem, gamma_margin, rolloff_factors):
     info["bandwidth_rad_s"] = float(np.max(np.abs(ct.poles(Q))))
     info["certificates"] = {kk: c.to_dict() for kk, c in certs.items()}
 
-    status = status_from_certificates(problem, certs, True, info, route="nehari")
+    # the route is exact by construction; a certified eq. (35) far above the infimum means
+    # the roll-off the relative degree needs (or the recovery) broke the construction
+    eq35 = certs["eq35"].norm
+    converged = eq35 <= lb.hi * (1 + NEHARI_GAP_RTOL)
+    why = None if converged else (
+        f"the Nehari Q (roll-off of order {k}) certifies eq. (35) = {eq35:.6g}, "
+        f"{eq35 / lb.hi - 1:.3g} above the certified infimum {lb.hi:.9g}: the construction "
+        "broke down on this problem; design --method socp reaches the infimum's neighbourhood")
+    status = status_from_certificates(problem, certs, converged, info, route="nehari",
+                                      why_not=why)
     return Design(problem.name, "nehari", status, Q, gamma, certs["eq35"].norm, lb.lo,
                   constraints={kk: c.norm for kk, c in certs.items()}, stable=True,
                   relative_degree=relative_degree(Q), solve_time_s=time.perf_counter() - t0,

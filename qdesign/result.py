@@ -438,12 +438,14 @@ class Design:
         return discretize(problem, self.Q, problem.dt_s if dt is None else dt, method)
 
 
-def status_from_certificates(problem, certs, converged, info, route: str = "hinf") -> str:
+def status_from_certificates(problem, certs, converged, info, route: str = "hinf",
+                             why_not: str | None = None) -> str:
     """The status a continuous route earns from its certificates and its own convergence.
 
     ``violated`` when a condition of the problem is above 1, ``uncertified`` when a cost is a
     grid value, ``optimal_inaccurate`` when the route did not converge, else ``optimal``; the
-    reason goes into ``info["status_reason"]`` (``route`` names the route in it).
+    reason goes into ``info["status_reason"]`` (``route`` names the route in it; ``why_not``
+    says why the route did not converge).
     """
     costs = costs_for(problem)
     violated = [k for k, c in certs.items() if costs[k].condition and c.norm is not None
@@ -463,8 +465,8 @@ def status_from_certificates(problem, certs, converged, info, route: str = "hinf
             ", ".join(k for k, c in certs.items() if not c.certified)
         return UNCERTIFIED
     if not converged:
-        info["status_reason"] = ("the rho sweep stopped before hinfsyn's gamma converged "
-                                 "(the recovered Q broke down at small rho): the design may be "
-                                 "above the eq. (35) optimum")
+        info["status_reason"] = why_not or (
+            "the rho sweep stopped before hinfsyn's gamma converged (the recovered Q broke "
+            "down at small rho): the design may be above the eq. (35) optimum")
         return INACCURATE
     return OPTIMAL

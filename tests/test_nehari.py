@@ -142,3 +142,34 @@ def test_bound_is_below_a_dense_grid_of_any_q(paper):
         cost = np.hypot(np.abs(freqresp(paper.W_PD, w) * (1 - q)),
                         np.abs(freqresp(paper.W_MD, w) * q))
         assert cost.max() >= b.lo
+
+
+# docs/bench.toml without its sweep (written by the README's `init --from`): a W_MD with a
+# lightly damped pole pair (the bench's 77 Hz resonance) on which the Nehari construction
+# breaks down (its Q certifies eq. (35) = 6.71 against the certified infimum 0.5967)
+BENCH = """
+name = "bench"
+[plant]
+num = [36225.69046874666]
+den = [1.0, 92.80299432424589, 264.7694053677804]
+[weights.W_PD]
+num = [0.5, 62.39616497880311]
+den = [1.0, 0.623961649788031]
+[weights.W_MD]
+num = [1.7361925383166172, 148.81182891821373, 16829.24633612968]
+den = [1.0, 53.20843176585876, 229042.69977897723]
+"""
+
+
+def test_a_nehari_q_far_above_the_infimum_is_not_called_optimal():
+    p = qd.problem_from_toml_text(BENCH)
+    d = qd.design_nehari(p)
+    lb = qd.lower_bound(p)
+    if d.constraints["eq35"] > lb.hi * (1 + qd.nehari.NEHARI_GAP_RTOL):
+        assert d.status == "optimal_inaccurate"
+        assert "above the certified infimum" in d.info["status_reason"]
+    else:  # a construction that works here is called optimal
+        assert d.status == "optimal"
+    # the other routes reach the infimum's neighbourhood on the same problem
+    s = qd.design_socp(p)
+    assert s.status == "optimal" and s.constraints["eq35"] <= lb.hi * 1.01
