@@ -21,11 +21,12 @@ import numpy as np
 
 from .errors import ProblemError
 from .fit import cover, nominal, suggest_weights
-from .io import check_output_file, publish, write_text
+from .io import publish, write_text
 from .measurement import Measurement, parse_measurement
 from .plots import plot_measured
 from .problem import RESERVED_NAMES, Problem, problem_from_toml_text
 from .settings import nice_sample_time
+from .template import check_init_target
 
 __all__ = ["SweepFit", "fit_sweeps", "write_fitted", "problem_text", "parse_controller"]
 
@@ -252,12 +253,7 @@ def write_fitted(path, sweeps, *, force: bool = False, **fit_options) -> list[st
         An existing file (without ``force``), an output that is one of the sweeps, or what
         :func:`fit_sweeps` raises.
     """
-    path = Path(path)
-    if path.suffix != ".toml":
-        raise ProblemError(f"{path}: a problem file ends in .toml")
-    if path.exists() and not force:
-        raise ProblemError(f"{path} exists; pass --force to overwrite it")
-    check_output_file(path, "init")
+    path = check_init_target(path, force=force)
     figure = path.with_name(f"{path.stem}_measured.png")
     for p in sweeps:
         if Path(p).exists() and Path(p).resolve() in (path.resolve(), figure.resolve()):

@@ -285,6 +285,13 @@ def _group_label(names, texts) -> str:
     return f"{who}: {' / '.join(dict.fromkeys(texts))}"
 
 
+def _trace_panel(ax, reference, reference_label, curves):
+    """One time panel: the reference signal in grey, then each (grouped) curve."""
+    ax.plot(*reference, color="0.6", lw=1, label=reference_label)
+    for j, (label, t, y) in enumerate(curves):
+        ax.plot(t, y, **style(j), label=label)
+
+
 def pod_panels(results, periods: float = 3.0) -> list:
     """What :func:`plot_time_responses` draws, as data: one panel per disturbance frequency.
 
@@ -323,9 +330,7 @@ def plot_time_responses(results, out_dir, *, name: str = "time_responses.png",
     panels = pod_panels(results, periods)
     fig, axes = plt.subplots(len(panels), 1, figsize=(10, 3.0 * len(panels)), squeeze=False)
     for ax, pan in zip(axes[:, 0], panels):
-        ax.plot(*pan["base"], color="0.6", lw=1, label="base rate")
-        for j, (label, t, y) in enumerate(pan["curves"]):
-            ax.plot(t, y, **style(j), label=label)
+        _trace_panel(ax, pan["base"], "base rate", pan["curves"])
         ax.set_title(f"{what} in steady state against a {pan['freq_hz']:g} Hz base rotation "
                      f"of {pan['amplitude']:g} {unit}", fontsize=10)
         ax.set_ylabel(f"{what} ({unit})")
@@ -386,9 +391,7 @@ def plot_runs(runs, out_dir, *, name: str = "time_responses.png", periods: float
     panels = runs_panels(runs, periods)
     fig, axes = plt.subplots(len(panels), 1, figsize=(10, 3.0 * len(panels)), squeeze=False)
     for ax, pan in zip(axes[:, 0], panels):
-        ax.plot(*pan["disturbance"], color="0.6", lw=1, label="disturbance")
-        for j, (label, t, y) in enumerate(pan["curves"]):
-            ax.plot(t, y, **style(j), label=label)
+        _trace_panel(ax, pan["disturbance"], "disturbance", pan["curves"])
         ax.set_title(f"disturbance: {pan['key']}, amplitude {pan['amplitude']:g}", fontsize=10)
         ax.set_ylabel("plant output")
         ax.set_xlabel(pan["x_label"])

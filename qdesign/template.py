@@ -13,7 +13,7 @@ from pathlib import Path
 from .errors import ProblemError
 from .io import check_output_file, write_text
 
-__all__ = ["template_text", "write_template"]
+__all__ = ["template_text", "write_template", "check_init_target"]
 
 
 def template_text() -> str:
@@ -29,10 +29,21 @@ def write_template(path, *, force: bool = False) -> Path:
     ProblemError
         If ``path`` exists (without ``force``) or cannot be written.
     """
+    return write_text(check_init_target(path, force=force), template_text())
+
+
+def check_init_target(path, *, force: bool = False) -> Path:
+    """The problem file ``init`` may write: a ``.toml`` path, new unless ``force``, writable.
+
+    Raises
+    ------
+    ProblemError
+        Otherwise (nothing is written).
+    """
     path = Path(path)
     if path.suffix != ".toml":
         raise ProblemError(f"{path}: a problem file ends in .toml")
     if path.exists() and not force:
         raise ProblemError(f"{path} exists; pass --force to overwrite it")
     check_output_file(path, "init")
-    return write_text(path, template_text())
+    return path
