@@ -5,11 +5,11 @@ import control as ct
 
 import qdesign as qd
 from qdesign.lti import zpk_data
-from qdesign.repro import PRINTED_K, printed_q
+from qdesign.repro import printed_k, printed_q
 
 p = qd.load_problem("paper")
 Qp = printed_q()
-QK = ct.feedback(ct.series(ct.ss(PRINTED_K), ct.ss(p.pseudo_plant)), 1)
+QK = ct.feedback(ct.series(ct.ss(printed_k()), ct.ss(p.pseudo_plant)), 1)
 print("printed K closed with P~ gives Q with poles", ct.poles(QK))
 print("printed Q: eq. (35) cost", qd.certify(p, Qp)["eq35"].norm)
 for d in (qd.design_hinf(p), qd.design_hinf(p, order=2), qd.design_socp(p)):

@@ -8,6 +8,8 @@ The names below are imported when first used (PEP 562), so that ``import qdesign
 command line's ``--help`` do not pay for the numerical stack.
 """
 
+import importlib
+
 from ._version import __version__
 from .errors import (
     DependencyError,
@@ -49,8 +51,6 @@ __all__ = [
 
 
 def __getattr__(name):
-    import importlib
-
     target = _LAZY.get(name)
     if target is None:
         try:  # a submodule (qdesign.lti, qdesign.grid, ...)

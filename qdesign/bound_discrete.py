@@ -27,12 +27,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import control as ct
 import numpy as np
 
 from .certificate import Certificate, max_pole_real
 from .costs import costs_for
 from .grid import band_rad_s
+from .heavy import ct
 from .lti import ss_response
 
 __all__ = ["certify_discrete", "derivative_norms"]

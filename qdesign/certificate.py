@@ -8,8 +8,9 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-import control as ct
 import numpy as np
+
+from .heavy import ct
 
 __all__ = ["Certificate", "CERTIFIED_METHODS", "max_pole_real", "unstable_certificate"]
 

@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import signal
 import sys
+import warnings
 from pathlib import Path
 
 from ._version import __version__
@@ -470,8 +473,6 @@ def main(argv=None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # --help, --version (0) and usage errors (2), already printed
         return int(exc.code or 0)
-    import signal
-    import warnings
 
     def terminated(signum, frame):  # SIGTERM / SIGHUP end the run as an interrupt does
         raise _Terminated(signum)
@@ -501,14 +502,12 @@ def main(argv=None) -> int:
         print("qdesign: interrupted", file=sys.stderr)
         return 130
     except _Terminated as exc:
-        import signal
 
         name = signal.Signals(exc.signum).name
         print(f"qdesign: terminated ({name}); nothing of this run's outputs is left "
               "half-written", file=sys.stderr)
         return 128 + exc.signum
     except BrokenPipeError:  # the reader of stdout went away (qdesign ... | head)
-        import os
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0

@@ -15,6 +15,9 @@ cost and measures what the problem allows:
 
 from __future__ import annotations
 
+import csv
+import io
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -22,6 +25,7 @@ import numpy as np
 
 from .costs import COST_COLUMNS, COST_LABELS, table_columns
 from .errors import ProblemError, QDesignError, SimulationDiverged
+from .heavy import ct
 from .io import publish, write_json, write_text
 from .lti import freqresp, ss_response
 from .margins import loop_margins
@@ -254,8 +258,6 @@ def noise_measures(problem, controller, Q, sensor=None) -> dict:
     transfer ``P_d z^-d K / (1 + (S P)_d z^-d K)`` averaged over 0..Nyquist); ``noise_peak_db``
     its peak; ``q_gain_db_at_hz``: |Q| at a tenth, a half and the whole Nyquist frequency.
     """
-    import control as ct
-
     T = problem.dt_s
     d = problem.loop.delay_samples
     w = np.linspace(1e-3, np.pi / T, 4000)
@@ -456,8 +458,6 @@ def _context(problem, simulate, mc_samples, seed):
         ctx["mc"] = lambda c: monte_carlo(problem, c, samples=mc_samples, seed=seed,
                                           plants=plants)
         if problem.loop.sensor is not None:
-            import control as ct
-
             ctx["sensor"] = ct.ss(ct.tf(problem.loop.sensor.num, problem.loop.sensor.den))
     return ctx
 
@@ -633,11 +633,6 @@ def csv_rows(result):
 
 def run_compare_command(problem, args) -> int:
     """``qdesign compare``: the table on stdout, JSON, CSV and figures in ``--out``."""
-    import csv
-    import io
-    import sys
-
-
     def say(msg):
         print(msg, file=sys.stderr, flush=True)
 

@@ -22,8 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
-import scipy.sparse as sp
+
+from .heavy import sla, sp
 
 # a hard constraint is held at this level on the grid, not at 1: what is certified off the grid
 # (or exactly, at measured points) must be <= 1 to be called met, and the solver's own

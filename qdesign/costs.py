@@ -25,11 +25,16 @@ prints ``Q^-1``; the condition is ``||W_T Q|| < 1``) is ``rs:W_T``.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .cone import Term, complete_square
+from .dob import eq33_bound
 from .errors import ProblemError
+from .grid import band_rad_s, log_grid
+from .heavy import ct
+from .lti import freqresp, ss_response, stack_outputs, weighted, zpk_data
 
 # python-control is imported inside the functions that build systems: the registry itself
 # (keys, labels, --hard choices) is read by the command line before any numerics.
@@ -39,7 +44,6 @@ __all__ = ["Component", "Cost", "REGISTRY", "ALIASES", "costs_for", "resolve_key
 
 
 def _one():
-    import control as ct
 
     return ct.ss([], [], [], [[1.0]])
 
@@ -67,25 +71,17 @@ class Component:
 
     def offset_on(self, omega) -> np.ndarray:
         """``c(j omega) = W g_c`` on ``omega`` (rad/s)."""
-        from .lti import freqresp
-
         if self.offset is None:
             return np.zeros(np.shape(omega), complex)
         return freqresp(self.W, omega) * _resp(self.offset, omega)
 
     def gain_on(self, omega) -> np.ndarray:
         """``m(j omega) = sign W g_m`` on ``omega`` (rad/s)."""
-        from .lti import freqresp
-
         g = freqresp(self.W, omega) * self.sign
         return g if self.gain is None else g * _resp(self.gain, omega)
 
     def system(self, Q):
         """``W (g_c + sign g_m Q)`` as a proper state-space system (continuous Q)."""
-        import control as ct
-
-        from .lti import weighted
-
         q_part = ct.ss(Q) if self.gain is None else ct.series(ct.ss(Q), self.gain)
         inner = q_part * self.sign if self.offset is None else \
             ct.parallel(self.offset, q_part * self.sign)
@@ -93,7 +89,6 @@ class Component:
 
     def rational_parts(self) -> tuple:
         """``(c, m)`` as zeros, poles and gain each (None when ``c`` is zero)."""
-        from .lti import zpk_data
 
         def zpk(extra):
             zw, pw, kw = _tf_zpk(self.W)
@@ -108,7 +103,6 @@ class Component:
 
 
 def _resp(sys, omega) -> np.ndarray:
-    from .lti import ss_response
 
     return ss_response(sys, 1j * np.asarray(omega, float).ravel())[0, 0].reshape(np.shape(omega))
 
@@ -205,8 +199,6 @@ class Cost:
 
     def term(self, problem, phi, omega, hard: bool):
         """The cone of this cost on the grid: ``||[c_j + m_j phi theta]|| <= gamma`` (or 1)."""
-        from .cone import Term, complete_square
-
         omega = np.asarray(omega, float)
         if self.grid_weight is not None:
             w = self.grid_weight(problem, omega)
@@ -230,7 +222,6 @@ class Cost:
         if self.components is None:
             raise ProblemError(f"{self.key} has no LTI system (it is certified as "
                                f"{self.certified_by or 'data'})")
-        from .lti import stack_outputs
 
         return stack_outputs(*[c.system(Q) for c in self.components(problem)])
 
@@ -240,8 +231,6 @@ class Cost:
 
     def with_key(self, key: str, label: str, **changes) -> Cost:
         """A copy for one member of a family (``rs:<name>``)."""
-        from dataclasses import replace
-
         return replace(self, key=key, label=label, **changes)
 
 
@@ -249,8 +238,6 @@ class Cost:
 
 def _sensitivities(problem):
     """``(S_L, T_L) = (1/(1+L), L/(1+L))`` of the open loop, in state space (eqs. 24-25)."""
-    import control as ct
-
     L = ct.ss(problem.L)
     S = ct.feedback(_one(), L)
     return S, ct.feedback(L, _one())
@@ -279,7 +266,6 @@ def _has_loop_and(weight):
 
 
 def _eq29_infeasible(p):
-    import control as ct
 
     w_inf = float(abs(ct.ss(p.W_PD).D[0, 0]))
     if w_inf > 1:
@@ -289,7 +275,6 @@ def _eq29_infeasible(p):
 
 
 def _eq27_infeasible(p):
-    from .lti import freqresp
 
     wp = abs(freqresp(p.weights["W_P"], np.array([1e12]))[0])
     lw = abs(freqresp(p.L, np.array([1e12]))[0])
@@ -301,15 +286,12 @@ def _eq27_infeasible(p):
 
 def _eq32_weight(p, omega):
     """``1 / (|W_M^-1 (1 + L)| - |L|)``: eq. (32) as a weight on |Q| (inf where none fits)."""
-    from .dob import eq33_bound
-
     rhs = eq33_bound(p.weights["W_M"], p.L, omega)
     with np.errstate(divide="ignore"):
         return np.where(rhs > 0, 1.0 / np.maximum(rhs, 1e-300), np.inf)
 
 
 def _eq32_infeasible(p):
-    from .grid import band_rad_s, log_grid
 
     omega = log_grid(*band_rad_s(p), 2000)
     bad = omega[~np.isfinite(_eq32_weight(p, omega))] / (2 * np.pi)
@@ -389,7 +371,6 @@ def _nyquist_term(m):
     (``y = 1`` at the reference itself), as the cone ``|1 - y/R| <= 1`` of a real ``y``:
     ``0 <= y <= 2R``, the upper side never active for ``R = HALF_PLANE_RANGE``.
     """
-    from .cone import Term
 
     def term(key, g, phi):
         rho = np.ones(g.shape, complex) if m.reference is None else np.asarray(m.reference)
@@ -411,7 +392,6 @@ def _data_cost(m) -> Cost:
     (:func:`_nyquist_value`).
     """
     def points(p, m=m):
-        from .lti import freqresp
 
         delta = m.response / freqresp(p.plant, m.omega_rad_s) - 1.0
         if m.condition == "nyquist":

@@ -26,10 +26,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import control as ct
 import numpy as np
 
 from .errors import ProblemError
+from .heavy import ct, signal
 from .lti import dc_gain, pair_roots, weighted, zeros
 from .options import check_positive
 
@@ -305,8 +305,6 @@ def sos_of(sys) -> np.ndarray:
     match the poles, i.e. ``z^r`` times the system when it has relative degree ``r``; the
     ``r`` samples of delay are put back by shifting numerators that end in a zero.
     """
-    from scipy.signal import zpk2sos
-
     sys = ct.ss(sys)
     if sys.nstates == 0:
         return np.array([[float(sys.D[0, 0]), 0.0, 0.0, 1.0, 0.0, 0.0]])
@@ -328,7 +326,7 @@ def sos_of(sys) -> np.ndarray:
     r = p.size - zz.size
     k = float(sys.D[0, 0]) if r == 0 else float(
         (sys.C @ np.linalg.matrix_power(sys.A, r - 1) @ sys.B)[0, 0])
-    sos = zpk2sos(zz, p, k)
+    sos = signal.zpk2sos(zz, p, k)
     for _ in range(r):  # multiply the cascade by z^-1, one section at a time
         for row in sos[::-1]:
             if row[2] == 0.0:

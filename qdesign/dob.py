@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import control as ct
 import numpy as np
 
+from .heavy import ct
 from .lti import freqresp
 
 __all__ = ["S_DOB", "T_DOB", "S_clo", "T_clo", "WeightCheck", "check_eq28", "check_eq33",

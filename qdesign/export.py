@@ -19,7 +19,7 @@ more than ``max_degradation`` (unless ``force``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -452,7 +452,6 @@ def _write(res: Export, out: Path) -> Export:
                write_text(out / "qdesign_filters.h", _header(res)),
                write_text(out / "qdesign_filters.c", _source(res)),
                write_text(out / "qdesign_filters.py", _python(res))]
-    from dataclasses import replace
 
     return replace(res, written=written)
 

@@ -22,10 +22,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import control as ct
 import numpy as np
 
 from .errors import ProblemError
+from .heavy import ct, optimize, signal
 from .lti import freqresp
 from .measurement import Measurement, from_frd
 
@@ -76,8 +76,6 @@ def trusted_band_hz(data) -> tuple[float, float]:
     any sweep standing out by :data:`FEATURE_DB` (``scipy.signal.find_peaks`` prominence);
     without one, the whole measured band.
     """
-    from scipy.signal import find_peaks
-
     ms = as_measurements(data)
     lo = min(m.freq_hz[0] for m in ms)
     hi = max(m.freq_hz[-1] for m in ms)
@@ -85,7 +83,7 @@ def trusted_band_hz(data) -> tuple[float, float]:
     for m in ms:
         mag = 20 * np.log10(np.abs(m.response))
         for sign in (1.0, -1.0):
-            peaks, _ = find_peaks(sign * mag, prominence=FEATURE_DB)
+            peaks, _ = signal.find_peaks(sign * mag, prominence=FEATURE_DB)
             if peaks.size:
                 first = min(first, m.freq_hz[peaks[0]])
     if np.isfinite(first):
@@ -385,8 +383,6 @@ def _cover_lp(w, d, env, k, t, ext_decades):
     ill-conditioned feasibility problems (x spans ten decades) infeasible at random above
     order 2, which makes a higher order look worse; the simplex decides them.
     """
-    from scipy.optimize import linprog
-
     w0 = float(np.exp(np.mean(np.log(w))))
     wg = np.logspace(np.log10(w[0]) - ext_decades, np.log10(w[-1]) + ext_decades, 400)
     envg = np.exp(np.interp(np.log(wg), np.log(w), np.log(env)))
@@ -410,8 +406,8 @@ def _cover_lp(w, d, env, k, t, ext_decades):
     a_eq = np.concatenate([np.zeros(k + 1), np.ones(k + 1)])[None]
     free = (None, None)
     bounds = [(0, None)] + [free] * (k - 1) + [(0, None)]
-    res = linprog(np.zeros(2 * k + 2), A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=[1.0],
-                  bounds=bounds + bounds, method="highs")
+    res = optimize.linprog(np.zeros(2 * k + 2), A_ub=a_ub, b_ub=b_ub, A_eq=a_eq,
+                           b_eq=[1.0], bounds=bounds + bounds, method="highs")
     return (res.x[:k + 1], res.x[k + 1:], w0) if res.status == 0 else None
 
 
@@ -505,8 +501,6 @@ def cover(data, P_n, order: int = 2, *, plants=(), ext_decades: float = 2.0) -> 
 
 def _crossing(sys, w_lo, w_hi, level=1.0) -> float | None:
     """The lowest frequency in [w_lo, w_hi] where |sys| crosses ``level`` (rad/s)."""
-    from scipy.optimize import brentq
-
     w = np.logspace(np.log10(w_lo), np.log10(w_hi), 2000)
     mag = np.abs(freqresp(sys, w)) - level
     idx = np.nonzero(np.diff(np.sign(mag)))[0]
@@ -514,7 +508,7 @@ def _crossing(sys, w_lo, w_hi, level=1.0) -> float | None:
         return None
     i = int(idx[0])
     gap = lambda lw: float(np.abs(freqresp(sys, np.array([np.exp(lw)]))[0]) - level)  # noqa
-    return float(np.exp(brentq(gap, np.log(w[i]), np.log(w[i + 1]), xtol=1e-13)))
+    return float(np.exp(optimize.brentq(gap, np.log(w[i]), np.log(w[i + 1]), xtol=1e-13)))
 
 
 def suggest_weights(P_n, W_MD, *, controller=None, band_hz=None, rejection_db: float = 40.0,

@@ -16,11 +16,11 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-import control as ct
 import numpy as np
 
 from .errors import ProblemError
 from .fit import cover, nominal, suggest_weights
+from .heavy import ct
 from .io import publish, write_text
 from .measurement import Measurement, parse_measurement
 from .plots import plot_measured

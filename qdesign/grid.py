@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import control as ct
 import numpy as np
 
+from .heavy import ct
 from .lti import freqresp
 
 __all__ = ["characteristic_frequencies", "band_rad_s", "log_grid", "refine", "system_grid",

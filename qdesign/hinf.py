@@ -15,13 +15,15 @@ they hold; a measured condition, which has no LTI system, is checked and reporte
 from __future__ import annotations
 
 import multiprocessing as mp
+import threading
 import time
+import warnings
 
-import control as ct
 import numpy as np
 
 from .errors import ProblemError, SolverError, SolverTimeout
 from .grid import band_rad_s, log_grid, weight_crossover_rad_s
+from .heavy import ct
 from .loopcheck import checks_loop
 from .lti import balance, freqresp, is_stable, relative_degree, weighted
 from .nehari import reference_bound
@@ -181,8 +183,6 @@ def _hinfsyn_in_thread(P, timeout_s):
     A hang still becomes :class:`SolverTimeout`, but the thread cannot be killed and is left
     to finish in the background.
     """
-    import threading
-
     box = {}
 
     def work():
@@ -213,7 +213,6 @@ def recover_q(K, P_tilde) -> ct.StateSpace:
     """
     K = balance(K)
     if K.nstates and is_stable(K):
-        import warnings
 
         try:
             with warnings.catch_warnings():

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
+import stat
 import tempfile
 from pathlib import Path
 
@@ -42,9 +44,6 @@ def read_text(path, what: str = "file") -> str:
         If the file is missing, a directory, not a regular file, larger than
         :data:`MAX_INPUT_BYTES`, unreadable, or not UTF-8 text.
     """
-    import os
-    import stat
-
     path = Path(path)
     try:
         st = os.stat(path)
@@ -159,10 +158,6 @@ def publish(out_dir, write_all, *, last: str) -> list:
     moved last. An interrupted run therefore leaves the old set, or files without their
     record, never a record beside figures of another run; nothing half-written.
     """
-    import os
-    import shutil
-    import tempfile
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".qdesign-", dir=out))

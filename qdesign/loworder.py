@@ -19,7 +19,9 @@ iterations in ``info["low_order"]``.
 
 from __future__ import annotations
 
+import dataclasses
 import time
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,6 +30,7 @@ from .basis import fixed_pole_basis, fixed_pole_basis_discrete, prefixed
 from .discrete import loop_model
 from .errors import ProblemError
 from .grid import band_rad_s, refine
+from .heavy import ct, optimize
 from .loopcheck import checks_loop
 from .lti import pair_roots, ss_from_dict, zpk_data
 from .options import check_count
@@ -113,16 +116,14 @@ class _Scorer:
 
 def _relocate(score, poles, max_evals: int, band):
     """Nelder-Mead on the log-poles from ``poles``; ``(poles, grid gamma)``."""
-    from scipy.optimize import minimize
-
     x0, kinds = _encode(poles)
     poles = _decode(x0, kinds, band)
     x0, kinds = _encode(poles)
     f0 = score(poles)
-    res = minimize(lambda x: score(_decode(x, kinds, band)), x0, method="Nelder-Mead",
-                   options={"maxfev": max_evals, "xatol": 1e-4, "fatol": 1e-9 * max(f0, 1e-9),
-                            "initial_simplex": x0 + np.vstack([np.zeros(x0.size),
-                                                                0.3 * np.eye(x0.size)])})
+    simplex = x0 + np.vstack([np.zeros(x0.size), 0.3 * np.eye(x0.size)])
+    res = optimize.minimize(lambda x: score(_decode(x, kinds, band)), x0, method="Nelder-Mead",
+                            options={"maxfev": max_evals, "xatol": 1e-4,
+                                     "fatol": 1e-9 * max(f0, 1e-9), "initial_simplex": simplex})
     if res.fun < f0:
         return _decode(res.x, kinds, band), float(res.fun)
     return np.asarray(poles), f0
@@ -130,11 +131,8 @@ def _relocate(score, poles, max_evals: int, band):
 
 def _seeds(Q, max_order, r):
     """Pole sets from balanced truncations of the high-order Q, orders max_order down to r."""
-    import control as ct
-
     out = []
     for k in range(min(max_order, Q.nstates), r - 1, -1):
-        import warnings
 
         try:
             with warnings.catch_warnings():  # "order above the minimal one": k is capped
@@ -352,8 +350,6 @@ def _seed_log(high, seeds) -> dict:
 
 def _finish_low_order(problem, high, design, max_order, log, t0, delays: int = 0):
     """The best certified iterate with its log and a note, or the failed design."""
-    import dataclasses
-
     log["time_s"] = time.perf_counter() - t0
     if design is None:
         return _no_low_order(problem, high, max_order, {**log, "error": "no certified "
@@ -390,10 +386,6 @@ def _w_poles(X, k):
     so X is mapped by the bilinear transform ``z = (1 + w)/(1 - w)``, which keeps the Hankel
     singular values, truncated there, and its poles mapped back.
     """
-    import warnings
-
-    import control as ct
-
     A, B, C, D = X.A, X.B, X.C, X.D
     n = A.shape[0]
     M = np.linalg.inv(A + np.eye(n))

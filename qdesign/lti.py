@@ -6,11 +6,12 @@ met here have poles spread over ten decades, where polynomial coefficients lose 
 
 from __future__ import annotations
 
-import control as ct
+import warnings
+
 import numpy as np
-import scipy.linalg as sla
 
 from .errors import ProblemError
+from .heavy import ct, sla
 
 __all__ = [
     "tf_from_coeffs",
@@ -306,8 +307,6 @@ def balance(sys: ct.StateSpace) -> ct.StateSpace:
 
 def dc_gain(sys) -> float:
     """``Q(0)`` (``Q(1)`` for a discrete system), real part, without python-control warnings."""
-    import warnings
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return float(np.real(ct.dcgain(sys)))

@@ -29,9 +29,9 @@ closed loop's spectral radius); on data stability is the measured loops' own ver
 
 from __future__ import annotations
 
-import control as ct
 import numpy as np
 
+from .heavy import ct
 from .lti import freqresp, ss_response
 from .sim.sampled import build_loop
 

@@ -16,12 +16,12 @@ eq. (17) is judged (continuous, ``Delta_i = P_i/P_n - 1``; the delay does not en
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
-import control as ct
 import numpy as np
-import scipy.linalg as sla
 
+from .heavy import ct, sla
 from .lti import freqresp, zpk_data, zpk_to_ss
 from .parallel import in_worker
 from .podparams import params_for_problem
@@ -165,9 +165,6 @@ def _spectral_radii(A, workers: int = 2):
 
     One thread inside a :mod:`qdesign.parallel` worker, whose siblings hold the other cores.
     """
-    from concurrent.futures import ThreadPoolExecutor
-
-
     if in_worker() or workers < 2:
         return np.max(np.abs(np.linalg.eigvals(A)), axis=1)
     parts = np.array_split(np.arange(A.shape[0]), max(1, min(workers, A.shape[0])))
@@ -278,7 +275,6 @@ def monte_carlo(problem, controller, *, samples=None, seed=None, freqs_hz=None,
 
 def _sensor(problem, response):
     if response == "pod":
-
         return ct.ss(gyro_model(params_for_problem(problem)))
     if problem.loop.sensor is not None:
         return ct.ss(ct.tf(problem.loop.sensor.num, problem.loop.sensor.den))

@@ -59,6 +59,7 @@ import numpy as np
 from .costs import costs_for
 from .errors import DependencyError, ProblemError, QDesignError, SolverError
 from .grid import band_rad_s, log_grid
+from .heavy import ct, flint, load, optimize, sla
 from .loopcheck import checks_loop
 from .lti import balance, freqresp, is_stable, relative_degree, zpk_to_ss
 from .options import check_count, check_positive
@@ -75,7 +76,7 @@ _PRECISIONS = (128, 256, 512)
 
 def _flint():
     try:
-        import flint
+        load(flint)
     except Exception as exc:  # noqa: BLE001 - ImportError or a broken binary
         raise DependencyError(f"python-flint is required for the certified bound but failed "
                               f"to import ({exc}); install it with 'pip install python-flint'"
@@ -235,12 +236,10 @@ def _pointwise_peak(problem):
     v = phi(w)
     i = int(np.argmax(v))
     if 0 < i < w.size - 1:
-        from scipy.optimize import minimize_scalar
-
-        res = minimize_scalar(lambda t: -phi(np.array([np.exp(t)]))[0],
-                              bounds=(np.log(w[i - 1]) if w[i - 1] > 0 else np.log(w[i]) - 1,
-                                      np.log(w[i + 1])), method="bounded",
-                              options={"xatol": 1e-12})
+        lo = np.log(w[i - 1]) if w[i - 1] > 0 else np.log(w[i]) - 1
+        res = optimize.minimize_scalar(lambda t: -phi(np.array([np.exp(t)]))[0],
+                                       bounds=(lo, np.log(w[i + 1])), method="bounded",
+                                       options={"xatol": 1e-12})
         if -res.fun > v[i]:
             return float(np.exp(res.x)), float(-res.fun)
     return float(w[i]), float(v[i])
@@ -492,8 +491,6 @@ def _balanced(H, rtol: float = 1e-13):
     values below ``rtol`` times the largest (non-minimal modes: a residue that vanishes) are
     truncated, which changes the system by that much at most.
     """
-    import scipy.linalg as sla
-
     A, B, C, D = H.A, H.B, H.C, H.D
     P = sla.solve_continuous_lyapunov(A, -B @ B.T)
     Qo = sla.solve_continuous_lyapunov(A.T, -C.T @ C)
@@ -519,8 +516,6 @@ def _glover_zero(H):
     Hankel singular value, which must be simple) and ``Hhat`` antistable plus a constant
     (Glover 1984, Thm. 6.3, with the sigma_1 block last).
     """
-    import control as ct
-
     A, B, C, D, sig = _balanced(H)
     if sig.size > 1 and sig[1] > sig[0] * (1 - 1e-9):
         raise np.linalg.LinAlgError("the largest Hankel singular value is not simple")
@@ -545,8 +540,6 @@ def _glover_zero(H):
 
 def _nehari_q(problem, gamma):
     """``Q = M^-1 F_gamma X`` with X the Glover-Nehari solution at ``gamma`` (floats)."""
-    import control as ct
-
     (an, ad), (cn, cd) = _coeffs(problem.W_PD), _coeffs(problem.W_MD)
     a, b, c, d = (_np_poly(x) for x in (an, ad, cn, cd))
     am, cm, dm, bm = (_mirror_np(p) for p in (a, c, d, b))
@@ -606,8 +599,6 @@ def _mirrored(rho, nu):
 
     Conjugate pairs become second-order blocks: python-control keeps only real matrices.
     """
-    import control as ct
-
     H = None
     used = np.zeros(nu.size, bool)
     for k in range(nu.size):
@@ -669,9 +660,6 @@ def _rolled_off(Q, k: int, a1: float, spread: float):
     the region the cost allows; each later one acts on an X that already decays like
     ``a1 / s``, so its excess over the bound scales as ``1 / spread``.
     """
-    import control as ct
-
-
     for i in range(k):
         p = a1 * spread**i
         Q = ct.series(Q, ct.ss(ct.tf([p], [1.0, p])))
@@ -696,8 +684,6 @@ def _rolloff_candidates(problem, Q0, k, factors):
 
 
 def _design_nehari(problem, gamma_margin, rolloff_factors):
-    import control as ct
-
 
     t0 = time.perf_counter()
     lb = lower_bound(problem)

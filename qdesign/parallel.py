@@ -14,7 +14,9 @@ either way (each piece is deterministic and computed alone).
 
 from __future__ import annotations
 
+import multiprocessing
 import os
+import signal
 import sys
 
 from .threads import env_count
@@ -33,8 +35,6 @@ def jobs() -> int:
 
 def _worker_init():
     """Workers take the default SIGTERM/SIGHUP (the pool ends them with the parent)."""
-    import signal
-
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, signal.SIG_DFL)
 
@@ -61,7 +61,6 @@ def fork_map(fn, n: int, workers: int | None = None):
         for i in range(n):
             yield i, fn(i)
         return
-    import multiprocessing
 
     _STATE["fn"] = fn
     try:

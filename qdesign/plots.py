@@ -8,12 +8,14 @@ and curves that may lie on top of each other get distinct colours *and* dash pat
 
 from __future__ import annotations
 
+import dataclasses
 import io
 from pathlib import Path
 
 import numpy as np
 
 from .grid import band_rad_s, log_grid
+from .heavy import ct, load, plt
 from .io import write_bytes
 from .lti import freqresp
 from .margins import loop_margins
@@ -40,15 +42,6 @@ OUTLIER_RATIO = 3.0
 COINCIDE_MARGIN = 0.01  # disk margins (alpha) this close at every frequency: one curve
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def db(x) -> np.ndarray:
     """20 log10 |x|."""
     return 20.0 * np.log10(np.maximum(np.abs(x), 1e-300))
@@ -64,7 +57,6 @@ def finish(fig, axes, path, *, legend: str = "inside", fontsize: int = 8) -> Pat
 
     The PNG is written atomically (qdesign.io) with the umask's permissions.
     """
-    plt = _plt()
     axes = np.atleast_1d(axes).ravel()
     # the layout first, the legends after: an outside legend then widens the saved canvas
     # (bbox_inches="tight") instead of squeezing the axes
@@ -87,8 +79,6 @@ def finish(fig, axes, path, *, legend: str = "inside", fontsize: int = 8) -> Pat
 
 def _poles(sys) -> np.ndarray:
     """Poles of a system (python-control)."""
-    import control as ct
-
     return np.atleast_1d(ct.poles(sys))
 
 
@@ -185,7 +175,6 @@ def plot_measured(problem, out_dir, *, name: str = "measured.png", band_hz=None)
 
     ``band_hz`` (the band ``P_n`` was fitted in, :func:`qdesign.fit.nominal`) is shaded.
     """
-    plt = _plt()
     data = measured_data(problem, band_hz)
     fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
     fm, pm = data["model"]
@@ -224,7 +213,6 @@ def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
     with their names; a value that is not certified is labelled "grid value"; an outlier's
     bound is marked and does not set the scale (:func:`q_bounds_data`).
     """
-    plt = _plt()
     data = q_bounds_data(problem, designs, labels)
     fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
     for i, (parts, w, qd_db, omq_db) in enumerate(data["curves"]):
@@ -326,7 +314,6 @@ def plot_time_responses(results, out_dir, *, name: str = "time_responses.png",
     Steady state, the last ``periods`` periods of each run (:func:`pod_panels`); runs that
     coincide are drawn once and named together.
     """
-    plt = _plt()
     panels = pod_panels(results, periods)
     fig, axes = plt.subplots(len(panels), 1, figsize=(10, 3.0 * len(panels)), squeeze=False)
     for ax, pan in zip(axes[:, 0], panels):
@@ -387,7 +374,6 @@ def plot_runs(runs, out_dir, *, name: str = "time_responses.png", periods: float
     One panel per disturbance (:func:`runs_panels`): sinusoids in steady state, steps from
     their onset with each run's peak and recovery time (to 2% of its peak deviation).
     """
-    plt = _plt()
     panels = runs_panels(runs, periods)
     fig, axes = plt.subplots(len(panels), 1, figsize=(10, 3.0 * len(panels)), squeeze=False)
     for ax, pan in zip(axes[:, 0], panels):
@@ -404,7 +390,6 @@ def plot_suppression(sweep: dict, out_dir, *, name: str = "suppression.png",
 
     ``extra`` maps labels to ``(freqs_hz, dB)`` curves drawn dotted.
     """
-    plt = _plt()
     fig, ax = plt.subplots(figsize=(9, 5))
     f = sweep["freqs_hz"]
     for i, (c, vals) in enumerate(sweep["sim"].items()):
@@ -422,7 +407,6 @@ def plot_suppression(sweep: dict, out_dir, *, name: str = "suppression.png",
 
 def plot_coupling(couplings, out_dir, *, name: str = "coupling.png") -> Path:
     """Cross-coupling of the axes in dB against Hz (Figs. 8-9 analogue), with the -25 dB line."""
-    plt = _plt()
     fig, axes = plt.subplots(1, len(couplings), figsize=(5 * len(couplings), 4), squeeze=False)
     for ax, c in zip(axes[0], couplings):
         other = "azimuth" if c["driven"] == "el" else "elevation"
@@ -480,7 +464,6 @@ def plot_s_clo(problem, comparison, out_dir, *, name: str = "s_clo.png") -> Path
     disturbance in the simulated loop, which for a pod also carries the base coupling and
     friction), one marker per design and frequency: another quantity, on its own axis.
     """
-    plt = _plt()
     data = s_clo_data(problem, comparison)
     f = data["f_hz"]
     sim = bool(data["simulated"])
@@ -533,7 +516,6 @@ def plot_margins(problem, comparison, out_dir, *, name: str = "margins.png") -> 
     critical disks for disk margins 0.5 and 1 (a loop whose points stay outside the disk of
     ``alpha`` has at least that disk margin there).
     """
-    plt = _plt()
     T = problem.dt_s
     data = bool(problem.measurements)
     fig, axes = plt.subplots(2 if data else 1, 1, figsize=(10, 9.5 if data else 4.8),
@@ -610,7 +592,6 @@ def plot_open_loop(problem, designs, out_dir, *, name: str = "open_loop.png",
 
     Designs whose Q/(1-Q) agree within :data:`COINCIDE_DB` and 1 degree are one curve.
     """
-    plt = _plt()
     f = np.logspace(-2, np.log10(0.5 / problem.dt_s), 800)
     w = 2 * np.pi * f
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
@@ -646,7 +627,6 @@ def plot_open_loop(problem, designs, out_dir, *, name: str = "open_loop.png",
 
 def plot_weights(problem, out_dir, *, name: str = "fig10_11_weights.png") -> Path:
     """Figs. 10-11: |S| and |T| of the loop against 1/|W_P| and 1/|W_M|."""
-    plt = _plt()
     f = np.logspace(-2, 3, 800)
     w = 2 * np.pi * f
     Lw = freqresp(problem.L, w)
@@ -670,7 +650,7 @@ def render(jobs) -> list[Path]:
     """
     jobs = list(jobs)
     if len(jobs) > 1:
-        _plt()  # pyplot imported once, before the workers fork
+        load(plt)  # pyplot imported once, before the workers fork
     out = dict(fork_map(lambda i: jobs[i](), len(jobs)))
     return [out[i] for i in range(len(jobs))]
 
@@ -702,7 +682,6 @@ def compare_figures(problem, result, out_dir) -> list[Path]:
     if problem.measurements:
         jobs.append(_Job(out_dir / "measured.png", plot_measured, problem, out_dir))
     if result.sim_runs:
-        import dataclasses
 
         relabelled = []
         for label, rs in result.sim_runs.items():

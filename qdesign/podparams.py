@@ -22,7 +22,8 @@ plausible size for a small pod; every one is a parameter.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 
@@ -149,8 +150,6 @@ class GimbalParams:
 
     def to_dict(self) -> dict:
         """Plain dict (JSON)."""
-        from dataclasses import asdict
-
         return asdict(self)
 
 
@@ -174,10 +173,6 @@ def pod_overrides(table: dict) -> dict:
     ProblemError
         On an unknown name or a value of the wrong type.
     """
-    import math
-    from dataclasses import fields
-
-
     loop_keys = {"sample_time_s", "computation_delay_samples", "extra_delay_samples",
                  "base_amplitude_deg_s"}
     numeric = {f.name for f in fields(GimbalParams)} - loop_keys - {"drive", "friction"}

@@ -43,7 +43,10 @@ import numpy as np
 
 from .coeffs import Rational, cancel_common, closed_rhp, fmt_roots, rational_table
 from .errors import ProblemError
+from .grid import characteristic_frequencies, crossover_rad_s, weight_crossover_rad_s
+from .heavy import ct
 from .io import read_text
+from .lti import improper_degree, relative_degree, tf_from_coeffs
 from .measurement import Measurement, parse_measurement
 from .options import DesignOptions
 from .settings import (
@@ -136,8 +139,6 @@ class Problem:
     @cached_property
     def L(self):  # noqa: N802
         """Open loop of eqs. (27)-(33): ``[open_loop]``, else ``C P_n``, else None."""
-        import control as ct
-
         if self.open_loop is not None:
             return self.open_loop
         if self.controller is not None:
@@ -147,8 +148,6 @@ class Problem:
     @property
     def relative_degree(self) -> int:
         """Relative degree of ``P_n``; every admissible Q has at least this one."""
-        from .lti import relative_degree
-
         return relative_degree(self.plant)
 
     @property
@@ -158,8 +157,6 @@ class Problem:
         That of ``P_n`` (so that ``Q P_n^-1`` is proper), the excess of W_MD (so that
         ``W_MD Q`` is), and at least 1.
         """
-        from .lti import improper_degree
-
         return max(self.relative_degree, improper_degree(self.W_MD), 1)
 
     @cached_property
@@ -171,7 +168,6 @@ class Problem:
         """
         if self.loop.dt_s is not None:
             return self.loop.dt_s
-        from .grid import characteristic_frequencies
 
         f = characteristic_frequencies(self.plant, self.controller, self.open_loop)
         if f.size == 0:
@@ -189,7 +185,6 @@ class Problem:
         """Disturbance frequencies: ``[disturbance] freq_hz``, else below the crossover."""
         if self.disturbance.freq_hz is not None:
             return self.disturbance.freq_hz
-        from .grid import crossover_rad_s, weight_crossover_rad_s
 
         w = crossover_rad_s(self.L) if self.L is not None else None
         w = w or weight_crossover_rad_s(self)
@@ -435,7 +430,6 @@ def problem_from_dict(data: dict, *, name: str = "problem", source: str = "",
         lower relative degree than the plant, bad measurement data or settings.
     """
     parts = validate_data(data, base_dir)
-    from .lti import tf_from_coeffs
 
     def tf(r: Rational | None):
         return None if r is None else tf_from_coeffs(r.num if r.num.size else [0.0], r.den,

@@ -9,9 +9,9 @@ and every caller re-certifies what it returns.
 
 from __future__ import annotations
 
-import control as ct
 import numpy as np
 
+from .heavy import ct
 from .lti import dc_gain, pair_roots, zpk_data, zpk_to_ss
 
 __all__ = ["cancel_pairs", "near_cancellations", "truncate_fast_modes", "NEAR_RTOL"]

@@ -8,6 +8,7 @@ verdict (a status, "none applies", stable or not) is read from it, never typed.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from .errors import ProblemError
@@ -167,9 +168,6 @@ def compare_report(data: dict, figures=()) -> str:
 
 def report_from_json(path) -> str:
     """:func:`compare_report` of a ``compare.json`` file, with the figures found beside it."""
-    import json
-
-
     path = Path(path)
     try:
         data = json.loads(read_text(path, "compare JSON"))

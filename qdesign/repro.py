@@ -15,11 +15,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import control as ct
 import numpy as np
 
 from .dob import check_eq28, check_eq33
 from .errors import ProblemError
+from .heavy import ct
 from .hinf import design_hinf
 from .io import write_json, write_text
 from .lti import dc_gain, freqresp, relative_degree, zpk_data, zpk_to_ss
@@ -42,10 +42,10 @@ from .socp import design_socp
 from .verify import certify
 
 __all__ = ["paper_numbers", "SECTIONS", "write_report", "Row", "judge", "PRINTED_Q", "PRINTED_K",
-           "printed_q", "printed_design", "TOLERANCES", "report_table"]
+           "printed_q", "printed_k", "printed_design", "TOLERANCES", "report_table"]
 
-s = ct.tf("s")
-PRINTED_K = (1.658e04 * s + 4.045e06) / (s**2 + 7.434e04 * s + 3.717e05)
+# Section IV's printed K (numerator, denominator in descending powers of s) and Q (zpk)
+PRINTED_K = ([1.658e04, 4.045e06], [1.0, 7.434e04, 3.717e05])
 PRINTED_Q = ([], [-7.433e04, -59.46], 4.0451e06)
 # Relative tolerance within which a recomputed number counts as the paper's (its printed
 # precision: the paper rounds to 3-4 significant digits).
@@ -99,6 +99,11 @@ def judge(kind: str, value, target=None, tol: float | None = None) -> str:
 def printed_q():
     """The paper's printed Q as a state-space cascade."""
     return zpk_to_ss(*PRINTED_Q)
+
+
+def printed_k():
+    """The paper's printed K as a transfer function."""
+    return ct.tf(*PRINTED_K)
 
 
 def printed_design(p):
@@ -182,7 +187,7 @@ def _design_rows(p, h, sc, tol):
     Qp = printed_q()
     cost_printed = certify(p, Qp)
     lb = lower_bound(p)
-    QK = ct.feedback(ct.series(ct.ss(PRINTED_K), ct.ss(p.pseudo_plant)), 1)
+    QK = ct.feedback(ct.series(ct.ss(printed_k()), ct.ss(p.pseudo_plant)), 1)
     qk_poles = np.sort_complex(ct.poles(QK))
     qk_stable = bool(np.all(qk_poles.real < 0))
     K_num = PRINTED_Q[2] * np.array([1e-4, 0.004, 1.0])

@@ -9,13 +9,17 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .costs import costs_for
+from .discrete import discretize
 from .errors import ProblemError
+from .heavy import ct
 from .io import read_text
+from .lti import pair_roots, ss_from_dict, ss_to_dict, zpk_data
 from .problem import problem_from_dict
 
 __all__ = [
@@ -89,8 +93,6 @@ def _fmt_root(r: complex, var: str) -> str:
 
 def _wrapped(text: str, *, indent: str, cont: str, width: int = 100) -> list[str]:
     """``text`` in lines of at most ``width``, broken only between factors."""
-    import re
-
     tokens = re.split(r" (?=[(/])|(?<=/) ", text)  # at the spaces between factors
     lines, line = [], indent
     for tok in tokens:
@@ -104,8 +106,6 @@ def _wrapped(text: str, *, indent: str, cont: str, width: int = 100) -> list[str
 
 def _factors(roots, var) -> str:
     """The factors of the roots, conjugate pairs as quadratics, repeats as powers."""
-    from .lti import pair_roots
-
     texts = [_fmt_root(complex(g[0]), var) for g in
              sorted(pair_roots(roots), key=lambda g: abs(g[0]))]
     out, i = [], 0
@@ -124,8 +124,6 @@ SHOW_FACTORS_UP_TO = 8
 
 def _pole_summary(Q) -> str:
     """``poles from 12.3 to 4.5e3 rad/s`` (continuous equivalents for a discrete Q)."""
-    import control as ct
-
     p = np.linalg.eigvals(Q.A) if Q.nstates else np.zeros(0)
     if ct.isdtime(Q, strict=True):
         delays = int(np.sum(np.abs(p) < 1e-12))
@@ -144,10 +142,6 @@ def _pole_summary(Q) -> str:
 
 def format_q(Q) -> str:
     """Q in factored form, ``k (s - z)... / ((s - p)...)`` (z for a discrete Q)."""
-    import control as ct
-
-    from .lti import zpk_data
-
     z, p, k = zpk_data(Q)
     var = "z" if ct.isdtime(Q, strict=True) else "s"
     num = _factors(z, var)
@@ -243,7 +237,6 @@ class Design:
                 f"{bound}")
 
     def __str__(self) -> str:
-        import control as ct
 
         lines = [f"{self.method} design on '{self.problem}': {self.status}"]
         if self.info.get("status_reason"):
@@ -277,10 +270,6 @@ class Design:
         the former keys of :data:`JSON_ALIASES` (``eq30`` for ``eq31``, ``eq18`` for
         ``rs:W_T``); ``constraint_methods`` says how each was obtained.
         """
-        import control as ct
-
-        from .lti import ss_to_dict, zpk_data
-
         q = q_ss = None
         if self.Q is not None:
             z, p, k = zpk_data(self.Q)
@@ -346,8 +335,6 @@ class Design:
         ``allow_empty`` accepts a design without a Q (a failed route's record, as compare's
         workers send them); a file a user gives must hold one.
         """
-        from .lti import ss_from_dict
-
         need = ("method", "status", "q_ss", "q", "problem_data", "constraints")
         if not isinstance(d, dict) or any(k not in d for k in need):
             raise ProblemError(f"{source} is not a qdesign design JSON (it needs "
@@ -420,9 +407,6 @@ class Design:
         ProblemError
             If a Q designed in z is asked for at another sample time.
         """
-        from .discrete import discretize
-        from .lti import ss_from_dict
-
         problem = problem or self.problem_object()
         if self.Q is None:
             raise ProblemError(f"the design holds no Q (status {self.status})")

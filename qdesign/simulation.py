@@ -9,11 +9,13 @@ pod of :mod:`qdesign.sim.podsim` is simulated instead (the paper's four controll
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 
 import numpy as np
 
 from .errors import ProblemError, SimulationDiverged
+from .heavy import ct
 from .io import write_json
 from .plots import simulate_figures
 from .result import SOLUTION_PRESENT, clean
@@ -73,9 +75,6 @@ def _check_frequencies(problem, freqs, dt):
 
 def _pod_stability(problem, P, controller):
     """Refuse to report a pod run whose linearised loop is unstable."""
-    import control as ct
-
-
     loop = SampledLoop(current_to_rate(P.linear()), ct.ss(gyro_model(P)),
                        controller.as_lti(P.sample_time_s), P.sample_time_s,
                        P.computation_delay_samples + P.extra_delay_samples)
@@ -88,8 +87,6 @@ def _pod_stability(problem, P, controller):
 
 
 def _simulate_pod(problem, args, names, freqs, q):
-    import dataclasses
-
 
     changes = {}
     if args.extra_delay_samples is not None:

@@ -17,9 +17,13 @@ import json
 import os
 import threading
 import time
+from concurrent.futures import as_completed
 from pathlib import Path
 
+from tqdm import tqdm
+
 from .errors import DependencyError, ProblemError
+from .heavy import optional
 from .io import check_output_dir, write_text
 from .options import check_count
 from .threads import blas_threads
@@ -77,15 +81,10 @@ def _watch_parent(parent: int) -> None:
 
 
 def _run_loky(todo, fn, out, n_jobs, bar) -> None:
-    from concurrent.futures import as_completed
-
-    try:
-        from joblib.externals.loky import get_reusable_executor
-    except ImportError:
-        raise DependencyError("backend 'loky' needs joblib: pip install 'qdesign[experiments]'"
-                              ) from None
-
-    ex = get_reusable_executor(max_workers=n_jobs, initializer=_watch_parent,
+    loky = optional("joblib.externals.loky")
+    if loky is None:
+        raise DependencyError("backend 'loky' needs joblib: pip install 'qdesign[experiments]'")
+    ex = loky.get_reusable_executor(max_workers=n_jobs, initializer=_watch_parent,
                                initargs=(os.getpid(),), reuse=False)
     try:
         futures = [ex.submit(_run_one, fn, c, str(out)) for c in todo]
@@ -128,9 +127,6 @@ def run_sweep(fn, cases, out_dir, *, backend: str = "loky", n_jobs: int = 2,
     ProblemError
         On an unknown backend, a bad ``n_jobs``, duplicate cases or an unusable ``out_dir``.
     """
-    from tqdm import tqdm
-
-
     if backend not in BACKENDS:
         raise ProblemError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
     n_jobs = check_count(n_jobs, "n_jobs", upper=MAX_JOBS)
@@ -161,20 +157,19 @@ def run_sweep(fn, cases, out_dir, *, backend: str = "loky", n_jobs: int = 2,
 
 
 def _run_dask(todo, fn, out, n_jobs, scheduler, bar) -> None:
-    try:
-        from dask.distributed import Client, LocalCluster, as_completed
-    except ImportError:
+    distributed = optional("dask.distributed")
+    if distributed is None:
         raise DependencyError("backend 'dask' needs dask.distributed: pip install "
-                              "'qdesign[experiments]'") from None
+                              "'qdesign[experiments]'")
 
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(n_workers=n_jobs, threads_per_worker=1, processes=True,
+        cluster = distributed.LocalCluster(n_workers=n_jobs, threads_per_worker=1, processes=True,
                                host="127.0.0.1", dashboard_address=None)
-    client = Client(scheduler or cluster)
+    client = distributed.Client(scheduler or cluster)
     try:
         futures = [client.submit(_run_one, fn, c, str(out), pure=False) for c in todo]
-        for f in as_completed(futures):
+        for f in distributed.as_completed(futures):
             f.result()
             bar.update(1)
     finally:

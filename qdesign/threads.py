@@ -14,8 +14,12 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
+import sys
+
+from threadpoolctl import ThreadpoolController
 
 from .errors import ProblemError
+from .heavy import load, sla, slycot
 
 __all__ = ["blas_threads", "limit_blas", "limit_by_environment", "configured_threads", "ENV",
            "BLAS_ENV", "env_count"]
@@ -62,17 +66,11 @@ def _controller():
     numpy's, scipy's and slycot's are loaded first (the CLI may get here before any numerics
     are imported) and the scan is kept until another BLAS-bringing module appears.
     """
-    import numpy  # noqa: F401
-    import scipy.linalg  # noqa: F401
-
+    load(sla)
     try:
-        import slycot  # noqa: F401
+        load(slycot)
     except Exception:  # noqa: BLE001 - missing or broken: require_slycot says so where needed
         pass
-    import sys
-
-    from threadpoolctl import ThreadpoolController
-
     key = tuple(m in sys.modules for m in BLAS_MODULES)
     if _cache.get("key") != key:
         _cache.update(key=key, controller=ThreadpoolController())

@@ -17,7 +17,8 @@ certified.
 
 from __future__ import annotations
 
-import control as ct
+import warnings
+
 import numpy as np
 
 from .bound_discrete import certify_discrete
@@ -25,6 +26,7 @@ from .certificate import CERTIFIED_METHODS, Certificate, max_pole_real, unstable
 from .costs import costs_for
 from .errors import DependencyError, ProblemError
 from .grid import band_rad_s, log_grid, refine, system_grid
+from .heavy import ct, load, slycot
 from .lti import balance, freqresp, is_stable, ss_response
 from .options import CertifyOptions
 from .problem import as_problem
@@ -49,7 +51,7 @@ EXACT_MARGIN = 1e-8
 def require_slycot() -> None:
     """Raise :class:`DependencyError` unless slycot imports (hinfsyn and exact norms need it)."""
     try:
-        import slycot  # noqa: F401
+        load(slycot)
     except Exception as exc:  # ImportError, or a broken binary raising OSError
         raise DependencyError(
             f"slycot is required for hinfsyn and exact H-inf norms but failed to import ({exc}); "
@@ -203,17 +205,14 @@ def _truncation_bound(sys, grid, opt, consistent):
     consistently with the grid. The order is the smallest whose tail is within
     ``opt.norm_tol`` of the grid value.
     """
-    from slycot import ab09ad
-
     if sys.ninputs == 0 or sys.noutputs == 0 or sys.nstates < 2:
         return None
     n, m, p = sys.nstates, sys.ninputs, sys.noutputs
-    import warnings
 
     try:
         with warnings.catch_warnings():  # "order greater than a minimal realisation": expected
             warnings.simplefilter("ignore")
-            *_, hsv = ab09ad("C", "B", "S", n, m, p, sys.A, sys.B, sys.C, nr=n)
+            *_, hsv = slycot.ab09ad("C", "B", "S", n, m, p, sys.A, sys.B, sys.C, nr=n)
         hsv = np.sort(np.abs(np.asarray(hsv, float)))[::-1]
         tails = 2.0 * np.concatenate([np.cumsum(hsv[::-1])[::-1], [0.0]])
         budget = max(grid, 1e-300) * opt.norm_tol
@@ -222,7 +221,7 @@ def _truncation_bound(sys, grid, opt, consistent):
             return None
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            nr, Ar, Br, Cr, _ = ab09ad("C", "B", "S", n, m, p, sys.A, sys.B, sys.C, nr=r)
+            nr, Ar, Br, Cr, _ = slycot.ab09ad("C", "B", "S", n, m, p, sys.A, sys.B, sys.C, nr=r)
     except Exception:  # noqa: BLE001 - slycot's own error types: no bound, the grid stays
         return None
     tail = float(tails[nr])  # ab09ad may return fewer states (the minimal order)

@@ -92,51 +92,133 @@ def test_the_problem_layer_does_not_reach_the_simulator():
     assert not [m for m in seen if m == "qdesign.sim" or m.startswith("qdesign.sim.")]
 
 
-# The documented places where qdesign imports its own modules inside functions, and why.
-LAZY_PLACES = {
-    # the door: --help, argument errors and a bad problem file answer before any numerics
-    "qdesign/cli.py": None,
-    # the problem layer is read by the door with numpy alone (a bad file is refused before
-    # python-control loads); it builds its LTI objects with lti/grid/dob/cone/discrete only
-    # when asked for them
-    "qdesign/problem.py": {"lti", "grid"},
-    "qdesign/costs.py": {"lti", "grid", "dob", "cone"},
-    "qdesign/result.py": {"lti", "discrete"},
-    # solver back ends, imported when chosen (as cvxpy imports its solver interfaces)
-    "qdesign/solvers/__init__.py": {None},
-    # the pod's numba kernel, compiled only when a pod is simulated
-    "qdesign/sim/podsim.py": {None},
-}
+# The one documented place where qdesign imports its own modules inside functions: the
+# command line's door. Everything below the door imports numpy at its top, and the door sets
+# the BLAS thread variables before numpy reads them (qdesign.threads.limit_by_environment) and
+# answers --help and argument errors without it. The package's namespace (qdesign/__init__)
+# is the door's other half: its names are resolved on first use (PEP 562), because the
+# console script imports the package before qdesign.cli.
+LAZY_PLACE = "qdesign/cli.py"
+# qdesign's heavy third-party packages: imported by qdesign.heavy only, on first use
+HEAVY = ("control", "scipy", "cvxpy", "clarabel", "slycot", "matplotlib", "numba", "flint",
+         "joblib", "dask")
 
 
-def test_own_module_imports_inside_functions_only_in_the_documented_places():
-    found = []
-    for p in sorted(ROOT.rglob("*.py")):
-        rel = p.relative_to(ROOT.parent).as_posix()
+def _function_imports(root=ROOT):
+    """(file, line, module, own) of every import statement inside a function body."""
+    for p in sorted(root.rglob("*.py")):
+        rel = p.relative_to(root.parent).as_posix()
         tree = ast.parse(p.read_text())
         for fn in (n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef,
                                                                 ast.AsyncFunctionDef))):
             for x in ast.walk(fn):
-                if not (isinstance(x, ast.ImportFrom) and x.level):
-                    continue
-                allowed = LAZY_PLACES.get(rel, set())
-                if allowed is None or x.module in allowed:
-                    continue
-                found.append(f"{rel}:{x.lineno} from {'.' * x.level}{x.module or ''}")
+                if isinstance(x, ast.ImportFrom):
+                    yield rel, x.lineno, "." * x.level + (x.module or ""), bool(x.level)
+                elif isinstance(x, ast.Import):
+                    for a in x.names:
+                        yield rel, x.lineno, a.name, False
+
+
+def _misplaced_function_imports(root=ROOT) -> list:
+    return [f"{rel}:{line} {mod}" for rel, line, mod, own in _function_imports(root)
+            if not (rel == LAZY_PLACE and own)]
+
+
+def test_imports_inside_functions_only_at_the_door():
+    """No import statement inside a function anywhere, but the CLI's imports of qdesign's
+    own command modules."""
+    found = _misplaced_function_imports()
     assert not found, found
 
 
-def test_the_problem_layer_reads_a_file_without_the_numerical_stack():
-    """Why the places above are lazy: reading and checking a problem file, the registry's
-    keys and the door load none of python-control, cvxpy, scipy, matplotlib or numba."""
+def _heavy_imports(root=ROOT) -> list:
+    found = []
+    for p in sorted(root.rglob("*.py")):
+        rel = p.relative_to(root.parent).as_posix()
+        if rel == "qdesign/heavy.py":
+            continue
+        for x in ast.walk(ast.parse(p.read_text())):
+            names = ([a.name for a in x.names] if isinstance(x, ast.Import) else
+                     [x.module] if isinstance(x, ast.ImportFrom) and not x.level else [])
+            found += [f"{rel}:{x.lineno} {n}" for n in names
+                      if n and n.split(".")[0] in HEAVY]
+    return found
+
+
+def test_heavy_packages_are_imported_only_by_qdesign_heavy():
+    found = _heavy_imports()
+    assert not found, found
+
+
+def test_the_walkers_find_what_they_forbid(tmp_path):
+    """Both walkers fail on a package of their own holding each forbidden import."""
+    pkg = tmp_path / "qdesign"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "ok.py").write_text("import os\nfrom .heavy import ct\n\ndef f():\n    return os\n")
+    (pkg / "sub" / "bad.py").write_text("import scipy.linalg as sla\n\ndef f():\n"
+                                        "    import json\n    from ..lti import freqresp\n")
+    (pkg / "cli.py").write_text("def main():\n    from .problem import load_problem\n"
+                                "    import control\n")
+    assert _misplaced_function_imports(pkg) == ["qdesign/cli.py:3 control",
+                                                "qdesign/sub/bad.py:4 json",
+                                                "qdesign/sub/bad.py:5 ..lti"]
+    assert _heavy_imports(pkg) == ["qdesign/cli.py:3 control",
+                                   "qdesign/sub/bad.py:1 scipy.linalg"]
+
+
+def _loaded_after(code: str, watch=HEAVY + ("numpy",)) -> list:
+    """The packages of ``watch`` loaded after running ``code`` in a fresh interpreter."""
     import subprocess
     import sys
 
-    code = ("import sys\nfrom qdesign.problem import check_problem_file\n"
-            "from qdesign.costs import hardable_keys\nimport qdesign.cli, qdesign.result\n"
-            "check_problem_file('paper'); hardable_keys()\n"
-            "print(sorted(m for m in ('control', 'cvxpy', 'scipy', 'matplotlib', 'numba') "
-            "if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+    probe = f"import sys\n{code}\nprint(sorted(m for m in {tuple(watch)!r} if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                          check=True).stdout
-    assert out.strip() == "[]"
+    return eval(out.strip())  # noqa: S307 - a list of names printed by the probe
+
+
+def test_the_probe_sees_a_loaded_package():
+    assert _loaded_after("import numpy") == ["numpy"]
+    assert _loaded_after("from qdesign.heavy import ct\nct.tf", ["control", "scipy", "cvxpy"]
+                         ) == ["control", "scipy"]  # python-control loads scipy, not cvxpy
+
+
+def test_the_door_and_the_problem_layer_load_no_numerical_stack():
+    """Why the door is lazy: the CLI module, the package, reading and checking a problem
+    file and the registry's keys load neither numpy nor any heavy package."""
+    code = ("import qdesign, qdesign.cli\nfrom qdesign.problem import check_problem_file\n"
+            "from qdesign.costs import hardable_keys\nimport qdesign.result\n"
+            "check_problem_file('paper'); hardable_keys()")
+    loaded = _loaded_after(code)
+    assert loaded == ["numpy"]  # the problem layer is numpy's (its checks need arrays)
+    assert _loaded_after("import qdesign, qdesign.cli") == []
+
+
+def test_importing_every_module_loads_no_heavy_package_until_used():
+    """Every module of qdesign imports with none of the heavy packages loaded; numba (which
+    brings scipy) loads with the simulator, whose functions are compiled where they are
+    defined (qdesign.sim.jit), and only there."""
+    mods = sorted(m for m in _modules() if m != "qdesign")
+    code = "import importlib\n" + "".join(f"importlib.import_module({m!r})\n" for m in mods)
+    assert set(_loaded_after(code, HEAVY)) == {"numba", "scipy"}
+    reach = _reaches_sim()
+    below = [m for m in mods if m not in reach]
+    assert "qdesign.problem" in below and "qdesign.lti" in below
+    code = "import importlib\n" + "".join(f"importlib.import_module({m!r})\n" for m in below)
+    assert _loaded_after(code, HEAVY) == []
+
+
+def _reaches_sim() -> set:
+    """The modules that import qdesign.sim, at any depth."""
+    edges = _edges(_modules())
+    out = set()
+    for m in edges:
+        seen, todo = set(), [m]
+        while todo:
+            x = todo.pop()
+            if x not in seen:
+                seen.add(x)
+                todo += sorted(edges[x])
+        if any(x == "qdesign.sim" or x.startswith("qdesign.sim.") for x in seen):
+            out.add(m)
+    return out

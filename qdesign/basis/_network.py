@@ -10,9 +10,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import control as ct
 import numpy as np
 
+from ..heavy import ct
 from ..lti import ss_response
 
 __all__ = ["Basis", "prefixed"]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..heavy import ct
 from ._network import Basis, lag_chain
 
 __all__ = ["kautz_basis", "kautz_basis_discrete"]
@@ -82,8 +83,6 @@ def kautz_basis_discrete(omega0: float, zeta: float, n: int, dt: float) -> Basis
     >>> kautz_basis_discrete(100.0, 0.7, 6, 1e-3).relative_degree
     1
     """
-    import control as ct
-
     if not dt > 0:
         raise ValueError("discrete Kautz basis needs dt > 0")
     if not omega0 < np.pi / dt:

@@ -7,8 +7,8 @@ gives ``Q P_n^-1`` proper, and ``Q(0) = sum(theta)``.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
 
+from ..heavy import sla
 from ._network import Basis, lag_chain
 
 __all__ = ["poles_basis"]

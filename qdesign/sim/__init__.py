@@ -1,30 +1,18 @@
 """Simulation: the sampled loop of any problem, and the two-axes gimbal pod of Section II.
 
-Names are imported when first used, so that reading a problem's ``[pod]`` table does not
-import the numerical stack.
+The simulator's loops are compiled by numba (:mod:`qdesign.sim.jit`), so importing this
+package loads numba; the pod's parameters live in :mod:`qdesign.podparams`, below the
+problem layer, which never imports this package.
 """
 
-_LAZY = {
-    "GimbalParams": ".podparams", "FrictionParams": ".podparams",
-    "DirectionalFriction": ".podparams", "params_for_problem": ".podparams",
-    "simulate": "podsim", "SimResult": "podsim", "fit_sinusoid": "podsim",
-    "make_controller": "controllers", "tune_pid": "controllers", "Controller": "controllers",
-    "CONTROLLERS": "controllers",
-    "axis_model": "linear", "current_to_rate": "linear", "estimate_loop_delay": "linear",
-    "predicted_rate_response": "linear",
-}
+from ..podparams import DirectionalFriction, FrictionParams, GimbalParams, params_for_problem
+from .controllers import CONTROLLERS, Controller, make_controller, tune_pid
+from .linear import axis_model, current_to_rate, estimate_loop_delay, predicted_rate_response
+from .podsim import SimResult, fit_sinusoid, simulate
 
-__all__ = list(_LAZY)
-
-
-def __getattr__(name):
-    import importlib
-
-    if name not in _LAZY:
-        try:
-            return importlib.import_module(f".{name}", __name__)
-        except ModuleNotFoundError:
-            raise AttributeError(f"module 'qdesign.sim' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-    globals()[name] = value
-    return value
+__all__ = [
+    "GimbalParams", "FrictionParams", "DirectionalFriction", "params_for_problem",
+    "simulate", "SimResult", "fit_sinusoid",
+    "make_controller", "tune_pid", "Controller", "CONTROLLERS",
+    "axis_model", "current_to_rate", "estimate_loop_delay", "predicted_rate_response",
+]

@@ -15,12 +15,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import control as ct
 import numpy as np
 
 from ..discrete import DiscreteDOB
 from ..discrete import dob_filters as discrete_filters
 from ..errors import ProblemError
+from ..heavy import ct, optimize
 from ..lti import ss_response
 
 __all__ = ["Filter", "Controller", "tune_pid", "make_controller",
@@ -181,8 +181,6 @@ def tune_pid(problem, integrators: int = 1, omega_c: float | None = None,
     (control.TransferFunction, dict)
         The controller and its tuning record.
     """
-    from scipy.optimize import brentq
-
     G = problem.plant
     if omega_c is None or pm_deg is None:
         if problem.controller is None:
@@ -206,7 +204,7 @@ def tune_pid(problem, integrators: int = 1, omega_c: float | None = None,
     lo, hi = omega_c / 1000.0, omega_c * 5.0
     if pm_at(lo) < 0:
         raise ProblemError(f"a PID with this lead cannot reach {pm_deg:.1f} deg phase margin")
-    wi = brentq(pm_at, lo, hi, xtol=1e-9 * omega_c) if pm_at(hi) < 0 else hi
+    wi = optimize.brentq(pm_at, lo, hi, xtol=1e-9 * omega_c) if pm_at(hi) < 0 else hi
     C = build(wi)
     pm, wc = _margins(C * G)
     return C, {"integrators": integrators, "omega_c_rad_s": float(wc),

@@ -1,21 +1,26 @@
 """numba's ``njit`` for the simulator's inner loop, with the on-disk cache.
 
 numba is a dependency of qdesign; the simulator's physics (friction, rigid body) and loop are
-plain functions of floats and arrays, compiled here once and cached.
+plain functions of floats and arrays, compiled here once and cached. numba loads when the
+first simulator module is imported (decorating a function needs it), not before.
 """
 
 from __future__ import annotations
 
-__all__ = ["jit", "AVAILABLE"]
+from ..heavy import load, numba
 
-try:
-    from numba import njit as _njit
-except Exception:  # noqa: BLE001 - ImportError or a broken llvmlite
-    _njit = None
+__all__ = ["jit", "available"]
 
-AVAILABLE = _njit is not None
+
+def available() -> bool:
+    """True when numba imports (missing, or a broken llvmlite: False)."""
+    try:
+        load(numba)
+    except Exception:  # noqa: BLE001 - ImportError or a broken llvmlite
+        return False
+    return True
 
 
 def jit(fn):
     """``numba.njit(cache=True, nogil=True)(fn)``; ``fn`` itself if numba is missing."""
-    return _njit(cache=True, nogil=True)(fn) if _njit is not None else fn
+    return numba.njit(cache=True, nogil=True)(fn) if available() else fn

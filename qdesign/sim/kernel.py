@@ -17,7 +17,8 @@ import numpy as np
 
 from .friction import friction_step
 from .gimbal import accelerations
-from .jit import AVAILABLE, jit
+from .jit import available as _numba_available
+from .jit import jit
 
 __all__ = ["run", "available"]
 
@@ -140,7 +141,7 @@ def kernel(I, T,  # noqa: E741 (I: the inertia matrix, as in the equations)
 
 def available() -> bool:
     """True when numba imports."""
-    return AVAILABLE
+    return _numba_available()
 
 
 def run(*args):

@@ -6,9 +6,9 @@ reduced to its viscous part: the reference the nonlinear simulation is checked a
 
 from __future__ import annotations
 
-import control as ct
 import numpy as np
-from scipy.optimize import brentq
+
+from ..heavy import ct, optimize
 
 __all__ = ["drive_gains", "axis_model", "current_to_rate", "estimate_loop_delay",
            "predicted_rate_response", "sampled_rate_response", "gyro_model",
@@ -97,7 +97,7 @@ def estimate_loop_delay(problem, P=None, pm_deg: float = 54.3, gm_db: float = 10
     # a delay turns the phase by omega T and leaves the crossover: exact for the phase margin
     T_pm = float(np.radians(pm0 - pm_deg) / wc)
     w = np.logspace(-1, 4, 2000)
-    T_gm = brentq(lambda T: margins_with_delay(L, T, w)[1] - gm_db, 1e-4, 0.02)
+    T_gm = optimize.brentq(lambda T: margins_with_delay(L, T, w)[1] - gm_db, 1e-4, 0.02)
     out = {"delay_pm_s": T_pm, "delay_gm_s": T_gm, "crossover_hz": wc / (2 * np.pi),
            "pm_no_delay_deg": pm0, "stated": {"pm_deg": pm_deg, "gm_db": gm_db}}
     if P is not None:

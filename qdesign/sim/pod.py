@@ -10,9 +10,9 @@ controller in every run; the disturbance is the rotating platform's azimuth rate
 
 from __future__ import annotations
 
-import control as ct
 import numpy as np
 
+from ..heavy import ct
 from ..podparams import params_for_problem
 from .controllers import make_controller
 from .linear import gyro_model, predicted_rate_response

@@ -21,12 +21,14 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg as sla
 
 from ..errors import DependencyError, ProblemError, SimulationDiverged
+from ..heavy import sla
 from ..podparams import DEG
 from .friction import friction_array
 from .gimbal import inertia_tuple
+from .kernel import available as kernel_available
+from .kernel import run as run_kernel
 from .linear import drive_gains
 
 __all__ = ["SimResult", "simulate", "fit_sinusoid", "default_timing"]
@@ -200,9 +202,7 @@ def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
     tq_a = tq_amp if tq_axis == "az" else 0.0
     tq_e = tq_amp if tq_axis == "el" else 0.0
 
-    from . import kernel
-
-    if not kernel.available():
+    if not kernel_available():
         raise DependencyError("numba is required for the simulator; install it with "
                               "'pip install numba'")
     fr = friction_array(fp)
@@ -214,7 +214,7 @@ def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
     ca, xa = _controller_arrays(controller)
     el = elevation_controller
     ce, xe = _controller_arrays(el if el is not None else controller)
-    out_t, out_az, out_ey, out_base, out_u, k_div = kernel.run(
+    out_t, out_az, out_ey, out_base, out_u, k_div = run_kernel(
         I, T, substeps, n_steps, amp, wb, Cm, dkind, dA, dB, ds,
         np.asarray(gA, float), np.asarray(gB, float), fr,
         noise if noise is not None else np.zeros((0, 2)), lsb, d, ca, ce, el is not None,

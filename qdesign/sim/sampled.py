@@ -15,11 +15,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import control as ct
 import numpy as np
-import scipy.linalg as sla
 
 from ..errors import ProblemError, SimulationDiverged
+from ..heavy import ct, sla
 from .jit import jit
 from .podsim import fit_sinusoid
 

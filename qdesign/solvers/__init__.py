@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import ProblemError
 from ..result import INACCURATE, INFEASIBLE, OPTIMAL, SOLVER_ERROR
+from . import clarabel_backend, cvxpy_backend
 
 __all__ = ["solve", "SOCPResult", "STATUS", "BACKENDS"]
 
@@ -61,13 +62,9 @@ class SOCPResult:
 
 
 def _backend(name):
-    if name == "clarabel":
-        from . import clarabel_backend as mod
-    elif name == "cvxpy":
-        from . import cvxpy_backend as mod
-    else:
+    if name not in BACKENDS:
         raise ProblemError(f"unknown backend {name!r}; choose from {', '.join(BACKENDS)}")
-    return mod
+    return {"clarabel": clarabel_backend, "cvxpy": cvxpy_backend}[name]
 
 
 def solve(terms, n: int, *, T, keep, equalities=(), solver_options=None,

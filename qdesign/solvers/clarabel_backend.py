@@ -6,12 +6,11 @@ with new weight values.
 
 from __future__ import annotations
 
-import clarabel
 import numpy as np
-import scipy.sparse as sp
 
 from ..cone import cone_program
 from ..errors import ProblemError
+from ..heavy import clarabel, sp
 
 __all__ = ["solve"]
 

@@ -5,10 +5,10 @@ The tests check that it agrees with the direct backend.
 
 from __future__ import annotations
 
-import cvxpy as cp
 import numpy as np
 
 from ..cone import HARD_LEVEL, scaled_components
+from ..heavy import cp
 
 __all__ = ["solve"]
 
