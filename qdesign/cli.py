@@ -329,7 +329,7 @@ def _cmd_design(args) -> int:
     _check_problem(args.problem, kwargs.get("order") if args.method == "hinf" else None)
     from .io import write_json
     from .problem import load_problem
-    from .result import SOLUTION_PRESENT
+    from .status import SOLUTION_PRESENT
     from .routes import design
 
     problem = load_problem(args.problem)

@@ -35,14 +35,16 @@ from .options import check_count
 from .parallel import fork_map
 from .plots import compare_figures
 from .problem import as_problem
+from .records import clean
 from .report import compare_report
-from .result import SOLUTION_PRESENT, SOLVER_ERROR, Design, clean
+from .result import Design
 from .routes import design
 from .saved import judge_saved
 from .sim import pod
 from .sim.controllers import make_controller
 from .sim.sampled import STEP_KEYS
 from .simulation import generic_predictions, generic_runs
+from .status import SOLUTION_PRESENT, SOLVER_ERROR
 from .threads import blas_threads
 
 __all__ = ["compare", "Comparison", "variants", "noise_measures", "measured_loops",

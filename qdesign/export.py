@@ -30,9 +30,11 @@ from .errors import ProblemError
 from .io import check_output_dir, write_json, write_text
 from .lti import dc_gain, freqresp
 from .options import check_positive
-from .result import SOLUTION_PRESENT, Design, clean
+from .records import clean
+from .result import Design
 from .sim.controllers import make_controller
 from .sim.sampled import build_loop
+from .status import SOLUTION_PRESENT
 from .verify import certify
 
 __all__ = ["export_design", "Export", "run_export_command", "EXPORTED_COSTS"]

@@ -29,7 +29,8 @@ from .lti import balance, freqresp, is_stable, relative_degree, weighted
 from .nehari import reference_bound
 from .options import HinfOptions, check_count, check_positive
 from .reduce import cancel_pairs, near_cancellations, truncate_fast_modes
-from .result import SOLVER_ERROR, UNSTABLE, Design, status_from_certificates
+from .result import Design
+from .status import SOLVER_ERROR, UNSTABLE, status_from_certificates
 from .threads import blas_threads
 from .verify import asymptotic_bounds, certify, grid_costs, require_slycot
 

@@ -16,9 +16,9 @@ import functools
 
 from .errors import ProblemError
 from .problem import as_problem
-from .result import LOOP_UNSTABLE, SOLUTION_PRESENT
 from .sim.controllers import make_controller
 from .sim.sampled import build_loop
+from .status import LOOP_UNSTABLE, SOLUTION_PRESENT
 from .verify import certify
 
 __all__ = ["sampled_loop_check", "checked", "checks_loop", "implemented_costs",

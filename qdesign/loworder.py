@@ -35,7 +35,7 @@ from .loopcheck import checks_loop
 from .lti import pair_roots, ss_from_dict, zpk_data
 from .options import check_count
 from .reduce import _cancellations
-from .result import SOLUTION_PRESENT, SOLVER_ERROR, Design
+from .result import Design
 from .socp import (
     GridSOCP,
     _design_grid,
@@ -44,6 +44,7 @@ from .socp import (
     design_socp,
     make_basis,
 )
+from .status import SOLUTION_PRESENT, SOLVER_ERROR
 from .threads import blas_threads
 
 __all__ = ["design_low_order", "MAX_LOW_ORDER"]

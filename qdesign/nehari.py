@@ -65,7 +65,8 @@ from .lti import balance, freqresp, is_stable, relative_degree, zpk_to_ss
 from .options import check_count, check_positive
 from .problem import as_problem
 from .reduce import cancel_pairs
-from .result import INFEASIBLE, SOLVER_ERROR, UNSTABLE, Design, status_from_certificates
+from .result import Design
+from .status import INFEASIBLE, SOLVER_ERROR, UNSTABLE, status_from_certificates
 from .threads import blas_threads
 from .verify import asymptotic_bounds, certify, grid_costs
 

@@ -33,12 +33,14 @@ from .plots import (
     plot_weights,
 )
 from .problem import load_problem
-from .result import OPTIMAL, Design, clean
+from .records import clean
+from .result import Design
 from .sim import estimate_loop_delay, make_controller, pod
 from .sim import simulate as run_sim
 from .sim.linear import margins_with_delay, predicted_rate_response
 from .sim.runs import cross_coupling, run_controllers, sweep_suppression
 from .socp import design_socp
+from .status import OPTIMAL
 from .verify import certify
 
 __all__ = ["paper_numbers", "SECTIONS", "write_report", "Row", "judge", "PRINTED_Q", "PRINTED_K",

@@ -14,7 +14,8 @@ from .costs import costs_for
 from .errors import ProblemError
 from .loopcheck import checked
 from .problem import as_problem
-from .result import OPTIMAL, UNCERTIFIED, UNSTABLE, VIOLATED, Design
+from .result import Design
+from .status import OPTIMAL, UNCERTIFIED, UNSTABLE, VIOLATED
 from .verify import certify
 
 __all__ = ["judge_saved", "load_saved"]

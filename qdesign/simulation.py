@@ -18,13 +18,14 @@ from .errors import ProblemError, SimulationDiverged
 from .heavy import ct
 from .io import write_json
 from .plots import simulate_figures
-from .result import SOLUTION_PRESENT, clean
+from .records import clean
 from .saved import judge_saved, load_saved
 from .sim import pod
 from .sim.controllers import canonical_controller, make_controller
 from .sim.linear import current_to_rate, gyro_model
 from .sim.runs import design_q_for_dob, run_controllers
 from .sim.sampled import MAX_SAMPLES, Disturbance, SampledLoop, build_loop
+from .status import SOLUTION_PRESENT
 
 __all__ = ["generic_runs", "generic_predictions", "run_simulate_command", "disturbances"]
 

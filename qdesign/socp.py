@@ -31,7 +31,9 @@ from .loopcheck import checks_loop
 from .lti import freqresp, is_stable, relative_degree, ss_to_dict, zpk_data, zpk_to_ss
 from .nehari import reference_bound
 from .options import SocpOptions, check_count, check_positive
-from .result import (
+from .result import Design
+from .solvers import solve
+from .status import (
     INACCURATE,
     INFEASIBLE,
     OPTIMAL,
@@ -40,9 +42,7 @@ from .result import (
     UNCERTIFIED,
     UNSTABLE,
     VIOLATED,
-    Design,
 )
-from .solvers import solve
 from .threads import blas_threads
 from .verify import asymptotic_bounds, certify
 

@@ -12,8 +12,8 @@ import numpy as np
 
 from ..errors import ProblemError, SolverError
 from ..podparams import GimbalParams
-from ..result import LOOP_UNSTABLE, SOLUTION_PRESENT
 from ..routes import design
+from ..status import LOOP_UNSTABLE, SOLUTION_PRESENT
 from .controllers import CONTROLLERS, Controller, Filter, canonical_controller, make_controller
 from .linear import predicted_rate_response
 from .pod import params as pod_params

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ProblemError
-from ..result import INACCURATE, INFEASIBLE, OPTIMAL, SOLVER_ERROR
+from ..status import INACCURATE, INFEASIBLE, OPTIMAL, SOLVER_ERROR
 from . import clarabel_backend, cvxpy_backend
 
 __all__ = ["solve", "SOCPResult", "STATUS", "BACKENDS"]

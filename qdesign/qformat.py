@@ -1,0 +1,130 @@
+"""A Q filter and a design in text: factored form, pole summary, the design's report.
+
+What ``qdesign design`` prints and ``str(design)`` returns: Q in factors (conjugate pairs as
+quadratics, repeats as powers, lines broken between factors), or for a Q of many states the
+range of its poles, then each cost with its certificate's kind (a grid value says so).
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+
+from .heavy import ct
+from .lti import pair_roots, zpk_data
+
+__all__ = ["format_q", "describe", "SHOW_FACTORS_UP_TO"]
+
+def _signed(x: float) -> str:
+    return f"+ {x:.6g}" if x >= 0 else f"- {-x:.6g}"
+
+
+def _fmt_root(r: complex, var: str) -> str:
+    if abs(r.imag) > 1e-12 * max(1.0, abs(r)):
+        return f"({var}^2 {_signed(-2 * r.real)} {var} {_signed(abs(r) ** 2)})"
+    if r.real == 0:
+        return var
+    return f"({var} {_signed(-r.real)})"
+
+
+def _wrapped(text: str, *, indent: str, cont: str, width: int = 100) -> list[str]:
+    """``text`` in lines of at most ``width``, broken only between factors."""
+    tokens = re.split(r" (?=[(/])|(?<=/) ", text)  # at the spaces between factors
+    lines, line = [], indent
+    for tok in tokens:
+        if len(line) + 1 + len(tok) > width and line.strip():
+            lines.append(line)
+            line = cont
+        line = line + ("" if line in (indent, cont) else " ") + tok
+    lines.append(line)
+    return lines
+
+
+def _factors(roots, var) -> str:
+    """The factors of the roots, conjugate pairs as quadratics, repeats as powers."""
+    texts = [_fmt_root(complex(g[0]), var) for g in
+             sorted(pair_roots(roots), key=lambda g: abs(g[0]))]
+    out, i = [], 0
+    while i < len(texts):
+        j = i
+        while j + 1 < len(texts) and texts[j + 1] == texts[i]:
+            j += 1
+        out.append(texts[i] if j == i else f"{texts[i]}^{j - i + 1}")
+        i = j + 1
+    return " ".join(out)
+
+
+# a Q of more states than this is summarised in the text, its factors left to the JSON
+SHOW_FACTORS_UP_TO = 8
+
+
+def _pole_summary(Q) -> str:
+    """``poles from 12.3 to 4.5e3 rad/s`` (continuous equivalents for a discrete Q)."""
+    p = np.linalg.eigvals(Q.A) if Q.nstates else np.zeros(0)
+    if ct.isdtime(Q, strict=True):
+        delays = int(np.sum(np.abs(p) < 1e-12))
+        w = np.abs(np.log(p[np.abs(p) >= 1e-12].astype(complex))) / Q.dt
+        extra = f" and {delays} at z = 0" if delays else ""
+    else:
+        w, extra = np.abs(p), ""
+    if not w.size:
+        return f"poles: {delays} at z = 0" if extra else "no poles"
+    if w.max() <= w.min() * (1 + 1e-6):
+        return (f"{w.size} poles at {w.min():.4g} rad/s ({w.min() / (2 * np.pi):.3g} Hz)"
+                f"{extra}")
+    return (f"{w.size} poles from {w.min():.4g} to {w.max():.4g} rad/s "
+            f"({w.min() / (2 * np.pi):.3g} to {w.max() / (2 * np.pi):.3g} Hz){extra}")
+
+
+def format_q(Q) -> str:
+    """Q in factored form, ``k (s - z)... / ((s - p)...)`` (z for a discrete Q)."""
+    z, p, k = zpk_data(Q)
+    var = "z" if ct.isdtime(Q, strict=True) else "s"
+    num = _factors(z, var)
+    den = _factors(p, var)
+    return f"{k:.6g}{' ' + num if num else ''} / ({den or '1'})"
+
+
+
+
+def _gamma_line(d) -> str:
+    lb = d.gamma_lower_bound
+    bound = f"lower bound = {lb:.6g}" if lb is not None else "lower bound: none applies"
+    gap = f" (gap {d.gap:.3g})" if d.gap is not None else ""
+    own = f"method's gamma = {d.gamma:.6g}; " if d.gamma is not None else ""
+    if d.certified:
+        return f"  verified gamma (certified) = {d.verified_gamma:.6g}; {own}{bound}{gap}"
+    return f"  gamma (grid value, not certified) = {d.verified_gamma:.6g}; {own}{bound}"
+
+
+def describe(d) -> str:
+    """The text of a :class:`qdesign.Design` (``str(design)``, what ``qdesign design`` prints).
+
+    Its status and reason, Q (order, relative degree, stability, sample time, Q(0), factors),
+    the verified gamma with its kind and the lower bound, each cost (a grid value labelled),
+    the notes and the solve time.
+    """
+    lines = [f"{d.method} design on '{d.problem}': {d.status}"]
+    if d.info.get("status_reason"):
+        lines.append(f"  reason: {d.info['status_reason']}")
+    if d.Q is not None:
+        dt = "continuous" if not ct.isdtime(d.Q, strict=True) else f"dt = {d.Q.dt:g} s"
+        lines.append(f"  Q: order {d.order}, relative degree {d.relative_degree}, "
+                     f"{'stable' if d.stable else 'UNSTABLE'}, {dt}, "
+                     f"Q(0) = {float(np.real(ct.dcgain(d.Q))):.6g}")
+        if d.order <= SHOW_FACTORS_UP_TO:
+            lines += _wrapped(f"Q = {format_q(d.Q)}", indent="  ", cont="      ")
+        else:  # thirty lines of factors say less than their range; the JSON has them
+            lines.append(f"  {_pole_summary(d.Q)}; factors in the JSON (q.zeros, q.poles, "
+                         "q.gain)")
+    if d.verified_gamma is not None:
+        lines.append(_gamma_line(d))
+    for k, v in d.constraints.items():
+        method = d.cost_method(k)
+        tag = "" if method in (None, "exact", "bound", "data") else " (grid value, not certified)"
+        lines.append(f"  {k} = {v:.6g}{tag}" if v is not None else f"  {k}: n/a")
+    for note in d.info.get("notes", []):
+        lines.append(f"  note: {note}")
+    lines.append(f"  solve time {d.solve_time_s:.3f} s")
+    return "\n".join(lines)
