@@ -335,7 +335,7 @@ def sim_rows(table, hinf):
     run()  # numba compiles (or loads its cache) once
     t, r = median_time(run, 3)
     table.add("pod simulation, 12 s of simulated time at 1 kHz (C+dobc, hinf Q)",
-              "numba kernel", t, 12.0, "real time", hinf, f"suppression {r.suppression_db:.2f} dB")
+              "numba kernel", t, 12.0, "real time", hinf, f"suppression {r.value:.2f} dB")
 
 
 def worktree_of(rev):

@@ -39,7 +39,7 @@ def case(problem, q_method, seed, freq_hz, inertia_scale, f_m_scale, coulomb_sca
         key = "zero-type" if name == "C" else "zero-type+dobc"
         try:
             r = simulate(P, c, freq_hz, elevation_controller=elev, seed=seed)
-            out[f"{key}_suppression_db"], out[f"{key}_stable"] = r.suppression_db, True
+            out[f"{key}_suppression_db"], out[f"{key}_stable"] = r.value, True
         except qd.SimulationDiverged:  # the loop is unstable (not a bad input)
             out[f"{key}_suppression_db"], out[f"{key}_stable"] = None, False
     return out

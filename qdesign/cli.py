@@ -329,8 +329,8 @@ def _cmd_design(args) -> int:
     _check_problem(args.problem, kwargs.get("order") if args.method == "hinf" else None)
     from .io import write_json
     from .problem import load_problem
-    from .status import SOLUTION_PRESENT
     from .routes import design
+    from .status import SOLUTION_PRESENT
 
     problem = load_problem(args.problem)
     if default_route:

@@ -42,7 +42,7 @@ from .routes import design
 from .saved import judge_saved
 from .sim import pod
 from .sim.controllers import make_controller
-from .sim.sampled import STEP_KEYS
+from .sim.record import STEP_KEYS
 from .simulation import generic_predictions, generic_runs
 from .status import SOLUTION_PRESENT, SOLVER_ERROR
 from .threads import blas_threads
@@ -442,20 +442,20 @@ def _context(problem, simulate, mc_samples, seed):
         return ctx
 
     ctx["make"] = lambda name, Q=None: make_controller(name, problem, T, Q=Q)
+    # every simulated loop returns the same record: a sinusoid's gain per frequency (dB)
+    ctx["summarize"] = lambda runs: {f"{r.freq_hz:g}": r.value for r in runs
+                                     if r.disturbance.kind == "sine"}
     if problem.pod is not None:
         P = pod.params(problem)
         ctx["sensor"] = pod.sensor(P)
         ctx["predict"] = lambda c: pod.predicted_db(P, c, freqs)
         ctx["run"] = lambda c: pod.run(problem, P, c, freqs)
-        ctx["summarize"] = lambda runs: {f"{r.freq_hz:g}": r.suppression_db for r in runs}
         plants = plant_batch(problem, samples=mc_samples, seed=seed, response="pod")
         ctx["mc"] = lambda c: monte_carlo(problem, c, samples=mc_samples, seed=seed,
                                           response="pod", plants=plants)
     else:
         ctx["predict"] = lambda c: generic_predictions(problem, c, freqs)
         ctx["run"] = lambda c: generic_runs(problem, c, freqs)
-        ctx["summarize"] = lambda runs: {f"{r.disturbance.freq_hz:g}": r.value for r in runs
-                                         if r.disturbance.kind == "sine"}
         plants = plant_batch(problem, samples=mc_samples, seed=seed)
         ctx["mc"] = lambda c: monte_carlo(problem, c, samples=mc_samples, seed=seed,
                                           plants=plants)

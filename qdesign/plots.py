@@ -296,11 +296,10 @@ def pod_panels(results, periods: float = 3.0) -> list:
         traces = []
         for r in rs:
             sel = r.t_s >= r.t_s[-1] - span
-            traces.append((r.controller, f"{r.suppression_db:.1f} dB", r.t_s[sel] - r.t_s[-1],
-                           r.omega_az_deg_s[sel]))
+            traces.append((r.controller, f"{r.value:.1f} dB", r.t_s[sel] - r.t_s[-1], r.y[sel]))
         sel = rs[0].t_s >= rs[0].t_s[-1] - span
-        panels.append({"freq_hz": f, "amplitude": rs[0].info.get("base_amplitude_deg_s", 10),
-                       "base": (rs[0].t_s[sel] - rs[0].t_s[-1], rs[0].base_deg_s[sel]),
+        panels.append({"freq_hz": f, "amplitude": rs[0].disturbance.amplitude,
+                       "base": (rs[0].t_s[sel] - rs[0].t_s[-1], rs[0].d[sel]),
                        "curves": [(_group_label(n, x), t, y)
                                   for n, x, t, y in group_traces(traces)]})
     return panels
@@ -369,7 +368,7 @@ def runs_panels(runs, periods: float = 3.0) -> list:
 
 
 def plot_runs(runs, out_dir, *, name: str = "time_responses.png", periods: float = 3.0) -> Path:
-    """Output against time of sampled-loop runs (:class:`qdesign.sim.sampled.LoopRun`).
+    """Output against time of sampled-loop runs (:class:`qdesign.sim.record.Run`).
 
     One panel per disturbance (:func:`runs_panels`): sinusoids in steady state, steps from
     their onset with each run's peak and recovery time (to 2% of its peak deviation).

@@ -265,14 +265,14 @@ def _simulation_rows(p, P, h, coup, progress):
     elev = make_controller("C", p, T)
     zt = make_controller("C", p, T)
     db_ = make_controller("C+dobc", p, T, Q=h.Q)
-    a = run_sim(P, zt, 0.5, elevation_controller=elev).suppression_db
-    b = run_sim(P, db_, 0.5, elevation_controller=elev).suppression_db
+    a = run_sim(P, zt, 0.5, elevation_controller=elev).value
+    b = run_sim(P, db_, 0.5, elevation_controller=elev).value
     la = 20 * np.log10(abs(predicted_rate_response(P.linear(), zt, 0.5)[0]))
     lb = 20 * np.log10(abs(predicted_rate_response(P.linear(), db_, 0.5)[0]))
 
     def improvement(PP):
-        return (run_sim(PP, db_, 0.5, elevation_controller=elev).suppression_db
-                - run_sim(PP, zt, 0.5, elevation_controller=elev).suppression_db)
+        return (run_sim(PP, db_, 0.5, elevation_controller=elev).value
+                - run_sim(PP, zt, 0.5, elevation_controller=elev).value)
 
     fr = P.friction
     coulomb3 = dataclasses.replace(fr, pos=dataclasses.replace(

@@ -12,8 +12,6 @@ from __future__ import annotations
 import dataclasses
 import sys
 
-import numpy as np
-
 from .errors import ProblemError, SimulationDiverged
 from .heavy import ct
 from .io import write_json
@@ -23,15 +21,17 @@ from .saved import judge_saved, load_saved
 from .sim import pod
 from .sim.controllers import canonical_controller, make_controller
 from .sim.linear import current_to_rate, gyro_model
+from .sim.prediction import predicted_quantity
+from .sim.record import Disturbance
 from .sim.runs import design_q_for_dob, run_controllers
-from .sim.sampled import MAX_SAMPLES, Disturbance, SampledLoop, build_loop
+from .sim.sampled import MAX_SAMPLES, SampledLoop, build_loop
 from .status import SOLUTION_PRESENT
 
 __all__ = ["generic_runs", "generic_predictions", "run_simulate_command", "disturbances"]
 
 
 def disturbances(problem, freqs_hz):
-    """The :class:`qdesign.sim.sampled.Disturbance` list: sinusoids, then a step if asked."""
+    """The :class:`qdesign.sim.record.Disturbance` list: sinusoids, then a step if asked."""
     at = problem.disturbance.at if problem.disturbance.at != "base" else "input"
     out = [Disturbance("sine", at, problem.disturbance.amplitude, float(f)) for f in freqs_hz]
     if problem.disturbance.step:
@@ -50,9 +50,8 @@ def generic_runs(problem, controller, freqs_hz, *, plant=None, plant_name="nomin
 def generic_predictions(problem, controller, freqs_hz) -> dict:
     """The linear sampled-data prediction (dB) of the problem's loop at each frequency."""
     loop = build_loop(problem, controller)
-    at = problem.disturbance.at
-    return {f"{f:g}": float(20 * np.log10(abs(loop.predict(Disturbance(
-        "sine", at, problem.disturbance.amplitude, float(f)))))) for f in freqs_hz}
+    sines = [d for d in disturbances(problem, freqs_hz) if d.kind == "sine"]
+    return {f"{d.freq_hz:g}": predicted_quantity(loop, d) for d in sines}
 
 
 def _controllers(problem, requested):
@@ -101,14 +100,12 @@ def _simulate_pod(problem, args, names, freqs, q):
     runs = run_controllers(problem, P, names, freqs, Q=q if q else None, seed=args.seed)
     print(f"{'controller':16s} {'freq (Hz)':>9s} {'suppression (dB)':>17s} {'linear (dB)':>12s} "
           f"{'rms (deg/s)':>12s} {'peak (deg/s)':>13s}")
-    for r, pred in runs:
-        print(f"{r.controller:16s} {r.freq_hz:9.3g} {r.suppression_db:17.2f} {pred:12.2f} "
-              f"{r.rms_deg_s:12.4f} {r.peak_deg_s:13.4f}")
-    payload = {"model": "two-axes-gimbal", "runs": [r.summary() for r, _ in runs],
-               "linear_prediction_db": [{"controller": r.controller, "freq_hz": r.freq_hz,
-                                         "suppression_db": pred} for r, pred in runs],
+    for r in runs:
+        print(f"{r.controller:16s} {r.freq_hz:9.3g} {r.value:17.2f} {r.predicted:12.2f} "
+              f"{r.rms:12.4f} {r.peak:13.4f}")
+    payload = {"model": "two-axes-gimbal", "runs": [r.summary() for r in runs],
                "params": P.to_dict()}
-    return payload, [r for r, _ in runs], P
+    return payload, runs, P
 
 
 def _simulate_generic(problem, args, names, freqs, q):

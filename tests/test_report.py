@@ -135,7 +135,7 @@ def test_s_clo_figure_data_one_quantity_per_axis_grouped_to_nyquist(paper_compar
 
 
 def test_step_response_peak_and_recovery_from_its_onset():
-    from qdesign.sim.sampled import RECOVERY_BAND, step_response
+    from qdesign.sim.record import RECOVERY_BAND, step_response
 
     t = np.linspace(0.0, 5.0, 5001)
     y = np.exp(-t) * np.sin(4 * t)  # a known transient that settles to 0
@@ -207,8 +207,8 @@ def test_coinciding_time_traces_are_one_curve_named_together():
     base = 10 * np.sin(2 * np.pi * t)
 
     def run(name, y, s_db):
-        return SimpleNamespace(freq_hz=1.0, t_s=t, omega_az_deg_s=y, base_deg_s=base,
-                               controller=name, suppression_db=s_db, info={})
+        return SimpleNamespace(freq_hz=1.0, t_s=t, y=y, d=base, value=s_db, controller=name,
+                               disturbance=SimpleNamespace(amplitude=10.0), info={})
 
     y = np.sin(2 * np.pi * t - 1)
     runs = [run("zero-type", 3 * y, -10.0), run("DOBC (a)", y, -20.0),

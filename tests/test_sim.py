@@ -1,5 +1,6 @@
 import dataclasses
 import json
+import re
 
 import control as ct
 import numpy as np
@@ -43,7 +44,7 @@ def test_simulated_open_loop_is_G_v(paper, f):
     r = sim.simulate(P, _open(), f, amplitude_deg_s=0.0, settle_s=2.0, duration_s=4.0,
                      current_command=(0.01, f))
     win = r.t_s >= 2.0
-    amp, _ = sim.fit_sinusoid(r.t_s[win], r.omega_az_deg_s[win] * np.pi / 180, f)
+    amp, _ = sim.fit_sinusoid(r.t_s[win], r.y[win] * np.pi / 180, f)
     wj = 2j * np.pi * f
     zoh = abs((1 - np.exp(-wj * T)) / (wj * T))
     expect = abs(complex(np.asarray(paper.plant(wj)).ravel()[0])) * zoh * 0.01
@@ -56,20 +57,20 @@ def test_halving_the_step_changes_less_than_0p1_db(paper, hinf_q, name, f):
     c = sim.make_controller(name, paper, P0.sample_time_s, Q=hinf_q)
     a = sim.simulate(P0, c, f, substeps=2)
     b = sim.simulate(P0, c, f, substeps=4)
-    assert abs(a.suppression_db - b.suppression_db) < 0.1
+    assert abs(a.value - b.value) < 0.1
 
 
 @pytest.mark.parametrize("name", ["pid", "pid-i", "zero-type", "zero-type+dobc"])
 def test_linear_theory_within_0p5_db(paper, hinf_q, name):
     P = P0.linear()
-    for r, pred in run_controllers(paper, P, [name], (0.5, 3.0, 10.0), Q=hinf_q):
-        assert abs(r.suppression_db - pred) < 0.5, (r.freq_hz, r.suppression_db, pred)
+    for r in run_controllers(paper, P, [name], (0.5, 3.0, 10.0), Q=hinf_q):
+        assert abs(r.value - r.predicted) < 0.5, (r.freq_hz, r.value, r.predicted)
 
 
 def test_dobc_improves_on_zero_type_at_each_frequency(paper, hinf_q):
     runs = run_controllers(paper, P0, ["zero-type", "zero-type+dobc"], (0.5, 3.0, 10.0),
                            Q=hinf_q)
-    by = {(r.controller, r.freq_hz): r.suppression_db for r, _ in runs}
+    by = {(r.controller, r.freq_hz): r.value for r in runs}
     for f in (0.5, 3.0, 10.0):
         assert by[("zero-type+dobc", f)] < by[("zero-type", f)] - 1.0
 
@@ -78,7 +79,7 @@ def test_printed_q_also_works_in_the_dob(paper):
     c = sim.make_controller("zero-type+dobc", paper, P0.sample_time_s, Q=paper_printed_q())
     z = sim.make_controller("zero-type", paper, P0.sample_time_s)
     a, b = sim.simulate(P0, c, 0.5), sim.simulate(P0, z, 0.5)
-    assert a.suppression_db < b.suppression_db - 10.0
+    assert a.value < b.value - 10.0
 
 
 def test_coupling_sign_and_size(paper):
@@ -88,12 +89,12 @@ def test_coupling_sign_and_size(paper):
     open_ = _open()
     r = sim.simulate(P, open_, 1.0, amplitude_deg_s=0.0, drive_torque=("el", 0.01, 0.0),
                      settle_s=0.0, duration_s=0.2)
-    ratio = r.omega_az_deg_s[-1] / r.omega_ey_deg_s[-1]
+    ratio = r.y[-1] / r.traces["omega_ey_deg_s"][-1]
     expect = -P.K_yz / (P.J_az + P.J_ez)
     np.testing.assert_allclose(ratio, expect, rtol=1e-2, atol=0)
     r2 = sim.simulate(P.with_(K_yz=-P.K_yz), open_, 1.0, amplitude_deg_s=0.0,
                       drive_torque=("el", 0.01, 0.0), settle_s=0.0, duration_s=0.2)
-    np.testing.assert_allclose(r2.omega_az_deg_s[-1] / r2.omega_ey_deg_s[-1], -expect, rtol=2e-2,
+    np.testing.assert_allclose(r2.y[-1] / r2.traces["omega_ey_deg_s"][-1], -expect, rtol=2e-2,
                                atol=0)
 
 
@@ -172,10 +173,18 @@ def test_cli_simulate_contract(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert set(data) >= {"runs", "params"}
     (run,) = data["runs"]
-    assert set(run) == {"controller", "freq_hz", "suppression_db", "rms_deg_s", "peak_deg_s"}
+    # the one run record of every simulated loop (qdesign.sim.record.Run.summary)
+    assert set(run) == {"controller", "plant", "disturbance", "freq_hz", "gain_db",
+                        "predicted_gain_db", "rms", "peak", "units"}
     assert data["model"] == "two-axes-gimbal"
     assert run["controller"] == "zero-type" and run["freq_hz"] == 3.0
-    assert run["suppression_db"] < -10
+    assert run["plant"] == "pod" and run["disturbance"] == "sine 3 Hz at base"
+    assert run["units"] == "deg/s" and run["gain_db"] < -10
+    # the prediction of the same loop with friction reduced to its viscous part
+    P = sim.params_for_problem(qd.load_problem("paper")).linear()
+    c = sim.make_controller("zero-type", qd.load_problem("paper"), P.sample_time_s)
+    expect = 20 * np.log10(abs(sim.predicted_rate_response(P, c, 3.0)[0]))
+    np.testing.assert_allclose(run["predicted_gain_db"], expect, rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("args, message", [
@@ -264,7 +273,8 @@ def test_sampled_loop_with_a_sensor_and_output_disturbance(write_problem):
 
 
 def test_a_diverging_sampled_loop_is_a_failed_run_not_bad_input(motor):
-    from qdesign.sim.sampled import Disturbance, build_loop
+    from qdesign.sim.record import Disturbance
+    from qdesign.sim.sampled import build_loop
 
     c = sim.make_controller("PI", motor, motor.dt_s)
     loop = build_loop(motor, c, extra_delay_samples=200)  # 0.1 s of delay: unstable
@@ -306,3 +316,39 @@ def test_cli_simulate_pod_with_thousands_of_samples_of_delay_exits_1(tmp_path, c
     assert rc == 1
     err = capsys.readouterr().err
     assert "SimulationDiverged" in err and "spectral radius" in err
+
+
+def test_every_simulated_loop_returns_the_one_run_record(motor, paper):
+    """The pod and the sampled loop of any problem return the same record (issue #21), whose
+    summary has the same keys; each measures its output the same way (record.measure)."""
+    from qdesign.sim.record import Run, fit_sinusoid
+    from qdesign.simulation import generic_runs
+
+    P = sim.params_for_problem(paper)
+    pod_run = sim.simulate(P, sim.make_controller("zero-type", paper, P.sample_time_s), 3.0)
+    (loop_run,) = generic_runs(motor, sim.make_controller("PI", motor, motor.dt_s), (3.0,))[:1]
+    assert isinstance(pod_run, Run) and isinstance(loop_run, Run)
+    assert set(pod_run.summary()) - {"predicted_gain_db"} == set(loop_run.summary()) - {
+        "predicted_gain_db"}
+    assert (pod_run.plant, pod_run.units, loop_run.plant, loop_run.units) == (
+        "pod", "deg/s", "nominal", "")
+    for r in (pod_run, loop_run):  # the value is the fitted gain of y over the disturbance
+        win = r.t_s >= r.settle_s
+        amp, _ = fit_sinusoid(r.t_s[win], r.y[win], 3.0)
+        np.testing.assert_allclose(r.value, 20 * np.log10(amp / r.disturbance.amplitude),
+                                   rtol=0, atol=1e-12)
+        np.testing.assert_allclose(r.rms, np.sqrt(np.mean(r.y[win] ** 2)), rtol=1e-12, atol=0)
+        assert r.t_s.shape == r.y.shape == r.u.shape == r.d.shape
+
+
+@pytest.mark.parametrize("args, message", [
+    (("ramp", "input", 1.0, 1.0), "a disturbance is a 'sine' or a 'step', got 'ramp'"),
+    (("sine", "sensor", 1.0, 1.0), "enters at the plant's 'input' or 'output' or at the 'base'"),
+    (("sine", "input", float("nan"), 1.0), "amplitude must be a finite number >= 0"),
+    (("sine", "input", 1.0, None), "a sinusoid needs a frequency >= 0 in Hz, got None"),
+])
+def test_a_bad_disturbance_is_refused(args, message):
+    from qdesign.sim.record import Disturbance
+
+    with pytest.raises(qd.ProblemError, match=re.escape(message)):
+        Disturbance(*args)

@@ -8,11 +8,12 @@ problem layer, which never imports this package.
 from ..podparams import DirectionalFriction, FrictionParams, GimbalParams, params_for_problem
 from .controllers import CONTROLLERS, Controller, make_controller, tune_pid
 from .linear import axis_model, current_to_rate, estimate_loop_delay, predicted_rate_response
-from .podsim import SimResult, fit_sinusoid, simulate
+from .podsim import simulate
+from .record import Disturbance, Run, fit_sinusoid
 
 __all__ = [
     "GimbalParams", "FrictionParams", "DirectionalFriction", "params_for_problem",
-    "simulate", "SimResult", "fit_sinusoid",
+    "simulate", "Run", "Disturbance", "fit_sinusoid",
     "make_controller", "tune_pid", "Controller", "CONTROLLERS",
     "axis_model", "current_to_rate", "estimate_loop_delay", "predicted_rate_response",
 ]

@@ -18,7 +18,6 @@ is converged to better than 0.1 dB in suppression.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -30,58 +29,12 @@ from .gimbal import inertia_tuple
 from .kernel import available as kernel_available
 from .kernel import run as run_kernel
 from .linear import drive_gains
+from .record import Disturbance, Run, measure
 
-__all__ = ["SimResult", "simulate", "fit_sinusoid", "default_timing"]
+__all__ = ["simulate", "default_timing"]
 
 # A gimbal rate beyond this (rad/s, some 570 000 deg/s) is divergence, not motion.
 _RATE_LIMIT = 1e4
-
-
-@dataclass(frozen=True)
-class SimResult:
-    """One simulated run.
-
-    Attributes
-    ----------
-    controller : str
-    freq_hz : float
-        Base disturbance frequency.
-    t_s : numpy.ndarray
-        Sample instants.
-    omega_az_deg_s, omega_ey_deg_s : numpy.ndarray
-        True inertial rates of the azimuth and elevation frames at the samples.
-    base_deg_s : numpy.ndarray
-        Base (disturbance platform) azimuth rate.
-    u_az_A : numpy.ndarray
-        Azimuth current command.
-    suppression_db : float
-        ``20 log10`` of the fitted steady-state amplitude of ``omega_az`` at ``freq_hz`` over
-        the base amplitude.
-    rms_deg_s, peak_deg_s : float
-        RMS and peak of ``omega_az`` over the fit window.
-    settle_s : float
-        Start of the fit window.
-    info : dict
-    """
-
-    controller: str
-    freq_hz: float
-    t_s: np.ndarray
-    omega_az_deg_s: np.ndarray
-    omega_ey_deg_s: np.ndarray
-    base_deg_s: np.ndarray
-    u_az_A: np.ndarray
-    suppression_db: float
-    rms_deg_s: float
-    peak_deg_s: float
-    settle_s: float
-    info: dict = field(default_factory=dict)
-
-    def summary(self) -> dict:
-        """The public JSON record of a run."""
-        return {"controller": self.controller, "freq_hz": float(self.freq_hz),
-                "suppression_db": float(self.suppression_db), "rms_deg_s": float(self.rms_deg_s),
-                "peak_deg_s": float(self.peak_deg_s)}
 
 
 def default_timing(freq_hz: float) -> tuple[float, float]:
@@ -89,14 +42,6 @@ def default_timing(freq_hz: float) -> tuple[float, float]:
     period = 1.0 / freq_hz
     settle = 2.0 + 2.0 * period
     return settle, settle + max(4.0 * period, 2.0)
-
-
-def fit_sinusoid(t, x, freq_hz):
-    """Least-squares ``a cos + b sin + c`` at ``freq_hz``: returns ``(amplitude, phase_rad)``."""
-    w = 2 * np.pi * freq_hz
-    M = np.column_stack([np.cos(w * t), np.sin(w * t), np.ones_like(t)])
-    (a, b, _), *_ = np.linalg.lstsq(M, x, rcond=None)
-    return float(np.hypot(a, b)), float(np.arctan2(-b, a))
 
 
 def _exact(A, B, h):
@@ -133,7 +78,7 @@ def _gyro(P, h):
 def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
              duration_s: float | None = None, settle_s: float | None = None,
              substeps: int = 2, seed: int = 0, amplitude_deg_s: float | None = None,
-             drive_torque=None, current_command=None) -> SimResult:
+             drive_torque=None, current_command=None) -> Run:
     """Simulate the pod on the rotating platform with the given azimuth controller.
 
     Parameters
@@ -163,7 +108,10 @@ def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
 
     Returns
     -------
-    SimResult
+    qdesign.sim.record.Run
+        ``y``: the azimuth inertial rate (deg/s), ``u``: the azimuth current command (A),
+        ``d``: the base's rate (deg/s), ``traces["omega_ey_deg_s"]``: the elevation rate;
+        ``value``: the gain from the base's rate to the azimuth rate (dB, the suppression).
 
     Raises
     ------
@@ -230,18 +178,15 @@ def simulate(P, controller, freq_hz: float, *, elevation_controller=None,
 
 
 def _result(controller, freq_hz, out_t, out_az, out_ey, out_base, out_u, settle, amp, substeps,
-            duration) -> SimResult:
-    """Fit the steady state of a run and wrap it."""
-    win = out_t >= settle
-    az = out_az[win] / DEG
-    amp_fit, phase = fit_sinusoid(out_t[win], az, freq_hz) if freq_hz > 0 else (0.0, 0.0)
-    base_amp = amp / DEG
-    supp = 20 * math.log10(max(amp_fit, 1e-300) / base_amp) if base_amp > 0 else float("nan")
-    return SimResult(controller.name, float(freq_hz), out_t, out_az / DEG, out_ey / DEG,
-                     out_base / DEG, out_u, supp, float(np.sqrt(np.mean(az**2))),
-                     float(np.max(np.abs(az))), float(settle),
-                     {"substeps": substeps, "phase_rad": phase, "amplitude_deg_s": amp_fit,
-                      "duration_s": duration, "base_amplitude_deg_s": base_amp})
+            duration) -> Run:
+    """Measure the steady state of a run (the azimuth rate against the base's) and wrap it."""
+    dist = Disturbance("sine", "base", amp / DEG, float(freq_hz))
+    az = out_az / DEG
+    value, rms, peak, info = measure(out_t, az, dist, settle)
+    info.update(substeps=substeps, duration_s=duration)
+    return Run(controller.name, "pod", dist, out_t, az, out_u, out_base / DEG, "gain_db", value,
+               None, rms, peak, float(settle), units="deg/s",
+               traces={"omega_ey_deg_s": out_ey / DEG}, info=info)
 
 
 def _filter_arrays(f):

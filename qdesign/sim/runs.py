@@ -8,6 +8,8 @@ zero-type C_v) in every run.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..errors import ProblemError, SolverError
@@ -17,7 +19,8 @@ from ..status import LOOP_UNSTABLE, SOLUTION_PRESENT
 from .controllers import CONTROLLERS, Controller, Filter, canonical_controller, make_controller
 from .linear import predicted_rate_response
 from .pod import params as pod_params
-from .podsim import default_timing, fit_sinusoid, simulate
+from .podsim import default_timing, simulate
+from .record import fit_sinusoid
 
 __all__ = ["design_q_for_dob", "run_controllers", "sweep_suppression", "cross_coupling",
            "DEFAULT_FREQS_HZ", "SWEEP_FREQS_HZ"]
@@ -53,9 +56,9 @@ def run_controllers(problem, params: GimbalParams | None = None, controllers=CON
 
     Returns
     -------
-    list of (SimResult, float)
-        Each run and the linear prediction of its suppression (dB) for the same loop with
-        friction reduced to its viscous part.
+    list of qdesign.sim.record.Run
+        Each run, its ``predicted`` the linear prediction of its suppression (dB) for the
+        same loop with friction reduced to its viscous part.
     """
     P = params or pod_params(problem)
     T = P.sample_time_s
@@ -70,7 +73,7 @@ def run_controllers(problem, params: GimbalParams | None = None, controllers=CON
         for f in freqs_hz:
             r = simulate(P, c, f, elevation_controller=elev, seed=seed)
             pred = 20 * np.log10(abs(predicted_rate_response(P.linear(), c, f)[0]))
-            out.append((r, float(pred)))
+            out.append(dataclasses.replace(r, predicted=float(pred)))
     return out
 
 
@@ -85,9 +88,9 @@ def sweep_suppression(problem, params=None, controllers=CONTROLLERS, freqs_hz=SW
     """
     runs = run_controllers(problem, params, controllers, freqs_hz, Q)
     sim, lin = {}, {}
-    for r, pred in runs:
-        sim.setdefault(r.controller, []).append(r.suppression_db)
-        lin.setdefault(r.controller, []).append(pred)
+    for r in runs:
+        sim.setdefault(r.controller, []).append(r.value)
+        lin.setdefault(r.controller, []).append(r.predicted)
     return {"freqs_hz": list(freqs_hz), "sim": sim, "linear": lin}
 
 
@@ -112,8 +115,8 @@ def cross_coupling(problem, params=None, freqs_hz=(1.0, 2.0, 5.0, 10.0, 20.0, 30
         r = simulate(P, az_c, f, elevation_controller=el_c, amplitude_deg_s=0.0,
                      drive_torque=(driven, torque_Nm, f), settle_s=settle, duration_s=dur)
         win = r.t_s >= r.settle_s
-        a_az, _ = fit_sinusoid(r.t_s[win], r.omega_az_deg_s[win], f)
-        a_el, _ = fit_sinusoid(r.t_s[win], r.omega_ey_deg_s[win], f)
+        a_az, _ = fit_sinusoid(r.t_s[win], r.y[win], f)
+        a_el, _ = fit_sinusoid(r.t_s[win], r.traces["omega_ey_deg_s"][win], f)
         drv, oth = (a_az, a_el) if driven == "az" else (a_el, a_az)
         out.append(20 * np.log10(oth / drv))
     return {"driven": driven, "freqs_hz": list(freqs_hz), "coupling_db": out}

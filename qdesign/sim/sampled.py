@@ -5,132 +5,29 @@ controller and the DOB run at the sample time ``dt``, commands are held (ZOH) an
 ``computation_delay_samples + extra_delay_samples`` samples after they are computed.
 Everything is linear, so the simulation is exact at the samples: the plant, sensor and a
 sinusoid or step generator are sampled together by the matrix exponential, and the whole
-loop becomes one discrete system iterated sample by sample. Its linear prediction is the
-frequency-domain formula of the same loop, an independent computation that the tests hold
-the simulation to (0.1 dB).
+loop becomes one discrete system iterated sample by sample. A run is measured and recorded as
+every simulated loop's is (:mod:`qdesign.sim.record`), beside its linear prediction, computed
+apart (:mod:`qdesign.sim.prediction`), that the tests hold the simulation to (0.1 dB).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import ProblemError, SimulationDiverged
 from ..heavy import ct, sla
 from .jit import jit
-from .podsim import fit_sinusoid
+from .prediction import predicted_quantity
+from .record import QUANTITIES, Disturbance, Run, measure
 
-__all__ = ["Disturbance", "SampledLoop", "LoopRun", "build_loop", "MAX_SAMPLES"]
+__all__ = ["SampledLoop", "build_loop", "MAX_SAMPLES"]
 
 # Longest run, in samples (memory and time stay small on a laptop)
 MAX_SAMPLES = 5_000_000
 _GROWTH = 1e8  # an output this many times the disturbance amplitude means divergence
-
-
-@dataclass(frozen=True)
-class Disturbance:
-    """A disturbance: a sinusoid or a step, at the plant input or output.
-
-    Attributes
-    ----------
-    kind : str
-        ``"sine"`` or ``"step"``.
-    at : str
-        ``"input"`` or ``"output"``.
-    amplitude : float
-    freq_hz : float or None
-        For a sinusoid.
-    """
-
-    kind: str
-    at: str
-    amplitude: float
-    freq_hz: float | None = None
-
-    @property
-    def label(self) -> str:
-        """``"sine 3 Hz at input"`` or ``"step at output"``."""
-        what = f"sine {self.freq_hz:g} Hz" if self.kind == "sine" else "step"
-        return f"{what} at {self.at}"
-
-
-@dataclass(frozen=True)
-class LoopRun:
-    """One simulated run of a sampled loop.
-
-    Attributes
-    ----------
-    controller, plant : str
-        Labels.
-    disturbance : Disturbance
-    t_s, y, u, d : numpy.ndarray
-        Sample instants, plant output, command and disturbance at the samples.
-    quantity : str
-        ``"gain_db"`` (sinusoid: ``20 log10`` of the fitted output amplitude over the
-        disturbance amplitude) or ``"final_value"`` (step: the output's final value over
-        the step, linear).
-    value : float
-        The simulated quantity.
-    predicted : float
-        The linear sampled-data prediction of the same quantity.
-    rms, peak : float
-        Of the output after ``settle_s``.
-    settle_s : float
-    """
-
-    controller: str
-    plant: str
-    disturbance: Disturbance
-    t_s: np.ndarray
-    y: np.ndarray
-    u: np.ndarray
-    d: np.ndarray
-    quantity: str
-    value: float
-    predicted: float
-    rms: float
-    peak: float
-    settle_s: float
-    info: dict = field(default_factory=dict)
-
-    def summary(self) -> dict:
-        """The public JSON record of a run (a step's peak and recovery from its onset)."""
-        out = {"controller": self.controller, "plant": self.plant,
-               "disturbance": self.disturbance.label, "freq_hz": self.disturbance.freq_hz,
-               self.quantity: float(self.value), f"predicted_{self.quantity}":
-               float(self.predicted), "rms": float(self.rms), "peak": float(self.peak)}
-        if self.disturbance.kind == "step":
-            out.update({k: self.info[k] for k in STEP_KEYS if k in self.info})
-        return out
-
-
-# a step's recovery: the output back within this fraction of its peak deviation for good
-RECOVERY_BAND = 0.02
-STEP_KEYS = ("step_peak", "step_peak_time_s", "step_recovery_time_s", "step_recovery_band")
-
-
-def step_response(t, y, y_final) -> dict:
-    """Peak and recovery of a step response measured from the step's onset (``t[0]``).
-
-    ``step_peak``: the largest ``|y|`` (output units); ``step_recovery_time_s``: the time after
-    which ``|y - y_final|`` stays within :data:`RECOVERY_BAND` of the peak deviation (None if
-    it never does within the run); ``step_recovery_band``: that band, in output units.
-    """
-    y = np.asarray(y, float)
-    t = np.asarray(t, float) - t[0]
-    i = int(np.argmax(np.abs(y)))
-    dev = np.abs(y - y_final)
-    band = RECOVERY_BAND * float(np.max(dev)) if dev.size else 0.0
-    out = np.flatnonzero(dev > band)
-    recovery = None
-    if out.size == 0:
-        recovery = 0.0
-    elif out[-1] + 1 < t.size:
-        recovery = float(t[out[-1] + 1])
-    return {"step_peak": float(abs(y[i])), "step_peak_time_s": float(t[i]),
-            "step_recovery_time_s": recovery, "step_recovery_band": band}
 
 
 def _generator(d: Disturbance):
@@ -178,7 +75,7 @@ class SampledLoop:
     controller: str = "C"
     plant_name: str = "nominal"
 
-    def _augmented(self, dist: Disturbance | None):
+    def augmented(self, dist: Disturbance | None):
         """Continuous plant + sensor (+ generator) and its exact sampling."""
         P = ct.ss(self.plant)
         S = ct.ss(self.sensor) if self.sensor is not None else ct.ss([], [], [], [[1.0]])
@@ -206,7 +103,7 @@ class SampledLoop:
         ``x+ = A x + B_n n``, ``y = C_y x + D_y n``, ``u = C_u x + D_u n`` (n the measurement
         noise), returned as ``(A, B_n, C_y, D_y, C_u, D_u, x0, n_generator)``.
         """
-        Phi, Gam, Cy, Dy, Cm, Dm, xa0, ng = self._augmented(dist)
+        Phi, Gam, Cy, Dy, Cm, Dm, xa0, ng = self.augmented(dist)
         K = ct.ss(self.K)
         na, nk, d = Phi.shape[0], K.nstates, self.delay
         if d == 0 and abs(Dm[0, 0]) > 0:
@@ -260,44 +157,8 @@ class SampledLoop:
         A = self.closed_loop(None)[0]
         return float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
 
-    def predict(self, dist: Disturbance) -> complex:
-        """Linear sampled-data prediction of the output's gain at the samples (complex).
-
-        Sinusoid: ``y / d`` at ``z = exp(j omega dt)`` in steady state,
-        ``G_dy + P_d z^-d K G_dm / (1 - (S P)_d z^-d K)``; step: the final value over the step.
-        """
-        if dist.kind == "step":
-            return self._step_final_value(dist)
-        w = 2 * np.pi * dist.freq_hz
-        z = np.exp(1j * w * self.dt)
-        P = ct.ss(self.plant)
-        S = ct.ss(self.sensor) if self.sensor is not None else ct.ss([], [], [], [[1.0]])
-        p_c = complex(P(1j * w))
-        s_c = complex(S(1j * w))
-        g_dy = p_c if dist.at == "input" else 1.0
-        g_dm = s_c * g_dy
-        Pd = ct.c2d(P, self.dt, "zoh")
-        SPd = ct.c2d(ct.series(P, S), self.dt, "zoh")
-        k = complex(ct.ss(self.K)(z))
-        lag = z ** (-self.delay)
-        ym = g_dm / (1.0 - complex(SPd(z)) * lag * k)
-        return g_dy + complex(Pd(z)) * lag * k * ym
-
-    def _step_final_value(self, dist: Disturbance) -> complex:
-        A, _, Cy, _, _, _, _, ng = self.closed_loop(dist)
-        n = A.shape[0]
-        gen = np.zeros(n, bool)
-        na = self._augmented(dist)[0].shape[0]
-        gen[na - ng:na] = True
-        keep = ~gen
-        Arr = A[np.ix_(keep, keep)]
-        Arg = A[np.ix_(keep, gen)]
-        x_ss = np.linalg.solve(np.eye(keep.sum()) - Arr, Arg @ np.ones(ng))
-        y = float(Cy[0, keep] @ x_ss + Cy[0, gen].sum())
-        return complex(y / dist.amplitude)
-
     def simulate(self, dist: Disturbance, *, settle_s: float | None = None,
-                 duration_s: float | None = None, seed: int = 0) -> LoopRun:
+                 duration_s: float | None = None, seed: int = 0) -> Run:
         """Simulate the loop with the disturbance from rest; fit the steady state.
 
         Raises
@@ -336,22 +197,10 @@ class SampledLoop:
         t = np.arange(n_steps) * self.dt
         d = dist.amplitude * (np.sin(2 * np.pi * dist.freq_hz * t) if dist.kind == "sine"
                               else np.ones(n_steps))
-        win = t >= settle
-        info = {"spectral_radius": rho, "samples": n_steps}
-        if dist.kind == "sine":
-            amp, info["phase_rad"] = fit_sinusoid(t[win], y[win], dist.freq_hz)
-            quantity = "gain_db"
-            value = 20 * math.log10(max(amp / dist.amplitude, 1e-300))
-            pred = 20 * math.log10(max(abs(self.predict(dist)), 1e-300))
-        else:
-            quantity = "final_value"
-            value = float(np.mean(y[win][-max(1, int(win.sum()) // 10):])) / dist.amplitude
-            pred = float(self.predict(dist).real)
-            info.update(step_response(t, y, value * dist.amplitude))
-            info["peak_ratio"] = info["step_peak"] / dist.amplitude
-        return LoopRun(self.controller, self.plant_name, dist, t, y, u, d, quantity, value,
-                       pred, float(np.sqrt(np.mean(y[win] ** 2))),
-                       float(np.max(np.abs(y[win]))), float(settle), info)
+        value, rms, peak, info = measure(t, y, dist, settle)
+        info.update(spectral_radius=rho, samples=n_steps)
+        return Run(self.controller, self.plant_name, dist, t, y, u, d, QUANTITIES[dist.kind],
+                   value, predicted_quantity(self, dist), rms, peak, float(settle), info=info)
 
     def _timing(self, dist, rho, settle_s, duration_s):
         """Settling and recording time of one run.
