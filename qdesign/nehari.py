@@ -565,17 +565,20 @@ def _nehari_q(problem, gamma):
     Nminus = np.real(Nminus) * mm[0]
     rest = np.polysub(num_G, np.polymul(Nminus, den_stable))
     Nplus, rem = np.polydiv(rest, mm)
-    # Q = M^-1 F X = (b d f / m^2) (N+ / (f b) + Nx / Dx) = (d N+ Dx + b d f Nx) / (m^2 Dx)
+    # Q = M^-1 F X = (b d f / m^2) (N+ / (f b) + Nx / Dx) = d (N+ Dx + b f Nx) / (m^2 Dx).
+    # W_MD's poles (the roots of d) are zeros of Q, kept exactly: rooted from the expanded
+    # numerator they moved off a lightly damped pair by enough for |W_MD Q| to peak there
+    # (eq. (35) = 6.71 against the infimum 0.5967 on docs/bench.toml, tests/test_nehari.py)
     Xtf = ct.tf(Xm)
     Nx = np.atleast_1d(np.squeeze(Xtf.num[0][0])).astype(float)
     Dx = np.atleast_1d(np.squeeze(Xtf.den[0][0])).astype(float)
-    num = np.polyadd(np.polymul(d, np.polymul(Nplus, Dx)),
-                     np.polymul(np.polymul(b, d), np.polymul(f, Nx)))
+    inner = np.polyadd(np.polymul(Nplus, Dx), np.polymul(b, np.polymul(f, Nx)))
+    inner = inner[np.flatnonzero(np.abs(inner) > 1e-14 * np.abs(inner).max())[0]:]
     den = np.polymul(np.polymul(m, m), Dx)
-    num = num[np.flatnonzero(np.abs(num) > 1e-14 * np.abs(num).max())[0]:]
-
-    Q = zpk_to_ss(np.roots(num), np.roots(den), float(num[0] / den[0]))
-    return Q, sigma, float(np.max(np.abs(rem), initial=0.0))
+    zeros = np.concatenate([np.roots(d), np.roots(inner)])
+    Q = zpk_to_ss(zeros, np.roots(den), float(d[0] * inner[0] / den[0]))
+    rel = float(np.max(np.abs(rem), initial=0.0) / max(np.max(np.abs(rest)), 1e-300))
+    return Q, sigma, rel
 
 
 def _minimal(problem, Q, rtol=1e-7):
@@ -702,7 +705,7 @@ def _design_nehari(problem, gamma_margin, rolloff_factors):
         Q0, sigma, remainder = _nehari_q(problem, gamma)
     except (np.linalg.LinAlgError, ValueError, ZeroDivisionError) as exc:
         return failed(SOLVER_ERROR, f"the Nehari solution could not be formed ({exc})")
-    info.update({"gamma": gamma, "sigma_1": sigma, "division_remainder": remainder})
+    info.update({"gamma": gamma, "sigma_1": sigma, "division_remainder_rel": remainder})
     if not is_stable(Q0):
         return failed(UNSTABLE, "the Nehari Q is unstable (numerical breakdown)")
     order0 = Q0.nstates

@@ -146,7 +146,8 @@ def test_bound_is_below_a_dense_grid_of_any_q(paper):
 
 # docs/bench.toml without its sweep (written by the README's `init --from`): a W_MD with a
 # lightly damped pole pair (the bench's 77 Hz resonance) on which the Nehari construction
-# breaks down (its Q certifies eq. (35) = 6.71 against the certified infimum 0.5967)
+# broke down (its Q certified eq. (35) = 6.71 against the certified infimum 0.5967) while W_MD's
+# poles were rooted from Q's expanded numerator instead of kept as Q's zeros
 BENCH = """
 name = "bench"
 [plant]
@@ -161,15 +162,34 @@ den = [1.0, 53.20843176585876, 229042.69977897723]
 """
 
 
-def test_a_nehari_q_far_above_the_infimum_is_not_called_optimal():
+def test_nehari_reaches_the_infimum_on_a_lightly_damped_weight():
     p = qd.problem_from_toml_text(BENCH)
     d = qd.design_nehari(p)
     lb = qd.lower_bound(p)
-    if d.constraints["eq35"] > lb.hi * (1 + qd.nehari.NEHARI_GAP_RTOL):
-        assert d.status == "optimal_inaccurate"
-        assert "above the certified infimum" in d.info["status_reason"]
-    else:  # a construction that works here is called optimal
-        assert d.status == "optimal"
+    assert d.status == "optimal" and d.certified
+    # certified eq. (35) within 1e-5 of the certified infimum (the roll-off costs ~5e-7 here)
+    assert lb.lo <= d.constraints["eq35"] <= lb.hi * (1 + 1e-5)
+    # W_MD's lightly damped poles are zeros of Q to rounding (|Q| is about 1 in the band)
+    z = np.roots(p.W_MD.den[0][0])
+    np.testing.assert_allclose([abs(complex(d.Q(zi))) for zi in z], 0.0, rtol=0, atol=1e-6)
+
+
+def test_a_nehari_q_far_above_the_infimum_is_not_called_optimal(monkeypatch):
+    """The guard: a construction that breaks down (here: Q scaled by 1.2, as a misplaced
+    zero would leave it) certifies far above the infimum and is optimal_inaccurate."""
+    p = qd.problem_from_toml_text(BENCH)
+    build = qd.nehari._nehari_q
+
+    def broken(problem, gamma):
+        Q, sigma, rem = build(problem, gamma)
+        return 1.2 * Q, sigma, rem
+
+    monkeypatch.setattr(qd.nehari, "_nehari_q", broken)
+    d = qd.design_nehari(p)
+    lb = qd.lower_bound(p)
+    assert d.constraints["eq35"] > lb.hi * (1 + qd.nehari.NEHARI_GAP_RTOL)
+    assert d.status == "optimal_inaccurate"
+    assert "above the certified infimum" in d.info["status_reason"]
     # the other routes reach the infimum's neighbourhood on the same problem
     s = qd.design_socp(p)
     assert s.status == "optimal" and s.constraints["eq35"] <= lb.hi * 1.01
