@@ -222,3 +222,60 @@ def _reaches_sim() -> set:
         if any(x == "qdesign.sim" or x.startswith("qdesign.sim.") for x in seen):
             out.add(m)
     return out
+
+
+# The layers, in import order: a module imports only from its own layer and the ones before
+# it. The README's layout paragraph ("In import order ...") names them; the test below holds
+# it to this table, and this table to the graph.
+LAYERS = [
+    ("foundations", {"qdesign", "_version", "errors", "heavy", "io", "threads", "parallel",
+                     "options", "lti", "dob", "grid", "cone", "coeffs", "certificate", "reduce",
+                     "qformat", "discrete", "podparams", "basis", "sim"}),
+    ("problem", {"settings", "measurement", "template", "problem", "costs", "fit"}),
+    ("certified design", {"status", "bound_discrete", "verify", "records", "result", "loopcheck",
+                          "saved", "export"}),
+    ("routes", {"solvers", "nehari", "hinf", "socp", "loworder", "routes"}),
+    ("comparison and simulation", {"margins", "montecarlo", "report", "plots", "simulation",
+                                   "comparison", "repro", "fromsweep", "sweep", "sim.runs"}),
+    ("the door", {"cli"}),
+]
+
+
+def _layer(module: str) -> int:
+    """The layer of a module: its own name first (``sim.runs``), else its package's."""
+    short = "qdesign" if module == "qdesign" else module.removeprefix("qdesign.")
+    for name in (short, short.split(".")[0]):
+        for i, (_, names) in enumerate(LAYERS):
+            if name in names:
+                return i
+    raise KeyError(f"{module} is in no layer of tests/test_structure.py LAYERS")
+
+
+def test_every_import_goes_down_the_layers():
+    edges = _edges(_modules())
+    up = [f"{m} ({LAYERS[_layer(m)][0]}) imports {x} ({LAYERS[_layer(x)][0]})"
+          for m in sorted(edges) for x in sorted(edges[m]) if _layer(x) > _layer(m)]
+    assert not up, up
+
+
+def test_the_readme_layout_paragraph_is_the_import_graph():
+    """The README names every module in its layout paragraph, and its import-order sentence
+    puts each module it names in the layer the graph gives it."""
+    import re
+
+    text = (ROOT.parent / "README.md").read_text()
+    para = text[text.index("The layout follows the data"):text.index("## Contributing")]
+    named = set(re.findall(r"`([\w/.]+)`", para))
+    files = {p.relative_to(ROOT).with_suffix("").as_posix() for p in ROOT.rglob("*.py")}
+    missing = sorted(f for f in files if not (
+        f in named or f.removesuffix("/__init__") + "/" in named
+        or f.split("/")[0] + "/" in named or f.replace("/", ".") in named))
+    assert not missing, missing
+    order = para[para.index("In import order"):]
+    order = order[order.index(": ") + 2:order.index("(`cli`)") + len("(`cli`)")]
+    groups = order.split(" -> ")
+    assert [g.split(" (")[0].strip() for g in groups] == [n for n, _ in LAYERS]
+    for i, g in enumerate(groups):
+        for name in re.findall(r"`([\w/.]+)`", g):
+            mod = "qdesign." + name.strip("/").replace("/", ".")
+            assert _layer(mod) == i, (name, LAYERS[i][0], LAYERS[_layer(mod)][0])
