@@ -19,6 +19,7 @@ from pathlib import Path
 
 from ._version import __version__
 from .errors import ProblemError, QDesignError
+from .threads import limit_by_environment
 
 __all__ = ["main", "build_parser"]
 
@@ -469,6 +470,11 @@ def _one_line(exc) -> str:
 
 def main(argv=None) -> int:
     """Run the CLI; returns the exit status."""
+    try:  # the BLAS thread variables first: the parser's choices already load numpy
+        limit_by_environment()
+    except ProblemError as exc:
+        print(f"qdesign: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # --help, --version (0) and usage errors (2), already printed
@@ -480,9 +486,6 @@ def main(argv=None) -> int:
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, terminated)
     try:
-        from .threads import limit_by_environment
-
-        limit_by_environment()  # before numpy loads: no import, holds for workers too
         with warnings.catch_warnings():
             # numpy's and slycot's warnings would print before the one-line result; what
             # matters of them is in the design's notes
@@ -502,13 +505,11 @@ def main(argv=None) -> int:
         print("qdesign: interrupted", file=sys.stderr)
         return 130
     except _Terminated as exc:
-
         name = signal.Signals(exc.signum).name
         print(f"qdesign: terminated ({name}); nothing of this run's outputs is left "
               "half-written", file=sys.stderr)
         return 128 + exc.signum
     except BrokenPipeError:  # the reader of stdout went away (qdesign ... | head)
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except Exception as exc:  # noqa: BLE001 - a bug must still not print a traceback

@@ -99,3 +99,14 @@ def test_blas_thread_count_words(monkeypatch):
     for value, n in (("", 1), ("3", 3), ("all", None), ("0", None)):
         monkeypatch.setenv("QDESIGN_BLAS_THREADS", value)
         assert configured_threads() == n
+
+
+def test_a_bad_blas_thread_count_is_one_line_at_the_door(monkeypatch, capsys):
+    """Refused before anything else, --help included (the parser's choices load numpy)."""
+    from qdesign.cli import main
+
+    monkeypatch.setenv("QDESIGN_BLAS_THREADS", "many")
+    assert main(["--help"]) == 2
+    err = capsys.readouterr().err
+    assert err == "qdesign: error: QDESIGN_BLAS_THREADS must be a positive integer or 'all', " \
+                  "got 'many'\n"

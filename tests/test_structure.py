@@ -194,6 +194,33 @@ def test_the_door_and_the_problem_layer_load_no_numerical_stack():
     assert _loaded_after("import qdesign, qdesign.cli") == []
 
 
+def test_the_door_answers_help_and_a_bad_file_with_numpy_alone(tmp_path):
+    """``qdesign --help`` and a refused problem file load none of the heavy packages, and the
+    BLAS thread variables are set before numpy loads (qdesign.threads.limit_by_environment)."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n')
+    for argv in (["--help"], ["design", str(bad)]):
+        code = ("import os, sys\nfor v in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', "
+                "'QDESIGN_BLAS_THREADS'):\n    os.environ.pop(v, None)\n"
+                "import builtins\nseen = {}\nreal = builtins.__import__\n"
+                "def hook(name, *a, **k):\n"
+                "    if name == 'numpy' and 'numpy' not in sys.modules:\n"
+                "        seen['env'] = os.environ.get('OPENBLAS_NUM_THREADS')\n"
+                "    return real(name, *a, **k)\nbuiltins.__import__ = hook\n"
+                "from qdesign.cli import main\n"
+                "try:\n    main(" + repr(argv) + ")\nexcept SystemExit as e:\n"
+                "    assert e.code in (0, 2), e.code\n"
+                "print('ENV', seen.get('env'), file=sys.stderr)")
+        import subprocess
+        import sys
+
+        probe = f"{code}\nprint(sorted(m for m in {HEAVY!r} if m in sys.modules))"
+        r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr[-500:]
+        assert r.stdout.strip().splitlines()[-1] == "[]", (argv, r.stdout[-300:])
+        assert "ENV 1" in r.stderr, (argv, r.stderr[-300:])
+
+
 def test_importing_every_module_loads_no_heavy_package_until_used():
     """Every module of qdesign imports with none of the heavy packages loaded; numba (which
     brings scipy) loads with the simulator, whose functions are compiled where they are
