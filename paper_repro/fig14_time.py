@@ -8,5 +8,5 @@ from qdesign.sim.pod import params
 from qdesign.sim.runs import run_controllers
 
 p = qd.load_problem("paper")
-runs = [r for r, _ in run_controllers(p, params(p), Q=qd.design_hinf(p).Q)]
+runs = run_controllers(p, params(p), Q=qd.design_hinf(p).Q)
 print("wrote", plot_time_responses(runs, FIGURES, name="fig14_time.png"))
