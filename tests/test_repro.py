@@ -98,3 +98,15 @@ def test_unknown_section_is_refused():
 def test_sections_cover_the_report(report):
     assert SECTIONS == ("loop", "designs", "conditions", "simulation")
     assert len(report["rows"]) == len(_committed_rows())
+
+
+def test_the_report_figures_are_drawn(report, tmp_path):
+    """Every figure qdesign repro writes, from the same numbers (Figs. 8-14 analogues)."""
+    from qdesign.repro import report_figures
+
+    paths = report_figures(report, tmp_path)
+    assert sorted(p.name for p in paths) == [
+        "fig10_11_weights.png", "fig12_open_loop.png", "fig13_suppression.png", "fig14_time.png",
+        "fig8_9_coupling.png", "q_bounds.png"]
+    for p in paths:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000, p
