@@ -561,7 +561,8 @@ def plot_margins(problem, comparison, out_dir, *, name: str = "margins.png") -> 
                             label=f"{label}: {mname}")
     axd.set_xlabel("frequency (Hz)")
     axd.set_ylabel("disk margin alpha (skew 0)")
-    axd.set_title("Disk margin, sampled loop (model: lines, data: markers)", fontsize=10)
+    axd.set_title("Disk margin, sampled loop" + (" (model: lines, data: markers)" if data else ""),
+                  fontsize=10)
     axd.set_ylim(0, 2.5)
     axd.axvline(0.5 / T, color="0.6", lw=0.8, ls=":")
     ax_list = [axd]
