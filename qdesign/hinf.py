@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import ProblemError, SolverError, SolverTimeout
 from .grid import band_rad_s, log_grid, weight_crossover_rad_s
-from .heavy import ct
+from .heavy import ct, slycot
 from .loopcheck import checks_loop
 from .lti import balance, freqresp, is_stable, relative_degree, weighted
 from .nehari import reference_bound
@@ -35,9 +35,12 @@ from .threads import blas_threads
 from .verify import asymptotic_bounds, certify, grid_costs, require_slycot
 
 __all__ = ["default_pseudo_plant", "normalize_pseudo_plant", "generalized_plant",
-           "hinfsyn_with_timeout", "recover_q", "clean_q", "design_hinf", "MAX_ORDER"]
+           "hinfsyn_with_timeout", "suboptimal_hinfsyn", "recover_q", "clean_q", "design_hinf", "MAX_ORDER"]
 
 MAX_ORDER = 200
+# hinfsyn's controller is taken this far (relative) above its optimal gamma (see
+# suboptimal_hinfsyn); [design.hinf] gamma_margin
+GAMMA_MARGIN = 1e-4
 
 
 def default_pseudo_plant(problem) -> ct.TransferFunction:
@@ -127,24 +130,50 @@ def generalized_plant(P_tilde, W_PD, W_MD, rho: float, extra=()) -> ct.StateSpac
     return ct.ss(A, B, C, D, inputs=["w", "u"], outputs=[*names, "e"])
 
 
-def _hinfsyn_child(conn, mats) -> None:
+def suboptimal_hinfsyn(P, gamma_margin: float = GAMMA_MARGIN):
+    """hinfsyn's optimal gamma, then its central controller at ``(1 + gamma_margin)`` times it.
+
+    python-control's ``hinfsyn`` returns the controller at the end of slycot sb10ad's gamma
+    bisection, at the edge of the admissible set: there the Riccati solutions are singular
+    (rcond 1e-14 on the paper's problem) and the controller's last digits, hence the Q
+    recovered from it and its near pole-zero cancellations, depend on the BLAS and the CPU
+    (order 2 on one machine, order 4 and +0.05% on another). The central controller at a
+    gamma a stated margin above the optimum (sb10ad ``job=4``) is well conditioned and the
+    same on every machine to the digits reported; its cost is at most the margin above the
+    optimum of the regularised problem.
+
+    Returns
+    -------
+    (control.StateSpace, float, list[float], float)
+        K, the gamma it was computed at, its four condition estimates, the optimal gamma.
+    """
+    A, B, C, D = (np.asarray(M, float) for M in (P.A, P.B, P.C, P.D))
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    g_opt = float(slycot.sb10ad(n, m, p, 1, 1, 1e100, A, B, C, D, job=3)[0])
+    out = slycot.sb10ad(n, m, p, 1, 1, g_opt * (1.0 + gamma_margin), A, B, C, D, job=4)
+    K = ct.ss(*out[1:5])
+    return K, float(out[0]), [float(r) for r in out[9]], g_opt
+
+
+def _hinfsyn_child(conn, mats, gamma_margin) -> None:
     try:
-        P = ct.ss(*mats)
-        K, _, gamma, rcond = ct.hinfsyn(P, 1, 1)
-        conn.send(("ok", (K.A, K.B, K.C, K.D), float(gamma), [float(r) for r in rcond]))
+        K, gamma, rcond, g_opt = suboptimal_hinfsyn(ct.ss(*mats), gamma_margin)
+        conn.send(("ok", (K.A, K.B, K.C, K.D), gamma, (rcond, g_opt)))
     except Exception as exc:  # report whatever slycot raised, as text
         conn.send(("error", f"{type(exc).__name__}: {' '.join(str(exc).split())}", None, None))
     finally:
         conn.close()
 
 
-def hinfsyn_with_timeout(P: ct.StateSpace, timeout_s: float = 60.0):
-    """Run ``control.hinfsyn(P, 1, 1)`` in a child process so that a hang becomes an error.
+def hinfsyn_with_timeout(P: ct.StateSpace, timeout_s: float = 60.0,
+                         gamma_margin: float = GAMMA_MARGIN):
+    """Run :func:`suboptimal_hinfsyn` in a child process so that a hang becomes an error.
 
     Returns
     -------
-    (control.StateSpace, float, list[float])
-        Controller K, hinfsyn's gamma and its four condition estimates (rcond).
+    (control.StateSpace, float, list[float], float)
+        Controller K, the gamma it was computed at, its four condition estimates (rcond) and
+        hinfsyn's optimal gamma.
 
     Raises
     ------
@@ -155,17 +184,18 @@ def hinfsyn_with_timeout(P: ct.StateSpace, timeout_s: float = 60.0):
     """
     require_slycot()
     if mp.current_process().daemon:
-        return _hinfsyn_in_thread(P, timeout_s)
+        return _hinfsyn_in_thread(P, timeout_s, gamma_margin)
     methods = mp.get_all_start_methods()
     ctx = mp.get_context("fork" if "fork" in methods else "spawn")
     parent, child = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_hinfsyn_child, args=(child, (P.A, P.B, P.C, P.D)), daemon=True)
+    proc = ctx.Process(target=_hinfsyn_child, args=(child, (P.A, P.B, P.C, P.D), gamma_margin),
+                       daemon=True)
     proc.start()
     child.close()
     try:
         if not parent.poll(timeout_s):
             raise SolverTimeout(f"hinfsyn (slycot sb10ad) did not return within {timeout_s:g} s")
-        status, payload, gamma, rcond = parent.recv()
+        status, payload, gamma, extra = parent.recv()
     except EOFError:
         raise SolverError("hinfsyn's worker process died without an answer") from None
     finally:
@@ -175,10 +205,11 @@ def hinfsyn_with_timeout(P: ct.StateSpace, timeout_s: float = 60.0):
         parent.close()
     if status != "ok":
         raise SolverError(f"hinfsyn failed: {payload}")
-    return ct.ss(*payload), gamma, rcond
+    rcond, g_opt = extra
+    return ct.ss(*payload), gamma, rcond, g_opt
 
 
-def _hinfsyn_in_thread(P, timeout_s):
+def _hinfsyn_in_thread(P, timeout_s, gamma_margin):
     """Fallback inside daemonic workers (joblib/dask), which may not start processes.
 
     A hang still becomes :class:`SolverTimeout`, but the thread cannot be killed and is left
@@ -188,8 +219,7 @@ def _hinfsyn_in_thread(P, timeout_s):
 
     def work():
         try:
-            K, _, gamma, rcond = ct.hinfsyn(P, 1, 1)
-            box["ok"] = (K, float(gamma), [float(r) for r in rcond])
+            box["ok"] = suboptimal_hinfsyn(P, gamma_margin)
         except Exception as exc:  # noqa: BLE001 - reported as SolverError below
             box["error"] = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
 
@@ -200,8 +230,7 @@ def _hinfsyn_in_thread(P, timeout_s):
         raise SolverTimeout(f"hinfsyn (slycot sb10ad) did not return within {timeout_s:g} s")
     if "error" in box:
         raise SolverError(f"hinfsyn failed: {box['error']}")
-    K, gamma, rcond = box["ok"]
-    return ct.ss(K.A, K.B, K.C, K.D), gamma, rcond
+    return box["ok"]
 
 
 def recover_q(K, P_tilde) -> ct.StateSpace:
@@ -237,7 +266,7 @@ def _dense_cost(problem, opt):
 def clean_q(problem, Q_full, opt: HinfOptions | None = None) -> tuple[ct.StateSpace, dict]:
     """Minimal, artefact-free Q from the recovered one, each step accepted only if harmless.
 
-    Each step is verified on a dense grid of the problem's band (the eq. (35) cost may move by
+    Each step is verified on a dense grid of the problem's band (the eq. (35) cost may rise by
     at most ``minimal_rtol``, else the step is undone): pole-zero pairs that cancel (the
     poles of P~ that K cancels) are removed one by one, closest first, and poles beyond
     ``fast_factor`` times the top of the band are dropped with the DC gain kept. The latter
@@ -248,8 +277,11 @@ def clean_q(problem, Q_full, opt: HinfOptions | None = None) -> tuple[ct.StateSp
     cost, hi = _dense_cost(problem, opt)
     ref = cost(Q_full)
     steps = {}
+    # one-sided: a removal that lowers the cost is kept (what is returned is certified
+    # afresh); a two-sided test rejected a pair at 3e-4 whose removal gained 5e-4, on one
+    # machine and not on another, by where rounding fell
     Q, removed = cancel_pairs(Q_full, lambda q: is_stable(q) and
-                              abs(cost(q) - ref) <= opt.minimal_rtol * ref)
+                              cost(q) <= (1.0 + opt.minimal_rtol) * ref)
     if removed:
         steps["pole_zero_cancellation"] = (f"order {Q_full.nstates} -> {Q.nstates}: "
                                            f"{removed} pair(s) removed")
@@ -261,7 +293,7 @@ def clean_q(problem, Q_full, opt: HinfOptions | None = None) -> tuple[ct.StateSp
     else:
         if cand.nstates < Q.nstates:
             val = cost(cand)
-            if is_stable(cand) and abs(val - ref) <= opt.minimal_rtol * ref:
+            if is_stable(cand) and val <= (1.0 + opt.minimal_rtol) * ref:
                 steps["fast_modes_dropped"] = (f"order {Q.nstates} -> {cand.nstates}, cost "
                                                f"change {val / ref - 1:+.2e}")
                 Q = cand
@@ -275,13 +307,15 @@ def clean_q(problem, Q_full, opt: HinfOptions | None = None) -> tuple[ct.StateSp
 
 def _design_once(problem, P_tilde, rho, opt, extra=()):
     P = generalized_plant(P_tilde, problem.W_PD, problem.W_MD, rho, extra)
-    K, gamma, rcond = hinfsyn_with_timeout(P, opt.timeout_s)
+    K, gamma, rcond, g_opt = hinfsyn_with_timeout(P, opt.timeout_s, opt.gamma_margin)
     Q_full = recover_q(K, P_tilde)
+    more = {"gamma_optimal_estimate": g_opt}
     if not is_stable(Q_full):
-        return K, gamma, rcond, Q_full, None, {}
+        return K, gamma, rcond, Q_full, None, more
     Q, steps = clean_q(problem, Q_full, opt)
     v = certify(problem, Q, ["eq35"])["eq35"].norm
-    return K, gamma, rcond, Q, v, {"full_order": int(Q_full.nstates), "simplification": steps}
+    return K, gamma, rcond, Q, v, {**more, "full_order": int(Q_full.nstates),
+                                   "simplification": steps}
 
 
 def _rho_sweep(problem, P_tilde, rhos, opt, extra=()):

@@ -131,8 +131,12 @@ class HinfOptions(_Options):
     rho_converged_rtol : float
         Relative change of hinfsyn's gamma between two sweep steps that counts as converged.
     minimal_rtol : float
-        A pole-zero cancellation or fast-mode removal is accepted when it moves the cost on
-        a dense grid by at most this (relative).
+        A pole-zero cancellation or fast-mode removal is accepted when it raises the cost on
+        a dense grid by at most this (relative; a removal that lowers it is accepted).
+    gamma_margin : float
+        hinfsyn's central controller is computed at ``(1 + gamma_margin)`` times its optimal
+        gamma, where it is well conditioned and the same on every machine (at the optimum
+        itself its digits depend on the BLAS).
     fast_factor : float
         Poles beyond this factor times the top of the problem's band are rho -> 0 artefacts.
     timeout_s : float
@@ -145,13 +149,15 @@ class HinfOptions(_Options):
     rho_sweep: tuple = tuple(10.0 ** -k for k in range(1, 8))
     rho_converged_rtol: float = 1e-3
     minimal_rtol: float = 2e-4
+    gamma_margin: float = 1e-4
     fast_factor: float = 1e3
     timeout_s: float = 60.0
     condition_rounds: int = 6
 
     _WHAT = "design.hinf"
     _SPEC = {"rho_sweep": ("pos_list",), "rho_converged_rtol": ("pos", 1.0),
-             "minimal_rtol": ("pos", 1.0), "fast_factor": ("pos",),
+             "minimal_rtol": ("pos", 1.0), "gamma_margin": ("pos", 1.0),
+             "fast_factor": ("pos",),
              "timeout_s": ("pos", 86400.0), "condition_rounds": ("int", 1, 50)}
 
 
