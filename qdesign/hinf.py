@@ -150,7 +150,17 @@ def suboptimal_hinfsyn(P, gamma_margin: float = GAMMA_MARGIN):
     A, B, C, D = (np.asarray(M, float) for M in (P.A, P.B, P.C, P.D))
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
     g_opt = float(slycot.sb10ad(n, m, p, 1, 1, 1e100, A, B, C, D, job=3)[0])
-    out = slycot.sb10ad(n, m, p, 1, 1, g_opt * (1.0 + gamma_margin), A, B, C, D, job=4)
+    margin = gamma_margin
+    while True:
+        # sb10ad's estimate of the optimum is itself within its own tolerance: where no
+        # stabilising controller exists at the margin, the margin grows tenfold (to 10%)
+        try:
+            out = slycot.sb10ad(n, m, p, 1, 1, g_opt * (1.0 + margin), A, B, C, D, job=4)
+            break
+        except slycot.exceptions.SlycotError:
+            if margin >= 0.1:
+                raise
+            margin *= 10.0
     K = ct.ss(*out[1:5])
     return K, float(out[0]), [float(r) for r in out[9]], g_opt
 
@@ -269,9 +279,9 @@ def clean_q(problem, Q_full, opt: HinfOptions | None = None) -> tuple[ct.StateSp
     Each step is verified on a dense grid of the problem's band (the eq. (35) cost may rise by
     at most ``minimal_rtol``, else the step is undone): pole-zero pairs that cancel (the
     poles of P~ that K cancels) are removed one by one, closest first, and poles beyond
-    ``fast_factor`` times the top of the band are dropped with the DC gain kept. The latter
-    are the rho -> 0 artefacts (a pole near -1e11 as rho shrinks) that also make slycot's
-    norm unreliable. Pairs that remain within 1% are reported.
+    ``fast_factor`` times the top of the band are dropped with the DC gain kept (the rho -> 0
+    artefacts, a pole near -1e11 as rho shrinks, that also make slycot's norm unreliable),
+    then the fastest remaining poles one by one while the cost allows. Pairs that remain within 1% are reported.
     """
     opt = opt or problem.options.hinf
     cost, hi = _dense_cost(problem, opt)
@@ -299,6 +309,21 @@ def clean_q(problem, Q_full, opt: HinfOptions | None = None) -> tuple[ct.StateSp
                 Q = cand
             else:
                 steps["fast_modes_dropped"] = f"rejected: cost change {val / ref - 1:+.2e}"
+    # then the fastest remaining pole, one at a time, while the cost allows it: hinfsyn's
+    # poles decades above the band (5e5 rad/s on the paper's problem at rho = 1e-3) are
+    # invisible to the cost and make the sampled filters ill-conditioned
+    dropped = []
+    while Q.nstates > problem.q_relative_degree:
+        cand = truncate_fast_modes(Q, Q.nstates - 1, problem.q_relative_degree)
+        if cand.nstates >= Q.nstates or not is_stable(cand):
+            break
+        val = cost(cand)
+        if val > (1.0 + opt.minimal_rtol) * ref:
+            break
+        dropped.append(f"order {Q.nstates} -> {cand.nstates}, cost change {val / ref - 1:+.2e}")
+        Q = cand
+    if dropped:
+        steps["slow_order_reduction"] = dropped
     left = near_cancellations(Q)
     if left:
         steps["near_cancellations_kept"] = left

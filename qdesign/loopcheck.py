@@ -4,9 +4,10 @@ Every route ends here (:func:`checked`): the filters the design ships
 (:meth:`qdesign.Design.discretize`: a Q designed in z unchanged, a continuous Q sampled) are
 closed with the problem's controller, sample time and delays
 (:func:`qdesign.sim.sampled.build_loop`), and the closed loop's spectral radius is recorded
-in ``info["sampled_loop"]``. A radius at or above 1 makes the design
-:data:`qdesign.result.LOOP_UNSTABLE`, with the radius in its reason: a Q that would
-destabilise the user's loop is found here, not by a diverging simulation.
+in ``info["sampled_loop"]``, for the nominal plant and for every ``[[plants]]`` entry. A
+radius at or above 1 on any of them makes the design :data:`qdesign.result.LOOP_UNSTABLE`,
+with the plant and the radius in its reason: a Q that would destabilise the user's loop is
+found here, not by a diverging simulation.
 """
 
 from __future__ import annotations
@@ -18,16 +19,18 @@ from .errors import ProblemError
 from .problem import as_problem
 from .sim.controllers import make_controller
 from .sim.sampled import build_loop
-from .status import LOOP_UNSTABLE, SOLUTION_PRESENT
+from .status import INACCURATE, LOOP_UNSTABLE, OPTIMAL, SOLUTION_PRESENT, UNCERTIFIED, VIOLATED
 from .verify import certify
 
-__all__ = ["sampled_loop_check", "checked", "checks_loop", "implemented_costs",
+__all__ = ["sampled_loop_check", "checked", "loop_failure", "checks_loop", "implemented_costs",
            "IMPLEMENTED_MAX_ORDER"]
 
 # a continuous Q's certified cost as it runs sampled is computed at design time up to this
 # order: the rigorous discrete bound needs H-inf norms of systems of 2x and 3x Q's order (18 s
 # for an order-256 Q, 0.2 s for order 48)
 IMPLEMENTED_MAX_ORDER = 64
+# statuses that carry a Q, which the loop check may turn into loop_unstable
+HAS_Q = {OPTIMAL, INACCURATE, UNCERTIFIED, VIOLATED}
 
 
 def sampled_loop_check(problem, design) -> dict:
@@ -39,7 +42,8 @@ def sampled_loop_check(problem, design) -> dict:
         ``checked`` (bool), ``reason`` when not checked; else ``dt_s``, ``delay_samples``,
         ``dob_delay_samples``, ``dob_filters`` (how the filters were made),
         ``spectral_radius`` (with the DOB), ``spectral_radius_without_dob``, ``stable`` and
-        ``plants`` (the radius on each ``[[plants]]`` entry, the DOB on P_n).
+        ``plants`` (the radius on each ``[[plants]]`` entry, the DOB on P_n) and
+        ``plants_without_dob`` (the same loops without the DOB).
     """
     if problem.controller is None:
         return {"checked": False, "reason": "the problem has no [controller]: there is no "
@@ -54,14 +58,18 @@ def sampled_loop_check(problem, design) -> dict:
     without = make_controller("C", problem, T)
     rho = build_loop(problem, with_dob, dt=T).spectral_radius()
     rho0 = build_loop(problem, without, dt=T).spectral_radius()
-    plants = {name: build_loop(problem, with_dob, plant=Pi, plant_name=name, dt=T)
-              .spectral_radius() for name, Pi, _ in problem.plants}
+    plants, plants0 = {}, {}
+    for name, Pi, _ in problem.plants:
+        plants[name] = build_loop(problem, with_dob, plant=Pi, plant_name=name,
+                                  dt=T).spectral_radius()
+        plants0[name] = build_loop(problem, without, plant=Pi, plant_name=name,
+                                   dt=T).spectral_radius()
     return {"checked": True, "dt_s": T, "dt_is_default": problem.dt_is_default and
             design.dt is None, "delay_samples": problem.loop.delay_samples,
             "dob_delay_samples": dob.info.get("dob_delay_samples", 0),
             "dob_filters": dob.method, "spectral_radius": rho,
             "spectral_radius_without_dob": rho0, "stable": bool(rho < 1.0),
-            "plants": plants, "model": "the linear plant P_n" + (
+            "plants": plants, "plants_without_dob": plants0, "model": "the linear plant P_n" + (
                 " (the [pod] model's nonlinear loop is judged by simulate and compare)"
                 if problem.pod is not None else "")}
 
@@ -81,6 +89,31 @@ def implemented_costs(problem, design, dt: float) -> dict:
     return {"dt_s": dt, "how": dob.method, "costs": costs, "change": change,
             "methods": {k: c.method for k, c in certs.items()},
             "certified": all(c.certified for c in certs.values())}
+
+
+def loop_failure(problem, rec) -> str | None:
+    """Why the sampled loop of ``rec`` (:func:`sampled_loop_check`) is unstable, or None.
+
+    The nominal loop and every ``[[plants]]`` entry count: a DOB that destabilises the loop
+    on one plant the user gave is not robust, whatever the nominal radius.
+    """
+    if not rec.get("checked"):
+        return rec["reason"] if rec.get("stable") is False else None
+    where = (f"({problem.controller_name}, dt = {rec['dt_s']:g} s, {rec['delay_samples']} "
+             "samples of delay)")
+    if not rec["stable"]:
+        return (f"the DOB destabilises the problem's sampled loop {where}: closed-loop "
+                f"spectral radius {rec['spectral_radius']:.6g} >= 1 (without the DOB "
+                f"{rec['spectral_radius_without_dob']:.6g})")
+    bad = {k: v for k, v in rec.get("plants", {}).items() if not v < 1.0}
+    if bad:
+        without = rec.get("plants_without_dob", {})
+        names = ", ".join(f"{k} (radius {v:.6g}" + (
+            f", {without[k]:.6g} without the DOB)" if k in without else ")")
+            for k, v in bad.items())
+        return (f"the DOB destabilises the sampled loop {where} on "
+                f"{len(bad)} of {len(rec['plants'])} [[plants]] entries: {names}")
+    return None
 
 
 def checked(problem, design):
@@ -111,16 +144,15 @@ def checked(problem, design):
                 f"where eq35 is {imp['costs']['eq35']:.6g} (certified bound, "
                 f"{imp['change']['eq35']:+.2%}); the socp route designs Q_d in z for this loop")]
     status = design.status
-    if rec.get("checked") and not rec["stable"] and status in SOLUTION_PRESENT:
+    reason = loop_failure(problem, rec)
+    if reason is not None and status in HAS_Q:
+        # the loop that runs decides first: an unstable loop outranks an uncertified cost or a
+        # violated condition (the certificate's own reason is kept beside it)
+        if status not in SOLUTION_PRESENT and info.get("status_reason"):
+            info["status_before_loop_check"] = {"status": status,
+                                                "reason": info["status_reason"]}
         status = LOOP_UNSTABLE
-        info["status_reason"] = (
-            f"the DOB destabilises the problem's sampled loop ({problem.controller_name}, dt "
-            f"= {rec['dt_s']:g} s, {rec['delay_samples']} samples of delay): closed-loop "
-            f"spectral radius {rec['spectral_radius']:.6g} >= 1 (without the DOB "
-            f"{rec['spectral_radius_without_dob']:.6g})")
-    elif not rec.get("checked") and rec.get("stable") is False and status in SOLUTION_PRESENT:
-        status = LOOP_UNSTABLE
-        info["status_reason"] = rec["reason"]
+        info["status_reason"] = reason
     return dataclasses.replace(design, status=status, info=info)
 
 

@@ -44,7 +44,9 @@ def test_json_round_trip(designs, tmp_path):
     assert back.problem_object().name == "paper"
 
 
-@pytest.mark.parametrize("name, rtol", [("hinf", 1e-10), ("socp", 1e-6), ("socp4", 1e-6)])
+# float64 sections of well-conditioned filters: 2e-10 (hinf) to 1e-7 (socp, order 33) here;
+# the bounds leave two decades for other BLAS and CPUs (export's own refusal is at 1e-5)
+@pytest.mark.parametrize("name, rtol", [("hinf", 1e-8), ("socp", 1e-6), ("socp4", 1e-6)])
 def test_sos_equals_discretize_on_the_unit_circle(designs, name, rtol):
     d = designs[name]
     dob = d.discretize(DT)

@@ -110,12 +110,12 @@ def test_default_pseudo_plant_for_double_integrator(write_problem):
     assert relative_degree(Pt) >= 2 and np.all(ct.poles(Pt).real < 0)
     d = qd.design_hinf(p)
     assert d.stable and d.relative_degree >= 2 and d.verified_gamma >= d.gamma_lower_bound
-    # the rho sweep breaks down before hinfsyn's gamma converges: not "optimal", with why
-    assert not d.info["rho_converged"]
-    assert d.status == qd.result.INACCURATE
-    assert "rho sweep stopped before hinfsyn's gamma converged" in d.info["status_reason"]
-    # its certified cost (2.32) is well above what hinfsyn's gamma reached (2.02)
-    assert d.verified_gamma > d.info["gamma_rho_limit_estimate"] * 1.05
+    # the central controller above the optimal gamma stays well conditioned down to rho =
+    # 1e-5: the sweep converges and the certified cost reaches the certified infimum (2.0185,
+    # qdesign bound) within 0.1% (2.0192 here; at the optimal gamma itself the sweep broke
+    # down at 2.32)
+    assert d.info["rho_converged"] and d.status == qd.result.OPTIMAL
+    assert d.verified_gamma <= d.gamma_lower_bound * (1 + 1e-3)
 
 
 W_T_TOO_TIGHT = "[weights.W_T]\nnum = [2.0, 10.0]\nden = [0.002, 1.0]\n"
@@ -185,7 +185,7 @@ def _sleep_forever(*args, **kwargs):
 
 
 def test_hang_becomes_timeout(paper, monkeypatch):
-    monkeypatch.setattr(ct, "hinfsyn", _sleep_forever)
+    monkeypatch.setattr(hinf, "suboptimal_hinfsyn", _sleep_forever)
     P = hinf.generalized_plant(paper.pseudo_plant, paper.W_PD, paper.W_MD, 0.01)
     with pytest.raises(qd.SolverTimeout, match="did not return within 0.5 s"):
         hinf.hinfsyn_with_timeout(P, timeout_s=0.5)
@@ -196,7 +196,7 @@ def _raise(*args, **kwargs):
 
 
 def test_hinfsyn_error_is_reported(paper, monkeypatch):
-    monkeypatch.setattr(ct, "hinfsyn", _raise)
+    monkeypatch.setattr(hinf, "suboptimal_hinfsyn", _raise)
     d = qd.design_hinf(paper)
     assert d.status == qd.result.SOLVER_ERROR and d.Q is None and "bad data" in d.info["error"]
     assert d.verified_gamma is None

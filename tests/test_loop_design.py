@@ -3,6 +3,7 @@ exported unchanged, and the exported cascades closed with the problem's controll
 independently of the design code (python-control and scipy only)."""
 
 import json
+import re
 from pathlib import Path
 
 import control as ct
@@ -100,7 +101,11 @@ def test_export_refuses_what_breaks_the_loop_and_writes_nothing(tmp_path, capsys
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and not out.exists()
     # the design says so itself (loop_unstable, with the radius): nothing to export
-    assert "loop_unstable, not an admissible Q" in err and "spectral radius 5.56" in err
+    assert "loop_unstable, not an admissible Q" in err
+    # far from the borderline (5.56 on one machine, 50.07 on another: the unstable pole is
+    # the inverse of a sampling zero, whose size follows the rounding of the fast poles)
+    radius = float(re.search(r"spectral radius ([0-9.e+]+) >= 1", err).group(1))
+    assert radius > 2.0
 
 
 def test_a_design_in_z_runs_only_at_its_sample_time(paper):

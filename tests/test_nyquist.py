@@ -40,7 +40,10 @@ def pair():
 
 def test_the_nyquist_condition_reaches_a_lower_eq35_certified_on_the_data(pair):
     small, nyq, d_small, d_nyq = pair
-    assert d_small.status == d_nyq.status == "optimal"
+    # Clarabel ends the last Nyquist round 'AlmostSolved' on some machines (optimal_inaccurate:
+    # the Q is certified all the same), 'Solved' on others
+    assert d_small.status in qd.result.SOLUTION_PRESENT
+    assert d_nyq.status in qd.result.SOLUTION_PRESENT
     # the reference problem's own sweeps: lower than with small gain on the same data
     assert d_nyq.constraints["eq35"] < d_small.constraints["eq35"] * (1 - 1e-3)
     assert len(d_nyq.info["nyquist_rounds"]) >= 2
