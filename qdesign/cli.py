@@ -399,7 +399,7 @@ def _cmd_bound(args) -> int:
     problem = load_problem(args.problem)
     res = lower_bound(problem, rtol=args.rtol)
     print(res)
-    why = bound_applies(problem, ["eq35"], [], problem.loop.dt_s)
+    why = bound_applies(problem, ["eq35"], [], problem.loop_dt_s)
     cond = bound_applies(problem, ["eq35"], [])
     if cond:  # the problem's conditions: no design of it is judged against the bound
         print(f"  applies to this problem's designs: none ({cond})")

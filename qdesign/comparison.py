@@ -54,7 +54,7 @@ __all__ = ["compare", "Comparison", "variants", "noise_measures", "measured_loop
 def variants(problem) -> list:
     """``(label, method, kwargs)`` of the designs compared on this problem."""
     out = [("hinf", "hinf", {}), ("socp", "socp", {}), ("nehari", "nehari", {})]
-    if problem.loop.dt_s is not None:  # the socp default designs in z; its continuous twin
+    if problem.loop_dt_s is not None:  # the socp default designs in z; its continuous twin
         out.insert(2, ("socp-continuous", "socp", {"continuous": True}))
     closed = problem.L is not None and {"W_P", "W_M"} <= set(problem.weights)
     if closed:

@@ -200,7 +200,7 @@ def export_design(design, dt: float | None = None, out_dir=None, *, float32: boo
                            "export" + (f" ({why})" if why else ""))
     problem = design.problem_object()
     if dt is None:
-        dt = design.dt or problem.loop.dt_s
+        dt = design.dt or problem.loop_dt_s
         if dt is None:
             raise ProblemError("the design is continuous and its problem states no [loop] "
                                "dt_s: give --dt SECONDS")

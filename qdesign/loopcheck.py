@@ -126,17 +126,17 @@ def checked(problem, design):
         return design
     rec = sampled_loop_check(problem, design)
     info = {**design.info, "sampled_loop": rec}
-    if design.dt is None and problem.loop.dt_s is not None:
+    if design.dt is None and problem.loop_dt_s is not None:
         if design.order > IMPLEMENTED_MAX_ORDER:
-            imp = {"dt_s": problem.loop.dt_s, "error": (
+            imp = {"dt_s": problem.loop_dt_s, "error": (
                 f"not computed at design time for a Q of order {design.order} (the bound "
                 f"costs seconds above order {IMPLEMENTED_MAX_ORDER}): qdesign export "
                 "certifies the sampled Q")}
         else:
             try:
-                imp = implemented_costs(problem, design, problem.loop.dt_s)
+                imp = implemented_costs(problem, design, problem.loop_dt_s)
             except ProblemError as exc:
-                imp = {"dt_s": problem.loop.dt_s, "error": " ".join(str(exc).split())}
+                imp = {"dt_s": problem.loop_dt_s, "error": " ".join(str(exc).split())}
         info["implemented"] = imp
         if "costs" in imp and "eq35" in imp["costs"] and imp["change"].get("eq35") is not None:
             info["notes"] = [*info.get("notes", []), (

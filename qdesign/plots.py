@@ -100,8 +100,8 @@ def q_bounds_data(problem, designs, labels=None) -> dict:
     fast = [np.max(np.abs(_poles(d.Q))) for d in designs if d.Q is not None
             and not d.Q.isdtime(strict=True) and d.Q.nstates]
     hi = min(max([hi] + [3.0 * w for w in fast]), 100.0 * hi)
-    if problem.loop.dt_s is not None:  # the loop's sample time bounds what a Q can do there
-        hi = min(hi, np.pi / problem.loop.dt_s)
+    if problem.loop_dt_s is not None:  # the loop's sample time bounds what a Q can do there
+        hi = min(hi, np.pi / problem.loop_dt_s)
     omega = log_grid(lo, hi, 1500)
     wpd, wmd = freqresp(problem.W_PD, omega), freqresp(problem.W_MD, omega)
     bounds = []  # [gamma, [names]] with gammas 0.1% apart

@@ -176,6 +176,19 @@ class Problem:
         return nice_sample_time(f_fast)
 
     @property
+    def loop_dt_s(self) -> float | None:
+        """The sample time the DOB runs at, or None when there is no sampled loop.
+
+        ``[loop] dt_s``; else, when the problem has a ``[controller]``, the derived
+        :attr:`dt_s`: its loop runs there, so the default design is made for it (in z) and
+        every design is judged there, never designed one way and judged another. A problem
+        without a controller has no loop to close: its designs are continuous.
+        """
+        if self.loop.dt_s is not None:
+            return self.loop.dt_s
+        return self.dt_s if self.controller is not None else None
+
+    @property
     def dt_is_default(self) -> bool:
         """True when the sample time was derived, not given."""
         return self.loop.dt_s is None

@@ -38,10 +38,10 @@ def judge_saved(problem, design: Design, label: str | None = None) -> Design:
     problem = as_problem(problem)
     if design.Q is None:
         raise ProblemError(f"the saved design holds no Q (status {design.status})")
-    if design.dt is not None and problem.loop.dt_s is not None and \
-            abs(design.dt - problem.loop.dt_s) > 1e-12 * design.dt:
+    if design.dt is not None and problem.loop_dt_s is not None and \
+            abs(design.dt - problem.loop_dt_s) > 1e-12 * design.dt:
         raise ProblemError(f"the saved Q was designed in z at dt = {design.dt:g} s; this "
-                           f"problem's loop runs at {problem.loop.dt_s:g} s")
+                           f"problem's loop runs at {problem.loop_dt_s:g} s")
     certs = certify(problem, design.Q)
     costs = costs_for(problem)
     notes = [f"saved design ({design.method}, order {design.order}) judged again"]

@@ -600,7 +600,7 @@ def design_domain(problem, dt=None, continuous: bool = False, basis: str | None 
     if continuous and dt is not None:
         raise ProblemError("--dt and --continuous contradict each other")
     if dt is None and not continuous:
-        dt = problem.loop.dt_s
+        dt = problem.loop_dt_s
     if dt is not None:
         dt = check_positive(dt, "dt", upper=10.0)
         fast = float(characteristic_frequencies(
