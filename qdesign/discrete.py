@@ -13,8 +13,9 @@ Two discretisations, the simulator's and the export's alike (``[loop] dob_filter
 * ``auto`` (the default): ``exact`` when ``P_nd`` is minimum phase, else ``separate``.
 
 A Q designed in z for the loop (:func:`loop_model`) needs neither: it is
-``Q_d = z^-d B_u(z^-1) X(z)``, with ``B_u`` the zeros of ``P_nd`` on or outside the unit circle
-(normalised to unit DC gain) and ``d`` the delay the DOB models (``[loop] dob_delay_samples``),
+``Q_d = z^-d B_u(z^-1) X(z)``, with ``B_u`` the zeros of ``P_nd`` on, outside or near the unit
+circle (``|z| >= [loop] carry_zero_radius``, 0.9 by default: a sampling zero near -1 inverted
+would be a pole of the DOB ringing near Nyquist), normalised to unit DC gain and ``d`` the delay the DOB models (``[loop] dob_delay_samples``),
 so that ``Q_d (z^-d P_nd)^-1 = X(z) R(z)`` with the unstable zeros cancelled in the algebra,
 never numerically: the filters are exact on the sampled nominal loop at every sample time.
 
@@ -35,7 +36,7 @@ from .options import check_positive
 
 __all__ = ["METHOD", "METHOD_SEPARATE", "METHOD_LOOP", "DiscreteDOB", "discretize",
            "dob_filters", "estimator", "sampled_plant", "sos_of", "sos_system", "sos_response",
-           "METHODS", "LoopModel", "loop_model", "loop_filters", "delay_line", "ZERO_RADIUS"]
+           "METHODS", "LoopModel", "loop_model", "loop_filters", "delay_line", "ZERO_RADIUS", "carried_radius"]
 
 METHOD = "zoh: Q_d = ZOH(Q); Q_d P_nd^-1 with P_nd = ZOH(P_n), exact on the sampled P_n"
 METHOD_SEPARATE = "zoh-separate: Q_d = ZOH(Q); ZOH(Q P_n^-1) (the sampled P_n is not minimum " \
@@ -80,7 +81,7 @@ class LoopModel:
     """The DOB's sampled nominal model ``z^-d P_nd`` at one sample time, factored for design.
 
     ``P_nd = c z^-delta b_u(z) b_s(z) / (z^-? a(z))`` as polynomials in z: ``b_u`` holds the
-    zeros on or outside the unit circle (:data:`ZERO_RADIUS`), ``b_s`` the others, ``delta``
+    zeros carried by Q_d (:func:`carried_radius`), ``b_s`` the others, ``delta``
     the samples of delay of ``P_nd`` (1 for a strictly proper plant).
 
     Attributes
@@ -112,6 +113,15 @@ class LoopModel:
         zeros = f"the sampled plant's zeros {z}" if self.zeros.size else \
             "no sampled plant zero on or outside the unit circle"
         return f"Q_d carries z^-{self.delay_samples} and {zeros} (dt = {self.dt:g} s)"
+
+
+def carried_radius(problem) -> float:
+    """Zeros of ``P_nd`` at least this far out are carried by Q_d, never inverted.
+
+    ``[loop] carry_zero_radius`` (0.9 by default), and never beyond :data:`ZERO_RADIUS`:
+    a zero on or outside the unit circle is always carried.
+    """
+    return min(problem.loop.carry_zero_radius, ZERO_RADIUS)
 
 
 def _poly_coeffs(tf_part) -> np.ndarray:
@@ -147,7 +157,7 @@ def loop_model(problem, T: float, delay_samples: int | None = None) -> LoopModel
                            "delay: its inverse is not causal")
     c = float(b[0])
     z = np.roots(b) if b.size > 1 else np.zeros(0, complex)
-    out = np.abs(z) >= ZERO_RADIUS
+    out = np.abs(z) >= carried_radius(problem)
     zu, zs = z[out], z[~out]
     bu = np.real(np.poly(zu)) if zu.size else np.ones(1)
     bs = np.real(np.poly(zs)) if zs.size else np.ones(1)
@@ -201,7 +211,8 @@ def resolve_method(problem, T: float, method: str | None = None) -> str:
     if method != "auto":
         return method
     _, z = _sampled_inverse(problem, T)
-    return "exact" if z is not None and np.all(np.abs(z) < 1 - 1e-9) else "separate"
+    return "exact" if z is not None and np.all(np.abs(z) < carried_radius(problem)) \
+        else "separate"
 
 
 def _separate(problem, Q, Qd, T):

@@ -27,6 +27,8 @@ __all__ = ["LoopSettings", "MonteCarloSettings", "DisturbanceSettings", "PodSett
 POD_MODELS = ("two-axes-gimbal",)
 DISTURBANCE_AT = ("input", "output", "base")
 MAX_DELAY_SAMPLES = 1000
+# zeros of the sampled plant at least this far out are carried by Q_d ([loop] carry_zero_radius)
+CARRY_ZERO_RADIUS = 0.9
 MAX_MC_SAMPLES = 100_000
 
 
@@ -88,6 +90,13 @@ class LoopSettings:
         nominal loop with that delay. None (the default): the computation delay
         (``computation_delay_samples``), known exactly; the rest of the delay is model error.
         0 leaves the whole delay as model error (the DOB of the paper's Fig. 5).
+    carry_zero_radius : float
+        Zeros of the sampled nominal plant ``P_nd`` with ``|z| >=`` this are carried by
+        ``Q_d`` instead of inverted by ``Q_d P_nd^-1`` (default :data:`CARRY_ZERO_RADIUS`,
+        0.9). A sampling zero near ``z = -1`` (a plant of relative degree 2 sampled fast
+        has one at -0.99) inverted is a pole of the DOB that rings near Nyquist, where
+        every real plant differs from ``P_n``; carried, it is a zero of Q_d there. 1 carries
+        only the zeros on or outside the unit circle (which are never inverted).
     """
 
     dt_s: float | None = None
@@ -97,6 +106,7 @@ class LoopSettings:
     sensor: Rational | None = None
     dob_filters: str = "auto"
     dob_delay_samples: int | None = None
+    carry_zero_radius: float = CARRY_ZERO_RADIUS
 
     @property
     def dob_delay(self) -> int:
@@ -117,7 +127,7 @@ class LoopSettings:
                                "of eqs. (27)-(33) moved to [open_loop]")
         _keys(table, "loop", ("dt_s", "computation_delay_samples", "extra_delay_samples",
                               "sensor_noise_rms", "sensor", "dob_filters",
-                              "dob_delay_samples"))
+                              "dob_delay_samples", "carry_zero_radius"))
         dob = table.get("dob_filters", "auto")
         if dob not in ("auto", "exact", "separate"):
             raise ProblemError(f"loop.dob_filters must be auto, exact or separate, got {dob!r}")
@@ -150,7 +160,12 @@ class LoopSettings:
             if dob_delay > comp + extra:
                 raise ProblemError(f"loop.dob_delay_samples = {dob_delay} is more than the "
                                    f"loop's delay ({comp} + {extra} samples)")
-        return cls(dt, comp, extra, float(noise), sensor, dob, dob_delay)
+        carry = table.get("carry_zero_radius", CARRY_ZERO_RADIUS)
+        if isinstance(carry, bool) or not isinstance(carry, (int, float)) or \
+                not 0.0 < carry <= 1.0:
+            raise ProblemError(f"loop.carry_zero_radius must be a number in (0, 1], got "
+                               f"{carry!r}")
+        return cls(dt, comp, extra, float(noise), sensor, dob, dob_delay, float(carry))
 
 
 @dataclass(frozen=True)

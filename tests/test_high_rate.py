@@ -1,0 +1,149 @@
+"""A high-rate servo axis (issue #26): robust in the sampled loop that runs, on every plant.
+
+The axis is built here from known models: a velocity plant of relative degree 2 (motor pole
+at 10 rad/s, current loop at 100 Hz) in a 26.4 kHz loop (dt = 37.9 us) with one sample of
+computation delay, a lead-PI with a notch at 5 kHz, and five true plants with lightly damped
+modes at 5, 11, 12.5 and 18 kHz (above Nyquist, 13.2 kHz), one with a 10 us delay (Pade) and
+one with 30% more gain, given as ``[[plants]]``. Sampled, P_n has a zero at -0.992.
+
+The exported second-order sections are closed with each true plant here, with python-control
+alone (ZOH plant, Tustin controller, the loop's delay, ``u = C(-y) - d_hat``), independently
+of the design code.
+"""
+
+import json
+
+import control as ct
+import numpy as np
+import pytest
+
+import qdesign as qd
+from qdesign.cli import main
+
+DT = 3.79e-5
+
+
+def _arr(x):
+    return "[" + ", ".join(f"{v:.15g}" for v in np.atleast_1d(np.squeeze(x))) + "]"
+
+
+def _mode(f_hz, f_zero_hz=None, zeta=0.02, zeta_zero=0.05):
+    s = ct.tf("s")
+    w, wz = 2 * np.pi * f_hz, 2 * np.pi * (f_zero_hz or 1.15 * f_hz)
+    return (s**2 / wz**2 + 2 * zeta_zero * s / wz + 1) / (s**2 / w**2 + 2 * zeta * s / w + 1)
+
+
+def _models():
+    s = ct.tf("s")
+    wc = 2 * np.pi * 100.0
+    Pn = 2000.0 / (s + 10) * wc / (s + wc)
+    pade = ct.tf(*ct.pade(1e-5, 2))
+    plants = {"m5k": Pn * _mode(5000.0), "m11k": Pn * _mode(11000.0),
+              "m18k": Pn * _mode(18000.0, 16000.0), "m11k_delay": Pn * _mode(11000.0) * pade,
+              "gain": 1.3 * Pn * _mode(12500.0)}
+    wn = 2 * np.pi * 5000.0
+    C = ct.tf(4.0 * (s + 2 * np.pi * 50) / s * (s / (2 * np.pi * 200) + 1)
+              / (s / (2 * np.pi * 1600) + 1)
+              * (s**2 + 0.1 * wn * s + wn**2) / (s**2 + wn * s + wn**2))
+    return Pn, C, {k: ct.tf(P) for k, P in plants.items()}
+
+
+def _toml(carry=None):
+    Pn, C, plants = _models()
+    text = (f'name = "high_rate_rd2"\n[plant]\nnum = {_arr(Pn.num[0][0])}\n'
+            f'den = {_arr(Pn.den[0][0])}\n[controller]\nname = "PIN"\n'
+            f'num = {_arr(C.num[0][0])}\nden = {_arr(C.den[0][0])}\n'
+            "[weights.W_PD]\nnum = [0.5, 1256.0]\nden = [1.0, 12.56]\n"
+            "[weights.W_MD]\nnum = [1.0, 3000.0]\nden = [0.1, 60000.0]\n"
+            f"[loop]\ndt_s = {DT}\ncomputation_delay_samples = 1\n")
+    if carry is not None:
+        text += f"carry_zero_radius = {carry}\n"
+    for k, P in plants.items():
+        text += f'[[plants]]\nname = "{k}"\nnum = {_arr(P.num[0][0])}\nden = {_arr(P.den[0][0])}\n'
+    return text
+
+
+def _ss_of_sos(sos, dt):
+    sys = ct.ss([], [], [], [[1.0]], dt)
+    for b0, b1, b2, a0, a1, a2 in sos:
+        sys = ct.series(sys, ct.ss(ct.tf([b0, b1, b2], [a0, a1, a2], dt)))
+    return sys
+
+
+def _loops(data, P, C, delay):
+    """``(radius with the DOB, d -> y with the DOB, d -> y without)`` of the true plant P."""
+    dt = data["dt"]
+    Fu = _ss_of_sos(data["filters"]["Q"]["sos"], dt)
+    Fy = _ss_of_sos(data["filters"]["Q_Pn_inv"]["sos"], dt)
+    Pd = ct.c2d(ct.ss(P), dt, "zoh")
+    Cd = ct.c2d(ct.ss(C), dt, "tustin")
+    one = ct.ss([], [], [], [[1.0]], dt)
+    line = ct.ss(np.eye(delay, k=-1), np.eye(delay, 1), np.eye(1, delay, delay - 1), [[0.0]],
+                 dt)
+    K = ct.series(ct.parallel(Cd, Fy), ct.feedback(one, Fu, sign=1))
+    with_dob = ct.feedback(Pd, ct.series(K, line))  # d at the plant input -> y
+    without = ct.feedback(Pd, ct.series(Cd, line))
+    return float(np.max(np.abs(np.linalg.eigvals(with_dob.A)))), with_dob, without
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("hr")
+    spec = tmp / "hr.toml"
+    spec.write_text(_toml())
+    assert main(["design", str(spec), "--json", str(tmp / "d.json")]) == 0
+    assert main(["export", str(tmp / "d.json"), "--out", str(tmp / "exp")]) == 0
+    return (qd.Design.from_json(tmp / "d.json"),
+            json.loads((tmp / "exp" / "filters.json").read_text()))
+
+
+def test_the_sampling_zero_near_minus_one_is_carried_not_inverted(exported):
+    d, data = exported
+    zeros = [complex(*x) for x in d.info["q_structure"]["zeros"]]
+    # the ZOH of P_n at 37.9 us has one zero, at -0.992 (scipy: c2d of the model)
+    assert len(zeros) == 1 and abs(zeros[0] + 0.992) < 1e-3
+    # no pole of the shipped measurement filter sits near the unit circle
+    Fy = _ss_of_sos(data["filters"]["Q_Pn_inv"]["sos"], data["dt"])
+    assert np.max(np.abs(ct.poles(Fy))) < 0.9
+
+
+def test_every_true_plant_stays_stable_and_the_dob_still_rejects(exported):
+    d, data = exported
+    assert d.status == qd.result.OPTIMAL and d.dt == DT
+    _, C, plants = _models()
+    for name, P in plants.items():
+        radius, with_dob, without = _loops(data, P, C, 1)
+        assert radius < 1.0, name
+        # the radius the design reported on that plant: one loop, two constructions (the
+        # slowest pole, the PI's at 50 Hz, sets both: exp(-2 pi 50 dt) = 0.988)
+        np.testing.assert_allclose(radius, d.info["sampled_loop"]["plants"][name], rtol=0,
+                                   atol=1e-6, err_msg=name)
+        z = np.exp(1j * 2 * np.pi * np.array([1.0, 5.0]) * DT)
+        gain = np.abs(with_dob(z)).ravel() / np.abs(without(z)).ravel()
+        # the DOB on top of the PI: 0.31 at 1 Hz (where the PI's integrator already rejects)
+        # and 0.048 at 5 Hz on every plant here
+        assert gain[0] < 0.5 and gain[1] < 0.1, (name, gain)
+
+
+def test_inverting_the_sampling_zero_is_found_unstable_on_the_true_plants(write_problem):
+    # carry_zero_radius = 1 inverts the zero at -0.992 (qdesign before issue #26): every
+    # small-gain condition |Delta_i Q| <= 1 holds, yet the DOB rings at Nyquist and three of
+    # the five loops are unstable; the status says so and names them
+    p = qd.load_problem(write_problem(_toml(carry=1.0)))
+    d = qd.design_socp(p)
+    assert all(v <= 1.0 for k, v in d.constraints.items() if k.startswith("rs:"))
+    assert d.status == qd.result.LOOP_UNSTABLE
+    bad = [k for k, v in d.info["sampled_loop"]["plants"].items() if v >= 1.0]
+    assert len(bad) >= 2 and all(k in d.info["status_reason"] for k in bad)
+    assert f"{len(bad)} of 5 [[plants]] entries" in d.info["status_reason"]
+    assert all(v < 1.0 for v in d.info["sampled_loop"]["plants_without_dob"].values())
+
+
+@pytest.mark.parametrize("value", [0.0, -0.5, 1.5, "0.9", True])
+def test_a_bad_carry_radius_is_refused(write_problem, value):
+    text = _toml().replace("computation_delay_samples = 1\n",
+                           f"computation_delay_samples = 1\ncarry_zero_radius = "
+                           f"{json.dumps(value)}\n")
+    with pytest.raises(qd.ProblemError, match=r"loop.carry_zero_radius must be a number in "
+                                              r"\(0, 1\]"):
+        qd.load_problem(write_problem(text))
