@@ -50,6 +50,9 @@ class Term:
         ``<= 1`` when True, ``<= gamma`` otherwise.
     constant : numpy.ndarray or None
         ``d >= 0``, real, shape ``(n_points,)``: a part of the norm that no theta moves.
+    level : float
+        The level a hard term is held at on the grid (:data:`HARD_LEVEL`, or lower where
+        the route tightens it so that the certificate off the grid is at most 1).
     """
 
     name: str
@@ -57,6 +60,7 @@ class Term:
     matrices: list
     hard: bool = False
     constant: np.ndarray | None = None
+    level: float = HARD_LEVEL
 
     @property
     def n_points(self) -> int:
@@ -66,7 +70,8 @@ class Term:
     def select(self, idx) -> Term:
         """The term on a subset of its points (the exchange scheme's working set)."""
         return Term(self.name, [c[idx] for c in self.offsets], [M[idx] for M in self.matrices],
-                    self.hard, None if self.constant is None else self.constant[idx])
+                    self.hard, None if self.constant is None else self.constant[idx],
+                    self.level)
 
 
 def complete_square(offsets, gains):
@@ -175,7 +180,7 @@ def cone_program(terms, T, keep, equalities=(), scale_power: float = 1.0) -> Con
         A = np.zeros((n, m, k + 1))
         b = np.zeros((n, m))
         if term.hard:
-            b[:, 0] = inv * HARD_LEVEL
+            b[:, 0] = inv * term.level
         else:
             A[:, 0, k] = -inv
         for j, (c, Mk) in enumerate(comps):

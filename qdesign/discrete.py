@@ -36,7 +36,8 @@ from .options import check_positive
 
 __all__ = ["METHOD", "METHOD_SEPARATE", "METHOD_LOOP", "DiscreteDOB", "discretize",
            "dob_filters", "estimator", "sampled_plant", "sos_of", "sos_system", "sos_response",
-           "METHODS", "LoopModel", "loop_model", "loop_filters", "delay_line", "ZERO_RADIUS", "carried_radius"]
+           "METHODS", "LoopModel", "loop_model", "loop_filters", "delay_line", "ZERO_RADIUS",
+           "carried_radius", "POLE_FLAG_DISTANCE"]
 
 METHOD = "zoh: Q_d = ZOH(Q); Q_d P_nd^-1 with P_nd = ZOH(P_n), exact on the sampled P_n"
 METHOD_SEPARATE = "zoh-separate: Q_d = ZOH(Q); ZOH(Q P_n^-1) (the sampled P_n is not minimum " \
@@ -47,6 +48,8 @@ METHODS = ("auto", "exact", "separate")
 # a sampled zero at least this far out is carried by Q_d (P_nd^-1 would be unstable or
 # marginal); the zero at -1 of a sampled double integrator lands here up to rounding
 ZERO_RADIUS = 1.0 - 1e-6
+# a pole of a shipped filter this close to the unit circle (away from z = 1) is flagged
+POLE_FLAG_DISTANCE = 0.02
 
 
 def sampled_plant(problem, T: float) -> ct.StateSpace:
@@ -401,6 +404,33 @@ class DiscreteDOB:
     def dc_gain(self) -> float:
         """``Q_d(1)``."""
         return dc_gain(self.Q_d)
+
+    def poles_report(self, distance: float = POLE_FLAG_DISTANCE) -> dict:
+        """The shipped filters' largest pole radius, and every pole near the unit circle.
+
+        A pole within ``distance`` of the unit circle away from ``z = 1`` (a slow pole, the
+        DOB's own bandwidth, is expected there) rings at its frequency for hundreds of
+        samples: on a plant that differs from ``P_n`` there it is what makes the loop ring.
+
+        Returns
+        -------
+        dict
+            ``{"Q_d": radius, "Q_Pn_inv": radius, "flagged": [{"filter", "radius",
+            "freq_hz"}], "distance": distance}``.
+        """
+        out = {"distance": distance, "flagged": []}
+        for name, sys in (("Q_d", self.Q_d), ("Q_Pn_inv", self.Q_Pn_inv)):
+            p = np.linalg.eigvals(np.asarray(ct.ss(sys).A, float)) if sys.nstates else \
+                np.zeros(0, complex)
+            out[name] = float(np.max(np.abs(p), initial=0.0))
+            for r in p:
+                f_hz = abs(np.angle(r)) / (2 * np.pi * self.dt)
+                # near the circle and not a slow pole near z = 1 (below 1% of Nyquist)
+                if abs(r) > 1.0 - distance and abs(np.angle(r)) > 0.01 * np.pi and \
+                        np.imag(r) >= 0:
+                    out["flagged"].append({"filter": name, "radius": float(abs(r)),
+                                           "freq_hz": float(f_hz)})
+        return out
 
     def estimator(self) -> ct.StateSpace:
         """Both filters as one system ``[y, u] -> d_hat`` (:func:`estimator`)."""

@@ -146,14 +146,21 @@ def _refuse_bad_sections(checks, dt, precision) -> None:
                                + (" (try float64)" if precision == "float32" else ""))
 
 
-def _sampled_loop_radius(problem, sos, dt) -> float | None:
-    """Spectral radius of the problem's sampled loop with the DOB built from the cascades."""
+def _sampled_loop_radii(problem, sos, dt) -> dict:
+    """Spectral radii of the problem's sampled loop with the DOB built from the cascades.
+
+    ``{"nominal": radius, <plant>: radius, ...}``: the nominal plant and every
+    ``[[plants]]`` entry; empty without a controller.
+    """
     if problem.controller is None:
-        return None
+        return {}
 
     dob = DiscreteDOB(dt, "sos", sos_system(sos["Q"], dt), sos_system(sos["Q_Pn_inv"], dt))
-    return build_loop(problem, make_controller("C+dobc", problem, dt, Q=dob),
-                      dt=dt).spectral_radius()
+    ctl = make_controller("C+dobc", problem, dt, Q=dob)
+    out = {"nominal": build_loop(problem, ctl, dt=dt).spectral_radius()}
+    for name, Pi, _ in problem.plants:
+        out[name] = build_loop(problem, ctl, plant=Pi, plant_name=name, dt=dt).spectral_radius()
+    return out
 
 
 def export_design(design, dt: float | None = None, out_dir=None, *, float32: bool = False,
@@ -235,13 +242,21 @@ def export_design(design, dt: float | None = None, out_dir=None, *, float32: boo
                                        for k in broken)
                            + f" at dt = {dt:g} s; design it at this dt (qdesign design P, "
                              "which designs in z at the problem's [loop] dt_s)")
-    rho = _sampled_loop_radius(problem, sos, dt)
+    radii = _sampled_loop_radii(problem, sos, dt)
+    rho = radii.get("nominal")
     checks["sampled_loop_spectral_radius"] = rho
-    if rho is not None and not rho < 1.0:
+    checks["sampled_loop_spectral_radius_plants"] = {k: v for k, v in radii.items()
+                                                     if k != "nominal"}
+    checks["filter_poles"] = DiscreteDOB(dt, "sos", Qi, sos_system(sos["Q_Pn_inv"], dt)) \
+        .poles_report()
+    bad = {k: v for k, v in radii.items() if not v < 1.0}
+    if bad:
+        where = ", ".join(("the nominal plant" if k == "nominal" else f"plant {k}")
+                          + f" (spectral radius {v:.6g})" for k, v in bad.items())
         raise ProblemError(f"refused: with the exported filters the problem's sampled loop "
                            f"({problem.controller_name}, dt = {dt:g} s, "
-                           f"{problem.loop.delay_samples} samples of delay) has spectral radius "
-                           f"{rho:.6g} >= 1; design it at this dt (qdesign design P)")
+                           f"{problem.loop.delay_samples} samples of delay) is unstable on "
+                           f"{where}; nothing written")
     if in_z:
         moved = [k for k in keys if change[k] is not None and abs(change[k]) > UNCHANGED_RTOL
                  and not float32]
@@ -483,8 +498,16 @@ def run_export_command(args) -> int:
           f"{ck['Q_Pn_inv_sections_stable']}; SOS vs state space: "
           f"{ck['Q_response_max_rel_error']:.1e}, {ck['Q_Pn_inv_response_max_rel_error']:.1e}")
     if ck.get("sampled_loop_spectral_radius") is not None:
+        plants = ck.get("sampled_loop_spectral_radius_plants") or {}
+        more = f"; on {len(plants)} [[plants]] entries at most {max(plants.values()):.6g}" \
+            if plants else ""
         print(f"sampled loop with the exported filters: spectral radius "
-              f"{ck['sampled_loop_spectral_radius']:.6g} (stable)")
+              f"{ck['sampled_loop_spectral_radius']:.6g} (stable){more}")
+    poles = ck.get("filter_poles") or {}
+    for f in poles.get("flagged", []):
+        print(f"note: {f['filter']} has a pole within {poles['distance']:g} of the unit circle "
+              f"(radius {f['radius']:.6g} at {f['freq_hz']:.4g} Hz): it rings there for "
+              "hundreds of samples on a plant that differs from P_n")
     for path in res.written:
         print(f"wrote {path}")
     return 0

@@ -131,7 +131,7 @@ def generalized_plant(P_tilde, W_PD, W_MD, rho: float, extra=()) -> ct.StateSpac
 
 
 def suboptimal_hinfsyn(P, gamma_margin: float = GAMMA_MARGIN):
-    """hinfsyn's optimal gamma, then its central controller at ``(1 + gamma_margin)`` times it.
+    """Hinfsyn's optimal gamma, then its central controller at ``(1 + gamma_margin)`` times it.
 
     python-control's ``hinfsyn`` returns the controller at the end of slycot sb10ad's gamma
     bisection, at the edge of the admissible set: there the Riccati solutions are singular

@@ -41,6 +41,7 @@ def sampled_loop_check(problem, design) -> dict:
     dict
         ``checked`` (bool), ``reason`` when not checked; else ``dt_s``, ``delay_samples``,
         ``dob_delay_samples``, ``dob_filters`` (how the filters were made),
+        ``dob_filter_poles`` (:meth:`qdesign.discrete.DiscreteDOB.poles_report`),
         ``spectral_radius`` (with the DOB), ``spectral_radius_without_dob``, ``stable`` and
         ``plants`` (the radius on each ``[[plants]]`` entry, the DOB on P_n) and
         ``plants_without_dob`` (the same loops without the DOB).
@@ -67,7 +68,8 @@ def sampled_loop_check(problem, design) -> dict:
     return {"checked": True, "dt_s": T, "dt_is_default": problem.dt_is_default and
             design.dt is None, "delay_samples": problem.loop.delay_samples,
             "dob_delay_samples": dob.info.get("dob_delay_samples", 0),
-            "dob_filters": dob.method, "spectral_radius": rho,
+            "dob_filters": dob.method, "dob_filter_poles": dob.poles_report(),
+            "spectral_radius": rho,
             "spectral_radius_without_dob": rho0, "stable": bool(rho < 1.0),
             "plants": plants, "plants_without_dob": plants0, "model": "the linear plant P_n" + (
                 " (the [pod] model's nonlinear loop is judged by simulate and compare)"

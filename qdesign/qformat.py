@@ -124,7 +124,28 @@ def describe(d) -> str:
         method = d.cost_method(k)
         tag = "" if method in (None, "exact", "bound", "data") else " (grid value, not certified)"
         lines.append(f"  {k} = {v:.6g}{tag}" if v is not None else f"  {k}: n/a")
+    lines += _loop_lines(d.info.get("sampled_loop") or {})
     for note in d.info.get("notes", []):
         lines.append(f"  note: {note}")
     lines.append(f"  solve time {d.solve_time_s:.3f} s")
     return "\n".join(lines)
+
+
+def _loop_lines(rec: dict) -> list[str]:
+    """The sampled loop the DOB runs in: its radius on P_n and on every plant, and the poles."""
+    if not rec.get("checked"):
+        return []
+    plants = rec.get("plants") or {}
+    more = (f"; on {len(plants)} [[plants]] entries at most {max(plants.values()):.6g}"
+            if plants else "")
+    out = [f"  sampled loop (dt = {rec['dt_s']:g} s): spectral radius "
+           f"{rec['spectral_radius']:.6g} on P_n{more}"]
+    poles = rec.get("dob_filter_poles") or {}
+    if "Q_d" in poles:
+        out.append(f"  shipped filters: largest pole radius Q_d {poles['Q_d']:.6g}, Q_d P_nd^-1 "
+                   f"{poles['Q_Pn_inv']:.6g}")
+    for f in poles.get("flagged", []):
+        out.append(f"  note: {f['filter']} has a pole within {poles['distance']:g} of the unit "
+                   f"circle (radius {f['radius']:.6g} at {f['freq_hz']:.4g} Hz): it rings there "
+                   "on a plant that differs from P_n")
+    return out

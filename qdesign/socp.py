@@ -22,7 +22,7 @@ from .basis import (
     poles_basis,
     prefixed,
 )
-from .cone import orthonormalize
+from .cone import HARD_LEVEL, orthonormalize
 from .costs import REGISTRY, costs_for, resolve_key
 from .discrete import loop_model
 from .errors import ProblemError
@@ -220,8 +220,19 @@ def _plan(problem, formulation: str, hard) -> tuple[list, list]:
     return objective, hard_keys
 
 
-def _terms(problem, phi, omega, objective, hard_keys, basis):
-    """The cones on the grid: objective costs ``<= gamma``, hard ones ``<= 1``."""
+def _terms(problem, phi, omega, objective, hard_keys, basis, levels=None):
+    """The cones on the grid: objective costs ``<= gamma``, hard ones ``<= 1``.
+
+    ``levels`` maps a hard key to the level it is held at (default
+    :data:`qdesign.cone.HARD_LEVEL`).
+    """
+    terms = _terms_at_one(problem, phi, omega, objective, hard_keys, basis)
+    levels = levels or {}
+    return [dataclasses.replace(t, level=levels[t.name]) if t.hard and t.name in levels
+            else t for t in terms]
+
+
+def _terms_at_one(problem, phi, omega, objective, hard_keys, basis):
     costs = costs_for(problem)
     terms = [costs[k].term(problem, phi, omega, False) for k in objective]
     for k in hard_keys:
@@ -367,10 +378,10 @@ def _check_certified(certs, objective, hard_keys, gamma, tol, costs):
     return excess
 
 
-def _solve_on(problem, b, omega, objective, hard_keys, eqs, opt):
+def _solve_on(problem, b, omega, objective, hard_keys, eqs, opt, levels=None):
     """One SOCP on the grid ``omega``; returns the result and the basis on the grid."""
     phi = b.evaluate(omega)
-    terms = _terms(problem, phi, omega, objective, hard_keys, b)
+    terms = _terms(problem, phi, omega, objective, hard_keys, b, levels)
     T, keep = orthonormalize(phi)
     return solve(terms, b.size, T=T, keep=keep, equalities=eqs,
                  solver_options=opt.solver_options, backend=opt.backend), phi
@@ -384,7 +395,7 @@ def _peaks_of(ratio, mask):
     return np.flatnonzero(mask & (r >= left) & (r >= right))
 
 
-def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step):
+def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step, levels=None):
     """The exchange (active-set) scheme: solve on a subset of the grid, add its violated peaks.
 
     The basis is evaluated and orthonormalised once on the full grid; each round solves on
@@ -396,7 +407,7 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step):
     """
     n = omega.size
     phi = b.evaluate(omega)
-    terms = _terms(problem, phi, omega, objective, hard_keys, b)
+    terms = _terms(problem, phi, omega, objective, hard_keys, b, levels)
     T, keep = orthonormalize(phi)
     costs = costs_for(problem)
     # an optimum of k coefficients is pinned by at most k + 1 active points: start with that
@@ -585,6 +596,9 @@ def design_socp(problem, *, basis: str | None = None, order: int | None = None,
 # 3142x (dt = 1e-6 s) in 200 s with a certified eq. (35) of 17908. Every problem file of the
 # repository lies below 32x.
 MAX_NYQUIST_RATIO = 100.0
+# a hard cost certified above 1 by less than this is held lower by its excess in the next
+# round (beyond it the excess is the grid's resolution, which refining the grid removes)
+HARD_TIGHTEN_MAX = 1e-3
 
 
 def design_domain(problem, dt=None, continuous: bool = False, basis: str | None = None):
@@ -764,12 +778,16 @@ def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = F
     eqs = list(b.equalities) + ([(b.dc_row(), 1.0)] if q0 else [])
     costs = costs_for(problem)
     res = certs = None
+    levels = {}  # hard keys held below HARD_LEVEL (see the end of the loop)
     for it in range(opt.max_iter):
         step = {"grid_points": int(omega.size)}
+        if levels:
+            step["hard_levels"] = dict(levels)
         if opt.exchange and omega.size >= opt.exchange_min_points:
-            res = _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step)
+            res = _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step,
+                                  levels)
         else:
-            res, _ = _solve_on(problem, b, omega, objective, hard_keys, eqs, opt)
+            res, _ = _solve_on(problem, b, omega, objective, hard_keys, eqs, opt, levels)
         step.update({"status": res.status, "solver_status": res.solver_status,
                      "grid_gamma": res.gamma, "socp_time_s": res.solve_time_s, **res.info})
         info["iterations"].append(step)
@@ -788,6 +806,14 @@ def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = F
                                   costs)
         if not excess:
             break
+        # a hard cost certified above 1: besides refining the grid, hold it lower by its
+        # excess (the rigorous bound in z, or the exact norm between grid points, sits a few
+        # 1e-6 above the grid's HARD_LEVEL; refining alone left rs:W_T = 1.000001 > 1). A
+        # larger excess is the grid's own resolution, which refining removes.
+        for k in excess:
+            v = certs[costs[k].certified_by or k].norm
+            if k in hard_keys and v < 1.0 + HARD_TIGHTEN_MAX:
+                levels[k] = levels.get(k, HARD_LEVEL) / v * HARD_LEVEL
         peaks = [certs[costs[k].certified_by or k].peak_omega_rad_s for k in excess
                  if not costs[k].is_data]
         omega = refine(omega, [w for w in peaks if w])

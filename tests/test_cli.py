@@ -4,8 +4,8 @@ nothing written; and what a successful run writes (issue #8)."""
 import contextlib
 import io
 import json
-import re
 import os
+import re
 import stat
 import subprocess
 import sys

@@ -70,8 +70,14 @@ def _ss_of_sos(sos, dt):
     return sys
 
 
-def _loops(data, P, C, delay):
-    """``(radius with the DOB, d -> y with the DOB, d -> y without)`` of the true plant P."""
+def _loops(data, P, C, delay, f_hz):
+    """``(radius with the DOB, |d -> y| with the DOB over without, at f_hz)`` on plant P.
+
+    The radius from the closed loop's state space (every state of every factor kept:
+    internal stability); the gains from each factor's response at ``z = e^{j w dt}``, the
+    loop closed in the scalars (the closed loop's 40 states evaluated at one point near
+    z = 1 lose the digits that matter).
+    """
     dt = data["dt"]
     Fu = _ss_of_sos(data["filters"]["Q"]["sos"], dt)
     Fy = _ss_of_sos(data["filters"]["Q_Pn_inv"]["sos"], dt)
@@ -81,9 +87,12 @@ def _loops(data, P, C, delay):
     line = ct.ss(np.eye(delay, k=-1), np.eye(delay, 1), np.eye(1, delay, delay - 1), [[0.0]],
                  dt)
     K = ct.series(ct.parallel(Cd, Fy), ct.feedback(one, Fu, sign=1))
-    with_dob = ct.feedback(Pd, ct.series(K, line))  # d at the plant input -> y
-    without = ct.feedback(Pd, ct.series(Cd, line))
-    return float(np.max(np.abs(np.linalg.eigvals(with_dob.A)))), with_dob, without
+    radius = float(np.max(np.abs(np.linalg.eigvals(ct.feedback(Pd, ct.series(K, line)).A))))
+    z = np.exp(1j * 2 * np.pi * np.asarray(f_hz) * dt)
+    p, c = Pd(z).ravel(), Cd(z).ravel()
+    k = (c + Fy(z).ravel()) / (1.0 - Fu(z).ravel())  # u = -k y
+    with_dob, without = p / (1 + p * k * z**-delay), p / (1 + p * c * z**-delay)
+    return radius, np.abs(with_dob / without)
 
 
 @pytest.fixture(scope="module")
@@ -112,17 +121,14 @@ def test_every_true_plant_stays_stable_and_the_dob_still_rejects(exported):
     assert d.status == qd.result.OPTIMAL and d.dt == DT
     _, C, plants = _models()
     for name, P in plants.items():
-        radius, with_dob, without = _loops(data, P, C, 1)
+        radius, gain = _loops(data, P, C, 1, [1.0, 5.0])
         assert radius < 1.0, name
         # the radius the design reported on that plant: one loop, two constructions (the
         # slowest pole, the PI's at 50 Hz, sets both: exp(-2 pi 50 dt) = 0.988)
         np.testing.assert_allclose(radius, d.info["sampled_loop"]["plants"][name], rtol=0,
                                    atol=1e-6, err_msg=name)
-        z = np.exp(1j * 2 * np.pi * np.array([1.0, 5.0]) * DT)
-        gain = np.abs(with_dob(z)).ravel() / np.abs(without(z)).ravel()
-        # the DOB on top of the PI: 0.31 at 1 Hz (where the PI's integrator already rejects)
-        # and 0.048 at 5 Hz on every plant here
-        assert gain[0] < 0.5 and gain[1] < 0.1, (name, gain)
+        # the DOB on top of the PI: 0.0062 at 1 Hz and 0.015 at 5 Hz on every plant here
+        assert np.all(gain < 0.03), (name, gain)
 
 
 def test_inverting_the_sampling_zero_is_found_unstable_on_the_true_plants(write_problem):

@@ -3,6 +3,7 @@ either condition, and every route judged by the same conditions."""
 
 from pathlib import Path
 
+import control as ct
 import numpy as np
 import pytest
 
@@ -115,12 +116,34 @@ def test_bad_conditions_are_refused(line, message):
 
 
 def test_designs_without_an_admissible_q_get_their_margins():
-    res = qd.compare(_with(), simulate=False, mc_samples=2, jobs=1)
+    # the paper's loop with a "measured" plant 3x the nominal gain (|Delta| = 2): the hinf
+    # and Nehari Qs keep the sampled loop stable but cannot impose the data
+    from reference_cases import PAPER_TOML
+
+    f = [0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0]
+    r3 = [complex(ct.tf([6.6], [7.5e-5, 0.076, 1.0])(2j * np.pi * x)) for x in f]
+    text = PAPER_TOML + ("[[measurements]]\nname = 'x3'\n" f"freq_hz = {f}\n"
+                         f"re = {[v.real for v in r3]}\nim = {[v.imag for v in r3]}\n")
+    res = qd.compare(qd.problem_from_toml_text(text), simulate=False, mc_samples=2, jobs=1)
     bad = [r for r in res.rows if r["status"] == "constraint_violated"]
-    assert bad  # hinf and nehari cannot impose the data
+    assert "hinf" in {r["method"] for r in bad}
     for r in bad:
         nom = r["margins"]["nominal"]
-        assert nom["disk_margin"] > 0 and set(r["margins"]["data"]) == {"cw", "ccw"}
+        assert nom["disk_margin"] > 0 and set(r["margins"]["data"]) == {"x3"}
+
+
+def test_an_unstable_sampled_loop_outranks_a_violated_condition():
+    # at measured_axis's own 2 kHz with one sample of delay the continuous Qs destabilise
+    # the loop: loop_unstable (the violated data condition kept beside it), no margins read
+    res = qd.compare(_with(), simulate=False, mc_samples=2, jobs=1)
+    unstable = [r for r in res.rows if r["status"] == "loop_unstable"]
+    assert {r["method"] for r in unstable} >= {"hinf", "nehari"}
+    for r in unstable:
+        assert r["sampled_loop"]["spectral_radius"] >= 1.0 and r.get("margins") is None
+    d = qd.design_hinf(_with())
+    assert d.status == "loop_unstable"
+    assert d.info["status_before_loop_check"]["status"] == "constraint_violated"
+    assert "rs:" in d.info["status_before_loop_check"]["reason"]
 
 
 def _independent_socp(p, n=60, pole=1500.0):
@@ -156,8 +179,13 @@ def test_with_data_the_route_is_near_an_independent_socp():
         "dt_s = 0.0005\n", "").replace("computation_delay_samples = 1\n", "")
     p = qd.problem_from_toml_text(text, name="measured_axis_s", base_dir=PROBLEMS)
     ref = _independent_socp(p)
-    d = qd.design_socp(p)
-    assert d.status == "optimal" and d.constraints["eq35"] <= ref * 1.01
-    low = qd.design_low_order(p, 6)
-    assert low.order <= 6 and low.status in ("optimal", "optimal_inaccurate")
+    # without [loop] the problem's controller runs at the derived dt: the continuous design
+    # is asked for (--continuous)
+    d = qd.design_socp(p, continuous=True)
+    assert d.status in ("optimal", "loop_unstable") and d.certified
+    assert d.constraints["eq35"] <= ref * 1.01
+    # (the continuous Q is judged at the derived dt, where it destabilises the loop: the
+    # property here is the optimum, its status says the rest)
+    low = qd.design_low_order(p, 6, continuous=True)
+    assert low.order <= 6 and low.status in ("optimal", "optimal_inaccurate", "loop_unstable")
     assert low.constraints["eq35"] <= ref * 1.03

@@ -26,8 +26,9 @@ def test_every_toml_block_designs(text):
     assert d.status == qd.result.OPTIMAL and d.certified
 
 
-def test_quick_start_is_two_commands_and_the_second_is_the_suite():
+def test_quick_start_is_a_venv_and_two_commands_the_last_the_suite():
     block = README.split("## Quick start", 1)[1].split("```", 2)[1].strip().splitlines()
-    assert len(block) == 2
-    assert block[0].startswith("python3 -m pip install . && qdesign compare paper")
-    assert "pip install" in block[1] and "pytest" in block[1] and "ruff check" in block[1]
+    assert len(block) == 3
+    assert block[0].startswith("python3 -m venv ")
+    assert block[1].startswith("python3 -m pip install . && qdesign compare paper")
+    assert "pip install" in block[2] and "pytest" in block[2] and "ruff check" in block[2]

@@ -219,12 +219,12 @@ MULTI = PAPER_TOML + (
 def test_multi_model_robust_stability():
     p = problem_from_toml_text(MULTI, name="multi")
     assert [n for n, _, _ in p.plants] == ["ccw", "fast"]
-    d = qd.design_socp(p)
-    assert d.status in qd.result.SOLUTION_PRESENT and d.stable
+    d = qd.design_socp(p)  # in z, at the derived dt its controller's loop runs at
+    assert d.status in qd.result.SOLUTION_PRESENT and d.stable and d.dt == p.dt_s
     for name in ("ccw", "fast"):
         assert d.constraints[f"rs:{name}"] <= 1 + 1e-3
-    # Delta_i = P_i/P_n - 1 on a grid, against the certified value
-    w = np.logspace(-2, 6, 4000)
+    # Delta_i = P_i/P_n - 1 on a grid up to Nyquist, against the certified value
+    w = np.logspace(-2, np.log10(np.pi / d.dt), 4000)
     for name, P_i, _ in p.plants:
         delta = qd.lti.freqresp(P_i, w) / qd.lti.freqresp(p.plant, w) - 1
         g = np.abs(delta * qd.lti.freqresp(d.Q, w)).max()
@@ -320,7 +320,7 @@ def test_measured_responses_are_imposed_and_hold_from_the_json(tmp_path):
     path = _measured_problem(tmp_path)
     p = qd.load_problem(path)
     assert [m.name for m in p.measurements] == ["ccw", "fast"]
-    d = qd.design_socp(p)
+    d = qd.design_socp(p, continuous=True)
     assert d.status in qd.result.SOLUTION_PRESENT and d.certified
     assert d.cost_method("rs:ccw") == "data" and d.cost_method("rs:fast") == "data"
     # re-evaluated from the JSON's Q: every measured point satisfies |Delta_i Q| <= 1

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..cone import HARD_LEVEL, scaled_components
+from ..cone import scaled_components
 from ..heavy import cp
 
 __all__ = ["solve"]
@@ -25,7 +25,7 @@ def _problem(terms, T, keep, equalities, scale_power):
             rows.append(cp.multiply(inv, c.imag + (Mk.imag @ eta)))
         if term.constant is not None:
             rows.append(inv * term.constant)
-        t = inv * HARD_LEVEL if term.hard else cp.multiply(inv, gamma)
+        t = inv * term.level if term.hard else cp.multiply(inv, gamma)
         cons.append(cp.SOC(t, cp.vstack(rows), axis=0))
     for row, value in equalities:
         cons.append((row[keep] @ T) @ eta == value)
