@@ -35,7 +35,8 @@ from .threads import blas_threads
 from .verify import asymptotic_bounds, certify, grid_costs, require_slycot
 
 __all__ = ["default_pseudo_plant", "normalize_pseudo_plant", "generalized_plant",
-           "hinfsyn_with_timeout", "suboptimal_hinfsyn", "recover_q", "clean_q", "design_hinf", "MAX_ORDER"]
+           "hinfsyn_with_timeout", "suboptimal_hinfsyn", "recover_q", "clean_q", "design_hinf",
+           "MAX_ORDER"]
 
 MAX_ORDER = 200
 # hinfsyn's controller is taken this far (relative) above its optimal gamma (see
@@ -281,7 +282,8 @@ def clean_q(problem, Q_full, opt: HinfOptions | None = None) -> tuple[ct.StateSp
     poles of P~ that K cancels) are removed one by one, closest first, and poles beyond
     ``fast_factor`` times the top of the band are dropped with the DC gain kept (the rho -> 0
     artefacts, a pole near -1e11 as rho shrinks, that also make slycot's norm unreliable),
-    then the fastest remaining poles one by one while the cost allows. Pairs that remain within 1% are reported.
+    then the fastest remaining poles one by one while the cost allows. Pairs that remain
+    within 1% are reported.
     """
     opt = opt or problem.options.hinf
     cost, hi = _dense_cost(problem, opt)
