@@ -16,8 +16,9 @@ A Q designed in z for the loop (:func:`loop_model`) needs neither: it is
 ``Q_d = z^-d B_u(z^-1) X(z)``, with ``B_u`` the zeros of ``P_nd`` on, outside or near the unit
 circle (``|z| >= [loop] carry_zero_radius``, 0.9 by default: a sampling zero near -1 inverted
 would be a pole of the DOB ringing near Nyquist), normalised to unit DC gain, and ``d`` the
-delay the DOB models (``[loop] dob_delay_samples``), so that ``Q_d (z^-d P_nd)^-1 = X(z) R(z)`` with the unstable zeros cancelled in the algebra,
-never numerically: the filters are exact on the sampled nominal loop at every sample time.
+delay the DOB models (``[loop] dob_delay_samples``), so that
+``Q_d (z^-d P_nd)^-1 = X(z) R(z)`` with the unstable zeros cancelled in the algebra, never
+numerically: the filters are exact on the sampled nominal loop at every sample time.
 
 Whatever the route, the DOB's nominal model is ``z^-d P_nd``: the filter on the command is
 ``z^-d Q_d``, the one on the measurement ``Q_d P_nd^-1``.
