@@ -1,7 +1,8 @@
 """The speed table: every row measured in one run, written to RESULTS.md and the README.
 
-Run: ``python benchmarks/run.py`` (about ten minutes on two cores). Options: ``--quick``
-(fewer repeats, no previous-release rows), ``--idle`` (no busy process), ``--no-readme``.
+Run: ``python benchmarks/run.py`` (about half an hour on two cores, the test suite's two runs
+included). Options: ``--quick`` (fewer repeats, no previous-release rows), ``--idle`` (no busy
+process), ``--no-readme``, ``--no-suite`` (no test-suite rows).
 
 Every time is the median of ``--repeat`` runs, and is shown beside a ratio taken in the same
 run: to the row it is compared with, and to the hinf route (``design_hinf`` on the paper,
@@ -338,6 +339,81 @@ def sim_rows(table, hinf):
               "numba kernel", t, 12.0, "real time", hinf, f"suppression {r.value:.2f} dB")
 
 
+def _ten_plant_axis() -> str:
+    """The 26 kHz relative-degree-2 axis of tests/test_high_rate.py with ten 10-state plants.
+
+    Each true plant is P_n (2 states) times three lightly damped modes drawn (seeded) from
+    3 kHz to 1.5x Nyquist (6 states) times a second-order Pade delay of 5-15 us (2 states).
+    (Fourteen states as one num/den reach coefficients of 1e105, beyond what a problem file
+    takes: issue #26's zpk and sections input is still open.)
+    """
+    import control as ct
+    import numpy as np
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_high_rate import _arr, _mode, _models, _toml
+
+    rng = np.random.default_rng(26)
+    Pn = _models()[0]
+    text = _toml().split("[[plants]]")[0]
+    for i in range(10):
+        P = Pn
+        for f in rng.uniform(3000.0, 1.5 * 0.5 / 3.79e-5, 3):
+            P = P * _mode(f, f * rng.uniform(1.05, 1.3))
+        P = ct.tf(P * ct.tf(*ct.pade(rng.uniform(5e-6, 1.5e-5), 2)))
+        num, den = P.num[0][0], P.den[0][0]
+        num, den = num / den[-1], den / den[-1]  # unit constant term: within 1e+-100
+        text += f'[[plants]]\nname = "p{i}"\nnum = {_arr(num)}\nden = {_arr(den)}\n'
+    return text
+
+
+def plants_rows(table, hinf):
+    """The default design with ten 14-state [[plants]] entries, and compare on a measured axis."""
+    import warnings
+
+    import qdesign as qd
+
+    warnings.simplefilter("ignore")
+    p = qd.problem_from_toml_text(_ten_plant_axis(), name="high_rate_ten_plants")
+    states = max(ct_states(P) for _, P, _ in p.plants)
+    t, d = median_time(lambda: qd.design_socp(p), 1)
+    radii = d.info.get("sampled_loop", {}).get("plants", {})
+    table.add("design_socp, 26 kHz axis with ten [[plants]]",
+              f"default (in z), {len(p.plants)} plants of {states} states", t, hinf=hinf,
+              check=f"{d.status}, certified {d.verified_gamma:.6f}, sampled loop stable on "
+                    f"{sum(r < 1 for r in radii.values())} of {len(radii)} plants; "
+                    f"{'under' if t < 60 else 'OVER'} 60 s")
+    with tempfile.TemporaryDirectory() as tmp:
+        spec = ROOT / "experiments" / "problems" / "measured_axis.toml"
+        t, proc = run_process(cli() + ["compare", str(spec), "--out", tmp])
+        table.add("qdesign compare measured_axis.toml --out DIR",
+                  "whole process, default (two sweeps)", t, hinf=hinf,
+                  check="exit 0" if proc.returncode == 0 else f"exit {proc.returncode}")
+
+
+def ct_states(P) -> int:
+    import control as ct
+
+    return int(ct.ss(P).nstates)
+
+
+def suite_rows(table, hinf, busy):
+    """The README's default test suite, whole process, with and without the busy core."""
+    argv = [sys.executable, "-m", "pytest", "--doctest-modules", "qdesign", "tests", "-q",
+            "-p", "no:cacheprovider"]
+    for config in ("no other load (the busy process stopped)", "one other core busy"):
+        if config.startswith("no other") and busy.proc is None:
+            continue
+        ctx = busy.paused() if config.startswith("no other") else contextmanager(
+            lambda: (yield))()
+        with ctx:
+            t, proc = run_process(argv, cwd=ROOT, timeout=3600)
+        last = (proc.stdout.strip().splitlines() or [""])[-1]
+        table.add("default test suite (README's command)", f"whole process, {config}", t,
+                  hinf=hinf, check=f"{last.strip('= ')}; "
+                                   f"{'under' if t < 300 else 'OVER'} 5 min")
+
+
 def worktree_of(rev):
     tmp = Path(tempfile.mkdtemp(prefix="qdesign-baseline-"))
     proc = subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tmp), rev],
@@ -395,6 +471,7 @@ def main():
     ap.add_argument("--repeat", type=int, default=None)
     ap.add_argument("--baseline", default=BASELINE, help="commit of the previous release")
     ap.add_argument("--no-readme", action="store_true")
+    ap.add_argument("--no-suite", action="store_true", help="leave out the test suite's rows")
     args = ap.parse_args()
     args.repeat = args.repeat or (3 if args.quick else 5)
     t0 = time.perf_counter()
@@ -408,6 +485,9 @@ def main():
             sim_rows(table, hinf)
             low_order_rows(table, hinf, args.repeat)
             large_rows(table, hinf, base, args.baseline)
+            plants_rows(table, hinf)
+            if not args.no_suite:
+                suite_rows(table, hinf, busy)
     finally:
         remove_worktree(base)
     write(table, args, time.perf_counter() - t0)

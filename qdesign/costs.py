@@ -142,8 +142,9 @@ class Cost:
     infeasible : callable, optional
         ``infeasible(problem) -> str | None``: why no admissible Q can hold it ``<= 1``.
     points : callable, optional
-        Data costs (measurements): ``points(problem) -> (omega, gain)``, the only frequencies
-        where the cost is defined, and ``m`` there.
+        Data costs (measurements): ``points(problem, dt) -> (omega, gain)``, the only
+        frequencies where the cost is defined, and ``m`` there, for a continuous Q (``dt``
+        None) or one that runs at ``dt``.
     grid_weight : callable, optional
         A non-rational weight on ``|Q|`` (eq. (32) pointwise): ``grid_weight(problem, omega)``;
         certified through ``certified_by``.
@@ -185,7 +186,7 @@ class Cost:
         if self.grid_weight is not None:
             return self.grid_weight(problem, omega) * np.abs(q)
         if self.points is not None:
-            return self.point_values(self.points(problem)[1], q)
+            return self.point_values(self.points(problem, None)[1], q)
         total = np.zeros(omega.shape)
         for comp in self.components(problem):
             total = total + np.abs(comp.offset_on(omega) + comp.gain_on(omega) * q) ** 2
@@ -197,14 +198,18 @@ class Cost:
             return self.point_value(g, q)
         return np.abs(g * q)
 
-    def term(self, problem, phi, omega, hard: bool):
-        """The cone of this cost on the grid: ``||[c_j + m_j phi theta]|| <= gamma`` (or 1)."""
+    def term(self, problem, phi, omega, hard: bool, dt: float | None = None):
+        """The cone of this cost on the grid: ``||[c_j + m_j phi theta]|| <= gamma`` (or 1).
+
+        ``dt``: a data cost of a Q designed in z at this sample time (its sampled model
+        error, :func:`sampled_model_error`).
+        """
         omega = np.asarray(omega, float)
         if self.grid_weight is not None:
             w = self.grid_weight(problem, omega)
             return Term(self.key, [np.zeros(omega.size, complex)], [w[:, None] * phi], True)
         if self.points is not None:
-            _, m = self.points(problem)
+            _, m = self.points(problem, dt)
             if self.point_term is not None:
                 return self.point_term(self.key, m, phi)
             return Term(self.key, [np.zeros(m.size, complex)], [m[:, None] * phi], True)
@@ -382,22 +387,66 @@ def _nyquist_term(m):
     return term
 
 
+def _zoh_and_delay(omega, dt, delay_samples) -> np.ndarray:
+    """``(1 - e^{-j w T}) / (j w T) e^{-j w T D}``: a ZOH and ``D`` samples of delay at w."""
+    if dt is None:
+        raise ProblemError("a measurement taken through the digital loop (through_loop) "
+                           "needs the loop's sample time: give [loop] dt_s")
+    x = np.asarray(omega, float) * dt
+    return (1.0 - np.exp(-1j * x)) / (1j * x) * np.exp(-1j * x * delay_samples)
+
+
+def sampled_model_error(problem, m, dt: float):
+    """``(P_meas,d, Delta_d)`` of a measurement for a DOB that runs at ``dt``.
+
+    The DOB's model is ``z^-d P_nd`` (``d = [loop] dob_delay_samples``, ``P_nd`` the ZOH of
+    ``P_n``); the loop it runs in holds the command and applies it ``D`` samples late, so the
+    plant it meets is ``z^-D`` times the sampled ``P_meas``:
+    ``P_meas,d(e^{j w T}) = P_meas(j w) (1 - e^{-j w T}) / (j w T) e^{-j w T D}`` (the ZOH's
+    response; aliasing neglected), or the data themselves when they were measured through the
+    digital loop (``through_loop = true``: they hold the ZOH and the delays already, nothing
+    is added twice). ``Delta_d = P_meas,d / (z^-d P_nd) - 1`` is the model error of the
+    sampled DOB loop ``1 + Delta_d Q_d`` (eq. (17) in z); near Nyquist it is many times
+    the continuous ``P_meas / P_n - 1``.
+    """
+    w = m.omega_rad_s
+    resp = m.response if m.through_loop else \
+        m.response * _zoh_and_delay(w, dt, problem.loop.delay_samples)
+    if problem.loop.sensor is not None and not m.through_loop:
+        resp = resp * freqresp(ct.tf(problem.loop.sensor.num, problem.loop.sensor.den), w)
+    Pnd = ct.c2d(ct.ss(problem.plant), dt, "zoh")
+    model = freqresp(Pnd, w) * np.exp(-1j * w * dt * problem.loop.dob_delay)
+    return resp, resp / model - 1.0
+
+
+def _sampled_controller(problem, omega, dt) -> np.ndarray | float:
+    """``C_d(e^{j w T})``: the controller as it runs (Tustin at ``dt``, the simulator's)."""
+    if problem.controller is None:
+        return 0.0
+    return freqresp(ct.c2d(ct.ss(problem.controller), dt, "tustin"), omega)
+
+
 def _data_cost(m) -> Cost:
     """The condition of one measurement at its points (:class:`qdesign.measurement.Measurement`).
 
     ``small_gain``: ``margin |Delta Q| <= 1`` (eq. (17)); ``nyquist``: the characteristic
     ``N = N_c + Q Delta`` of the loop with the DOB, ``N_c = 1 + P_meas C`` (1 without a
-    controller; the controller's continuous response at the points), kept by each round's half
-    plane (:func:`_nyquist_term`) and judged by its winding and distance
-    (:func:`_nyquist_value`).
+    controller), kept by each round's half plane (:func:`_nyquist_term`) and judged by its
+    winding and distance (:func:`_nyquist_value`). For a Q that runs at ``dt`` (a design in
+    z) both are those of the sampled loop: ``Delta_d`` of :func:`sampled_model_error` and the
+    controller as it runs, ``C_d`` (Tustin).
     """
-    def points(p, m=m):
-
-        delta = m.response / freqresp(p.plant, m.omega_rad_s) - 1.0
+    def points(p, dt=None, m=m):
+        if dt is None:
+            resp = m.response if not m.through_loop else \
+                m.response / _zoh_and_delay(m.omega_rad_s, p.loop_dt_s, p.loop.delay_samples)
+            delta = resp / freqresp(p.plant, m.omega_rad_s) - 1.0
+            ctl = freqresp(p.controller, m.omega_rad_s) if p.controller is not None else 0.0
+        else:
+            resp, delta = sampled_model_error(p, m, dt)
+            ctl = _sampled_controller(p, m.omega_rad_s, dt)
         if m.condition == "nyquist":
-            n_c = 1.0 + (m.response * freqresp(p.controller, m.omega_rad_s)
-                         if p.controller is not None else 0.0)
-            return m.omega_rad_s, delta / n_c
+            return m.omega_rad_s, delta / (1.0 + resp * ctl)
         return m.omega_rad_s, m.margin * delta
 
     more = "" if m.margin == 1.0 else f" with margin {m.margin:g}"

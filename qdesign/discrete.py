@@ -215,8 +215,10 @@ def resolve_method(problem, T: float, method: str | None = None) -> str:
     if method != "auto":
         return method
     _, z = _sampled_inverse(problem, T)
-    return "exact" if z is not None and np.all(np.abs(z) < carried_radius(problem)) \
-        else "separate"
+    # a continuous Q cannot carry a zero of P_nd (its Q_d is ZOH(Q)): a zero inside the unit
+    # circle, near it or not, is inverted here, and the pole it leaves in Q_d P_nd^-1 is
+    # flagged by DiscreteDOB.poles_report; a design in z carries it (loop_model)
+    return "exact" if z is not None and np.all(np.abs(z) < 1 - 1e-9) else "separate"
 
 
 def _separate(problem, Q, Qd, T):

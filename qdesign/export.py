@@ -256,7 +256,7 @@ def export_design(design, dt: float | None = None, out_dir=None, *, float32: boo
         raise ProblemError(f"refused: with the exported filters the problem's sampled loop "
                            f"({problem.controller_name}, dt = {dt:g} s, "
                            f"{problem.loop.delay_samples} samples of delay) is unstable on "
-                           f"{where}; nothing written")
+                           f"{where}; design it at this dt (qdesign design P)")
     if in_z:
         moved = [k for k in keys if change[k] is not None and abs(change[k]) > UNCHANGED_RTOL
                  and not float32]

@@ -177,6 +177,8 @@ def _measured_loop(problem, controller, m, T, delay):
     if problem.loop.sensor is not None:
         S = freqresp(ct.tf(problem.loop.sensor.num, problem.loop.sensor.den), w)
     K = controller.K_eff(w, T)
+    if m.through_loop:  # measured through the digital loop: ZOH, sensor and delays in it
+        return w, K * m.response[keep]
     return w, K * m.response[keep] * S * zoh * z ** (-delay)
 
 

@@ -14,6 +14,7 @@ Three ways to give one::
     [[measurements]]              # inline arrays, and the loop condition on them
     name = "cw"
     condition = "nyquist"         # or "small_gain" (the default); margin = 2 asks for more
+    through_loop = true           # measured through the digital loop (ZOH and delays in it)
     freq_hz = [1.0, 2.0, ...]
     re = [...]
     im = [...]                    # (or mag_db and phase_deg)
@@ -74,6 +75,12 @@ class Measurement:
     reference : numpy.ndarray or None
         ``nyquist``: ``N_ref / N_c`` at the points, the half plane's centre in the current
         round of the socp route (None: the loop without the DOB).
+    through_loop : bool
+        The data were measured through the digital loop (from the command as computed to
+        the sampled measurement): they hold the ZOH and the loop's delays already
+        (``through_loop = true``). Default False: a response of the continuous plant, to
+        which the sampled loop's ZOH and delays are added
+        (:func:`qdesign.costs.sampled_model_error`).
     """
 
     name: str
@@ -83,6 +90,7 @@ class Measurement:
     condition: str = "small_gain"
     margin: float = 1.0
     reference: np.ndarray | None = None
+    through_loop: bool = False
 
     @property
     def freq_hz(self) -> np.ndarray:
@@ -103,6 +111,8 @@ class Measurement:
                "re": self.response.real.tolist(), "im": self.response.imag.tolist()}
         if self.condition != "small_gain" or self.margin != 1.0:
             out.update(condition=self.condition, margin=self.margin)
+        if self.through_loop:
+            out["through_loop"] = True
         return out
 
 
@@ -200,7 +210,11 @@ def parse_measurement(table, index: int, base_dir: Path | None) -> Measurement:
     if not isinstance(name, str) or not name.strip():
         raise ProblemError(f"measurements[{index}] needs a non-empty string 'name'")
     what = f"measurements[{index}] ({name})"
-    body = {k: v for k, v in table.items() if k not in ("name", "condition", "margin")}
+    body = {k: v for k, v in table.items()
+            if k not in ("name", "condition", "margin", "through_loop")}
+    through = table.get("through_loop", False)
+    if not isinstance(through, bool):
+        raise ProblemError(f"{what}: through_loop must be true or false, got {through!r}")
     condition = table.get("condition", "small_gain")
     if condition not in CONDITIONS:
         raise ProblemError(f"{what}: condition {str(condition)[:40]!r} is not one of "
@@ -222,7 +236,8 @@ def parse_measurement(table, index: int, base_dir: Path | None) -> Measurement:
     else:
         columns = {k: _numbers(v, f"{what}.{k}") for k, v in body.items()}
         m = _build(name, columns, what, "inline")
-    return dataclasses.replace(m, condition=condition, margin=float(margin))
+    return dataclasses.replace(m, condition=condition, margin=float(margin),
+                               through_loop=through)
 
 
 def from_frd(name: str, frd) -> Measurement:

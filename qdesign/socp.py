@@ -238,14 +238,14 @@ def _terms_at_one(problem, phi, omega, objective, hard_keys, basis):
     for k in hard_keys:
         c = costs[k]
         if c.is_data:  # measured costs live on their own frequencies, not on the grid
-            w, m = c.points(problem)
+            w, m = c.points(problem, basis.dt)
             keep = np.abs(m) > 1e-12 * max(1.0, float(np.max(np.abs(m), initial=0.0)))
             if basis.dt:
                 keep &= w <= np.pi / basis.dt
             if not np.any(keep):  # a measurement equal to P_n: |Delta Q| = 0 holds for any Q
                 continue
-            terms.append(c.term(problem, basis.evaluate(w), w, True).select(np.flatnonzero(
-                keep)))
+            terms.append(c.term(problem, basis.evaluate(w), w, True, dt=basis.dt).select(
+                np.flatnonzero(keep)))
         else:
             terms.append(c.term(problem, phi, omega, True))
     return terms
@@ -729,7 +729,7 @@ def design_on_basis(problem, b, *, formulation: str = "eq35", hard=(), q0: bool 
     for _ in range(NYQUIST_ROUNDS - 1):
         refs = {}
         for m in nyq:  # N / N_c of the best design so far at the points: the new centre
-            _, g = costs_for(problem)[f"rs:{m.name}"].points(problem)
+            _, g = costs_for(problem)[f"rs:{m.name}"].points(problem, b.dt)
             refs[m.name] = 1.0 + g * freqresp(best.Q, m.omega_rad_s)
         moved = dataclasses.replace(problem, measurements=tuple(
             dataclasses.replace(m, reference=refs[m.name]) if m.name in refs else m

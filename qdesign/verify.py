@@ -328,12 +328,18 @@ def grid_costs(problem, Q, omega, keys=None) -> dict[str, np.ndarray]:
 
 def _data_certificate(problem, Q, cost) -> Certificate:
     """A measured cost: exact at its points (those below Nyquist for a discrete Q)."""
-    omega, m = cost.points(problem)
+    discrete = ct.isdtime(Q, strict=True)
+    omega, m = cost.points(problem, Q.dt if discrete else None)
     note = ""
-    if ct.isdtime(Q, strict=True):
+    if discrete:
         keep = omega <= np.pi / Q.dt
+        reach = float(omega[keep].max() / (np.pi / Q.dt)) if np.any(keep) else 0.0
+        note = (f"judged in the sampled loop (the ZOH and the loop's delays on the data, the "
+                f"controller as it runs) at the measured points, which reach {reach:.0%} of "
+                "Nyquist; between the last one and Nyquist nothing is measured (P_n is "
+                "assumed there)")
         if not np.all(keep):
-            note = f"{int(np.sum(~keep))} measured points above Nyquist are left out"
+            note += f"; {int(np.sum(~keep))} measured points above Nyquist are left out"
         omega, m = omega[keep], m[keep]
     if omega.size == 0:
         return Certificate(True, 0.0, None, 0.0, 0.0, "data", max_pole_real(Q),

@@ -153,3 +153,54 @@ def test_a_bad_carry_radius_is_refused(write_problem, value):
     with pytest.raises(qd.ProblemError, match=r"loop.carry_zero_radius must be a number in "
                                               r"\(0, 1\]"):
         qd.load_problem(write_problem(text))
+
+
+def _sweeps(through_loop, noise=0.01, seed=0):
+    """``[[measurements]]`` of the five true plants: 120 points from 1 Hz to 0.98 Nyquist.
+
+    Continuous responses ``P_i(j w)`` (as an analyser driving the plant sees them), or,
+    ``through_loop``, the sampled loop's own (ZOH, one sample of delay), each with 1% complex
+    noise of a known seed.
+    """
+    rng = np.random.default_rng(seed)
+    f = np.geomspace(1.0, 0.98 * 0.5 / DT, 120)
+    w = 2 * np.pi * f
+    text = ""
+    for name, P in _models()[2].items():
+        if through_loop:
+            z = np.exp(1j * w * DT)
+            r = ct.c2d(ct.ss(P), DT, "zoh")(z).ravel() / z
+        else:
+            r = P(1j * w).ravel()
+        r = r * (1 + noise * (rng.standard_normal(f.size) + 1j * rng.standard_normal(f.size)))
+        text += (f'[[measurements]]\nname = "{name}"\n'
+                 + ("through_loop = true\n" if through_loop else "")
+                 + f"freq_hz = {_arr(f)}\nre = {_arr(r.real)}\nim = {_arr(r.imag)}\n")
+    return text
+
+
+@pytest.mark.parametrize("through_loop", [False, True])
+def test_from_sweeps_every_true_plant_stays_stable(write_problem, tmp_path, through_loop):
+    # the same axis with its five plants given as noisy sweeps instead of models: the data
+    # conditions are judged in the sampled loop (Delta_d with the ZOH and the delay, or the
+    # data as measured through the loop), and the exported DOB is stable on every true plant
+    text = _toml().split("[[plants]]")[0] + _sweeps(through_loop)
+    spec = write_problem(text)
+    assert main(["design", str(spec), "--json", str(tmp_path / "d.json")]) == 0
+    assert main(["export", str(tmp_path / "d.json"), "--out", str(tmp_path / "exp")]) == 0
+    d = qd.Design.from_json(tmp_path / "d.json")
+    assert d.status == qd.result.OPTIMAL
+    assert "reach 98% of Nyquist" in d.info["certificates"]["rs:m11k"]["note"]
+    data = json.loads((tmp_path / "exp" / "filters.json").read_text())
+    _, C, plants = _models()
+    for name, P in plants.items():
+        radius, gain = _loops(data, P, C, 1, [1.0, 5.0])
+        assert radius < 1.0 and np.all(gain < 0.05), (name, radius, gain)
+
+
+def test_through_loop_must_be_a_boolean(write_problem):
+    text = _toml().split("[[plants]]")[0] + _sweeps(True).replace("through_loop = true",
+                                                                  'through_loop = "yes"', 1)
+    with pytest.raises(qd.ProblemError, match=r"measurements\[0\] \(m5k\): through_loop must "
+                                              r"be true or false, got 'yes'"):
+        qd.load_problem(write_problem(text))
