@@ -482,7 +482,11 @@ def _finish(problem, b, res, certs, objective, hard_keys, opt, info, t0):
     elif excess:
         status = INACCURATE
         info["status_reason"] = (f"certified value exceeds the grid value by more than "
-                                 f"{opt.tol:g} after {info['n_iterations']} refinements")
+                                 f"{opt.tol:g} after {info['n_iterations']} refinements"
+                                 + (f" (the next refinement failed: "
+                                    f"{info['refinement_failed']}; the Q of the last round "
+                                    "is returned, certified)"
+                                    if info.get("refinement_failed") else ""))
     elif status == INACCURATE:
         info["status_reason"] = ("the solver ended inaccurate (Clarabel 'AlmostSolved'); the "
                                  "returned Q is certified all the same")
@@ -779,11 +783,15 @@ def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = F
     costs = costs_for(problem)
     res = certs = None
     levels = {}  # hard keys held below HARD_LEVEL (see the end of the loop)
+    good = None  # the last round with a certified, stable Q
     for it in range(opt.max_iter):
         step = {"grid_points": int(omega.size)}
         if levels:
             step["hard_levels"] = dict(levels)
-        if opt.exchange and omega.size >= opt.exchange_min_points:
+        # the exchange pays off by the number of cones: every grid cost and every [[plants]]
+        # condition has one per grid point (ten plants on 900 points: 15 s a solve in full)
+        grid_terms = len(objective) + sum(1 for k in hard_keys if not costs[k].is_data)
+        if opt.exchange and omega.size * max(1, grid_terms - 1) >= opt.exchange_min_points:
             res = _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step,
                                   levels)
         else:
@@ -792,6 +800,14 @@ def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = F
                      "grid_gamma": res.gamma, "socp_time_s": res.solve_time_s, **res.info})
         info["iterations"].append(step)
         if res.status not in SOLUTION_PRESENT:
+            if good is not None:
+                # a refinement failed after a round gave a certified Q: that Q stands, its
+                # status says the grid did not converge (never a solver_error for a Q in hand)
+                res, certs, info["_Q"], structure = good
+                if structure is not None:
+                    info["q_structure"] = structure
+                info["refinement_failed"] = (f"round {it + 1} on {omega.size} points: SOCP "
+                                             f"{step['solver_status']}")
             break
         Q = realize(b, res.theta)
         certs = certify(problem, Q, options=problem.options.certify)
@@ -802,6 +818,7 @@ def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = F
             step["certified"] = None
             break
         step["certified"] = max(certs[k].norm for k in objective) if objective else None
+        good = (res, certs, Q, info.get("q_structure"))
         excess = _check_certified(certs, objective, hard_keys, res.gamma or np.inf, opt.tol,
                                   costs)
         if not excess:

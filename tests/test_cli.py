@@ -182,8 +182,8 @@ def test_subprocess_one_line_no_warnings(tmp_path):
     # a W_T the hinf route must re-weight: slycot warns on the way; none of it may print
     bad = tmp_path / "wt.toml"
     bad.write_text(PAPER_TOML + "[weights.W_T]\nnum = [2.0, 10.0]\nden = [0.002, 1.0]\n")
-    r = subprocess.run([sys.executable, "-m", "qdesign.cli", "design", str(bad)],
-                       capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "qdesign.cli", "design", str(bad), "--method",
+                        "hinf"], capture_output=True, text=True)
     assert r.returncode == 0 and r.stderr == ""
     assert "Warning" not in r.stdout
     nan = tmp_path / "nan.toml"

@@ -150,8 +150,11 @@ class _Cols:
 
 # --- problems that are not the paper's (issue #9) ---------------------------------------------
 
+# the double integrator is the slow one (12 s); the DC motor holds the same property with a
+# controller, the relative-degree-3 problem without
 @pytest.mark.parametrize("text, closed", [(DC_MOTOR, True), (RD3_NO_CONTROLLER, False),
-                                          (DOUBLE_INTEGRATOR, True)])
+                                          pytest.param(DOUBLE_INTEGRATOR, True,
+                                                       marks=pytest.mark.slow)])
 def test_compare_on_own_problems(write_problem, tmp_path, capsys, text, closed):
     path = write_problem(text)
     out = tmp_path / "out"

@@ -163,7 +163,9 @@ def test_export_closes_the_loop_with_the_exported_sections(paper, tmp_path, caps
     assert "spectral radius 1.136" in err and "design it at this dt" in err
 
 
-@pytest.mark.parametrize("name", ["belt_axis_rd3.toml", "double_integrator_1khz.toml"])
+# the double integrator is the slow one (17 s); the belt axis holds the property by default
+@pytest.mark.parametrize("name", ["belt_axis_rd3.toml", pytest.param(
+    "double_integrator_1khz.toml", marks=pytest.mark.slow)])
 def test_compare_and_simulate_exit_0_on_loops_that_are_not_the_papers(name, tmp_path, capsys):
     spec = _spec(name)
     out = tmp_path / "cmp"

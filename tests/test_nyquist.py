@@ -171,6 +171,9 @@ def _independent_socp(p, n=60, pole=1500.0):
     return prob.value
 
 
+# slow (30 s: an independent 60-function SOCP); at small size the route's optimum is held to
+# independent references by test_socp (paper, own problems against hinf and the bound)
+@pytest.mark.slow
 def test_with_data_the_route_is_near_an_independent_socp():
     """measured_axis as a continuous problem (its [loop] taken out, so that an independent
     SOCP needs no DOB structure in z): the default design within 1% of the independent

@@ -57,6 +57,9 @@ def test_report_states_how_it_was_made():
     assert re.search(r"Regenerated in \d+ s\.", text)
 
 
+# slow (22 s: the loop section of the report twice); the verdicts' rule from the numbers is
+# tested at small size by test_judge below
+@pytest.mark.slow
 def test_status_follows_the_inputs(write_problem):
     """The controller gain the report names (x1.034) moves the crossover onto the paper's."""
     base = paper_numbers(sections=("loop",))["rows"]

@@ -255,6 +255,9 @@ def test_bad_extra_plants(extra, message):
         problem_from_toml_text(text)
 
 
+# slow (13 s: eq. (32) on the whole grid); eq. (31) held by a formulation is tested at small
+# size by test_closed_loop_formulation
+@pytest.mark.slow
 def test_pointwise_formulation_implies_eq31(paper):
     d = qd.design_socp(paper, continuous=True, formulation="pointwise")
     assert d.status in qd.result.SOLUTION_PRESENT

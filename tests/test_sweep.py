@@ -34,6 +34,10 @@ def test_case_id_is_stable_and_order_free():
     assert case_id({"a": 1}) != case_id({"a": 2})
 
 
+# slow (15 s: a loky sweep killed and rerun); that a killed run leaves nothing behind and
+# resumes is tested at small size by test_killing_only_the_parent_leaves_no_workers and by
+# test_hostile's signals at random times
+@pytest.mark.slow
 def test_killed_sweep_resumes_to_the_same_results(tmp_path):
     killed, clean = tmp_path / "killed", tmp_path / "clean"
     script = (f"import sys; sys.path.insert(0, {str(HERE)!r})\n"
