@@ -33,6 +33,7 @@ imported; then the python-control objects are built.
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -256,10 +257,61 @@ def _plant(data) -> Rational:
     return P
 
 
+def _controller_in_z(table) -> tuple[Rational, float]:
+    """A ``[controller]`` given in z at ``dt_s``: its continuous equivalent, and ``dt_s``.
+
+    ``num``/``den`` are in descending powers of z. The equivalent is the inverse of the
+    bilinear map ``z = (1 + s T/2) / (1 - s T/2)``, of the same order, whose Tustin
+    discretisation at ``T`` (the simulator's and every sampled loop's) is the controller as
+    given: the loop runs it unchanged, and ``C(j w)`` of the continuous costs (eqs. (27),
+    (31)) is its response on the unit circle at the prewarped frequency.
+    """
+    dt = table["dt_s"]
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or \
+            not 1e-7 <= dt <= 10.0:
+        raise ProblemError(f"controller.dt_s must be a sample time from 1e-7 to 10 s, got "
+                           f"{dt!r}")
+    dt = float(dt)
+    Cz = rational_table({k: v for k, v in table.items() if k in ("num", "den")}, "controller")
+    if Cz.is_zero:
+        raise ProblemError("controller is identically zero")
+    if Cz.relative_degree < 0:
+        raise ProblemError("controller is improper (a controller in z needs deg num <= deg "
+                           "den)")
+    n = Cz.den.size - 1
+    at_minus_one = [p for p in Cz.poles() if abs(p + 1.0) < 1e-9]
+    if at_minus_one:
+        raise ProblemError("controller has a pole at z = -1: it has no continuous "
+                           "equivalent (Tustin maps z = -1 to s = infinity)")
+    # root by root (each z_i -> s_i = (2/T)(z_i - 1)/(z_i + 1); an integrator z = 1 -> s = 0
+    # exactly), not by substituting into the coefficients, whose rounding moved the PI's
+    # integrator to +1e-12 rad/s; a strictly proper C_d gets zeros at s = 2/T
+    def to_s(roots):
+        roots = np.asarray(roots, complex)
+        out = (2.0 / dt) * (roots - 1.0) / (roots + 1.0)
+        out[np.abs(roots - 1.0) < 1e-9] = 0.0
+        return out
+
+    zs = np.concatenate([to_s(Cz.zeros()), np.full(n - (Cz.num.size - 1), 2.0 / dt)])
+    ps = to_s(Cz.poles())
+    num, den = np.real(np.poly(zs)) if zs.size else np.ones(1), np.real(np.poly(ps))
+    s0 = 1j * 0.1 / dt  # match the gain where both are well defined
+    z0 = (1 + s0 * dt / 2) / (1 - s0 * dt / 2)
+    k = (np.polyval(Cz.num, z0) / np.polyval(Cz.den, z0)) / (np.polyval(num, s0)
+                                                              / np.polyval(den, s0))
+    return Rational(num * float(np.real(k)), den, "controller"), dt
+
+
 def _loop_tables(data, P: Rational):
     ctl = name = None
+    ctl_dt = None
     if "controller" in data:
-        ctl = rational_table(data["controller"], "controller", extra_keys=("name",))
+        table = data["controller"]
+        if isinstance(table, dict) and "dt_s" in table:
+            _keys_known(table, ("num", "den", "name", "dt_s"), "controller")
+            ctl, ctl_dt = _controller_in_z(table)
+        else:
+            ctl = rational_table(table, "controller", extra_keys=("name",))
         name = data["controller"].get("name", "C")
         if not isinstance(name, str) or not name.strip() or len(name) > 40:
             raise ProblemError("controller.name must be a short non-empty string")
@@ -282,7 +334,13 @@ def _loop_tables(data, P: Rational):
             who = "the open loop" if ol is not None else "the controller"
             raise ProblemError(f"{who} does not stabilise the nominal loop: 1 + L has zeros in "
                                f"the closed right half plane ({fmt_roots(bad)})")
-    return ctl, name or "C", ol
+    return ctl, name or "C", ol, ctl_dt
+
+
+def _keys_known(table, known, what):
+    unknown = set(table) - set(known)
+    if unknown:
+        raise ProblemError(f"[{what}] has unknown keys: {', '.join(sorted(unknown))}")
 
 
 def _pseudo_plant(data, P: Rational, W_MD: Rational):  # noqa: N803
@@ -377,11 +435,19 @@ def validate_data(data: dict, base_dir: Path | None = None) -> dict:
             raise ProblemError(f"{key} must be a string")
     P = _plant(data)
     W = _weights(data)
-    ctl, ctl_name, ol = _loop_tables(data, P)
+    ctl, ctl_name, ol, ctl_dt = _loop_tables(data, P)
     Pt = _pseudo_plant(data, P, W["W_MD"])
     plants = _extra_plants(data, P)
     ms = _measurements(data, base_dir, {n for n, _, _ in plants})
     loop = LoopSettings.from_table(data.get("loop", {}))
+    if ctl_dt is not None:
+        # a controller given in z runs at its own sample time: that is the loop's
+        if loop.dt_s is None:
+            loop = dataclasses.replace(loop, dt_s=ctl_dt)
+        elif abs(loop.dt_s - ctl_dt) > 1e-9 * ctl_dt:
+            raise ProblemError(f"controller.dt_s = {ctl_dt:g} s differs from loop.dt_s = "
+                               f"{loop.dt_s:g} s: the controller runs in the loop, at one "
+                               "rate (give one, or the same)")
     mc = MonteCarloSettings.from_table(data.get("monte_carlo", {}))
     groups = perturbation_groups(P.poles())
     if len(mc.time_constants) not in (1, len(groups)):

@@ -204,3 +204,48 @@ def test_through_loop_must_be_a_boolean(write_problem):
     with pytest.raises(qd.ProblemError, match=r"measurements\[0\] \(m5k\): through_loop must "
                                               r"be true or false, got 'yes'"):
         qd.load_problem(write_problem(text))
+
+
+def _controller_in_z_toml(extra_loop="", dt=DT, den_z=None):
+    """The axis with its controller given in z (the Tustin sections a drive holds) at dt."""
+    _, C, _ = _models()
+    Cd = ct.tf(ct.c2d(ct.ss(C), DT, "tustin"))
+    num, den = Cd.num[0][0], Cd.den[0][0] if den_z is None else den_z
+    head, rest = _toml().split("[weights.W_PD]")
+    head = head.split("[controller]")[0] + (f'[controller]\nname = "PIN"\ndt_s = {dt}\n'
+                                            f"num = {_arr(num)}\nden = {_arr(den)}\n")
+    rest = rest.replace(f"[loop]\ndt_s = {DT}\n", f"[loop]\n{extra_loop}")
+    return head + "[weights.W_PD]" + rest, Cd
+
+
+def test_a_controller_given_in_z_runs_unchanged(write_problem):
+    text, Cd = _controller_in_z_toml()
+    p = qd.load_problem(write_problem(text))
+    assert p.loop.dt_s == DT  # the loop runs at the controller's own rate
+    # the loop runs the controller as given: the simulator's Tustin of its continuous
+    # equivalent reproduces it (7e-10 here; 1e-7 leaves room for other BLAS)
+    from qdesign.sim.controllers import make_controller
+
+    w = 2 * np.pi * np.array([1.0, 100.0, 1e3, 5e3, 1.2e4])
+    z = np.exp(1j * w * DT)
+    ran = make_controller("C", p, DT).C.freq(z)
+    np.testing.assert_allclose(ran, Cd(z).ravel(), rtol=1e-7, atol=0)
+    d = qd.design_socp(p)
+    assert d.status == qd.result.OPTIMAL and d.dt == DT
+
+
+@pytest.mark.parametrize("kind, message", [
+    ("mismatch", r"controller.dt_s = 3.79e-05 s differs from loop.dt_s = 0.0001 s"),
+    ("minus_one", r"controller has a pole at z = -1: it has no continuous equivalent"),
+    ("bad_dt", r"controller.dt_s must be a sample time from 1e-7 to 10 s, got -1"),
+])
+def test_a_bad_controller_in_z_is_refused(write_problem, kind, message):
+    if kind == "mismatch":
+        text, _ = _controller_in_z_toml(extra_loop="dt_s = 0.0001\n")
+    elif kind == "minus_one":
+        # (z + 1)(z - 0.5)(z - 0.9)(z - 0.2)
+        text, _ = _controller_in_z_toml(den_z=[1.0, -0.6, -0.87, 0.64, -0.09])
+    else:
+        text, _ = _controller_in_z_toml(dt=-1)
+    with pytest.raises(qd.ProblemError, match=message):
+        qd.load_problem(write_problem(text))
