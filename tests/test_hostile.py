@@ -218,8 +218,13 @@ def test_a_measurement_equal_to_the_nominal_plant_designs():
     p = qd.problem_from_toml_text(PAPER_TOML + (
         f"[[measurements]]\nname = 'same'\nfreq_hz = {f}\nre = {[v.real for v in r]}\n"
         f"im = {[v.imag for v in r]}\n"))
-    d = qd.design_socp(p, order=8)  # |Delta Q| = 0 at every point: the condition holds for any Q
+    # |Delta Q| = 0 at every point: the condition holds for any Q (continuous); in z, at the
+    # derived dt, what is left is the ZOH's aliasing the sampled model error neglects (2e-7
+    # at these points below 1% of Nyquist)
+    d = qd.design_socp(p, order=8, continuous=True)
     assert d.status == qd.result.OPTIMAL and d.constraints["rs:same"] < 1e-9
+    z = qd.design_socp(p, order=8)
+    assert z.status == qd.result.OPTIMAL and z.constraints["rs:same"] < 1e-5
 
 
 @pytest.mark.parametrize("setting, message", [

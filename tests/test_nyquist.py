@@ -24,13 +24,27 @@ def _with(condition=None, margin=None):
 
 
 def _on_data(p, Q, m):
-    """Delta, N_c and N = N_c + Q Delta at the points below Nyquist, computed here."""
+    """Delta, N_c and N = N_c + Q Delta at the points below Nyquist, computed here.
+
+    For a Q in z, those of the sampled loop it runs in, from python-control alone: the data
+    through a ZOH and the loop's D samples of delay, against the DOB's model z^-d P_nd, and
+    the controller Tustin-discretised.
+    """
     w = m.omega_rad_s
-    keep = w <= np.pi / Q.dt if Q.isdtime(strict=True) else np.ones(w.size, bool)
-    w, P = w[keep], m.response[keep]
-    delta = P / freqresp(p.plant, w) - 1
-    n_c = 1 + P * freqresp(p.controller, w)
-    return delta, n_c, n_c + freqresp(Q, w) * delta
+    if not Q.isdtime(strict=True):
+        P = m.response
+        delta = P / freqresp(p.plant, w) - 1
+        n_c = 1 + P * freqresp(p.controller, w)
+        return delta, n_c, n_c + freqresp(Q, w) * delta
+    T = Q.dt
+    keep = w <= np.pi / T
+    w = w[keep]
+    z = np.exp(1j * w * T)
+    P = m.response[keep] * (1 - 1 / z) / (1j * w * T) * z ** -p.loop.delay_samples
+    model = ct.c2d(ct.ss(p.plant), T, "zoh")(z).ravel() * z ** -p.loop.dob_delay
+    delta = P / model - 1
+    n_c = 1 + P * ct.c2d(ct.ss(p.controller), T, "tustin")(z).ravel()
+    return delta, n_c, n_c + Q(z).ravel() * delta
 
 
 @pytest.fixture(scope="module")
@@ -133,17 +147,23 @@ def test_designs_without_an_admissible_q_get_their_margins():
 
 
 def test_an_unstable_sampled_loop_outranks_a_violated_condition():
-    # at measured_axis's own 2 kHz with one sample of delay the continuous Qs destabilise
-    # the loop: loop_unstable (the violated data condition kept beside it), no margins read
-    res = qd.compare(_with(), simulate=False, mc_samples=2, jobs=1)
-    unstable = [r for r in res.rows if r["status"] == "loop_unstable"]
-    assert {r["method"] for r in unstable} >= {"hinf", "nehari"}
-    for r in unstable:
-        assert r["sampled_loop"]["spectral_radius"] >= 1.0 and r.get("margins") is None
-    d = qd.design_hinf(_with())
-    assert d.status == "loop_unstable"
+    # the belt axis (its continuous optima destabilise its 1 kHz loop) with a "measured"
+    # plant at 3x the gain, which the Nehari route cannot impose: loop_unstable, the violated
+    # condition kept beside it, no margins read of an unstable loop
+    text = (PROBLEMS / "belt_axis_rd3.toml").read_text()
+    f = [0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 200.0]
+    P3 = ct.tf([2.4e8], [1.0, 2220.0, 444000.0, 8.0e6])
+    r3 = [complex(P3(2j * np.pi * x)) for x in f]
+    text += (f"[[measurements]]\nname = 'x3'\nfreq_hz = {f}\n"
+             f"re = {[v.real for v in r3]}\nim = {[v.imag for v in r3]}\n")
+    p = qd.problem_from_toml_text(text, name="belt_x3")
+    d = qd.design_nehari(p)
+    assert d.status == "loop_unstable" and d.info["sampled_loop"]["spectral_radius"] > 2.0
     assert d.info["status_before_loop_check"]["status"] == "constraint_violated"
-    assert "rs:" in d.info["status_before_loop_check"]["reason"]
+    assert "rs:x3" in d.info["status_before_loop_check"]["reason"]
+    res = qd.compare(p, simulate=False, mc_samples=2, jobs=1)
+    row = next(r for r in res.rows if r["method"] == "nehari")
+    assert row["status"] == "loop_unstable" and row.get("margins") is None
 
 
 def _independent_socp(p, n=60, pole=1500.0):
