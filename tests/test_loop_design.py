@@ -185,3 +185,23 @@ def test_compare_and_simulate_exit_0_on_loops_that_are_not_the_papers(name, tmp_
     assert {r["controller"] for r in runs["runs"]} == {qd.load_problem(spec).controller_name,
                                                        qd.load_problem(spec).controller_name
                                                        + "+dobc"}
+
+
+def test_the_belt_axis_without_its_loop_designs_compares_and_simulates(tmp_path, capsys):
+    # issue #26: without [loop] the belt axis was designed continuous and judged at the
+    # derived dt (loop_unstable, exit 1; compare and simulate aborted): now its default design
+    # is made for that loop, in z, and every command ends with exit 0
+    text = (PROBLEMS / "belt_axis_rd3.toml").read_text()
+    text = text.replace("[loop]\ndt_s = 0.001\ncomputation_delay_samples = 1\n", "")
+    assert "[loop]" not in text
+    spec = tmp_path / "belt_noloop.toml"
+    spec.write_text(text)
+    p = qd.load_problem(spec)
+    assert p.loop.dt_s is None and p.loop_dt_s == p.dt_s == 1e-4
+    assert main(["design", str(spec), "--json", str(tmp_path / "d.json")]) == 0
+    d = qd.Design.from_json(tmp_path / "d.json")
+    assert d.status == qd.result.OPTIMAL and d.dt == p.dt_s
+    assert d.info["sampled_loop"]["spectral_radius"] < 1.0
+    assert main(["compare", str(spec), "--out", str(tmp_path / "c"), "--mc-samples", "5"]) == 0
+    assert main(["simulate", str(spec)]) == 0
+    capsys.readouterr()
