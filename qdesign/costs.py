@@ -341,9 +341,17 @@ COST_LABELS = {**{k: c.label for k, c in REGISTRY.items()},
                             "or measurement <name>"}
 
 
-def _plant_cost(name, Delta) -> Cost:
-    return _RS_PLANT.with_key(f"rs:{name}", f"||Delta Q|| for plant {name}, Delta = P/P_n - 1",
-                              components=lambda p, D=Delta: [Component(D)])
+def _plant_cost(name, Delta, margin: float = 1.0) -> Cost:
+    more = "" if margin == 1.0 else f", times its margin {margin:g}"
+    return _RS_PLANT.with_key(f"rs:{name}", f"||Delta Q|| for plant {name}, Delta = P/P_n - 1"
+                              + more, components=lambda p, D=Delta: [Component(D)])
+
+
+def _plant_margins(problem) -> dict:
+    """``{name: margin}`` of the ``[[plants]]`` entries (their Delta is stored scaled by it)."""
+    tables = problem.data.get("plants", []) if isinstance(problem.data, dict) else []
+    return {t.get("name", f"plant{i + 1}"): float(t.get("margin", 1.0))
+            for i, t in enumerate(tables) if isinstance(t, dict)}
 
 
 def _nyquist_value(m):
@@ -464,8 +472,9 @@ def _data_cost(m) -> Cost:
 def costs_for(problem) -> dict[str, Cost]:
     """Every cost the problem defines, in a fixed order: the registry's, then ``rs:<name>``."""
     out = {k: c for k, c in REGISTRY.items() if c.applies(problem)}
+    margins = _plant_margins(problem)
     for name, _, Delta in problem.plants:
-        out[f"rs:{name}"] = _plant_cost(name, Delta)
+        out[f"rs:{name}"] = _plant_cost(name, Delta, margins.get(name, 1.0))
     for m in problem.measurements:
         out[f"rs:{m.name}"] = _data_cost(m)
     return out

@@ -381,7 +381,12 @@ def _extra_plants(data, P: Rational) -> list:
                                "for another")
         if any(pname == n for n, _, _ in out):
             raise ProblemError(f"plants[{i}]: duplicate name {pname!r}")
-        Pi = rational_table({k: v for k, v in table.items() if k != "name"}, what)
+        margin = table.get("margin", 1.0)
+        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or \
+                not math.isfinite(margin) or not 1.0 <= margin <= 100.0:
+            raise ProblemError(f"{what}: margin must be a number from 1 to 100, got {margin!r}")
+        Pi = rational_table({k: v for k, v in table.items() if k not in ("name", "margin")},
+                            what)
         if Pi.is_zero:
             raise ProblemError(f"{what} is identically zero")
         if Pi.relative_degree < P.relative_degree:
@@ -393,7 +398,9 @@ def _extra_plants(data, P: Rational) -> list:
         if not nz.size:
             raise ProblemError(f"{what} equals the nominal plant")
         n, d = cancel_common(num[nz[0]:], np.polymul(P.num, Pi.den))
-        Delta = Rational(n, d, f"{what}: Delta = P/P_n - 1")
+        # with a margin m the condition is m |Delta Q| <= 1: the target, not only a reading
+        # (as on [[measurements]]); Delta is stored scaled, so every route imposes it
+        Delta = Rational(n * float(margin), d, f"{what}: Delta = P/P_n - 1")
         Delta.require_stable("poles", "the small-gain test needs it stable")
         out.append((pname, Pi, Delta))
     return out

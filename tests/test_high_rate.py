@@ -249,3 +249,31 @@ def test_a_bad_controller_in_z_is_refused(write_problem, kind, message):
         text, _ = _controller_in_z_toml(dt=-1)
     with pytest.raises(qd.ProblemError, match=message):
         qd.load_problem(write_problem(text))
+
+
+def test_a_margin_on_a_plant_is_a_target_the_design_holds(write_problem):
+    # m11k_delay and gain end at |Delta Q| = 1.0000 without a margin (no margin left); with
+    # margin = 1.25 the design holds |Delta Q| <= 0.8 on them, checked here on a grid to
+    # Nyquist from the models (the design's certificate is the rigorous bound)
+    text = _toml()
+    for name in ("m11k_delay", "gain"):
+        text = text.replace(f'name = "{name}"\n', f'name = "{name}"\nmargin = 1.25\n')
+    p = qd.load_problem(write_problem(text))
+    d = qd.design_socp(p)
+    assert d.status == qd.result.OPTIMAL
+    Pn, _, plants = _models()
+    w = np.linspace(1.0, np.pi / DT, 20000)
+    q = d.Q(np.exp(1j * w * DT)).ravel()
+    for name in ("m11k_delay", "gain"):
+        assert d.constraints[f"rs:{name}"] <= 1.0
+        delta = plants[name](1j * w).ravel() / Pn(1j * w).ravel() - 1
+        assert np.max(np.abs(delta * q)) <= 0.8 * (1 + 1e-6), name
+    assert "times its margin 1.25" in qd.costs.costs_for(p)["rs:gain"].label
+
+
+@pytest.mark.parametrize("value", [0.5, 1e3, True, "2"])
+def test_a_bad_plant_margin_is_refused(write_problem, value):
+    text = _toml().replace('name = "gain"\n', f'name = "gain"\nmargin = {json.dumps(value)}\n')
+    with pytest.raises(qd.ProblemError, match=r"plants\[4\] \(gain\): margin must be a number "
+                                              r"from 1 to 100"):
+        qd.load_problem(write_problem(text))
