@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .costs import sampled_model_error
 from .grid import band_rad_s, log_grid
 from .heavy import ct, load, plt
 from .io import write_bytes
@@ -150,15 +151,28 @@ def q_bounds_data(problem, designs, labels=None) -> dict:
 def measured_data(problem, band_hz=None) -> dict:
     """What :func:`plot_measured` draws, as data: each measurement beside ``P_n``.
 
-    Returns ``{"band_hz", "measured": {name: (f_hz, response)}, "model": (f_hz, P_n),
-    "delta": {name: (f_hz, |Delta|)}, "w_md": (f_hz, |W_MD|)}``, with ``Delta = P_meas / P_n
-    - 1`` at the measured points and the model on a grid over the measured band.
+    Returns ``{"band_hz", "nyquist_hz", "measured": {name: (f_hz, response)}, "model":
+    (f_hz, P_n), "delta": {name: (f_hz, |Delta|)}, "delta_sampled": {name: (f_hz,
+    |Delta_d|)}, "reach": {name: fraction of Nyquist}, "w_md": (f_hz, |W_MD|)}``, with
+    ``Delta = P_meas / P_n - 1`` at the measured points, ``Delta_d`` the sampled loop's
+    (:func:`qdesign.costs.sampled_model_error`, at the points below Nyquist, when the problem
+    has a loop) and the model on a grid over the measured band.
     """
     ms = problem.measurements
     lo = min(m.omega_rad_s[0] for m in ms)
     hi = max(m.omega_rad_s[-1] for m in ms)
     w = log_grid(lo, hi, 800)
-    return {"band_hz": band_hz,
+    dt = problem.loop_dt_s
+    sampled, reach = {}, {}
+    if dt is not None:  # what a design in z holds: the sampled loop's error at the points
+        for m in ms:
+            keep = m.omega_rad_s <= np.pi / dt
+            _, dd = sampled_model_error(problem, m, dt)
+            sampled[m.name] = (m.freq_hz[keep], np.abs(dd[keep]))
+            reach[m.name] = float(m.omega_rad_s[keep].max() * dt / np.pi) if np.any(keep) \
+                else 0.0
+    return {"band_hz": band_hz, "nyquist_hz": None if dt is None else 0.5 / dt,
+            "delta_sampled": sampled, "reach": reach,
             "measured": {m.name: (m.freq_hz, m.response) for m in ms},
             "model": (w / (2 * np.pi), freqresp(problem.plant, w)),
             "delta": {m.name: (m.freq_hz, np.abs(m.response / freqresp(problem.plant,
@@ -190,6 +204,20 @@ def plot_measured(problem, out_dir, *, name: str = "measured.png", band_hz=None)
                      label="P_n (model)")
     axes[2].semilogx(*[data["w_md"][0], db(data["w_md"][1])], color="k", lw=1.4,
                      label="|W_MD| (must lie above every |Delta|)")
+    for j, (mname, (f, dd)) in enumerate(data["delta_sampled"].items()):
+        axes[2].semilogx(f, db(dd), "x", color=f"C{(j + 1) % 10}", ms=3,
+                         label=f"|Delta_d|, {mname}: in the sampled loop (ZOH, delays)")
+    nyq = data["nyquist_hz"]
+    if nyq is not None:
+        last = max((f[-1] for f, _ in data["delta_sampled"].values() if f.size), default=None)
+        reach = min(data["reach"].values(), default=0.0)
+        for ax in axes:
+            ax.axvline(nyq, color="k", ls="--", lw=0.9,
+                       label=f"Nyquist {nyq:.4g} Hz" if ax is axes[0] else None)
+            if last is not None and last < nyq:
+                ax.axvspan(last, nyq, color="C3", alpha=0.08, lw=0, label=(
+                    f"not measured (data reach {reach:.0%} of Nyquist): P_n assumed"
+                    if ax is axes[0] else None))
     if band_hz is not None:
         for ax in axes:
             ax.axvspan(*band_hz, color="0.85", alpha=0.5, lw=0,

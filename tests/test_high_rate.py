@@ -277,3 +277,18 @@ def test_a_bad_plant_margin_is_refused(write_problem, value):
     with pytest.raises(qd.ProblemError, match=r"plants\[4\] \(gain\): margin must be a number "
                                               r"from 1 to 100"):
         qd.load_problem(write_problem(text))
+
+
+def test_the_measured_figure_says_how_far_the_data_reach(write_problem, tmp_path):
+    from qdesign.plots import measured_data, plot_measured
+
+    p = qd.load_problem(write_problem(_toml().split("[[plants]]")[0] + _sweeps(False)))
+    data = measured_data(p)
+    np.testing.assert_allclose(data["nyquist_hz"], 0.5 / DT, rtol=1e-12, atol=0)
+    assert all(abs(r - 0.98) < 1e-9 for r in data["reach"].values())
+    # the sampled loop's error at the points: near Nyquist above the continuous one (2.3
+    # against 0.89 at the last point of m11k: the ZOH, the delay and the sampling zero)
+    f, dd = data["delta_sampled"]["m11k"]
+    _, dc = data["delta"]["m11k"]
+    assert f.size == dc.size and dd[-1] > 2 * dc[-1]
+    assert plot_measured(p, tmp_path).stat().st_size > 10_000
