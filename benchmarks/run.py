@@ -397,10 +397,23 @@ def ct_states(P) -> int:
     return int(ct.ss(P).nstates)
 
 
+def readme_pytest_argv() -> list[str]:
+    """The pytest command of the README's quick start (as ``.ci/run`` reads it), as argv."""
+    import shlex
+
+    text = (ROOT / "README.md").read_text()
+    block = text.split("## Quick start", 1)[1].split("```")[1]
+    line = next(ln for ln in block.splitlines() if "pytest" in ln)
+    cmd = next(part.strip() for part in line.split("&&") if "pytest" in part)
+    argv = shlex.split(cmd)
+    if argv[:3] != ["python3", "-m", "pytest"]:
+        raise SystemExit(f"the README's test command is not python3 -m pytest: {cmd!r}")
+    return [sys.executable, *argv[1:]]
+
+
 def suite_rows(table, hinf, busy):
     """The README's default test suite, whole process, with and without the busy core."""
-    argv = [sys.executable, "-m", "pytest", "--doctest-modules", "qdesign", "tests", "-q",
-            "-p", "no:cacheprovider"]
+    argv = readme_pytest_argv() + ["-q", "-p", "no:cacheprovider"]
     for config in ("no other load (the busy process stopped)", "one other core busy"):
         if config.startswith("no other") and busy.proc is None:
             continue

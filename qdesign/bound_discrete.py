@@ -121,6 +121,21 @@ def _resolvent_bound(sys) -> float:
     return total
 
 
+def _sum_of_products_but_one(a: np.ndarray) -> np.ndarray:
+    """``sum_i prod_{j != i} a[:, j]`` per row, by prefix and suffix products (no division).
+
+    The derivative of a product by the product rule, in O(n) per row where deleting each
+    factor in turn costs O(n^2); exact at a zero factor, where dividing would not be.
+    """
+    rows, n = a.shape
+    if n == 0:
+        return np.zeros(rows, a.dtype)
+    ones = np.ones((rows, 1), a.dtype)
+    prefix = np.cumprod(np.concatenate([ones, a[:, :-1]], axis=1), axis=1)
+    suffix = np.cumprod(np.concatenate([ones, a[:, :0:-1]], axis=1), axis=1)[:, ::-1]
+    return np.sum(prefix * suffix, axis=1)
+
+
 @dataclass
 class _Rational:
     """A continuous rational factor ``k prod(s - z) / prod(s - p)`` on discs of the axis."""
@@ -141,9 +156,7 @@ class _Rational:
         numz = np.prod(dz, axis=1) if self.z.size else np.ones_like(x)
         den = np.prod(dp, axis=1) if self.p.size else np.ones_like(x)
         val = self.k * numz / den
-        d = np.zeros_like(x)
-        for i in range(self.z.size):
-            d = d + np.prod(np.delete(dz, i, axis=1), axis=1)
+        d = _sum_of_products_but_one(dz)
         dval = self.k * d / den
         if self.p.size:
             dval = dval - val * np.sum(1.0 / dp, axis=1)
@@ -165,13 +178,9 @@ class _Rational:
 
         m0 = M(h)
         # |r'| by the product rule on the h-disc
-        d1 = np.zeros_like(h)
-        for i in range(self.z.size):
-            rest = np.prod(np.delete(az, i, axis=1) + h[:, None], axis=1) \
-                if self.z.size > 1 else np.ones_like(h)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                den = np.prod(np.maximum(ap - h[:, None], 0.0), axis=1) if self.p.size else 1.0
-                d1 = d1 + abs(self.k) * rest / den
+        with np.errstate(divide="ignore", invalid="ignore"):
+            den = np.prod(np.maximum(ap - h[:, None], 0.0), axis=1) if self.p.size else 1.0
+            d1 = abs(self.k) * _sum_of_products_but_one(az + h[:, None]) / den
         if self.p.size:
             with np.errstate(divide="ignore", invalid="ignore"):
                 d1 = d1 + m0 * np.sum(1.0 / np.maximum(ap - h[:, None], 0.0), axis=1)

@@ -218,22 +218,25 @@ def _block_forward(sys, x, blocks):
     A = sys.A
     n, m, p = sys.nstates, sys.ninputs, sys.noutputs
     X = np.empty((n, m, x.size), complex)
+    nonzero = A != 0  # the coupling pattern, read once
     for j, size in blocks:
-        rhs = np.broadcast_to(sys.B[j:j + size][:, :, None], (size, m, x.size)).astype(complex)
+        rhs = np.empty((size, m, x.size), complex)
+        rhs[...] = sys.B[j:j + size][:, :, None]
         if j:
+            nz = np.flatnonzero(nonzero[j:j + size, :j].any(axis=0))
             rows = A[j:j + size, :j]
-            nz = np.flatnonzero(np.any(rows != 0, axis=0))
             if nz.size == 1:  # a chain (FIR shift register, Laguerre network)
-                rhs = rhs + rows[:, nz[0]][:, None, None] * X[nz[0]][None]
+                rhs += rows[:, nz[0]][:, None, None] * X[nz[0]][None]
             elif nz.size:
-                rhs = rhs + (rows[:, nz] @ X[nz].reshape(nz.size, -1)).reshape(size, m, x.size)
+                rhs += (rows[:, nz] @ X[nz].reshape(nz.size, -1)).reshape(size, m, x.size)
         if size == 1:
-            X[j] = rhs[0] / (x - A[j, j])
+            np.divide(rhs[0], x - A[j, j], out=X[j])
         else:  # (x I - [[a, b], [c, d]])^-1 = [[x - d, b], [c, x - a]] / det
             a, b_, c, d = A[j, j], A[j, j + 1], A[j + 1, j], A[j + 1, j + 1]
-            det = (x - a) * (x - d) - b_ * c
-            X[j] = ((x - d) * rhs[0] + b_ * rhs[1]) / det
-            X[j + 1] = (c * rhs[0] + (x - a) * rhs[1]) / det
+            xa, xd = x - a, x - d
+            det = xa * xd - b_ * c
+            X[j] = (xd * rhs[0] + b_ * rhs[1]) / det
+            X[j + 1] = (c * rhs[0] + xa * rhs[1]) / det
     return (sys.C @ X.reshape(n, -1)).reshape(p, m, x.size) + sys.D[:, :, None]
 
 

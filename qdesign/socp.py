@@ -399,10 +399,13 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step, lev
     """The exchange (active-set) scheme: solve on a subset of the grid, add its violated peaks.
 
     The basis is evaluated and orthonormalised once on the full grid; each round solves on
-    the working set only (the cost of an interior-point iteration grows with the number of
+    the working sets only (the cost of an interior-point iteration grows with the number of
     cones), then adds every local maximum of the violation on the full grid with its two
-    neighbours. The loop ends when no point of the full grid exceeds the working set's gamma
-    by more than ``opt.exchange_rtol``: since the working set's optimum is at most the full
+    neighbours. Each cost keeps a working set of its own: the points that bind one plant's
+    condition are not the points that bind eq. (35), and a set shared by every cost would
+    carry each cost's cones at every other cost's peaks (with ten ``[[plants]]``, ten times
+    the cones). The loop ends when no point of the full grid exceeds the working sets' gamma
+    by more than ``opt.exchange_rtol``: since the working sets' optimum is at most the full
     grid's, the full grid's optimum is then bracketed that tightly.
     """
     n = omega.size
@@ -411,42 +414,48 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step, lev
     T, keep = orthonormalize(phi)
     costs = costs_for(problem)
     # an optimum of k coefficients is pinned by at most k + 1 active points: start with that
-    # many (at least an eighth of exchange_min_points), spread over the grid
+    # many (at least an eighth of exchange_min_points), spread over the grid; a hard
+    # condition starts from k + 1 points of its own and gains its peaks as they appear
     start = min(n, max(opt.exchange_min_points // 8, len(keep) + 1))
-    working = np.unique(np.linspace(0, n - 1, start).astype(int))
-    def solve_on(idx, retry):
-        sub = [t if costs[t.name].is_data else t.select(idx) for t in terms]
+    gridded = [t.name for t in terms if not costs[t.name].is_data]
+    working = {k: np.unique(np.linspace(0, n - 1, start if k in objective else
+                                        min(n, len(keep) + 1)).astype(int)) for k in gridded}
+
+    def solve_on(retry):
+        sub = [t if costs[t.name].is_data else t.select(working[t.name]) for t in terms]
         return solve(sub, b.size, T=T, keep=keep, equalities=eqs,
                      solver_options=opt.solver_options, backend=opt.backend, retry=retry)
 
     res = None
     for rounds in range(1, 51):
-        res = solve_on(working, retry=False)
+        res = solve_on(retry=False)
         step["exchange_rounds"] = rounds
-        step["working_points"] = int(working.size)
+        step["working_points"] = int(sum(working[k].size for k in working))
         if res.status not in SOLUTION_PRESENT:
-            res = solve_on(working, retry=True)  # the full solve path before giving up
+            res = solve_on(retry=True)  # the full solve path before giving up
             if res.status not in SOLUTION_PRESENT:
                 break
         q = phi @ res.theta
-        ratio = np.zeros(n)
-        for k in objective:
-            ratio = np.maximum(ratio, costs[k].on_grid(problem, q, omega) / res.gamma)
-        for k in hard_keys:
-            if not costs[k].is_data:
-                ratio = np.maximum(ratio, costs[k].on_grid(problem, q, omega))
-        step["exchange_excess"] = float(ratio.max() - 1.0)
-        viol = ratio > 1.0
-        viol[working] = False
-        step["exchange_converged"] = not np.any(ratio[viol] > 1.0 + opt.exchange_rtol)
-        if step["exchange_converged"]:
+        ratios = {k: costs[k].on_grid(problem, q, omega) / (res.gamma if k in objective else 1.0)
+                  for k in gridded}
+        step["exchange_excess"] = float(max(r.max() for r in ratios.values()) - 1.0) \
+            if ratios else -1.0
+        grown = False
+        for k, ratio in ratios.items():
+            viol = ratio > 1.0
+            viol[working[k]] = False
+            if not np.any(ratio[viol] > 1.0 + opt.exchange_rtol):
+                continue
+            grown = True
+            # every violated peak goes in (not only those beyond the tolerance): fewer rounds
+            idx = _peaks_of(ratio, viol)
+            add = np.unique(np.clip(np.concatenate([idx - 1, idx, idx + 1]), 0, n - 1))
+            working[k] = np.union1d(working[k], add)
+        step["exchange_converged"] = not grown
+        if not grown:
             if res.status != OPTIMAL:  # an inaccurate last round gets the retry it skipped
-                res = solve_on(working, retry=True)
+                res = solve_on(retry=True)
             break
-        # every violated peak goes in (not only those beyond the tolerance): fewer rounds
-        idx = _peaks_of(ratio, viol)
-        add = np.unique(np.clip(np.concatenate([idx - 1, idx, idx + 1]), 0, n - 1))
-        working = np.union1d(working, add)
     return res
 
 

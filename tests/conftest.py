@@ -1,8 +1,14 @@
+import os
 import warnings
 
 import pytest
 
 import qdesign as qd
+
+# One process per design in the suite: pytest-xdist's workers are its parallelism, and worker
+# processes of compare inside them would only contend for the same cores. The tests of the
+# workers themselves ask for them (``--jobs 2``, ``QDESIGN_JOBS`` set by monkeypatch).
+os.environ.setdefault("QDESIGN_JOBS", "1")
 
 
 @pytest.fixture(scope="session")
@@ -15,6 +21,13 @@ def paper_hinf(paper):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return qd.design_hinf(paper)
+
+
+@pytest.fixture(scope="session")
+def paper_comparison(paper):
+    """``qd.compare(paper)`` without the time domain, made once for the modules that read it
+    (their xdist group, ``paper_comparison``, keeps them on one worker)."""
+    return qd.compare(paper, simulate=False, mc_samples=5, jobs=1)
 
 
 @pytest.fixture

@@ -14,10 +14,14 @@ from qdesign import sim
 from qdesign.cli import main
 from qdesign.costs import table_columns
 
+# one worker runs this module and test_report under pytest-xdist (--dist loadgroup): the
+# paper's comparison they read (conftest's paper_comparison) is made once
+pytestmark = pytest.mark.xdist_group("paper_comparison")
+
 
 @pytest.fixture(scope="module")
-def result(paper):
-    return qd.compare(paper, simulate=False, mc_samples=20)
+def result(paper_comparison):
+    return paper_comparison
 
 
 def test_rows_and_certified_costs(paper, result):
@@ -197,7 +201,7 @@ def test_compare_with_measurements_reports_the_measured_loop(write_problem, tmp_
         assert "rs:sweep" in row["constraints"]
 
 
-def test_compare_exit_rule_and_strict(write_problem, tmp_path, capsys):
+def test_compare_exit_rule_and_strict(write_problem, tmp_path, capsys, monkeypatch):
     from reference_cases import PAPER_TOML
 
     # a plant 3x off in gain, as a measurement the hinf route cannot impose: it fails
@@ -210,11 +214,17 @@ def test_compare_exit_rule_and_strict(write_problem, tmp_path, capsys):
                          f"freq_hz = {f}\nre = {[v.real for v in r]}\nim = {[v.imag for v in r]}\n")
     out = tmp_path / "o"
     path = str(write_problem(text))
+    import qdesign.comparison as cmp_mod
+
+    made, real = [], cmp_mod.compare
+    monkeypatch.setattr(cmp_mod, "compare", lambda *a, **k: made[0] if made else
+                        made.append(real(*a, **k)) or made[0])
     rc = main(["compare", path, "--out", str(out), "--no-sim", "--mc-samples", "5"])
     err = capsys.readouterr().err
     # made and written: exit 0, the failed designs named with their status
     assert rc == 0 and (out / "compare.json").exists()
     assert "without an admissible Q" in err and "hinf (constraint_violated)" in err
+    # --strict on the same comparison (made once: the second run gets the first result)
     rc = main(["compare", path, "--out", str(out), "--no-sim", "--mc-samples", "5",
                "--strict"])
     assert rc == 1 and "hinf (constraint_violated)" in capsys.readouterr().err

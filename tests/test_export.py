@@ -16,6 +16,10 @@ from qdesign.discrete import sos_response
 from qdesign.export import export_design
 from qdesign.result import Design
 
+# one worker runs this module under pytest-xdist (--dist loadgroup): its module
+# fixtures are computed once, not once per worker
+pytestmark = pytest.mark.xdist_group("export")
+
 DT = 1e-3
 N = 10_000
 

@@ -20,6 +20,10 @@ import pytest
 import qdesign as qd
 from qdesign.cli import main
 
+# one worker runs this module under pytest-xdist (--dist loadgroup): its module
+# fixtures are computed once, not once per worker
+pytestmark = pytest.mark.xdist_group("high_rate")
+
 DT = 3.79e-5
 
 

@@ -17,6 +17,10 @@ from test_cli import assert_contract, run
 import qdesign as qd
 from qdesign.io import publish
 
+# one worker runs this module under pytest-xdist (--dist loadgroup): its module
+# fixtures are computed once, not once per worker
+pytestmark = pytest.mark.xdist_group("hostile")
+
 
 @pytest.mark.parametrize("table, message", [
     ("[[plants]]\nname = 'W_T'\nnum = [2.0]\nden = [9e-5, 0.091, 1.0]\n",
@@ -186,7 +190,8 @@ def test_a_signal_ends_compare_and_its_workers_with_one_line(tmp_path, sig):
 
     out = tmp_path / "o"
     proc = subprocess.Popen([sys.executable, "-m", "qdesign.cli", "compare", "paper", "--out",
-                             str(out), "--mc-samples", "5"], stdout=subprocess.PIPE,
+                             str(out), "--mc-samples", "5", "--jobs", "2"],
+                            stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     parent = psutil.Process(proc.pid)
     children = []
@@ -259,12 +264,29 @@ def test_pod_parameters_are_range_checked(setting, message):
         qd.problem_from_toml_text(text)
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.floats(0.05, 3.0), st.floats(0.5, 2.0), st.floats(0.5, 3.0),
-       st.sampled_from(["socp", "hinf", "nehari"]))
+_NOTHING_ABOVE_1 = (st.floats(0.05, 3.0), st.floats(0.5, 2.0), st.floats(0.5, 3.0),
+                    st.sampled_from(["socp", "hinf", "nehari"]))
+
+
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(*_NOTHING_ABOVE_1)
 def test_property_nothing_above_1_is_called_met(wt_gain, plant_gain, plant_lag, method):
     """Issue #20: whatever the weights, a design whose status carries a Q has every condition
-    of the problem (W_T, [[plants]]) at most 1 by its certificate; above 1 it says violated."""
+    of the problem (W_T, [[plants]]) at most 1 by its certificate; above 1 it says violated.
+
+    Five examples by default; ``-m slow`` runs forty (the same property, more of the space)."""
+    _nothing_above_1_is_called_met(wt_gain, plant_gain, plant_lag, method)
+
+
+@pytest.mark.slow
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(*_NOTHING_ABOVE_1)
+def test_property_nothing_above_1_is_called_met_slow(wt_gain, plant_gain, plant_lag, method):
+    """The property above on forty examples (small sibling: the default run's five)."""
+    _nothing_above_1_is_called_met(wt_gain, plant_gain, plant_lag, method)
+
+
+def _nothing_above_1_is_called_met(wt_gain, plant_gain, plant_lag, method):
     from qdesign.costs import costs_for
     from qdesign.routes import design
 
@@ -309,7 +331,7 @@ def test_the_nyquist_limit_is_in_the_library_too():
 
 _RNG = random.Random(20)  # one random time in each third of a run (about 6 s)
 SIGNAL_TIMES = [round(_RNG.uniform(a, a + 2.0), 2) for a in (0.2, 2.2, 4.2)]
-_COMPARE = ["compare", "paper", "--mc-samples", "5", "--no-sim"]
+_COMPARE = ["compare", "paper", "--mc-samples", "5", "--no-sim", "--jobs", "2"]
 
 
 @pytest.fixture(scope="module")

@@ -202,6 +202,7 @@ def test_the_belt_axis_without_its_loop_designs_compares_and_simulates(tmp_path,
     d = qd.Design.from_json(tmp_path / "d.json")
     assert d.status == qd.result.OPTIMAL and d.dt == p.dt_s
     assert d.info["sampled_loop"]["spectral_radius"] < 1.0
-    assert main(["compare", str(spec), "--out", str(tmp_path / "c"), "--mc-samples", "5"]) == 0
+    assert main(["compare", str(spec), "--out", str(tmp_path / "c"), "--mc-samples", "5",
+                 "--no-sim"]) == 0  # the time domain: simulate, next
     assert main(["simulate", str(spec)]) == 0
     capsys.readouterr()

@@ -128,7 +128,7 @@ def test_no_bound_where_it_does_not_apply(paper, write_problem):
     assert "objective is eq27" in d.info["bound"]
     multi = qd.load_problem(write_problem(
         PAPER_TOML + "[[plants]]\nname = 'ccw'\nnum = [2.0]\nden = [9.0e-5, 0.091, 1.0]\n"))
-    d = qd.design_socp(multi, order=12, continuous=True)
+    d = qd.design_socp(multi, order=4, continuous=True)
     assert d.gamma_lower_bound is None and "conditions" in d.info["bound"]
 
 

@@ -11,6 +11,10 @@ import qdesign as qd
 from qdesign.cli import main
 from qdesign.report import STATUS_MEANING, report_from_json
 
+# one worker runs this module and test_compare under pytest-xdist (--dist loadgroup): the
+# paper's comparison they read (conftest's paper_comparison) is made once
+pytestmark = pytest.mark.xdist_group("paper_comparison")
+
 
 @pytest.fixture(scope="module")
 def compared(tmp_path_factory):
@@ -110,9 +114,8 @@ def test_a_high_order_q_is_summarised_in_the_text():
 
 
 @pytest.fixture(scope="module")
-def paper_compared():
-    p = qd.load_problem("paper")
-    return p, qd.compare(p, simulate=False, mc_samples=2, jobs=1)
+def paper_compared(paper, paper_comparison):
+    return paper, paper_comparison
 
 
 def test_s_clo_figure_data_one_quantity_per_axis_grouped_to_nyquist(paper_compared):

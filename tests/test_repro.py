@@ -16,6 +16,10 @@ import pytest
 import qdesign as qd
 from qdesign.repro import SECTIONS, judge, paper_numbers, report_table
 
+# one worker runs this module under pytest-xdist (--dist loadgroup): its module
+# fixtures are computed once, not once per worker
+pytestmark = pytest.mark.xdist_group("repro")
+
 ROOT = Path(__file__).resolve().parents[1] / "paper_repro"
 # The report's numbers come from deterministic designs and seeded simulations; these
 # tolerances absorb BLAS/LAPACK rounding across machines only (far below the printed digits).

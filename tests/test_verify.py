@@ -11,6 +11,7 @@ from reference_cases import (
 )
 
 import qdesign as qd
+from qdesign import verify
 from qdesign.lti import zpk_to_ss
 from qdesign.verify import cost_systems, gamma_lower_bound, grid_costs, hinf_norm
 
@@ -148,8 +149,11 @@ def test_forced_slycot_failure_labels_the_design(paper, monkeypatch, capsys):
     def fail(*args, **kwargs):
         raise ValueError("QR algorithm did not converge")
 
+    # every certificate fails: ab13dd, and the two fallbacks (tested on their own below)
     monkeypatch.setattr(ct, "linfnorm", fail)
-    d = qd.design_socp(paper, continuous=True, order=12)
+    monkeypatch.setattr(verify, "_truncation_bound", lambda *a, **k: None)
+    monkeypatch.setattr(verify, "_hamiltonian_bound", lambda *a, **k: None)
+    d = qd.design_socp(paper, continuous=True, order=4)
     assert d.status == qd.result.UNCERTIFIED and not d.certified
     assert d.cost_method("eq35") == "grid"
     text = str(d)
@@ -157,9 +161,12 @@ def test_forced_slycot_failure_labels_the_design(paper, monkeypatch, capsys):
     data = d.to_dict()
     assert data["certified"] is False and data["constraint_methods"]["eq35"] == "grid"
     assert any("not certified" in n for n in d.info["notes"])
+    import qdesign.routes
     from qdesign.cli import main
 
-    assert main(["design", "paper", "--method", "socp", "--continuous", "--order", "12"]) == 1
+    # the command line prints the same design (made once: the route returns it)
+    monkeypatch.setattr(qdesign.routes, "design", lambda *a, **k: d)
+    assert main(["design", "paper", "--method", "socp", "--continuous", "--order", "4"]) == 1
     out = capsys.readouterr()
     assert "grid value, not certified" in out.out and "(certified)" not in out.out
     assert "design failed: uncertified" in out.err
