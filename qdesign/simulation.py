@@ -22,7 +22,7 @@ from .sim import pod
 from .sim.controllers import canonical_controller, make_controller
 from .sim.linear import current_to_rate, gyro_model
 from .sim.prediction import predicted_quantity
-from .sim.record import Disturbance
+from .sim.record import RECOVERY_BAND, Disturbance
 from .sim.runs import design_q_for_dob, run_controllers
 from .sim.sampled import MAX_SAMPLES, SampledLoop, build_loop
 from .status import SOLUTION_PRESENT
@@ -108,6 +108,19 @@ def _simulate_pod(problem, args, names, freqs, q):
     return payload, runs, P
 
 
+def _generic_line(r) -> str:
+    """One row of the sampled-loop table: a step prints its peak and recovery from the onset
+    (the values of its JSON record), a sinusoid its settled rms and peak."""
+    unit = " dB" if r.quantity == "gain_db" else "   "
+    head = (f"{r.controller:14s} {r.plant:10s} {r.disturbance.label:22s} "
+            f"{r.value:8.3f}{unit} {r.predicted:8.3f}{unit}")
+    if r.disturbance.kind != "step":
+        return f"{head} {r.rms:10.4g} {r.peak:10.4g}"
+    rec = r.info.get("step_recovery_time_s")
+    rec = "never" if rec is None else f"{rec:.4g}"
+    return f"{head} {'-':>10s} {r.info['step_peak']:10.4g} {rec:>12s}"
+
+
 def _simulate_generic(problem, args, names, freqs, q):
     plants = [("nominal", None)] + [(n, P_i) for n, P_i, _ in problem.plants]
     runs, diverged = [], []
@@ -122,16 +135,17 @@ def _simulate_generic(problem, args, names, freqs, q):
                 diverged.append({"controller": c.name, "plant": pname, "t_s": exc.t_s,
                                  "message": " ".join(str(exc).split())})
     print(f"{'controller':14s} {'plant':10s} {'disturbance':22s} {'simulated':>11s} "
-          f"{'linear':>11s} {'rms':>10s} {'peak':>10s}")
+          f"{'linear':>11s} {'rms':>10s} {'peak':>10s} {'recovery (s)':>12s}")
     for r in runs:
-        unit = " dB" if r.quantity == "gain_db" else ""
-        print(f"{r.controller:14s} {r.plant:10s} {r.disturbance.label:22s} "
-              f"{r.value:8.3f}{unit or '   '} {r.predicted:8.3f}{unit or '   '} "
-              f"{r.rms:10.4g} {r.peak:10.4g}")
+        print(_generic_line(r))
     for dv in diverged:
         print(f"{dv['controller']:14s} {dv['plant']:10s} diverged: {dv['message']}")
+    band = f"{100 * RECOVERY_BAND:g}%"
     print("simulated = gain of the output at the samples over the disturbance (sinusoid, dB) "
-          "or its final value over the step; linear = the sampled-data prediction")
+          "or its final value over the step; linear = the sampled-data prediction; rms, peak = "
+          "of the output once settled (sinusoid) or, for a step, peak = its largest |y| from "
+          f"the onset; recovery = time from the onset until |y - final| stays within {band} "
+          "of the peak deviation (outputs in the problem's units)")
     payload = {"model": "sampled-data loop", "dt_s": problem.dt_s,
                "dt_default": problem.dt_is_default,
                "delay_samples": problem.loop.delay_samples if args.extra_delay_samples is None

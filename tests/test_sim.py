@@ -1,6 +1,7 @@
 import dataclasses
 import json
 import re
+from pathlib import Path
 
 import control as ct
 import numpy as np
@@ -352,3 +353,23 @@ def test_a_bad_disturbance_is_refused(args, message):
 
     with pytest.raises(qd.ProblemError, match=re.escape(message)):
         Disturbance(*args)
+
+
+def test_simulate_prints_the_step_peak_and_recovery_of_its_json(tmp_path, capsys):
+    """Issue #29: a step's printed peak is its JSON's step_peak (it printed the settled
+    window's 1e-14), and its recovery time is printed beside it."""
+    spec = Path(__file__).resolve().parents[1] / "experiments" / "problems" / "belt_axis_rd3.toml"
+    assert main(["simulate", str(spec), "--json", str(tmp_path / "s.json")]) == 0
+    out = capsys.readouterr().out
+    steps = [r for r in json.loads((tmp_path / "s.json").read_text())["runs"]
+             if r["disturbance"].startswith("step")]
+    assert len(steps) == 2
+    for r in steps:
+        line = next(ln for ln in out.splitlines()
+                    if ln.split()[:2] == [r["controller"], r["plant"]] and "step" in ln)
+        cells = line.split()
+        assert cells[-3] == "-"
+        np.testing.assert_allclose(float(cells[-2]), r["step_peak"], rtol=1e-3, atol=0)
+        np.testing.assert_allclose(float(cells[-1]), r["step_recovery_time_s"], rtol=1e-3,
+                                   atol=0)
+        assert r["step_peak"] > 0.5  # the printed value is the response, not the tail's 1e-14
