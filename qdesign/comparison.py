@@ -44,6 +44,7 @@ from .sim import pod
 from .sim.controllers import make_controller
 from .sim.record import STEP_KEYS
 from .simulation import generic_predictions, generic_runs
+from .spec import NO_MARGIN_RTOL, spec_verdict
 from .status import SOLUTION_PRESENT, SOLVER_ERROR
 from .threads import blas_threads
 
@@ -125,24 +126,25 @@ class Comparison:
         width = max([18] + [len(r["method"]) for r in self.rows]
                     + [len(self.controller_name + ", no DOB")])
         swidth = max([6] + [len(r["status"]) for r in self.rows])
+        vwidth = max([4] + [len(r.get("spec") or "") for r in self.rows])
 
         def fmt(v, star, w, p):
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 return f"{'-':>{w}s}"
             return f"{v:{w - 1 if star else w}.{p}g}" + ("*" if star else "")
 
-        def line(name, status, cells):
-            return f"{name:{width}s} {status:{swidth}s} " + " ".join(cells)
+        def line(name, status, cells, spec=""):
+            return f"{name:{width}s} {status:{swidth}s} {spec:{vwidth}s} " + " ".join(cells)
 
         lines = [line("", "", [f"{c.what:>{c.width}s}" for c in cols]),
-                 line("method", "status", [f"{c.how:>{c.width}s}" for c in cols])]
+                 line("method", "status", [f"{c.how:>{c.width}s}" for c in cols], "spec")]
         for r in self.rows:
             cells = [fmt(*c.get(r), c.width, c.digits) for c in cols]
             extra = ""
             loop = r.get("sampled_loop") or {}
             if r["status"] == "loop_unstable" and loop.get("spectral_radius") is not None:
                 extra = f"  (sampled-loop spectral radius {loop['spectral_radius']:.4g})"
-            lines.append(line(r["method"], r["status"], cells) + extra)
+            lines.append(line(r["method"], r["status"], cells, r.get("spec") or "") + extra)
         if closed:
             b = dict(self.baseline, method="", status="", closed_loop=True, constraints={},
                      constraint_methods={}, certified=True, verified_gamma=None, gap=None,
@@ -163,6 +165,11 @@ class Comparison:
             lb = "gap: no certified bound"
         text = [f"gamma = certified norm of the design's objective (eq. 35; eq. 27 for "
                 f"socp-closed-loop); * = grid value, not certified; {lb}",
+                "spec = whether the problem's weights are met, from the certified numbers: "
+                "met (every requirement <= 1), no_margin (met, a condition within "
+                f"{100 * NO_MARGIN_RTOL:g}% of 1), not_met (a requirement > 1 or the sampled "
+                "loop unstable: compare.json's spec_reason says which, by how much), "
+                "not_certified, no_q",
                 "cost columns: the certified H-infinity norm of " + "; ".join(
                     f"{COST_COLUMNS[k]} = {COST_LABELS[k]}" for k in table_columns())
                 + "; rs:<name> = robust stability against plant or measurement <name>; "
@@ -376,7 +383,9 @@ def _row(problem, label, d, bound):
     certs = d.info.get("certificates", {})
     constraints = {k: d.constraints.get(k) for k in keys}
     constraints.update({k: v for k, v in d.constraints.items() if k.startswith("rs:")})
-    return {"method": label, "status": d.status, "certified": d.certified,
+    spec = spec_verdict(d, problem)
+    return {"method": label, "status": d.status, "spec": spec["verdict"],
+            "spec_reason": spec["reason"], "certified": d.certified,
             "verified_gamma": d.verified_gamma, "gamma": d.gamma,
             "gamma_lower_bound": d.gamma_lower_bound, "gap": d.gap,
             "bound_note": d.info.get("bound") if isinstance(d.info.get("bound"), str) else None,
@@ -581,8 +590,8 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
                       notes, ctx["freqs"], problem.controller_name, settings)
 
 
-CSV_BASE_COLUMNS = ["method", "status", "certified", "verified_gamma", "gamma_lower_bound",
-                    "gap"]
+CSV_BASE_COLUMNS = ["method", "status", "spec", "certified", "verified_gamma",
+                    "gamma_lower_bound", "gap"]
 
 
 def csv_columns(result) -> list:
@@ -614,7 +623,8 @@ def csv_rows(result):
     for r in result.rows:
         mc = r["monte_carlo"]
         worst = mc.get("worst_rejection_db", {}) or {}
-        yield {"method": r["method"], "status": r["status"], "certified": r["certified"],
+        yield {"method": r["method"], "status": r["status"], "spec": r.get("spec"),
+               "certified": r["certified"],
                "verified_gamma": r["verified_gamma"],
                "gamma_lower_bound": r["gamma_lower_bound"], "gap": r["gap"],
                **r["constraints"],

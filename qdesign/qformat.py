@@ -8,6 +8,7 @@ range of its poles, then each cost with its certificate's kind (a grid value say
 from __future__ import annotations
 
 import re
+import textwrap
 
 import numpy as np
 
@@ -108,6 +109,11 @@ def describe(d) -> str:
     lines = [f"{d.method} design on '{d.problem}': {d.status}"]
     if d.info.get("status_reason"):
         lines.append(f"  reason: {d.info['status_reason']}")
+    spec = getattr(d, "spec", None)  # the verdict (qdesign.spec), computed by the Design
+    if spec:
+        lines += textwrap.wrap(f"spec: {spec['verdict']}: {spec['reason']}", width=100,
+                               initial_indent="  ", subsequent_indent="      ",
+                               break_on_hyphens=False)
     if d.Q is not None:
         dt = "continuous" if not ct.isdtime(d.Q, strict=True) else f"dt = {d.Q.dt:g} s"
         lines.append(f"  Q: order {d.order}, relative degree {d.relative_degree}, "

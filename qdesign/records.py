@@ -71,6 +71,8 @@ def design_record(d) -> dict:
         "problem": d.problem,
         "method": d.method,
         "status": d.status,
+        # computed from the numbers below each time (read back, it is recomputed, not trusted)
+        "spec": getattr(d, "spec", None),
         "certified": d.certified,
         "gamma": d.gamma,
         "verified_gamma": d.verified_gamma,

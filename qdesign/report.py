@@ -13,6 +13,7 @@ from pathlib import Path
 
 from .errors import ProblemError
 from .io import read_text
+from .spec import NO_MARGIN_RTOL
 
 __all__ = ["compare_report", "STATUS_MEANING", "FIGURES"]
 
@@ -56,7 +57,7 @@ def _row_cells(r, freqs, data) -> list[str]:
     star = "" if r["certified"] else " (grid value)"
     objective = "+".join(r.get("objective") or ["eq35"])
     gamma = _f(r["verified_gamma"], "{:.6g}") + star
-    cells = [f"`{r['method']}`", r["status"],
+    cells = [f"`{r['method']}`", r["status"], r.get("spec") or "-",
              gamma + ("" if objective == "eq35" or gamma == "-" else f" ({objective})"),
              _f(r.get("gap"), "{:.2e}"), _f(c.get("eq35")), _f(c.get("eq29")), _f(c.get("eq34")),
              _f(r.get("rs_margin")), _f(m.get("gain_margin_db"), "{:.3g}"),
@@ -103,8 +104,9 @@ def compare_report(data: dict, figures=()) -> str:
                 f"- Monte Carlo: {mc.get('samples')} plants (seed {mc.get('seed')}), gain "
                 f"{mc.get('gain')}, time constants {mc.get('time_constants')}, extra delay "
                 f"{mc.get('extra_delay_samples')}", ""]
-    head = ["design", "status", "gamma: the certified objective, eq. (35) unless named (lower "
-            "is better)", "gap to bound", "\u2016[W_PD (1-Q); W_MD Q]\u2016, eq. (35)",
+    head = ["design", "status", "spec met",
+            "gamma: the certified objective, eq. (35) unless named (lower is better)",
+            "gap to bound", "\u2016[W_PD (1-Q); W_MD Q]\u2016, eq. (35)",
             # "|" would end a Markdown table cell: the norms are written with U+2016
             "\u2016W_PD (1-Q)\u2016, eq. (29)", "\u2016W_MD Q\u2016, eq. (34)",
             "rs margin, eq. (31) (>= 1)",
@@ -121,7 +123,7 @@ def compare_report(data: dict, figures=()) -> str:
         m = (b.get("margins") or {}).get("nominal") or {}
         dm = [v.get("disk_margin") for v in (b.get("margins") or {}).get("data", {}).values()
               if v.get("disk_margin") is not None]
-        cells = [f"`{b.get('controller', 'C')}`, no DOB", "-", "-", "-", "-", "-", "-", "-",
+        cells = [f"`{b.get('controller', 'C')}`, no DOB", "-", "-", "-", "-", "-", "-", "-", "-",
                  _f(m.get("gain_margin_db"), "{:.3g}"), _f(m.get("phase_margin_deg"), "{:.3g}"),
                  _f(m.get("disk_margin"), "{:.3g}")]
         if data_m:
@@ -154,6 +156,13 @@ def compare_report(data: dict, figures=()) -> str:
         out.append(f"- `{r['method']}`: **{r['status']}**: "
                    f"{STATUS_MEANING.get(r['status'], r['status'])}"
                    + (f" ({why})" if why and r["status"] != "optimal" else ""))
+    out += ["", "## Is the spec met?", "",
+            "From the certified numbers of each design (`qdesign.spec`): met, no_margin (met, "
+            f"a condition with no margin of its own within {100 * NO_MARGIN_RTOL:g}% of 1), "
+            "not_met, not_certified, no_q.", ""]
+    for r in rows:
+        if r.get("spec"):
+            out.append(f"- `{r['method']}`: **{r['spec']}**: {r.get('spec_reason', '')}")
     figs = [f for f in FIGURES if f in set(figures)]
     if figs:
         out += ["", "## Figures", ""]

@@ -17,6 +17,7 @@ from .lti import ss_from_dict
 from .problem import problem_from_dict
 from .qformat import describe, format_q
 from .records import JSON_ALIASES, clean, design_fields, design_record
+from .spec import spec_verdict
 from .status import (
     INACCURATE,
     INFEASIBLE,
@@ -123,6 +124,14 @@ class Design:
         if self.verified_gamma is None or not self.gamma_lower_bound or not self.certified:
             return None
         return self.verified_gamma / self.gamma_lower_bound - 1.0
+
+    @property
+    def spec(self) -> dict:
+        """Whether the problem's specification is met, from the certified numbers.
+
+        See :func:`qdesign.spec.spec_verdict` (``verdict``, ``reason``, ``worst``).
+        """
+        return spec_verdict(self)
 
     def cost_method(self, key: str) -> str | None:
         """How the value of ``key`` was obtained: ``exact``, ``bound``, ``data`` or ``grid``."""

@@ -109,8 +109,11 @@ def _simulate_pod(problem, args, names, freqs, q):
 
 
 def _generic_line(r) -> str:
-    """One row of the sampled-loop table: a step prints its peak and recovery from the onset
-    (the values of its JSON record), a sinusoid its settled rms and peak."""
+    """One row of the sampled-loop table.
+
+    A step prints its peak and recovery from the onset (the values of its JSON record), a
+    sinusoid its settled rms and peak.
+    """
     unit = " dB" if r.quantity == "gain_db" else "   "
     head = (f"{r.controller:14s} {r.plant:10s} {r.disturbance.label:22s} "
             f"{r.value:8.3f}{unit} {r.predicted:8.3f}{unit}")
