@@ -183,9 +183,12 @@ class Comparison:
                         + ("; step peak and recovery (to 2% of the peak) of the output "
                            "after the step load, in the output's units and s" if steps else ""))
             data = any(r.get("margins", {}).get("data") for r in self.rows)
-            text.append("GM, PM, disk = gain (dB), phase (deg) and disk margin (skew 0) of "
-                        "the sampled nominal loop broken at the plant input (DOB included), "
-                        "higher is better"
+            text.append("GM up, GM dn = the gain increase (dB > 0) and the gain reduction "
+                        "(dB < 0) that destabilise the sampled nominal loop broken at the plant "
+                        "input (DOB included), '-' where no phase crossover lies that way; "
+                        "PM, disk = its phase (deg) and disk margin (skew 0; the disk's gain "
+                        "interval in compare.json); farther from 0 is better; no margins for a "
+                        "design without an admissible Q"
                         + ("; disk data = the smallest disk margin on the measured responses, "
                            "at their points" if data else "")
                         + "; each loop's margins in compare.json")
@@ -212,7 +215,18 @@ class _Col:
 
 
 def _nominal_margin(key):
-    return lambda r: (((r.get("margins") or {}).get("nominal") or {}).get(key), False)
+    """A nominal-loop margin of a row.
+
+    None for a design without an admissible Q: its numbers are in compare.json, but they are
+    not the margins of a DOB one would run.
+    """
+
+    def get(r):
+        if r.get("status") and r["status"] not in SOLUTION_PRESENT:
+            return None, False
+        return ((r.get("margins") or {}).get("nominal") or {}).get(key), False
+
+    return get
 
 
 def _data_disk(r):
@@ -238,7 +252,8 @@ def _table_spec(rows, freqs_hz, closed, data, steps) -> list:
     cols += [_cost_col(k, k[:10], "<=1", 10) for k in rs]
     if closed:
         cols += [_Col("rs marg", "eq31 >=1", 8, 4, lambda r: (r.get("rs_margin"), False)),
-                 _Col("GM", "dB", 6, 3, _nominal_margin("gain_margin_db")),
+                 _Col("GM up", "dB", 6, 3, _nominal_margin("gain_margin_upper_db")),
+                 _Col("GM dn", "dB", 6, 3, _nominal_margin("gain_margin_lower_db")),
                  _Col("PM", "deg", 6, 3, _nominal_margin("phase_margin_deg")),
                  _Col("disk", "margin", 6, 3, _nominal_margin("disk_margin"))]
         if data:
@@ -599,7 +614,8 @@ def csv_columns(result) -> list:
     rs = sorted({k for r in result.rows for k in r["constraints"] if k.startswith("rs:")})
     f = [f"{x:g}" for x in result.freqs_hz]
     return (CSV_BASE_COLUMNS + table_columns() + rs + [f"{k}_method" for k in table_columns()]
-            + ["rs_margin", "gain_margin_db", "phase_margin_deg", "delay_margin_s",
+            + ["rs_margin", "gain_margin_db", "gain_margin_upper_db", "gain_margin_lower_db",
+               "phase_margin_deg", "delay_margin_s",
                "disk_margin", "disk_margin_data", "sampled_loop_spectral_radius",
                "mc_fraction_stable"] + [f"mc_worst_{x}" for x in f]
             + [f"suppression_{x}" for x in f] + [f"linear_{x}" for x in f]
@@ -612,6 +628,8 @@ def _margin_fields(margins) -> dict:
     data = [v.get("disk_margin") for v in (margins or {}).get("data", {}).values()
             if v.get("disk_margin") is not None]
     return {"gain_margin_db": nom.get("gain_margin_db"),
+            "gain_margin_upper_db": nom.get("gain_margin_upper_db"),
+            "gain_margin_lower_db": nom.get("gain_margin_lower_db"),
             "phase_margin_deg": nom.get("phase_margin_deg"),
             "delay_margin_s": nom.get("delay_margin_s"), "disk_margin": nom.get("disk_margin"),
             "disk_margin_data": min(data) if data else None}

@@ -87,6 +87,25 @@ def _classical(gm, pm, wg, wp, T) -> dict:
             "delay_margin_samples": None if delay is None else delay / T}
 
 
+def _both_ways(gms) -> dict:
+    """The upper and lower gain margins from the phase crossovers ``[(k, w)]``.
+
+    A crossover where ``L = -1/k`` destabilises the loop at gain ``k``: ``k > 1`` is a gain
+    increase (the upper margin, the smallest such ``k``, positive dB), ``k < 1`` a gain
+    reduction (the lower margin, the largest such ``k``, negative dB). One number under
+    "higher is better" hides which way the loop breaks; both are reported with their
+    crossover frequencies (None where no crossover lies that way).
+    """
+    up = [(k, w) for k, w in gms if k > 1.0]
+    down = [(k, w) for k, w in gms if k < 1.0]
+    ku, wu = min(up) if up else (None, None)
+    kd, wd = max(down) if down else (None, None)
+    return {"gain_margin_upper_db": None if ku is None else float(20 * np.log10(ku)),
+            "gain_margin_upper_hz": None if wu is None else wu / (2 * np.pi),
+            "gain_margin_lower_db": None if kd is None else float(20 * np.log10(kd)),
+            "gain_margin_lower_hz": None if wd is None else wd / (2 * np.pi)}
+
+
 def _model_grid(T: float) -> np.ndarray:
     """A grid up to Nyquist: log-spaced over six decades and linear near Nyquist."""
     nyq = np.pi / T
@@ -141,10 +160,14 @@ def margins_on_points(lv, omega, T: float) -> dict:
     pm, wp = min(pms, key=lambda t: abs(t[0])) if pms else (None, None)
     gm, wg = min(gms, key=lambda t: abs(np.log(t[0]))) if gms else (None, None)
     out = _classical(gm, pm, wg, wp, T)
+    out.update(_both_ways(gms))
     alpha = disk_alpha(lv)
     i = int(np.argmin(alpha))
     dgm, dpm = disk_gain_phase(float(alpha[i]))
     out.update(disk_margin=float(alpha[i]), disk_gain_margin_db=dgm, disk_phase_margin_deg=dpm,
+               # the gain interval the disk guarantees, as control.disk_margins and MATLAB's
+               # diskmargin give it: every gain in it keeps the loop stable
+               disk_gain_interval_db=[-dgm, dgm],
                disk_margin_hz=float(w[i] / (2 * np.pi)),
                judged_on=f"data at {w.size} points")
     out["_curve"] = (w, alpha)

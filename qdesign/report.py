@@ -14,6 +14,7 @@ from pathlib import Path
 from .errors import ProblemError
 from .io import read_text
 from .spec import NO_MARGIN_RTOL
+from .status import SOLUTION_PRESENT
 
 __all__ = ["compare_report", "STATUS_MEANING", "FIGURES"]
 
@@ -48,9 +49,17 @@ def _f(v, fmt="{:.4g}") -> str:
     return "-" if v is None else fmt.format(v)
 
 
+def _gm(m) -> str:
+    """Both gain margins of a loop, up (a gain increase) and down (a reduction), in dB."""
+    return (f"{_f(m.get('gain_margin_upper_db'), '{:.3g}')} / "
+            f"{_f(m.get('gain_margin_lower_db'), '{:.3g}')}")
+
+
 def _row_cells(r, freqs, data) -> list[str]:
     c = r["constraints"]
-    m = (r.get("margins") or {}).get("nominal") or {}
+    # a design without an admissible Q has no margins to show (compare.json keeps its numbers)
+    m = ((r.get("margins") or {}).get("nominal") or {}) if r["status"] in SOLUTION_PRESENT \
+        else {}
     dm = [v.get("disk_margin") for v in (r.get("margins") or {}).get("data", {}).values()
           if v.get("disk_margin") is not None]
     loop = r.get("sampled_loop") or {}
@@ -60,7 +69,7 @@ def _row_cells(r, freqs, data) -> list[str]:
     cells = [f"`{r['method']}`", r["status"], r.get("spec") or "-",
              gamma + ("" if objective == "eq35" or gamma == "-" else f" ({objective})"),
              _f(r.get("gap"), "{:.2e}"), _f(c.get("eq35")), _f(c.get("eq29")), _f(c.get("eq34")),
-             _f(r.get("rs_margin")), _f(m.get("gain_margin_db"), "{:.3g}"),
+             _f(r.get("rs_margin")), _gm(m),
              _f(m.get("phase_margin_deg"), "{:.3g}"), _f(m.get("disk_margin"), "{:.3g}")]
     if data:
         cells.append(_f(min(dm) if dm else None, "{:.3g}"))
@@ -110,7 +119,7 @@ def compare_report(data: dict, figures=()) -> str:
             # "|" would end a Markdown table cell: the norms are written with U+2016
             "\u2016W_PD (1-Q)\u2016, eq. (29)", "\u2016W_MD Q\u2016, eq. (34)",
             "rs margin, eq. (31) (>= 1)",
-            "GM (dB)", "PM (deg)", "disk margin"]
+            "GM up / down (dB)", "PM (deg)", "disk margin"]
     if data_m:
         head.append("disk margin on data")
     head += ["sampled-loop radius (< 1)", "MC fraction stable"]
@@ -124,7 +133,7 @@ def compare_report(data: dict, figures=()) -> str:
         dm = [v.get("disk_margin") for v in (b.get("margins") or {}).get("data", {}).values()
               if v.get("disk_margin") is not None]
         cells = [f"`{b.get('controller', 'C')}`, no DOB", "-", "-", "-", "-", "-", "-", "-", "-",
-                 _f(m.get("gain_margin_db"), "{:.3g}"), _f(m.get("phase_margin_deg"), "{:.3g}"),
+                 _gm(m), _f(m.get("phase_margin_deg"), "{:.3g}"),
                  _f(m.get("disk_margin"), "{:.3g}")]
         if data_m:
             cells.append(_f(min(dm) if dm else None, "{:.3g}"))

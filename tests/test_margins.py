@@ -99,3 +99,54 @@ def test_loop_response_from_factors_is_the_open_loop(paper_loop):
     w = _model_grid(loop.dt)[::50]
     np.testing.assert_allclose(_loop_response(loop, c, w), freqresp(sampled_open_loop(p, c), w),
                                rtol=1e-7, atol=1e-12)
+
+
+def test_both_gain_margins_of_a_conditionally_stable_loop():
+    """Issue #29: a loop with a phase crossover below its gain crossover breaks both ways: a
+    gain reduction of 14.8 dB and an increase of 29.7 dB. Both are reported with their
+    direction, they are python-control's stability_margins crossings, the closed loop changes
+    stability at each, and the disk margin's gain interval (control.disk_margins) lies inside."""
+    s = ct.tf("s")
+    L = ct.ss(3 * (s + 1) ** 2 / (s**3 * (0.02 * s + 1) ** 2))
+    w = np.logspace(-2, 4, 6000)
+    m = margins_on_points(np.asarray(L(1j * w)).ravel(), w, 1.0)
+    up, dn = m["gain_margin_upper_db"], m["gain_margin_lower_db"]
+    assert up > 0 > dn and m["gain_margin_lower_hz"] < m["gain_crossover_hz"] < \
+        m["gain_margin_upper_hz"]
+    gains = ct.stability_margins(L, returnall=True)[0]
+    ref_up = 20 * np.log10(min(g for g in gains if g > 1))
+    ref_dn = 20 * np.log10(max(g for g in gains if 1e-6 < g < 1))  # not the 1e-14 at DC
+    np.testing.assert_allclose([up, dn], [ref_up, ref_dn], rtol=1e-3, atol=0)
+
+    def worst_pole(k):
+        return np.max(np.real(ct.poles(ct.feedback(k * L, 1))))
+
+    for db in (up, dn):
+        k = 10 ** (db / 20)
+        assert worst_pole(k / 1.02 if db > 0 else k * 1.02) < 0 < \
+            worst_pole(k * 1.02 if db > 0 else k / 1.02)
+    _, dgm, _ = ct.disk_margins(L, w, skew=0.0)
+    np.testing.assert_allclose(m["disk_gain_interval_db"], [-dgm, dgm], rtol=1e-9, atol=0)
+    assert dn < -dgm and dgm < up
+
+
+def test_the_table_shows_both_gain_margins_and_none_without_an_admissible_q(paper_comparison):
+    import dataclasses
+
+    res = paper_comparison
+    lines = res.table().splitlines()
+    assert "GM up" in lines[0] and "GM dn" in lines[0]
+    row = next(r for r in res.rows if r["method"] == "socp")
+    nom = row["margins"]["nominal"]
+    assert nom["gain_margin_upper_db"] > 0 or nom["gain_margin_upper_db"] is None
+    # the same row, its status made constraint_violated: the margins columns go blank
+    bad = dict(row, status="constraint_violated")
+    for rows, blank in (([row], False), ([bad], True)):
+        text = dataclasses.replace(res, rows=rows).table().splitlines()
+        line = next(ln for ln in text if ln.startswith("socp "))
+        for name, key in (("GM up", "gain_margin_upper_db"), ("GM dn", "gain_margin_lower_db"),
+                          ("PM", "phase_margin_deg")):
+            end = text[0].index(f" {name} ") + 1 + len(name)  # right-aligned under its name
+            cell = line[end - 6:end].strip()
+            want = "-" if blank or nom[key] is None else f"{nom[key]:.3g}"
+            assert cell == want, (name, cell, want)
