@@ -475,22 +475,31 @@ def cover(data, P_n, order: int = 2, *, plants=(), ext_decades: float = 2.0) -> 
     top = 1.01 * float(np.max(d) / np.min(env)) ** 2
     for k in range(1, int(order) + 1):
         lo, hi = 1.0, top
-        if _cover_lp(w, d, env, k, hi, ext_decades) is None:
+        sol = _cover_lp(w, d, env, k, hi, ext_decades)
+        if sol is None:
             continue
+        # bisect on the LP's feasibility alone, which is monotone in the level: a feasible
+        # level whose spectral factor fails the final check is still feasible (moving the
+        # lower end up there trapped the search above it: a cover 556x the envelope)
+        feasible = [(hi, sol)]
         while hi / lo > 1.01:
             mid = float(np.sqrt(lo * hi))
             sol = _cover_lp(w, d, env, k, mid, ext_decades)
             if sol is None:
                 lo = mid
-                continue
+            else:
+                hi = mid
+                feasible.append((mid, sol))
+        # then realise from the tightest feasible level up, and keep the tightest weight that
+        # passes the check off the grid
+        for _, sol in sorted(feasible, key=lambda t: t[0]):
             W = _realise(*sol[:2], k, sol[2], w, d)
-            if W is None:  # feasible on the grid, not a weight off it: not reached
-                lo = mid
+            if W is None:
                 continue
-            hi = mid
             tight = float(np.max(np.abs(freqresp(W, w)) / env))
             if best is None or tight < best[1] * (1 - 1e-3):
                 best = (W, tight, k)
+            break
     if best is None:
         raise ProblemError(f"no weight of order up to {order} covers the model errors")
     W, tight, k = best

@@ -247,3 +247,39 @@ def test_init_from_into_a_directory_that_does_not_exist_yet(initialised, tmp_pat
     p = qd.load_problem(out)  # the sweep found from where the file is
     assert [m.name for m in p.measurements] == ["cw"]
     assert (out.parent / "axis_measured.png").exists()
+
+
+@pytest.mark.parametrize("order", [2, 3])
+def test_a_failed_spectral_factor_does_not_trap_the_cover(monkeypatch, order):
+    """Issue #28: a grid-feasible level whose spectral factor failed the check off the grid
+    was taken as infeasible, so the search only moved up from it (a cover 556x the envelope
+    on a motor bench). Here the factor fails once, at the first feasible level more than
+    twice the tightest: the cover must stay as tight as without the failure."""
+    f, meas, _ = sweep(_two_mass, seed=4)
+    m = from_frd("m", ct.frd(meas, 2 * np.pi * f))
+    P_n = fit.nominal(m).P
+    lp, real = fit._cover_lp, fit._realise
+    levels, tightest = {}, {}
+
+    def recording_lp(w, d, env, k, level, ext):
+        sol = lp(w, d, env, k, level, ext)
+        if sol is not None:
+            levels[id(sol[0])] = (k, level)
+            tightest[k] = min(tightest.get(k, np.inf), level)
+        return sol
+
+    monkeypatch.setattr(fit, "_cover_lp", recording_lp)
+    clean = fit.cover(m, P_n, order)
+    failed = set()
+
+    def flaky(*args, **kwargs):
+        k, level = levels[id(args[0])]
+        if k not in failed and level > 2.0 * tightest[k]:
+            failed.add(k)
+            return None
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(fit, "_realise", flaky)
+    again = fit.cover(m, P_n, order)
+    np.testing.assert_allclose(again.tightness, clean.tightness, rtol=1e-9, atol=0)
+    assert again.margin["m"] >= 1.0 - 1e-12
