@@ -36,8 +36,8 @@ import numpy as np
 from .errors import ProblemError
 from .io import read_text
 
-__all__ = ["Measurement", "parse_measurement", "from_frd", "MIN_POINTS", "MAX_POINTS",
-           "COLUMN_SETS"]
+__all__ = ["Measurement", "parse_measurement", "from_frd", "nyquist_refusal", "MIN_POINTS",
+           "MAX_POINTS", "COLUMN_SETS"]
 
 # Fewer points cannot say anything about a loop between them; more are not a sine sweep.
 MIN_POINTS = 8
@@ -249,3 +249,21 @@ def from_frd(name: str, frd) -> Measurement:
         raise ProblemError(f"measurement {name!r}: the FRD must be SISO")
     return _build(name, {"freq_hz": omega / (2 * np.pi), "re": resp.real, "im": resp.imag},
                   f"measurement {name!r}", "frd")
+
+
+def nyquist_refusal(m: Measurement, dt: float) -> str | None:
+    """Why measurement ``m`` cannot be judged in a loop sampled at ``dt``, or None.
+
+    A condition on data holds at the measured points below Nyquist; with none there, nothing
+    can be certified (the sampled loop sees those responses aliased), and a condition
+    "certified" at 0 on no point would be a certificate of nothing.
+    """
+    nyq_hz = 0.5 / dt
+    f = m.omega_rad_s / (2 * np.pi)
+    if f.size and float(f.min()) >= nyq_hz:
+        return (f"measurements ({m.name}): every point ({float(f.min()):g}-{float(f.max()):g} "
+                f"Hz) lies at or above the Nyquist frequency {nyq_hz:g} Hz of dt = {dt:g} s: "
+                "the sampled loop sees them aliased and no condition can be judged on them "
+                "(measure below Nyquist, or drop the entry)")
+    return None
+

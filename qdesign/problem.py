@@ -48,7 +48,7 @@ from .grid import characteristic_frequencies, crossover_rad_s, weight_crossover_
 from .heavy import ct
 from .io import read_text
 from .lti import improper_degree, relative_degree, tf_from_coeffs
-from .measurement import Measurement, parse_measurement
+from .measurement import Measurement, nyquist_refusal, parse_measurement
 from .options import DesignOptions
 from .settings import (
     DisturbanceSettings,
@@ -468,6 +468,10 @@ def validate_data(data: dict, base_dir: Path | None = None) -> dict:
         if above:
             raise ProblemError(f"disturbance.freq_hz {above[0]:g} is not below the Nyquist "
                                f"frequency {nyq:g} Hz of loop.dt_s = {loop.dt_s:g} s")
+    if loop.dt_s is not None:
+        for m in ms:
+            if nyquist_refusal(m, loop.dt_s):
+                raise ProblemError(nyquist_refusal(m, loop.dt_s))
     pod = PodSettings.from_table(data["pod"]) if "pod" in data else None
     if dist.at == "base" and pod is None:
         raise ProblemError("disturbance.at = 'base' is the rotating platform of a [pod] model; "

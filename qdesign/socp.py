@@ -29,6 +29,7 @@ from .errors import ProblemError
 from .grid import band_rad_s, characteristic_frequencies, log_grid, refine, weight_crossover_rad_s
 from .loopcheck import checks_loop
 from .lti import freqresp, is_stable, relative_degree, ss_to_dict, zpk_data, zpk_to_ss
+from .measurement import nyquist_refusal
 from .nehari import reference_bound
 from .options import SocpOptions, check_count, check_positive
 from .result import Design
@@ -241,7 +242,11 @@ def _terms_at_one(problem, phi, omega, objective, hard_keys, basis):
             w, m = c.points(problem, basis.dt)
             keep = np.abs(m) > 1e-12 * max(1.0, float(np.max(np.abs(m), initial=0.0)))
             if basis.dt:
-                keep &= w <= np.pi / basis.dt
+                below = w <= np.pi / basis.dt
+                if not np.any(below):  # nothing to impose the condition on: refused
+                    ms = next(x for x in problem.measurements if f"rs:{x.name}" == k)
+                    raise ProblemError(nyquist_refusal(ms, basis.dt))
+                keep &= below
             if not np.any(keep):  # a measurement equal to P_n: |Delta Q| = 0 holds for any Q
                 continue
             terms.append(c.term(problem, basis.evaluate(w), w, True, dt=basis.dt).select(

@@ -28,6 +28,7 @@ from .errors import DependencyError, ProblemError
 from .grid import band_rad_s, log_grid, refine, system_grid
 from .heavy import ct, load, slycot
 from .lti import balance, freqresp, is_stable, ss_response
+from .measurement import nyquist_refusal
 from .options import CertifyOptions
 from .problem import as_problem
 from .threads import blas_threads
@@ -341,9 +342,10 @@ def _data_certificate(problem, Q, cost) -> Certificate:
         if not np.all(keep):
             note += f"; {int(np.sum(~keep))} measured points above Nyquist are left out"
         omega, m = omega[keep], m[keep]
-    if omega.size == 0:
-        return Certificate(True, 0.0, None, 0.0, 0.0, "data", max_pole_real(Q),
-                           "no measured point below Nyquist")
+    if omega.size == 0:  # no point to judge on: refused, never a certified 0
+        name = cost.key.removeprefix("rs:")
+        m = next(x for x in problem.measurements if x.name == name)
+        raise ProblemError(nyquist_refusal(m, float(Q.dt)))
     q = freqresp(Q, omega)
     vals = cost.point_values(m, q)
     i = int(np.argmax(vals))

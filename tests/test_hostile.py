@@ -383,3 +383,28 @@ def test_a_signal_at_any_time_leaves_the_old_set_or_the_new_one(tmp_path, old_se
             assert all((out / n).read_bytes() == old[n] for n in names), delay_s
         else:  # replaced last: every file of the set is there
             assert names >= set(old), delay_s
+
+
+def _sweep_toml(f_hz, loop=""):
+    import control as ct
+
+    P3 = ct.tf([6.6], [7.5e-5, 0.076, 1.0])
+    r = [complex(P3(2j * np.pi * x)) for x in f_hz]
+    return PAPER_TOML + loop + ("[[measurements]]\nname = 'hi'\n" f"freq_hz = {f_hz}\n"
+                                f"re = {[v.real for v in r]}\nim = {[v.imag for v in r]}\n")
+
+
+def test_data_entirely_above_nyquist_are_refused_never_certified_at_0():
+    """Issue #30: a measurement whose every point lies above the loop's Nyquist frequency
+    reported rs:<name> = 0.0, certified, on no point; it is refused, naming why."""
+    f = [600.0, 700.0, 800.0, 1000.0, 1500.0, 2000.0, 3000.0, 4000.0]
+    with pytest.raises(qd.ProblemError, match=r"measurements \(hi\): every point \(600-4000 "
+                                              r"Hz\) lies at or above the Nyquist frequency "
+                                              r"500 Hz of dt = 0.001 s"):
+        qd.problem_from_toml_text(_sweep_toml(f, "[loop]\ndt_s = 0.001\n"))
+    # without [loop] the loop runs at the derived dt: the default design, in z, refuses it
+    p = qd.problem_from_toml_text(_sweep_toml([x * 10 for x in f]))
+    assert p.loop_dt_s * 6000 >= 1.0
+    with pytest.raises(qd.ProblemError, match=r"every point \(6000-40000 Hz\) lies at or "
+                                              r"above the Nyquist frequency 2500 Hz"):
+        qd.design_socp(p)
