@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import csv
 import io
+import re
 import sys
 import time
 from dataclasses import dataclass, field
@@ -538,6 +539,8 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
         mc_samples = check_count(mc_samples, "mc_samples", upper=100_000)
     if seed is not None:
         seed = check_count(seed, "seed", lower=0, upper=2**63 - 1)
+    for label in saved or {}:
+        check_label(label)
     say = progress or (lambda msg: None)
     t_all = time.perf_counter()
     with blas_threads():
@@ -661,6 +664,21 @@ def csv_rows(result):
                "solve_time_s": r["solve_time_s"]}
 
 
+_LABEL = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,39}")
+
+
+def check_label(label, what: str = "saved design name") -> str:
+    """A row's name as tables, CSV, report.md and figure legends can show it, or refused.
+
+    Letters, digits and ``_ . + -``, at most 40, starting with a letter or digit: a ``|``
+    would end a Markdown cell, a newline a table row, and either would break the report.
+    """
+    if not isinstance(label, str) or not _LABEL.fullmatch(label):
+        raise ProblemError(f"{what} must be 1-40 letters, digits or _ . + - (starting with a "
+                           f"letter or digit), got {str(label)[:60]!r}")
+    return label
+
+
 def run_compare_command(problem, args) -> int:
     """``qdesign compare``: the table on stdout, JSON, CSV and figures in ``--out``."""
     def say(msg):
@@ -671,6 +689,7 @@ def run_compare_command(problem, args) -> int:
         label, _, path = spec.partition("=")
         if not label or not path:
             raise ProblemError(f"--design {spec!r}: give NAME=DESIGN.json")
+        check_label(label, "--design NAME")
         if label in saved or label in {v[0] for v in variants(problem)}:
             raise ProblemError(f"--design {label}: the name is taken")
         saved[label] = Design.from_json(path)

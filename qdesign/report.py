@@ -45,6 +45,25 @@ FIGURES = {
 }
 
 
+def _md(text) -> str:
+    """Text as one Markdown table cell or list item: ``|`` escaped, line breaks as spaces.
+
+    compare.json may come from anywhere (an edited file, a saved design's name): what it
+    holds is written into the report as text, never as table structure.
+    """
+    text = " ".join(str(text).split())
+    return text.replace("\\", "\\\\").replace("|", "\\|").replace("*", "\\*")
+
+
+def _code(text) -> str:
+    """A name in code font, as one table cell.
+
+    Backticks inside it are dropped, a pipe is escaped (GFM tables read a backslash-pipe as a
+    pipe even in code) and line breaks become spaces.
+    """
+    return "`" + " ".join(str(text).replace("`", "").split()).replace("|", "\\|") + "`"
+
+
 def _f(v, fmt="{:.4g}") -> str:
     return "-" if v is None else fmt.format(v)
 
@@ -66,7 +85,7 @@ def _row_cells(r, freqs, data) -> list[str]:
     star = "" if r["certified"] else " (grid value)"
     objective = "+".join(r.get("objective") or ["eq35"])
     gamma = _f(r["verified_gamma"], "{:.6g}") + star
-    cells = [f"`{r['method']}`", r["status"], r.get("spec") or "-",
+    cells = [_code(r["method"]), _md(r["status"]), _md(r.get("spec") or "-"),
              gamma + ("" if objective == "eq35" or gamma == "-" else f" ({objective})"),
              _f(r.get("gap"), "{:.2e}"), _f(c.get("eq35")), _f(c.get("eq29")), _f(c.get("eq34")),
              _f(r.get("rs_margin")), _gm(m),
@@ -97,7 +116,7 @@ def compare_report(data: dict, figures=()) -> str:
     data_m = any((r.get("margins") or {}).get("data") for r in rows)
     rs = sorted({k for r in rows for k in r["constraints"] if k.startswith("rs:")})
     sup = "suppression" if closed else "DOB rejection |1 - Q|"
-    out = [f"# Q-filter comparison: problem `{data['problem']}`", ""]
+    out = [f"# Q-filter comparison: problem {_code(data['problem'])}", ""]
     if st:
         mc = st.get("monte_carlo", {})
         out += ["## Settings", "",
@@ -106,7 +125,8 @@ def compare_report(data: dict, figures=()) -> str:
                 + f"; delay {st['computation_delay_samples']} + {st['extra_delay_samples']} "
                   f"samples (computation + extra), {st['dob_delay_samples']} of them inside "
                   f"the DOB's model; DOB filters of a continuous Q: {st['dob_filters']}",
-                f"- controller `{data.get('controller', 'C')}`; loop judged: {st['model']}"
+                f"- controller {_code(data.get('controller', 'C'))}; loop judged: "
+                f"{_md(st['model'])}"
                 + ("" if st.get("simulated") else " (not simulated)"),
                 f"- disturbances {', '.join(f'{x:g}' for x in freqs)} Hz at the "
                 f"{st['disturbance']['at']}, amplitude {st['disturbance']['amplitude']:g}",
@@ -132,7 +152,8 @@ def compare_report(data: dict, figures=()) -> str:
         m = (b.get("margins") or {}).get("nominal") or {}
         dm = [v.get("disk_margin") for v in (b.get("margins") or {}).get("data", {}).values()
               if v.get("disk_margin") is not None]
-        cells = [f"`{b.get('controller', 'C')}`, no DOB", "-", "-", "-", "-", "-", "-", "-", "-",
+        cells = [f"{_code(b.get('controller', 'C'))}, no DOB",
+                 "-", "-", "-", "-", "-", "-", "-", "-",
                  _gm(m), _f(m.get("phase_margin_deg"), "{:.3g}"),
                  _f(m.get("disk_margin"), "{:.3g}")]
         if data_m:
@@ -146,7 +167,7 @@ def compare_report(data: dict, figures=()) -> str:
         out += ["Conditions of the problem (each must be at most 1):", ""]
         for r in rows:
             vals = ", ".join(f"{k} = {_f(r['constraints'].get(k), '{:.6g}')}" for k in rs)
-            out.append(f"- `{r['method']}`: {vals}")
+            out.append(f"- {_code(r['method'])}: {vals}")
         out.append("")
     bound = data.get("bound") or {}
     out += ["## The bound", ""]
@@ -162,16 +183,17 @@ def compare_report(data: dict, figures=()) -> str:
     out += ["", "## Statuses", ""]
     for r in rows:
         why = r.get("status_reason")
-        out.append(f"- `{r['method']}`: **{r['status']}**: "
-                   f"{STATUS_MEANING.get(r['status'], r['status'])}"
-                   + (f" ({why})" if why and r["status"] != "optimal" else ""))
+        out.append(f"- {_code(r['method'])}: **{_md(r['status'])}**: "
+                   f"{_md(STATUS_MEANING.get(r['status'], r['status']))}"
+                   + (f" ({_md(why)})" if why and r["status"] != "optimal" else ""))
     out += ["", "## Is the spec met?", "",
             "From the certified numbers of each design (`qdesign.spec`): met, no_margin (met, "
             f"a condition with no margin of its own within {100 * NO_MARGIN_RTOL:g}% of 1), "
             "not_met, not_certified, no_q.", ""]
     for r in rows:
         if r.get("spec"):
-            out.append(f"- `{r['method']}`: **{r['spec']}**: {r.get('spec_reason', '')}")
+            out.append(f"- {_code(r['method'])}: **{_md(r['spec'])}**: "
+                       f"{_md(r.get('spec_reason', ''))}")
     figs = [f for f in FIGURES if f in set(figures)]
     if figs:
         out += ["", "## Figures", ""]

@@ -258,3 +258,30 @@ def test_table_shows_each_step_peak_and_recovery(write_problem):
                                        rtol=5e-3, atol=0)  # printed to 3 digits
             seen += 1
     assert seen >= 3
+
+
+@pytest.mark.parametrize("name", ["a|b", "two\nlines", "x" * 41, "-lead", "", "tab\there"])
+def test_a_saved_design_name_that_would_break_the_tables_is_refused(name, paper):
+    """Issue #30: a name with ``|`` or a line break broke report.md's table; refused at the
+    door (library and CLI) with the rule."""
+    from qdesign.comparison import check_label
+
+    with pytest.raises(qd.ProblemError, match="must be 1-40 letters, digits or _ . [+] -"):
+        check_label(name)
+    with pytest.raises(qd.ProblemError, match="saved design name must be 1-40 letters"):
+        qd.compare(paper, simulate=False, saved={name: None})
+
+
+def test_report_text_from_a_json_is_escaped(compared):
+    """Whatever compare.json holds (an edited file), the report's tables keep their shape."""
+    from qdesign.report import compare_report
+
+    data = json.loads(json.dumps(compared[3]))
+    data["rows"][0]["method"] = "evil|name\nsplit"
+    data["rows"][0]["status_reason"] = "a | b\nc"
+    data["rows"][0]["spec_reason"] = "x | y"
+    md = compare_report(data)
+    table = [ln for ln in md.splitlines() if ln.startswith("| ")]
+    widths = {len(re.findall(r"(?<!\\)\|", ln)) for ln in table if "---" not in ln}
+    assert len(widths) == 1  # every row of the designs table has the header's cells
+    assert "`evil\\|name split`" in md and "x \\| y" in md
