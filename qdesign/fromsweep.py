@@ -113,7 +113,7 @@ def problem_text(name, fit, cov, weights, measurement_files, *, controller=None,
         f"#   qdesign design {name}.toml                 # a Q filter, certified",
         f"#   qdesign compare {name}.toml --out out      # every route; measured.png shows the "
         "data",
-        f"name = {name!r}".replace("'", '"'),
+        f"name = {toml_string(name)}",
         f'description = "fitted to {len(measurement_files)} measured sweep(s) by qdesign init"',
         "",
         f"# P_n: {fit.order} pole(s), relative degree {fit.rel_degree}, stable and minimum "
@@ -169,8 +169,24 @@ def problem_text(name, fit, cov, weights, measurement_files, *, controller=None,
     lines.append("")
     for (mname, path) in measurement_files:
         lines += ["[[measurements]]   # |Delta Q| <= 1 at its points, Delta = P_meas / P_n - 1",
-                  f'name = "{mname}"', f"file = {str(path)!r}".replace("'", '"'), ""]
+                  f"name = {toml_string(mname)}", f"file = {toml_string(str(path))}", ""]
     return "\n".join(lines)
+
+
+def toml_string(text: str) -> str:
+    """``text`` as a TOML basic string, quotes, backslashes and control characters escaped.
+
+    A path holding a quote wrote a file that did not load.
+    """
+    out = []
+    for ch in text:
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04X}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
 
 
 def fit_sweeps(out_path, sweeps, *, order=None, rel_degree=None, band_hz=None,
@@ -255,6 +271,9 @@ def write_fitted(path, sweeps, *, force: bool = False, **fit_options) -> list[st
     """
     path = check_init_target(path, force=force)
     figure = path.with_name(f"{path.stem}_measured.png")
+    if figure.exists() and not force:  # a file of the user's: never written over silently
+        raise ProblemError(f"{figure} exists (init writes the measured-response figure "
+                           "there); remove it or pass --force to overwrite it")
     for p in sweeps:
         if Path(p).exists() and Path(p).resolve() in (path.resolve(), figure.resolve()):
             raise ProblemError(f"{p} is a sweep init reads; write the problem elsewhere")
@@ -265,7 +284,7 @@ def write_fitted(path, sweeps, *, force: bool = False, **fit_options) -> list[st
         return [fig, write_text(Path(tmp) / path.name, res.text)]
 
     written = publish(path.parent if str(path.parent) else Path("."), write_all,
-                      last=path.name)
+                      last=path.name, no_clobber=not force)
     fit, cov = res.nominal, res.cover
     err = fit.errors[0]
     lines = [f"P_n: {fit.order} pole(s), relative degree {fit.rel_degree}, fitted in "

@@ -149,7 +149,7 @@ def write_json(path, payload, *, indent: int | None = 2) -> Path:
     return write_text(path, json.dumps(payload, indent=indent, allow_nan=False) + "\n")
 
 
-def publish(out_dir, write_all, *, last: str) -> list:
+def publish(out_dir, write_all, *, last: str, no_clobber: bool = False) -> list:
     """Write a command's set of outputs into ``out_dir`` as one set.
 
     ``write_all(tmp)`` writes every file into a fresh directory beside them and returns their
@@ -157,6 +157,10 @@ def publish(out_dir, write_all, *, last: str) -> list:
     old ``last`` file (the set's record, e.g. ``compare.json``) removed first and the new one
     moved last. An interrupted run therefore leaves the old set, or files without their
     record, never a record beside figures of another run; nothing half-written.
+
+    With ``no_clobber`` no existing file is replaced: each file is linked into place, which
+    fails if the name exists (atomic: two runs racing for one name cannot both get it); on
+    a clash the files this call placed are removed again and :class:`ProblemError` names it.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -164,12 +168,22 @@ def publish(out_dir, write_all, *, last: str) -> list:
     try:
         paths = [Path(p) for p in write_all(tmp)]
         rec = out / last
-        if rec.exists():
+        if rec.exists() and not no_clobber:
             rec.unlink()
         done = []
         for p in sorted(paths, key=lambda q: q.name == last):
             target = out / p.name
-            os.replace(p, target)
+            if not no_clobber:
+                os.replace(p, target)
+            else:
+                try:
+                    os.link(p, target)
+                except FileExistsError:
+                    for q in done:
+                        q.unlink(missing_ok=True)
+                    raise ProblemError(f"{target} exists (written while this run worked, or "
+                                       "before it): nothing written; remove it or pass "
+                                       "--force") from None
             done.append(target)
         return done
     finally:

@@ -408,3 +408,48 @@ def test_data_entirely_above_nyquist_are_refused_never_certified_at_0():
     with pytest.raises(qd.ProblemError, match=r"every point \(6000-40000 Hz\) lies at or "
                                               r"above the Nyquist frequency 2500 Hz"):
         qd.design_socp(p)
+
+
+_BENCH = Path(__file__).resolve().parents[1] / "experiments" / "problems" / "bench_sweep.csv"
+
+
+def test_init_from_never_writes_over_a_figure_it_did_not_make(tmp_path):
+    """Issue #30: init --from wrote <name>_measured.png over a file of the user's."""
+    mine = tmp_path / "axis_measured.png"
+    mine.write_bytes(b"the user's own figure")
+    rc, _, err = run(["init", str(tmp_path / "axis.toml"), "--from", str(_BENCH)])
+    assert rc == 2 and err.count("\n") == 1
+    assert "axis_measured.png exists (init writes the measured-response figure there)" in err
+    assert mine.read_bytes() == b"the user's own figure"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["axis_measured.png"]
+
+
+def test_init_from_quotes_paths_and_names_in_toml(tmp_path):
+    """Paths with an apostrophe or a double quote wrote TOML that did not load."""
+    d = tmp_path / "it's \"here\""
+    d.mkdir()
+    sweep = d / "sweep 'a' \"b\".csv"
+    sweep.write_bytes(_BENCH.read_bytes())
+    target = d / 'ax"is.toml'
+    rc, _, err = run(["init", str(target), "--from", str(sweep)])
+    assert rc == 0, err
+    p = qd.load_problem(target)
+    assert p.name == 'ax"is' and p.measurements[0].source == str(sweep)
+
+
+def test_two_concurrent_inits_into_one_target_give_one_success(tmp_path):
+    """Two runs racing for one name: one writes the set, the other says the name is taken."""
+    import subprocess
+    import sys
+
+    target = tmp_path / "race.toml"
+    args = [sys.executable, "-m", "qdesign.cli", "init", str(target), "--from", str(_BENCH)]
+    procs = [subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    outs = [p.communicate(timeout=120) for p in procs]
+    rcs = sorted(p.returncode for p in procs)
+    assert rcs == [0, 2], outs
+    err = next(e for (_, e), p in zip(outs, procs) if p.returncode == 2)
+    assert "exists" in err and err.count("\n") == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["race.toml", "race_measured.png"]
+    assert qd.load_problem(target).measurements
