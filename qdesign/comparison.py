@@ -176,9 +176,13 @@ class Comparison:
                 + "; rs:<name> = robust stability against plant or measurement <name>; "
                 "'<=1' marks a condition met at or below 1"]
         if closed:
-            text.append("S = suppression of the disturbance in dB by the loop with its "
-                        "controller and the DOB (simulated; compare.json holds the linear "
-                        "prediction), lower is better; rs marg = 1/||W_M T_clo|| (eq. 31), "
+            sim = any(r.get("simulated_rejection_db") for r in self.rows)
+            text.append("rej = |S with the DOB| / |S of the loop without it| at each "
+                        "disturbance frequency, dB, lower is better ("
+                        + ("simulated runs" if sim else "the sampled loop's linear response")
+                        + "; compare.json: rejection_db (linear), simulated_rejection_db, and "
+                        "suppression_db, the plant-unit |y/d|); "
+                        "rs marg = 1/||W_M T_clo|| (eq. 31), "
                         ">= 1 is robustly stable; MC stable = fraction of perturbed plants "
                         "the sampled loop keeps stable"
                         + ("; step peak and recovery (to 2% of the peak) of the output "
@@ -261,10 +265,14 @@ def _table_spec(rows, freqs_hz, closed, data, steps) -> list:
             cols.append(_Col("disk", "on data", 7, 3, _data_disk))
     cols.append(_Col("MC", "stable", 6, 3, lambda r: (
         (r.get("monte_carlo") or {}).get("fraction_stable"), False)))
-    key = "suppression_db" if closed else "dob_rejection_db"
-    what = "S" if closed else "|1-Q|"
+    # what the DOB buys over the loop without it (simulated where the runs were made, else
+    # the sampled loop's linear response); without a controller, the DOB's own |1 - Q|
+    sim = closed and any(r.get("simulated_rejection_db") for r in rows)
+    key = ("simulated_rejection_db" if sim else "rejection_db") if closed else \
+        "dob_rejection_db"
+    what = "rej" if closed else "|1-Q|"
     for x in (f"{v:g}" for v in freqs_hz):
-        cols.append(_Col(f"{what} {x}Hz", "dB low", 10, 4,
+        cols.append(_Col(f"{what} {x}Hz", ("dB vs C" if closed else "dB low"), 10, 4,
                          lambda r, x=x: ((r.get(key) or {}).get(x), False)))
     if steps:
         cols += [_Col("step", "peak", 9, 3, lambda r: ((r.get("step") or {}).get(
@@ -585,6 +593,8 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
         sim_runs.update({todo[i][0]: done[i][2] for i in range(len(todo))
                          if done[i][2] is not None})
         say(f"measurements done ({time.perf_counter() - t_all:.1f} s)")
+    for r in rows:
+        r.update(relative_rejection(r, baseline))
     timings["total"] = time.perf_counter() - t_all
     notes = []
     if problem.dt_is_default:
@@ -608,6 +618,23 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
                       notes, ctx["freqs"], problem.controller_name, settings)
 
 
+def relative_rejection(row: dict, baseline: dict) -> dict:
+    """What the DOB buys: ``|S_dob / S_C|`` at each disturbance frequency, in dB.
+
+    ``rejection_db``: the sampled loop's linear response with the DOB over the loop without
+    it (``linear_suppression_db`` minus the baseline's); ``simulated_rejection_db``: the same
+    ratio of the simulated runs. Negative is better: the DOB rejects what the loop alone
+    lets through. ``suppression_db`` stays the plant-unit ``|y / d|`` it always was.
+    """
+    def ratio(key):
+        base = baseline.get(key) or {}
+        return {x: v - base[x] for x, v in (row.get(key) or {}).items()
+                if v is not None and base.get(x) is not None}
+
+    return {"rejection_db": ratio("linear_suppression_db"),
+            "simulated_rejection_db": ratio("suppression_db")}
+
+
 CSV_BASE_COLUMNS = ["method", "status", "spec", "certified", "verified_gamma",
                     "gamma_lower_bound", "gap"]
 
@@ -622,7 +649,8 @@ def csv_columns(result) -> list:
                "disk_margin", "disk_margin_data", "sampled_loop_spectral_radius",
                "mc_fraction_stable"] + [f"mc_worst_{x}" for x in f]
             + [f"suppression_{x}" for x in f] + [f"linear_{x}" for x in f]
-            + [f"dob_rejection_{x}" for x in f] + ["step_peak", "step_recovery_time_s",
+            + [f"dob_rejection_{x}" for x in f] + [f"rejection_{x}" for x in f]
+            + [f"simulated_rejection_{x}" for x in f] + ["step_peak", "step_recovery_time_s",
                                                    "noise_rms_gain", "order", "solve_time_s"])
 
 
@@ -658,6 +686,9 @@ def csv_rows(result):
                **{f"suppression_{x}": r["suppression_db"].get(x) for x in f},
                **{f"linear_{x}": r["linear_suppression_db"].get(x) for x in f},
                **{f"dob_rejection_{x}": r["dob_rejection_db"].get(x) for x in f},
+               **{f"rejection_{x}": (r.get("rejection_db") or {}).get(x) for x in f},
+               **{f"simulated_rejection_{x}": (r.get("simulated_rejection_db") or {}).get(x)
+                  for x in f},
                "step_peak": (r.get("step") or {}).get("step_peak"),
                "step_recovery_time_s": (r.get("step") or {}).get("step_recovery_time_s"),
                "noise_rms_gain": r["noise"].get("noise_rms_gain"), "order": r["order"],

@@ -463,7 +463,8 @@ def s_clo_data(problem, comparison) -> dict:
     """What :func:`plot_s_clo` draws, as data (the tests read it, not pixels).
 
     The frequency grid (Hz, to Nyquist), the baseline, the grouped linear |S_clo| curves (dB)
-    and the simulated suppression markers (dB).
+    and the simulated rejection markers: each design's simulated output over the simulated
+    output of the loop without the DOB (dB, ``simulated_rejection_db``).
     """
     nyq_hz = 0.5 / problem.dt_s
     f = np.logspace(np.log10(min(comparison.freqs_hz) / 10), np.log10(nyq_hz), 600)
@@ -475,11 +476,10 @@ def s_clo_data(problem, comparison) -> dict:
         if d.Q is None or row["status"] not in ("optimal", "optimal_inaccurate"):
             continue
         curves[label] = db((1 - freqresp(d.Q, w)) / (1 + L))
-        if row["suppression_db"]:
-            sims[label] = {float(k): v for k, v in row["suppression_db"].items()}
-    base = {float(k): v for k, v in comparison.baseline.get("suppression_db", {}).items()}
+        if row.get("simulated_rejection_db"):
+            sims[label] = {float(k): v for k, v in row["simulated_rejection_db"].items()}
     return {"f_hz": f, "nyquist_hz": nyq_hz, "baseline": db(1 / (1 + L)),
-            "groups": group_curves(curves), "simulated": sims, "simulated_baseline": base}
+            "groups": group_curves(curves), "simulated": sims}
 
 
 def plot_s_clo(problem, comparison, out_dir, *, name: str = "s_clo.png") -> Path:
@@ -487,9 +487,10 @@ def plot_s_clo(problem, comparison, out_dir, *, name: str = "s_clo.png") -> Path
 
     Top: the linear ``|S_clo| = |1 - Q| / |1 + L|`` (eq. (24)) of each design against
     ``|1 / (1 + L)|`` without the DOB, to Nyquist; designs within :data:`COINCIDE_DB` of each
-    other are one curve, named together. Bottom: the simulated suppression (output over
-    disturbance in the simulated loop, which for a pod also carries the base coupling and
-    friction), one marker per design and frequency: another quantity, on its own axis.
+    other are one curve, named together. Bottom: the simulated rejection, the output with the
+    DOB over the output of the loop without it in the simulated runs (which for a pod also
+    carry the base coupling and friction), one marker per design and frequency: 0 dB is the
+    loop without the DOB, lower is better.
     """
     data = s_clo_data(problem, comparison)
     f = data["f_hz"]
@@ -503,15 +504,13 @@ def plot_s_clo(problem, comparison, out_dir, *, name: str = "s_clo.png") -> Path
         st = style(i)
         ax.semilogx(f, c, **st, label=" = ".join(labels))
         colour.update({lb: st["color"] for lb in labels})
-    ax.set_ylabel("|S_clo| (dB), linear")
+    ax.set_ylabel("|S_clo| (dB),\nlinear model")
     ax.set_title(f"Rejection with the DOB, problem '{problem.name}' (to Nyquist, "
                  f"{data['nyquist_hz']:g} Hz)", fontsize=10)
     axs = [ax]
     if sim:
         ax2 = axes[1, 0]
-        base = data["simulated_baseline"]
-        if base:
-            ax2.semilogx(list(base), list(base.values()), "ks", label="no DOB")
+        ax2.axhline(0.0, color="k", lw=1.8, label="no DOB (0 dB)")
         # one marker set per group of coinciding designs whose simulations agree as well
         sets = []
         for labels, _ in data["groups"]:
@@ -527,7 +526,7 @@ def plot_s_clo(problem, comparison, out_dir, *, name: str = "s_clo.png") -> Path
             x = np.array(list(pts)) * 10 ** (0.03 * (k - (n - 1) / 2))  # side by side
             ax2.semilogx(x, list(pts.values()), "o", color=colour.get(labels[0], "C0"),
                          label=" = ".join(labels))
-        ax2.set_ylabel("suppression (dB), simulated")
+        ax2.set_ylabel("rejection vs no DOB (dB),\nsimulated")
         axs.append(ax2)
     axs[-1].set_xlabel("frequency (Hz)")
     return finish(fig, axs, Path(out_dir) / name, legend="outside", fontsize=7)

@@ -74,7 +74,12 @@ def _gm(m) -> str:
             f"{_f(m.get('gain_margin_lower_db'), '{:.3g}')}")
 
 
-def _row_cells(r, freqs, data) -> list[str]:
+def _rejection(r, sim: bool) -> dict:
+    """The DOB's rejection over the loop without it (simulated or linear), dB by frequency."""
+    return (r.get("simulated_rejection_db") if sim else r.get("rejection_db")) or {}
+
+
+def _row_cells(r, freqs, data, sim=False) -> list[str]:
     c = r["constraints"]
     # a design without an admissible Q has no margins to show (compare.json keeps its numbers)
     m = ((r.get("margins") or {}).get("nominal") or {}) if r["status"] in SOLUTION_PRESENT \
@@ -94,7 +99,7 @@ def _row_cells(r, freqs, data) -> list[str]:
         cells.append(_f(min(dm) if dm else None, "{:.3g}"))
     cells += [_f(loop.get("spectral_radius"), "{:.6g}"),
               _f(r["monte_carlo"].get("fraction_stable"), "{:.3g}")]
-    sup = r["suppression_db"] if r.get("closed_loop") else r["dob_rejection_db"]
+    sup = _rejection(r, sim) if r.get("closed_loop") else r["dob_rejection_db"]
     cells += [_f(sup.get(f"{x:g}"), "{:.2f}") for x in freqs]
     cells.append(str(r["order"]) + (f" (dt {r['dt_s']:g} s)" if r.get("dt_s") else ""))
     return cells
@@ -115,7 +120,9 @@ def compare_report(data: dict, figures=()) -> str:
     closed = any(r.get("closed_loop") for r in rows)
     data_m = any((r.get("margins") or {}).get("data") for r in rows)
     rs = sorted({k for r in rows for k in r["constraints"] if k.startswith("rs:")})
-    sup = "suppression" if closed else "DOB rejection |1 - Q|"
+    sim = closed and any(r.get("simulated_rejection_db") for r in rows)
+    sup = (("simulated" if sim else "linear") + " rejection S_dob / S_C") if closed else \
+        "DOB rejection 1 - Q (its modulus)"
     out = [f"# Q-filter comparison: problem {_code(data['problem'])}", ""]
     if st:
         mc = st.get("monte_carlo", {})
@@ -146,7 +153,7 @@ def compare_report(data: dict, figures=()) -> str:
     head += [f"{sup} {x:g} Hz (dB)" for x in freqs] + ["order"]
     out += ["## Designs", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-        out.append("| " + " | ".join(_row_cells(r, freqs, data_m)) + " |")
+        out.append("| " + " | ".join(_row_cells(r, freqs, data_m, sim)) + " |")
     b = data.get("baseline") or {}
     if b:
         m = (b.get("margins") or {}).get("nominal") or {}
@@ -159,7 +166,7 @@ def compare_report(data: dict, figures=()) -> str:
         if data_m:
             cells.append(_f(min(dm) if dm else None, "{:.3g}"))
         cells += ["-", _f((b.get("monte_carlo") or {}).get("fraction_stable"), "{:.3g}")]
-        cells += [_f(b.get("suppression_db", {}).get(f"{x:g}"), "{:.2f}") for x in freqs]
+        cells += ["0 (reference)"] * len(freqs)
         cells.append("-")
         out.append("| " + " | ".join(cells) + " |")
     out.append("")
