@@ -14,10 +14,10 @@ import numpy as np
 
 from .errors import ProblemError
 from .heavy import ct
-from .lti import ss_from_dict, ss_to_dict, zpk_data
+from .lti import ss_from_dict, ss_response, ss_to_dict, zpk_data
 from .status import SOLUTION_PRESENT, STATUSES
 
-__all__ = ["clean", "design_record", "design_fields", "JSON_ALIASES"]
+__all__ = ["clean", "design_record", "design_fields", "problem_hash", "JSON_ALIASES"]
 
 # the JSON keys renamed in 0.2, written beside the new ones for one release
 JSON_ALIASES = {"eq30": "eq31", "eq18": "rs:W_T"}
@@ -40,10 +40,6 @@ def clean(x):
     if isinstance(x, complex):
         return [x.real, x.imag]
     return x
-
-
-def _roots(r) -> list:
-    return [[float(np.real(z)), float(np.imag(z))] for z in np.atleast_1d(r)]
 
 
 def _roots(r) -> list:
@@ -89,7 +85,69 @@ def design_record(d) -> dict:
         "solve_time_s": d.solve_time_s,
         "info": d.info,
         "problem_data": d.problem_data,
+        # read back, problem_data must hash to this: a problem edited after the design (its
+        # dt, the DOB's delay, a weight) is refused, not judged as if it were the design's
+        "problem_sha256": problem_hash(d.problem_data),
     })
+
+
+def problem_hash(data: dict) -> str:
+    """SHA-256 of a problem's validated data, as canonical JSON (sorted keys, exact floats)."""
+    import hashlib
+    import json
+
+    text = json.dumps(clean(data), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _check_integrity(d: dict, Q, source: str) -> None:
+    """A design record whose parts disagree is refused: it was edited, not designed.
+
+    The problem data against their hash, Q's factors (``q``) against its state space
+    (``q_ss``) at test points, an admissible status against Q's stability, and Q's sample
+    time against the loop the problem states.
+    """
+    want = d.get("problem_sha256")
+    if want is not None and want != problem_hash(d["problem_data"]):
+        raise ProblemError(f"{source}: problem_data does not match its problem_sha256 (the "
+                           "problem was edited after the design): design it again")
+    q, dt = d["q"], d["q"].get("dt")
+    try:
+        z = np.array([complex(*r) for r in q["zeros"]], complex)
+        p = np.array([complex(*r) for r in q["poles"]], complex)
+        k = float(q["gain"])
+    except (KeyError, TypeError, ValueError):
+        raise ProblemError(f"{source}: q must hold zeros, poles (pairs of numbers) and "
+                           "gain") from None
+    if p.size != Q.nstates:
+        raise ProblemError(f"{source}: q has {p.size} poles, q_ss {Q.nstates} states: the "
+                           "two descriptions of Q disagree (the file was edited)")
+    if p.size:
+        if dt is None:
+            scale = max(float(np.max(np.abs(p))), 1e-3)
+            x = 1j * scale * np.logspace(-3, 3, 9)
+        else:
+            x = np.exp(1j * np.linspace(0.05, 3.1, 9))
+        with np.errstate(all="ignore"):  # in logs: 48 factors overflow as a product
+            zpk = k * np.exp(np.sum(np.log(x[:, None] - z[None, :]), axis=1)
+                             - np.sum(np.log(x[:, None] - p[None, :]), axis=1))
+        ss = ss_response(Q, x)[0, 0]
+        ref = float(np.max(np.abs(ss)))
+        if not np.all(np.isfinite(zpk)) or np.max(np.abs(zpk - ss)) > 1e-4 * max(ref, 1e-300):
+            raise ProblemError(f"{source}: q (factors) and q_ss (state space) describe "
+                               "different filters (the file was edited): design it again")
+    if d["status"] in SOLUTION_PRESENT:
+        radius = float(np.max(np.abs(np.linalg.eigvals(Q.A)))) if Q.nstates else 0.0
+        real = float(np.max(np.real(np.linalg.eigvals(Q.A)))) if Q.nstates else -1.0
+        if (dt is not None and radius >= 1.0) or (dt is None and real >= 0.0):
+            raise ProblemError(f"{source}: status {d['status']} but its Q is unstable: a "
+                               "design JSON that was edited is not a design")
+    loop = d["problem_data"].get("loop") if isinstance(d["problem_data"], dict) else None
+    loop_dt = loop.get("dt_s") if isinstance(loop, dict) else None
+    if dt is not None and isinstance(loop_dt, (int, float)) and \
+            abs(dt - loop_dt) > 1e-9 * loop_dt:
+        raise ProblemError(f"{source}: Q was designed in z at dt = {dt:g} s, but its "
+                           f"problem's loop runs at {loop_dt:g} s")
 
 
 def design_fields(d: dict, source: str = "design", *, allow_empty: bool = False) -> dict:
@@ -148,6 +206,7 @@ def design_fields(d: dict, source: str = "design", *, allow_empty: bool = False)
         raise ProblemError(f"{source}: problem_data must be a table")
     if d.get("info") is not None and not isinstance(d["info"], dict):
         raise ProblemError(f"{source}: info must be a table")
+    _check_integrity(d, Q, source)
     constraints = {k: v for k, v in d["constraints"].items() if k not in JSON_ALIASES}
     return dict(problem=d.get("problem", "problem"), method=d["method"], status=d["status"],
                 Q=Q, gamma=d.get("gamma"), verified_gamma=d.get("verified_gamma"),

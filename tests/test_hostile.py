@@ -453,3 +453,53 @@ def test_two_concurrent_inits_into_one_target_give_one_success(tmp_path):
     assert "exists" in err and err.count("\n") == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["race.toml", "race_measured.png"]
     assert qd.load_problem(target).measurements
+
+
+def _unstable_but_consistent(d):
+    """The design record with Q replaced by an unstable filter, q and q_ss agreeing."""
+    import control as ct
+
+    from qdesign.lti import ss_to_dict
+
+    Q = ct.ss(ct.tf([0.5, 0.0], [1.0, -1.2], 1e-3))
+    d = copy.deepcopy(d)
+    d["q_ss"] = ss_to_dict(Q)
+    d["q"] = {"zeros": [[0.0, 0.0]], "poles": [[1.2, 0.0]], "gain": 0.5, "dt": 1e-3}
+    return d
+
+
+@pytest.mark.parametrize("edit, message", [
+    # the state space scaled, its factors not: two descriptions of different filters
+    (lambda d: _tamper(d, "q_ss.C", [[2 * c for c in d["q_ss"]["C"][0]]]),
+     "q \\(factors\\) and q_ss \\(state space\\) describe different filters"),
+    # the problem's dt or the DOB's delay changed after the design
+    (lambda d: _tamper(d, "problem_data.loop.dt_s", 0.002),
+     "problem_data does not match its problem_sha256"),
+    (lambda d: _tamper(d, "problem_data.loop.dob_delay_samples", 3),
+     "problem_data does not match its problem_sha256"),
+    # Q's own dt changed (q and q_ss agree on the unit circle): not the loop it was made for
+    (lambda d: _tamper(_tamper(d, "q.dt", 0.002), "q_ss.dt", 0.002),
+     "designed in z at dt = 0.002 s, but its problem's loop runs at 0.001 s"),
+    # an unstable Q still marked optimal
+    (_unstable_but_consistent, "status optimal but its Q is unstable"),
+])
+def test_a_tampered_design_is_refused_by_export_compare_and_simulate(
+        design_dict, tmp_path, edit, message):
+    """Issue #30: design JSONs whose parts disagree were exported, compared and simulated
+    (exit 0, files written); each is refused with one line, exit 2, nothing written."""
+    import re
+
+    src = tmp_path / "d.json"
+    src.write_text(json.dumps(edit(design_dict)))
+    with pytest.raises(qd.ProblemError, match=message):
+        qd.Design.from_json(src)
+    for args, outs in ((["export", str(src), "--out", str(tmp_path / "e")], [tmp_path / "e"]),
+                       (["compare", "paper", "--design", f"mine={src}", "--out",
+                         str(tmp_path / "c")], [tmp_path / "c"]),
+                       (["simulate", "paper", "--design", str(src), "--json",
+                         str(tmp_path / "s.json")], [tmp_path / "s.json"])):
+        rc, _, err = run(args)
+        assert rc == 2, (args, err)
+        assert_contract(rc, err, outs)
+        assert re.search(message, err), err
+
