@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -53,7 +54,8 @@ def style(i: int) -> dict:
     return {"color": f"C{i % 10}", "ls": _DASHES[i % len(_DASHES)], "lw": 1.4}
 
 
-def finish(fig, axes, path, *, legend: str = "inside", fontsize: int = 8) -> Path:
+def finish(fig, axes, path, *, legend: str = "inside", fontsize: int = 8,
+           legend_x: float = 1.01) -> Path:
     """The one figure epilogue: grid, legend (inside or outside the axes), layout, save, close.
 
     The PNG is written atomically (qdesign.io) with the umask's permissions.
@@ -68,7 +70,7 @@ def finish(fig, axes, path, *, legend: str = "inside", fontsize: int = 8) -> Pat
         if not handles:
             continue
         if legend == "outside":
-            ax.legend(fontsize=fontsize, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+            ax.legend(fontsize=fontsize, loc="upper left", bbox_to_anchor=(legend_x, 1.0),
                       borderaxespad=0.0)
         else:
             ax.legend(fontsize=fontsize, loc="best")
@@ -301,11 +303,31 @@ def _group_label(names, texts) -> str:
     return f"{who}: {' / '.join(dict.fromkeys(texts))}"
 
 
-def _trace_panel(ax, reference, reference_label, curves):
-    """One time panel: the reference signal in grey, then each (grouped) curve."""
-    ax.plot(*reference, color="0.6", lw=1, label=reference_label)
+# a legend entry is wrapped at this many characters: a long grouped label otherwise widens
+# the saved canvas (bbox_inches="tight") to thousands of pixels
+LEGEND_WRAP = 48
+# the widest canvas a time-response figure may have, pixels at its dpi (tests hold it)
+MAX_FIGURE_WIDTH_PX = 1800
+
+
+def _wrapped_label(label: str) -> str:
+    return "\n".join(textwrap.wrap(label, LEGEND_WRAP, break_on_hyphens=False)) or label
+
+
+def _trace_panel(ax, reference, reference_label, curves, ref_unit=""):
+    """One time panel: two quantities, two axes.
+
+    Each (grouped) output curve on the left axis, the disturbance on its own right axis
+    (grey), labelled with its unit.
+    """
     for j, (label, t, y) in enumerate(curves):
-        ax.plot(t, y, **style(j), label=label)
+        ax.plot(t, y, **style(j), label=_wrapped_label(label))
+    twin = ax.twinx()
+    twin.plot(*reference, color="0.6", lw=1, label=reference_label)
+    twin.set_ylabel(f"{reference_label}{f' ({ref_unit})' if ref_unit else ''}", color="0.45",
+                    fontsize=8)
+    twin.tick_params(axis="y", colors="0.45", labelsize=7)
+    return twin
 
 
 def pod_panels(results, periods: float = 3.0) -> list:
@@ -344,12 +366,13 @@ def plot_time_responses(results, out_dir, *, name: str = "time_responses.png",
     panels = pod_panels(results, periods)
     fig, axes = plt.subplots(len(panels), 1, figsize=(10, 3.0 * len(panels)), squeeze=False)
     for ax, pan in zip(axes[:, 0], panels):
-        _trace_panel(ax, pan["base"], "base rate", pan["curves"])
+        _trace_panel(ax, pan["base"], "base rate", pan["curves"], unit)
         ax.set_title(f"{what} in steady state against a {pan['freq_hz']:g} Hz base rotation "
                      f"of {pan['amplitude']:g} {unit}", fontsize=10)
         ax.set_ylabel(f"{what} ({unit})")
         ax.set_xlabel("time before the end of the run (s)")
-    return finish(fig, axes, Path(out_dir) / name, legend="outside")
+    # the legend clear of the disturbance's own axis on the right
+    return finish(fig, axes, Path(out_dir) / name, legend="outside", fontsize=7, legend_x=1.1)
 
 
 def runs_panels(runs, periods: float = 3.0) -> list:
@@ -377,7 +400,14 @@ def runs_panels(runs, periods: float = 3.0) -> list:
                                r.t_s[sel] - r.t_s[-1], r.y[sel]))
             x_label = "time before the end of the run (s)"
         else:
-            span = min(r.t_s[-1] - r.t_s[0] for r in rs)
+            # the window fitted to the action: twice the slowest recovery (or five peak
+            # times where a run does not recover), within the shortest run
+            run_span = min(r.t_s[-1] - r.t_s[0] for r in rs)
+            recs = [r.info.get("step_recovery_time_s") for r in rs]
+            peaks = [r.info.get("step_peak_time_s") or 0.0 for r in rs]
+            action = max([2.0 * x for x in recs if x] + [5.0 * x for x in peaks if x]
+                         + [0.0])
+            span = min(run_span, action) if action > 0 else run_span
             sel = rs[0].t_s - rs[0].t_s[0] <= span
             dist = (rs[0].t_s[sel] - rs[0].t_s[0], rs[0].d[sel])
             for r in rs:
@@ -403,12 +433,15 @@ def plot_runs(runs, out_dir, *, name: str = "time_responses.png", periods: float
     """
     panels = runs_panels(runs, periods)
     fig, axes = plt.subplots(len(panels), 1, figsize=(10, 3.0 * len(panels)), squeeze=False)
+    units = {r.units for r in runs if r.units}
+    unit = f" ({units.pop()})" if len(units) == 1 else " (problem units)"
     for ax, pan in zip(axes[:, 0], panels):
         _trace_panel(ax, pan["disturbance"], "disturbance", pan["curves"])
         ax.set_title(f"disturbance: {pan['key']}, amplitude {pan['amplitude']:g}", fontsize=10)
-        ax.set_ylabel("plant output")
+        ax.set_ylabel(f"plant output{unit}")
         ax.set_xlabel(pan["x_label"])
-    return finish(fig, axes, Path(out_dir) / name, legend="outside")
+    # the legend clear of the disturbance's own axis on the right
+    return finish(fig, axes, Path(out_dir) / name, legend="outside", fontsize=7, legend_x=1.1)
 
 
 def plot_suppression(sweep: dict, out_dir, *, name: str = "suppression.png",

@@ -141,6 +141,10 @@ def test_cli_compare_writes_everything(tmp_path, capsys):
     assert len(rows) == len(data["rows"])
     for name in ("q_bounds.png", "s_clo.png", "open_loop.png", "time_responses.png"):
         assert (out / name).stat().st_size > 20_000
+    # issue #29: a legend no longer widens the canvas (time_responses was 2856 px wide)
+    from qdesign.plots import MAX_FIGURE_WIDTH_PX
+
+    assert png_width(out / "time_responses.png") <= MAX_FIGURE_WIDTH_PX
     captured = capsys.readouterr()
     assert "hinf" in captured.out and "[1/7]" in captured.err  # table and progress
 
@@ -277,3 +281,13 @@ def test_the_rejection_column_is_the_dob_over_the_loop_without_it():
         assert r["rejection_db"]["0.5"] < -10  # the DOB rejects at low frequency
     assert checked >= 3
     assert "rej 0.5Hz" in lines[0] and "dB vs C" in lines[1]
+
+
+def png_width(path) -> int:
+    """The width in pixels of a PNG, from its IHDR chunk."""
+    import struct
+
+    head = Path(path).read_bytes()[:24]
+    assert head[:8] == b"\x89PNG\r\n\x1a\n"
+    return struct.unpack(">I", head[16:20])[0]
+

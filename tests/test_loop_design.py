@@ -179,6 +179,11 @@ def test_compare_and_simulate_exit_0_on_loops_that_are_not_the_papers(name, tmp_
         if r["status"] == "loop_unstable":
             assert r["sampled_loop"]["spectral_radius"] >= 1.0 and r["suppression_db"] == {}
     assert (out / "margins.png").exists()
+    from test_compare import png_width
+
+    from qdesign.plots import MAX_FIGURE_WIDTH_PX
+
+    assert png_width(out / "time_responses.png") <= MAX_FIGURE_WIDTH_PX
     assert main(["simulate", spec, "--json", str(tmp_path / "s.json")]) == 0
     runs = json.loads((tmp_path / "s.json").read_text())
     assert runs["q"]["dt_s"] == 0.001 and runs["q"]["status"] == "optimal"
