@@ -438,8 +438,15 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step, lev
         step["working_points"] = int(sum(working[k].size for k in working))
         if res.status not in SOLUTION_PRESENT:
             res = solve_on(retry=True)  # the full solve path before giving up
-            if res.status not in SOLUTION_PRESENT:
-                break
+        if res.status not in SOLUTION_PRESENT and len({w.size for w in working.values()}) > 1:
+            # sets of very different sizes can leave the interior point method without
+            # progress (ten [[plants]] on a 26 kHz axis): every cost on the union of them
+            shared = np.unique(np.concatenate(list(working.values())))
+            working = {k: shared for k in working}
+            step["exchange_shared_sets"] = True
+            res = solve_on(retry=True)
+        if res.status not in SOLUTION_PRESENT:
+            break
         q = phi @ res.theta
         ratios = {k: costs[k].on_grid(problem, q, omega) / (res.gamma if k in objective else 1.0)
                   for k in gridded}
