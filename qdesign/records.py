@@ -8,6 +8,8 @@ at full precision.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 
 import numpy as np
@@ -93,9 +95,6 @@ def design_record(d) -> dict:
 
 def problem_hash(data: dict) -> str:
     """SHA-256 of a problem's validated data, as canonical JSON (sorted keys, exact floats)."""
-    import hashlib
-    import json
-
     text = json.dumps(clean(data), sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 
