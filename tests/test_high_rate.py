@@ -296,3 +296,32 @@ def test_the_measured_figure_says_how_far_the_data_reach(write_problem, tmp_path
     _, dc = data["delta"]["m11k"]
     assert f.size == dc.size and dd[-1] > 2 * dc[-1]
     assert plot_measured(p, tmp_path).stat().st_size > 10_000
+
+
+def test_the_exchange_falls_back_to_one_working_set_when_its_own_sets_stall(monkeypatch):
+    """Per-cost working sets of very different sizes left Clarabel without progress on a
+    ten-plant axis (solver_error); the exchange then puts every cost on their union. Here
+    every solve on unequal sets is made to fail: the design still ends optimal, with the
+    same gamma as without the failures, and says that it fell back."""
+    import qdesign.socp as socp
+    from qdesign.solvers import SOCPResult
+
+    p = qd.problem_from_toml_text(_toml())
+    clean = qd.design_socp(p)
+    real, failed = socp.solve, []
+
+    def stalling(terms, n, **kw):
+        sizes = {t.offsets[0].size for t in terms if not t.name.startswith("rs:")} | \
+            {t.offsets[0].size for t in terms if t.name.startswith("rs:")}
+        if len(sizes) > 1:
+            failed.append(sizes)
+            return SOCPResult(qd.result.SOLVER_ERROR, None, None, "InsufficientProgress",
+                              0.0, {})
+        return real(terms, n, **kw)
+
+    monkeypatch.setattr(socp, "solve", stalling)
+    d = qd.design_socp(p)
+    assert failed, "no solve ran on unequal working sets: the test tests nothing"
+    assert d.status == qd.result.OPTIMAL
+    np.testing.assert_allclose(d.verified_gamma, clean.verified_gamma, rtol=1e-3, atol=0)
+    assert all(r < 1.0 for r in d.info["sampled_loop"]["plants"].values())
