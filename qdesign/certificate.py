@@ -14,7 +14,9 @@ from .heavy import ct
 
 __all__ = ["Certificate", "CERTIFIED_METHODS", "max_pole_real", "unstable_certificate"]
 
-CERTIFIED_METHODS = ("exact", "bound", "data")
+# time_domain: a time-domain spec judged on the loop's exact samples with a rigorous tail bound
+# (qdesign.timespec)
+CERTIFIED_METHODS = ("exact", "bound", "data", "time_domain")
 
 
 @dataclass(frozen=True)

@@ -14,12 +14,14 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 
 from .errors import ProblemError
 from .problem import as_problem
 from .sim.controllers import make_controller
 from .sim.sampled import build_loop
 from .status import INACCURATE, LOOP_UNSTABLE, OPTIMAL, SOLUTION_PRESENT, UNCERTIFIED, VIOLATED
+from .timespec import judge
 from .verify import certify
 
 __all__ = ["sampled_loop_check", "checked", "loop_failure", "checks_loop", "implemented_costs",
@@ -146,6 +148,9 @@ def checked(problem, design):
                 f"where eq35 is {imp['costs']['eq35']:.6g} (certified bound, "
                 f"{imp['change']['eq35']:+.2%}); the socp route designs Q_d in z for this loop")]
     status = design.status
+    constraints = dict(design.constraints)
+    if problem.specs is not None:
+        status = _time_specs(problem, design, info, constraints, status)
     reason = loop_failure(problem, rec)
     if reason is not None and status in HAS_Q:
         # the loop that runs decides first: an unstable loop outranks an uncertified cost or a
@@ -155,7 +160,41 @@ def checked(problem, design):
                                                 "reason": info["status_reason"]}
         status = LOOP_UNSTABLE
         info["status_reason"] = reason
-    return dataclasses.replace(design, status=status, info=info)
+    return dataclasses.replace(design, status=status, info=info, constraints=constraints)
+
+
+def _time_specs(problem, design, info, constraints, status) -> str:
+    """Judge ``[specs]`` on the shipped filters (:func:`qdesign.timespec.judge`); the status.
+
+    Each spec's ratio to its bound joins ``constraints`` and ``info["certificates"]``
+    (method ``time_domain``); above 1 on ``P_n`` or on any ``[[plants]]`` entry makes a
+    certified design :data:`VIOLATED`, with the loop and the value in the reason.
+    """
+    try:
+        tds = judge(problem, design)
+    except ProblemError as exc:
+        info["time_specs_error"] = " ".join(str(exc).split())
+        return status
+    info["time_specs"] = tds
+    certs = dict(info.get("certificates") or {})
+    above = []
+    for k, r in tds.items():
+        if not math.isfinite(r["ratio"]):
+            continue
+        constraints[k] = r["ratio"]
+        certs[k] = {"stable": True, "norm": r["ratio"], "peak_omega_rad_s": None,
+                    "grid_norm": None, "gap": None,
+                    "method": "time_domain" if r["certified"] else "grid",
+                    "max_pole_real": None, "note": r["spec"], "certified": r["certified"]}
+        if r["ratio"] > 1.0:
+            above.append(f"{k} = {r['ratio']:.6g} > 1 on {r['worst']} ({r['spec']})")
+    info["certificates"] = certs
+    if above and status in SOLUTION_PRESENT:
+        info["status_reason"] = "; ".join(above)
+        return VIOLATED
+    if above and info.get("status_reason") and status == VIOLATED:
+        info["status_reason"] += "; " + "; ".join(above)
+    return status
 
 
 def checks_loop(route):

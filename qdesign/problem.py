@@ -55,6 +55,7 @@ from .settings import (
     LoopSettings,
     MonteCarloSettings,
     PodSettings,
+    TimeSpecs,
     default_frequencies,
     nice_sample_time,
     perturbation_groups,
@@ -66,7 +67,7 @@ __all__ = ["Problem", "load_problem", "problem_from_dict", "problem_from_toml_te
 EMBEDDED_PROBLEMS = ("paper",)
 TOP_LEVEL_KEYS = {"name", "description", "plant", "controller", "pseudo_plant", "open_loop",
                   "weights", "design", "plants", "measurements", "loop", "monte_carlo",
-                  "disturbance", "pod"}
+                  "disturbance", "pod", "specs"}
 WEIGHT_NAMES = ("W_PD", "W_MD", "W_P", "W_M", "W_T")
 REQUIRED_WEIGHTS = ("W_PD", "W_MD")
 # a [[plants]] or [[measurements]] entry names its condition rs:<name>: these would take the
@@ -103,6 +104,9 @@ class Problem:
         See :mod:`qdesign.settings`.
     pod : PodSettings or None
         A nonlinear plant model selected by the problem.
+    specs : TimeSpecs or None
+        Time-domain specifications (``[specs]``): imposed by the convex route in z and
+        judged on every design in the sampled loop (:mod:`qdesign.timespec`).
     options : DesignOptions
         The ``[design]`` table: options of each route.
     data : dict
@@ -123,6 +127,7 @@ class Problem:
     disturbance: DisturbanceSettings = field(default_factory=DisturbanceSettings)
     pod: PodSettings | None = None
     options: DesignOptions = field(default_factory=DesignOptions)
+    specs: TimeSpecs | None = None
     description: str = ""
     source: str = ""
     data: dict = field(default_factory=dict, repr=False, compare=False)
@@ -477,8 +482,16 @@ def validate_data(data: dict, base_dir: Path | None = None) -> dict:
         raise ProblemError("disturbance.at = 'base' is the rotating platform of a [pod] model; "
                            "this problem has none")
     options = DesignOptions.from_table(data.get("design", {}))
-    return {"plant": P, "weights": W, "controller": ctl, "controller_name": ctl_name,
-            "open_loop": ol, "pseudo_plant": Pt, "plants": plants, "measurements": ms,
+    specs = TimeSpecs.from_table(data.get("specs"))
+    if specs is not None:
+        if ctl is None:
+            raise ProblemError("[specs] are judged in the sampled loop: the problem needs a "
+                               "[controller]")
+        if specs.noise is not None and not specs.noise.sigma(loop) > 0:
+            raise ProblemError("[specs.noise] needs noise_rms (or [loop] sensor_noise_rms > 0)")
+    return {"specs": specs, "plant": P, "weights": W, "controller": ctl,
+            "controller_name": ctl_name, "open_loop": ol, "pseudo_plant": Pt,
+            "plants": plants, "measurements": ms,
             "loop": loop, "monte_carlo": mc, "disturbance": dist, "pod": pod,
             "options": options}
 
@@ -536,7 +549,8 @@ def problem_from_dict(data: dict, *, name: str = "problem", source: str = "",
         pseudo_plant=tf(parts["pseudo_plant"]), open_loop=tf(parts["open_loop"]),
         plants=plants, measurements=tuple(parts["measurements"]), loop=parts["loop"],
         monte_carlo=parts["monte_carlo"], disturbance=parts["disturbance"], pod=parts["pod"],
-        options=parts["options"], description=str(data.get("description", "")),
+        options=parts["options"], specs=parts["specs"],
+        description=str(data.get("description", "")),
         source=source, data=_canonical(data, parts["measurements"]))
 
 

@@ -12,6 +12,7 @@ import textwrap
 
 import numpy as np
 
+from .certificate import CERTIFIED_METHODS
 from .heavy import ct
 from .lti import pair_roots, zpk_data
 
@@ -128,13 +129,43 @@ def describe(d) -> str:
         lines.append(_gamma_line(d))
     for k, v in d.constraints.items():
         method = d.cost_method(k)
-        tag = "" if method in (None, "exact", "bound", "data") else " (grid value, not certified)"
+        tag = "" if method in (None, *CERTIFIED_METHODS) else " (grid value, not certified)"
         lines.append(f"  {k} = {v:.6g}{tag}" if v is not None else f"  {k}: n/a")
+    lines += _time_spec_lines(d.info.get("time_specs") or {})
     lines += _loop_lines(d.info.get("sampled_loop") or {})
     for note in d.info.get("notes", []):
         lines.append(f"  note: {note}")
     lines.append(f"  solve time {d.solve_time_s:.3f} s")
     return "\n".join(lines)
+
+
+def _time_spec_lines(specs: dict) -> list[str]:
+    """What each ``[specs]`` entry asks and what the shipped filters do, loop by loop."""
+    out = []
+    for k, r in specs.items():
+        out += _text(f"{k}: {r['spec']}; ratio {r['ratio']:.6g} (worst on {r['worst']}, "
+                     f"{'certified' if r['certified'] else 'NOT certified'})", "  ", "      ")
+        for name, rec in {"P_n": r["nominal"], **r["plants"]}.items():
+            if "peak" in rec:
+                rec_t = rec.get("recovery_time_s")
+                back = "" if "recovery_time_s" not in rec else (
+                    f", within the band from {rec_t * 1e3:.4g} ms" if rec_t is not None else
+                    ", not back within the band in the horizon")
+                tail = (f"; beyond {rec['horizon_samples']} samples |y - y_inf| <= "
+                        f"{rec['tail_bound']:.3g}" if rec.get("tail_bound") is not None else "")
+                text = (f"on {name}: peak |y| {rec['peak']:.4g} at {rec['peak_time_s'] * 1e3:.4g}"
+                        f" ms{back} (at the samples{tail})")
+            elif "rms" in rec:
+                text = f"on {name}: rms {rec['rms']:.4g} (H2 norm of the sampled loop)"
+            else:
+                text = f"on {name}: {rec.get('reason', 'not judged')}"
+            out += _text(text, "      ", "        ")
+    return out
+
+
+def _text(text: str, indent: str, cont: str) -> list[str]:
+    return textwrap.wrap(text, 100, initial_indent=indent, subsequent_indent=cont,
+                         break_on_hyphens=False)
 
 
 def _loop_lines(rec: dict) -> list[str]:

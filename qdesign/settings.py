@@ -22,7 +22,8 @@ from .options import check_count, check_positive
 from .podparams import pod_overrides
 
 __all__ = ["LoopSettings", "MonteCarloSettings", "DisturbanceSettings", "PodSettings",
-           "POD_MODELS", "DISTURBANCE_AT", "nice_sample_time", "MAX_DELAY_SAMPLES"]
+           "StepSpec", "NoiseSpec", "TimeSpecs", "POD_MODELS", "DISTURBANCE_AT",
+           "nice_sample_time", "MAX_DELAY_SAMPLES"]
 
 POD_MODELS = ("two-axes-gimbal",)
 DISTURBANCE_AT = ("input", "output", "base")
@@ -305,6 +306,156 @@ class PodSettings:
                                f"{model!r}")
         params = pod_overrides({k: v for k, v in table.items() if k != "model"})
         return cls(model, params)
+
+
+# --- [specs]: time-domain specifications (qdesign.timespec imposes and judges them) ----
+
+_STEP_KEYS = ("at", "amplitude", "peak_max", "recovery_band", "recovery_time_s", "horizon_s")
+_NOISE_KEYS = ("signal", "noise_rms", "rms_max")
+
+
+def _number(table, key, what, *, required=False, default=None):
+    if key not in table:
+        if required:
+            raise ProblemError(f"[specs.{what}] needs {key}")
+        return default
+    return check_positive(table[key], f"specs.{what}.{key}")
+
+
+@dataclass(frozen=True)
+class StepSpec:
+    """A step of load: ``[specs.step]``.
+
+    Attributes
+    ----------
+    at : str
+        ``"input"`` (a load torque, the default) or ``"output"`` of the plant.
+    amplitude : float
+        The step's size (the plant input's units, or the output's).
+    peak_max : float or None
+        ``|y| <= peak_max`` at every sample (the plant output's units).
+    recovery_band, recovery_time_s : float or None
+        ``|y| <= recovery_band`` at every sample from ``recovery_time_s`` after the step on.
+    horizon_s : float or None
+        How long the design imposes the response sample by sample (default: until the
+        nominal response's slowest mode has decayed :data:`HORIZON_DECAY`); the certificate
+        covers every later sample with its tail bound.
+    """
+
+    at: str = "input"
+    amplitude: float = 1.0
+    peak_max: float | None = None
+    recovery_band: float | None = None
+    recovery_time_s: float | None = None
+    horizon_s: float | None = None
+
+    @classmethod
+    def from_table(cls, t) -> StepSpec:
+        """Parse ``[specs.step]``."""
+        _keys(t, "specs.step", _STEP_KEYS)
+        at = t.get("at", "input")
+        if at not in ("input", "output"):
+            raise ProblemError(f"specs.step.at must be 'input' or 'output', got {at!r}")
+        s = cls(at, _number(t, "amplitude", "step", default=1.0),
+                _number(t, "peak_max", "step"), _number(t, "recovery_band", "step"),
+                _number(t, "recovery_time_s", "step"), _number(t, "horizon_s", "step"))
+        if s.peak_max is None and s.recovery_band is None:
+            raise ProblemError("[specs.step] needs peak_max or recovery_band (with "
+                               "recovery_time_s)")
+        if (s.recovery_band is None) != (s.recovery_time_s is None):
+            raise ProblemError("specs.step.recovery_band and recovery_time_s go together")
+        if s.peak_max is not None and s.recovery_band is not None and \
+                s.recovery_band > s.peak_max:
+            raise ProblemError(f"specs.step.recovery_band = {s.recovery_band:g} is above "
+                               f"peak_max = {s.peak_max:g}")
+        if s.horizon_s is not None and s.recovery_time_s is not None and \
+                not s.horizon_s > s.recovery_time_s:
+            raise ProblemError("specs.step.horizon_s must be beyond recovery_time_s")
+        return s
+
+    def bounds(self, t_s: np.ndarray) -> np.ndarray:
+        """The bound on ``|y|`` at the times ``t_s`` after the step (inf where none)."""
+        b = np.full(t_s.shape, np.inf if self.peak_max is None else self.peak_max)
+        if self.recovery_band is not None:
+            b = np.where(t_s >= self.recovery_time_s * (1 - 1e-12),
+                         np.minimum(b, self.recovery_band), b)
+        return b
+
+    def describe(self) -> str:
+        """One line: what the spec asks."""
+        parts = []
+        if self.peak_max is not None:
+            parts.append(f"|y| <= {self.peak_max:g}")
+        if self.recovery_band is not None:
+            parts.append(f"|y| <= {self.recovery_band:g} from {self.recovery_time_s * 1e3:g} ms")
+        return f"a step of {self.amplitude:g} at the plant {self.at}: " + ", ".join(parts)
+
+
+@dataclass(frozen=True)
+class NoiseSpec:
+    """The noise the DOB puts on the command (or the output): ``[specs.noise]``.
+
+    Attributes
+    ----------
+    signal : str
+        ``"command"`` (the controller's output u, the default) or ``"output"`` (the plant's).
+    noise_rms : float or None
+        White sensor noise per sample (standard deviation, the output's units); default
+        ``[loop] sensor_noise_rms``.
+    rms_max : float
+        The bound on the signal's rms.
+    """
+
+    signal: str = "command"
+    noise_rms: float | None = None
+    rms_max: float = 1.0
+
+    @classmethod
+    def from_table(cls, t) -> NoiseSpec:
+        """Parse ``[specs.noise]``."""
+        _keys(t, "specs.noise", _NOISE_KEYS)
+        sig = t.get("signal", "command")
+        if sig not in ("command", "output"):
+            raise ProblemError(f"specs.noise.signal must be 'command' or 'output', got {sig!r}")
+        return cls(sig, _number(t, "noise_rms", "noise"),
+                   _number(t, "rms_max", "noise", required=True))
+
+    def sigma(self, loop: LoopSettings) -> float:
+        """The noise rms this spec uses (``noise_rms``, or the loop's sensor noise)."""
+        return self.noise_rms if self.noise_rms is not None else loop.sensor_noise_rms
+
+    def describe(self, loop: LoopSettings) -> str:
+        """One line: what the spec asks."""
+        return (f"rms of the {self.signal} <= {self.rms_max:g} with sensor noise of rms "
+                f"{self.sigma(loop):g}")
+
+
+@dataclass(frozen=True)
+class TimeSpecs:
+    """The ``[specs]`` table: a step spec, a noise spec, or both."""
+
+    step: StepSpec | None = None
+    noise: NoiseSpec | None = None
+
+    @classmethod
+    def from_table(cls, table) -> TimeSpecs | None:
+        """Parse ``[specs]`` (None when absent or empty)."""
+        if not table:
+            return None
+        if not isinstance(table, dict):
+            raise ProblemError("[specs] must be a table")
+        unknown = set(table) - {"step", "noise"}
+        if unknown:
+            raise ProblemError(f"[specs] has unknown keys: {', '.join(sorted(unknown))}; "
+                               "known: step, noise")
+        return cls(StepSpec.from_table(table["step"]) if "step" in table else None,
+                   NoiseSpec.from_table(table["noise"]) if "noise" in table else None)
+
+    @property
+    def keys(self) -> list[str]:
+        """The keys of the specs given: ``td:step``, ``td:noise``."""
+        return [k for k, s in (("td:step", self.step), ("td:noise", self.noise))
+                if s is not None]
 
 
 def default_frequencies(crossover_hz: float, nyquist_hz: float | None) -> tuple:

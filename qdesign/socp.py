@@ -45,6 +45,8 @@ from .status import (
     VIOLATED,
 )
 from .threads import blas_threads
+from .timespec import STEP, spec_model_note, spec_terms, term_values
+from .timespec import infeasibility_reason as spec_infeasibility
 from .verify import asymptotic_bounds, certify
 
 __all__ = ["design_socp", "design_on_basis", "make_basis", "auto_pole", "GridSOCP",
@@ -253,7 +255,13 @@ def _terms_at_one(problem, phi, omega, objective, hard_keys, basis):
                 np.flatnonzero(keep)))
         else:
             terms.append(c.term(problem, phi, omega, True))
-    return terms
+    # the [specs] of a design in z: samples of a step response and a noise rms, exact cones
+    return terms + spec_terms(problem, basis)
+
+
+def _own_points(name: str, costs) -> bool:
+    """A term on points of its own (data, time samples), never thinned by the exchange."""
+    return name not in costs or costs[name].is_data
 
 
 def _infeasibility_reason(problem, hard_keys) -> str | None:
@@ -413,21 +421,24 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step, lev
     by more than ``opt.exchange_rtol``: since the working sets' optimum is at most the full
     grid's, the full grid's optimum is then bracketed that tightly.
     """
-    n = omega.size
     phi = b.evaluate(omega)
     terms = _terms(problem, phi, omega, objective, hard_keys, b, levels)
     T, keep = orthonormalize(phi)
     costs = costs_for(problem)
     # an optimum of k coefficients is pinned by at most k + 1 active points: start with that
     # many (at least an eighth of exchange_min_points), spread over the grid; a hard
-    # condition starts from k + 1 points of its own and gains its peaks as they appear
-    start = min(n, max(opt.exchange_min_points // 8, len(keep) + 1))
-    gridded = [t.name for t in terms if not costs[t.name].is_data]
-    working = {k: np.unique(np.linspace(0, n - 1, start if k in objective else
-                                        min(n, len(keep) + 1)).astype(int)) for k in gridded}
+    # condition starts from k + 1 points of its own and gains its peaks as they appear. The
+    # samples of a step spec (td:step) are exchanged the same way, on their own points.
+    full = {t.name: t for t in terms if t.name.startswith(STEP)}
+    sizes = {t.name: t.n_points for t in terms}
+    start = min(omega.size, max(opt.exchange_min_points // 8, len(keep) + 1))
+    gridded = [t.name for t in terms if not _own_points(t.name, costs) or t.name in full]
+    working = {k: np.unique(np.linspace(0, sizes[k] - 1, min(sizes[k], start if k in objective
+                                                             else len(keep) + 1)).astype(int))
+               for k in gridded}
 
     def solve_on(retry):
-        sub = [t if costs[t.name].is_data else t.select(working[t.name]) for t in terms]
+        sub = [t.select(working[t.name]) if t.name in working else t for t in terms]
         return solve(sub, b.size, T=T, keep=keep, equalities=eqs,
                      solver_options=opt.solver_options, backend=opt.backend, retry=retry)
 
@@ -448,8 +459,9 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step, lev
         if res.status not in SOLUTION_PRESENT:
             break
         q = phi @ res.theta
-        ratios = {k: costs[k].on_grid(problem, q, omega) / (res.gamma if k in objective else 1.0)
-                  for k in gridded}
+        ratios = {k: (term_values(full[k], res.theta) / full[k].level if k in full else
+                      costs[k].on_grid(problem, q, omega) / (res.gamma if k in objective
+                                                             else 1.0)) for k in gridded}
         step["exchange_excess"] = float(max(r.max() for r in ratios.values()) - 1.0) \
             if ratios else -1.0
         grown = False
@@ -461,7 +473,7 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step, lev
             grown = True
             # every violated peak goes in (not only those beyond the tolerance): fewer rounds
             idx = _peaks_of(ratio, viol)
-            add = np.unique(np.clip(np.concatenate([idx - 1, idx, idx + 1]), 0, n - 1))
+            add = np.unique(np.clip(np.concatenate([idx - 1, idx, idx + 1]), 0, sizes[k] - 1))
             working[k] = np.union1d(working[k], add)
         step["exchange_converged"] = not grown
         if not grown:
@@ -794,7 +806,9 @@ def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = F
         info["notes"].append(f"designed in z at dt = {b.dt:g} s: each cost is a rigorous upper "
                              "bound over [0, Nyquist] against the continuous weights at "
                              "s = j omega")
-    reason = _infeasibility_reason(problem, hard_keys)
+    if problem.specs is not None:
+        info["notes"].append(spec_model_note(problem, b.dt))
+    reason = _infeasibility_reason(problem, hard_keys) or spec_infeasibility(problem, b)
     if reason:
         info["error"] = reason
         return Design(problem.name, "socp", INFEASIBLE, None, None, None, info.pop("_bound"),
@@ -812,7 +826,8 @@ def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = F
         # the exchange pays off by the number of cones: every grid cost and every [[plants]]
         # condition has one per grid point (ten plants on 900 points: 15 s a solve in full)
         grid_terms = len(objective) + sum(1 for k in hard_keys if not costs[k].is_data)
-        if opt.exchange and omega.size * max(1, grid_terms - 1) >= opt.exchange_min_points:
+        if opt.exchange and (omega.size * max(1, grid_terms - 1) >= opt.exchange_min_points
+                             or problem.specs is not None and b.dt):
             res = _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step,
                                   levels)
         else:
@@ -866,7 +881,10 @@ def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = F
         info.pop("_Q", None)
         status = res.status if res is not None else SOLVER_ERROR
         info["error"] = f"SOCP {res.solver_status if res else 'not solved'}" + (
-            " (the specification is infeasible on the grid)" if status == INFEASIBLE else "")
+            " (the specification is infeasible on the grid" + (
+                f"; with [specs] on this basis of {b.size} functions: not a certificate "
+                "that no Q meets them" if problem.specs is not None and b.dt else "")
+            + ")" if status == INFEASIBLE else "")
         return Design(problem.name, "socp", status, None, None, None, info.pop("_bound"),
                       solve_time_s=time.perf_counter() - t0, info=info,
                       problem_data=problem.data)

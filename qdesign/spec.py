@@ -92,6 +92,7 @@ def _requirements(d, costs) -> list[str]:
         keys += [p for p in _PARTS.get(k, ()) if p in d.constraints]
     keys += [k for k in d.constraints if _is_condition(k, costs)]
     keys += [k for k in d.info.get("hard") or [] if k in d.constraints]
+    keys += [k for k in d.constraints if k.startswith("td:")]  # [specs] (qdesign.timespec)
     return list(dict.fromkeys(k for k in keys if d.constraints.get(k) is not None))
 
 
