@@ -26,10 +26,11 @@ design ships (:meth:`qdesign.Design.discretize`) with the problem's controller, 
 sensor (:func:`qdesign.sim.sampled.build_loop`), on ``P_n`` and on every ``[[plants]]``
 entry, independently of the design-side model above. The step response is the loop's exact
 state-space iteration at the samples up to a horizon ``N``; beyond it the closed loop's
-error state ``e`` decays as ``e+ = A e``, and with ``P`` from ``A' P A - P = -I`` (checked:
-``P - A' P A`` positive definite) every later sample obeys
-``|y_n - y_inf| <= sqrt(c P^-1 c') sqrt(e_N' P e_N)``, a rigorous tail bound. The horizon is
-doubled until that bound leaves the band (at most :data:`MAX_HORIZON_SAMPLES`). The noise
+error state ``e`` decays as ``e+ = A e``, and every later sample obeys
+``|y_n - y_inf| <= sqrt(e_N' W_o e_N)``, ``W_o`` the observability Gramian of ``(A, c)``
+(the tail's l2 norm bounds each of its samples; the Lyapunov residual is checked and added).
+The horizon is doubled until that bound leaves the band (at most
+:data:`MAX_HORIZON_SAMPLES`). The noise
 rms is the H2 norm of the closed loop from noise to command (``control.norm(sys, 2)``,
 a Gramian). Each spec's value is reported as its ratio to the bound (at most 1: met).
 
@@ -65,9 +66,8 @@ NOISE = "td:noise"
 HORIZON_DECAY = 1e-4
 # longest horizon, in samples, of the design's cones and of the certificate's iteration
 MAX_HORIZON_SAMPLES = 20_000
-# the Lyapunov certificate of the tail: P - A' P A must have its smallest eigenvalue above this
-# (it is I in exact arithmetic)
-LYAPUNOV_MIN_EIG = 0.5
+# the tail's Gramian is refused when its Lyapunov residual exceeds this share of its size
+GRAMIAN_RTOL = 1e-8
 
 # --- the design side: the response of the DOB's nominal model, affine in theta ----------------
 
@@ -253,20 +253,27 @@ def term_values(term: Term, theta) -> np.ndarray:
 # --- the certificate: the loop that runs, independently -----------------------------------
 
 def _tail_bound(A, c, e) -> float | None:
-    """``sup_k |c A^k e|`` bounded by a Lyapunov function (None if the check fails)."""
+    """``sup_k |c A^k e|``, bounded by the tail's l2 norm ``sqrt(e' W_o e)`` (None if unsound).
+
+    ``W_o`` is the observability Gramian, ``A' W_o A - W_o = -c' c``, so ``e' W_o e`` is
+    ``sum_k |c A^k e|^2``, which bounds every term. A slow mode that the output barely sees
+    (a Q's pole near a zero) adds next to nothing here, where a Lyapunov function of the
+    whole state would bound it by the state's condition number. The solution's residual is
+    checked; above :data:`GRAMIAN_RTOL` of its size the bound is refused.
+    """
     if A.size == 0:
         return 0.0
+    cc = np.outer(c, c)
+    W = sla.solve_discrete_lyapunov(A.T, cc)
+    W = 0.5 * (W + W.T)
+    res = np.linalg.norm(A.T @ W @ A - W + cc, 2)
+    if not res <= GRAMIAN_RTOL * max(np.linalg.norm(W, 2), 1e-300):
+        return None
+    # the exact Gramian differs from W by sum_k A'^k R A^k (R the residual), so the residual
+    # adds at most |R| sum_k |A^k e|^2 = |R| e' P e, P from A' P A - P = -I
     P = sla.solve_discrete_lyapunov(A.T, np.eye(A.shape[0]))
-    P = 0.5 * (P + P.T)
-    M = P - A.T @ P @ A
-    if not np.linalg.eigvalsh(0.5 * (M + M.T)).min() > LYAPUNOV_MIN_EIG:
-        return None
-    try:
-        L = np.linalg.cholesky(P)
-    except np.linalg.LinAlgError:
-        return None
-    w = sla.solve_triangular(L, c, lower=True)  # c P^-1 c' = |L^-1 c|^2
-    return float(np.linalg.norm(w) * math.sqrt(max(float(e @ P @ e), 0.0)))
+    v = float(e @ W @ e) + res * abs(float(e @ P @ e))
+    return math.sqrt(max(v, 0.0))
 
 
 def step_certificate(loop, spec: StepSpec, n0: int) -> dict:
@@ -309,7 +316,7 @@ def step_certificate(loop, spec: StepSpec, n0: int) -> dict:
             break
         N = min(2 * N, MAX_HORIZON_SAMPLES)
     if tail is None:
-        out["reason"] = "the tail's Lyapunov certificate failed (an ill-conditioned loop)"
+        out["reason"] = "the tail's Gramian failed its residual check (an ill-conditioned loop)"
     elif tail_ratio > 1.0:
         out["reason"] = (f"beyond {N} samples the tail bound {abs(yinf) + tail:.4g} is not "
                          f"within the band {tail_limit:.4g}")

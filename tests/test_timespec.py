@@ -1,0 +1,274 @@
+"""Time-domain specifications as exact convex constraints (issue #32): a load step's peak and
+recovery, and the rms of the command noise, imposed in the sampled loop and certified on the
+exported filters here, independently of the design code (python-control and scipy only).
+
+The axes are not the paper's: a belt axis of relative degree 3 and a double integrator, both
+with a 1 kHz loop and one sample of computation delay (experiments/problems), and the paper
+itself with its DOB modelling the loop's four samples of delay.
+"""
+
+import json
+import tomllib
+from pathlib import Path
+
+import control as ct
+import numpy as np
+import pytest
+from test_loop_design import _ss_of_sos
+
+import qdesign as qd
+from qdesign.cli import main
+from qdesign.cone import HARD_LEVEL
+from qdesign.problem import embedded_data, problem_from_dict
+from qdesign.timespec import judge
+
+PROBLEMS = Path(__file__).resolve().parents[1] / "experiments" / "problems"
+
+# the belt axis's default design (checked below): a unit step of load peaks at |y| = 1.14 at
+# 20 ms and is back within 0.1 only after 209 ms; asked: peak <= 1, back within 0.1 by 50 ms
+BELT_STEP = {"peak_max": 1.0, "recovery_band": 0.1, "recovery_time_s": 0.05}
+# its default command noise for 1e-3 rms sensor noise: 0.0152 rms; asked: 0.012
+BELT_NOISE = {"noise_rms": 1e-3, "rms_max": 0.012}
+
+
+def _data(name):
+    return tomllib.loads((PROBLEMS / f"{name}.toml").read_text())
+
+
+def _problem(name, **specs):
+    data = _data(name)
+    if specs:
+        data["specs"] = specs
+    return problem_from_dict(data, name=name)
+
+
+@pytest.fixture(scope="module")
+def belt():
+    """The belt axis: its default design and the design with both specs."""
+    p0 = _problem("belt_axis_rd3")
+    p = _problem("belt_axis_rd3", step=BELT_STEP, noise=BELT_NOISE)
+    return p, qd.design_socp(p0), qd.design_socp(p)
+
+
+def _exported(design, tmp_path):
+    src = tmp_path / "d.json"
+    src.write_text(design.to_json())
+    out = tmp_path / "exp"
+    assert main(["export", str(src), "--out", str(out)]) == 0
+    return json.loads((out / "filters.json").read_text())
+
+
+def _loop_from_export(problem, data):
+    """``(y/d, u/n)`` of the sampled loop with the exported cascades, built here.
+
+    ZOH plant, Tustin controller, ``z^-D`` on the command: ``y = P_d (z^-D u + d)`` and
+    ``u = -K (y + n)``, ``K = (C + F_y) / (1 - F_u)``.
+    """
+    dt = data["dt"]
+    Fu = _ss_of_sos(data["filters"]["Q"]["sos"], dt)
+    Fy = _ss_of_sos(data["filters"]["Q_Pn_inv"]["sos"], dt)
+    Pd = ct.c2d(ct.ss(problem.plant), dt, "zoh")
+    C = ct.c2d(ct.ss(problem.controller), dt, "tustin")
+    one = ct.ss([], [], [], [[1.0]], dt)
+    n = problem.loop.delay_samples
+    delay = ct.ss(np.eye(n, k=-1), np.eye(n, 1), np.eye(1, n, n - 1), [[0.0]], dt)
+    K = ct.series(ct.parallel(C, Fy), ct.feedback(one, Fu, sign=1))
+    y_d = ct.feedback(Pd, ct.series(K, delay))
+    u_n = -ct.feedback(K, ct.series(delay, Pd))
+    return y_d, u_n
+
+
+def test_the_default_design_misses_both_specs(belt):
+    p, d0, _ = belt
+    r = judge(p, d0)
+    step, noise = r["td:step"]["nominal"], r["td:noise"]["nominal"]
+    assert step["peak"] > 1.1 and step["recovery_time_s"] > 0.2
+    assert noise["rms"] > 0.015
+    assert r["td:step"]["ratio"] > 3.0 and r["td:noise"]["ratio"] > 1.2
+
+
+def test_the_spec_design_meets_them_in_the_loop_built_from_its_export(belt, tmp_path):
+    p, d0, d = belt
+    assert d.status == qd.result.OPTIMAL, d.info.get("status_reason")
+    assert d.spec["verdict"] == "met", d.spec["reason"]
+    # both bind: held at the cones' level, certified on the shipped filters
+    for k in ("td:step", "td:noise"):
+        np.testing.assert_allclose(d.constraints[k], HARD_LEVEL, rtol=0, atol=1e-6)
+        assert d.info["certificates"][k]["method"] == "time_domain"
+    # the price in eq. (35): above the default's, by a few per cent
+    assert d0.verified_gamma < d.verified_gamma < 1.2 * d0.verified_gamma
+    y_d, u_n = _loop_from_export(p, _exported(d, tmp_path))
+    t = np.arange(4000) * 1e-3
+    y = ct.forced_response(y_d, T=t, U=np.ones(t.size)).outputs
+    assert np.max(np.abs(y)) <= BELT_STEP["peak_max"] * (1 + 1e-6)
+    late = t >= BELT_STEP["recovery_time_s"]
+    assert np.max(np.abs(y[late])) <= BELT_STEP["recovery_band"] * (1 + 1e-6)
+    assert np.max(np.abs(y[late])) >= 0.99 * BELT_STEP["recovery_band"]  # it binds
+    # the command noise: an H2 norm from the Gramian of the loop built here
+    rms = BELT_NOISE["noise_rms"] * float(ct.norm(u_n, 2))
+    np.testing.assert_allclose(rms, BELT_NOISE["rms_max"] * HARD_LEVEL, rtol=1e-6, atol=0)
+    np.testing.assert_allclose(rms, d.info["time_specs"]["td:noise"]["nominal"]["rms"],
+                               rtol=1e-8, atol=0)
+
+
+def test_the_noise_rms_is_the_gramian_of_the_sampled_loop(belt):
+    """``control.norm(., 2)`` against the Lyapunov equation solved by scipy, and a simulation."""
+    p, d0, _ = belt
+    rec = judge(p, d0)["td:noise"]["nominal"]
+    loop = qd.sim.sampled.build_loop(p, qd.sim.controllers.make_controller(
+        "C+dobc", p, 1e-3, Q=d0.discretize()), dt=1e-3)
+    A, Bn, _, _, Cu, Dk, _, _ = loop.closed_loop(None)
+    from scipy.linalg import solve_discrete_lyapunov
+
+    W = solve_discrete_lyapunov(A, Bn @ Bn.T)
+    rms = 1e-3 * float(np.sqrt((Cu @ W @ Cu.T)[0, 0] + Dk**2))
+    np.testing.assert_allclose(rec["rms"], rms, rtol=1e-9, atol=0)
+    # 200 000 samples of white noise through the loop: the sample rms within 1%
+    n = np.random.default_rng(1).standard_normal(200_000) * 1e-3
+    u = ct.forced_response(ct.ss(A, Bn, Cu, [[Dk]], 1e-3), U=n).outputs
+    np.testing.assert_allclose(np.sqrt(np.mean(u[1000:] ** 2)), rms, rtol=0.01, atol=0)
+
+
+def test_tightening_each_spec_changes_the_design():
+    faster = _problem("belt_axis_rd3", step={**BELT_STEP, "recovery_time_s": 0.04})
+    base = _problem("belt_axis_rd3", step=BELT_STEP)
+    a, b = qd.design_socp(base), qd.design_socp(faster)
+    assert a.status == b.status == qd.result.OPTIMAL
+    for d in (a, b):
+        np.testing.assert_allclose(d.constraints["td:step"], HARD_LEVEL, rtol=0, atol=1e-6)
+    assert b.verified_gamma > a.verified_gamma * (1 + 1e-3)
+    assert b.info["time_specs"]["td:step"]["nominal"]["recovery_time_s"] <= 0.04
+    quiet = _problem("belt_axis_rd3", noise={**BELT_NOISE, "rms_max": 0.010})
+    c = qd.design_socp(quiet)
+    assert c.status == qd.result.OPTIMAL
+    np.testing.assert_allclose(c.info["time_specs"]["td:noise"]["nominal"]["rms"],
+                               0.010 * HARD_LEVEL, rtol=1e-6, atol=0)
+
+
+def test_a_step_spec_no_q_can_meet_is_named_infeasible():
+    # before Q_d's delay acts the response is the loop's without the DOB: the first sample
+    # after the step is P_nd's response alone (|y| = 7.7e-4 at 1 ms on the belt axis)
+    p = _problem("belt_axis_rd3", step={"peak_max": 1e-4})
+    d = qd.design_socp(p)
+    assert d.status == qd.result.INFEASIBLE and d.Q is None
+    assert "infeasible for every admissible Q" in d.info["error"]
+    assert "before Q_d's" in d.info["error"]
+
+
+def test_the_double_integrator_meets_a_step_spec():
+    p = _problem("double_integrator_1khz",
+                 step={"peak_max": 0.06, "recovery_band": 0.01, "recovery_time_s": 0.15})
+    d0 = qd.design_socp(_problem("double_integrator_1khz"))
+    r0 = judge(p, d0)["td:step"]
+    assert r0["ratio"] > 2.0  # the default: back within 0.01 only after 252 ms
+    d = qd.design_socp(p)
+    assert d.status in qd.result.SOLUTION_PRESENT
+    rec = d.info["time_specs"]["td:step"]
+    assert rec["certified"] and rec["ratio"] <= 1.0
+    assert rec["nominal"]["peak"] <= 0.06 and rec["nominal"]["recovery_time_s"] <= 0.15
+
+
+def test_the_paper_with_its_delay_modelled_meets_a_recovery_spec():
+    data = embedded_data("paper")
+    data["loop"]["dob_delay_samples"] = 4
+    data["specs"] = {"step": {"peak_max": 0.3, "recovery_band": 0.05, "recovery_time_s": 0.015}}
+    p = problem_from_dict(data, name="paper")
+    d = qd.design_socp(p)
+    assert d.status == qd.result.OPTIMAL
+    rec = d.info["time_specs"]["td:step"]["nominal"]
+    assert rec["recovery_time_s"] <= 0.015 and rec["ratio"] <= 1.0
+    assert any("the loop that runs, exactly" in n for n in d.info["notes"])
+
+
+def test_a_loop_the_dob_does_not_model_is_judged_not_imposed():
+    # the paper as given: the DOB models one of the loop's four samples of delay; the spec is
+    # imposed on that model, and the loop that runs misses it: the status says so
+    data = embedded_data("paper")
+    data["specs"] = {"step": {"peak_max": 0.3, "recovery_band": 0.05, "recovery_time_s": 0.015}}
+    d = qd.design_socp(problem_from_dict(data, name="paper"))
+    assert any("dob_delay_samples = 4 makes them exact" in n for n in d.info["notes"])
+    if d.status == qd.result.VIOLATED:
+        assert "td:step" in d.info["status_reason"]
+        assert d.spec["verdict"] == "not_met"
+    else:  # or its DOB destabilises that loop outright
+        assert d.status == qd.result.LOOP_UNSTABLE
+
+
+def test_every_plant_is_judged_and_the_worst_counts(belt):
+    p, _, d = belt
+    data = _data("belt_axis_rd3")
+    data["specs"] = {"step": BELT_STEP, "noise": BELT_NOISE}
+    # the belt 30% stiffer: its load pole at 2600 rad/s instead of 2000
+    data["plants"] = [{"name": "stiff", "num": [8.0e7 * 1.3],
+                       "den": list(np.poly([-20.0, -200.0, -2600.0]))}]
+    pp = problem_from_dict(data, name="belt_axis_rd3")
+    r = judge(pp, d)
+    assert set(r["td:step"]["plants"]) == {"stiff"}
+    worst = max(r["td:step"]["nominal"]["ratio"], r["td:step"]["plants"]["stiff"]["ratio"])
+    assert r["td:step"]["ratio"] == worst
+
+
+def test_a_continuous_design_is_judged_on_the_specs(belt):
+    # the double integrator's continuous Q has a pole at 5e-6 / sample from z = 1 that its
+    # output barely sees: the tail's Gramian bound certifies it within 200 samples
+    p = _problem("double_integrator_1khz", step={"peak_max": 0.1})
+    d = qd.design_socp(p, continuous=True)
+    rec = d.info["time_specs"]["td:step"]
+    assert rec["certified"] and rec["nominal"]["horizon_samples"] <= 400
+    assert 0.5 < d.constraints["td:step"] < 1.0  # peak 0.065 at 69 ms, and the tail's bound
+    assert any("imposed only on a design in z" in n for n in d.info["notes"])
+    # the belt axis's continuous Q destabilises its sampled loop: no value, the reason
+    p, _, _ = belt
+    d = qd.design_socp(p, continuous=True)
+    assert d.status == qd.result.LOOP_UNSTABLE and "td:step" not in d.constraints
+    assert "unstable" in d.info["time_specs"]["td:step"]["nominal"]["reason"]
+
+
+def test_specs_travel_in_the_json_and_the_text(belt, tmp_path):
+    _, _, d = belt
+    path = tmp_path / "d.json"
+    path.write_text(d.to_json())
+    back = qd.Design.from_json(path)
+    assert back.constraints["td:step"] == d.constraints["td:step"]
+    assert back.spec["verdict"] == "met"
+    text = str(d)
+    assert "td:step: a step of 1 at the plant input" in text
+    assert "on P_n: peak |y|" in text and "rms 0.012" in text
+
+
+@pytest.mark.parametrize("specs, message", [
+    ({"step": {"peak_max": 1.0, "at": "base"}}, "specs.step.at must be 'input' or 'output'"),
+    ({"step": {"amplitude": 2.0}}, r"\[specs.step\] needs peak_max or recovery_band"),
+    ({"step": {"recovery_band": 0.1}}, "recovery_band and recovery_time_s go together"),
+    ({"step": {"peak_max": 0.1, "recovery_band": 0.2, "recovery_time_s": 0.1}},
+     "recovery_band = 0.2 is above peak_max = 0.1"),
+    ({"step": {"peak_max": 0.1, "recovery_band": 0.05, "recovery_time_s": 0.1,
+               "horizon_s": 0.05}}, "horizon_s must be beyond recovery_time_s"),
+    ({"step": {"peak_max": -1.0}}, "specs.step.peak_max"),
+    ({"step": {"peak": 1.0}}, r"\[specs.step\] has unknown keys: peak"),
+    ({"noise": {"noise_rms": 1e-3}}, r"\[specs.noise\] needs rms_max"),
+    ({"noise": {"rms_max": 1.0}}, r"\[specs.noise\] needs noise_rms"),
+    ({"noise": {"rms_max": 1.0, "signal": "torque"}}, "specs.noise.signal must be"),
+    ({"overshoot": {}}, r"\[specs\] has unknown keys: overshoot"),
+])
+def test_bad_specs_are_refused_with_their_reason(specs, message):
+    with pytest.raises(qd.ProblemError, match=message):
+        _problem("belt_axis_rd3", **specs)
+
+
+def test_specs_need_a_controller():
+    data = _data("rd1_lag")
+    data["specs"] = {"step": {"peak_max": 1.0}}
+    with pytest.raises(qd.ProblemError, match=r"\[specs\] are judged in the sampled loop"):
+        problem_from_dict(data)
+
+
+def test_the_cli_refuses_a_bad_spec_in_one_line(tmp_path, capsys):
+    text = (PROBLEMS / "belt_axis_rd3.toml").read_text() + "\n[specs.step]\npeak_max = 0\n"
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    out = tmp_path / "d.json"
+    rc = main(["design", str(f), "--json", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "specs.step.peak_max" in err
+    assert not out.exists()
