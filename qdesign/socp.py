@@ -175,9 +175,11 @@ def auto_pole(problem, family: str, dt: float | None = None,
 
     Candidates are ``{0.5, 1, 2, 4, 8} x`` the frequency where ``|W_PD| = |W_MD|`` (below
     Nyquist for a discrete basis); each is scored by the eq. (35) grid optimum of a 16-term
-    basis on a 100-point grid (a few tens of milliseconds), and the lowest wins.
+    basis on a 100-point grid (a few tens of milliseconds), and the lowest wins. The
+    problem's ``[specs]`` are left out of the score (thousands of step samples per candidate).
     """
     opt = options or problem.options.socp
+    problem = dataclasses.replace(problem, specs=None)
     w_c = weight_crossover_rad_s(problem)
     r = problem.q_relative_degree
     lo, hi = band_rad_s(problem)

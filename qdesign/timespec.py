@@ -123,17 +123,31 @@ def response_model(problem, T: float) -> ResponseModel:
 
 
 def _horizon(problem, spec: StepSpec, basis, rm: ResponseModel) -> int:
+    """Samples the design imposes: until the nominal response's envelope has decayed.
+
+    A basis pole ``p`` of multiplicity ``m`` (a Laguerre basis repeats one pole ``size``
+    times) decays as ``C(n + m - 1, m - 1) |p|^n``, which peaks only after ``(m - 1) /
+    -ln |p|`` samples: the horizon is where that envelope, and the C loop's ``radius^n``,
+    are below :data:`HORIZON_DECAY`.
+    """
     T = basis.dt
     if spec.horizon_s is not None:
-        n = int(math.ceil(spec.horizon_s / T))
-    else:
-        rho = max(rm.radius, float(np.max(np.abs(basis.poles), initial=0.0)))
-        if rho >= 1.0:
-            raise ProblemError(f"the controller's sampled loop is unstable at dt = {T:g} s "
-                               f"(spectral radius {rho:.6g}): a step spec cannot be met")
-        n = int(math.ceil(math.log(HORIZON_DECAY) / math.log(max(rho, 1e-3))))
-        if spec.recovery_time_s is not None:
-            n = max(n, int(math.ceil(2 * spec.recovery_time_s / T)))
+        return int(min(max(math.ceil(spec.horizon_s / T), 10), MAX_HORIZON_SAMPLES))
+    if rm.radius >= 1.0:
+        raise ProblemError(f"the controller's sampled loop is unstable at dt = {T:g} s "
+                           f"(spectral radius {rm.radius:.6g}): a step spec cannot be met")
+    mods = np.abs(basis.poles)
+    rho = float(mods.max(initial=0.0))
+    m = int(np.sum(mods >= rho * (1 - 1e-9))) if rho > 0 else 1
+    n = int(math.ceil(math.log(HORIZON_DECAY) / math.log(max(rm.radius, 1e-3))))
+    k = 1
+    while rho > 0 and k < MAX_HORIZON_SAMPLES and \
+            math.lgamma(k + m) - math.lgamma(k + 1) - math.lgamma(m) + k * math.log(rho) > \
+            math.log(HORIZON_DECAY):
+        k = max(k + 1, int(k * 1.1))
+    n = max(n, k)
+    if spec.recovery_time_s is not None:
+        n = max(n, int(math.ceil(2 * spec.recovery_time_s / T)))
     return int(min(max(n, 10), MAX_HORIZON_SAMPLES))
 
 
@@ -193,6 +207,12 @@ def _noise_gram(problem, basis, rm: ResponseModel) -> np.ndarray:
     return C @ W @ C.T + D @ D.T
 
 
+# the last few (problem, basis) pairs' cones: a design's refinement rounds rebuild their grid
+# terms on new frequencies, while the time-domain ones do not depend on the grid
+_MEMO: list = []
+_MEMO_SIZE = 4
+
+
 def spec_terms(problem, basis) -> list:
     """The cones of the problem's ``[specs]`` for a basis in z (hard, held at HARD_LEVEL).
 
@@ -202,6 +222,17 @@ def spec_terms(problem, basis) -> list:
     specs = problem.specs
     if specs is None or not basis.dt:
         return []
+    for p, b, terms in _MEMO:
+        if p is problem and b is basis:
+            return list(terms)
+    terms = _spec_terms(problem, basis)
+    _MEMO.insert(0, (problem, basis, terms))
+    del _MEMO[_MEMO_SIZE:]
+    return list(terms)
+
+
+def _spec_terms(problem, basis) -> list:
+    specs = problem.specs
     rm = response_model(problem, basis.dt)
     terms = []
     if specs.step is not None:
