@@ -238,7 +238,7 @@ _WRITES = {"design": {"q_bounds.png"},
            "simulate": {"time_responses.png", "suppression.png", "coupling.png"},
            "compare": {"compare.json", "compare.csv", "q_bounds.png", "open_loop.png",
                        "s_clo.png", "time_responses.png", "margins.png", "measured.png",
-                       "report.md"},
+                       "step_specs.png", "report.md"},
            "export": {"filters.json", "qdesign_filters.h", "qdesign_filters.c",
                       "qdesign_filters.py"},
            "repro": {"REPORT.md", "report_values.json"}}
@@ -395,6 +395,7 @@ def _cmd_bound(args) -> int:
     from .io import write_json
     from .nehari import bound_applies, lower_bound
     from .problem import load_problem
+    from .timespec import infeasibility_reason
 
     problem = load_problem(args.problem)
     res = lower_bound(problem, rtol=args.rtol)
@@ -408,6 +409,12 @@ def _cmd_bound(args) -> int:
               f"not to its designs in z ({why})")
     payload = {**res.to_dict(), "applies_to_designs": None if cond else
                ("continuous only" if why else "all"), "why_not": cond or why}
+    if problem.specs is not None and problem.specs.step is not None:
+        spec_why = infeasibility_reason(problem, dt=problem.dt_s)
+        print(f"  {spec_why}" if spec_why else
+              "  [specs.step]: no sample before Q_d acts breaks it (feasibility beyond that is "
+              "decided by the design: an infeasible SOCP on a basis is that basis' verdict)")
+        payload["specs_infeasible"] = spec_why
     if args.json is not None:
         write_json(args.json, payload)
         print(f"wrote {args.json}")

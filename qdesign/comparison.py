@@ -16,6 +16,7 @@ cost and measures what the problem allows:
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import re
 import sys
@@ -28,6 +29,7 @@ from .costs import COST_COLUMNS, COST_LABELS, table_columns
 from .errors import ProblemError, QDesignError, SimulationDiverged
 from .heavy import ct
 from .io import publish, write_json, write_text
+from .loopcheck import checked
 from .lti import freqresp, ss_response
 from .margins import loop_margins
 from .montecarlo import dob_loop_monte_carlo, monte_carlo, plant_batch
@@ -66,6 +68,10 @@ def variants(problem) -> list:
                                                  "hard": ["eq31"]}))
         out.append(("socp-eq35+eq31", "socp", {"hard": ["eq31"]}))
     out.append(("socp-q0", "socp", {"q0": True}))
+    if problem.specs is not None and problem.loop_dt_s is not None:
+        # the default design without the [specs] imposed, judged on them all the same: the
+        # trade-off with eq. (35)
+        out.insert(2, ("socp-no-specs", "socp", {"_without_specs": True}))
     return out
 
 
@@ -251,10 +257,11 @@ def _cost_col(key, what, how, width=9):
 def _table_spec(rows, freqs_hz, closed, data, steps) -> list:
     """The columns of the table, in order, for what the rows hold."""
     rs = sorted({k for r in rows for k in r["constraints"] if k.startswith("rs:")})
+    td = [k for k in ("td:step", "td:noise") if any(k in r["constraints"] for r in rows)]
     cols = [_Col("gamma", "low", 8, 4, lambda r: (r["verified_gamma"], not r["certified"])),
             _Col("gap", "to bound", 8, 3, lambda r: (r.get("gap"), False))]
     cols += [_cost_col(k, COST_COLUMNS[k], f"{k} <=1") for k in table_columns()]
-    cols += [_cost_col(k, k[:10], "<=1", 10) for k in rs]
+    cols += [_cost_col(k, k[:10], "<=1", 10) for k in rs + td]
     if closed:
         cols += [_Col("rs marg", "eq31 >=1", 8, 4, lambda r: (r.get("rs_margin"), False)),
                  _Col("GM up", "dB", 6, 3, _nominal_margin("gain_margin_upper_db")),
@@ -349,6 +356,10 @@ def measured_loops(problem, Q) -> dict:
 def _design_one(problem, method, kw):
     """One variant's design; a failure of the route becomes a SOLVER_ERROR design."""
     try:
+        if kw.get("_without_specs"):
+            kw = {k: v for k, v in kw.items() if k != "_without_specs"}
+            d = design(dataclasses.replace(problem, specs=None), method, **kw)
+            return checked(problem, d)  # judged on the problem's [specs]
         return design(problem, method, **kw)
     except QDesignError as exc:
         return Design(problem.name, method, SOLVER_ERROR, None, None, None, None,
@@ -406,7 +417,7 @@ def _row(problem, label, d, bound):
     keys = table_columns()
     certs = d.info.get("certificates", {})
     constraints = {k: d.constraints.get(k) for k in keys}
-    constraints.update({k: v for k, v in d.constraints.items() if k.startswith("rs:")})
+    constraints.update({k: v for k, v in d.constraints.items() if k.startswith(("rs:", "td:"))})
     spec = spec_verdict(d, problem)
     return {"method": label, "status": d.status, "spec": spec["verdict"],
             "spec_reason": spec["reason"], "certified": d.certified,
@@ -642,8 +653,10 @@ CSV_BASE_COLUMNS = ["method", "status", "spec", "certified", "verified_gamma",
 def csv_columns(result) -> list:
     """CSV columns: the base ones, the registry's cost columns, rs:*, measures."""
     rs = sorted({k for r in result.rows for k in r["constraints"] if k.startswith("rs:")})
+    td = [k for k in ("td:step", "td:noise") if any(k in r["constraints"] for r in result.rows)]
     f = [f"{x:g}" for x in result.freqs_hz]
-    return (CSV_BASE_COLUMNS + table_columns() + rs + [f"{k}_method" for k in table_columns()]
+    return (CSV_BASE_COLUMNS + table_columns() + rs + td
+            + [f"{k}_method" for k in table_columns() + td]
             + ["rs_margin", "gain_margin_db", "gain_margin_upper_db", "gain_margin_lower_db",
                "phase_margin_deg", "delay_margin_s",
                "disk_margin", "disk_margin_data", "sampled_loop_spectral_radius",
@@ -678,6 +691,8 @@ def csv_rows(result):
                "gamma_lower_bound": r["gamma_lower_bound"], "gap": r["gap"],
                **r["constraints"],
                **{f"{k}_method": r["constraint_methods"].get(k) for k in table_columns()},
+               **{f"{k}_method": r["constraint_methods"].get(k) for k in r["constraints"]
+                  if k.startswith("td:")},
                "rs_margin": r["rs_margin"], **_margin_fields(r.get("margins")),
                "sampled_loop_spectral_radius": (r.get("sampled_loop") or {}).get(
                    "spectral_radius"),

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .costs import sampled_model_error
+from .errors import ProblemError
 from .grid import band_rad_s, log_grid
 from .heavy import ct, load, plt
 from .io import write_bytes
@@ -24,11 +25,14 @@ from .margins import loop_margins
 from .parallel import fork_map
 from .sim.controllers import make_controller
 from .sim.runs import cross_coupling, sweep_suppression
+from .sim.sampled import build_loop
+from .timespec import step_certificate
 
 __all__ = ["plot_q_bounds", "q_bounds_data", "plot_measured", "measured_data", "pod_panels",
            "group_traces",
            "plot_time_responses", "plot_suppression", "plot_coupling",
-           "plot_s_clo", "plot_open_loop", "plot_weights", "plot_runs", "finish", "style",
+           "plot_s_clo", "plot_open_loop", "plot_step_spec", "step_spec_data", "plot_weights",
+           "plot_runs", "finish", "style",
            "compare_figures", "simulate_figures", "render", "db"]
 
 _DASHES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 1)))
@@ -728,6 +732,56 @@ class _Job:
         return written
 
 
+def step_spec_data(problem, designs: dict) -> dict:
+    """``{label: (t_s, y)}``: each design's step response of ``[specs.step]`` on P_n.
+
+    At the samples of the loop that runs (:func:`qdesign.timespec.step_certificate`), and
+    the loop without the DOB under the controller's name.
+    """
+    spec = problem.specs.step
+    T = problem.dt_s
+    n0 = int(np.ceil(3 * (spec.recovery_time_s or 0.05) / T))
+    out = {problem.controller_name: step_certificate(
+        build_loop(problem, make_controller("C", problem, T), dt=T), spec, n0)}
+    for label, d in designs.items():
+        try:
+            dob = d.discretize(problem=problem)
+            ctl = make_controller("C+dobc", problem, dob.dt, Q=dob)
+            out[label] = step_certificate(build_loop(problem, ctl, dt=dob.dt), spec, n0)
+        except ProblemError:
+            continue
+    return {k: (r["t_s"][:n0], r["y"][:n0]) for k, r in out.items() if "y" in r}
+
+
+def plot_step_spec(problem, designs: dict, out_dir) -> Path:
+    """``step_specs.png``: the load step of ``[specs.step]`` on P_n with its envelope.
+
+    Every design's sampled response (markers at the samples the spec is judged on) and the
+    loop without the DOB; the envelope is the spec itself: ``|y| <= peak_max``, then
+    ``|y| <= recovery_band`` from ``recovery_time_s`` on.
+    """
+    spec = problem.specs.step
+    data = step_spec_data(problem, designs)
+    fig, ax = plt.subplots(figsize=(8.0, 4.2))
+    for i, (label, (t, y)) in enumerate(data.items()):
+        ax.step(t * 1e3, y, where="post", label=label, **style(i))
+    t_end = max(t[-1] for t, _ in data.values()) * 1e3
+    t_rec = (spec.recovery_time_s or np.inf) * 1e3
+    pk = spec.peak_max
+    for sign in (1, -1):
+        if pk is not None:
+            ax.hlines(sign * pk, 0, min(t_rec, t_end), colors="k", lw=1.0,
+                      label="spec: peak" if sign > 0 else None)
+        if spec.recovery_band is not None:
+            ax.hlines(sign * spec.recovery_band, t_rec, t_end, colors="k", lw=1.0, ls="--",
+                      label="spec: recovery band" if sign > 0 else None)
+    ax.set_xlabel("time after the step (ms)")
+    ax.set_ylabel("plant output y")
+    ax.set_title(f"{problem.name}: {spec.describe()} (sampled loop on P_n, at the samples)",
+                 fontsize=9)
+    return finish(fig, ax, Path(out_dir) / "step_specs.png", legend="outside")
+
+
 def compare_figures(problem, result, out_dir) -> list[Path]:
     """The figures of ``qdesign compare`` for what the problem has (drawn by :func:`render`)."""
     out_dir = Path(out_dir)
@@ -741,6 +795,8 @@ def compare_figures(problem, result, out_dir) -> list[Path]:
         jobs.append(_Job(out_dir / "margins.png", plot_margins, problem, result, out_dir))
     if problem.measurements:
         jobs.append(_Job(out_dir / "measured.png", plot_measured, problem, out_dir))
+    if problem.specs is not None and problem.specs.step is not None:
+        jobs.append(_Job(out_dir / "step_specs.png", plot_step_spec, problem, designs, out_dir))
     if result.sim_runs:
 
         relabelled = []

@@ -164,24 +164,35 @@ def _step_rows(problem, basis, rm: ResponseModel):
     return t, v, H, spec.bounds(t)
 
 
-def infeasibility_reason(problem, basis) -> str | None:
+def infeasibility_reason(problem, basis=None, dt: float | None = None) -> str | None:
     """Why no admissible Q meets the step spec: a sample before Q_d acts is beyond its bound.
 
-    Q_d carries ``z^-(d+1)`` at least (its estimate needs one sample), so the first samples
-    of the response are those of the loop without the DOB, whatever Q is.
+    Q_d carries ``z^-(d+1)`` at least (its estimate needs one sample; a basis may carry
+    more), so the first samples of the response are those of the loop without the DOB,
+    whatever Q is. ``basis`` (a design in z) or ``dt`` (every admissible Q at that rate).
     """
-    if problem.specs is None or problem.specs.step is None or not basis.dt:
+    T = basis.dt if basis is not None else dt
+    if problem.specs is None or problem.specs.step is None or not T:
         return None
-    rm = response_model(problem, basis.dt)
-    t, v, H, bound = _step_rows(problem, basis, rm)
-    fixed = np.flatnonzero(~np.any(H != 0.0, axis=1))
-    bad = fixed[np.abs(v[fixed]) > bound[fixed]]
+    spec = problem.specs.step
+    rm = response_model(problem, T)
+    src = ct.feedback(rm.P_nd, ct.series(rm.K0, rm.delay), sign=1) if spec.at == "input" \
+        else rm.S
+    delay = basis.relative_degree if basis is not None else loop_model(problem, T).delay_samples + 1
+    n = 4 * delay + 50
+    v = spec.amplitude * _responses(src, n)[0]
+    nz = np.flatnonzero(v != 0.0)
+    if not nz.size:
+        return None
+    fixed = np.arange(min(int(nz[0]) + delay, n))  # before Q_d's first effect on y
+    t = fixed * T
+    bound = spec.bounds(t)
+    bad = fixed[np.abs(v[fixed]) > bound]
     if bad.size:
         k = int(bad[np.argmax(np.abs(v[bad]) / bound[bad])])
         return (f"[specs.step] is infeasible for every admissible Q: at t = {t[k] * 1e3:.4g} ms "
-                f"(sample {k}, before Q_d's {basis.relative_degree} samples of delay act) the "
-                f"response is the loop's without the DOB, |y| = {abs(v[k]):.4g} > "
-                f"{bound[k]:.4g}")
+                f"(sample {k}, before Q_d's {delay} samples of delay act) the response is the "
+                f"loop's without the DOB, |y| = {abs(v[k]):.4g} > {bound[k]:.4g}")
     return None
 
 

@@ -260,7 +260,7 @@ LAYERS = [
                      "qformat", "discrete", "podparams", "basis", "sim"}),
     ("problem", {"settings", "measurement", "template", "problem", "costs", "fit"}),
     ("certified design", {"status", "spec", "bound_discrete", "verify", "records", "result",
-                          "loopcheck", "saved", "export"}),
+                          "timespec", "loopcheck", "saved", "export"}),
     ("routes", {"solvers", "nehari", "hinf", "socp", "loworder", "routes"}),
     ("comparison and simulation", {"margins", "montecarlo", "report", "plots", "simulation",
                                    "comparison", "repro", "fromsweep", "sweep", "sim.runs"}),
