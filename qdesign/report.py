@@ -24,7 +24,7 @@ STATUS_MEANING = {
     "optimal_inaccurate": "certified and admissible; the route itself did not fully converge "
                           "(see its reason)",
     "uncertified": "a reported cost is a grid value, not a certificate",
-    "constraint_violated": "a condition of the problem (W_T, [[plants]], measurements) is "
+    "constraint_violated": "a condition of the problem (W_T, [[plants]], measurements, [specs]) is "
                            "above 1",
     "loop_unstable": "a certified Q whose DOB destabilises the problem's sampled loop",
     "infeasible": "no admissible Q meets the specification",
@@ -120,6 +120,8 @@ def compare_report(data: dict, figures=()) -> str:
     closed = any(r.get("closed_loop") for r in rows)
     data_m = any((r.get("margins") or {}).get("data") for r in rows)
     rs = sorted({k for r in rows for k in r["constraints"] if k.startswith("rs:")})
+    # the time-domain specs ([specs], qdesign.timespec): their ratio to their bound
+    rs += [k for k in ("td:step", "td:noise") if any(k in r["constraints"] for r in rows)]
     sim = closed and any(r.get("simulated_rejection_db") for r in rows)
     sup = (("simulated" if sim else "linear") + " rejection S_dob / S_C") if closed else \
         "DOB rejection 1 - Q (its modulus)"
@@ -171,7 +173,8 @@ def compare_report(data: dict, figures=()) -> str:
         out.append("| " + " | ".join(cells) + " |")
     out.append("")
     if rs:
-        out += ["Conditions of the problem (each must be at most 1):", ""]
+        out += ["Conditions of the problem (each must be at most 1; a td: key is a time-domain "
+                "spec of [specs], its ratio to its bound in the sampled loop):", ""]
         for r in rows:
             vals = ", ".join(f"{k} = {_f(r['constraints'].get(k), '{:.6g}')}" for k in rs)
             out.append(f"- {_code(r['method'])}: {vals}")

@@ -272,3 +272,33 @@ def test_the_cli_refuses_a_bad_spec_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and "specs.step.peak_max" in err
     assert not out.exists()
+
+
+def test_qdesign_bound_names_an_infeasible_step_spec(tmp_path, capsys):
+    text = (PROBLEMS / "belt_axis_rd3.toml").read_text() + "\n[specs.step]\npeak_max = 1e-4\n"
+    f = tmp_path / "p.toml"
+    f.write_text(text)
+    out = tmp_path / "b.json"
+    main(["bound", str(f), "--json", str(out)])
+    said = capsys.readouterr().out
+    assert "[specs.step] is infeasible for every admissible Q" in said
+    assert "infeasible for every admissible Q" in json.loads(out.read_text())["specs_infeasible"]
+    f.write_text((PROBLEMS / "belt_axis_specs.toml").read_text())
+    main(["bound", str(f), "--json", str(out)])
+    assert "no sample before Q_d acts breaks it" in capsys.readouterr().out
+    assert json.loads(out.read_text())["specs_infeasible"] is None
+
+
+def test_compare_sets_the_design_without_specs_beside_it(belt):
+    from qdesign import comparison
+
+    p, _, d = belt
+    labels = [v[0] for v in comparison.variants(p)]
+    assert labels.index("socp-no-specs") == labels.index("socp") + 1
+    plain = comparison._design_one(p, "socp", {"_without_specs": True})
+    assert plain.status == qd.result.VIOLATED  # judged on the specs it was not asked to meet
+    assert plain.constraints["td:step"] > 3.0 and plain.constraints["td:noise"] > 1.2
+    rows = [comparison._row(p, "socp", d, None), comparison._row(p, "socp-no-specs", plain,
+                                                                  None)]
+    assert all("td:step" in r["constraints"] for r in rows)
+    assert rows[0]["constraint_methods"]["td:step"] == "time_domain"
