@@ -192,6 +192,11 @@ def _time_specs(problem, design, info, constraints, status) -> str:
     if above and status in SOLUTION_PRESENT:
         info["status_reason"] = "; ".join(above)
         return VIOLATED
+    loose = [f"{k}: {r['nominal'].get('reason') or 'not certified'}" for k, r in tds.items()
+             if not r["certified"] and math.isfinite(r["ratio"])]
+    if loose and status in SOLUTION_PRESENT:
+        info["status_reason"] = "a [specs] value is not certified: " + "; ".join(loose)
+        return UNCERTIFIED
     if above and info.get("status_reason") and status == VIOLATED:
         info["status_reason"] += "; " + "; ".join(above)
     return status

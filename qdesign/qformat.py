@@ -143,8 +143,10 @@ def _time_spec_lines(specs: dict) -> list[str]:
     """What each ``[specs]`` entry asks and what the shipped filters do, loop by loop."""
     out = []
     for k, r in specs.items():
-        out += _text(f"{k}: {r['spec']}; ratio {r['ratio']:.6g} (worst on {r['worst']}, "
-                     f"{'certified' if r['certified'] else 'NOT certified'})", "  ", "      ")
+        value = (f"ratio {r['ratio']:.6g} (worst on {r['worst']}, "
+                 f"{'certified' if r['certified'] else 'NOT certified'})"
+                 if np.isfinite(r["ratio"]) else f"no value (on {r['worst']})")
+        out += _text(f"{k}: {r['spec']}; {value}", "  ", "      ")
         for name, rec in {"P_n": r["nominal"], **r["plants"]}.items():
             if "peak" in rec:
                 rec_t = rec.get("recovery_time_s")

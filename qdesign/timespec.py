@@ -305,6 +305,11 @@ def _tail_bound(A, c, e) -> float | None:
     """
     if A.size == 0:
         return 0.0
+    # a diagonal similarity by powers of 2 first (exact in floating point): a loop's states
+    # span ten decades of scale (a Kautz DOB on the belt axis: |W_o| = 5e11, residual 1e-8
+    # of it), balanced they do not (residual 1e-14)
+    A, (scale, _) = sla.matrix_balance(A, permute=False, separate=True)
+    c, e = c * scale, e / scale
     cc = np.outer(c, c)
     W = sla.solve_discrete_lyapunov(A.T, cc)
     W = 0.5 * (W + W.T)
