@@ -43,6 +43,8 @@ from .report import compare_report
 from .result import Design
 from .routes import design
 from .saved import judge_saved
+from .shippable import describe as describe_recommendation
+from .shippable import recommend
 from .sim import pod
 from .sim.controllers import make_controller
 from .sim.record import STEP_KEYS
@@ -55,11 +57,18 @@ __all__ = ["compare", "Comparison", "variants", "noise_measures", "measured_loop
            "CSV_BASE_COLUMNS", "run_compare_command"]
 
 
+# the low-order row of every comparison: a Q of at most this many states (the filter one ships,
+# qdesign.shippable; on the reference problems within 3.4e-4 of the default in z)
+SHIP_ORDER = 4
+
+
 def variants(problem) -> list:
     """``(label, method, kwargs)`` of the designs compared on this problem."""
-    out = [("hinf", "hinf", {}), ("socp", "socp", {}), ("nehari", "nehari", {})]
+    out = [("hinf", "hinf", {}), ("socp", "socp", {}),
+           (f"socp-order-{SHIP_ORDER}", "socp", {"max_order": SHIP_ORDER}),
+           ("nehari", "nehari", {})]
     if problem.loop_dt_s is not None:  # the socp default designs in z; its continuous twin
-        out.insert(2, ("socp-continuous", "socp", {"continuous": True}))
+        out.insert(3, ("socp-continuous", "socp", {"continuous": True}))
     closed = problem.L is not None and {"W_P", "W_M"} <= set(problem.weights)
     if closed:
         # eqs. (27)/(31) directly: minimise eq. (27) with eq. (31) held, and eq. (35) with
@@ -112,7 +121,8 @@ class Comparison:
         return clean({"problem": self.problem, "rows": self.rows, "baseline": self.baseline,
                       "bound": self.bound, "freqs_hz": list(self.freqs_hz),
                       "notes": self.notes, "timings_s": self.timings,
-                      "controller": self.controller_name, "settings": self.settings})
+                      "controller": self.controller_name, "settings": self.settings,
+                      "recommendation": recommend(self.rows)})
 
     @property
     def failed(self) -> list:
@@ -744,6 +754,9 @@ def run_compare_command(problem, args) -> int:
     print(result.table())
     for note in result.notes:
         print(f"note: {note}")
+    ship = describe_recommendation(recommend(result.rows))
+    if ship:
+        print(ship)
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=csv_columns(result), lineterminator="\n")
     w.writeheader()

@@ -131,12 +131,21 @@ def describe(d) -> str:
         method = d.cost_method(k)
         tag = "" if method in (None, *CERTIFIED_METHODS) else " (grid value, not certified)"
         lines.append(f"  {k} = {v:.6g}{tag}" if v is not None else f"  {k}: n/a")
+    if d.Q is not None and d.order > SHIP_HINT_ORDER and not d.info.get("low_order"):
+        lines += _text(f"to ship: {d.order} states is about {-(-d.order // 2)} second-order "
+                       "sections per filter; --max-order 4 designs a Q of at most 4 states, "
+                       "and compare names the lowest order within 1% of this design "
+                       "(qdesign.shippable)", "  ", "      ")
     lines += _time_spec_lines(d.info.get("time_specs") or {})
     lines += _loop_lines(d.info.get("sampled_loop") or {})
     for note in d.info.get("notes", []):
         lines.append(f"  note: {note}")
     lines.append(f"  solve time {d.solve_time_s:.3f} s")
     return "\n".join(lines)
+
+
+# above this order the design's text points to the filter to ship
+SHIP_HINT_ORDER = 8
 
 
 def _time_spec_lines(specs: dict) -> list[str]:

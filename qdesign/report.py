@@ -13,6 +13,7 @@ from pathlib import Path
 
 from .errors import ProblemError
 from .io import read_text
+from .shippable import recommend
 from .spec import NO_MARGIN_RTOL
 from .status import SOLUTION_PRESENT
 
@@ -204,6 +205,7 @@ def compare_report(data: dict, figures=()) -> str:
         if r.get("spec"):
             out.append(f"- {_code(r['method'])}: **{_md(r['spec'])}**: "
                        f"{_md(r.get('spec_reason', ''))}")
+    out += _ship_section(rows)
     figs = [f for f in FIGURES if f in set(figures)]
     if figs:
         out += ["", "## Figures", ""]
@@ -230,3 +232,28 @@ def report_from_json(path) -> str:
         return compare_report(data, figures)
     except (KeyError, TypeError, ValueError) as exc:
         raise ProblemError(f"{path}: not a compare.json of this release ({exc})") from None
+
+
+def _ship_section(rows) -> list[str]:
+    """``## Which filter to ship``: :func:`qdesign.shippable.recommend` on the rows."""
+    rec = recommend(rows)
+    out = ["", "## Which filter to ship", ""]
+    if rec is None:
+        return out + ["No recommendation: the default design (`socp`) has no admissible Q."]
+    d = rec["default"]
+    out.append(f"Rule: {_md(rec['rule'])}. The default `{d['method']}` has order {d['order']} "
+               f"(about {d['sections']} second-order sections per filter), certified gamma "
+               f"{d['verified_gamma']:.6g}.")
+    out.append("")
+    for p in rec["picks"]:
+        tol = f"{100 * p['tolerance']:g}%"
+        if p["method"] is None:
+            out.append(f"- within {tol}: none qualifies")
+        else:
+            out.append(f"- within {tol}: {_code(p['method'])}, order {p['order']} (about "
+                       f"{p['sections']} section(s) per filter), certified gamma "
+                       f"{p['verified_gamma']:.6g} ({p['excess']:+.2%})")
+    if rec["method"] is not None:
+        out += ["", f"**Ship {_code(rec['method'])}**: export it with `qdesign design P "
+                "--json D.json` (with the options of its row) and `qdesign export D.json`."]
+    return out
