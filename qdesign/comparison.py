@@ -58,8 +58,9 @@ __all__ = ["compare", "Comparison", "variants", "noise_measures", "measured_loop
 
 
 # the low-order row of every comparison: a Q of at most this many states (the filter one ships,
-# qdesign.shippable; on the reference problems within 3.4e-4 of the default in z)
-SHIP_ORDER = 4
+# qdesign.shippable; three biquads: within 0.03% of the default in z on the paper, the belt axis
+# and the measured axis, where order 4 costs 5.5%)
+SHIP_ORDER = 6
 
 
 def variants(problem) -> list:

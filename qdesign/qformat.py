@@ -133,7 +133,7 @@ def describe(d) -> str:
         lines.append(f"  {k} = {v:.6g}{tag}" if v is not None else f"  {k}: n/a")
     if d.Q is not None and d.order > SHIP_HINT_ORDER and not d.info.get("low_order"):
         lines += _text(f"to ship: {d.order} states is about {-(-d.order // 2)} second-order "
-                       "sections per filter; --max-order 4 designs a Q of at most 4 states, "
+                       "sections per filter; --max-order 6 designs a Q of at most 6 states, "
                        "and compare names the lowest order within 1% of this design "
                        "(qdesign.shippable)", "  ", "      ")
     lines += _time_spec_lines(d.info.get("time_specs") or {})

@@ -27,17 +27,17 @@ def result(paper_comparison):
 
 def test_rows_and_certified_costs(paper, result):
     methods = [r["method"] for r in result.rows]
-    assert methods == ["hinf", "socp", "socp-order-4", "socp-continuous", "nehari",
+    assert methods == ["hinf", "socp", "socp-order-6", "socp-continuous", "nehari",
                        "socp-closed-loop", "socp-eq35+eq31", "socp-q0"]
     by = {r["method"]: r for r in result.rows}
     for m in ("hinf", "socp-continuous", "nehari"):
         np.testing.assert_allclose(by[m]["verified_gamma"], PAPER_HINF_LIMIT, rtol=2e-3, atol=0)
     # in z at 1 kHz with the computation delay inside the DOB: 5.3665 (qdesign's own discrete
     # SOCP, 32 Laguerre functions; the independent discrete SOCP reached 5.367)
-    for m in ("socp", "socp-order-4", "socp-eq35+eq31", "socp-q0"):
+    for m in ("socp", "socp-order-6", "socp-eq35+eq31", "socp-q0"):
         np.testing.assert_allclose(by[m]["verified_gamma"], 5.3665, rtol=1e-2, atol=0)
         assert by[m]["dt_s"] == 0.001 and by[m]["sampled_loop"]["stable"]
-    assert by["socp-order-4"]["order"] <= by["socp"]["order"] - 20  # the filter to ship
+    assert by["socp-order-6"]["order"] <= by["socp"]["order"] - 20  # the filter to ship
     for m in ("hinf", "socp", "socp-continuous", "nehari", "socp-eq35+eq31", "socp-q0"):
         assert by[m]["certified"]
         # the row's costs are the certificate of the design's Q, recomputed here

@@ -1,6 +1,11 @@
 """Which filter to ship (issue #29, item 5): the lowest order within 1% / 5% of the default,
 as the filters run, from the rows' certified numbers only."""
 
+import json
+from pathlib import Path
+
+import pytest
+
 import qdesign as qd
 from qdesign.report import compare_report
 from qdesign.shippable import describe, recommend, running_gamma
@@ -15,15 +20,15 @@ def _row(method, gamma, order, *, status="optimal", spec="met", mc=1.0, dt=0.001
 
 
 def test_the_lowest_order_within_the_tolerance_is_shipped():
-    rows = [_row("socp", 1.000, 34), _row("socp-order-4", 1.004, 4),
+    rows = [_row("socp", 1.000, 34), _row("socp-order-6", 1.004, 4),
             _row("low2", 1.03, 2), _row("low1", 1.2, 1)]
     rec = recommend(rows)
-    assert rec["method"] == "socp-order-4"
-    assert [p["method"] for p in rec["picks"]] == ["socp-order-4", "low2"]
+    assert rec["method"] == "socp-order-6"
+    assert [p["method"] for p in rec["picks"]] == ["socp-order-6", "low2"]
     assert rec["picks"][0]["sections"] == 2 and abs(rec["picks"][0]["excess"] - 0.004) < 1e-12
     assert rec["default"]["sections"] == 17
     text = describe(rec)
-    assert text.startswith("ship socp-order-4: order 4") and "within 5%: low2" in text
+    assert text.startswith("ship socp-order-6: order 4") and "within 5%: low2" in text
 
 
 def test_what_is_worse_where_it_counts_is_never_shipped():
@@ -54,8 +59,23 @@ def test_report_recommends_from_the_rows(paper_comparison):
     text = compare_report(data)
     assert "## Which filter to ship" in text
     assert f"**Ship `{rec['method']}`**" in text
-    # on the paper at 1 kHz the order-4 design in z is within 1% of the default (5.3679 vs
-    # 5.3665, both certified: README's low-order table)
-    assert rec["method"] == "socp-order-4"
-    row = next(r for r in data["rows"] if r["method"] == "socp-order-4")
-    assert row["order"] <= 4 + qd.load_problem("paper").loop.dob_delay + 1
+    # on the paper at 1 kHz the order-6 design in z is within 1% of the default (5.3653 vs
+    # 5.3665, both certified)
+    assert rec["method"] == "socp-order-6"
+    row = next(r for r in data["rows"] if r["method"] == "socp-order-6")
+    assert row["order"] <= 6 + qd.load_problem("paper").loop.dob_delay + 1
+
+
+@pytest.mark.slow  # a whole compare of the measured axis (15 s); the paper's is in the default run
+def test_on_a_measured_axis_compare_ships_three_biquads(tmp_path, capsys):
+    from qdesign.cli import main
+
+    problem = Path(__file__).resolve().parents[1] / "experiments" / "problems" / \
+        "measured_axis.toml"
+    assert main(["compare", str(problem), "--out", str(tmp_path), "--no-sim"]) == 0
+    out = capsys.readouterr().out
+    assert "ship socp-order-6: order" in out
+    report = (tmp_path / "report.md").read_text()
+    assert "**Ship `socp-order-6`**" in report
+    rec = json.loads((tmp_path / "compare.json").read_text())["recommendation"]
+    assert rec["picks"][0]["excess"] < 0.01 and rec["picks"][0]["order"] <= 8
