@@ -392,6 +392,7 @@ def _cmd_export(args) -> int:
 def _cmd_bound(args) -> int:
     _check_outputs(args)
     _check_problem(args.problem)
+    from .bound_z import discrete_lower_bound
     from .io import write_json
     from .nehari import bound_applies, lower_bound
     from .problem import load_problem
@@ -400,15 +401,19 @@ def _cmd_bound(args) -> int:
     problem = load_problem(args.problem)
     res = lower_bound(problem, rtol=args.rtol)
     print(res)
-    why = bound_applies(problem, ["eq35"], [], problem.loop_dt_s)
     cond = bound_applies(problem, ["eq35"], [])
+    payload = {**res.to_dict(), "applies_to_designs": None if cond else
+               ("continuous" if problem.loop_dt_s else "all"), "why_not": cond}
     if cond:  # the problem's conditions: no design of it is judged against the bound
         print(f"  applies to this problem's designs: none ({cond})")
-    elif why:  # a sample time: the designs in z are not, the continuous ones are
-        print(f"  applies to this problem's continuous designs (--continuous, hinf, nehari); "
-              f"not to its designs in z ({why})")
-    payload = {**res.to_dict(), "applies_to_designs": None if cond else
-               ("continuous only" if why else "all"), "why_not": cond or why}
+    elif problem.loop_dt_s:
+        print("  applies to this problem's continuous designs (--continuous, hinf, nehari)")
+        zb = discrete_lower_bound(problem)
+        print(zb)
+        why_z = bound_applies(problem, ["eq35"], [], problem.loop_dt_s)
+        print(f"  applies to this problem's designs in z at dt = {zb.dt:g} s"
+              + (f": none ({why_z})" if why_z else " (the default socp design)"))
+        payload["bound_z"] = {**zb.to_dict(), "applies": not why_z, "why_not": why_z}
     if problem.specs is not None and problem.specs.step is not None:
         spec_why = infeasibility_reason(problem, dt=problem.dt_s)
         print(f"  {spec_why}" if spec_why else

@@ -56,6 +56,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from .bound_z import discrete_lower_bound
 from .costs import costs_for
 from .errors import DependencyError, ProblemError, QDesignError, SolverError
 from .grid import band_rad_s, log_grid
@@ -433,19 +434,24 @@ def _decide_at(flint, ex, gamma_q, phi_pk, w_inf_sq):
 
 
 DISCRETE_NO_BOUND = ("no bound: a design in z is judged on [0, Nyquist] only, where the "
-                     "continuous infimum of eq. (35) does not bound it")
+                     "continuous infimum of eq. (35) does not bound it (its own bound in z: "
+                     "qdesign.bound_z)")
 
 
 def bound_applies(problem, objective, hard, dt=None) -> str | None:
-    """None when the eq. (35) bound is the right reference for a design, else why not."""
-    if dt:
-        return DISCRETE_NO_BOUND
+    """None when an eq. (35) bound is the right reference for a design, else why not.
+
+    A continuous design is judged by :func:`lower_bound`, a design in z (``dt``) by
+    :func:`qdesign.bound_z.discrete_lower_bound`; both only for eq. (35) alone.
+    """
     if list(objective) != ["eq35"]:
         return f"no bound: the objective is {', '.join(objective)}, not eq. (35)"
     if any(c.condition for c in costs_for(problem).values()):
         return "no bound: the problem's conditions (W_T, [[plants]], measurements) change it"
     if hard:
         return f"no bound: the constraints {', '.join(hard)} change the infimum"
+    if dt and problem.specs is not None:
+        return "no bound: the [specs] imposed on a design in z change the infimum"
     return None
 
 
@@ -459,7 +465,7 @@ def reference_bound(problem, objective, hard, dt=None) -> tuple:
     if why:
         return None, {"bound": why}
     try:
-        lb = lower_bound(problem)
+        lb = discrete_lower_bound(problem, dt) if dt else lower_bound(problem)
     except QDesignError as exc:
         return None, {"bound": f"no bound: {' '.join(str(exc).split())}"}
     return lb.lo, {"bound": lb.to_dict()}

@@ -261,7 +261,7 @@ LAYERS = [
     ("problem", {"settings", "measurement", "template", "problem", "costs", "fit"}),
     ("certified design", {"status", "spec", "bound_discrete", "verify", "records", "result",
                           "timespec", "loopcheck", "saved", "export"}),
-    ("routes", {"solvers", "nehari", "hinf", "socp", "loworder", "routes"}),
+    ("routes", {"solvers", "bound_z", "nehari", "hinf", "socp", "loworder", "routes"}),
     ("comparison and simulation", {"margins", "montecarlo", "report", "plots", "simulation",
                                    "comparison", "repro", "fromsweep", "sweep", "sim.runs"}),
     ("the door", {"cli"}),
