@@ -194,6 +194,31 @@ def low_order_rows(table, hinf, repeat):
                   f"{ref.order} design")
 
 
+def bound_z_rows(table, hinf):
+    """The bound in z of the paper at 1 kHz (issue #31), and ``--gap 1e-5`` against it."""
+    import time
+    import warnings
+
+    import qdesign as qd
+    from qdesign import bound_z
+
+    warnings.simplefilter("ignore")
+    p = qd.load_problem("paper")
+    bound_z._CACHE.clear()
+    t0 = time.perf_counter()
+    b = bound_z.discrete_lower_bound(p)
+    t_b = time.perf_counter() - t0
+    table.add("discrete_lower_bound(paper)", "in z at 1 kHz, cold", t_b, hinf=hinf,
+              check=f"[{b.lo:.7g}, {b.hi:.7g}], {b.steps} steps")
+    t0 = time.perf_counter()
+    d = qd.design_socp(p, gap=1e-5)
+    t_g = time.perf_counter() - t0
+    reached = d.info.get("gap_refinement", {}).get("reached")
+    table.add("design_socp(paper, gap=1e-5)", "in z at 1 kHz", t_g, hinf=hinf,
+              check=f"gap {d.gap:.2e} at order {d.info.get('order')}, target "
+                    f"{'reached' if reached else 'NOT reached'}")
+
+
 def large_rows(table, hinf, baseline_dir, rev):
     import warnings
 
@@ -497,6 +522,7 @@ def main():
             compare_rows(table, max(3, args.repeat // 2 + 1), hinf, busy)
             sim_rows(table, hinf)
             low_order_rows(table, hinf, args.repeat)
+            bound_z_rows(table, hinf)
             large_rows(table, hinf, base, args.baseline)
             plants_rows(table, hinf)
             if not args.no_suite:

@@ -49,7 +49,8 @@ from .errors import ProblemError, SolverError
 from .heavy import ct, flint, load, sla
 from .lti import improper_degree
 
-__all__ = ["DiscreteBound", "discrete_lower_bound", "discrete_weight", "DECIDE_MARGIN"]
+__all__ = ["DiscreteBound", "discrete_lower_bound", "discrete_weight", "two_block_infimum",
+           "DECIDE_MARGIN"]
 
 # a bisection step is infeasible only with the Hankel norm above 1 + this (rounding of the
 # double-precision Schur form, Sylvester and Lyapunov solutions)
@@ -381,6 +382,25 @@ def _bound(W_PD, W_MD, model, rtol, max_steps) -> DiscreteBound:  # noqa: N803
         else:
             notes.append(f"the carried zero {complex(zi):.4g} inside the circle is invertible "
                          "in H-infinity: it constrains no bound")
+    lo, hi, steps, floor = two_block_infimum(
+        (a, b), (c, d), rhp, rtol=rtol, max_steps=max_steps,
+        floors=[abs(np.polyval(V1.num, zi) / np.polyval(V1.den, zi)) for zi in on_circle])
+    return DiscreteBound(lo, hi, T, "weights below W certified in Arb; Hankel test in double "
+                         f"precision (infeasible only above 1 + {DECIDE_MARGIN:g})",
+                         {"W_PD": V1.kappa, "W_MD": V2.kappa}, floor, r, tuple(cons), steps,
+                         time.perf_counter() - t0, tuple(notes))
+
+
+def two_block_infimum(v1, v2, rhp, *, rtol: float = 1e-7, max_steps: int = 100, floors=()):
+    """``(lo, hi, steps, floor)``: the infimum of ``||[V1 (1 - Q); V2 Q]||`` over ``Q = B_in Y``.
+
+    In s, on the imaginary axis, over every stable Y (steps 2-3 of the module): ``v1 = (a,
+    b)`` and ``v2 = (c, d)`` proper rational weights (descending coefficients), ``rhp`` the
+    zeros of the inner factor ``B_in`` (with multiplicity), ``floors`` costs no Q moves. With
+    ``rhp`` empty and the continuous weights this is the continuous infimum of
+    :func:`qdesign.nehari.lower_bound` (a test holds them together).
+    """
+    (a, b), (c, d) = v1, v2
     m = _hurwitz(np.polyadd(np.polymul(np.polymul(a, _mirror(a)), np.polymul(d, _mirror(d))),
                             np.polymul(np.polymul(c, _mirror(c)), np.polymul(b, _mirror(b)))))
     if m is None:
@@ -390,14 +410,12 @@ def _bound(W_PD, W_MD, model, rtol, max_steps) -> DiscreteBound:  # noqa: N803
     bin_num = np.real(np.poly(-np.conj(np.array(rhp, complex))))  # prod (s + conj a_i)
     bin_den = np.real(np.poly(np.array(rhp, complex)))  # prod (s - a_i)
     P0 = np.polymul(np.polymul(np.polymul(a, _mirror(a)), _mirror(d)), np.polymul(m, bin_num))
-    # the floors: the pointwise bound sup sqrt(Phi) on the circle, and |V_PD| at a carried zero
-    # on it (Q_d = 0 there)
+    # the floors: the pointwise bound sup sqrt(Phi) on the axis (on a grid: at most the
+    # supremum, so still a lower bound), and the costs no Q moves
     th = np.linspace(0.0, math.pi, 20001)
     sj = 1j * np.tan(th[:-1] / 2)
     phi = np.abs(np.polyval(aac, sj) / np.polyval(mm, sj))
-    floor = float(math.sqrt(max(float(np.max(phi)), 0.0)))
-    for zi in on_circle:
-        floor = max(floor, abs(np.polyval(V1.num, zi) / np.polyval(V1.den, zi)))
+    floor = max([float(math.sqrt(max(float(np.max(phi)), 0.0))), *map(float, floors)])
 
     def feasible(g):
         f = _hurwitz(np.polysub(g * g * mm, aac))
@@ -430,7 +448,4 @@ def _bound(W_PD, W_MD, model, rtol, max_steps) -> DiscreteBound:  # noqa: N803
             lo = mid
         else:
             hi = mid
-    return DiscreteBound(lo, hi, T, "weights below W certified in Arb; Hankel test in double "
-                         f"precision (infeasible only above 1 + {DECIDE_MARGIN:g})",
-                         {"W_PD": V1.kappa, "W_MD": V2.kappa}, floor, r, tuple(cons), steps,
-                         time.perf_counter() - t0, tuple(notes))
+    return lo, hi, steps, floor

@@ -177,8 +177,13 @@ class Comparison:
         if bound.get("applies") is False:
             lb = f"gap: none applies ({bound.get('why_not')})"
         elif bound.get("certified"):
+            zb = [r.get("gamma_lower_bound") for r in self.rows
+                  if r.get("dt_s") and r.get("gap") is not None]
             lb = (f"gap = gamma / {bound.get('lo', float('nan')):.9g} - 1 (certified lower "
-                  "bound of eq. 35 over continuous Q; none applies to a design in z)")
+                  "bound of eq. 35 over continuous Q) for a continuous design"
+                  + (f", gamma / {zb[0]:.9g} - 1 (lower bound over Q_d in z at its dt, "
+                     "qdesign.bound_z) for a design in z" if zb else
+                     "; none applies to a design in z here"))
         else:
             lb = "gap: no certified bound"
         text = [f"gamma = certified norm of the design's objective (eq. 35; eq. 27 for "

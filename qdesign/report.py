@@ -187,8 +187,8 @@ def compare_report(data: dict, figures=()) -> str:
     elif bound.get("certified"):
         out.append(f"The certified infimum of eq. (35) over continuous Q is in "
                    f"[{bound['lo']:.10g}, {bound['hi']:.10g}]; `gap` is each continuous "
-                   "design's distance to it (none applies to a design in z, judged up to "
-                   "Nyquist only).")
+                   "design's distance to it (a design in z is judged up to Nyquist by its own "
+                   "bound in z, qdesign.bound_z: its row's gap is to that one).")
     else:
         out.append(f"No certified bound: {bound.get('reason', 'not computed')}.")
     out += ["", "## Statuses", ""]

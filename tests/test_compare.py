@@ -58,8 +58,12 @@ def test_gap_column(result):
         np.testing.assert_allclose(by[m]["gap"], by[m]["verified_gamma"] / result.bound["lo"] - 1,
                                    rtol=1e-12, atol=0)
     assert by["nehari"]["gap"] < 1e-4 < by["hinf"]["gap"]
-    # a design in z is judged up to Nyquist only: the continuous infimum does not bound it
-    assert by["socp"]["gap"] is None and "design in z" in by["socp"]["bound_note"]
+    # a design in z is judged up to Nyquist only, by its own bound in z (qdesign.bound_z)
+    for m in ("socp", f"socp-order-{cmp.SHIP_ORDER}"):
+        np.testing.assert_allclose(by[m]["gap"], by[m]["verified_gamma"]
+                                   / by[m]["gamma_lower_bound"] - 1, rtol=1e-12, atol=0)
+        assert 0.0 < by[m]["gap"] < 0.004  # 0.28% on the machine
+        assert by[m]["gamma_lower_bound"] < by["socp"]["verified_gamma"]
     # constrained variants have no bound that applies to them
     assert by["socp-eq35+eq31"]["gap"] is None and by["socp-closed-loop"]["gap"] is None
     assert "gap" in result.table() and "certified lower bound" in result.table()

@@ -263,7 +263,8 @@ LAYERS = [
                           "timespec", "loopcheck", "saved", "export"}),
     ("routes", {"solvers", "bound_z", "nehari", "hinf", "socp", "loworder", "routes"}),
     ("comparison and simulation", {"margins", "montecarlo", "report", "plots", "simulation",
-                                   "comparison", "repro", "fromsweep", "sweep", "sim.runs"}),
+                                   "comparison", "repro", "fromsweep", "sweep", "sim.runs",
+                                   "shippable"}),
     ("the door", {"cli"}),
 ]
 

@@ -1,0 +1,105 @@
+"""A lower bound of eq. (35) for designs in z (issue #31): below independent discrete optima,
+within a stated gap of them, on the paper at 1 kHz and on axes that are not the paper's."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import qdesign as qd
+from qdesign.bound_z import _coeffs, discrete_lower_bound, discrete_weight, two_block_infimum
+from qdesign.lti import freqresp
+
+PROBLEMS = Path(__file__).resolve().parents[1] / "experiments" / "problems"
+
+# problem, basis order of the independent optimum (a Laguerre SOCP of qdesign's own, 96
+# functions: paper 5.365282, belt 0.687401, double integrator 0.519934 on the issue's machine)
+# and the gap the bound is within (measured: 0.26%, 0.63%, 0.26%)
+CASES = [("paper", 0.004), ("belt_axis_rd3.toml", 0.008), ("double_integrator_1khz.toml", 0.004)]
+
+
+def _load(name):
+    return qd.load_problem(name if name == "paper" else str(PROBLEMS / name))
+
+
+def test_the_float_two_block_test_is_the_certified_continuous_infimum():
+    # no inner factor, the continuous weights: the Arb bisection's 5.05108916 (nehari.py)
+    p = qd.load_problem("paper")
+    lo, hi, _, _ = two_block_infimum(_coeffs(p.W_PD), _coeffs(p.W_MD), [], floors=[5.0])
+    ref = qd.lower_bound(p)
+    np.testing.assert_allclose(lo, ref.lo, rtol=1e-6, atol=0)
+    np.testing.assert_allclose(hi, ref.hi, rtol=1e-6, atol=0)
+
+
+def test_constant_weights_with_a_delay_have_the_known_infimum(write_problem):
+    # |W_PD| = 2, |W_MD| = 3: 1 - Q_d = 1 at z = inf, so by the maximum modulus principle
+    # sup |M Q - R| >= R and the infimum is |W_PD| = 2 (Q = 0), above the pointwise 6/sqrt(13)
+    p = qd.load_problem(write_problem(
+        "[plant]\nnum = [1.0]\nden = [0.01, 1.0]\n"
+        "[controller]\nnum = [1.0]\nden = [1.0]\n"
+        "[weights.W_PD]\nnum = [2.0]\nden = [1.0]\n"
+        "[weights.W_MD]\nnum = [3.0]\nden = [1.0]\n"
+        "[loop]\ndt_s = 0.001\ncomputation_delay_samples = 1\n"))
+    b = discrete_lower_bound(p)
+    assert b.lo <= 2.0
+    np.testing.assert_allclose(b.lo, 2.0, rtol=3e-6, atol=0)  # kappa = 1 - 1e-6 on both
+
+
+@pytest.mark.parametrize("name, gap", CASES)
+def test_the_bound_is_below_an_independent_discrete_optimum_and_near_it(name, gap):
+    p = _load(name)
+    b = discrete_lower_bound(p)
+    d = qd.design_socp(p, order=96)  # a larger basis than the default's 32
+    assert d.status in qd.result.SOLUTION_PRESENT and d.certified
+    assert b.lo <= d.verified_gamma
+    assert d.verified_gamma / b.lo - 1.0 < gap
+    default = qd.design_socp(p)
+    assert default.gamma_lower_bound == pytest.approx(b.lo, rel=1e-12, abs=0)
+    assert 0.0 <= default.gap < 2 * gap  # the default basis (32 functions) is a little above
+    assert default.info["bound"]["kind"] == "nehari-z"
+
+
+@pytest.mark.parametrize("name", ["paper", "double_integrator_1khz.toml"])
+def test_the_discrete_weights_lie_below_the_continuous_ones(name):
+    p = _load(name)
+    T = p.loop_dt_s
+    th = np.linspace(0.0, np.pi, 50001)
+    z = np.exp(1j * th)
+    for W in (p.W_PD, p.W_MD):
+        V = discrete_weight(W, T)
+        v = np.abs(np.polyval(V.num, z) / np.polyval(V.den, z))
+        w = np.abs(freqresp(W, th / T))
+        assert np.all(v <= w * (1 + 1e-12))
+        assert V.kappa >= 1 - 1e-5  # Tustin below a falling weight, cos^k under a rising one
+        assert np.max(v[th < 0.1] / w[th < 0.1]) > 1 - 1e-4  # tight where the loop acts
+
+
+def test_zeros_the_design_carries_enter_as_they_constrain(write_problem):
+    belt = discrete_lower_bound(_load("belt_axis_rd3.toml"))
+    assert any("outside the circle" in c for c in belt.constraints)
+    di = discrete_lower_bound(_load("double_integrator_1khz.toml"))
+    assert any("on the circle" in c for c in di.constraints)
+    assert di.delay_samples == 2
+
+
+def test_no_bound_in_z_where_the_problem_changes_the_infimum():
+    from qdesign.nehari import bound_applies
+
+    p = _load("measured_axis.toml")  # conditions on its measurements
+    assert "conditions" in bound_applies(p, ["eq35"], [], p.loop_dt_s)
+    s = _load("belt_axis_specs.toml")
+    assert "[specs]" in bound_applies(s, ["eq35"], [], s.loop_dt_s)
+    assert qd.design_socp(s).gamma_lower_bound is None
+
+
+def test_qdesign_bound_prints_both_bounds(capsys, tmp_path):
+    import json
+
+    from qdesign.cli import main
+
+    out = tmp_path / "b.json"
+    assert main(["bound", "paper", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "infimum over admissible Q_d at dt = 0.001 s" in text
+    data = json.loads(out.read_text())
+    assert data["bound_z"]["applies"] and 5.35 < data["bound_z"]["lo"] < 5.3665
