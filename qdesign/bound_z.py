@@ -123,37 +123,47 @@ def _even(p):
 def _certify_below(W, num, den, kappa, T):
     """Pieces of ``[0, pi]`` on which ``kappa |V| <= |W|`` is shown in Arb; None if it fails."""
     load(flint)
+    arb = flint.arb  # bound once: each attribute of the lazy module costs a lookup
     a, b = _coeffs(W)
     A2, B2 = _even(a), _even(b)  # |W|^2 = A2(w) / B2(w), w = theta / T
     tn, td = _trig(num), _trig(den)
-    k2 = flint.arb(kappa) ** 2
-    Tq = flint.arb(T)
+    k2 = arb(kappa) ** 2
+    Tq = arb(T)
+    # coefficients as balls once; the derivatives' too
+    cA2, cB2 = [arb(float(x)) for x in A2], [arb(float(x)) for x in B2]
+    cdA2 = [arb(float(x)) for x in np.polyder(A2)] if A2.size > 1 else [arb(0)]
+    cdB2 = [arb(float(x)) for x in np.polyder(B2)] if B2.size > 1 else [arb(0)]
+    ctn = [(k, arb(float(x))) for k, x in enumerate(tn) if x != 0.0]
+    ctd = [(k, arb(float(x))) for k, x in enumerate(td) if x != 0.0]
+    zero = arb(0)
 
     def poly_at(p, x):
-        y = flint.arb(0)
+        y = zero
         for cf in p:
-            y = y * x + flint.arb(float(cf))
+            y = y * x + cf
         return y
 
-    def trig_at(t, th):
-        return sum((flint.arb(float(tk)) * (th * k).cos() for k, tk in enumerate(t)),
-                   flint.arb(0))
+    def trig_pair(t, th):
+        """``(sum t_k cos(k th), -sum k t_k sin(k th))``."""
+        c, d = zero, zero
+        for k, tk in t:
+            if k == 0:
+                c += tk
+                continue
+            kth = th * k
+            c += tk * kth.cos()
+            d -= tk * k * kth.sin()
+        return c, d
 
-    def dtrig_at(t, th):
-        return sum((flint.arb(-float(tk) * k) * (th * k).sin() for k, tk in enumerate(t)),
-                   flint.arb(0))
-
-    dA2, dB2 = np.polyder(A2), np.polyder(B2)
-
-    def f_at(th):
+    def f_and_df(th):
         w = th / Tq
-        return poly_at(A2, w) * trig_at(td, th) - k2 * poly_at(B2, w) * trig_at(tn, th)
-
-    def df_at(th):
-        w = th / Tq
-        return (poly_at(dA2, w) / Tq * trig_at(td, th) + poly_at(A2, w) * dtrig_at(td, th)
-                - k2 * (poly_at(dB2, w) / Tq * trig_at(tn, th)
-                        + poly_at(B2, w) * dtrig_at(tn, th)))
+        cd, dd = trig_pair(ctd, th)
+        cn, dn = trig_pair(ctn, th)
+        pa, pb = poly_at(cA2, w), poly_at(cB2, w)
+        f = pa * cd - k2 * pb * cn
+        df = (poly_at(cdA2, w) / Tq * cd + pa * dd
+              - k2 * (poly_at(cdB2, w) / Tq * cn + pb * dn))
+        return f, df
 
     # the mean-value form f(mid) + f'([lo, hi]) [-h, h]: the two terms of f are large and
     # nearly equal (kappa ~ 1), which a direct enclosure of f overestimates by their size
@@ -165,13 +175,13 @@ def _certify_below(W, num, den, kappa, T):
         if pieces > _MAX_PIECES:
             return None
         h = 0.5 * (hi - lo)
-        mid = flint.arb(0.5 * (lo + hi))
-        f = f_at(mid) + df_at(flint.arb(0.5 * (lo + hi), h)) * flint.arb(0, h)
-        if f > 0:
+        fm, _ = f_and_df(arb(lo + h))
+        _, dfi = f_and_df(arb(lo + h, h))
+        if fm + dfi * arb(0, h) > 0:
             continue
-        if f_at(mid) < 0 or hi - lo < 1e-13:
+        if fm < 0 or hi - lo < 1e-13:
             return None
-        stack += [(lo, 0.5 * (lo + hi)), (0.5 * (lo + hi), hi)]
+        stack += [(lo, lo + h), (lo + h, hi)]
     return pieces
 
 

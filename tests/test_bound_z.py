@@ -12,10 +12,13 @@ from qdesign.lti import freqresp
 
 PROBLEMS = Path(__file__).resolve().parents[1] / "experiments" / "problems"
 
-# problem, basis order of the independent optimum (a Laguerre SOCP of qdesign's own, 96
-# functions: paper 5.365282, belt 0.687401, double integrator 0.519934 on the machine)
-# and the gap the bound is within (measured: 0.26%, 0.63%, 0.26%)
-CASES = [("paper", 0.004), ("belt_axis_rd3.toml", 0.008), ("double_integrator_1khz.toml", 0.004)]
+# problem and the gap the bound is within, to an independent optimum (a Laguerre SOCP of
+# qdesign's own, 64 functions: paper 5.36544; 96 functions: paper 5.365282, belt 0.687401,
+# double integrator 0.519934; measured gaps 0.26%, 0.63%, 0.26%)
+CASES = [("paper", 0.004), ("belt_axis_rd3.toml", 0.008),
+         # the double integrator's designs in z take 20 s to certify: the same property at
+         # the paper's and the belt axis's size runs by default
+         pytest.param("double_integrator_1khz.toml", 0.004, marks=pytest.mark.slow)]
 
 
 def _load(name):
@@ -49,7 +52,7 @@ def test_constant_weights_with_a_delay_have_the_known_infimum(write_problem):
 def test_the_bound_is_below_an_independent_discrete_optimum_and_near_it(name, gap):
     p = _load(name)
     b = discrete_lower_bound(p)
-    d = qd.design_socp(p, order=96)  # a larger basis than the default's 32
+    d = qd.design_socp(p, order=64)  # a larger basis than the default's 32
     assert d.status in qd.result.SOLUTION_PRESENT and d.certified
     assert b.lo <= d.verified_gamma
     assert d.verified_gamma / b.lo - 1.0 < gap

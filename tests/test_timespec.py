@@ -155,6 +155,7 @@ def test_a_step_spec_no_q_can_meet_is_named_infeasible():
     assert "before Q_d's" in d.info["error"]
 
 
+@pytest.mark.slow  # 20 s (its designs in z certify slowly); the belt axis's spec runs by default
 def test_the_double_integrator_meets_a_step_spec():
     p = _problem("double_integrator_1khz",
                  step={"peak_max": 0.06, "recovery_band": 0.01, "recovery_time_s": 0.15})
