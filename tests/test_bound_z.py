@@ -106,3 +106,33 @@ def test_qdesign_bound_prints_both_bounds(capsys, tmp_path):
     assert "infimum over admissible Q_d at dt = 0.001 s" in text
     data = json.loads(out.read_text())
     assert data["bound_z"]["applies"] and 5.35 < data["bound_z"]["lo"] < 5.3665
+
+
+@pytest.mark.slow  # a 6000-point SOCP of its own (about a minute)
+def test_the_bound_is_tight_for_its_own_discrete_weights():
+    """With the discrete weights V themselves, an independent SOCP (cvxpy + Clarabel, 64
+    Laguerre functions behind z^-2, 6000 points of the circle) reaches the bound within 1e-4:
+    the gap the designs in z see (0.26% on the paper) is the weights' slack near Nyquist,
+    not the Nehari step's."""
+    import cvxpy as cp
+
+    from qdesign.basis import laguerre_basis
+
+    p = qd.load_problem("paper")
+    T = p.loop_dt_s
+    b = discrete_lower_bound(p)
+    V1, V2 = discrete_weight(p.W_PD, T), discrete_weight(p.W_MD, T)
+    th = np.concatenate([np.linspace(1e-4, 0.2, 3000), np.linspace(0.2, np.pi, 3000)])
+    z = np.exp(1j * th)
+    basis = laguerre_basis(float(np.exp(-383.0 * T)), 64, 1, T)
+    phi = basis.evaluate(th / T) * (1.0 / z)[:, None]  # z^-1 X, X strictly proper: z^-2 Q
+    v1 = np.polyval(V1.num, z) / np.polyval(V1.den, z)
+    v2 = np.polyval(V2.num, z) / np.polyval(V2.den, z)
+    x, g = cp.Variable(64), cp.Variable()
+    r1, r2 = v1 - cp.multiply(v1, phi @ x), cp.multiply(v2, phi @ x)
+    cp.Problem(cp.Minimize(g), [cp.norm(cp.vstack([cp.real(r1), cp.imag(r1), cp.real(r2),
+                                                   cp.imag(r2)]), 2, axis=0) <= g]
+               ).solve(solver="CLARABEL")
+    # the grid's optimum is at most the true one with V, which the bound is below
+    assert b.lo <= g.value * (1 + 1e-6)
+    assert g.value / b.lo - 1.0 < 1e-4
