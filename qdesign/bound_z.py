@@ -5,16 +5,17 @@ samples of delay, ``B_u`` the carried zeros of the sampled plant, X any stable f
 on ``[0, Nyquist]`` against the continuous weights at ``s = j omega``. The continuous infimum of
 :mod:`qdesign.nehari` does not bound it. This module does, in three steps:
 
-1. **Discrete weights below the continuous ones.** ``V(z) = kappa T(W)(z) ((1 + z^-1)/2)^k``:
-   ``T`` the bilinear (Tustin) substitution, ``k`` the excess of an improper W (its pole at
-   z = -1 cancelled), ``kappa <= 1`` the largest factor with ``|V(e^{j theta})| <=
+1. **Discrete weights below the continuous ones.** ``V(z) = kappa T(W)(z) ((1 + z^-1)/2)^k
+   s(z)^k``: ``T`` the bilinear (Tustin) substitution, ``k`` the excess of an improper W (its
+   pole at z = -1 cancelled), ``s`` a correction of Tustin's warp (:func:`_warp_factor`),
+   ``kappa <= 1`` the largest factor with ``|V(e^{j theta})| <=
    |W(j theta / T)|`` on ``[0, pi]``, **certified** in ball arithmetic (python-flint's Arb) by
    subdividing ``[0, pi]`` until every piece's enclosure of
    ``|W|^2 |den V|^2 - kappa^2 |num V|^2 |den W|^2`` is positive. A cost with smaller weights is
    smaller for every Q, so the infimum with ``V`` is a lower bound of the infimum with ``W``.
    Tustin is exact at DC and warps frequency upward, ``(2/T) tan(theta/2) >= theta/T``: a
    weight that falls with frequency stays below itself (``kappa = 1`` up to the margin), a
-   rising one is brought under by ``cos(theta/2)^k``.
+   rising one is brought under by ``cos(theta/2)^k`` and back up to it by ``s(z)^k``.
 2. **The discrete two-block problem in s.** ``s = (z - 1)/(z + 1)`` maps the outside of the
    unit disk onto the right half plane: a stable discrete X is a stable continuous one, the
    delay ``z^-r`` is the inner factor ``((1 - s)/(1 + s))^r`` (a zero of order r at s = 1), a
@@ -185,6 +186,30 @@ def _certify_below(W, num, den, kappa, T):
     return pieces
 
 
+# terms of the warp factor's series (degree in z per excess of an improper weight): on the
+# paper the bound in z rises from 5.35155 to 5.36279 with 8 (the best design: 5.36524)
+WARP_TERMS = 8
+
+
+def _warp_factor(K: int) -> np.ndarray:
+    """``s(z)``, degree K, with ``|s(e^{j theta})|^2 = sum_{n<=K} f_n u^{2n}`` and s(1) = 1.
+
+    ``u = 2 sin(theta/2)``, ``f_n`` the coefficients of ``(arcsin(x)/x)^2`` in ``x^2 = u^2/4``:
+    all positive, so the truncation lies below ``((theta/2)/sin(theta/2))^2``.
+    """
+    a = np.array([math.comb(2 * n, n) / (4.0 ** n * (2 * n + 1)) for n in range(K + 1)])
+    f = np.convolve(a, a)[:K + 1] / 4.0 ** np.arange(K + 1)
+    lp = np.zeros(2 * K + 1)  # z^K F(2 - z - 1/z), descending
+    up = np.ones(1)
+    for n in range(K + 1):
+        if n:
+            up = np.polymul(up, [-1.0, 2.0, -1.0])
+        lp[K - n:K - n + up.size] += f[n] * up
+    r = np.roots(lp)
+    sf = np.real(np.poly(r[np.abs(r) < 1.0]))
+    return sf / abs(np.polyval(sf, 1.0))
+
+
 def discrete_weight(W, T: float) -> DiscreteWeight:
     """``V(z)`` below the continuous weight ``W`` on ``[0, Nyquist]``, certified (step 1).
 
@@ -202,6 +227,16 @@ def discrete_weight(W, T: float) -> DiscreteWeight:
     num = _bilinear(a, n, c)
     den = _bilinear(b, n - k, c)
     den = np.polymul(den, _pow([2.0, 0.0], k))
+    if k:
+        # Tustin's warp makes an improper W's |T(W)| ~ |W| tan(theta/2)/(theta/2) high up, and
+        # cos(theta/2)^k takes it to (sin(theta/2)/(theta/2))^k, 36% low at Nyquist; the
+        # factor |s(e^{j theta})|^2 = F(u^2) ~ ((theta/2)/sin(theta/2))^2 restores it from
+        # below (F the power series of (arcsin(x)/x)^2, x = u/2 = sin(theta/2), truncated:
+        # its coefficients are positive), per excess
+        sf = _warp_factor(WARP_TERMS)
+        for _ in range(k):
+            num = np.polymul(num, sf)
+            den = np.polymul(den, np.concatenate([[1.0], np.zeros(sf.size - 1)]))
     th = np.linspace(0.0, math.pi, 20001)
     z = np.exp(1j * th)
     v = np.abs(np.polyval(num, z) / np.polyval(den, z))

@@ -14,11 +14,11 @@ PROBLEMS = Path(__file__).resolve().parents[1] / "experiments" / "problems"
 
 # problem and the gap the bound is within, to an independent optimum (a Laguerre SOCP of
 # qdesign's own, 64 functions: paper 5.36544; 96 functions: paper 5.365282, belt 0.687401,
-# double integrator 0.519934; measured gaps 0.26%, 0.63%, 0.26%)
-CASES = [("paper", 0.004), ("belt_axis_rd3.toml", 0.008),
+# double integrator 0.519934; bounds 5.36279, 0.686652, 0.519346: gaps 0.05-0.11%)
+CASES = [("paper", 0.001), ("belt_axis_rd3.toml", 0.002),
          # the double integrator's designs in z take 20 s to certify: the same property at
          # the paper's and the belt axis's size runs by default
-         pytest.param("double_integrator_1khz.toml", 0.004, marks=pytest.mark.slow)]
+         pytest.param("double_integrator_1khz.toml", 0.002, marks=pytest.mark.slow)]
 
 
 def _load(name):
@@ -73,7 +73,7 @@ def test_the_discrete_weights_lie_below_the_continuous_ones(name):
         v = np.abs(np.polyval(V.num, z) / np.polyval(V.den, z))
         w = np.abs(freqresp(W, th / T))
         assert np.all(v <= w * (1 + 1e-12))
-        assert V.kappa >= 1 - 1e-5  # Tustin below a falling weight, cos^k under a rising one
+        assert V.kappa >= 1 - 1e-5  # Tustin below a falling weight, cos^k s^k under a rising one
         assert np.max(v[th < 0.1] / w[th < 0.1]) > 1 - 1e-4  # tight where the loop acts
 
 
@@ -112,7 +112,7 @@ def test_qdesign_bound_prints_both_bounds(capsys, tmp_path):
 def test_the_bound_is_tight_for_its_own_discrete_weights():
     """With the discrete weights V themselves, an independent SOCP (cvxpy + Clarabel, 64
     Laguerre functions behind z^-2, 6000 points of the circle) reaches the bound within 1e-4:
-    the gap the designs in z see (0.26% on the paper) is the weights' slack near Nyquist,
+    the gap the designs in z see (0.05% on the paper) is the weights' slack near Nyquist,
     not the Nehari step's."""
     import cvxpy as cp
 

@@ -62,7 +62,7 @@ def test_gap_column(result):
     for m in ("socp", f"socp-order-{cmp.SHIP_ORDER}"):
         np.testing.assert_allclose(by[m]["gap"], by[m]["verified_gamma"]
                                    / by[m]["gamma_lower_bound"] - 1, rtol=1e-12, atol=0)
-        assert 0.0 < by[m]["gap"] < 0.004  # 0.28% on the machine
+        assert 0.0 < by[m]["gap"] < 0.002  # 0.07% on the machine
         assert by[m]["gamma_lower_bound"] < by["socp"]["verified_gamma"]
     # constrained variants have no bound that applies to them
     assert by["socp-eq35+eq31"]["gap"] is None and by["socp-closed-loop"]["gap"] is None
