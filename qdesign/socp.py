@@ -169,17 +169,22 @@ def _family(family, a, n, r, dt, zeta):
     return kautz_basis(a, zeta, n, r)
 
 
+# samples of a step spec in auto_pole's score
+SCORE_SPEC_ROWS = 200
+
+
 def auto_pole(problem, family: str, dt: float | None = None,
               options: SocpOptions | None = None) -> float:
     """Laguerre / Kautz pole (rad/s): the best of a few multiples of the weights' crossover.
 
     Candidates are ``{0.5, 1, 2, 4, 8} x`` the frequency where ``|W_PD| = |W_MD|`` (below
     Nyquist for a discrete basis); each is scored by the eq. (35) grid optimum of a 16-term
-    basis on a 100-point grid (a few tens of milliseconds), and the lowest wins. The
-    problem's ``[specs]`` are left out of the score (thousands of step samples per candidate).
+    basis on a 100-point grid (a few tens of milliseconds), and the lowest wins. A step spec
+    enters the score at :data:`SCORE_SPEC_ROWS` of its samples (evenly spread: a score, not
+    the design's cones; on the belt axis with its specs the pole it picks costs 5% less than
+    one picked without them).
     """
     opt = options or problem.options.socp
-    problem = dataclasses.replace(problem, specs=None)
     w_c = weight_crossover_rad_s(problem)
     r = problem.q_relative_degree
     lo, hi = band_rad_s(problem)
@@ -193,7 +198,7 @@ def auto_pole(problem, family: str, dt: float | None = None,
             continue
         b = _family(family, a, 16, r, dt, opt.kautz_zeta)
         res = GridSOCP(problem, _in_loop(problem, b, dt) if dt else b, omega,
-                       options=opt).solve()
+                       options=opt, spec_rows=SCORE_SPEC_ROWS).solve()
         if res.gamma is not None and res.status in SOLUTION_PRESENT and res.gamma < best[0]:
             best = (res.gamma, a)
     return float(best[1])
@@ -225,19 +230,19 @@ def _plan(problem, formulation: str, hard) -> tuple[list, list]:
     return objective, hard_keys
 
 
-def _terms(problem, phi, omega, objective, hard_keys, basis, levels=None):
+def _terms(problem, phi, omega, objective, hard_keys, basis, levels=None, spec_rows=None):
     """The cones on the grid: objective costs ``<= gamma``, hard ones ``<= 1``.
 
     ``levels`` maps a hard key to the level it is held at (default
     :data:`qdesign.cone.HARD_LEVEL`).
     """
-    terms = _terms_at_one(problem, phi, omega, objective, hard_keys, basis)
+    terms = _terms_at_one(problem, phi, omega, objective, hard_keys, basis, spec_rows)
     levels = levels or {}
     return [dataclasses.replace(t, level=levels[t.name]) if t.hard and t.name in levels
             else t for t in terms]
 
 
-def _terms_at_one(problem, phi, omega, objective, hard_keys, basis):
+def _terms_at_one(problem, phi, omega, objective, hard_keys, basis, spec_rows=None):
     costs = costs_for(problem)
     terms = [costs[k].term(problem, phi, omega, False) for k in objective]
     for k in hard_keys:
@@ -258,7 +263,7 @@ def _terms_at_one(problem, phi, omega, objective, hard_keys, basis):
         else:
             terms.append(c.term(problem, phi, omega, True))
     # the [specs] of a design in z: samples of a step response and a noise rms, exact cones
-    return terms + spec_terms(problem, basis)
+    return terms + spec_terms(problem, basis, spec_rows)
 
 
 def _own_points(name: str, costs) -> bool:
@@ -305,8 +310,9 @@ class GridSOCP:
     """
 
     def __init__(self, problem, basis, omega, formulation: str = "eq35", hard=(), q0=False,
-                 options: SocpOptions | None = None):
+                 options: SocpOptions | None = None, spec_rows: int | None = None):
         self.problem, self.basis = problem, basis
+        self.spec_rows = spec_rows  # at most this many samples of a step spec (a score)
         self.options = options or problem.options.socp
         self.omega = np.asarray(omega, float)
         self.objective, self.hard_keys = _plan(problem, formulation, hard)
@@ -328,7 +334,7 @@ class GridSOCP:
                 raise ProblemError(f"unknown weights: {', '.join(sorted(unknown))}")
             problem = dataclasses.replace(problem, weights={**problem.weights, **weights})
         terms = _terms(problem, self.phi, self.omega, self.objective, self.hard_keys,
-                       self.basis)
+                       self.basis, spec_rows=self.spec_rows)
         with blas_threads():
             return solve(terms, self.basis.size, T=self.T, keep=self.keep,
                          equalities=self.equalities, solver_options=self.options.solver_options,
@@ -444,6 +450,13 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step, lev
         return solve(sub, b.size, T=T, keep=keep, equalities=eqs,
                      solver_options=opt.solver_options, backend=opt.backend, retry=retry)
 
+    def ratios_of(res):
+        """Each exchanged cost's ratio to its level on its full set of points."""
+        q = phi @ res.theta
+        return {k: (term_values(full[k], res.theta) / full[k].level if k in full else
+                    costs[k].on_grid(problem, q, omega) / (res.gamma if k in objective
+                                                           else 1.0)) for k in gridded}
+
     res = None
     for rounds in range(1, 51):
         res = solve_on(retry=False)
@@ -460,10 +473,7 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step, lev
             res = solve_on(retry=True)
         if res.status not in SOLUTION_PRESENT:
             break
-        q = phi @ res.theta
-        ratios = {k: (term_values(full[k], res.theta) / full[k].level if k in full else
-                      costs[k].on_grid(problem, q, omega) / (res.gamma if k in objective
-                                                             else 1.0)) for k in gridded}
+        ratios = ratios_of(res)
         step["exchange_excess"] = float(max(r.max() for r in ratios.values()) - 1.0) \
             if ratios else -1.0
         grown = False
@@ -480,7 +490,15 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step, lev
         step["exchange_converged"] = not grown
         if not grown:
             if res.status != OPTIMAL:  # an inaccurate last round gets the retry it skipped
-                res = solve_on(retry=True)
+                again = solve_on(retry=True)
+                # the retry solves the working sets only: its optimum can sit elsewhere and
+                # break the full grid (a step spec's samples did, by 70%): kept only if not
+                if again.status in SOLUTION_PRESENT and all(
+                        r.max(initial=0.0) <= 1.0 + opt.exchange_rtol
+                        for r in ratios_of(again).values()):
+                    res = again
+                else:
+                    step["exchange_retry_kept_last"] = True
             break
     return res
 
@@ -859,8 +877,20 @@ def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = F
         good = (res, certs, Q, info.get("q_structure"))
         excess = _check_certified(certs, objective, hard_keys, res.gamma or np.inf, opt.tol,
                                   costs)
-        if not excess:
+        # the [specs] on the model are exact at the samples: a solver that ended a few 1e-5
+        # above a cone's level (Clarabel's AlmostSolved) is held lower by that excess
+        over = {t.name: float(term_values(t, res.theta).max(initial=0.0))
+                for t in spec_terms(problem, b)}
+        over = {k: v for k, v in over.items() if v > 1.0}
+        for k, v in over.items():
+            if v < 1.0 + HARD_TIGHTEN_MAX:
+                levels[k] = levels.get(k, HARD_LEVEL) / v * HARD_LEVEL
+        if over:
+            step["specs_above_level"] = over
+        if not excess and not over:
             break
+        if not excess:  # only a spec: the same grid, the spec held lower
+            continue
         # a hard cost certified above 1: besides refining the grid, hold it lower by its
         # excess (the rigorous bound in z, or the exact norm between grid points, sits a few
         # 1e-6 above the grid's HARD_LEVEL; refining alone left rs:W_T = 1.000001 > 1). A

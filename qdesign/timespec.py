@@ -224,22 +224,28 @@ _MEMO: list = []
 _MEMO_SIZE = 4
 
 
-def spec_terms(problem, basis) -> list:
+def spec_terms(problem, basis, max_rows: int | None = None) -> list:
     """The cones of the problem's ``[specs]`` for a basis in z (hard, held at HARD_LEVEL).
 
     ``td:step``: one cone per sample of the horizon, ``|a (v_n - H_n theta)| / bound_n <= 1``;
-    ``td:noise``: ``sigma ||Gamma^(1/2) [1; -theta]|| / rms_max <= 1``.
+    ``td:noise``: ``sigma ||Gamma^(1/2) [1; -theta]|| / rms_max <= 1``. ``max_rows``: at
+    most that many of the step's samples, evenly spread (a quick score, not a design).
     """
     specs = problem.specs
     if specs is None or not basis.dt:
         return []
-    for p, b, terms in _MEMO:
+    terms = None
+    for p, b, t in _MEMO:
         if p is problem and b is basis:
-            return list(terms)
-    terms = _spec_terms(problem, basis)
-    _MEMO.insert(0, (problem, basis, terms))
-    del _MEMO[_MEMO_SIZE:]
-    return list(terms)
+            terms = t
+    if terms is None:
+        terms = _spec_terms(problem, basis)
+        _MEMO.insert(0, (problem, basis, terms))
+        del _MEMO[_MEMO_SIZE:]
+    if max_rows is None:
+        return list(terms)
+    return [t.select(np.unique(np.linspace(0, t.n_points - 1, max_rows).astype(int)))
+            if t.name == STEP and t.n_points > max_rows else t for t in terms]
 
 
 def _spec_terms(problem, basis) -> list:
