@@ -736,7 +736,8 @@ def step_spec_data(problem, designs: dict) -> dict:
     """``{label: (t_s, y)}``: each design's step response of ``[specs.step]`` on P_n.
 
     At the samples of the loop that runs (:func:`qdesign.timespec.step_certificate`), and
-    the loop without the DOB under the controller's name.
+    the loop without the DOB under the controller's name, over three recovery times or past
+    every design's worst sample, whichever is longer.
     """
     spec = problem.specs.step
     T = problem.dt_s
@@ -750,7 +751,14 @@ def step_spec_data(problem, designs: dict) -> dict:
             out[label] = step_certificate(build_loop(problem, ctl, dt=dob.dt), spec, n0)
         except ProblemError:
             continue
-    return {k: (r["t_s"][:n0], r["y"][:n0]) for k, r in out.items() if "y" in r}
+    # the window: three recovery times, and past every design's worst sample (a slow mode that
+    # breaks the band late must show)
+    n = n0
+    for r in out.values():
+        if "y" in r:
+            worst = int(np.argmax(np.abs(r["y"]) / spec.bounds(r["t_s"])))
+            n = max(n, min(int(1.2 * worst) + 10, r["y"].size))
+    return {k: (r["t_s"][:n], r["y"][:n]) for k, r in out.items() if "y" in r}
 
 
 def plot_step_spec(problem, designs: dict, out_dir) -> Path:

@@ -332,7 +332,8 @@ def _tail_bound(A, c, e) -> float | None:
 def step_certificate(loop, spec: StepSpec, n0: int) -> dict:
     """The step response of a sampled loop at its samples, with a rigorous tail bound.
 
-    Returns ``ratio`` (the largest ``|y_n| / bound_n`` over every sample, the tail included),
+    Returns ``ratio`` (the largest ``|y_n| / bound_n`` over every sample, the tail included;
+    where the tail bound does not fit in the band, the samples' largest, ``certified`` False),
     ``peak`` (largest ``|y|``), ``peak_time_s``, ``recovery_time_s`` (last sample beyond the
     band, where one is asked, at the samples), ``horizon_samples``, ``tail_bound``, ``y_inf``,
     ``certified`` and ``t_s``/``y`` (the samples, for figures).
@@ -373,7 +374,10 @@ def step_certificate(loop, spec: StepSpec, n0: int) -> dict:
     elif tail_ratio > 1.0:
         out["reason"] = (f"beyond {N} samples the tail bound {abs(yinf) + tail:.4g} is not "
                          f"within the band {tail_limit:.4g}")
-    out["certified"] = tail is not None
+    # certified: the tail bound holds within the band; a tail bound above it is an upper bound
+    # too loose to say (a slow mode the output barely sees), not a violation: then the
+    # samples' largest ratio is reported, labelled not certified
+    out["certified"] = tail is not None and tail_ratio <= 1.0
     ratio = float(np.max(np.abs(y) / bound))
     k_pk = int(np.argmax(np.abs(y)))
     rec = None
@@ -381,7 +385,7 @@ def step_certificate(loop, spec: StepSpec, n0: int) -> dict:
         beyond = np.flatnonzero(np.abs(y) > spec.recovery_band)
         rec = float(t[beyond[-1] + 1]) if beyond.size and beyond[-1] + 1 < N else \
             (0.0 if not beyond.size else None)
-    out.update({"ratio": max(ratio, tail_ratio) if tail is not None else ratio,
+    out.update({"ratio": max(ratio, tail_ratio) if out["certified"] else ratio,
                 "samples_ratio": ratio, "peak": float(np.abs(y).max()),
                 "peak_time_s": float(t[k_pk]), "recovery_time_s": rec, "horizon_samples": N,
                 "tail_bound": tail, "y_inf": yinf, "t_s": t, "y": y})
@@ -397,7 +401,16 @@ def noise_certificate(loop, spec: NoiseSpec, sigma: float) -> dict:
                 "reason": f"the loop is unstable (spectral radius {rho:.6g})"}
     C, D = (Cu, Dk) if spec.signal == "command" else (Cy, dyn)
     sys = ct.ss(A, Bn, C, np.atleast_2d(D), loop.dt)
-    rms = sigma * float(ct.norm(sys, 2))
+    h2 = float(ct.norm(sys, 2))
+    if not math.isfinite(h2):
+        # python-control's norm calls a pole within its tolerance of the unit circle unstable
+        # and returns inf (a low-order DOB's loop at radius 0.99999); the Gramian exists
+        Ab, (scale, _) = sla.matrix_balance(A, permute=False, separate=True)
+        Bb, Cb = Bn / scale[:, None], np.atleast_2d(C) * scale
+        W = sla.solve_discrete_lyapunov(Ab, Bb @ Bb.T)
+        h2 = math.sqrt(max(float((Cb @ W @ Cb.T)[0, 0]) + float(np.atleast_2d(D)[0, 0]) ** 2,
+                           0.0))
+    rms = sigma * h2
     return {"ratio": rms / spec.rms_max, "rms": rms, "certified": True}
 
 

@@ -303,3 +303,24 @@ def test_compare_sets_the_design_without_specs_beside_it(belt):
                                                                   None)]
     assert all("td:step" in r["constraints"] for r in rows)
     assert rows[0]["constraint_methods"]["td:step"] == "time_domain"
+
+
+def test_a_tail_bound_too_loose_for_the_band_is_not_a_violation():
+    """A slow mode the output barely sees (radius 0.99999, gain 1e-7) keeps the tail's l2
+    bound above the band for 20 000 samples while every sample is inside it: the value is
+    the samples' largest ratio, labelled not certified, never a violation."""
+    from types import SimpleNamespace
+
+    from qdesign.settings import StepSpec
+    from qdesign.timespec import step_certificate
+
+    A = np.array([[0.5, 0.0, 0.5], [0.0, 0.99999, 1e-7], [0.0, 0.0, 1.0]])
+    c = np.array([[1.0, 1.0, -1.0]])  # y -> 1 + 0.01 - 1 = 0.01
+    loop = SimpleNamespace(plant=SimpleNamespace(nstates=2), sensor=None, dt=1e-3,
+                           closed_loop=lambda dist: (A, None, c, 0.0, None, 0.0,
+                                                     np.array([0.0, 0.0, 1.0]), 1))
+    spec = StepSpec(peak_max=2.0, recovery_band=0.1, recovery_time_s=0.02)
+    rec = step_certificate(loop, spec, 200)
+    assert not rec["certified"] and "not within the band" in rec["reason"]
+    assert rec["ratio"] == rec["samples_ratio"] <= 1.0
+    np.testing.assert_allclose(rec["y_inf"], 0.01, rtol=1e-9, atol=0)
