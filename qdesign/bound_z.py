@@ -308,6 +308,11 @@ def _antistable_hankel(P, Q) -> float:
     return float(math.sqrt(max(float(np.max(ev.real)), 0.0)))
 
 
+def relative_width(lo: float, hi: float) -> float:
+    """``hi / lo - 1`` of a bracket (inf when ``lo`` is not positive)."""
+    return hi / lo - 1.0 if lo > 0 else math.inf
+
+
 @dataclass(frozen=True)
 class DiscreteBound:
     """The bracket of the eq. (35) infimum over the admissible Q_d of one sample time.
@@ -340,10 +345,8 @@ class DiscreteBound:
     notes: tuple = ()
     info: dict = field(default_factory=dict)
 
-    @property
-    def width(self) -> float:
-        """``hi / lo - 1``."""
-        return self.hi / self.lo - 1.0 if self.lo > 0 else math.inf
+    width = property(lambda self: relative_width(self.lo, self.hi),
+                     doc="``hi / lo - 1``.")
 
     def to_dict(self) -> dict:
         """Plain-dict form (JSON)."""

@@ -56,7 +56,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .bound_z import discrete_lower_bound
+from .bound_z import discrete_lower_bound, relative_width
 from .costs import costs_for
 from .errors import DependencyError, ProblemError, QDesignError, SolverError
 from .grid import band_rad_s, log_grid
@@ -278,10 +278,7 @@ class LowerBound:
     notes: tuple = ()
     info: dict = field(default_factory=dict)
 
-    @property
-    def width(self) -> float:
-        """``hi / lo - 1``."""
-        return self.hi / self.lo - 1.0 if self.lo > 0 else math.inf
+    width = property(lambda self: relative_width(self.lo, self.hi), doc="``hi / lo - 1``.")
 
     def to_dict(self) -> dict:
         """Plain-dict form (JSON)."""

@@ -314,6 +314,15 @@ _STEP_KEYS = ("at", "amplitude", "peak_max", "recovery_band", "recovery_time_s",
 _NOISE_KEYS = ("signal", "noise_rms", "rms_max")
 
 
+def _choice(table, key, what, options):
+    """``table[key]`` (default the first option), one of ``options``."""
+    v = table.get(key, options[0])
+    if v not in options:
+        raise ProblemError(f"specs.{what}.{key} must be "
+                           + " or ".join(f"'{o}'" for o in options) + f", got {v!r}")
+    return v
+
+
 def _number(table, key, what, *, required=False, default=None):
     if key not in table:
         if required:
@@ -353,10 +362,8 @@ class StepSpec:
     def from_table(cls, t) -> StepSpec:
         """Parse ``[specs.step]``."""
         _keys(t, "specs.step", _STEP_KEYS)
-        at = t.get("at", "input")
-        if at not in ("input", "output"):
-            raise ProblemError(f"specs.step.at must be 'input' or 'output', got {at!r}")
-        s = cls(at, _number(t, "amplitude", "step", default=1.0),
+        s = cls(_choice(t, "at", "step", ("input", "output")),
+                _number(t, "amplitude", "step", default=1.0),
                 _number(t, "peak_max", "step"), _number(t, "recovery_band", "step"),
                 _number(t, "recovery_time_s", "step"), _number(t, "horizon_s", "step"))
         if s.peak_max is None and s.recovery_band is None:
@@ -414,10 +421,8 @@ class NoiseSpec:
     def from_table(cls, t) -> NoiseSpec:
         """Parse ``[specs.noise]``."""
         _keys(t, "specs.noise", _NOISE_KEYS)
-        sig = t.get("signal", "command")
-        if sig not in ("command", "output"):
-            raise ProblemError(f"specs.noise.signal must be 'command' or 'output', got {sig!r}")
-        return cls(sig, _number(t, "noise_rms", "noise"),
+        return cls(_choice(t, "signal", "noise", ("command", "output")),
+                   _number(t, "noise_rms", "noise"),
                    _number(t, "rms_max", "noise", required=True))
 
     def sigma(self, loop: LoopSettings) -> float:

@@ -31,13 +31,12 @@ def _ss_of_sos(sos, dt):
     return sys
 
 
-def _loop_radius_from_export(problem, data):
-    """Spectral radius of the problem's sampled loop closed with the exported cascades.
+def exported_loop_parts(problem, data):
+    """``(P_d, K, z^-D)`` of the problem's sampled loop with the exported cascades.
 
     Built here from the SOS with python-control alone: ZOH plant, Tustin controller,
     ``z^-delay`` on the command, ``u = C(-y) - d_hat``, ``d_hat = F_y y - F_u u``, i.e.
-    ``u = -(C + F_y) / (1 - F_u) y``; every state of every factor is kept (internal
-    stability).
+    ``u = -K y`` with ``K = (C + F_y) / (1 - F_u)``; every state of every factor is kept.
     """
     dt = data["dt"]
     Fu = _ss_of_sos(data["filters"]["Q"]["sos"], dt)
@@ -49,6 +48,12 @@ def _loop_radius_from_export(problem, data):
     delay = ct.ss(np.eye(n, k=-1), np.eye(n, 1), np.eye(1, n, n - 1), [[0.0]], dt) if n \
         else one
     K = ct.series(ct.parallel(C, Fy), ct.feedback(one, Fu, sign=1))
+    return Pd, K, delay
+
+
+def _loop_radius_from_export(problem, data):
+    """Spectral radius of that loop (internal stability: every state kept)."""
+    Pd, K, delay = exported_loop_parts(problem, data)
     loop = ct.feedback(ct.series(delay, Pd), K)
     return float(np.max(np.abs(np.linalg.eigvals(loop.A))))
 
