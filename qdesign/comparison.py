@@ -43,6 +43,7 @@ from .report import compare_report
 from .result import Design
 from .routes import design
 from .saved import judge_saved
+from .settings import SPEC_KEYS, SPEC_PREFIXES
 from .shippable import describe as describe_recommendation
 from .shippable import recommend
 from .sim import pod
@@ -273,7 +274,7 @@ def _cost_col(key, what, how, width=9):
 def _table_spec(rows, freqs_hz, closed, data, steps) -> list:
     """The columns of the table, in order, for what the rows hold."""
     rs = sorted({k for r in rows for k in r["constraints"] if k.startswith("rs:")})
-    td = [k for k in ("td:step", "td:noise") if any(k in r["constraints"] for r in rows)]
+    td = [k for k in SPEC_KEYS if any(k in r["constraints"] for r in rows)]
     cols = [_Col("gamma", "low", 8, 4, lambda r: (r["verified_gamma"], not r["certified"])),
             _Col("gap", "to bound", 8, 3, lambda r: (r.get("gap"), False))]
     cols += [_cost_col(k, COST_COLUMNS[k], f"{k} <=1") for k in table_columns()]
@@ -433,7 +434,8 @@ def _row(problem, label, d, bound):
     keys = table_columns()
     certs = d.info.get("certificates", {})
     constraints = {k: d.constraints.get(k) for k in keys}
-    constraints.update({k: v for k, v in d.constraints.items() if k.startswith(("rs:", "td:"))})
+    constraints.update({k: v for k, v in d.constraints.items()
+                        if k.startswith(("rs:", *SPEC_PREFIXES))})
     spec = spec_verdict(d, problem)
     return {"method": label, "status": d.status, "spec": spec["verdict"],
             "spec_reason": spec["reason"], "certified": d.certified,
@@ -669,7 +671,7 @@ CSV_BASE_COLUMNS = ["method", "status", "spec", "certified", "verified_gamma",
 def csv_columns(result) -> list:
     """CSV columns: the base ones, the registry's cost columns, rs:*, measures."""
     rs = sorted({k for r in result.rows for k in r["constraints"] if k.startswith("rs:")})
-    td = [k for k in ("td:step", "td:noise") if any(k in r["constraints"] for r in result.rows)]
+    td = [k for k in SPEC_KEYS if any(k in r["constraints"] for r in result.rows)]
     f = [f"{x:g}" for x in result.freqs_hz]
     return (CSV_BASE_COLUMNS + table_columns() + rs + td
             + [f"{k}_method" for k in table_columns() + td]
@@ -708,7 +710,7 @@ def csv_rows(result):
                **r["constraints"],
                **{f"{k}_method": r["constraint_methods"].get(k) for k in table_columns()},
                **{f"{k}_method": r["constraint_methods"].get(k) for k in r["constraints"]
-                  if k.startswith("td:")},
+                  if k.startswith(SPEC_PREFIXES)},
                "rs_margin": r["rs_margin"], **_margin_fields(r.get("margins")),
                "sampled_loop_spectral_radius": (r.get("sampled_loop") or {}).get(
                    "spectral_radius"),

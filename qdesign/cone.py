@@ -31,7 +31,7 @@ from .heavy import sla, sp
 HARD_LEVEL = 1.0 - 1e-6
 
 __all__ = ["HARD_LEVEL", "Term", "ConeProgram", "orthonormalize", "scaled_components",
-           "cone_program", "complete_square"]
+           "cone_program", "complete_square", "rhs_in"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,10 @@ class Term:
     level : float
         The level a hard term is held at on the grid (:data:`HARD_LEVEL`, or lower where
         the route tightens it so that the certificate off the grid is at most 1).
+    rhs : tuple of numpy.ndarray or None
+        ``(r_0, R)``, real, shapes ``(n_points,)`` and ``(n_points, n)``: a hard term whose
+        right-hand side moves with theta, ``||f(theta)|| <= level (r_0 + R theta)`` (a half
+        plane's cone, :mod:`qdesign.diskspec`); None for the constant ``level``.
     """
 
     name: str
@@ -61,6 +65,7 @@ class Term:
     hard: bool = False
     constant: np.ndarray | None = None
     level: float = HARD_LEVEL
+    rhs: tuple | None = None
 
     @property
     def n_points(self) -> int:
@@ -71,7 +76,25 @@ class Term:
         """The term on a subset of its points (the exchange scheme's working set)."""
         return Term(self.name, [c[idx] for c in self.offsets], [M[idx] for M in self.matrices],
                     self.hard, None if self.constant is None else self.constant[idx],
-                    self.level)
+                    self.level, None if self.rhs is None else (self.rhs[0][idx],
+                                                               self.rhs[1][idx]))
+
+    def values(self, theta) -> np.ndarray:
+        """The term's norm at each point for coefficients ``theta``.
+
+        Over its right-hand side without the level (``r_0 + R theta``; inf where that is not
+        positive), or over 1.
+        """
+        total = np.zeros(self.n_points)
+        for c, M in zip(self.offsets, self.matrices):
+            total = total + np.abs(c + M @ theta) ** 2
+        if self.constant is not None:
+            total = total + self.constant ** 2
+        if self.rhs is None:
+            return np.sqrt(total)
+        r = self.rhs[0] + self.rhs[1] @ theta
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(r > 0, np.sqrt(total) / np.where(r > 0, r, 1.0), np.inf)
 
 
 def complete_square(offsets, gains):
@@ -157,7 +180,22 @@ def scaled_components(term: Term, T, keep, scale_power: float):
     size = np.zeros(comps[0][0].shape[0]) if term.constant is None else term.constant.copy()
     for c, Mk in comps:
         size = np.maximum(size, np.maximum(np.abs(c), np.linalg.norm(Mk, axis=1)))
+    if term.rhs is not None:
+        size = np.maximum(size, np.maximum(np.abs(term.rhs[0]),
+                                           np.linalg.norm(term.rhs[1][:, keep] @ T, axis=1)))
     return comps, 1.0 / np.maximum(size, 1e-300) ** scale_power
+
+
+def rhs_in(term: Term, T, keep, inv):
+    """``(t_0, t_theta)``: the cone's first entry ``t_0 + t_theta eta`` of a hard term, scaled.
+
+    ``inv level`` for a constant right-hand side (``t_theta`` None), else
+    ``inv level (r_0 + R T eta)`` in the orthonormal coordinates.
+    """
+    if term.rhs is None:
+        return inv * term.level, None
+    r0, R = term.rhs
+    return inv * term.level * r0, (inv * term.level)[:, None] * (R[:, keep] @ T)
 
 
 def cone_program(terms, T, keep, equalities=(), scale_power: float = 1.0) -> ConeProgram:
@@ -180,7 +218,10 @@ def cone_program(terms, T, keep, equalities=(), scale_power: float = 1.0) -> Con
         A = np.zeros((n, m, k + 1))
         b = np.zeros((n, m))
         if term.hard:
-            b[:, 0] = inv * term.level
+            t0, t_eta = rhs_in(term, T, keep, inv)
+            b[:, 0] = t0
+            if t_eta is not None:
+                A[:, 0, :k] = -t_eta
         else:
             A[:, 0, k] = -inv
         for j, (c, Mk) in enumerate(comps):

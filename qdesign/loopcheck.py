@@ -16,6 +16,7 @@ import dataclasses
 import functools
 import math
 
+from .diskspec import DEFAULT_DISK_MIN, judge_disk
 from .errors import ProblemError
 from .problem import as_problem
 from .sim.controllers import make_controller
@@ -120,6 +121,12 @@ def loop_failure(problem, rec) -> str | None:
     return None
 
 
+def _may_meet(design) -> bool:
+    """Every value at most 1: the spec verdict may say met, so the default disk floor counts."""
+    values = [design.verified_gamma, *design.constraints.values()]
+    return all(v is None or v <= 1.0 for v in values)
+
+
 def checked(problem, design):
     """``design`` with ``info["sampled_loop"]``; ``loop_unstable`` when its loop is unstable.
 
@@ -149,6 +156,14 @@ def checked(problem, design):
                 f"{imp['change']['eq35']:+.2%}); the socp route designs Q_d in z for this loop")]
     status = design.status
     constraints = dict(design.constraints)
+    if rec.get("checked") and rec.get("stable") and (problem.specs is None or
+                                                      problem.specs.margin is None) and \
+            _may_meet(design):
+        # no disk margin stated: judged on the default floor, for the verdict (not a status)
+        try:
+            info["disk_margin"] = judge_disk(problem, design, DEFAULT_DISK_MIN)
+        except ProblemError as exc:
+            info["disk_margin"] = {"error": " ".join(str(exc).split())}
     if problem.specs is not None:
         status = _time_specs(problem, design, info, constraints, status)
     reason = loop_failure(problem, rec)
@@ -184,7 +199,7 @@ def _time_specs(problem, design, info, constraints, status) -> str:
         constraints[k] = r["ratio"]
         certs[k] = {"stable": True, "norm": r["ratio"], "peak_omega_rad_s": None,
                     "grid_norm": None, "gap": None,
-                    "method": "time_domain" if r["certified"] else "grid",
+                    "method": r.get("method", "time_domain") if r["certified"] else "grid",
                     "max_pole_real": None, "note": r["spec"], "certified": r["certified"]}
         if r["ratio"] > 1.0:
             above.append(f"{k} = {r['ratio']:.6g} > 1 on {r['worst']} ({r['spec']})")

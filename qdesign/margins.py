@@ -36,7 +36,7 @@ from .lti import freqresp, ss_response
 from .sim.sampled import build_loop
 
 __all__ = ["sampled_open_loop", "margins_of_system", "margins_on_points", "loop_margins",
-           "disk_alpha", "disk_gain_phase"]
+           "disk_alpha", "disk_gain_phase", "model_grid", "measured_loop"]
 
 
 def sampled_open_loop(problem, controller, plant=None) -> ct.StateSpace:
@@ -106,11 +106,12 @@ def _both_ways(gms) -> dict:
             "gain_margin_lower_hz": None if wd is None else wd / (2 * np.pi)}
 
 
-def _model_grid(T: float) -> np.ndarray:
-    """A grid up to Nyquist: log-spaced over six decades and linear near Nyquist."""
+def model_grid(T: float, *, decades: float = 6.0, n_log: int = 3000,
+               n_linear: int = 2000) -> np.ndarray:
+    """A grid up to Nyquist (rad/s): log-spaced over ``decades`` and linear near Nyquist."""
     nyq = np.pi / T
-    w = np.unique(np.concatenate([np.logspace(np.log10(nyq) - 6, np.log10(nyq), 3000),
-                                  np.linspace(nyq / 3000, nyq, 2000)]))
+    w = np.unique(np.concatenate([np.logspace(np.log10(nyq) - decades, np.log10(nyq), n_log),
+                                  np.linspace(nyq / n_linear, nyq, n_linear)]))
     return w[w <= nyq * (1 - 1e-9)]
 
 
@@ -126,7 +127,7 @@ def margins_of_system(L, omega=None) -> dict:
     loop in z, its FRD method interpolates by splines), 16 loops for one compare.
     """
     T = float(L.dt)
-    omega = _model_grid(T) if omega is None else np.asarray(omega, float)
+    omega = model_grid(T) if omega is None else np.asarray(omega, float)
     out = margins_on_points(freqresp(L, omega), omega, T)
     out["judged_on"] = f"model, {omega.size} frequencies up to Nyquist"
     return out
@@ -189,8 +190,11 @@ def _loop_response(loop, controller, w) -> np.ndarray:
     return controller.K_eff(w, T) * pd * z ** (-loop.delay)
 
 
-def _measured_loop(problem, controller, m, T, delay):
-    """``(omega, L)`` of a measurement's loop at its points below Nyquist."""
+def measured_loop(problem, controller, m, T, delay):
+    """``(omega, L)`` of a measurement's loop at its points below Nyquist.
+
+    ``L = K_eff P_meas F zoh z^-D``, or ``K_eff P_meas`` for data measured through the loop.
+    """
     w = m.omega_rad_s
     keep = w < np.pi / T
     w = w[keep]
@@ -223,7 +227,7 @@ def loop_margins(problem, controller, *, curves: bool = False) -> dict:
         rho = loop.spectral_radius()
         rec = {"stable": bool(rho < 1.0), "spectral_radius": rho}
         if rho < 1.0:
-            w = _model_grid(loop.dt)
+            w = model_grid(loop.dt)
             rec.update(margins_on_points(_loop_response(loop, controller, w), w, loop.dt))
             rec["judged_on"] = f"model, {w.size} frequencies up to Nyquist"
         if not curves:
@@ -234,7 +238,7 @@ def loop_margins(problem, controller, *, curves: bool = False) -> dict:
             out["plants"][name] = rec
     T = problem.dt_s
     for m in problem.measurements:
-        w, lv = _measured_loop(problem, controller, m, T, problem.loop.delay_samples)
+        w, lv = measured_loop(problem, controller, m, T, problem.loop.delay_samples)
         if w.size < 2:
             out["data"][m.name] = {"judged_on": "no measured point below Nyquist"}
             continue

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from .errors import ProblemError
 from .io import read_text
+from .settings import SPEC_KEYS
 from .shippable import recommend
 from .spec import NO_MARGIN_RTOL
 from .status import SOLUTION_PRESENT
@@ -122,7 +123,7 @@ def compare_report(data: dict, figures=()) -> str:
     data_m = any((r.get("margins") or {}).get("data") for r in rows)
     rs = sorted({k for r in rows for k in r["constraints"] if k.startswith("rs:")})
     # the time-domain specs ([specs], qdesign.timespec): their ratio to their bound
-    rs += [k for k in ("td:step", "td:noise") if any(k in r["constraints"] for r in rows)]
+    rs += [k for k in SPEC_KEYS if any(k in r["constraints"] for r in rows)]
     sim = closed and any(r.get("simulated_rejection_db") for r in rows)
     sup = (("simulated" if sim else "linear") + " rejection S_dob / S_C") if closed else \
         "DOB rejection 1 - Q (its modulus)"
@@ -175,7 +176,8 @@ def compare_report(data: dict, figures=()) -> str:
     out.append("")
     if rs:
         out += ["Conditions of the problem (each must be at most 1; a td: key is a time-domain "
-                "spec of [specs], its ratio to its bound in the sampled loop):", ""]
+                "spec of [specs], dm:disk its disk margin, each as its ratio to its bound in "
+                "the sampled loop):", ""]
         for r in rows:
             vals = ", ".join(f"{k} = {_f(r['constraints'].get(k), '{:.6g}')}" for k in rs)
             out.append(f"- {_code(r['method'])}: {vals}")

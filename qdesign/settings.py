@@ -312,6 +312,10 @@ class PodSettings:
 
 _STEP_KEYS = ("at", "amplitude", "peak_max", "recovery_band", "recovery_time_s", "horizon_s")
 _NOISE_KEYS = ("signal", "noise_rms", "rms_max")
+_MARGIN_KEYS = ("disk_min",)
+# the balanced disk margin alpha lies in (0, 2): alpha = 2 is a loop with |S - 1/2| <= 1/2,
+# the best any loop has
+DISK_MAX = 2.0
 
 
 def _choice(table, key, what, options):
@@ -436,11 +440,51 @@ class NoiseSpec:
 
 
 @dataclass(frozen=True)
+class MarginSpec:
+    """A disk margin every sampled loop must keep: ``[specs.margin]``.
+
+    Attributes
+    ----------
+    disk_min : float
+        The smallest balanced (skew 0) disk margin ``alpha`` of the loop broken at the plant
+        input, ``1 / max |S - 1/2|`` (:func:`qdesign.margins.disk_alpha`), on the nominal
+        plant, every ``[[plants]]`` entry and every measurement: ``0 < disk_min < 2``.
+        ``alpha = 0.5`` guarantees gains from -4.4 dB to +4.4 dB and 28 degrees of phase.
+    references : control.StateSpace or None
+        The DOB (in z) whose loops centre the half planes of the current round of the convex
+        route (:mod:`qdesign.diskspec`; set by the route, never read from a file).
+    extra_rad_s : dict or None
+        Frequencies the route added to a loop's grid (the exact peaks between its points).
+    """
+
+    disk_min: float = 0.5
+    references: object = field(default=None, compare=False, repr=False)
+    extra_rad_s: dict | None = field(default=None, compare=False, repr=False)
+
+    @classmethod
+    def from_table(cls, t) -> MarginSpec:
+        """Parse ``[specs.margin]``."""
+        _keys(t, "specs.margin", _MARGIN_KEYS)
+        alpha = _number(t, "disk_min", "margin", required=True)
+        if not alpha < DISK_MAX:
+            raise ProblemError(f"specs.margin.disk_min = {alpha:g} must be below {DISK_MAX:g} "
+                               "(no loop has a larger balanced disk margin: |S - 1/2| >= 1/2 "
+                               "somewhere)")
+        return cls(float(alpha))
+
+    def describe(self) -> str:
+        """One line: what the spec asks."""
+        return (f"disk margin >= {self.disk_min:g} on every sampled loop (P_n, [[plants]], "
+                "the data)")
+
+
+@dataclass(frozen=True)
 class TimeSpecs:
-    """The ``[specs]`` table: a step spec, a noise spec, or both."""
+    """The ``[specs]`` table: a step spec, a noise spec, a disk margin, or any of them."""
 
     step: StepSpec | None = None
     noise: NoiseSpec | None = None
+    margin: MarginSpec | None = None
 
     @classmethod
     def from_table(cls, table) -> TimeSpecs | None:
@@ -449,18 +493,24 @@ class TimeSpecs:
             return None
         if not isinstance(table, dict):
             raise ProblemError("[specs] must be a table")
-        unknown = set(table) - {"step", "noise"}
+        unknown = set(table) - {"step", "noise", "margin"}
         if unknown:
             raise ProblemError(f"[specs] has unknown keys: {', '.join(sorted(unknown))}; "
-                               "known: step, noise")
+                               "known: step, noise, margin")
         return cls(StepSpec.from_table(table["step"]) if "step" in table else None,
-                   NoiseSpec.from_table(table["noise"]) if "noise" in table else None)
+                   NoiseSpec.from_table(table["noise"]) if "noise" in table else None,
+                   MarginSpec.from_table(table["margin"]) if "margin" in table else None)
 
     @property
     def keys(self) -> list[str]:
-        """The keys of the specs given: ``td:step``, ``td:noise``."""
-        return [k for k, s in (("td:step", self.step), ("td:noise", self.noise))
+        """The keys of the specs given: ``td:step``, ``td:noise``, ``dm:disk``."""
+        return [k for k, s in zip(SPEC_KEYS, (self.step, self.noise, self.margin))
                 if s is not None]
+
+
+# the constraint keys of [specs], in table order; a key's prefix says what it judges
+SPEC_KEYS = ("td:step", "td:noise", "dm:disk")
+SPEC_PREFIXES = ("td:", "dm:")
 
 
 def default_frequencies(crossover_hz: float, nyquist_hz: float | None) -> tuple:

@@ -25,6 +25,14 @@ from .basis import (
 from .cone import HARD_LEVEL, orthonormalize
 from .costs import REGISTRY, costs_for, resolve_key
 from .discrete import loop_model
+from .diskspec import (
+    DISK,
+    disk_terms,
+    needs_rounds,
+    peaks_on_models,
+    with_points,
+    with_references,
+)
 from .errors import ProblemError
 from .grid import band_rad_s, characteristic_frequencies, log_grid, refine, weight_crossover_rad_s
 from .loopcheck import checks_loop
@@ -33,6 +41,7 @@ from .measurement import nyquist_refusal
 from .nehari import reference_bound
 from .options import SocpOptions, check_count, check_positive
 from .result import Design
+from .sim.controllers import make_controller
 from .solvers import solve
 from .status import (
     INACCURATE,
@@ -262,8 +271,13 @@ def _terms_at_one(problem, phi, omega, objective, hard_keys, basis, spec_rows=No
                 np.flatnonzero(keep)))
         else:
             terms.append(c.term(problem, phi, omega, True))
-    # the [specs] of a design in z: samples of a step response and a noise rms, exact cones
-    return terms + spec_terms(problem, basis, spec_rows)
+    # the [specs] of a design in z: samples of a step response and a noise rms, exact cones;
+    # a disk margin on every loop, exact on the DOB's own model and a half plane elsewhere
+    disk = disk_terms(problem, basis)
+    if spec_rows is not None:  # a score: the disk on a thinned grid too
+        disk = [t.select(np.unique(np.linspace(0, t.n_points - 1, 4 * spec_rows).astype(int)))
+                for t in disk]
+    return terms + spec_terms(problem, basis, spec_rows) + disk
 
 
 def _own_points(name: str, costs) -> bool:
@@ -437,7 +451,7 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step, lev
     # many (at least an eighth of exchange_min_points), spread over the grid; a hard
     # condition starts from k + 1 points of its own and gains its peaks as they appear. The
     # samples of a step spec (td:step) are exchanged the same way, on their own points.
-    full = {t.name: t for t in terms if t.name.startswith(STEP)}
+    full = {t.name: t for t in terms if t.name in (STEP, DISK)}
     sizes = {t.name: t.n_points for t in terms}
     start = min(omega.size, max(opt.exchange_min_points // 8, len(keep) + 1))
     gridded = [t.name for t in terms if not _own_points(t.name, costs) or t.name in full]
@@ -780,7 +794,8 @@ def design_on_basis(problem, b, *, formulation: str = "eq35", hard=(), q0: bool 
     kw = dict(formulation=formulation, hard=hard, q0=q0, options=options, omega=omega)
     d = _design_once(problem, b, **kw)
     nyq = [m for m in problem.measurements if m.condition == "nyquist"]
-    if not nyq or d.Q is None or d.status not in SOLUTION_PRESENT:
+    disk = bool(b.dt) and needs_rounds(problem, b.dt)
+    if not (nyq or disk) or d.Q is None or d.status not in SOLUTION_PRESENT:
         return d
     best, rounds = d, [d.verified_gamma]
     for _ in range(NYQUIST_ROUNDS - 1):
@@ -791,6 +806,8 @@ def design_on_basis(problem, b, *, formulation: str = "eq35", hard=(), q0: bool 
         moved = dataclasses.replace(problem, measurements=tuple(
             dataclasses.replace(m, reference=refs[m.name]) if m.name in refs else m
             for m in problem.measurements))
+        if disk:  # the disk margin's half planes: centred on the best design's N
+            moved = with_references(moved, best.Q)
         nxt = _design_once(moved, b, **kw)
         rounds.append(nxt.verified_gamma)
         if nxt.Q is None or nxt.status not in SOLUTION_PRESENT or \
@@ -798,10 +815,21 @@ def design_on_basis(problem, b, *, formulation: str = "eq35", hard=(), q0: bool 
             break
         best = nxt
     best.info["nyquist_rounds"] = rounds
+    what = " and ".join(filter(None, ["Nyquist condition on data" if nyq else "",
+                                      "disk margin ([specs.margin])" if disk else ""]))
     best.info.setdefault("notes", []).append(
-        f"Nyquist condition on data: {len(rounds)} round(s) of half planes, certified gamma "
+        f"{what}: {len(rounds)} round(s) of half planes, certified gamma "
         + " -> ".join(f"{g:.6g}" if g is not None else "-" for g in rounds))
     return best
+
+
+def _disk_peaks(problem, Q, info) -> dict:
+    """``[specs.margin]`` on the model loops that run with a round's filters, by ab13dd."""
+    d = Design(problem.name, "socp", OPTIMAL, Q, None, None, None,
+               info={"q_structure": info.get("q_structure")}, problem_data=problem.data)
+    T = d.dt
+    ctl = make_controller("C+dobc", problem, T, Q=d.discretize(T, problem=problem))
+    return peaks_on_models(problem, ctl)
 
 
 def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = False,
@@ -880,7 +908,14 @@ def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = F
         # the [specs] on the model are exact at the samples: a solver that ended a few 1e-5
         # above a cone's level (Clarabel's AlmostSolved) is held lower by that excess
         over = {t.name: float(term_values(t, res.theta).max(initial=0.0))
-                for t in spec_terms(problem, b)}
+                for t in spec_terms(problem, b) + disk_terms(problem, b)}
+        if DISK in over:  # the disk between its grid points: exact on the realised filters
+            peaks = _disk_peaks(problem, Q, info)
+            worse = {k: w for k, (v, w) in peaks.items() if v > 1.0 and w}
+            if worse:  # each loop's exact peak joins its grid (a resonance between points)
+                problem = with_points(problem, worse)
+                step["disk_points_added_hz"] = {k: w / (2 * np.pi) for k, w in worse.items()}
+            over[DISK] = max([over[DISK]] + [v for v, _ in peaks.values()])
         over = {k: v for k, v in over.items() if v > 1.0}
         for k, v in over.items():
             if v < 1.0 + HARD_TIGHTEN_MAX:

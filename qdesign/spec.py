@@ -12,7 +12,9 @@ certified numbers and says which:
     no margin of its own (``margin = 1``) is below ``1 - NO_MARGIN_RTOL``.
 ``no_margin``
     Met, but a condition without a margin of its own is within ``NO_MARGIN_RTOL`` of 1: the
-    certificate holds with nothing to spare (give the entry a ``margin``).
+    certificate holds with nothing to spare (give the entry a ``margin``); or, on a problem
+    that states no ``[specs.margin]``, the sampled loop's disk margin on some plant or
+    measurement is below :data:`qdesign.diskspec.DEFAULT_DISK_MIN` (``info["disk_margin"]``).
 ``not_met``
     A requirement is above 1 (which, by how much, and whether any Q could meet it: the
     certified lower bound), a condition is violated, or the sampled loop is unstable.
@@ -29,6 +31,7 @@ from __future__ import annotations
 
 from .costs import costs_for
 from .errors import ProblemError
+from .settings import SPEC_PREFIXES
 from .status import INACCURATE, LOOP_UNSTABLE, OPTIMAL, UNCERTIFIED, VIOLATED
 
 __all__ = ["MET", "NO_MARGIN", "NOT_MET", "NOT_CERTIFIED", "NO_Q", "VERDICTS", "NO_MARGIN_RTOL",
@@ -92,7 +95,7 @@ def _requirements(d, costs) -> list[str]:
         keys += [p for p in _PARTS.get(k, ()) if p in d.constraints]
     keys += [k for k in d.constraints if _is_condition(k, costs)]
     keys += [k for k in d.info.get("hard") or [] if k in d.constraints]
-    keys += [k for k in d.constraints if k.startswith("td:")]  # [specs] (qdesign.timespec)
+    keys += [k for k in d.constraints if k.startswith(SPEC_PREFIXES)]  # [specs]
     return list(dict.fromkeys(k for k in keys if d.constraints.get(k) is not None))
 
 
@@ -151,6 +154,13 @@ def spec_verdict(d, problem=None) -> dict:
                 "reason": f"met with no margin left: {names} within {100 * NO_MARGIN_RTOL:g}% "
                           "of 1 (robust with nothing to spare; give the entry a margin, e.g. "
                           "margin = 1.25)", "worst": tight}
+    dm = d.info.get("disk_margin") or {}
+    if dm.get("ratio") is not None and dm["ratio"] > 1.0:
+        return {"verdict": NO_MARGIN, "worst": {"disk_margin": dm["alpha"]},
+                "reason": f"met, but the sampled loop's disk margin is {dm['alpha']:.3g} on "
+                          f"{dm['worst']} ({dm['method']}), below {dm['disk_min']:g}: robust "
+                          "with almost nothing to spare (impose one: [specs.margin] "
+                          "disk_min)"}
     worst = max(values, key=values.get) if values else None
     return {"verdict": MET, "reason": (f"every requirement at most 1 (the largest: {worst} = "
                                        f"{values[worst]:.4g})" if worst else

@@ -49,6 +49,7 @@ import numpy as np
 
 from .cone import HARD_LEVEL, Term
 from .discrete import delay_line, loop_model
+from .diskspec import DISK, judge_disk
 from .errors import ProblemError
 from .heavy import ct, sla
 from .settings import NoiseSpec, StepSpec, TimeSpecs
@@ -291,11 +292,8 @@ def spec_model_note(problem, dt) -> str:
 
 
 def term_values(term: Term, theta) -> np.ndarray:
-    """A term's value at each of its points for coefficients ``theta``."""
-    total = np.zeros(term.n_points)
-    for c, M in zip(term.offsets, term.matrices):
-        total = total + np.abs(c + M @ theta) ** 2
-    return np.sqrt(total)
+    """A term's value at each of its points for coefficients ``theta`` (:meth:`Term.values`)."""
+    return term.values(theta)
 
 
 # --- the certificate: the loop that runs, independently -----------------------------------
@@ -417,6 +415,8 @@ def noise_certificate(loop, spec: NoiseSpec, sigma: float) -> dict:
 def judge(problem, design) -> dict:
     """Every ``[specs]`` entry of the problem judged on the filters ``design`` ships.
 
+    The disk margin of ``[specs.margin]`` by :func:`qdesign.diskspec.judge_disk`.
+
     Returns
     -------
     dict
@@ -446,6 +446,8 @@ def judge(problem, design) -> dict:
         sigma = specs.noise.sigma(problem.loop)
         recs = {k: noise_certificate(lp, specs.noise, sigma) for k, lp in loops.items()}
         out[NOISE] = _summary(recs, specs.noise.describe(problem.loop))
+    if specs.margin is not None:
+        out[DISK] = judge_disk(problem, design)
     return out
 
 

@@ -92,11 +92,11 @@ def test_measured_loops_have_margins_on_their_points():
 
 def test_loop_response_from_factors_is_the_open_loop(paper_loop):
     from qdesign.lti import freqresp
-    from qdesign.margins import _loop_response, _model_grid
+    from qdesign.margins import _loop_response, model_grid
 
     p, c, _ = paper_loop
     loop = build_loop(p, c)
-    w = _model_grid(loop.dt)[::50]
+    w = model_grid(loop.dt)[::50]
     np.testing.assert_allclose(_loop_response(loop, c, w), freqresp(sampled_open_loop(p, c), w),
                                rtol=1e-7, atol=1e-12)
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..cone import scaled_components
+from ..cone import rhs_in, scaled_components
 from ..heavy import cp
 
 __all__ = ["solve"]
@@ -25,7 +25,11 @@ def _problem(terms, T, keep, equalities, scale_power):
             rows.append(cp.multiply(inv, c.imag + (Mk.imag @ eta)))
         if term.constant is not None:
             rows.append(inv * term.constant)
-        t = inv * term.level if term.hard else cp.multiply(inv, gamma)
+        if term.hard:
+            t0, t_eta = rhs_in(term, T, keep, inv)
+            t = t0 if t_eta is None else t0 + t_eta @ eta
+        else:
+            t = cp.multiply(inv, gamma)
         cons.append(cp.SOC(t, cp.vstack(rows), axis=0))
     for row, value in equalities:
         cons.append((row[keep] @ T) @ eta == value)
