@@ -42,7 +42,7 @@ from .sim.controllers import make_controller
 from .verify import hinf_norm
 
 __all__ = ["DISK", "DEFAULT_DISK_MIN", "disk_terms", "needs_rounds", "exact_on_model", "judge_disk",
-           "loop_parts", "with_references", "with_points", "peaks_on_models"]
+           "loop_parts", "disk_model_note", "with_references", "with_points", "peaks_on_models"]
 
 DISK = "dm:disk"
 # the disk margin every design with a controller is judged on when its problem states none
@@ -129,6 +129,20 @@ def disk_terms(problem, basis) -> list:
         Rs.append(np.real((delta / rho)[:, None] * phi))
     return [Term(DISK, [np.concatenate(offs)], [np.vstack(mats)], True, level=HARD_LEVEL,
                  rhs=(np.concatenate(r0s), np.vstack(Rs)))]
+
+
+def disk_model_note(problem, dt) -> str | None:
+    """What a design imposes of ``[specs.margin]``, and on which loops."""
+    if problem.specs is None or problem.specs.margin is None:
+        return None
+    if not dt:
+        return ("[specs.margin] is imposed only on a design in z; this continuous Q is judged "
+                "on it in the sampled loop")
+    n_p, n_m = len(problem.plants), len(problem.measurements)
+    return (f"[specs.margin] imposed on P_n, {n_p} [[plants]] and {n_m} measurement(s) in the "
+            f"loop that runs (about {GRID_LOG + GRID_LINEAR} frequencies up to Nyquist per "
+            "model, each exact peak between them added; exact cones where the loop is the "
+            "DOB's own model, half planes elsewhere); certified on the shipped filters")
 
 
 def needs_rounds(problem, T: float) -> bool:

@@ -137,6 +137,12 @@ def describe(d) -> str:
                        "and compare names the lowest order within 1% of this design "
                        "(qdesign.shippable)", "  ", "      ")
     lines += _time_spec_lines(d.info.get("time_specs") or {})
+    dm = d.info.get("disk_margin") or {}
+    if dm.get("alpha") is not None:
+        lines += _text(f"disk margin {dm['alpha']:.4g} (worst loop: {dm['worst']}, "
+                       f"{'exact' if dm['method'] == 'exact' else 'at the measured points'}); "
+                       f"judged against {dm['disk_min']:g} (no [specs.margin] given)",
+                       "  ", "      ")
     lines += _loop_lines(d.info.get("sampled_loop") or {})
     for note in d.info.get("notes", []):
         lines.append(f"  note: {note}")
@@ -156,8 +162,13 @@ def _time_spec_lines(specs: dict) -> list[str]:
                  f"{'certified' if r['certified'] else 'NOT certified'})"
                  if np.isfinite(r["ratio"]) else f"no value (on {r['worst']})")
         out += _text(f"{k}: {r['spec']}; {value}", "  ", "      ")
-        for name, rec in {"P_n": r["nominal"], **r["plants"]}.items():
-            if "peak" in rec:
+        for name, rec in {"P_n": r["nominal"], **r["plants"], **r.get("data", {})}.items():
+            if "alpha" in rec:
+                where = (f" at {rec['peak_hz']:.4g} Hz" if rec.get("peak_hz") else "") + (
+                    f", at the measured points (reaching {rec['reach']:.0%} of Nyquist)"
+                    if rec["method"] == "data" else " (exact norm of S - 1/2)")
+                text = f"on {name}: disk margin {rec['alpha']:.4g}{where}"
+            elif "peak" in rec:
                 rec_t = rec.get("recovery_time_s")
                 back = "" if "recovery_time_s" not in rec else (
                     f", within the band from {rec_t * 1e3:.4g} ms" if rec_t is not None else

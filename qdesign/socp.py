@@ -27,6 +27,7 @@ from .costs import REGISTRY, costs_for, resolve_key
 from .discrete import loop_model
 from .diskspec import (
     DISK,
+    disk_model_note,
     disk_terms,
     needs_rounds,
     peaks_on_models,
@@ -855,7 +856,8 @@ def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = F
                              "bound over [0, Nyquist] against the continuous weights at "
                              "s = j omega")
     if problem.specs is not None:
-        info["notes"].append(spec_model_note(problem, b.dt))
+        info["notes"] += [n for n in (spec_model_note(problem, b.dt),
+                                      disk_model_note(problem, b.dt)) if n]
     reason = _infeasibility_reason(problem, hard_keys) or spec_infeasibility(problem, b)
     if reason:
         info["error"] = reason

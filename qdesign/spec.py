@@ -148,19 +148,21 @@ def spec_verdict(d, problem=None) -> dict:
     margins = condition_margins(d.problem_data)
     tight = {k: v for k, v in values.items() if _is_condition(k, costs)
              and margins.get(k, 1.0) == 1.0 and v >= 1.0 - NO_MARGIN_RTOL}
+    reasons = []
     if tight:
         names = ", ".join(f"{k} = {v:.6g}" for k, v in tight.items())
-        return {"verdict": NO_MARGIN,
-                "reason": f"met with no margin left: {names} within {100 * NO_MARGIN_RTOL:g}% "
-                          "of 1 (robust with nothing to spare; give the entry a margin, e.g. "
-                          "margin = 1.25)", "worst": tight}
+        reasons.append(f"met with no margin left: {names} within {100 * NO_MARGIN_RTOL:g}% "
+                       "of 1 (robust with nothing to spare; give the entry a margin, e.g. "
+                       "margin = 1.25)")
     dm = d.info.get("disk_margin") or {}
     if dm.get("ratio") is not None and dm["ratio"] > 1.0:
-        return {"verdict": NO_MARGIN, "worst": {"disk_margin": dm["alpha"]},
-                "reason": f"met, but the sampled loop's disk margin is {dm['alpha']:.3g} on "
-                          f"{dm['worst']} ({dm['method']}), below {dm['disk_min']:g}: robust "
-                          "with almost nothing to spare (impose one: [specs.margin] "
-                          "disk_min)"}
+        tight = {**tight, "disk_margin": dm["alpha"]}
+        reasons.append(f"{'' if reasons else 'met, but '}the sampled loop's disk margin is "
+                       f"{dm['alpha']:.3g} on {dm['worst']} ({dm['method']}), below "
+                       f"{dm['disk_min']:g}: robust with almost nothing to spare (impose one: "
+                       "[specs.margin] disk_min)")
+    if reasons:
+        return {"verdict": NO_MARGIN, "reason": "; ".join(reasons), "worst": tight}
     worst = max(values, key=values.get) if values else None
     return {"verdict": MET, "reason": (f"every requirement at most 1 (the largest: {worst} = "
                                        f"{values[worst]:.4g})" if worst else

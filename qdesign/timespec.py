@@ -271,8 +271,10 @@ def _spec_terms(problem, basis) -> list:
     return terms
 
 
-def spec_model_note(problem, dt) -> str:
-    """What a design imposes of the problem's ``[specs]``, and on which model."""
+def spec_model_note(problem, dt) -> str | None:
+    """What a design imposes of the problem's ``[specs.step]`` and ``[specs.noise]``."""
+    if problem.specs.step is None and problem.specs.noise is None:
+        return None
     if not dt:
         return ("[specs] are imposed only on a design in z; this continuous Q is judged on "
                 "them in the sampled loop")
