@@ -42,7 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .coeffs import Rational, cancel_common, closed_rhp, fmt_roots, rational_table
+from .blocks import Block, block_table, is_block_table, multiplied_out
+from .coeffs import Rational, cancel_common, closed_rhp, coefficients, fmt_roots, rational_table
 from .errors import ProblemError
 from .grid import characteristic_frequencies, crossover_rad_s, weight_crossover_rad_s
 from .heavy import ct
@@ -88,8 +89,11 @@ class Problem:
         Nominal plant ``P_n`` (proper, minimum phase: ``P_n^-1`` must be stable).
     weights : dict[str, control.TransferFunction]
         ``W_PD`` and ``W_MD`` always; ``W_P``, ``W_M`` and ``W_T`` when given.
-    controller : control.TransferFunction or None
-        Feedback controller ``C``.
+    controller : control.TransferFunction, control.StateSpace or None
+        Feedback controller ``C`` (continuous; a controller given in z is its continuous
+        equivalent, whose Tustin map at the loop's dt is the controller as given). A
+        ``[controller]`` of zeros/poles or sections is a StateSpace, the series of its
+        sections (:mod:`qdesign.blocks`), never multiplied out.
     controller_name : str
         Its label in tables and figures (``[controller] name``, default ``"C"``).
     pseudo_plant : control.TransferFunction or None
@@ -148,7 +152,10 @@ class Problem:
         if self.open_loop is not None:
             return self.open_loop
         if self.controller is not None:
-            return ct.tf(ct.series(ct.ss(self.controller), ct.ss(self.plant)))
+            L = ct.series(ct.ss(self.controller), ct.ss(self.plant))
+            # a factored controller (qdesign.blocks) stays in state space: its product
+            # polynomial is the ill-conditioned object the factored form avoids
+            return L if isinstance(self.controller, ct.StateSpace) else ct.tf(L)
         return None
 
     @property
@@ -252,7 +259,7 @@ def _weights(data) -> dict:
 def _plant(data) -> Rational:
     if "plant" not in data:
         raise ProblemError("missing required table [plant]")
-    P = rational_table(data["plant"], "plant")
+    P = _rational_or_block(data["plant"], "plant")
     if P.is_zero:
         raise ProblemError("plant numerator is zero: P_n^-1 does not exist")
     if P.relative_degree < 0:
@@ -260,6 +267,16 @@ def _plant(data) -> Rational:
                            "numerator degree exceeds denominator degree")
     P.require_stable("zeros", "non-minimum-phase, P_n^-1 would be unstable")
     return P
+
+
+def _rational_or_block(table, what: str) -> Rational:
+    """A plant table: num/den, or zeros/poles/gain or sections in s, multiplied out."""
+    if is_block_table(table):
+        num, den = multiplied_out(block_table(table, what))
+        # the product meets every check a num/den table does (range, degree)
+        return Rational(coefficients(list(num), f"{what} (multiplied out) num"),
+                        coefficients(list(den), f"{what} (multiplied out) den"), what)
+    return rational_table(table, what)
 
 
 def _controller_in_z(table) -> tuple[Rational, float]:
@@ -312,7 +329,11 @@ def _loop_tables(data, P: Rational):
     ctl_dt = None
     if "controller" in data:
         table = data["controller"]
-        if isinstance(table, dict) and "dt_s" in table:
+        if is_block_table(table):  # zeros/poles/gain or sections, in s or z (qdesign.blocks)
+            ctl = block_table(table, "controller", extra_keys=("name",))
+            ctl_dt = ctl.dt
+            ctl.matrices()  # refuses a pole at z = -1 here, with numpy alone
+        elif isinstance(table, dict) and "dt_s" in table:
             _keys_known(table, ("num", "den", "name", "dt_s"), "controller")
             ctl, ctl_dt = _controller_in_z(table)
         else:
@@ -331,15 +352,40 @@ def _loop_tables(data, P: Rational):
             raise ProblemError("open_loop is improper")
     if ol is not None or ctl is not None:
         # the loop 1 + L must be stable for eqs. (27)-(33) to mean anything
-        n, d = (ol.num, ol.den) if ol is not None else (np.polymul(ctl.num, P.num),
-                                                         np.polymul(ctl.den, P.den))
-        char = np.polyadd(d, n)
-        bad = closed_rhp(np.roots(char) if char.size > 1 else [])
+        if ol is None and isinstance(ctl, Block):  # in state space: never multiplied out
+            roots = _closed_loop_poles(ctl.matrices(), P)
+        else:
+            n, d = (ol.num, ol.den) if ol is not None else (np.polymul(ctl.num, P.num),
+                                                             np.polymul(ctl.den, P.den))
+            char = np.polyadd(d, n)
+            roots = np.roots(char) if char.size > 1 else []
+        bad = closed_rhp(roots)
         if bad.size:
             who = "the open loop" if ol is not None else "the controller"
             raise ProblemError(f"{who} does not stabilise the nominal loop: 1 + L has zeros in "
                                f"the closed right half plane ({fmt_roots(bad)})")
     return ctl, name or "C", ol, ctl_dt
+
+
+def _closed_loop_poles(ctl_matrices, P: Rational) -> np.ndarray:
+    """Poles of the unity negative feedback of ``C`` (state space) around ``P`` (num/den)."""
+    Ac, Bc, Cc, Dc = ctl_matrices
+    den = P.den / P.den[0]
+    num = np.concatenate([np.zeros(den.size - P.num.size), P.num / P.den[0]])
+    n = den.size - 1
+    Dp = num[0]
+    Ap = np.zeros((n, n))
+    if n:
+        Ap[0, :] = -den[1:]
+        Ap[1:, :-1] = np.eye(n - 1)
+    Bp = np.eye(n, 1)
+    Cp = (num[1:] - Dp * den[1:]).reshape(1, n)
+    # u = Cc xc + Dc e, e = -(Cp xp + Dp u): u = (Cc xc - Dc Cp xp) / (1 + Dc Dp)
+    g = 1.0 / (1.0 + float(Dc[0, 0]) * Dp)
+    Ku_c, Ku_p = g * Cc, -g * float(Dc[0, 0]) * Cp
+    E_c, E_p = -Dp * Ku_c, -(Cp + Dp * Ku_p)  # e in terms of the states
+    A = np.block([[Ap + Bp @ Ku_p, Bp @ Ku_c], [Bc @ E_p, Ac + Bc @ E_c]])
+    return np.linalg.eigvals(A) if A.size else np.zeros(0)
 
 
 def _keys_known(table, known, what):
@@ -390,8 +436,8 @@ def _extra_plants(data, P: Rational) -> list:
         if isinstance(margin, bool) or not isinstance(margin, (int, float)) or \
                 not math.isfinite(margin) or not 1.0 <= margin <= 100.0:
             raise ProblemError(f"{what}: margin must be a number from 1 to 100, got {margin!r}")
-        Pi = rational_table({k: v for k, v in table.items() if k not in ("name", "margin")},
-                            what)
+        Pi = _rational_or_block({k: v for k, v in table.items() if k not in ("name", "margin")},
+                                what)
         if Pi.is_zero:
             raise ProblemError(f"{what} is identically zero")
         if Pi.relative_degree < P.relative_degree:
@@ -534,7 +580,9 @@ def problem_from_dict(data: dict, *, name: str = "problem", source: str = "",
     """
     parts = validate_data(data, base_dir)
 
-    def tf(r: Rational | None):
+    def tf(r: Rational | Block | None):
+        if isinstance(r, Block):  # a factored block stays in state space (qdesign.blocks)
+            return ct.ss(*r.matrices())
         return None if r is None else tf_from_coeffs(r.num if r.num.size else [0.0], r.den,
                                                       what=r.what)
 

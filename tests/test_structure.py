@@ -258,7 +258,7 @@ LAYERS = [
     ("foundations", {"qdesign", "_version", "errors", "heavy", "io", "threads", "parallel",
                      "options", "lti", "dob", "grid", "cone", "coeffs", "certificate", "reduce",
                      "qformat", "discrete", "podparams", "basis", "sim"}),
-    ("problem", {"settings", "measurement", "template", "problem", "costs", "fit"}),
+    ("problem", {"settings", "measurement", "template", "blocks", "problem", "costs", "fit"}),
     ("certified design", {"status", "spec", "bound_discrete", "verify", "records", "result",
                           "margins", "diskspec", "timespec", "loopcheck", "saved", "export"}),
     ("routes", {"solvers", "bound_z", "nehari", "hinf", "socp", "loworder", "routes"}),
