@@ -158,6 +158,15 @@ class Cost:
         ``g`` of :attr:`points` (the Nyquist condition on data).
     point_term : callable, optional
         Its cone: ``point_term(g, phi) -> Term`` (hard).
+    sampled : callable, optional
+        A ``[[plants]]`` condition of a Q that runs at ``dt``: ``sampled(problem, omega, dt)
+        -> g``, the sampled model error ``Delta_d`` of the loop that runs (times the entry's
+        margin) at ``e^{j omega dt}``, the cost being ``|g Q_d|``
+        (:func:`sampled_plant_error`); certified exactly by :func:`qdesign.verify.certify`.
+    plant : control.TransferFunction, optional
+        The plant of a ``[[plants]]`` condition.
+    margin : float
+        Its margin (1 when none).
     """
 
     key: str
@@ -174,15 +183,24 @@ class Cost:
     column: str = ""
     point_value: Callable | None = None
     point_term: Callable | None = None
+    sampled: Callable | None = None
+    plant: object = None
+    margin: float = 1.0
 
     @property
     def is_data(self) -> bool:
         """Defined only at measured frequencies."""
         return self.points is not None
 
-    def on_grid(self, problem, q, omega) -> np.ndarray:
-        """Per-point value ``||[c_j + m_j q]_j||`` at ``omega`` (rad/s) for ``q = Q(omega)``."""
+    def on_grid(self, problem, q, omega, dt: float | None = None) -> np.ndarray:
+        """Per-point value ``||[c_j + m_j q]_j||`` at ``omega`` (rad/s) for ``q = Q(omega)``.
+
+        ``dt``: the sample time of a Q that runs in z (a plant condition then takes the
+        sampled model error, :attr:`sampled`).
+        """
         omega = np.asarray(omega, float)
+        if dt and self.sampled is not None:
+            return np.abs(self.sampled(problem, omega, dt) * q)
         if self.grid_weight is not None:
             return self.grid_weight(problem, omega) * np.abs(q)
         if self.points is not None:
@@ -201,10 +219,13 @@ class Cost:
     def term(self, problem, phi, omega, hard: bool, dt: float | None = None):
         """The cone of this cost on the grid: ``||[c_j + m_j phi theta]|| <= gamma`` (or 1).
 
-        ``dt``: a data cost of a Q designed in z at this sample time (its sampled model
-        error, :func:`sampled_model_error`).
+        ``dt``: a data cost or a plant condition of a Q designed in z at this sample time
+        (its sampled model error, :func:`sampled_model_error`, :func:`sampled_plant_error`).
         """
         omega = np.asarray(omega, float)
+        if dt and self.sampled is not None:
+            g = self.sampled(problem, omega, dt)
+            return Term(self.key, [np.zeros(omega.size, complex)], [g[:, None] * phi], hard)
         if self.grid_weight is not None:
             w = self.grid_weight(problem, omega)
             return Term(self.key, [np.zeros(omega.size, complex)], [w[:, None] * phi], True)
@@ -341,10 +362,40 @@ COST_LABELS = {**{k: c.label for k, c in REGISTRY.items()},
                             "or measurement <name>"}
 
 
-def _plant_cost(name, Delta, margin: float = 1.0) -> Cost:
+def _plant_cost(name, P, Delta, margin: float = 1.0) -> Cost:
     more = "" if margin == 1.0 else f", times its margin {margin:g}"
     return _RS_PLANT.with_key(f"rs:{name}", f"||Delta Q|| for plant {name}, Delta = P/P_n - 1"
-                              + more, components=lambda p, D=Delta: [Component(D)])
+                              " (in z: Delta_d = z^-D P_d / (z^-d P_nd) - 1, the loop that runs)"
+                              + more, components=lambda p, D=Delta: [Component(D)],
+                              sampled=lambda p, w, dt, P=P, m=margin:
+                              m * sampled_plant_error(p, P, w, dt),
+                              plant=P, margin=margin)
+
+
+def sampled_plant_sys(problem, P, dt: float):
+    """``z^-D P_d``: plant ``P`` as the sampled loop meets it (ZOH of P and the sensor, delay)."""
+    plant = ct.ss(P)
+    if problem.loop.sensor is not None:
+        plant = ct.series(plant, ct.ss(ct.tf(problem.loop.sensor.num, problem.loop.sensor.den)))
+    Pd = ct.ss(ct.c2d(plant, dt, "zoh"))
+    D = problem.loop.delay_samples
+    if D:
+        line = ct.ss(np.eye(D, k=-1), np.eye(D, 1), np.eye(1, D, D - 1), [[0.0]], dt)
+        Pd = ct.series(line, Pd)
+    return Pd
+
+
+def sampled_plant_error(problem, P, omega, dt: float) -> np.ndarray:
+    """``Delta_d = z^-D P_d / (z^-d P_nd) - 1`` of a plant ``P`` at ``e^{j omega dt}``.
+
+    The model error of the sampled DOB loop ``1 + Delta_d Q_d`` (eq. (17) in z) for a plant
+    the loop meets through its ZOH, sensor and delay (:func:`sampled_plant_sys`), against the
+    DOB's own model ``z^-d P_nd``; near Nyquist it is many times ``P / P_n - 1``.
+    """
+    w = np.asarray(omega, float)
+    Pnd = ct.c2d(ct.ss(problem.plant), dt, "zoh")
+    model = freqresp(Pnd, w) * np.exp(-1j * w * dt * problem.loop.dob_delay)
+    return freqresp(sampled_plant_sys(problem, P, dt), w) / model - 1.0
 
 
 def _plant_margins(problem) -> dict:
@@ -473,8 +524,8 @@ def costs_for(problem) -> dict[str, Cost]:
     """Every cost the problem defines, in a fixed order: the registry's, then ``rs:<name>``."""
     out = {k: c for k, c in REGISTRY.items() if c.applies(problem)}
     margins = _plant_margins(problem)
-    for name, _, Delta in problem.plants:
-        out[f"rs:{name}"] = _plant_cost(name, Delta, margins.get(name, 1.0))
+    for name, P, Delta in problem.plants:
+        out[f"rs:{name}"] = _plant_cost(name, P, Delta, margins.get(name, 1.0))
     for m in problem.measurements:
         out[f"rs:{m.name}"] = _data_cost(m)
     return out

@@ -39,7 +39,7 @@ from .lti import freqresp, ss_response
 from .margins import disk_alpha, measured_loop, model_grid, sampled_open_loop
 from .settings import MarginSpec
 from .sim.controllers import make_controller
-from .verify import hinf_norm
+from .verify import hinf_norm, loop_grid
 
 __all__ = ["DISK", "DEFAULT_DISK_MIN", "disk_terms", "needs_rounds", "exact_on_model", "judge_disk",
            "loop_parts", "disk_model_note", "with_references", "with_points", "peaks_on_models"]
@@ -202,9 +202,7 @@ def peaks_on_models(problem, controller) -> dict:
 def exact_on_model(problem, controller, plant=None) -> dict:
     """``max |S - 1/2|`` of a sampled model loop as an exact norm (stability first)."""
     H = _return_difference(problem, controller, plant)
-    # the grid beside ab13dd's value: a few hundred points (refined at the peak) suffice for
-    # its cross-check, where the default grid's resolvents cost 0.4 s on a 40-state loop
-    cert = hinf_norm(H, model_grid(float(H.dt), n_log=300, n_linear=200))
+    cert = hinf_norm(H, loop_grid(H))
     if not cert.stable:
         return {"alpha": 0.0, "certified": True, "method": "exact",
                 "reason": "the loop is unstable"}

@@ -220,7 +220,8 @@ def export_design(design, dt: float | None = None, out_dir=None, *, float32: boo
     _refuse_bad_sections(checks, dt, precision)
     Qi = sos_system(sos["Q"], dt)
     costs_all = costs_for(problem)
-    certs = certify(problem, Qi, sections=sos["Q"], options=problem.options.certify)
+    certs = certify(problem, Qi, sections=sos["Q"], options=problem.options.certify,
+                    measurement_filter=sos_system(sos["Q_Pn_inv"], dt))
     keys = [k for k in certs if k in design.constraints or costs_all[k].condition]
     cont = {k: design.constraints.get(k) for k in keys}
     disc = {k: certs[k].norm for k in keys}

@@ -87,6 +87,32 @@ def system_grid(sys, n: int = 2000, omega_band=None) -> np.ndarray:
     return log_grid(lo, hi, n)
 
 
+def mode_windows(sys, n_per: int = 41, widths: float = 4.0) -> list:
+    """Frequencies (rad/s) across each lightly damped mode of ``sys``: one array per mode.
+
+    ``widths`` half-widths either side of each mode's frequency. A mode of damping 0.02 is
+    a few hundred rad/s wide at 11 kHz, narrower than a log grid's spacing there: slycot's
+    ab13dd can settle on a lower local peak of such a system, and a grid without these points
+    would confirm it. For a discrete system the pole ``z`` gives ``|angle z| / dt`` and the
+    half-width ``-ln|z| / dt`` (up to Nyquist).
+    """
+    p = np.atleast_1d(ct.poles(sys)).astype(complex)
+    if ct.isdtime(sys, strict=True):
+        p = p[(np.abs(p) > 0) & (np.abs(p) < 1)]
+        s = np.log(p) / sys.dt
+        top = np.pi / sys.dt
+    else:
+        s, top = p, np.inf
+    s = s[(s.imag > 0) & (-s.real < 0.2 * np.abs(s))]  # damping below 0.2
+    out = []
+    for w0, a in zip(s.imag, s.real):
+        w = w0 + (-a) * np.linspace(-widths, widths, n_per)
+        w = w[(w > 0) & (w <= top)]
+        if w.size >= 3:
+            out.append(w)
+    return out
+
+
 def weight_crossover_rad_s(problem) -> float:
     """Lowest frequency (rad/s) where ``|W_PD| = |W_MD|``: roughly where Q must roll off.
 

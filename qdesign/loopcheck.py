@@ -87,7 +87,8 @@ def implemented_costs(problem, design, dt: float) -> dict:
     design's own (continuous) values.
     """
     dob = design.discretize(dt, problem=problem)
-    certs = certify(problem, dob.Q_d, options=problem.options.certify)
+    certs = certify(problem, dob.Q_d, options=problem.options.certify,
+                    measurement_filter=dob.Q_Pn_inv)
     costs = {k: c.norm for k, c in certs.items()}
     change = {k: (v / design.constraints[k] - 1.0) if design.constraints.get(k) else None
               for k, v in costs.items()}

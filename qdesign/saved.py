@@ -42,7 +42,10 @@ def judge_saved(problem, design: Design, label: str | None = None) -> Design:
             abs(design.dt - problem.loop_dt_s) > 1e-12 * design.dt:
         raise ProblemError(f"the saved Q was designed in z at dt = {design.dt:g} s; this "
                            f"problem's loop runs at {problem.loop_dt_s:g} s")
-    certs = certify(problem, design.Q)
+    # a Q in z is judged with the measurement filter it ships (its [[plants]] conditions in
+    # the sampled loop, qdesign.verify._sampled_plant_certificate)
+    Fy = design.discretize(problem=problem).Q_Pn_inv if design.dt is not None else None
+    certs = certify(problem, design.Q, measurement_filter=Fy)
     costs = costs_for(problem)
     notes = [f"saved design ({design.method}, order {design.order}) judged again"]
     if design.problem_data and design.problem_data != problem.data:

@@ -36,6 +36,7 @@ from .diskspec import (
 )
 from .errors import ProblemError
 from .grid import band_rad_s, characteristic_frequencies, log_grid, refine, weight_crossover_rad_s
+from .heavy import ct
 from .loopcheck import checks_loop
 from .lti import freqresp, is_stable, relative_degree, ss_to_dict, zpk_data, zpk_to_ss
 from .measurement import nyquist_refusal
@@ -271,7 +272,7 @@ def _terms_at_one(problem, phi, omega, objective, hard_keys, basis, spec_rows=No
             terms.append(c.term(problem, basis.evaluate(w), w, True, dt=basis.dt).select(
                 np.flatnonzero(keep)))
         else:
-            terms.append(c.term(problem, phi, omega, True))
+            terms.append(c.term(problem, phi, omega, True, dt=basis.dt))
     # the [specs] of a design in z: samples of a step response and a noise rms, exact cones;
     # a disk margin on every loop, exact on the DOB's own model and a half plane elsewhere
     disk = disk_terms(problem, basis)
@@ -469,7 +470,7 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step, lev
         """Each exchanged cost's ratio to its level on its full set of points."""
         q = phi @ res.theta
         return {k: (term_values(full[k], res.theta) / full[k].level if k in full else
-                    costs[k].on_grid(problem, q, omega) / (res.gamma if k in objective
+                    costs[k].on_grid(problem, q, omega, b.dt) / (res.gamma if k in objective
                                                            else 1.0)) for k in gridded}
 
     res = None
@@ -824,13 +825,24 @@ def design_on_basis(problem, b, *, formulation: str = "eq35", hard=(), q0: bool 
     return best
 
 
-def _disk_peaks(problem, Q, info) -> dict:
-    """``[specs.margin]`` on the model loops that run with a round's filters, by ab13dd."""
+def _round_dob(problem, Q, info):
+    """The filters a round's Q would ship (:meth:`qdesign.Design.discretize`)."""
     d = Design(problem.name, "socp", OPTIMAL, Q, None, None, None,
                info={"q_structure": info.get("q_structure")}, problem_data=problem.data)
-    T = d.dt
-    ctl = make_controller("C+dobc", problem, T, Q=d.discretize(T, problem=problem))
-    return peaks_on_models(problem, ctl)
+    return d.discretize(d.dt, problem=problem)
+
+
+def _measurement_filter(problem, Q, info):
+    """``F_y = Q_d (z^-d P_nd)^-1`` of a round's Q in z, for its [[plants]] conditions."""
+    if not problem.plants or not ct.isdtime(Q, strict=True):
+        return None
+    return _round_dob(problem, Q, info).Q_Pn_inv
+
+
+def _disk_peaks(problem, Q, info) -> dict:
+    """``[specs.margin]`` on the model loops that run with a round's filters, by ab13dd."""
+    dob = _round_dob(problem, Q, info)
+    return peaks_on_models(problem, make_controller("C+dobc", problem, dob.dt, Q=dob))
 
 
 def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = False,
@@ -896,10 +908,11 @@ def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = F
                                              f"{step['solver_status']}")
             break
         Q = realize(b, res.theta)
-        certs = certify(problem, Q, options=problem.options.certify)
         info["_Q"] = Q
         if b.free is not None:
             info["q_structure"] = q_structure(problem, b.dt, b.realize_free(res.theta))
+        certs = certify(problem, Q, options=problem.options.certify,
+                        measurement_filter=_measurement_filter(problem, Q, info))
         if not all(c.stable for c in certs.values()):
             step["certified"] = None
             break

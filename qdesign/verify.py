@@ -17,15 +17,16 @@ certified.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
 
 from .bound_discrete import certify_discrete
 from .certificate import CERTIFIED_METHODS, Certificate, max_pole_real, unstable_certificate
-from .costs import costs_for
+from .costs import costs_for, sampled_plant_sys
 from .errors import DependencyError, ProblemError
-from .grid import band_rad_s, log_grid, refine, system_grid
+from .grid import band_rad_s, log_grid, mode_windows, refine, system_grid
 from .heavy import ct, load, slycot
 from .lti import balance, freqresp, is_stable, ss_response
 from .measurement import nyquist_refusal
@@ -33,7 +34,7 @@ from .options import CertifyOptions
 from .problem import as_problem
 from .threads import blas_threads
 
-__all__ = [
+__all__ = ["loop_grid", 
     "require_slycot",
     "Certificate",
     "hinf_norm",
@@ -323,8 +324,56 @@ def grid_costs(problem, Q, omega, keys=None) -> dict[str, np.ndarray]:
     """
     omega = np.asarray(omega, float)
     q = freqresp(Q, omega)
-    return {k: c.on_grid(problem, q, omega) for k, c in costs_for(problem).items()
+    dt = Q.dt if ct.isdtime(Q, strict=True) else None
+    return {k: c.on_grid(problem, q, omega, dt) for k, c in costs_for(problem).items()
             if not c.is_data and (keys is None or k in keys)}
+
+
+def loop_grid(H) -> np.ndarray:
+    """The cross-check grid of a sampled loop's norm beside ab13dd's value.
+
+    600 points up to Nyquist (refined at ab13dd's peak by :func:`hinf_norm`) and every
+    lightly damped mode of the loop resolved (:func:`qdesign.grid.mode_windows`): the
+    default grid's resolvents cost 0.4 s on a 40-state loop, and without the modes' own
+    points a narrow resonance ab13dd passed over would go unseen.
+    """
+    nyq = np.pi / H.dt
+    grid = np.union1d(log_grid(nyq * 1e-5, nyq, 400), np.linspace(nyq / 200, nyq, 200))
+    extra = []
+    for w in mode_windows(H):
+        # each mode's window (41 points over +-4 half-widths) can miss its peak by 1%; its
+        # best point is refined twice (to about 1e-3 of the half-width)
+        lo, hi = w[0], w[-1]
+        extra.append(w)
+        for _ in range(2):
+            i = int(np.argmax(_gain_on(H, w)))
+            w = np.linspace(max(w[max(i - 1, 0)], lo), min(w[min(i + 1, w.size - 1)], hi), 41)
+            extra.append(w)
+    grid = np.concatenate([grid, *extra])
+    return np.unique(grid[(grid > 0) & (grid <= nyq)])
+
+
+def _sampled_plant_certificate(problem, Q, cost, Fy, opt) -> Certificate:
+    """A ``[[plants]]`` condition of a Q that runs in z: ``m ||Delta_d Q_d||``, exactly.
+
+    ``Delta_d Q_d = (z^-D P_d / G - 1) Q_d = z^-D P_d F_y - Q_d`` with ``F_y = Q_d G^-1`` the
+    DOB's measurement filter (``G = z^-d P_nd``): both terms stable, so the condition is the
+    exact H-infinity norm of a stable discrete system, where ``G^-1`` alone may be unstable
+    (a sampling zero outside the unit circle, carried by Q_d). Without ``F_y`` the value is
+    the grid's (not certified).
+    """
+    if Fy is None:
+        omega = np.linspace(np.pi / Q.dt / 4000, np.pi / Q.dt, 4000)
+        vals = cost.on_grid(problem, freqresp(Q, omega), omega, Q.dt)
+        i = int(np.argmax(vals))
+        return Certificate(True, float(vals[i]), float(omega[i]), float(vals[i]), None, "grid",
+                           max_pole_real(Q), "the sampled loop's Delta_d Q_d on a grid: the "
+                           "DOB's measurement filter was not given")
+    H = ct.ss(ct.series(ct.ss(Fy), sampled_plant_sys(problem, cost.plant, Q.dt))) - ct.ss(Q)
+    c = hinf_norm(H * cost.margin, loop_grid(H), options=opt)
+    note = ("in the sampled loop: ||Delta_d Q_d|| = ||z^-D P_d F_y - Q_d||, exact (the ZOH of "
+            "the plant, the loop's delay and sensor against the DOB's model z^-d P_nd)")
+    return dataclasses.replace(c, note=note, max_pole_real=max_pole_real(Q))
 
 
 def _data_certificate(problem, Q, cost) -> Certificate:
@@ -361,7 +410,7 @@ def _data_certificate(problem, Q, cost) -> Certificate:
 
 
 def certify(problem, Q, keys=None, *, options: CertifyOptions | None = None,
-            sections=None) -> dict[str, Certificate]:
+            sections=None, measurement_filter=None) -> dict[str, Certificate]:
     """Certify every cost of ``Q`` the problem defines (stability first).
 
     Parameters
@@ -377,6 +426,11 @@ def certify(problem, Q, keys=None, *, options: CertifyOptions | None = None,
     sections : numpy.ndarray, optional
         Second-order sections of the same discrete Q: the bound evaluates the cascade from its
         own coefficients, as it is implemented (:mod:`qdesign.export`).
+    measurement_filter : control.StateSpace, optional
+        The DOB's ``Q_d (z^-d P_nd)^-1`` beside a discrete Q (the filter it ships,
+        :class:`qdesign.discrete.DiscreteDOB`): with it each ``[[plants]]`` condition is the
+        exact norm of the sampled loop's ``Delta_d Q_d = z^-D P_d F_y - Q_d``
+        (:func:`_sampled_plant_certificate`); without, a grid value.
 
     Returns
     -------
@@ -399,8 +453,12 @@ def certify(problem, Q, keys=None, *, options: CertifyOptions | None = None,
         return {k: unstable_certificate(Q, "bound" if discrete else "exact") for k in keys}
     with blas_threads():
         if discrete:
-            out = certify_discrete(problem, Q, [k for k in keys if not costs[k].is_data], opt,
-                                   sections=sections)
+            sampled = [k for k in keys if costs[k].sampled is not None]
+            out = certify_discrete(problem, Q, [k for k in keys if not costs[k].is_data
+                                                and k not in sampled], opt, sections=sections)
+            for k in sampled:
+                out[k] = _sampled_plant_certificate(problem, Q, costs[k], measurement_filter,
+                                                    opt)
         else:
             omega = system_grid(Q, opt.grid_points, band_rad_s(problem))
             q_on = _memo_response(Q)

@@ -137,14 +137,16 @@ def test_every_true_plant_stays_stable_and_the_dob_still_rejects(exported):
 
 def test_inverting_the_sampling_zero_is_found_unstable_on_the_true_plants(write_problem):
     # carry_zero_radius = 1 inverts the zero at -0.992 (qdesign before issue #26): every
-    # small-gain condition |Delta_i Q| <= 1 holds, yet the DOB rings at Nyquist and three of
-    # the five loops are unstable; the status says so and names them
+    # small-gain condition |Delta_d,i Q_d| <= 1 holds in the sampled loop (that of the DOB
+    # alone, eq. (17) in z), yet the DOB rings at Nyquist and the loop with the controller is
+    # unstable on at least one plant (three of five when the conditions used the continuous
+    # Delta_i; one since they are the sampled loop's); the status says so and names them
     p = qd.load_problem(write_problem(_toml(carry=1.0)))
     d = qd.design_socp(p)
     assert all(v <= 1.0 for k, v in d.constraints.items() if k.startswith("rs:"))
     assert d.status == qd.result.LOOP_UNSTABLE
     bad = [k for k, v in d.info["sampled_loop"]["plants"].items() if v >= 1.0]
-    assert len(bad) >= 2 and all(k in d.info["status_reason"] for k in bad)
+    assert len(bad) >= 1 and all(k in d.info["status_reason"] for k in bad)
     assert f"{len(bad)} of 5 [[plants]] entries" in d.info["status_reason"]
     assert all(v < 1.0 for v in d.info["sampled_loop"]["plants_without_dob"].values())
 
