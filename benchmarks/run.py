@@ -365,30 +365,31 @@ def sim_rows(table, hinf):
 
 
 def _ten_plant_axis() -> str:
-    """The 26 kHz relative-degree-2 axis of tests/test_high_rate.py with ten 10-state plants.
+    """The 26 kHz relative-degree-2 axis of tests/test_high_rate.py with ten 14-state plants.
 
-    Each true plant is P_n (2 states) times three lightly damped modes drawn (seeded) from
-    3 kHz to 1.5x Nyquist (6 states) times a second-order Pade delay of 5-15 us (2 states).
-    (Fourteen states as one num/den reach coefficients of 1e105, beyond what a problem file
-    takes: issue #26's zpk and sections input is still open.)
+    Each true plant is P_n (2 states) times five lightly damped modes drawn (seeded) from
+    3 kHz to 1.5x Nyquist (10 states) times a second-order Pade delay of 5-15 us (2 states),
+    given as second-order sections (one num/den would reach coefficients of 1e105).
     """
     import control as ct
     import numpy as np
 
     sys.path.insert(0, str(ROOT / "tests"))
-    from test_high_rate import _arr, _mode, _models, _toml
+    from test_high_rate import _mode, _models, _toml
 
     rng = np.random.default_rng(26)
     Pn = _models()[0]
     text = _toml().split("[[plants]]")[0]
     for i in range(10):
-        P = Pn
-        for f in rng.uniform(3000.0, 1.5 * 0.5 / 3.79e-5, 3):
-            P = P * _mode(f, f * rng.uniform(1.05, 1.3))
-        P = ct.tf(P * ct.tf(*ct.pade(rng.uniform(5e-6, 1.5e-5), 2)))
-        num, den = P.num[0][0], P.den[0][0]
-        num, den = num / den[-1], den / den[-1]  # unit constant term: within 1e+-100
-        text += f'[[plants]]\nname = "p{i}"\nnum = {_arr(num)}\nden = {_arr(den)}\n'
+        factors = [Pn] + [_mode(f, f * rng.uniform(1.05, 1.3))
+                          for f in rng.uniform(3000.0, 1.5 * 0.5 / 3.79e-5, 5)]
+        factors.append(ct.tf(*ct.pade(rng.uniform(5e-6, 1.5e-5), 2)))
+        rows = []
+        for F in factors:
+            n, d = np.atleast_1d(F.num[0][0]), np.atleast_1d(F.den[0][0])
+            row = np.concatenate([np.zeros(3 - n.size), n, np.zeros(3 - d.size), d])
+            rows.append("[" + ", ".join(f"{x:.17g}" for x in row) + "]")
+        text += f'[[plants]]\nname = "p{i}"\nsections = [{", ".join(rows)}]\n'
     return text
 
 
@@ -399,15 +400,20 @@ def plants_rows(table, hinf):
     import qdesign as qd
 
     warnings.simplefilter("ignore")
-    p = qd.problem_from_toml_text(_ten_plant_axis(), name="high_rate_ten_plants")
-    states = max(ct_states(P) for _, P, _ in p.plants)
-    t, d = median_time(lambda: qd.design_socp(p), 1)
-    radii = d.info.get("sampled_loop", {}).get("plants", {})
-    table.add("design_socp, 26 kHz axis with ten [[plants]]",
-              f"default (in z), {len(p.plants)} plants of {states} states", t, hinf=hinf,
-              check=f"{d.status}, certified {d.verified_gamma:.6f}, sampled loop stable on "
-                    f"{sum(r < 1 for r in radii.values())} of {len(radii)} plants; "
-                    f"{'under' if t < 60 else 'OVER'} 60 s")
+    text = _ten_plant_axis()
+    margin = "\n[specs.margin]\ndisk_min = 0.3\n"
+    for label, extra in (("default (in z)", ""), ("with [specs.margin] disk_min = 0.3", margin)):
+        p = qd.problem_from_toml_text(text + extra, name="high_rate_ten_plants")
+        states = max(ct_states(P) for _, P, _ in p.plants)
+        t, d = median_time(lambda p=p: qd.design_socp(p), 1)
+        radii = d.info.get("sampled_loop", {}).get("plants", {})
+        disk = d.info.get("time_specs", {}).get("dm:disk") or d.info.get("disk_margin") or {}
+        table.add("design_socp, 26 kHz axis with ten [[plants]]",
+                  f"{label}, {len(p.plants)} plants of {states} states", t, hinf=hinf,
+                  check=f"{d.status}, certified {d.verified_gamma:.6f}, sampled loop stable on "
+                        f"{sum(r < 1 for r in radii.values())} of {len(radii)} plants"
+                        + (f", smallest disk margin {disk['alpha']:.3f}" if disk.get("alpha")
+                           else "") + f"; {'under' if t < 60 else 'OVER'} 60 s")
     with tempfile.TemporaryDirectory() as tmp:
         spec = ROOT / "experiments" / "problems" / "measured_axis.toml"
         t, proc = run_process(cli() + ["compare", str(spec), "--out", tmp])

@@ -311,6 +311,12 @@ def multiplied_out(blk: Block) -> tuple[np.ndarray, np.ndarray]:
     for r in blk.sections:
         b, a = blk._factor(r)  # noqa: SLF001 - the block's own factors
         num, den = np.polymul(num, b), np.polymul(den, a)
+    # one common factor centres the coefficients' magnitudes on 1 (num/den unchanged): a
+    # monic product of fourteen factors at 1e5 rad/s has coefficients to 1e70 and beyond
+    mags = np.abs(np.concatenate([num, den]))
+    mags = mags[mags > 0]
+    scale = math.sqrt(float(mags.max()) * float(mags.min()))
+    num, den = num / scale, den / scale
     for kind, poly, given in (("zeros", num, blk.zeros()), ("poles", den, blk.poles())):
         got = np.roots(poly) if poly.size > 1 else np.zeros(0, complex)
         for g in given:
