@@ -50,9 +50,18 @@ def _loop_factors(data, P, C, delay):
     K = ct.series(ct.parallel(Cd, Fy), ct.feedback(one, Fu, sign=1))
     radius = float(np.max(np.abs(np.linalg.eigvals(ct.feedback(ct.series(line, Pd), K).A))))
 
+    def resp(sys, z):  # C (zI - A)^-1 B + D, batched in numpy (python-control's call is slow)
+        A, B, C, D = (np.asarray(M, float) for M in (sys.A, sys.B, sys.C, sys.D))
+        if A.size == 0:
+            return np.full(z.shape, D[0, 0], complex)
+        M = z[:, None, None] * np.eye(A.shape[0]) - A
+        return (C @ np.linalg.solve(M, np.broadcast_to(B, (z.size, *B.shape))))[:, 0, 0] \
+            + D[0, 0]
+
     def L(z):
-        k = (Cd(z).ravel() + Fy(z).ravel()) / (1.0 - Fu(z).ravel())
-        return Pd(z).ravel() * k * z ** -delay
+        z = np.atleast_1d(z)
+        k = (resp(Cd, z) + resp(Fy, z)) / (1.0 - resp(Fu, z))
+        return resp(Pd, z) * k * z ** -delay
 
     return L, radius
 
@@ -138,7 +147,8 @@ def test_every_true_plant_keeps_the_disk_margin_asked_for(high_rate):
         z = np.exp(1j * 2 * np.pi * 1.0 * data["dt"])
         Cd = ct.c2d(ct.ss(C), data["dt"], "tustin")
         Pd = ct.c2d(ct.ss(P), data["dt"], "zoh")
-        gain = abs((1 + Pd(z) * Cd(z) / z) / (1 + L(np.array([z]))[0]))
+        gain = abs((1 + complex(np.squeeze(Pd(z))) * complex(np.squeeze(Cd(z))) / z)
+                   / (1 + L(np.array([z]))[0]))
         assert gain < 0.03, (name, gain)
 
 
