@@ -37,6 +37,7 @@ from .options import check_count
 from .reduce import _cancellations
 from .result import Design
 from .socp import (
+    SCORE_SPEC_ROWS,
     GridSOCP,
     _design_grid,
     design_domain,
@@ -107,7 +108,10 @@ class _Scorer:
         self.evaluations += 1
         try:
             b = self.make(poles)
-            res = GridSOCP(problem, b, omega, formulation, hard, q0, options).solve()
+            # a score: a step spec's samples and the disk margin's points thinned as in
+            # auto_pole (the certify rounds impose them whole)
+            res = GridSOCP(problem, b, omega, formulation, hard, q0, options,
+                           spec_rows=SCORE_SPEC_ROWS).solve()
         except (ValueError, np.linalg.LinAlgError, ProblemError):
             return np.inf
         if res.status not in SOLUTION_PRESENT or res.gamma is None:

@@ -163,7 +163,9 @@ def _time_spec_lines(specs: dict) -> list[str]:
                  if np.isfinite(r["ratio"]) else f"no value (on {r['worst']})")
         out += _text(f"{k}: {r['spec']}; {value}", "  ", "      ")
         for name, rec in {"P_n": r["nominal"], **r["plants"], **r.get("data", {})}.items():
-            if "alpha" in rec:
+            if "alpha" in rec and rec.get("reason"):
+                text = f"on {name}: no disk margin: {rec['reason']}"
+            elif "alpha" in rec:
                 where = (f" at {rec['peak_hz']:.4g} Hz" if rec.get("peak_hz") else "") + (
                     f", at the measured points (reaching {rec['reach']:.0%} of Nyquist)"
                     if rec["method"] == "data" else " (exact norm of S - 1/2)")

@@ -483,8 +483,11 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step, lev
         if res.status not in SOLUTION_PRESENT and len({w.size for w in working.values()}) > 1:
             # sets of very different sizes can leave the interior point method without
             # progress (ten [[plants]] on a 26 kHz axis): every cost on the union of them
-            shared = np.unique(np.concatenate(list(working.values())))
-            working = {k: shared for k in working}
+            # (the grid's costs only: a step's samples and the disk's points are their own)
+            grid_keys = [k for k in working if k not in full]
+            shared = np.unique(np.concatenate([working[k] for k in grid_keys]
+                                              or [np.zeros(0, int)]))
+            working = {k: shared if k in grid_keys else v for k, v in working.items()}
             step["exchange_shared_sets"] = True
             res = solve_on(retry=True)
         if res.status not in SOLUTION_PRESENT:
