@@ -235,3 +235,31 @@ def test_a_margin_spec_needs_a_controller():
     data["specs"] = {"margin": {"disk_min": 0.5}}
     with pytest.raises(qd.ProblemError, match=r"\[specs\] are judged in the sampled loop"):
         problem_from_dict(data)
+
+
+def test_the_exchange_fallback_keeps_the_disk_on_its_own_points(monkeypatch):
+    """Per-cost working sets that stall fall back to one shared set of the grid's costs; the
+    disk's points index its own term (every loop's frequencies), never the grid's (an
+    IndexError on the 26 kHz axis with --max-order before). Every solve whose grid costs have
+    unequal sets is made to fail here: the design still holds the disk margin."""
+    import qdesign.socp as socp
+    from qdesign.solvers import SOCPResult
+
+    data = tomllib.loads((PROBLEMS / "belt_axis_rd3.toml").read_text())
+    data["specs"] = {"margin": {"disk_min": 1.5}}
+    p = problem_from_dict(data)
+    real, failed = socp.solve, []
+
+    def stalling(terms, n, **kw):
+        sizes = {t.offsets[0].size for t in terms if not t.name.startswith("dm:")}
+        if len(sizes) > 1:
+            failed.append(sizes)
+            return SOCPResult(qd.result.SOLVER_ERROR, None, None, "InsufficientProgress",
+                              0.0, {})
+        return real(terms, n, **kw)
+
+    monkeypatch.setattr(socp, "solve", stalling)
+    d = qd.design_socp(p, hard=("eq29",))
+    assert failed, "no solve ran on unequal working sets: the test tests nothing"
+    assert d.status in qd.result.SOLUTION_PRESENT and d.constraints["dm:disk"] <= 1.0
+    assert any(it.get("exchange_shared_sets") for it in d.info["iterations"])
