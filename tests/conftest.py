@@ -61,3 +61,41 @@ def unreadable_problem(tmp_path):
     else:
         yield path, "permission denied"
         path.chmod(0o644)
+
+
+@pytest.fixture
+def refused_design(tmp_path, capsys):
+    """``refused(text, message)``: ``qdesign design`` on a problem file refuses it in one line.
+
+    Exit status 2, one line on stderr holding ``message``, no design JSON written.
+    """
+    from qdesign.cli import main
+
+    def _refused(text, message):
+        f = tmp_path / "bad.toml"
+        f.write_text(text)
+        out = tmp_path / "d.json"
+        rc = main(["design", str(f), "--json", str(out)])
+        err = capsys.readouterr().err.strip()
+        assert rc == 2 and len(err.splitlines()) == 1 and message in err, err
+        assert not out.exists()
+
+    return _refused
+
+
+def stalling_solve(real, failed, unequal):
+    """A stand-in for ``qdesign.socp.solve`` that fails every solve whose working sets differ.
+
+    ``unequal(terms)`` says whether they do; each failed solve's terms' sizes go to
+    ``failed``. The rest go to ``real``.
+    """
+    from qdesign.result import SOLVER_ERROR
+    from qdesign.solvers import SOCPResult
+
+    def stalling(terms, n, **kw):
+        if unequal(terms):
+            failed.append({t.offsets[0].size for t in terms})
+            return SOCPResult(SOLVER_ERROR, None, None, "InsufficientProgress", 0.0, {})
+        return real(terms, n, **kw)
+
+    return stalling

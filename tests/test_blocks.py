@@ -16,7 +16,6 @@ import pytest
 import scipy.signal as sig
 
 import qdesign as qd
-from qdesign.cli import main
 from qdesign.lti import freqresp
 from qdesign.problem import problem_from_toml_text
 
@@ -176,14 +175,8 @@ def test_bad_factored_controllers_are_refused_with_their_reason(controller, mess
         problem_from_toml_text(_toml(controller), name="bad")
 
 
-def test_the_cli_refuses_a_bad_factored_controller_in_one_line(tmp_path, capsys):
-    f = tmp_path / "bad.toml"
-    f.write_text(_toml("zeros_z = [0.9]\npoles_z = [1.0]\ngain = 1.0"))
-    out = tmp_path / "d.json"
-    rc = main(["design", str(f), "--json", str(out)])
-    err = capsys.readouterr().err.strip()
-    assert rc == 2 and len(err.splitlines()) == 1 and "needs its dt_s" in err
-    assert not out.exists()
+def test_the_cli_refuses_a_bad_factored_controller_in_one_line(refused_design):
+    refused_design(_toml("zeros_z = [0.9]\npoles_z = [1.0]\ngain = 1.0"), "needs its dt_s")
 
 
 # --- plants given factored: multiplied out, their roots checked -------------------------------

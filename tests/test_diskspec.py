@@ -31,7 +31,8 @@ from qdesign.cli import main
 from qdesign.problem import problem_from_dict
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_high_rate import _models, _toml  # noqa: E402
+from conftest import stalling_solve  # noqa: E402
+from test_high_rate import _models, _toml, exported_loop  # noqa: E402
 
 PROBLEMS = Path(__file__).resolve().parents[1] / "experiments" / "problems"
 pytestmark = pytest.mark.xdist_group("high_rate")
@@ -39,16 +40,7 @@ pytestmark = pytest.mark.xdist_group("high_rate")
 
 def _loop_factors(data, P, C, delay):
     """``(z -> L(z), closed-loop spectral radius)`` of the exported DOB on plant ``P``."""
-    dt = data["dt"]
-    Fu = _ss_of_sos(data["filters"]["Q"]["sos"], dt)
-    Fy = _ss_of_sos(data["filters"]["Q_Pn_inv"]["sos"], dt)
-    Pd = ct.c2d(ct.ss(P), dt, "zoh")
-    Cd = ct.c2d(ct.ss(C), dt, "tustin")
-    one = ct.ss([], [], [], [[1.0]], dt)
-    line = ct.ss(np.eye(delay, k=-1), np.eye(delay, 1), np.eye(1, delay, delay - 1), [[0.0]],
-                 dt) if delay else one
-    K = ct.series(ct.parallel(Cd, Fy), ct.feedback(one, Fu, sign=1))
-    radius = float(np.max(np.abs(np.linalg.eigvals(ct.feedback(ct.series(line, Pd), K).A))))
+    Fu, Fy, Pd, Cd, _, _, radius = exported_loop(data, P, C, delay)
 
     def resp(sys, z):  # C (zI - A)^-1 B + D, batched in numpy (python-control's call is slow)
         A, B, C, D = (np.asarray(M, float) for M in (sys.A, sys.B, sys.C, sys.D))
@@ -219,15 +211,9 @@ def test_bad_margin_specs_are_refused_with_their_reason(margin, message):
         problem_from_dict(data)
 
 
-def test_the_cli_refuses_a_bad_margin_spec_in_one_line(tmp_path, capsys):
-    text = (PROBLEMS / "belt_axis_rd3.toml").read_text() + "\n[specs.margin]\ndisk_min = 3\n"
-    f = tmp_path / "bad.toml"
-    f.write_text(text)
-    out = tmp_path / "d.json"
-    rc = main(["design", str(f), "--json", str(out)])
-    err = capsys.readouterr().err.strip()
-    assert rc == 2 and len(err.splitlines()) == 1 and "disk_min = 3 must be below 2" in err
-    assert not out.exists()
+def test_the_cli_refuses_a_bad_margin_spec_in_one_line(refused_design):
+    refused_design((PROBLEMS / "belt_axis_rd3.toml").read_text()
+                   + "\n[specs.margin]\ndisk_min = 3\n", "disk_min = 3 must be below 2")
 
 
 def test_a_margin_spec_needs_a_controller():
@@ -243,22 +229,13 @@ def test_the_exchange_fallback_keeps_the_disk_on_its_own_points(monkeypatch):
     IndexError on the 26 kHz axis with --max-order before). Every solve whose grid costs have
     unequal sets is made to fail here: the design still holds the disk margin."""
     import qdesign.socp as socp
-    from qdesign.solvers import SOCPResult
 
     data = tomllib.loads((PROBLEMS / "belt_axis_rd3.toml").read_text())
     data["specs"] = {"margin": {"disk_min": 1.5}}
     p = problem_from_dict(data)
-    real, failed = socp.solve, []
-
-    def stalling(terms, n, **kw):
-        sizes = {t.offsets[0].size for t in terms if not t.name.startswith("dm:")}
-        if len(sizes) > 1:
-            failed.append(sizes)
-            return SOCPResult(qd.result.SOLVER_ERROR, None, None, "InsufficientProgress",
-                              0.0, {})
-        return real(terms, n, **kw)
-
-    monkeypatch.setattr(socp, "solve", stalling)
+    failed = []
+    monkeypatch.setattr(socp, "solve", stalling_solve(socp.solve, failed, lambda terms: len(
+        {t.offsets[0].size for t in terms if not t.name.startswith("dm:")}) > 1))
     d = qd.design_socp(p, hard=("eq29",))
     assert failed, "no solve ran on unequal working sets: the test tests nothing"
     assert d.status in qd.result.SOLUTION_PRESENT and d.constraints["dm:disk"] <= 1.0

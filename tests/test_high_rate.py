@@ -16,6 +16,7 @@ import json
 import control as ct
 import numpy as np
 import pytest
+from conftest import stalling_solve
 
 import qdesign as qd
 from qdesign.cli import main
@@ -74,6 +75,26 @@ def _ss_of_sos(sos, dt):
     return sys
 
 
+def exported_loop(data, P, C, delay):
+    """``(F_u, F_y, P_d, C_d, K, z^-delay, radius)`` of the exported DOB on plant ``P``.
+
+    Built from the exported SOS with python-control alone: ZOH plant, Tustin controller,
+    ``K = (C_d + F_y) / (1 - F_u)`` (``u = -K y``), the delay on the command; the radius from
+    the closed loop's state space (every state of every factor kept: internal stability).
+    """
+    dt = data["dt"]
+    Fu = _ss_of_sos(data["filters"]["Q"]["sos"], dt)
+    Fy = _ss_of_sos(data["filters"]["Q_Pn_inv"]["sos"], dt)
+    Pd = ct.c2d(ct.ss(P), dt, "zoh")
+    Cd = ct.c2d(ct.ss(C), dt, "tustin")
+    one = ct.ss([], [], [], [[1.0]], dt)
+    line = ct.ss(np.eye(delay, k=-1), np.eye(delay, 1), np.eye(1, delay, delay - 1), [[0.0]],
+                 dt) if delay else one
+    K = ct.series(ct.parallel(Cd, Fy), ct.feedback(one, Fu, sign=1))
+    radius = float(np.max(np.abs(np.linalg.eigvals(ct.feedback(Pd, ct.series(K, line)).A))))
+    return Fu, Fy, Pd, Cd, K, line, radius
+
+
 def _loops(data, P, C, delay, f_hz):
     """``(radius with the DOB, |d -> y| with the DOB over without, at f_hz)`` on plant P.
 
@@ -83,15 +104,7 @@ def _loops(data, P, C, delay, f_hz):
     z = 1 lose the digits that matter).
     """
     dt = data["dt"]
-    Fu = _ss_of_sos(data["filters"]["Q"]["sos"], dt)
-    Fy = _ss_of_sos(data["filters"]["Q_Pn_inv"]["sos"], dt)
-    Pd = ct.c2d(ct.ss(P), dt, "zoh")
-    Cd = ct.c2d(ct.ss(C), dt, "tustin")
-    one = ct.ss([], [], [], [[1.0]], dt)
-    line = ct.ss(np.eye(delay, k=-1), np.eye(delay, 1), np.eye(1, delay, delay - 1), [[0.0]],
-                 dt)
-    K = ct.series(ct.parallel(Cd, Fy), ct.feedback(one, Fu, sign=1))
-    radius = float(np.max(np.abs(np.linalg.eigvals(ct.feedback(Pd, ct.series(K, line)).A))))
+    Fu, Fy, Pd, Cd, K, line, radius = exported_loop(data, P, C, delay)
     z = np.exp(1j * 2 * np.pi * np.asarray(f_hz) * dt)
     p, c = Pd(z).ravel(), Cd(z).ravel()
     k = (c + Fy(z).ravel()) / (1.0 - Fu(z).ravel())  # u = -k y
@@ -306,22 +319,12 @@ def test_the_exchange_falls_back_to_one_working_set_when_its_own_sets_stall(monk
     every solve on unequal sets is made to fail: the design still ends optimal, with the
     same gamma as without the failures, and says that it fell back."""
     import qdesign.socp as socp
-    from qdesign.solvers import SOCPResult
 
     p = qd.problem_from_toml_text(_toml())
     clean = qd.design_socp(p)
-    real, failed = socp.solve, []
-
-    def stalling(terms, n, **kw):
-        sizes = {t.offsets[0].size for t in terms if not t.name.startswith("rs:")} | \
-            {t.offsets[0].size for t in terms if t.name.startswith("rs:")}
-        if len(sizes) > 1:
-            failed.append(sizes)
-            return SOCPResult(qd.result.SOLVER_ERROR, None, None, "InsufficientProgress",
-                              0.0, {})
-        return real(terms, n, **kw)
-
-    monkeypatch.setattr(socp, "solve", stalling)
+    failed = []
+    monkeypatch.setattr(socp, "solve", stalling_solve(
+        socp.solve, failed, lambda terms: len({t.offsets[0].size for t in terms}) > 1))
     d = qd.design_socp(p)
     assert failed, "no solve ran on unequal working sets: the test tests nothing"
     assert d.status == qd.result.OPTIMAL

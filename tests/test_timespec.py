@@ -256,15 +256,9 @@ def test_specs_need_a_controller():
         problem_from_dict(data)
 
 
-def test_the_cli_refuses_a_bad_spec_in_one_line(tmp_path, capsys):
-    text = (PROBLEMS / "belt_axis_rd3.toml").read_text() + "\n[specs.step]\npeak_max = 0\n"
-    f = tmp_path / "bad.toml"
-    f.write_text(text)
-    out = tmp_path / "d.json"
-    rc = main(["design", str(f), "--json", str(out)])
-    err = capsys.readouterr().err.strip()
-    assert rc == 2 and len(err.splitlines()) == 1 and "specs.step.peak_max" in err
-    assert not out.exists()
+def test_the_cli_refuses_a_bad_spec_in_one_line(refused_design):
+    refused_design((PROBLEMS / "belt_axis_rd3.toml").read_text()
+                   + "\n[specs.step]\npeak_max = 0\n", "specs.step.peak_max")
 
 
 def test_qdesign_bound_names_an_infeasible_step_spec(tmp_path, capsys):
