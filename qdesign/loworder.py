@@ -31,6 +31,7 @@ from .discrete import loop_model
 from .errors import ProblemError
 from .grid import band_rad_s, refine
 from .heavy import ct, optimize
+from .hinf import design_hinf
 from .loopcheck import checks_loop
 from .lti import pair_roots, ss_from_dict, zpk_data
 from .options import check_count
@@ -132,6 +133,28 @@ def _relocate(score, poles, max_evals: int, band):
     if res.fun < f0:
         return _decode(res.x, kinds, band), float(res.fun)
     return np.asarray(poles), f0
+
+
+def _route_seeds(problem, formulation, max_order) -> list:
+    """The poles of the hinf route's Q when it has at most ``max_order`` states (eq. (35)).
+
+    Balanced truncations of the high-order socp Q can miss a low-order optimum another route
+    finds: on rd2_resonant_weight the search from them ended at order 5 and 1.728 where the
+    hinf route's order-4 Q certifies 0.5002. With its poles as a seed the search's fixed-pole
+    basis holds that Q itself, so ``--max-order K`` is never worse than it (to the grid).
+    """
+    if formulation != "eq35":
+        return []
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            d = design_hinf.__wrapped__(problem)
+    except (ProblemError, ValueError, np.linalg.LinAlgError):
+        return []
+    if d.Q is None or d.status not in SOLUTION_PRESENT or d.order > max_order:
+        return []
+    p = np.linalg.eigvals(ct.ss(d.Q).A)
+    return [p] if p.size and np.all(p.real < 0) else []
 
 
 def _seeds(Q, max_order, r):
@@ -328,7 +351,8 @@ def _design_low_order_s(problem, max_order, *, basis, order, formulation, hard, 
         return _Scorer(problem, grid, formulation, tuple(hard), q0, opt, make)
 
     score = score_of(coarse)
-    seeds = [(score(p), p) for p in _seeds(high.Q, max_order, r)]
+    seeds = [(score(p), p) for p in _seeds(high.Q, max_order, r) + _route_seeds(
+        problem, formulation, max_order)]
     log = _seed_log(high, seeds)
     seeds = sorted([x for x in seeds if np.isfinite(x[0])], key=lambda x: x[0])
     if not seeds:

@@ -417,6 +417,21 @@ def test_paper_max_order_4_within_0p1_percent(paper):
         assert d.verified_gamma == min(certified)
 
 
+def test_max_order_is_never_worse_than_the_hinf_routes_q_of_that_order():
+    """Issue #31: on rd2_resonant_weight the search seeded by balanced truncations of the
+    high-order Q ended at order 5 and 1.728, where the hinf route's order-4 Q certifies
+    0.5002 (its infimum is 0.5); the hinf Q's poles are now a seed."""
+    from pathlib import Path
+
+    p = qd.load_problem(Path(__file__).resolve().parents[1] / "experiments" / "problems"
+                        / "rd2_resonant_weight.toml")
+    h = qd.design_hinf(p)
+    assert h.order <= 6
+    d = qd.design_low_order(p, 6, continuous=True)
+    assert d.status in qd.result.SOLUTION_PRESENT and d.certified and d.order <= 6
+    assert d.verified_gamma <= h.verified_gamma * (1 + 1e-6)
+
+
 @pytest.mark.parametrize("kwargs, message", [
     ({"order": 0}, "order of the poles basis must lie in"),
     ({"order": 2.7}, "order of the poles basis must be an integer"),
