@@ -15,6 +15,7 @@ they hold; a measured condition, which has no LTI system, is checked and reporte
 from __future__ import annotations
 
 import multiprocessing as mp
+import signal
 import threading
 import time
 import warnings
@@ -28,6 +29,7 @@ from .loopcheck import checks_loop
 from .lti import balance, freqresp, is_stable, relative_degree, weighted
 from .nehari import reference_bound
 from .options import HinfOptions, check_count, check_positive
+from .parallel import signals_held
 from .reduce import cancel_pairs, near_cancellations, truncate_fast_modes
 from .result import Design
 from .status import SOLVER_ERROR, UNSTABLE, status_from_certificates
@@ -167,6 +169,7 @@ def suboptimal_hinfsyn(P, gamma_margin: float = GAMMA_MARGIN):
 
 
 def _hinfsyn_child(conn, mats, gamma_margin) -> None:
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGTERM, signal.SIGHUP))
     try:
         K, gamma, rcond, g_opt = suboptimal_hinfsyn(ct.ss(*mats), gamma_margin)
         conn.send(("ok", (K.A, K.B, K.C, K.D), gamma, (rcond, g_opt)))
@@ -201,18 +204,20 @@ def hinfsyn_with_timeout(P: ct.StateSpace, timeout_s: float = 60.0,
     parent, child = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_hinfsyn_child, args=(child, (P.A, P.B, P.C, P.D), gamma_margin),
                        daemon=True)
-    proc.start()
-    child.close()
     try:
+        with signals_held():  # a SIGTERM during the fork is delivered after it, not lost
+            proc.start()
+        child.close()
         if not parent.poll(timeout_s):
             raise SolverTimeout(f"hinfsyn (slycot sb10ad) did not return within {timeout_s:g} s")
         status, payload, gamma, extra = parent.recv()
     except EOFError:
         raise SolverError("hinfsyn's worker process died without an answer") from None
     finally:
-        if proc.is_alive():
-            proc.kill()
-        proc.join(1.0)
+        if proc.pid is not None:
+            if proc.is_alive():
+                proc.kill()
+            proc.join(1.0)
         parent.close()
     if status != "ok":
         raise SolverError(f"hinfsyn failed: {payload}")

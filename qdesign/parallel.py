@@ -14,6 +14,7 @@ either way (each piece is deterministic and computed alone).
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import signal
@@ -21,7 +22,7 @@ import sys
 
 from .threads import env_count
 
-__all__ = ["fork_map", "jobs", "in_worker", "ENV"]
+__all__ = ["fork_map", "jobs", "in_worker", "ENV", "signals_held"]
 
 ENV = "QDESIGN_JOBS"
 MAX_DEFAULT_JOBS = 4
@@ -33,10 +34,29 @@ def jobs() -> int:
     return env_count(ENV, str(max(1, min(os.cpu_count() or 1, MAX_DEFAULT_JOBS))))
 
 
+_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+
+
+@contextlib.contextmanager
+def signals_held():
+    """SIGTERM and SIGHUP held for the block (a fork), delivered when it ends.
+
+    A Python signal handler that runs inside fork's own hooks (logging's lock release after
+    a fork) has its exception ignored: a SIGTERM at that moment was lost, the run went on to
+    its end with a traceback on stderr. A forked child inherits the mask and unblocks it.
+    """
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def _worker_init():
     """Workers take the default SIGTERM/SIGHUP (the pool ends them with the parent)."""
-    for sig in (signal.SIGTERM, signal.SIGHUP):
+    for sig in _SIGNALS:
         signal.signal(sig, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)  # blocked while the parent forked
 
 
 def _call(i):
@@ -64,7 +84,17 @@ def fork_map(fn, n: int, workers: int | None = None):
 
     _STATE["fn"] = fn
     try:
-        with multiprocessing.get_context("fork").Pool(workers, initializer=_worker_init) as pool:
+        # SIGTERM/SIGHUP held while the pool forks (signals_held), delivered inside the
+        # pool's block, whose exit ends the workers
+        held = signals_held()
+        held.__enter__()
+        try:
+            pool = multiprocessing.get_context("fork").Pool(workers, initializer=_worker_init)
+        except BaseException:
+            held.__exit__(None, None, None)
+            raise
+        with pool:
+            held.__exit__(None, None, None)
             yield from pool.imap_unordered(_call, range(n))
     finally:
         _STATE.clear()
