@@ -140,8 +140,8 @@ def _route_seeds(problem, formulation, max_order) -> list:
 
     Balanced truncations of the high-order socp Q can miss a low-order optimum another route
     finds: on rd2_resonant_weight the search from them ended at order 5 and 1.728 where the
-    hinf route's order-4 Q certifies 0.5002. With its poles as a seed the search's fixed-pole
-    basis holds that Q itself, so ``--max-order K`` is never worse than it (to the grid).
+    hinf route's order-4 Q certifies 0.5002. The fixed-pole basis of its poles holds that Q
+    itself, so its best residues are at most its cost: ``--max-order K`` is never worse.
     """
     if formulation != "eq35":
         return []
@@ -351,8 +351,7 @@ def _design_low_order_s(problem, max_order, *, basis, order, formulation, hard, 
         return _Scorer(problem, grid, formulation, tuple(hard), q0, opt, make)
 
     score = score_of(coarse)
-    seeds = [(score(p), p) for p in _seeds(high.Q, max_order, r) + _route_seeds(
-        problem, formulation, max_order)]
+    seeds = [(score(p), p) for p in _seeds(high.Q, max_order, r)]
     log = _seed_log(high, seeds)
     seeds = sorted([x for x in seeds if np.isfinite(x[0])], key=lambda x: x[0])
     if not seeds:
@@ -361,6 +360,17 @@ def _design_low_order_s(problem, max_order, *, basis, order, formulation, hard, 
     design, omega = _search(problem, seeds, make, score_of, band, omega, coarse, formulation,
                             hard, q0, opt, log, CONTINUOUS_BUDGET)
     log["evaluations"] += score.evaluations
+    for poles in _route_seeds(problem, formulation, max_order):
+        # the hinf route's poles, certified with their best residues: kept only if lower (as
+        # a seed of the search they displaced better truncations on the coarse grid)
+        d = design_on_basis(problem, make(poles), formulation=formulation, hard=hard, q0=q0,
+                            options=opt, omega=omega)
+        v = d.verified_gamma if d.status in SOLUTION_PRESENT else None
+        keep = v is not None and (design is None or v < design.verified_gamma)
+        log["iterations"].append({"step": "hinf route's poles", "order": d.order,
+                                  "status": d.status, "verified_gamma": v, "kept": bool(keep)})
+        if keep:
+            design = d
     if design is not None:
         design = _drop_cancelling_poles(problem, design, formulation, hard, q0, opt, omega, log)
     return _finish_low_order(problem, high, design, max_order, log, t0)
