@@ -429,7 +429,10 @@ def test_max_order_is_never_worse_than_the_hinf_routes_q_of_that_order():
     assert h.order <= 6
     d = qd.design_low_order(p, 6, continuous=True)
     assert d.status in qd.result.SOLUTION_PRESENT and d.certified and d.order <= 6
-    assert d.verified_gamma <= h.verified_gamma * (1 + 1e-6)
+    # the hinf Q lies in the fixed-pole basis of its poles: its best residues are at most its
+    # grid cost, and the route certifies within its tolerance of the grid (1e-3); here
+    # 0.500051 against 0.500164, so a regression to 1.728 or 0.534 fails by far
+    assert d.verified_gamma <= h.verified_gamma * (1 + p.options.socp.tol)
 
 
 @pytest.mark.parametrize("kwargs, message", [
