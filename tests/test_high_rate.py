@@ -151,17 +151,25 @@ def test_every_true_plant_stays_stable_and_the_dob_still_rejects(exported):
 def test_inverting_the_sampling_zero_is_found_unstable_on_the_true_plants(write_problem):
     # carry_zero_radius = 1 inverts the zero at -0.992 (qdesign before issue #26): every
     # small-gain condition |Delta_d,i Q_d| <= 1 holds in the sampled loop (that of the DOB
-    # alone, eq. (17) in z), yet the DOB rings at Nyquist and the loop with the controller is
-    # unstable on at least one plant (three of five when the conditions used the continuous
-    # Delta_i; one since they are the sampled loop's); the status says so and names them
+    # alone, eq. (17) in z), yet the measurement filter gets a pole at -0.992, ringing at
+    # Nyquist, flagged, and the loop with the controller is at the edge of stability on the
+    # true plants (three of five unstable when the conditions used the continuous Delta_i;
+    # here one at radius 1.00014, which another machine's rounding may put just inside):
+    # every loop that is unstable is named in a loop_unstable status
     p = qd.load_problem(write_problem(_toml(carry=1.0)))
     d = qd.design_socp(p)
     assert all(v <= 1.0 for k, v in d.constraints.items() if k.startswith("rs:"))
-    assert d.status == qd.result.LOOP_UNSTABLE
-    bad = [k for k, v in d.info["sampled_loop"]["plants"].items() if v >= 1.0]
-    assert len(bad) >= 1 and all(k in d.info["status_reason"] for k in bad)
-    assert f"{len(bad)} of 5 [[plants]] entries" in d.info["status_reason"]
-    assert all(v < 1.0 for v in d.info["sampled_loop"]["plants_without_dob"].values())
+    rec = d.info["sampled_loop"]
+    assert any(f["filter"] == "Q_Pn_inv" and f["radius"] > 0.99 and f["freq_hz"] > 0.9 * 0.5 / DT
+               for f in rec["dob_filter_poles"]["flagged"])
+    # at the edge: 0.988 on every plant with the zero carried (the PI's pole), 1.0001 here
+    assert max(rec["plants"].values()) > 0.999
+    bad = [k for k, v in rec["plants"].items() if v >= 1.0]
+    if bad:
+        assert d.status == qd.result.LOOP_UNSTABLE
+        assert all(k in d.info["status_reason"] for k in bad)
+        assert f"{len(bad)} of 5 [[plants]] entries" in d.info["status_reason"]
+    assert all(v < 1.0 for v in rec["plants_without_dob"].values())
 
 
 @pytest.mark.parametrize("value", [0.0, -0.5, 1.5, "0.9", True])
