@@ -41,6 +41,10 @@ FEATURE_DB = 3.0
 BELOW_FEATURE = 3.0
 # the cover's tightness is judged against the local maximum of |Delta| over +-1/6 decade
 ENVELOPE_DECADES = 1.0 / 6.0
+# above this many points (all sweeps together) the cover's LP holds the largest |Delta| per
+# 1/COVER_POINTS_PER_DECADE decade: its work is bounded by the band, not by the sweep's density
+COVER_THIN_ABOVE = 4000
+COVER_POINTS_PER_DECADE = 400
 
 
 def as_measurements(data) -> list[Measurement]:
@@ -179,9 +183,9 @@ def _model(zeros, poles, w, p) -> ct.TransferFunction:
     """The real-coefficient model with these roots and the gain that fits ``p`` best."""
     num = np.real(np.poly(zeros)) if len(zeros) else np.ones(1)
     den = np.real(np.poly(poles))
-    g = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
-    wt = 1.0 / np.abs(p) ** 2
-    k = float(np.real(np.sum(np.conj(g) * p * wt)) / np.sum(np.abs(g) ** 2 * wt))
+    # least squares in relative error, on g / p (not |p|^-2 weights, which overflow)
+    r = np.polyval(num, 1j * w) / np.polyval(den, 1j * w) / p
+    k = float(np.real(np.sum(np.conj(r))) / np.sum(np.abs(r) ** 2))
     return ct.tf(k * num, den)
 
 
@@ -211,9 +215,14 @@ def _fit_one(w, p, n, r, delay: bool, groups):
     tau = 0.0
     best = None
     for _ in range(6 if delay else 1):
-        zeros, poles = _sk(w, p * np.exp(1j * w * tau), n, r)
+        try:
+            zeros, poles = _sk(w, p * np.exp(1j * w * tau), n, r)
+        except np.linalg.LinAlgError:  # LAPACK on a degenerate system: no model here
+            return best if best is not None else (None, tau, np.inf)
         P = _model(_left(zeros), _left(poles), w, p * np.exp(1j * w * tau))
         rms = _shape_rms(P, w, p, tau, groups)
+        if not np.isfinite(rms):
+            rms = np.inf  # a degenerate fit (a zero model, an order the data cannot hold)
         if best is None or rms < best[2]:
             best = (P, tau, rms)
         if not delay:
@@ -293,6 +302,9 @@ def nominal(data, *, order: int | None = None, rel_degree: int | None = None,
             least = min(f[2] for f in fits.values())
             # of the relative degrees that fit about as well, the highest: physical plants
             # roll off, and the noise decides between the others
+            if not np.isfinite(least):
+                tried.append((n, least))
+                continue
             r = max(r for r, f in fits.items() if f[2] <= max(1.25 * least, least + 1e-12)
                     and (f[2] <= tolerance or f[2] == least))
             P, tau, rms = fits[r]
@@ -302,8 +314,12 @@ def nominal(data, *, order: int | None = None, rel_degree: int | None = None,
             if rms <= tolerance:
                 found = (P, tau, rms, n, r)
                 break
-        if found[2] <= tolerance:
+        if found is not None and found[2] <= tolerance:
             break
+    if found is None:
+        raise ProblemError(f"no model of up to {max(orders)} poles could be fitted to the data "
+                           f"in {lo:.4g}-{hi:.4g} Hz (every fit degenerate); check the sweep's "
+                           "units and phase, or give --band-hz")
     P, tau, rms, n, r = found
     explained = rms <= tolerance
     if not explained and order is None:
@@ -353,8 +369,39 @@ class Cover:
 
 
 def _envelope(w, mag) -> np.ndarray:
+    """The maximum of ``mag`` over +-:data:`ENVELOPE_DECADES` of each point (``w`` sorted).
+
+    A sparse table of range maxima: O(n log n), where the direct form was O(n^2) (11 s on a
+    100 000-point sweep).
+    """
     lw = np.log10(w)
-    return np.array([mag[np.abs(lw - x) <= ENVELOPE_DECADES].max() for x in lw])
+    lo = np.searchsorted(lw, lw - ENVELOPE_DECADES, side="left")
+    hi = np.searchsorted(lw, lw + ENVELOPE_DECADES, side="right")  # exclusive
+    table = [np.asarray(mag, float)]
+    while (1 << len(table)) <= int(np.max(hi - lo)):
+        prev, half = table[-1], 1 << (len(table) - 1)
+        table.append(np.maximum(prev[:-half], prev[half:]))
+    level = np.floor(np.log2(np.maximum(hi - lo, 1))).astype(int)
+    out = np.empty(mag.size)
+    for j in np.unique(level):
+        sel = level == j
+        t = table[j]
+        out[sel] = np.maximum(t[lo[sel]], t[hi[sel] - (1 << j)])
+    return out
+
+
+def _thin(w, d, per_decade: int | None = None) -> np.ndarray:
+    """Indices of the largest ``d`` in each 1/``per_decade`` decade (``w`` sorted).
+
+    The cover's LP needs no more: over so short a band ``|W|`` of order at most
+    :data:`MAX_ORDER` is flat to a fraction of a percent, and the realised weight's gain is
+    then set on every point (:func:`_realise`), so the covering holds at all of them.
+    """
+    per_decade = COVER_POINTS_PER_DECADE if per_decade is None else per_decade
+    bins = np.floor(np.log10(w) * per_decade).astype(np.int64)
+    order = np.lexsort((-d, bins))  # by bin, largest d first
+    first = np.concatenate([[True], bins[order][1:] != bins[order][:-1]])
+    return np.sort(order[first])
 
 
 def _spectral_factor(c, k) -> np.ndarray:
@@ -469,13 +516,22 @@ def cover(data, P_n, order: int = 2, *, plants=(), ext_decades: float = 2.0) -> 
     idx = np.argsort(w, kind="stable")
     w, d = w[idx], np.maximum(d[idx], 1e-12)
     env = _envelope(w, d)
+    if w.size > COVER_THIN_ABOVE:  # the LP on the largest error per short band (_thin)
+        keep = _thin(w, d)
+        w_lp, d_lp, env_lp = w[keep], d[keep], env[keep]
+    else:
+        w_lp, d_lp, env_lp = w, d, env
+    # the LP in the errors' own scale (the cover of c |Delta| is c W): HiGHS takes matrix
+    # entries above 1e15 for infinite, and a near-exact sweep (|Delta| ~ 1e-9) put 1e18 there
+    unit = float(np.exp(np.mean(np.log(env_lp))))
+    d_lp, env_lp = d_lp / unit, env_lp / unit
     best = None
     # a constant weight at the largest error is within this of the envelope: the bisection's
     # upper end, feasible at every order
     top = 1.01 * float(np.max(d) / np.min(env)) ** 2
     for k in range(1, int(order) + 1):
         lo, hi = 1.0, top
-        sol = _cover_lp(w, d, env, k, hi, ext_decades)
+        sol = _cover_lp(w_lp, d_lp, env_lp, k, hi, ext_decades)
         if sol is None:
             continue
         # bisect on the LP's feasibility alone, which is monotone in the level: a feasible
@@ -484,7 +540,7 @@ def cover(data, P_n, order: int = 2, *, plants=(), ext_decades: float = 2.0) -> 
         feasible = [(hi, sol)]
         while hi / lo > 1.01:
             mid = float(np.sqrt(lo * hi))
-            sol = _cover_lp(w, d, env, k, mid, ext_decades)
+            sol = _cover_lp(w_lp, d_lp, env_lp, k, mid, ext_decades)
             if sol is None:
                 lo = mid
             else:
@@ -493,9 +549,10 @@ def cover(data, P_n, order: int = 2, *, plants=(), ext_decades: float = 2.0) -> 
         # then realise from the tightest feasible level up, and keep the tightest weight that
         # passes the check off the grid
         for _, sol in sorted(feasible, key=lambda t: t[0]):
-            W = _realise(*sol[:2], k, sol[2], w, d)
+            W = _realise(*sol[:2], k, sol[2], w, d / unit)
             if W is None:
                 continue
+            W = W * unit
             tight = float(np.max(np.abs(freqresp(W, w)) / env))
             if best is None or tight < best[1] * (1 - 1e-3):
                 best = (W, tight, k)

@@ -99,6 +99,18 @@ def _hz_list(roots) -> str:
     return ", ".join(f"{x:g}" for x in f) or "none"
 
 
+def _stability(P) -> str:
+    """What the fitted model's roots are, in words (an undamped mode fits on the axis)."""
+    poles, zeros = ct.poles(P), np.atleast_1d(ct.zeros(P))
+    scale = max(float(np.max(np.abs(poles), initial=0.0)), 1e-300)
+    on_axis = np.abs(poles.real) <= 1e-9 * scale
+    parts = ["stable" if not on_axis.any() else
+             f"marginally stable ({int(on_axis.sum())} pole(s) on the imaginary axis: an "
+             "undamped mode or an integrator in the data)"]
+    parts.append("minimum phase" if not np.any(zeros.real >= 0) else "with zeros on the axis")
+    return " and ".join(parts)
+
+
 def problem_text(name, fit, cov, weights, measurement_files, *, controller=None,
                  dt_s=None, dt_derived: bool = False, delay_steps=None) -> str:
     """The commented TOML text of the fitted problem."""
@@ -116,8 +128,8 @@ def problem_text(name, fit, cov, weights, measurement_files, *, controller=None,
         f"name = {toml_string(name)}",
         f'description = "fitted to {len(measurement_files)} measured sweep(s) by qdesign init"',
         "",
-        f"# P_n: {fit.order} pole(s), relative degree {fit.rel_degree}, stable and minimum "
-        "phase (Sanathanan-Koerner",
+        f"# P_n: {fit.order} pole(s), relative degree {fit.rel_degree}, {_stability(fit.P)} "
+        "(Sanathanan-Koerner",
         f"# fit in {lo:.4g}-{hi:.4g} Hz, the band below a third of the first resonance unless "
         "--band-hz).",
         f"# poles at {_hz_list(ct.poles(fit.P))} Hz; "

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +43,11 @@ MIN_POINTS = 8
 MAX_POINTS = 100_000
 # no servo sweep reaches this; 2 pi f must stay a finite number of rad/s with room to spare
 MAX_FREQ_HZ = 1e9
+# nor this (a denormal 5e-324 Hz is a unit slip); 1 uHz keeps every power of w a normal float
+MIN_FREQ_HZ = 1e-6
+# |P| within this range in the sweep's own units: the fit squares |P| and its inverse
+# (1e300 overflowed there); a response outside is a unit slip, stated in other units
+MAX_RESPONSE = 1e100
 COLUMN_SETS = (("freq_hz", "re", "im"), ("freq_hz", "mag_db", "phase_deg"))
 CONDITIONS = ("small_gain", "nyquist")
 MAX_MARGIN = 100.0  # a margin of 100 asks |Delta Q| <= 0.01: beyond, ask for a smaller Q
@@ -134,6 +138,9 @@ def _build(name: str, columns: dict, what: str, source: str) -> Measurement:
     """Check the columns (one of :data:`COLUMN_SETS`) and form the complex response."""
     keys = set(columns)
     match = [c for c in COLUMN_SETS if set(c) == keys]
+    if keys in ({"freq_hz", "mag_db"}, {"freq_hz", "mag"}):
+        raise ProblemError(f"{what}: a magnitude without a phase: the conditions need the "
+                           f"complex response (add phase_deg, or give re and im)")
     if not match:
         raise ProblemError(f"{what}: columns {', '.join(sorted(keys)) or 'none'} are not one "
                            f"of {' or '.join(','.join(c) for c in COLUMN_SETS)}")
@@ -150,6 +157,10 @@ def _build(name: str, columns: dict, what: str, source: str) -> Measurement:
         first = int(np.argmax(f <= 0))
         raise ProblemError(f"{what}: frequencies must be positive (freq_hz[{first}]"
                            f" = {f[first]:g})")
+    if np.any(f < MIN_FREQ_HZ):
+        first = int(np.argmax(f < MIN_FREQ_HZ))
+        raise ProblemError(f"{what}: freq_hz[{first}] = {f[first]:g} is below the supported "
+                           f"{MIN_FREQ_HZ:g} Hz")
     if np.any(f > MAX_FREQ_HZ):
         first = int(np.argmax(f > MAX_FREQ_HZ))
         raise ProblemError(f"{what}: freq_hz[{first}] = {f[first]:g} is above the supported "
@@ -165,12 +176,20 @@ def _build(name: str, columns: dict, what: str, source: str) -> Measurement:
         resp = 10 ** (columns["mag_db"] / 20) * np.exp(1j * np.radians(columns["phase_deg"]))
     if np.any(np.abs(resp) == 0) or not np.all(np.isfinite(resp)):
         raise ProblemError(f"{what}: the response must be finite and non-zero at every point")
+    mag = np.abs(resp)
+    if mag.max() > MAX_RESPONSE or mag.min() < 1.0 / MAX_RESPONSE:
+        i = int(np.argmax(mag)) if mag.max() > MAX_RESPONSE else int(np.argmin(mag))
+        raise ProblemError(f"{what}: |response| = {mag[i]:.3g} at freq_hz[{i}] is outside the "
+                           f"supported {1.0 / MAX_RESPONSE:g} to {MAX_RESPONSE:g}: state it in "
+                           "other units")
     return Measurement(name, 2 * np.pi * f, resp, source)
 
 
 def _read_csv(path: Path, what: str) -> dict:
     text = read_text(path, f"{what} file")
-    rows = [r for r in csv.reader(io.StringIO(text))
+    # splitlines: CR-only line ends (old Mac exports) are lines too; csv.reader on the raw
+    # text raised its own error on them
+    rows = [r for r in csv.reader(text.splitlines())
             if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
     if not rows:
         raise ProblemError(f"{what}: {path} holds no data")

@@ -107,6 +107,36 @@ def test_a_higher_order_cover_is_never_looser():
     assert t[1] < 0.5 * t[0]  # a resonance needs the complex pair of order 2
 
 
+def test_the_envelope_is_the_local_maximum():
+    """The sparse-table envelope equals its definition, the maximum over +-1/6 decade."""
+    rng = np.random.default_rng(7)
+    for n in (1, 2, 9, 777):
+        w = np.sort(rng.uniform(1.0, 1e4, n))
+        d = rng.random(n)
+        lw = np.log10(w)
+        ref = [d[np.abs(lw - x) <= fit.ENVELOPE_DECADES].max() for x in lw]
+        np.testing.assert_array_equal(fit._envelope(w, d), ref)
+
+
+def test_a_dense_sweep_is_covered_at_every_point_from_a_thinned_lp(monkeypatch):
+    """Issue #30: a 100 000-point sweep ran past 120 s (an O(n^2) envelope, an LP row per
+    point). Above COVER_THIN_ABOVE points the LP holds the largest error per 1/400 decade and
+    the gain is set on every point: here at 3000 points with the threshold lowered to 500."""
+    f, meas, _ = sweep(_two_mass, seed=8, n=3000)
+    m = from_frd("dense", ct.frd(meas, 2 * np.pi * f))
+    P_n = fit.nominal(m).P
+    full = fit.cover(m, P_n, 2)
+    monkeypatch.setattr(fit, "COVER_THIN_ABOVE", 500)
+    thin = fit.cover(m, P_n, 2)
+    delta = np.abs(m.response / qd.lti.freqresp(P_n, m.omega_rad_s) - 1)
+    ratio = np.abs(qd.lti.freqresp(thin.W, m.omega_rad_s)) / delta
+    assert ratio.min() >= 1.0 - 1e-12  # every one of the 3000 points, not only the LP's
+    # about as tight as the LP on every point: 1.461 against 1.419 here (the level the
+    # bisection's 1% steps land on differs with the rows; on the 100 000-point sweep of
+    # issue #30 it was 1.35928 thinned against 1.35921 with 1500 points a decade)
+    assert thin.tightness <= full.tightness * 1.05, (thin.tightness, full.tightness)
+
+
 def test_cover_includes_extra_plants():
     f, meas, _ = sweep(_rigid, seed=5)
     m = from_frd("m", ct.frd(meas, 2 * np.pi * f))

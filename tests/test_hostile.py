@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from reference_cases import DC_MOTOR, PAPER_TOML
 from test_cli import assert_contract, run
@@ -290,6 +290,8 @@ def _nothing_above_1_is_called_met(wt_gain, plant_gain, plant_lag, method):
     from qdesign.costs import costs_for
     from qdesign.routes import design
 
+    # gain 1 and lag 1 is P_n itself, refused as such (tests/test_socp.py); hypothesis finds it
+    assume(abs(plant_gain - 1.0) + abs(plant_lag - 1.0) > 1e-6)
     text = PAPER_TOML + (
         f"[weights.W_T]\nnum = [{wt_gain * 0.002}, {wt_gain}]\nden = [0.002, 1.0]\n"
         f"[[plants]]\nname = 'other'\nnum = [{2.2 * plant_gain}]\n"
@@ -503,3 +505,116 @@ def test_a_tampered_design_is_refused_by_export_compare_and_simulate(
         assert_contract(rc, err, outs)
         assert re.search(message, err), err
 
+
+
+def _sweep_text(f, p, sep="\n"):
+    return "freq_hz,re,im" + sep + "".join(
+        f"{float(a)!r},{float(b.real)!r},{float(b.imag)!r}{sep}" for a, b in zip(f, p))
+
+
+_F = np.logspace(0.0, 3.0, 40)
+_P = 2.2 / (7.5e-5 * (2j * np.pi * _F) ** 2 + 0.076 * (2j * np.pi * _F) + 1.0)
+
+
+@pytest.mark.parametrize("text, message", [
+    # each ended in "internal error (ValueError: max() arg is an empty sequence)" or an SVD
+    # error of LAPACK before (issue #30's malformed CSVs)
+    (_sweep_text(_F, _P * 1e300), "|response| = 1.99e+300 at freq_hz[0] is outside the "
+                                  "supported 1e-100 to 1e+100: state it in other units"),
+    (_sweep_text(_F, _P * 1e-300), "is outside the supported 1e-100 to 1e+100"),
+    (_sweep_text(np.r_[5e-324, _F[1:]], _P),
+     "freq_hz[0] = 4.94066e-324 is below the supported 1e-06 Hz"),
+    ("freq_hz,mag_db\n" + "".join(f"{a!r},{float(20 * np.log10(abs(b)))!r}\n"
+                                  for a, b in zip(_F.tolist(), _P.tolist())),
+     "a magnitude without a phase: the conditions need the complex response"),
+])
+def test_malformed_sweeps_get_their_one_line_error(tmp_path, text, message):
+    sweep = tmp_path / "s.csv"
+    sweep.write_text(text, newline="")
+    rc, _, err = run(["init", str(tmp_path / "axis.toml"), "--from", str(sweep)])
+    assert rc == 2 and message in err, err
+    assert_contract(rc, err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.csv"]
+
+
+@pytest.mark.parametrize("case", ["cr_line_ends", "noiseless", "undamped"])
+def test_sweeps_that_are_odd_but_valid_give_a_problem(tmp_path, case):
+    """CR-only line ends (a csv error before), a noiseless sweep of a model (|Delta| ~ 1e-16:
+    HiGHS read the cover's LP rows of 1e18 as infinite, "no weight covers"), an undamped
+    resonance (every fit degenerate at order 1: max() of nothing)."""
+    sep, p = "\n", _P
+    if case == "cr_line_ends":
+        sep = "\r"
+    elif case == "undamped":
+        w0 = 2 * np.pi * 101.3  # between the points
+        p = w0 ** 2 / ((2j * np.pi * _F) ** 2 + w0 ** 2)
+    sweep = tmp_path / "s.csv"
+    sweep.write_text(_sweep_text(_F, p, sep), newline="")
+    target = tmp_path / "axis.toml"
+    rc, out, err = run(["init", str(target), "--from", str(sweep)])
+    assert rc == 0, err
+    prob = qd.load_problem(target)
+    assert prob.measurements[0].freq_hz.size == _F.size
+    text = target.read_text()
+    if case == "undamped":  # poles on the axis are said, not called stable
+        assert "marginally stable (2 pole(s) on the imaginary axis" in text
+        poles = np.roots(np.ravel(prob.plant.den[0][0]))
+        np.testing.assert_allclose(np.abs(poles), 2 * np.pi * 101.3, rtol=1e-6, atol=0)
+    else:
+        assert ", stable and minimum phase (" in text
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                HealthCheck.function_scoped_fixture])
+@given(st.lists(st.tuples(st.floats(allow_nan=True, allow_infinity=True, width=64),
+                          st.floats(allow_nan=True, allow_infinity=True, width=64),
+                          st.floats(allow_nan=True, allow_infinity=True, width=64)),
+                min_size=0, max_size=30),
+       st.sampled_from(["\n", "\r", "\r\n"]), st.booleans())
+def test_property_any_csv_gives_a_problem_or_one_line(tmp_path_factory, rows, sep, header):
+    """Whatever numbers a CSV holds, init --from writes a problem or says why in one line
+    (exit 2), never an internal error, and writes nothing when it refuses."""
+    d = tmp_path_factory.mktemp("csv")
+    text = ("freq_hz,re,im" + sep if header else "") + "".join(
+        f"{a!r},{b!r},{c!r}{sep}" for a, b, c in rows)
+    sweep = d / "s.csv"
+    sweep.write_text(text, newline="")
+    rc, _, err = run(["init", str(d / "axis.toml"), "--from", str(sweep)])
+    assert rc in (0, 2), err
+    if rc == 2:
+        assert_contract(rc, err)
+        assert sorted(p.name for p in d.iterdir()) == ["s.csv"]
+    else:
+        assert qd.load_problem(d / "axis.toml").measurements
+
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                HealthCheck.function_scoped_fixture])
+@given(st.integers(8, 80), st.floats(-5.0, 6.0), st.floats(0.3, 5.0),
+       st.lists(st.floats(-8.0, 10.0), min_size=1, max_size=5),
+       st.lists(st.floats(-8.0, 10.0), max_size=3), st.floats(-100.0, 100.0),
+       st.floats(0.0, 0.5), st.floats(0.0, 1e-3))
+def test_property_any_sweep_gives_a_problem_or_one_line(tmp_path_factory, n, f0, decades,
+                                                         poles, zeros, gain_db, noise, delay):
+    """Sweeps of any stable model (poles and zeros at 1e-8 to 1e10 rad/s, any gain), measured
+    over any band from 1e-5 Hz, with noise and a delay: init --from writes a problem that
+    loads, or says why in one line and writes nothing."""
+    d = tmp_path_factory.mktemp("sweep")
+    f = np.logspace(f0, f0 + decades, n)
+    s = 2j * np.pi * f
+    p = 10 ** (gain_db / 20) * np.exp(-s * delay)
+    for a in poles:
+        p = p / (s / 10 ** a + 1)
+    for a in zeros:
+        p = p * (s / 10 ** a + 1)
+    p = p * (1 + noise * np.random.default_rng(n).standard_normal(n))
+    sweep = d / "s.csv"
+    sweep.write_text(_sweep_text(f, p))
+    rc, _, err = run(["init", str(d / "axis.toml"), "--from", str(sweep)])
+    assert rc in (0, 2), err
+    if rc == 2:
+        assert_contract(rc, err)
+        assert sorted(p.name for p in d.iterdir()) == ["s.csv"]
+    else:
+        assert qd.load_problem(d / "axis.toml").measurements
