@@ -43,8 +43,8 @@ MIN_POINTS = 8
 MAX_POINTS = 100_000
 # no servo sweep reaches this; 2 pi f must stay a finite number of rad/s with room to spare
 MAX_FREQ_HZ = 1e9
-# nor this (a denormal 5e-324 Hz is a unit slip); 1 uHz keeps every power of w a normal float
-MIN_FREQ_HZ = 1e-6
+# nor this (a denormal 5e-324 Hz is a unit slip); 1 nHz keeps the powers of w normal floats
+MIN_FREQ_HZ = 1e-9
 # |P| within this range in the sweep's own units: the fit squares |P| and its inverse
 # (1e300 overflowed there); a response outside is a unit slip, stated in other units
 MAX_RESPONSE = 1e100

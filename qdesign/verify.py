@@ -27,7 +27,7 @@ from .certificate import CERTIFIED_METHODS, Certificate, max_pole_real, unstable
 from .costs import costs_for, sampled_plant_sys
 from .errors import DependencyError, ProblemError
 from .grid import band_rad_s, log_grid, mode_windows, refine, system_grid
-from .heavy import ct, load, slycot
+from .heavy import ct, load, sla, slycot
 from .lti import balance, freqresp, is_stable, ss_response
 from .measurement import nyquist_refusal
 from .options import CertifyOptions
@@ -97,6 +97,16 @@ def _refined_peak(gain, omega, w_pk):
     return float(np.max(g)), w_pk
 
 
+def _local_peaks(omega, g, rtol: float) -> np.ndarray:
+    """Frequencies of the grid's local maxima within ``rtol`` of its largest value."""
+    if g.size < 3:
+        return np.zeros(0)
+    top = float(np.max(g))
+    inner = np.flatnonzero((g[1:-1] >= g[:-2]) & (g[1:-1] >= g[2:])) + 1
+    inner = inner[g[inner] >= top * (1.0 - rtol)]
+    return omega[inner[:50]]
+
+
 def hinf_norm(sys, omega=None, *, grid_gain=None, options: CertifyOptions | None = None
               ) -> Certificate:
     """Certified H-infinity norm of a stable continuous LTI system, with a grid value beside it.
@@ -116,9 +126,14 @@ def hinf_norm(sys, omega=None, *, grid_gain=None, options: CertifyOptions | None
     Returns
     -------
     Certificate
-        ``stable=False`` and ``norm=None`` for an unstable system. Where ab13dd fails (after a
-        retry on a balanced realisation) or reads below the grid, ``method="grid"``: the
-        refined grid peak, a lower bound of the norm, not certified.
+        ``stable=False`` and ``norm=None`` for an unstable system. The grid holds the
+        system's lightly damped modes (:func:`qdesign.grid.mode_windows`) and every local peak
+        near its top refined. Where the grid exceeds ab13dd's value by more than
+        :data:`EXACT_MARGIN`, ab13dd is read again at tol 1e-12 (as given and balanced); if
+        that still reads low, the Hamiltonian test bounds the norm (``method="bound"``).
+        Where ab13dd fails (after a retry on a balanced realisation) or reads below the grid
+        and no second method decides, ``method="grid"``: the refined grid peak, a lower
+        bound of the norm, not certified.
 
     Examples
     --------
@@ -138,11 +153,19 @@ def hinf_norm(sys, omega=None, *, grid_gain=None, options: CertifyOptions | None
         return Certificate(True, val, None, val, 0.0, "exact", mpr)
     peak, fpeak, failure = _linfnorm(sys, opt.norm_tol)
     if omega is None:
-        omega = system_grid(sys, opt.grid_points)
+        # a log grid misses a lightly damped mode's peak, the one ab13dd can miss too
+        omega = np.concatenate([system_grid(sys, opt.grid_points), *mode_windows(sys)])
     if np.isfinite(fpeak) and fpeak > 0:
         omega = refine(omega, [fpeak])
     gain = grid_gain or (lambda w: _gain_on(sys, w))
-    grid = float(np.max(gain(np.asarray(omega, float))))
+    omega = np.unique(np.asarray(omega, float))
+    g = gain(omega)
+    # and every local peak of the grid near the top refined, not only ab13dd's
+    tops = _local_peaks(omega, g, 1e-3)
+    if tops.size:
+        omega = refine(omega, tops, width_decades=0.002, n=41)
+        g = gain(omega)
+    grid = float(np.max(g))
     # the DC and (continuous) infinite-frequency gains are part of the supremum too
     grid = max(grid, float(np.max(gain(np.array([0.0])))))
     if not ct.isdtime(sys, strict=True):
@@ -188,6 +211,30 @@ def hinf_norm(sys, omega=None, *, grid_gain=None, options: CertifyOptions | None
     # then round up: ab13dd's value of an ill-conditioned realisation can sit a few 1e-9
     # below the norm evaluated in 256-bit arithmetic (the nehari Q's eq. (31) did), and a
     # certified number must be an upper bound
+    if grid > peak * (1.0 + EXACT_MARGIN):
+        # ab13dd below a point evaluation by more than the margin it is rounded up by: at
+        # tol 1e-10 it read 5.051066 for the Nehari Q's flat eq. (35), 5.051094 (issue #30).
+        # Read again at 1e-12, as given and balanced; failing that, the Hamiltonian test
+        why = f"ab13dd read {peak:.9g}, {grid / peak - 1:.1e} below the grid"
+        tight = _tight_reading(sys)
+        if tight is not None and grid <= tight[0] * (1.0 + EXACT_MARGIN):
+            peak, fpeak = max(peak, tight[0]), tight[1]
+        else:
+            w = np.asarray(omega, float)
+            refined, w_pk = _refined_peak(gain, w, float(w[int(np.argmax(gain(w)))]))
+            # H as it is, then balanced: each decides cases the other leaves undecided (the
+            # balanced rounding estimate is tighter, and too tight for a crossing just above
+            # sigma_max(D), whose eigenvalue is computed 5e-6 off the axis)
+            for tol in (1e-9, 1e-7, 1e-6):
+                for balanced in (False, True):
+                    ham = _hamiltonian_bound(sys, max(refined, grid), w_pk, opt, gain, tol=tol,
+                                             balanced=balanced)
+                    if ham is not None:
+                        return _hamiltonian_certificate(ham, grid, mpr, why)
+            return Certificate(True, max(refined, grid), w_pk, grid, 0.0, "grid", mpr,
+                               f"{why}, also at tol 1e-12, and the Hamiltonian test is "
+                               "undecided: the refined grid peak is reported, a lower bound "
+                               "of the norm, not certified")
     peak = max(peak, grid) * (1.0 + max(opt.norm_tol, EXACT_MARGIN))
     gap = (peak - grid) / peak if peak > 0 else 0.0
     return Certificate(True, peak, fpeak if np.isfinite(fpeak) else None, grid, gap, "exact",
@@ -234,7 +281,24 @@ def _truncation_bound(sys, grid, opt, consistent):
     return peak + tail, fpeak, int(nr), tail
 
 
-def _hamiltonian_bound(sys, lo, w_lo, opt, gain, max_rounds: int = 40):
+def _tight_reading(sys):
+    """The larger of ab13dd's readings at tol 1e-12, as given and balanced.
+
+    ``(peak, omega_peak)``, or None when neither is finite.
+    """
+    best = None
+    for candidate in (sys, balance(sys)):
+        try:
+            peak, fpeak = ct.linfnorm(candidate, tol=1e-12)
+        except Exception:  # noqa: BLE001 - slycot raises its own error types
+            continue
+        if np.isfinite(peak) and (best is None or peak > best[0]):
+            best = (float(peak), float(fpeak))
+    return best
+
+
+def _hamiltonian_bound(sys, lo, w_lo, opt, gain, max_rounds: int = 40, tol=None,
+                       balanced: bool = False):
     """``(bound, omega)``: an upper bound of ``||sys||`` by the Hamiltonian test, or None.
 
     The second method where ab13dd and the grid disagree and the balanced truncation does
@@ -255,7 +319,7 @@ def _hamiltonian_bound(sys, lo, w_lo, opt, gain, max_rounds: int = 40):
     if ct.isdtime(sys, strict=True):
         return None
     A, B, C, D = (np.asarray(x, float) for x in (sys.A, sys.B, sys.C, sys.D))
-    tol = max(opt.norm_tol, 1e-9)
+    tol = max(opt.norm_tol, 1e-9) if tol is None else tol
     d_norm = float(np.linalg.norm(D, 2))
     lo = max(float(lo), d_norm * (1 + 1e-12), 1e-300)
     w_best = w_lo
@@ -268,6 +332,13 @@ def _hamiltonian_bound(sys, lo, w_lo, opt, gain, max_rounds: int = 40):
         Ah = A + B @ Ri @ D.T @ C
         H = np.block([[Ah, B @ Ri @ B.T],
                       [-C.T @ (np.eye(D.shape[0]) + D @ Ri @ D.T) @ C, -Ah.T]])
+        if not np.all(np.isfinite(H)):
+            return None
+        if balanced:
+            # a diagonal similarity in powers of 2 (the same eigenvalues): near sigma_max(D)
+            # R^-1 makes ||H|| 1e16, and a rounding of 100 eps ||H|| put every eigenvalue on
+            # the axis (rd1_lag's W_T at 0.5000009, D at 0.5); balanced, ||H|| is 2e8
+            H, _ = sla.matrix_balance(H, permute=False)
         ev = np.linalg.eigvals(H)
         if not np.all(np.isfinite(ev)):
             return None

@@ -523,7 +523,7 @@ _P = 2.2 / (7.5e-5 * (2j * np.pi * _F) ** 2 + 0.076 * (2j * np.pi * _F) + 1.0)
                                   "supported 1e-100 to 1e+100: state it in other units"),
     (_sweep_text(_F, _P * 1e-300), "is outside the supported 1e-100 to 1e+100"),
     (_sweep_text(np.r_[5e-324, _F[1:]], _P),
-     "freq_hz[0] = 4.94066e-324 is below the supported 1e-06 Hz"),
+     "freq_hz[0] = 4.94066e-324 is below the supported 1e-09 Hz"),
     ("freq_hz,mag_db\n" + "".join(f"{a!r},{float(20 * np.log10(abs(b)))!r}\n"
                                   for a, b in zip(_F.tolist(), _P.tolist())),
      "a magnitude without a phase: the conditions need the complex response"),

@@ -301,3 +301,44 @@ def test_where_ab13dd_misreads_the_hamiltonian_test_decides(monkeypatch):
     assert c.method == "bound" and c.certified and "Hamiltonian test" in c.note
     # above by at most the test's level step (norm_tol, 1e-9 at least) and EXACT_MARGIN (1e-8)
     assert true <= c.norm <= true * (1 + 1e-9) * (1 + 1e-8) * (1 + 1e-12)
+
+
+def test_the_nehari_q_flat_eq35_is_read_again_where_ab13dd_reads_low(paper):
+    """Issue #30: ab13dd at tol 1e-10 read the Nehari Q's flat eq. (35) as 5.051066 where the
+    gain at a grid point is 5.051094 (5.5e-6 above): the exact norm read again at tol 1e-12
+    (5.0510942) is certified, never the low reading. Reference: ab13dd at 1e-12 on this system
+    and its balanced realisation agree to 1e-11 (this machine); the 50-digit check is the
+    256-bit test above."""
+    from qdesign.costs import costs_for
+    from qdesign.routes import design
+    from qdesign.verify import _gain_on
+
+    d = design(paper, "nehari")
+    cert = d.info["certificates"]["eq35"]
+    assert cert["method"] == "exact"
+    S = costs_for(paper)["eq35"].system(paper, d.Q)
+    w = np.logspace(2, 7, 20001)
+    dense = float(np.max(_gain_on(ct.ss(S), w)))
+    assert cert["norm"] >= dense
+    np.testing.assert_allclose(cert["norm"], 5.0510942, rtol=2e-7, atol=0)
+
+
+def test_ab13dd_low_at_every_tolerance_is_decided_by_the_hamiltonian_test(monkeypatch):
+    """ab13dd made to read 4e-6 low at every tolerance (within grid_excess_rtol 1e-5 of the
+    grid, which an earlier check took for rounding): the grid shows it, the Hamiltonian test
+    certifies a value at or above the true norm; with that test undecided too, the value is
+    the refined grid peak, labelled grid and not certified."""
+    import qdesign.verify as v
+
+    sys = _lightly_damped(1)
+    true, _, _ = v._linfnorm(sys, 1e-12)
+    real = ct.linfnorm
+    monkeypatch.setattr(ct, "linfnorm", lambda s, tol=1e-10: (lambda r: (
+        r[0] * (1 - 4e-6), r[1]))(real(s, tol=tol)))
+    c = v.hinf_norm(sys)
+    assert c.method == "bound" and c.certified and "below the grid" in c.note
+    assert true <= c.norm <= true * (1 + 1e-6) * (1 + 1e-8) * (1 + 1e-12)
+    monkeypatch.setattr(v, "_hamiltonian_bound", lambda *a, **k: None)
+    c = v.hinf_norm(sys)
+    assert c.method == "grid" and not c.certified and "not certified" in c.note
+    assert c.norm <= true * (1 + 1e-12)
