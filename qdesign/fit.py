@@ -35,6 +35,9 @@ __all__ = ["nominal", "cover", "suggest_weights", "trusted_band_hz", "NominalFit
 # the default relative error (rms over the fitted band) a nominal model must reach
 FIT_TOLERANCE = 0.05
 MAX_ORDER = 6
+# nominal(max_order=...) beyond this is refused: each order fits every relative degree, and a
+# Sanathanan-Koerner fit of 30 poles is no servo model (a huge max_order ran for ever)
+MAX_ORDER_LIMIT = 20
 # a resonance or antiresonance: a local extremum of |P| standing out by this much (dB)
 FEATURE_DB = 3.0
 # the trusted band ends this factor below the first resonance or antiresonance
@@ -272,10 +275,11 @@ def nominal(data, *, order: int | None = None, rel_degree: int | None = None,
     w_all, p_all, g_all = _stack(ms)
     if band_hz is None:
         band_hz = trusted_band_hz(ms)
-    lo, hi = (float(b) for b in band_hz)
-    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
-        raise ProblemError(f"band_hz must be two increasing positive frequencies, got "
-                           f"{band_hz!r}")
+    lo, hi = _band(band_hz)
+    if isinstance(max_order, bool) or not isinstance(max_order, (int, np.integer)) or \
+            not 1 <= max_order <= MAX_ORDER_LIMIT:
+        raise ProblemError(f"max_order must be an integer from 1 to {MAX_ORDER_LIMIT}, got "
+                           f"{max_order!r}")
     sel = (w_all >= 2 * np.pi * lo) & (w_all <= 2 * np.pi * hi)
     if sel.sum() < 4:
         raise ProblemError(f"{int(sel.sum())} measured points in {lo:.4g}-{hi:.4g} Hz: a "
@@ -503,6 +507,8 @@ def cover(data, P_n, order: int = 2, *, plants=(), ext_decades: float = 2.0) -> 
             not 1 <= order <= MAX_ORDER:
         raise ProblemError(f"the cover's order must be an integer from 1 to {MAX_ORDER}, "
                            f"got {order!r}")
+    _continuous_siso(P_n, "P_n")
+    plants = [_continuous_siso(P, f"plants[{i}]") for i, P in enumerate(plants)]
     ms = as_measurements(data)
     sources = {m.name: (m.omega_rad_s, np.abs(m.response / freqresp(P_n, m.omega_rad_s) - 1))
                for m in ms}
@@ -565,6 +571,31 @@ def cover(data, P_n, order: int = 2, *, plants=(), ext_decades: float = 2.0) -> 
     return Cover(W=W, order=k, tightness=tight, margin=margin)
 
 
+def _continuous_siso(sys, what: str):
+    """``sys`` if it is a continuous SISO python-control system, else a ProblemError."""
+    if not isinstance(sys, (ct.TransferFunction, ct.StateSpace)):
+        raise ProblemError(f"{what} must be a control.TransferFunction or StateSpace, got a "
+                           f"{type(sys).__name__}")
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        raise ProblemError(f"{what} must be single-input single-output")
+    if ct.isdtime(sys, strict=True):
+        raise ProblemError(f"{what} must be continuous (dt = 0), got dt = {sys.dt}: the fit "
+                           "and the weights live at s = j omega")
+    return sys
+
+
+def _band(band_hz, what: str = "band_hz") -> tuple[float, float]:
+    try:
+        lo, hi = (float(b) for b in band_hz)
+    except (TypeError, ValueError):
+        raise ProblemError(f"{what} must be two increasing positive frequencies, got "
+                           f"{band_hz!r}") from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+        raise ProblemError(f"{what} must be two increasing positive frequencies, got "
+                           f"{band_hz!r}")
+    return lo, hi
+
+
 def _crossing(sys, w_lo, w_hi, level=1.0) -> float | None:
     """The lowest frequency in [w_lo, w_hi] where |sys| crosses ``level`` (rad/s)."""
     w = np.logspace(np.log10(w_lo), np.log10(w_hi), 2000)
@@ -592,12 +623,16 @@ def suggest_weights(P_n, W_MD, *, controller=None, band_hz=None, rejection_db: f
     dict
         ``{"W_PD", "W_MD", "bandwidth_rad_s", "why"}``.
     """
+    _continuous_siso(P_n, "P_n")
+    _continuous_siso(W_MD, "W_MD")
+    if controller is not None:
+        _continuous_siso(controller, "controller")
     if not 0 < w_pd_inf < 1:
         raise ProblemError(f"w_pd_inf must be in (0, 1), got {w_pd_inf!r}")
     if not 0 < rejection_db <= 120:
         raise ProblemError(f"rejection_db must be in (0, 120], got {rejection_db!r}")
     M = 10 ** (rejection_db / 20)
-    lo_hz, hi_hz = band_hz if band_hz is not None else (0.1, 1e3)
+    lo_hz, hi_hz = _band(band_hz) if band_hz is not None else (0.1, 1e3)
     span = (2 * np.pi * lo_hz / 100, 2 * np.pi * hi_hz * 100)
     if controller is not None:
         wc = _crossing(ct.tf(P_n) * ct.tf(controller), *span)

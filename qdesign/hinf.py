@@ -28,7 +28,7 @@ from .heavy import ct, slycot
 from .loopcheck import checks_loop
 from .lti import balance, freqresp, is_stable, relative_degree, weighted
 from .nehari import reference_bound
-from .options import HinfOptions, check_count, check_positive
+from .options import HinfOptions, check_count, check_positive, options_of
 from .parallel import signals_held
 from .reduce import cancel_pairs, near_cancellations, truncate_fast_modes
 from .result import Design
@@ -523,7 +523,7 @@ def design_hinf(problem, *, rho: float | None = None, order: int | None = None,
     >>> d.stable, round(d.verified_gamma, 2), d.status
     (True, 5.05, 'optimal')
     """
-    opt = (options or problem.options.hinf).with_(timeout_s=timeout_s)
+    opt = options_of(options, HinfOptions, problem.options.hinf).with_(timeout_s=timeout_s)
     order = _check_args(problem, rho, order, opt)
     require_slycot()
     with blas_threads():

@@ -34,7 +34,7 @@ from .heavy import ct, optimize
 from .hinf import design_hinf
 from .loopcheck import checks_loop
 from .lti import pair_roots, ss_from_dict, zpk_data
-from .options import check_count
+from .options import SocpOptions, check_count, options_of
 from .reduce import _cancellations
 from .result import Design
 from .socp import (
@@ -303,7 +303,8 @@ def design_low_order(problem, max_order: int, *, basis=None, order=None, dt=None
     if unknown:
         raise ProblemError(f"design_low_order got unknown options: {', '.join(sorted(unknown))}")
     n_grid = socp_options.pop("n_grid", None)
-    opt = (options or problem.options.socp).with_(grid_points=n_grid, **socp_options)
+    opt = options_of(options, SocpOptions, problem.options.socp).with_(
+        grid_points=n_grid, **socp_options)
     dt, basis = design_domain(problem, dt, continuous, basis)
     r = problem.q_relative_degree
     max_order = check_count(max_order, "max_order", upper=MAX_LOW_ORDER)

@@ -31,16 +31,52 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import ProblemError
 from .heavy import ct
 from .lti import freqresp, ss_response
+from .problem import as_problem
+from .sim.controllers import Controller
 from .sim.sampled import build_loop
 
 __all__ = ["sampled_open_loop", "margins_of_system", "margins_on_points", "loop_margins",
            "disk_alpha", "disk_gain_phase", "model_grid", "measured_loop"]
 
 
+def _check_loop_args(problem, controller):
+    """The problem (a name or path is loaded) with a controller, and a Controller."""
+    problem = as_problem(problem)
+    if not isinstance(controller, Controller):
+        raise ProblemError(f"controller must be a qdesign.sim.controllers.Controller (the "
+                           f"loop's C with or without the DOB), got a {type(controller).__name__}")
+    if problem.controller is None:
+        raise ProblemError(f"problem {problem.name!r} has no [controller]: there is no loop "
+                           "whose margins to compute")
+    return problem
+
+
+def _check_T(T) -> float:
+    if isinstance(T, bool) or not isinstance(T, (int, float, np.floating)) or \
+            not np.isfinite(T) or T <= 0:
+        raise ProblemError(f"the sample time T must be a positive number of seconds, got {T!r}")
+    return float(T)
+
+
+def _check_points(lv, omega) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        lv, w = np.asarray(lv, complex), np.asarray(omega, float)
+    except (TypeError, ValueError):
+        raise ProblemError("loop values and frequencies must be arrays of numbers") from None
+    if lv.ndim != 1 or w.shape != lv.shape or w.size < 2:
+        raise ProblemError(f"loop values ({lv.size}) and frequencies ({w.size}) must be 1-d "
+                           "arrays of one length, at least 2 points")
+    if not (np.all(np.isfinite(w)) and np.all(w > 0) and np.all(np.diff(w) > 0)):
+        raise ProblemError("the frequencies must be positive, finite and strictly increasing")
+    return lv, w
+
+
 def sampled_open_loop(problem, controller, plant=None) -> ct.StateSpace:
     """``L(z) = K(z) z^-D P_d(z)`` of the problem's sampled loop (plant: P_n or another)."""
+    problem = _check_loop_args(problem, controller)
     loop = build_loop(problem, controller, plant=plant)
     T = loop.dt
     P = ct.ss(loop.plant)
@@ -57,13 +93,19 @@ def sampled_open_loop(problem, controller, plant=None) -> ct.StateSpace:
 
 def disk_alpha(lv) -> np.ndarray:
     """Pointwise disk margin ``1 / |S - 1/2|`` (skew 0) of loop values ``lv``."""
-    lv = np.asarray(lv, complex)
+    try:
+        lv = np.asarray(lv, complex)
+    except (TypeError, ValueError):
+        raise ProblemError("loop values must be an array of numbers") from None
     with np.errstate(divide="ignore"):
         return 1.0 / np.abs(1.0 / (1.0 + lv) - 0.5)
 
 
 def disk_gain_phase(alpha: float) -> tuple[float, float]:
     """``(gain margin dB, phase margin deg)`` guaranteed by a disk margin ``alpha`` (skew 0)."""
+    if isinstance(alpha, bool) or not isinstance(alpha, (int, float, np.floating)) or \
+            np.isnan(alpha) or alpha < 0:
+        raise ProblemError(f"a disk margin is a number >= 0, got {alpha!r}")
     if not np.isfinite(alpha) or alpha >= 2.0:
         return float("inf"), 90.0 if not np.isfinite(alpha) else float(
             np.degrees(2 * np.arctan(alpha / 2)))
@@ -109,7 +151,7 @@ def _both_ways(gms) -> dict:
 def model_grid(T: float, *, decades: float = 6.0, n_log: int = 3000,
                n_linear: int = 2000) -> np.ndarray:
     """A grid up to Nyquist (rad/s): log-spaced over ``decades`` and linear near Nyquist."""
-    nyq = np.pi / T
+    nyq = np.pi / _check_T(T)
     w = np.unique(np.concatenate([np.logspace(np.log10(nyq) - decades, np.log10(nyq), n_log),
                                   np.linspace(nyq / n_linear, nyq, n_linear)]))
     return w[w <= nyq * (1 - 1e-9)]
@@ -126,8 +168,11 @@ def margins_of_system(L, omega=None) -> dict:
     ``stability_margins``' polynomial method finds crossings that are not there on a 70-state
     loop in z, its FRD method interpolates by splines), 16 loops for one compare.
     """
+    if not isinstance(L, (ct.TransferFunction, ct.StateSpace)) or not ct.isdtime(L, strict=True):
+        raise ProblemError(f"L must be a discrete control.TransferFunction or StateSpace (the "
+                           f"sampled loop), got {type(L).__name__}")
     T = float(L.dt)
-    omega = model_grid(T) if omega is None else np.asarray(omega, float)
+    omega = model_grid(T) if omega is None else _check_points(np.ones(np.size(omega)), omega)[1]
     out = margins_on_points(freqresp(L, omega), omega, T)
     out["judged_on"] = f"model, {omega.size} frequencies up to Nyquist"
     return out
@@ -141,8 +186,8 @@ def margins_on_points(lv, omega, T: float) -> dict:
     smallest in magnitude, the gain margin the one nearest 0 dB (negative: a gain reduction
     destabilises). The margins hold at the points, not between them.
     """
-    lv = np.asarray(lv, complex)
-    w = np.asarray(omega, float)
+    lv, w = _check_points(lv, omega)
+    T = _check_T(T)
     mag, ph = np.abs(lv), np.unwrap(np.angle(lv))
     lw = np.log(w)
     pms, gms = [], []
@@ -195,6 +240,10 @@ def measured_loop(problem, controller, m, T, delay):
 
     ``L = K_eff P_meas F zoh z^-D``, or ``K_eff P_meas`` for data measured through the loop.
     """
+    problem = _check_loop_args(problem, controller)
+    T = _check_T(T)
+    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
+        raise ProblemError(f"delay must be a whole number of samples >= 0, got {delay!r}")
     w = m.omega_rad_s
     keep = w < np.pi / T
     w = w[keep]
@@ -220,6 +269,7 @@ def loop_margins(problem, controller, *, curves: bool = False) -> dict:
         or :func:`margins_on_points`. With ``curves`` the disk margin against frequency rides
         along as ``_curve`` (for the figure; not JSON).
     """
+    problem = _check_loop_args(problem, controller)
     loops = [("nominal", None)] + [(n, P) for n, P, _ in problem.plants]
     out = {"nominal": None, "plants": {}, "data": {}}
     for name, P in loops:

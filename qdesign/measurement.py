@@ -96,6 +96,28 @@ class Measurement:
     reference: np.ndarray | None = None
     through_loop: bool = False
 
+    def __post_init__(self):
+        # the library checks what the file's parser checks (a Measurement made directly, or
+        # changed by dataclasses.replace, gets the same one-line reasons)
+        what = f"measurement {self.name!r}"
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise ProblemError(f"a measurement needs a non-empty string name, got {self.name!r}")
+        if self.condition not in CONDITIONS:
+            raise ProblemError(f"{what}: condition {str(self.condition)[:40]!r} is not one of "
+                               f"{', '.join(CONDITIONS)}")
+        m = self.margin
+        if isinstance(m, bool) or not isinstance(m, (int, float, np.floating)) or \
+                not math.isfinite(m) or not 1.0 <= m <= MAX_MARGIN:
+            raise ProblemError(f"{what}: margin must be a number from 1 to {MAX_MARGIN:g}, "
+                               f"got {m!r}")
+        if not isinstance(self.through_loop, (bool, np.bool_)):
+            raise ProblemError(f"{what}: through_loop must be True or False, got "
+                               f"{self.through_loop!r}")
+        w, r = np.asarray(self.omega_rad_s), np.asarray(self.response)
+        if w.ndim != 1 or r.shape != w.shape or w.size < MIN_POINTS:
+            raise ProblemError(f"{what}: omega_rad_s and response must be 1-d arrays of one "
+                               f"length, at least {MIN_POINTS} points")
+
     @property
     def freq_hz(self) -> np.ndarray:
         """The frequencies in Hz."""

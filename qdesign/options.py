@@ -26,7 +26,7 @@ import numpy as np
 from .errors import ProblemError
 
 __all__ = ["HinfOptions", "SocpOptions", "CertifyOptions", "DesignOptions", "check_positive",
-           "check_count"]
+           "check_count", "options_of"]
 
 # Largest counts accepted anywhere (grid points, iterations, samples): beyond these the
 # memory or time a request implies is not what anybody meant.
@@ -83,6 +83,20 @@ def _check_field(name: str, value, spec: tuple, what: str):
             raise ProblemError(f"{label} must be a table")
         return dict(value)
     raise AssertionError(kind)  # pragma: no cover
+
+
+def options_of(options, cls, default):
+    """``options`` when it is a ``cls`` (``default`` when None), else a ProblemError.
+
+    A route given another route's options failed deep inside (``'HinfOptions' object has no
+    attribute 'kautz_zeta'``); the library says which it takes.
+    """
+    if options is None:
+        return default
+    if not isinstance(options, cls):
+        raise ProblemError(f"options must be a qdesign.options.{cls.__name__}, got a "
+                           f"{type(options).__name__}")
+    return options
 
 
 class _Options:

@@ -220,6 +220,9 @@ class Problem:
         """A copy with more measured responses (e.g. :func:`qdesign.measurement.from_frd`)."""
         names = {n for n, _, _ in self.plants} | {m.name for m in self.measurements}
         for m in measurements:
+            if not isinstance(m, Measurement):
+                raise ProblemError(f"with_measurements takes Measurement objects (e.g. "
+                                   f"qdesign.measurement.from_frd), got a {type(m).__name__}")
             if m.name in names:
                 raise ProblemError(f"measurement {m.name!r}: duplicate name")
             names.add(m.name)

@@ -42,6 +42,11 @@ def _keys(table, what, known):
                            f"{', '.join(sorted(known))}")
 
 
+# Monte Carlo factors (gain, time constants) beyond these are no perturbation (1e300 was an
+# internal error downstream)
+MC_FACTOR_RANGE = (1e-3, 1e3)
+
+
 def _range(value, what, *, integer=False, lower=0.0):
     if not isinstance(value, (list, tuple)) or len(value) != 2:
         raise ProblemError(f"{what} must be a [low, high] pair, got {value!r}")
@@ -51,6 +56,10 @@ def _range(value, what, *, integer=False, lower=0.0):
         lo, hi = (check_positive(v, what) for v in value)
     if lo > hi:
         raise ProblemError(f"{what} = {list(value)}: low is above high")
+    if not integer and not MC_FACTOR_RANGE[0] <= lo <= hi <= MC_FACTOR_RANGE[1]:
+        raise ProblemError(f"{what} = {list(value)}: factors must lie in "
+                           f"[{MC_FACTOR_RANGE[0]:g}, {MC_FACTOR_RANGE[1]:g}] (a plant off by "
+                           "more is not a perturbation of P_n)")
     return (lo, hi)
 
 

@@ -41,7 +41,7 @@ from .loopcheck import checks_loop
 from .lti import freqresp, is_stable, relative_degree, ss_to_dict, zpk_data, zpk_to_ss
 from .measurement import nyquist_refusal
 from .nehari import reference_bound
-from .options import SocpOptions, check_count, check_positive
+from .options import SocpOptions, check_count, check_positive, options_of
 from .result import Design
 from .sim.controllers import make_controller
 from .solvers import solve
@@ -651,7 +651,7 @@ def design_socp(problem, *, basis: str | None = None, order: int | None = None,
     >>> round(design_socp(load_problem("paper"), continuous=True).verified_gamma, 2)
     5.05
     """
-    opt = (options or problem.options.socp).with_(
+    opt = options_of(options, SocpOptions, problem.options.socp).with_(
         grid_points=n_grid, tol=tol, max_iter=max_iter, backend=backend,
         solver_options=solver_options)
     dt, basis = design_domain(problem, dt, continuous, basis)

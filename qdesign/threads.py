@@ -25,6 +25,7 @@ __all__ = ["blas_threads", "limit_blas", "limit_by_environment", "configured_thr
            "BLAS_ENV", "env_count"]
 
 ENV = "QDESIGN_BLAS_THREADS"
+MAX_COUNT = 4096  # threads or workers: no machine qdesign runs on has more cores
 _depth = 0
 
 
@@ -39,19 +40,20 @@ def env_count(var: str, default: str, *, unlimited=()) -> int | None:
     text = os.environ.get(var, "").strip().lower() or default
     if text in unlimited:
         return None
-    what = "a positive integer" + (f" or '{unlimited[0]}'" if unlimited else "")
+    what = f"a positive integer up to {MAX_COUNT}" + (f" or '{unlimited[0]}'" if unlimited
+                                                      else "")
     try:
-        n = int(text)
+        n = int(text) if len(text) <= 6 else MAX_COUNT + 1  # 30 digits is no thread count
     except ValueError:
-        raise ProblemError(f"{var} must be {what}, got {text!r}") from None
-    if n < 1:
+        raise ProblemError(f"{var} must be {what}, got {text[:40]!r}") from None
+    if not 1 <= n <= MAX_COUNT:
         raise ProblemError(f"{var} must be {what}, got {text!r}")
     return n
 
 
 def configured_threads() -> int | None:
     """Threads asked for by ``QDESIGN_BLAS_THREADS`` (default 1); ``0`` or ``all``: no limit."""
-    return env_count(ENV, "1", unlimited=("all", "0", "none"))
+    return env_count(ENV, "1", unlimited=("all", "0"))
 
 
 # modules that bring a BLAS library of their own (slycot's and scs's wheels bundle OpenBLAS)

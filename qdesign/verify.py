@@ -30,7 +30,7 @@ from .grid import band_rad_s, log_grid, mode_windows, refine, system_grid
 from .heavy import ct, load, sla, slycot
 from .lti import balance, freqresp, is_stable, ss_response
 from .measurement import nyquist_refusal
-from .options import CertifyOptions
+from .options import CertifyOptions, options_of
 from .problem import as_problem
 from .threads import blas_threads
 
@@ -509,7 +509,7 @@ def certify(problem, Q, keys=None, *, options: CertifyOptions | None = None,
         An unstable Q gives ``stable=False`` everywhere and no values.
     """
     problem = as_problem(problem)
-    opt = options or problem.options.certify
+    opt = options_of(options, CertifyOptions, problem.options.certify)
     Q = _as_siso(Q)
     costs = costs_for(problem)
     if keys is not None:

@@ -618,3 +618,59 @@ def test_property_any_sweep_gives_a_problem_or_one_line(tmp_path_factory, n, f0,
         assert sorted(p.name for p in d.iterdir()) == ["s.csv"]
     else:
         assert qd.load_problem(d / "axis.toml").measurements
+
+
+def _library_calls():
+    """Issue #30's library inputs, each with the one-line reason it must raise."""
+    import dataclasses
+
+    import control as ct
+
+    from qdesign import fit, margins
+    from qdesign.measurement import from_frd
+    from qdesign.options import HinfOptions, SocpOptions
+
+    m = from_frd("m", ct.frd(_P, 2 * np.pi * _F))
+    P = ct.tf([2.2], [7.5e-5, 0.076, 1.0])
+    paper = qd.load_problem("paper")
+    L = ct.ss(ct.tf([0.1], [1.0, -0.9], 1e-3))
+    return [
+        (lambda: fit.nominal(m, max_order=10 ** 6), "max_order must be an integer from 1 to 20"),
+        (lambda: fit.nominal(m, band_hz=(100.0, 1.0)), "band_hz must be two increasing"),
+        (lambda: fit.nominal(m, band_hz="low"), "band_hz must be two increasing"),
+        (lambda: fit.cover(m, ct.c2d(P, 1e-3)), "P_n must be continuous (dt = 0)"),
+        (lambda: fit.cover(m, "P"), "P_n must be a control.TransferFunction or StateSpace"),
+        (lambda: fit.cover(m, P, plants=["hot"]), "plants[0] must be a control.Transfer"),
+        (lambda: fit.suggest_weights("P", P), "P_n must be a control.TransferFunction"),
+        (lambda: fit.suggest_weights(P, P, band_hz=(np.nan, 1.0)), "band_hz must be two"),
+        (lambda: paper.with_measurements("abc"), "with_measurements takes Measurement objects"),
+        (lambda: dataclasses.replace(m, margin=0.5), "margin must be a number from 1 to 100"),
+        (lambda: dataclasses.replace(m, margin=float("nan")), "margin must be a number from 1"),
+        (lambda: dataclasses.replace(m, condition="bogus"), "condition 'bogus' is not one of"),
+        (lambda: margins.disk_alpha("x"), "loop values must be an array of numbers"),
+        (lambda: margins.disk_gain_phase(float("nan")), "a disk margin is a number >= 0"),
+        (lambda: margins.disk_gain_phase(-1.0), "a disk margin is a number >= 0"),
+        (lambda: margins.margins_of_system("L"), "L must be a discrete control.TransferFunction"),
+        (lambda: margins.margins_of_system(L, np.array([])), "at least 2 points"),
+        (lambda: margins.margins_on_points(np.ones(5), np.arange(1.0, 6.0), 0.0),
+         "the sample time T must be a positive number"),
+        (lambda: margins.margins_on_points(np.ones(5), np.ones(3), 1e-3), "of one length"),
+        (lambda: margins.model_grid(float("nan")), "the sample time T must be a positive"),
+        (lambda: margins.loop_margins(paper, "C"), "controller must be a qdesign.sim.controllers"),
+        (lambda: margins.sampled_open_loop(paper, None), "controller must be a qdesign.sim"),
+        (lambda: qd.design_socp(paper, options=HinfOptions()),
+         "options must be a qdesign.options.SocpOptions, got a HinfOptions"),
+        (lambda: qd.design_hinf(paper, options=SocpOptions()),
+         "options must be a qdesign.options.HinfOptions, got a SocpOptions"),
+    ]
+
+
+@pytest.mark.parametrize("case", range(24))
+def test_library_inputs_raise_their_typed_one_line_error(case):
+    """Issue #30: each raised a numpy, scipy or control internal (or returned) before."""
+    calls = _library_calls()
+    assert len(calls) == 24
+    call, message = calls[case]
+    with pytest.raises(qd.ProblemError) as info:
+        call()
+    assert message in str(info.value) and "\n" not in str(info.value)

@@ -83,13 +83,15 @@ def test_cli_limits_blas_through_the_environment():
     assert "no problem file at nope.toml" in run.stderr
 
 
-@pytest.mark.parametrize("value", ["-2", "many", "1.5"])
+@pytest.mark.parametrize("value", ["-2", "many", "1.5", "none", "4097",
+                                   "123456789012345678901234567890"])
 def test_bad_blas_thread_count_is_refused(monkeypatch, value):
+    """Issue #30: 30 digits was an internal error and 'none' was taken for 'all'."""
     from qdesign.threads import configured_threads
 
     monkeypatch.setenv("QDESIGN_BLAS_THREADS", value)
-    with pytest.raises(qd.ProblemError,
-                       match="QDESIGN_BLAS_THREADS must be a positive integer or 'all'"):
+    with pytest.raises(qd.ProblemError, match="QDESIGN_BLAS_THREADS must be a positive integer "
+                                              "up to 4096 or 'all', got"):
         configured_threads()
 
 
@@ -108,5 +110,5 @@ def test_a_bad_blas_thread_count_is_one_line_at_the_door(monkeypatch, capsys):
     monkeypatch.setenv("QDESIGN_BLAS_THREADS", "many")
     assert main(["--help"]) == 2
     err = capsys.readouterr().err
-    assert err == "qdesign: error: QDESIGN_BLAS_THREADS must be a positive integer or 'all', " \
-                  "got 'many'\n"
+    assert err == "qdesign: error: QDESIGN_BLAS_THREADS must be a positive integer up to 4096 " \
+                  "or 'all', got 'many'\n"

@@ -175,6 +175,10 @@ BAD = [
      "loop.sensor has poles in the closed right half plane"),
     (PAPER_TOML + "[loop]\nfoo = 1\n", "\\[loop\\] has unknown keys: foo"),
     (PAPER_TOML + "[monte_carlo]\ngain = [1.3, 0.7]\n", "low is above high"),
+    # issue #30: a gain of 1e300 was an internal error downstream
+    (PAPER_TOML + "[monte_carlo]\ngain = [0.5, 1e300]\n",
+     r"monte_carlo.gain = \[0.5, 1e\+300\]: factors must lie in \[0.001, 1000\]"),
+    (PAPER_TOML + "[monte_carlo]\ntime_constants = [1e-5, 2.0]\n", "factors must lie in"),
     (PAPER_TOML + "[monte_carlo]\nsamples = 0\n", "monte_carlo.samples must lie in"),
     (PAPER_TOML + "[monte_carlo]\ntime_constants = [[1, 2], [1, 2], [1, 2]]\n",
      "has 3 ranges; the plant has 2 non-zero poles"),
