@@ -6,6 +6,8 @@ import re
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import qdesign as qd
 from qdesign.cli import main
@@ -285,3 +287,27 @@ def test_report_text_from_a_json_is_escaped(compared):
     widths = {len(re.findall(r"(?<!\\)\|", ln)) for ln in table if "---" not in ln}
     assert len(widths) == 1  # every row of the designs table has the header's cells
     assert "`evil\\|name split`" in md and "x \\| y" in md
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                HealthCheck.function_scoped_fixture])
+@given(st.text(max_size=60), st.text(max_size=60))
+def test_property_any_name_or_reason_keeps_the_tables_shape(compared, name, reason):
+    """Issue #30's names, open-ended: any text as a method name or a reason in compare.json
+    leaves every row of report.md's table with the header's cells; a name is either a valid
+    label or refused at the door with the rule."""
+    from qdesign.comparison import check_label
+    from qdesign.report import compare_report
+
+    try:
+        check_label(name)
+    except qd.ProblemError as exc:
+        assert "must be 1-40 letters, digits or _ . + -" in str(exc)
+    data = json.loads(json.dumps(compared[3]))
+    data["rows"][0]["method"] = name
+    data["rows"][0]["status_reason"] = reason
+    data["rows"][0]["spec_reason"] = reason
+    md = compare_report(data)
+    table = [ln for ln in md.splitlines() if ln.startswith("| ")]
+    widths = {len(re.findall(r"(?<!\\)\|", ln)) for ln in table if "---" not in ln}
+    assert len(widths) == 1, (name, reason)
