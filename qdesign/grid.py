@@ -87,7 +87,7 @@ def system_grid(sys, n: int = 2000, omega_band=None) -> np.ndarray:
     return log_grid(lo, hi, n)
 
 
-def mode_windows(sys, n_per: int = 41, widths: float = 4.0) -> list:
+def mode_windows(sys, n_per: int = 41, widths: float = 4.0, max_damping: float = 0.2) -> list:
     """Frequencies (rad/s) across each lightly damped mode of ``sys``: one array per mode.
 
     ``widths`` half-widths either side of each mode's frequency. A mode of damping 0.02 is
@@ -103,7 +103,7 @@ def mode_windows(sys, n_per: int = 41, widths: float = 4.0) -> list:
         top = np.pi / sys.dt
     else:
         s, top = p, np.inf
-    s = s[(s.imag > 0) & (-s.real < 0.2 * np.abs(s))]  # damping below 0.2
+    s = s[(s.imag > 0) & (-s.real < max_damping * np.abs(s))]  # damping below max_damping
     out = []
     for w0, a in zip(s.imag, s.real):
         w = w0 + (-a) * np.linspace(-widths, widths, n_per)

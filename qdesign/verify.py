@@ -104,7 +104,7 @@ def _local_peaks(omega, g, rtol: float) -> np.ndarray:
     top = float(np.max(g))
     inner = np.flatnonzero((g[1:-1] >= g[:-2]) & (g[1:-1] >= g[2:])) + 1
     inner = inner[g[inner] >= top * (1.0 - rtol)]
-    return omega[inner[:50]]
+    return omega[inner[np.argsort(g[inner])[::-1][:10]]]
 
 
 def hinf_norm(sys, omega=None, *, grid_gain=None, options: CertifyOptions | None = None
@@ -154,17 +154,23 @@ def hinf_norm(sys, omega=None, *, grid_gain=None, options: CertifyOptions | None
     peak, fpeak, failure = _linfnorm(sys, opt.norm_tol)
     if omega is None:
         # a log grid misses a lightly damped mode's peak, the one ab13dd can miss too
-        omega = np.concatenate([system_grid(sys, opt.grid_points), *mode_windows(sys)])
+        omega = np.concatenate([system_grid(sys, opt.grid_points),
+                                *mode_windows(sys, n_per=21, max_damping=0.05)])
     if np.isfinite(fpeak) and fpeak > 0:
         omega = refine(omega, [fpeak])
     gain = grid_gain or (lambda w: _gain_on(sys, w))
     omega = np.unique(np.asarray(omega, float))
     g = gain(omega)
-    # and every local peak of the grid near the top refined, not only ab13dd's
+    # and every local peak of the grid near the top refined, not only ab13dd's (the gain is
+    # evaluated at the added points only: on a 10-plant loop the grid is most of the cost)
     tops = _local_peaks(omega, g, 1e-3)
     if tops.size:
-        omega = refine(omega, tops, width_decades=0.002, n=41)
-        g = gain(omega)
+        extra = np.setdiff1d(refine(np.zeros(0), tops, width_decades=0.002, n=21), omega)
+        if extra.size:
+            g = np.concatenate([g, gain(extra)])
+            omega = np.concatenate([omega, extra])
+            order = np.argsort(omega)
+            omega, g = omega[order], g[order]
     grid = float(np.max(g))
     # the DC and (continuous) infinite-frequency gains are part of the supremum too
     grid = max(grid, float(np.max(gain(np.array([0.0])))))
