@@ -564,6 +564,17 @@ def test_sweeps_that_are_odd_but_valid_give_a_problem(tmp_path, case):
         assert ", stable and minimum phase (" in text
 
 
+def _init_gives_a_problem_or_one_line(d, sweep):
+    """init --from on ``sweep`` into ``d``: a problem that loads, or one line and nothing."""
+    rc, _, err = run(["init", str(d / "axis.toml"), "--from", str(sweep)])
+    assert rc in (0, 2), err
+    if rc == 2:
+        assert_contract(rc, err)
+        assert sorted(p.name for p in d.iterdir()) == [sweep.name]
+    else:
+        assert qd.load_problem(d / "axis.toml").measurements
+
+
 @settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                 HealthCheck.function_scoped_fixture])
 @given(st.lists(st.tuples(st.floats(allow_nan=True, allow_infinity=True, width=64),
@@ -579,13 +590,7 @@ def test_property_any_csv_gives_a_problem_or_one_line(tmp_path_factory, rows, se
         f"{a!r},{b!r},{c!r}{sep}" for a, b, c in rows)
     sweep = d / "s.csv"
     sweep.write_text(text, newline="")
-    rc, _, err = run(["init", str(d / "axis.toml"), "--from", str(sweep)])
-    assert rc in (0, 2), err
-    if rc == 2:
-        assert_contract(rc, err)
-        assert sorted(p.name for p in d.iterdir()) == ["s.csv"]
-    else:
-        assert qd.load_problem(d / "axis.toml").measurements
+    _init_gives_a_problem_or_one_line(d, sweep)
 
 
 
@@ -611,13 +616,7 @@ def test_property_any_sweep_gives_a_problem_or_one_line(tmp_path_factory, n, f0,
     p = p * (1 + noise * np.random.default_rng(n).standard_normal(n))
     sweep = d / "s.csv"
     sweep.write_text(_sweep_text(f, p))
-    rc, _, err = run(["init", str(d / "axis.toml"), "--from", str(sweep)])
-    assert rc in (0, 2), err
-    if rc == 2:
-        assert_contract(rc, err)
-        assert sorted(p.name for p in d.iterdir()) == ["s.csv"]
-    else:
-        assert qd.load_problem(d / "axis.toml").measurements
+    _init_gives_a_problem_or_one_line(d, sweep)
 
 
 def _library_calls():
