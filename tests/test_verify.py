@@ -306,9 +306,9 @@ def test_where_ab13dd_misreads_the_hamiltonian_test_decides(monkeypatch):
 def test_the_nehari_q_flat_eq35_is_read_again_where_ab13dd_reads_low(paper):
     """Issue #30: ab13dd at tol 1e-10 read the Nehari Q's flat eq. (35) as 5.051066 where the
     gain at a grid point is 5.051094 (5.5e-6 above): the exact norm read again at tol 1e-12
-    (5.0510942) is certified, never the low reading. Reference: ab13dd at 1e-12 on this system
-    and its balanced realisation agree to 1e-11 (this machine); the 50-digit check is the
-    256-bit test above."""
+    (5.0510942 on this machine) is certified, never the low reading: the value is asserted
+    against a dense grid of the same system (at or above its peak, within 1e-6 of it), not
+    against one machine's digits; the 50-digit check is the 256-bit test above."""
     from qdesign.costs import costs_for
     from qdesign.routes import design
     from qdesign.verify import _gain_on
@@ -319,8 +319,7 @@ def test_the_nehari_q_flat_eq35_is_read_again_where_ab13dd_reads_low(paper):
     S = costs_for(paper)["eq35"].system(paper, d.Q)
     w = np.logspace(2, 7, 20001)
     dense = float(np.max(_gain_on(ct.ss(S), w)))
-    assert cert["norm"] >= dense
-    np.testing.assert_allclose(cert["norm"], 5.0510942, rtol=2e-7, atol=0)
+    assert dense <= cert["norm"] <= dense * (1 + 1e-6)  # the low reading was 5.5e-6 below
 
 
 def test_ab13dd_low_at_every_tolerance_is_decided_by_the_hamiltonian_test(monkeypatch):
