@@ -238,7 +238,7 @@ _WRITES = {"design": {"q_bounds.png"},
            "simulate": {"time_responses.png", "suppression.png", "coupling.png"},
            "compare": {"compare.json", "compare.csv", "q_bounds.png", "open_loop.png",
                        "s_clo.png", "time_responses.png", "margins.png", "measured.png",
-                       "step_specs.png", "report.md"},
+                       "step_specs.png", "plants_responses.png", "report.md"},
            "export": {"filters.json", "qdesign_filters.h", "qdesign_filters.c",
                       "qdesign_filters.py"},
            "repro": {"REPORT.md", "report_values.json"}}

@@ -30,6 +30,7 @@ from .errors import ProblemError, QDesignError, SimulationDiverged
 from .heavy import ct
 from .io import publish, write_json, write_text
 from .loopcheck import checked
+from .loopplants import describe_fit, loop_plants
 from .lti import freqresp, ss_response
 from .margins import loop_margins
 from .montecarlo import dob_loop_monte_carlo, monte_carlo, plant_batch
@@ -39,7 +40,7 @@ from .parallel import fork_map
 from .plots import compare_figures
 from .problem import as_problem
 from .records import clean
-from .report import compare_report
+from .report import compare_report, plant_rows
 from .result import Design
 from .routes import design
 from .saved import judge_saved
@@ -170,8 +171,43 @@ class Comparison:
                      rs_margin=None, order=None, solve_time_s=None)
             cells = [fmt(*c.get(b), c.width, c.digits) for c in cols]
             lines.append(line(self.controller_name + ", no DOB", "", cells))
+        lines += self._plants_lines()
         lines.append(self._legend(closed, steps))
         return "\n".join(lines)
+
+    def _plants_lines(self) -> list:
+        """The loops simulated beyond P_n (:func:`qdesign.report.plant_rows`), one a line."""
+        pr = plant_rows(self.rows, self.baseline, self.freqs_hz)
+        if not pr:
+            return []
+        dw = max(len(p["design"]) for p in pr)
+        pw = max(len(p["plant"]) for p in pr)
+        steps = any(p["step"] for p in pr)
+        head = "".join(f" {f'rej {x:g} Hz':>11s}" for x in self.freqs_hz)
+        out = ["", "simulated beyond P_n ([[plants]], models of the sweeps): rej = |y/d| with "
+               "the DOB over the loop without it on the same plant (dB, lower is better)"
+               + ("; step peak (output units) and recovery (s)" if steps else ""),
+               f"{'design':{dw}s} {'plant':{pw}s}{head}"
+               + (f" {'step peak':>10s} {'recovery':>9s}" if steps else "")]
+        for lp in self.settings.get("simulated_plants", []):
+            if lp["source"] == "measurement":
+                out.insert(2, describe_fit(lp))
+        for p in pr:
+            if p["diverged"]:
+                out.append(f"{p['design']:{dw}s} {p['plant']:{pw}s} diverged: {p['diverged']}")
+                continue
+            cells = "".join(f" {'ref':>11s}" if p["reference"] else
+                            f" {v:11.3f}" if v is not None else f" {'-':>11s}"
+                            for v in (p["rejection_db"].get(f"{x:g}")
+                                      for x in self.freqs_hz))
+            if steps:
+                st = p["step"] or {}
+                rec = st.get("step_recovery_time_s")
+                peak = st.get("step_peak")
+                cells += (f" {peak:10.4g}" if peak is not None else f" {'-':>10s}")
+                cells += f" {rec:9.4g}" if rec is not None else f" {'never' if st else '-':>9s}"
+            out.append(f"{p['design']:{dw}s} {p['plant']:{pw}s}{cells}")
+        return out + [""]
 
     def _legend(self, closed, steps=False) -> str:
         bound = self.bound or {}
@@ -491,7 +527,30 @@ def _measure(problem, d, row, ctx):
         return None
     row["suppression_db"] = ctx["summarize"](runs)
     row["step"] = _step_record(runs)
-    return runs
+    row["on_plants"], more = _on_plants(ctx, c)
+    return runs + more
+
+
+def _on_plants(ctx, c) -> tuple[dict, list]:
+    """Controller ``c`` simulated on every plant beyond ``P_n``: ``({plant: record}, runs)``.
+
+    The plants are the ``[[plants]]`` and the sweeps' models of :mod:`qdesign.loopplants`.
+
+    A record holds the simulated ``suppression_db`` and ``step`` as the nominal row does, or
+    ``diverged`` with the simulator's message; a loop that diverges leaves the others to run.
+    """
+    out, runs = {}, []
+    for lp in ctx.get("plants", ()):
+        try:
+            rs = ctx["run_on"](c, lp)
+        except SimulationDiverged as exc:
+            out[lp.name] = {"source": lp.source, "diverged": True, "t_s": exc.t_s,
+                            "message": " ".join(str(exc).split())}
+            continue
+        out[lp.name] = {"source": lp.source, "diverged": False,
+                        "suppression_db": ctx["summarize"](rs), "step": _step_record(rs)}
+        runs += rs
+    return out, runs
 
 
 def _context(problem, simulate, mc_samples, seed):
@@ -518,6 +577,11 @@ def _context(problem, simulate, mc_samples, seed):
     else:
         ctx["predict"] = lambda c: generic_predictions(problem, c, freqs)
         ctx["run"] = lambda c: generic_runs(problem, c, freqs)
+        if simulate:  # beyond P_n: the [[plants]] and a model of each sweep, fitted once
+            every, ctx["plants_left_out"] = loop_plants(problem)
+            ctx["plants"] = every[1:]
+            ctx["run_on"] = lambda c, lp: generic_runs(problem, c, freqs, plant=lp.plant,
+                                                       plant_name=lp.name)
         plants = plant_batch(problem, samples=mc_samples, seed=seed)
         ctx["mc"] = lambda c: monte_carlo(problem, c, samples=mc_samples, seed=seed,
                                           plants=plants)
@@ -537,6 +601,8 @@ def _baseline(problem, ctx):
         runs = ctx["run"](c)
         b["suppression_db"] = ctx["summarize"](runs)
         b["step"] = _step_record(runs)
+        b["on_plants"], more = _on_plants(ctx, c)
+        runs = runs + more
     return b, runs
 
 
@@ -626,6 +692,7 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
         r.update(relative_rejection(r, baseline))
     timings["total"] = time.perf_counter() - t_all
     notes = []
+    notes += ctx.get("plants_left_out", [])
     if problem.dt_is_default:
         notes.append(f"dt = {problem.dt_s:g} s derived from the plant's corners ([loop] dt_s "
                      "not given)")
@@ -642,7 +709,8 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
                                 "amplitude": problem.disturbance.amplitude,
                                 "at": problem.disturbance.at},
                 "simulated": simulate, "model": "pod" if problem.pod is not None else
-                "sampled-data loop", "source": problem.source}
+                "sampled-data loop", "source": problem.source,
+                "simulated_plants": [lp.to_dict() for lp in ctx.get("plants", ())]}
     return Comparison(problem.name, rows, designs, sim_runs, baseline, bound, timings,
                       notes, ctx["freqs"], problem.controller_name, settings)
 

@@ -446,7 +446,7 @@ def _nyquist_term(m):
     return term
 
 
-def _zoh_and_delay(omega, dt, delay_samples) -> np.ndarray:
+def zoh_and_delay(omega, dt, delay_samples) -> np.ndarray:
     """``(1 - e^{-j w T}) / (j w T) e^{-j w T D}``: a ZOH and ``D`` samples of delay at w."""
     if dt is None:
         raise ProblemError("a measurement taken through the digital loop (through_loop) "
@@ -470,7 +470,7 @@ def sampled_model_error(problem, m, dt: float):
     """
     w = m.omega_rad_s
     resp = m.response if m.through_loop else \
-        m.response * _zoh_and_delay(w, dt, problem.loop.delay_samples)
+        m.response * zoh_and_delay(w, dt, problem.loop.delay_samples)
     if problem.loop.sensor is not None and not m.through_loop:
         resp = resp * freqresp(ct.tf(problem.loop.sensor.num, problem.loop.sensor.den), w)
     Pnd = ct.c2d(ct.ss(problem.plant), dt, "zoh")
@@ -498,7 +498,7 @@ def _data_cost(m) -> Cost:
     def points(p, dt=None, m=m):
         if dt is None:
             resp = m.response if not m.through_loop else \
-                m.response / _zoh_and_delay(m.omega_rad_s, p.loop_dt_s, p.loop.delay_samples)
+                m.response / zoh_and_delay(m.omega_rad_s, p.loop_dt_s, p.loop.delay_samples)
             delta = resp / freqresp(p.plant, m.omega_rad_s) - 1.0
             ctl = freqresp(p.controller, m.omega_rad_s) if p.controller is not None else 0.0
         else:

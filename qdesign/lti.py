@@ -302,8 +302,14 @@ def balance(sys: ct.StateSpace) -> ct.StateSpace:
     k = max(sys.noutputs, sys.ninputs)
     M = np.zeros((n + k, n + k))  # gebal needs a square matrix: pad the system matrix
     M[:n, :n], M[:n, n:n + sys.ninputs], M[n:n + sys.noutputs, :n] = sys.A, sys.B, sys.C
-    _, (scale, _) = sla.matrix_balance(M, permute=False, separate=True)
+    # scipy casts gebal's scale factors to int for the permutation it separates (unused here)
+    # and warns when a factor overflows; such a scaling is no scaling to apply
+    with np.errstate(invalid="ignore", over="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        _, (scale, _) = sla.matrix_balance(M, permute=False, separate=True)
     t = scale[:n]
+    if not (np.all(np.isfinite(t)) and np.all(t > 0)):
+        return sys
     Ti = 1.0 / t
     return ct.ss((sys.A * t) * Ti[:, None], sys.B * Ti[:, None], sys.C * t, sys.D, sys.dt)
 

@@ -30,7 +30,8 @@ from .timespec import step_certificate
 
 __all__ = ["plot_q_bounds", "q_bounds_data", "plot_measured", "measured_data", "pod_panels",
            "group_traces",
-           "plot_time_responses", "plot_suppression", "plot_coupling",
+           "plot_time_responses", "plot_suppression", "plants_runs", "labelled_runs",
+           "plot_coupling",
            "plot_s_clo", "plot_open_loop", "plot_step_spec", "step_spec_data", "plot_weights",
            "plot_runs", "finish", "style",
            "compare_figures", "simulate_figures", "render", "db"]
@@ -807,16 +808,42 @@ def compare_figures(problem, result, out_dir) -> list[Path]:
         jobs.append(_Job(out_dir / "step_specs.png", plot_step_spec, problem, designs, out_dir))
     if result.sim_runs:
 
-        relabelled = []
-        for label, rs in result.sim_runs.items():
-            name = label if label == problem.controller_name else f"DOBC ({label})"
-            relabelled += [dataclasses.replace(r, controller=name) for r in rs]
+        relabelled = labelled_runs(result.sim_runs, problem.controller_name)
         if problem.pod is not None:
             jobs.append(_Job(out_dir / "time_responses.png", plot_time_responses, relabelled,
                              out_dir))
         else:
-            jobs.append(_Job(out_dir / "time_responses.png", plot_runs, relabelled, out_dir))
+            jobs.append(_Job(out_dir / "time_responses.png", plot_runs,
+                             [r for r in relabelled if r.plant == "nominal"], out_dir))
+            beyond = plants_runs(relabelled, problem.controller_name)
+            if beyond:
+                jobs.append(_Job(out_dir / "plants_responses.png", plot_runs, beyond, out_dir,
+                                 name="plants_responses.png"))
     return render(jobs)
+
+
+def labelled_runs(sim_runs: dict, controller_name: str) -> list:
+    """Every run of a comparison (``{label: runs}``), each named as the figures name it.
+
+    The loop without the DOB keeps its controller's name; a design's runs are ``DOBC
+    (<label>)``.
+    """
+    return [dataclasses.replace(r, controller=label if label == controller_name
+                                else f"DOBC ({label})")
+            for label, rs in sim_runs.items() for r in rs]
+
+
+def plants_runs(runs, controller_name: str, default: str = "socp") -> list:
+    """What ``plants_responses.png`` draws: two loops on every plant, or nothing.
+
+    The loop without the DOB and the default design (``DOBC (socp)``, else the first design
+    simulated) on every plant, when any plant beyond ``P_n`` was simulated.
+    """
+    if all(r.plant == "nominal" for r in runs):
+        return []
+    dobs = [r.controller for r in runs if r.controller != controller_name]
+    pick = f"DOBC ({default})" if f"DOBC ({default})" in dobs else (dobs[0] if dobs else None)
+    return [r for r in runs if r.controller in (controller_name, pick)]
 
 
 def simulate_figures(problem, runs, out_dir, *, params=None, names=(), Q=None) -> list[Path]:

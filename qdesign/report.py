@@ -13,12 +13,13 @@ from pathlib import Path
 
 from .errors import ProblemError
 from .io import read_text
+from .loopplants import describe_fit
 from .settings import SPEC_KEYS
 from .shippable import recommend
 from .spec import NO_MARGIN_RTOL
 from .status import SOLUTION_PRESENT
 
-__all__ = ["compare_report", "STATUS_MEANING", "FIGURES"]
+__all__ = ["compare_report", "plant_rows", "STATUS_MEANING", "FIGURES"]
 
 # what each status means for the engineer reading the page
 STATUS_MEANING = {
@@ -42,7 +43,10 @@ FIGURES = {
                    "near -1)",
     "q_bounds.png": "|Q| and |1 - Q| of each design against the bounds of eqs. (29) and (34)",
     "open_loop.png": "the open loop with each DOB",
-    "time_responses.png": "simulated time responses",
+    "time_responses.png": "simulated time responses on the nominal plant",
+    "plants_responses.png": "simulated time responses of the loop without the DOB and the "
+                            "default design on every plant beyond P_n ([[plants]], models of "
+                            "the measured sweeps)",
     "measured.png": "the measured responses beside P_n, and |Delta| of each against |W_MD|",
 }
 
@@ -207,6 +211,7 @@ def compare_report(data: dict, figures=()) -> str:
         if r.get("spec"):
             out.append(f"- {_code(r['method'])}: **{_md(r['spec'])}**: "
                        f"{_md(r.get('spec_reason', ''))}")
+    out += _plants_section(data)
     out += _ship_section(rows)
     figs = [f for f in FIGURES if f in set(figures)]
     if figs:
@@ -218,6 +223,67 @@ def compare_report(data: dict, figures=()) -> str:
             "`qdesign report compare.json`); gamma and the eq. columns are certified unless "
             "marked (grid value).", ""]
     return "\n".join(out)
+
+
+def plant_rows(rows, baseline, freqs) -> list[dict]:
+    """The loops simulated beyond ``P_n``, one entry per design and plant.
+
+    The loop without the DOB first, then each design: ``design``, ``plant``, ``source``,
+    ``rejection_db`` (``{freq: dB}``, its simulated ``|y/d|`` over that of the loop without
+    the DOB on the same plant; lower is better; None for the loop without the DOB,
+    ``reference`` True), ``step`` (peak, recovery) and ``diverged`` (the simulator's
+    message, or None).
+    """
+    base = (baseline or {}).get("on_plants") or {}
+    out = []
+    named = [(f"{(baseline or {}).get('controller', 'C')}, no DOB", baseline or {})] + \
+        [(r["method"], r) for r in rows]
+    for name, r in named:
+        for plant, rec in (r.get("on_plants") or {}).items():
+            b = (base.get(plant) or {}).get("suppression_db") or {}
+            sup = rec.get("suppression_db") or {}
+            rej = {f"{x:g}": (sup[f"{x:g}"] - b[f"{x:g}"]) if r is not baseline and
+                   sup.get(f"{x:g}") is not None and b.get(f"{x:g}") is not None else None
+                   for x in freqs}
+            out.append({"design": name, "plant": plant, "source": rec.get("source"),
+                        "reference": r is baseline, "rejection_db": rej, "suppression_db": sup,
+                        "step": rec.get("step"),
+                        "diverged": rec.get("message") if rec.get("diverged") else None})
+    return out
+
+
+def _plants_section(data) -> list[str]:
+    """``## On every plant``: :func:`plant_rows` as a table (nothing when there are none)."""
+    freqs = data["freqs_hz"]
+    pr = plant_rows(data["rows"], data.get("baseline"), freqs)
+    if not pr:
+        return []
+    fitted = {p["name"]: p for p in (data.get("settings") or {}).get("simulated_plants", [])}
+    out = ["", "## On every plant", "",
+           "Each loop simulated on the plants beyond P_n: the `[[plants]]` entries and a model "
+           "fitted to each measured sweep. Rejection = simulated |y/d| with the DOB over that "
+           "of the loop without it on the same plant (dB, lower is better).", ""]
+    for p in fitted.values():
+        if p.get("source") == "measurement":
+            out.append(f"- {_md(describe_fit(p))}")
+    out.append("")
+    steps = any(p["step"] for p in pr)
+    head = ["design", "plant"] + [f"rejection {x:g} Hz (dB)" for x in freqs]
+    head += ["step peak", "step recovery (s)"] if steps else []
+    out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for p in pr:
+        if p["diverged"]:
+            cells = [f"diverged: {_md(p['diverged'])}"] + ["-"] * (len(head) - 3)
+        else:
+            cells = ["0 (reference)" if p["reference"] else
+                     _f(p["rejection_db"].get(f"{x:g}"), "{:.3g}") for x in freqs]
+            if steps:
+                st = p["step"] or {}
+                rec = st.get("step_recovery_time_s")
+                cells += [_f(st.get("step_peak"), "{:.4g}"),
+                          "not within the run" if st and rec is None else _f(rec, "{:.4g}")]
+        out.append("| " + " | ".join([_code(p["design"]), _code(p["plant"])] + cells) + " |")
+    return out
 
 
 def report_from_json(path) -> str:

@@ -1,10 +1,11 @@
 """``qdesign simulate``: the problem's own sampled loop, or the ``[pod]`` model it selects.
 
 Without ``[pod]``, each controller (the problem's, with and without the DOB by default) runs
-in the sampled-data loop of :mod:`qdesign.sim.sampled` on the nominal plant and on every
-``[[plants]]`` entry, against each disturbance of ``[disturbance]``; the linear prediction is
-printed beside each simulated value. With ``[pod] model = "two-axes-gimbal"``, the nonlinear
-pod of :mod:`qdesign.sim.podsim` is simulated instead (the paper's four controllers).
+in the sampled-data loop of :mod:`qdesign.sim.sampled` on the nominal plant, on every
+``[[plants]]`` entry and on a model of each measured sweep (:mod:`qdesign.loopplants`),
+against each disturbance of ``[disturbance]``; the linear prediction is printed beside
+each simulated value. With ``[pod] model = "two-axes-gimbal"``, the nonlinear pod of
+:mod:`qdesign.sim.podsim` is simulated instead (the paper's four controllers).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import sys
 from .errors import ProblemError, SimulationDiverged
 from .heavy import ct
 from .io import write_json
+from .loopplants import describe_fit, loop_plants
 from .plots import simulate_figures
 from .records import clean
 from .saved import judge_saved, load_saved
@@ -125,11 +127,12 @@ def _generic_line(r) -> str:
 
 
 def _simulate_generic(problem, args, names, freqs, q):
-    plants = [("nominal", None)] + [(n, P_i) for n, P_i, _ in problem.plants]
+    plants, left_out = loop_plants(problem)
     runs, diverged = [], []
     for n in names:
         c = make_controller(n, problem, problem.dt_s, Q=q if q else None)
-        for pname, P_i in plants:
+        for lp in plants:
+            pname, P_i = lp.name, lp.plant
             try:
                 runs += generic_runs(problem, c, freqs, plant=P_i, plant_name=pname,
                                      extra_delay_samples=args.extra_delay_samples,
@@ -143,6 +146,11 @@ def _simulate_generic(problem, args, names, freqs, q):
         print(_generic_line(r))
     for dv in diverged:
         print(f"{dv['controller']:14s} {dv['plant']:10s} diverged: {dv['message']}")
+    for lp in plants:
+        if lp.source == "measurement":
+            print(describe_fit(lp.to_dict()))
+    for why in left_out:
+        print(why)
     band = f"{100 * RECOVERY_BAND:g}%"
     print("simulated = gain of the output at the samples over the disturbance (sinusoid, dB) "
           "or its final value over the step; linear = the sampled-data prediction; rms, peak = "
@@ -153,7 +161,8 @@ def _simulate_generic(problem, args, names, freqs, q):
                "dt_default": problem.dt_is_default,
                "delay_samples": problem.loop.delay_samples if args.extra_delay_samples is None
                else problem.loop.computation_delay_samples + args.extra_delay_samples,
-               "runs": [r.summary() for r in runs], "diverged": diverged}
+               "runs": [r.summary() for r in runs], "diverged": diverged,
+               "plants": [lp.to_dict() for lp in plants], "plants_left_out": left_out}
     return payload, runs, None
 
 

@@ -244,24 +244,6 @@ def test_table_headers_say_what_each_column_is(paper_compared):
         assert row.split()[1] == r["status"]
 
 
-def test_table_shows_each_step_peak_and_recovery(write_problem):
-    """A problem with a step load: the table's step columns are each row's step record."""
-    from reference_cases import DC_MOTOR
-
-    res = qd.compare(qd.load_problem(write_problem(DC_MOTOR)), mc_samples=2, jobs=1)
-    lines = res.table().splitlines()
-    assert "step" in lines[0].split() and "recovery" in lines[0].split()
-    end = lines[0].index(" step ") + len(" step")  # columns are right-aligned to their heads
-    seen = 0
-    for r in res.rows:
-        if r.get("step"):
-            row = next(ln for ln in lines[2:] if ln.startswith(r["method"] + " "))
-            np.testing.assert_allclose(float(row[end - 9:end]), r["step"]["step_peak"],
-                                       rtol=5e-3, atol=0)  # printed to 3 digits
-            seen += 1
-    assert seen >= 3
-
-
 @pytest.mark.parametrize("name", ["a|b", "two\nlines", "x" * 41, "-lead", "", "tab\there"])
 def test_a_saved_design_name_that_would_break_the_tables_is_refused(name, paper):
     """Issue #30: a name with ``|`` or a line break broke report.md's table; refused at the

@@ -264,7 +264,7 @@ LAYERS = [
     ("routes", {"solvers", "bound_z", "nehari", "hinf", "socp", "loworder", "routes"}),
     ("comparison and simulation", {"montecarlo", "report", "plots", "simulation",
                                    "comparison", "repro", "fromsweep", "sweep", "sim.runs",
-                                   "shippable"}),
+                                   "shippable", "loopplants"}),
     ("the door", {"cli"}),
 ]
 
