@@ -14,6 +14,7 @@ from .errors import ProblemError
 from .heavy import ct, sla
 
 __all__ = [
+    "diagonal_scaling",
     "tf_from_coeffs",
     "relative_degree",
     "zeros",
@@ -289,6 +290,22 @@ def freqresp(sys, omega) -> np.ndarray:
     raise ValueError("freqresp expects a SISO system")
 
 
+def diagonal_scaling(M) -> np.ndarray:
+    """The diagonal scaling (LAPACK gebal) of square ``M`` (powers of 2, no permutation), or ones.
+
+    scipy's ``matrix_balance(separate=True)`` casts the scale factors to int for the
+    permutation it separates (unused here) and warns when a factor overflows; such a scaling
+    is no scaling to apply, and ones are returned.
+    """
+    M = np.asarray(M, float)
+    with np.errstate(invalid="ignore", over="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        _, (scale, _) = sla.matrix_balance(M, permute=False, separate=True)
+    if not (np.all(np.isfinite(scale)) and np.all(scale > 0)):
+        return np.ones(M.shape[0])
+    return scale
+
+
 def balance(sys: ct.StateSpace) -> ct.StateSpace:
     """Diagonal state scaling (LAPACK gebal on the system matrix) to improve conditioning.
 
@@ -302,14 +319,7 @@ def balance(sys: ct.StateSpace) -> ct.StateSpace:
     k = max(sys.noutputs, sys.ninputs)
     M = np.zeros((n + k, n + k))  # gebal needs a square matrix: pad the system matrix
     M[:n, :n], M[:n, n:n + sys.ninputs], M[n:n + sys.noutputs, :n] = sys.A, sys.B, sys.C
-    # scipy casts gebal's scale factors to int for the permutation it separates (unused here)
-    # and warns when a factor overflows; such a scaling is no scaling to apply
-    with np.errstate(invalid="ignore", over="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        _, (scale, _) = sla.matrix_balance(M, permute=False, separate=True)
-    t = scale[:n]
-    if not (np.all(np.isfinite(t)) and np.all(t > 0)):
-        return sys
+    t = diagonal_scaling(M)[:n]
     Ti = 1.0 / t
     return ct.ss((sys.A * t) * Ti[:, None], sys.B * Ti[:, None], sys.C * t, sys.D, sys.dt)
 

@@ -52,6 +52,7 @@ from .discrete import delay_line, loop_model
 from .diskspec import DISK, judge_disk
 from .errors import ProblemError
 from .heavy import ct, sla
+from .lti import diagonal_scaling
 from .settings import NoiseSpec, StepSpec, TimeSpecs
 from .sim.controllers import make_controller
 from .sim.record import Disturbance
@@ -314,7 +315,8 @@ def _tail_bound(A, c, e) -> float | None:
     # a diagonal similarity by powers of 2 first (exact in floating point): a loop's states
     # span ten decades of scale (a Kautz DOB on the belt axis: |W_o| = 5e11, residual 1e-8
     # of it), balanced they do not (residual 1e-14)
-    A, (scale, _) = sla.matrix_balance(A, permute=False, separate=True)
+    scale = diagonal_scaling(A)
+    A = A * scale[None, :] / scale[:, None]
     c, e = c * scale, e / scale
     cc = np.outer(c, c)
     W = sla.solve_discrete_lyapunov(A.T, cc)
@@ -405,7 +407,8 @@ def noise_certificate(loop, spec: NoiseSpec, sigma: float) -> dict:
     if not math.isfinite(h2):
         # python-control's norm calls a pole within its tolerance of the unit circle unstable
         # and returns inf (a low-order DOB's loop at radius 0.99999); the Gramian exists
-        Ab, (scale, _) = sla.matrix_balance(A, permute=False, separate=True)
+        scale = diagonal_scaling(A)
+        Ab = A * scale[None, :] / scale[:, None]
         Bb, Cb = Bn / scale[:, None], np.atleast_2d(C) * scale
         W = sla.solve_discrete_lyapunov(Ab, Bb @ Bb.T)
         h2 = math.sqrt(max(float((Cb @ W @ Cb.T)[0, 0]) + float(np.atleast_2d(D)[0, 0]) ** 2,
