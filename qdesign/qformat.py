@@ -177,8 +177,10 @@ def _time_spec_lines(specs: dict) -> list[str]:
                     ", not back within the band in the horizon")
                 tail = (f"; beyond {rec['horizon_samples']} samples |y - y_inf| <= "
                         f"{rec['tail_bound']:.3g}" if rec.get("tail_bound") is not None else "")
+                under = (f", undershoot {rec['undershoot']:.4g}"
+                         if rec.get("undershoot") else "")
                 text = (f"on {name}: peak |y| {rec['peak']:.4g} at {rec['peak_time_s'] * 1e3:.4g}"
-                        f" ms{back} (at the samples{tail})")
+                        f" ms{under}{back} (at the samples{tail})")
             elif "rms" in rec:
                 text = f"on {name}: rms {rec['rms']:.4g} (H2 norm of the sampled loop)"
             else:

@@ -319,7 +319,8 @@ class PodSettings:
 
 # --- [specs]: time-domain specifications (qdesign.timespec imposes and judges them) ----
 
-_STEP_KEYS = ("at", "amplitude", "peak_max", "recovery_band", "recovery_time_s", "horizon_s")
+_STEP_KEYS = ("at", "amplitude", "peak_max", "recovery_band", "recovery_time_s", "horizon_s",
+              "undershoot_max")
 _NOISE_KEYS = ("signal", "noise_rms", "rms_max")
 _MARGIN_KEYS = ("disk_min",)
 # the balanced disk margin alpha lies in (0, 2): alpha = 2 is a loop with |S - 1/2| <= 1/2,
@@ -362,6 +363,12 @@ class StepSpec:
         How long the design imposes the response sample by sample (default: until the
         nominal response's slowest mode has decayed :data:`HORIZON_DECAY`); the certificate
         covers every later sample with its tail bound.
+    undershoot_max : float or None
+        How far the response may swing to the side opposite its first deviation (the
+        direction the load pushes the output before the loop acts): ``-s y <= undershoot_max``
+        at every sample, ``s`` the sign of the first nonzero sample. Needs ``peak_max``: the
+        response then lies in ``[-undershoot_max, peak_max]`` along ``s`` (within the
+        recovery band after its time).
     """
 
     at: str = "input"
@@ -370,6 +377,7 @@ class StepSpec:
     recovery_band: float | None = None
     recovery_time_s: float | None = None
     horizon_s: float | None = None
+    undershoot_max: float | None = None
 
     @classmethod
     def from_table(cls, t) -> StepSpec:
@@ -378,7 +386,11 @@ class StepSpec:
         s = cls(_choice(t, "at", "step", ("input", "output")),
                 _number(t, "amplitude", "step", default=1.0),
                 _number(t, "peak_max", "step"), _number(t, "recovery_band", "step"),
-                _number(t, "recovery_time_s", "step"), _number(t, "horizon_s", "step"))
+                _number(t, "recovery_time_s", "step"), _number(t, "horizon_s", "step"),
+                _number(t, "undershoot_max", "step"))
+        if s.undershoot_max is not None and s.peak_max is None:
+            raise ProblemError("specs.step.undershoot_max needs peak_max (the response is held "
+                               "in [-undershoot_max, peak_max] along its first deviation)")
         if s.peak_max is None and s.recovery_band is None:
             raise ProblemError("[specs.step] needs peak_max or recovery_band (with "
                                "recovery_time_s)")
@@ -401,11 +413,21 @@ class StepSpec:
                          np.minimum(b, self.recovery_band), b)
         return b
 
+    def lower_bounds(self, t_s: np.ndarray) -> np.ndarray:
+        """The bound on ``-s y`` (the swing against the first deviation) at ``t_s``.
+
+        ``undershoot_max`` within :meth:`bounds`; :meth:`bounds` itself without it.
+        """
+        b = self.bounds(t_s)
+        return b if self.undershoot_max is None else np.minimum(b, self.undershoot_max)
+
     def describe(self) -> str:
         """One line: what the spec asks."""
         parts = []
         if self.peak_max is not None:
             parts.append(f"|y| <= {self.peak_max:g}")
+        if self.undershoot_max is not None:
+            parts.append(f"undershoot <= {self.undershoot_max:g}")
         if self.recovery_band is not None:
             parts.append(f"|y| <= {self.recovery_band:g} from {self.recovery_time_s * 1e3:g} ms")
         return f"a step of {self.amplitude:g} at the plant {self.at}: " + ", ".join(parts)

@@ -153,6 +153,29 @@ def _horizon(problem, spec: StepSpec, basis, rm: ResponseModel) -> int:
     return int(min(max(n, 10), MAX_HORIZON_SAMPLES))
 
 
+def first_sign(y) -> float:
+    """The sign of a step response's first deviation, 1 if none.
+
+    Its first sample beyond 1e-9 of its largest: the direction the load pushes the output
+    before the loop acts.
+    """
+    y = np.asarray(y, float)
+    top = float(np.max(np.abs(y), initial=0.0))
+    nz = np.flatnonzero(np.abs(y) > 1e-9 * top) if top > 0 else np.array([], int)
+    return float(np.sign(y[nz[0]])) if nz.size else 1.0
+
+
+def band_rows(spec: StepSpec, t, s: float):
+    """``(c, h)``: the band ``-lower <= s y <= upper`` at ``t`` as ``|s y - c| <= h``.
+
+    Without an undershoot bound the band is symmetric (``c = 0``, ``h`` the bound).
+    """
+    upper, lower = spec.bounds(t), spec.lower_bounds(t)
+    if spec.undershoot_max is None:
+        return np.zeros(t.shape), upper
+    return 0.5 * (upper - lower), 0.5 * (upper + lower)
+
+
 def _step_rows(problem, basis, rm: ResponseModel):
     """``(t_s, v, H, bound)``: ``y_n = a (v_n - H_n theta)`` and its bound at each sample."""
     spec = problem.specs.step
@@ -195,6 +218,14 @@ def infeasibility_reason(problem, basis=None, dt: float | None = None) -> str | 
         return (f"[specs.step] is infeasible for every admissible Q: at t = {t[k] * 1e3:.4g} ms "
                 f"(sample {k}, before Q_d's {delay} samples of delay act) the response is the "
                 f"loop's without the DOB, |y| = {abs(v[k]):.4g} > {bound[k]:.4g}")
+    s, lower = first_sign(v), spec.lower_bounds(t)
+    bad = fixed[-s * v[fixed] > lower]
+    if bad.size:
+        k = int(bad[np.argmax(-s * v[bad] / lower[bad])])
+        return (f"[specs.step] is infeasible for every admissible Q: at t = {t[k] * 1e3:.4g} ms "
+                f"(sample {k}, before Q_d's {delay} samples of delay act) the response of the "
+                f"loop without the DOB swings back by {-s * v[k]:.4g} > undershoot_max "
+                f"{lower[k]:.4g}")
     return None
 
 
@@ -255,10 +286,15 @@ def _spec_terms(problem, basis) -> list:
     rm = response_model(problem, basis.dt)
     terms = []
     if specs.step is not None:
-        _, v, H, bound = _step_rows(problem, basis, rm)
-        keep = np.isfinite(bound) & np.any(H != 0.0, axis=1)
-        terms.append(Term(STEP, [(v / bound)[keep].astype(complex)],
-                          [(-H / bound[:, None])[keep].astype(complex)], True,
+        # |s y_n - c_n| <= h_n: the band along the first deviation s (symmetric, c = 0,
+        # without an undershoot bound); s is Q's to keep, not to choose: the first samples
+        # come before Q_d acts
+        t, v, H, _ = _step_rows(problem, basis, rm)
+        s = first_sign(v)
+        c, h = band_rows(specs.step, t, s)
+        keep = np.isfinite(h) & np.any(H != 0.0, axis=1)
+        terms.append(Term(STEP, [((s * v - c) / h)[keep].astype(complex)],
+                          [(-s * H / h[:, None])[keep].astype(complex)], True,
                           level=HARD_LEVEL))
     if specs.noise is not None:
         gram = _noise_gram(problem, basis, rm)
@@ -334,11 +370,13 @@ def _tail_bound(A, c, e) -> float | None:
 def step_certificate(loop, spec: StepSpec, n0: int) -> dict:
     """The step response of a sampled loop at its samples, with a rigorous tail bound.
 
-    Returns ``ratio`` (the largest ``|y_n| / bound_n`` over every sample, the tail included;
-    where the tail bound does not fit in the band, the samples' largest, ``certified`` False),
-    ``peak`` (largest ``|y|``), ``peak_time_s``, ``recovery_time_s`` (last sample beyond the
-    band, where one is asked, at the samples), ``horizon_samples``, ``tail_bound``, ``y_inf``,
-    ``certified`` and ``t_s``/``y`` (the samples, for figures).
+    Returns ``ratio`` (the largest ``|y_n| / bound_n`` over every sample, and of the swing
+    back ``-s y_n`` over its bound with ``undershoot_max``, the tail included; where the tail
+    bound does not fit in the band, the samples' largest, ``certified`` False),
+    ``peak`` (largest ``|y|``), ``undershoot`` (largest ``-s y``, 0 when it never swings
+    back; ``s`` the sign of the first deviation), ``peak_time_s``, ``recovery_time_s``
+    (last sample beyond the band, where one is asked, at the samples), ``horizon_samples``,
+    ``tail_bound``, ``y_inf``, ``certified`` and ``t_s``/``y`` (the samples, for figures).
     """
     dist = Disturbance("step", spec.at, spec.amplitude)
     A, _, Cy, _, _, _, x0, ng = loop.closed_loop(dist)
@@ -365,7 +403,8 @@ def step_certificate(loop, spec: StepSpec, n0: int) -> dict:
             x = A @ x
         t = np.arange(N) * loop.dt
         bound = spec.bounds(t)
-        tail_limit = float(spec.bounds(np.array([math.inf]))[0])
+        # beyond the samples |y_n - y_inf| <= tail: within both sides of the band's tail
+        tail_limit = float(spec.lower_bounds(np.array([math.inf]))[0])
         tail = _tail_bound(All, c[rest], x[rest] - xinf)
         tail_ratio = math.inf if tail is None else (abs(yinf) + tail) / tail_limit
         if tail_ratio <= 1.0 or N >= MAX_HORIZON_SAMPLES:
@@ -381,6 +420,10 @@ def step_certificate(loop, spec: StepSpec, n0: int) -> dict:
     # samples' largest ratio is reported, labelled not certified
     out["certified"] = tail is not None and tail_ratio <= 1.0
     ratio = float(np.max(np.abs(y) / bound))
+    s = first_sign(y)
+    under = float(max(np.max(-s * y), 0.0))
+    if spec.undershoot_max is not None:  # the swing back against the first deviation
+        ratio = max(ratio, float(np.max(-s * y / spec.lower_bounds(t))))
     k_pk = int(np.argmax(np.abs(y)))
     rec = None
     if spec.recovery_band is not None:
@@ -388,7 +431,7 @@ def step_certificate(loop, spec: StepSpec, n0: int) -> dict:
         rec = float(t[beyond[-1] + 1]) if beyond.size and beyond[-1] + 1 < N else \
             (0.0 if not beyond.size else None)
     out.update({"ratio": max(ratio, tail_ratio) if out["certified"] else ratio,
-                "samples_ratio": ratio, "peak": float(np.abs(y).max()),
+                "samples_ratio": ratio, "peak": float(np.abs(y).max()), "undershoot": under,
                 "peak_time_s": float(t[k_pk]), "recovery_time_s": rec, "horizon_samples": N,
                 "tail_bound": tail, "y_inf": yinf, "t_s": t, "y": y})
     return out

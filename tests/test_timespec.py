@@ -137,6 +137,36 @@ def test_tightening_each_spec_changes_the_design():
     assert 0.99 * 0.010 <= c.info["time_specs"]["td:noise"]["nominal"]["rms"] <= 0.010
 
 
+# the belt axis's default design swings back by 0.27 after its 1.14 peak (checked below)
+BELT_UNDERSHOOT = {"peak_max": 1.2, "undershoot_max": 0.05}
+
+
+def test_an_undershoot_bound_binds_and_holds_in_the_loop_built_from_the_export(belt, tmp_path):
+    """``undershoot_max``: the swing against the first deviation, imposed as the band
+    ``-0.05 <= s y <= 1.2`` sample by sample; met in the loop closed from the exported
+    sections, binding, and tightened it changes the design."""
+    p, d0, _ = belt
+    spec_p = _problem("belt_axis_rd3", step=BELT_UNDERSHOOT)
+    before = judge(spec_p, d0)["td:step"]["nominal"]
+    assert before["undershoot"] > 0.25 and before["peak"] > 1.1  # the default misses it
+    d = qd.design_socp(spec_p)
+    assert d.status in qd.result.SOLUTION_PRESENT and d.spec["verdict"] == "met", d.spec
+    assert 0.99 <= d.constraints["td:step"] <= 1.0
+    y_d, _ = _loop_from_export(spec_p, _exported(d, tmp_path))
+    t = np.arange(4000) * 1e-3
+    y = ct.forced_response(y_d, T=t, U=np.ones(t.size)).outputs
+    s = np.sign(y[np.flatnonzero(np.abs(y) > 1e-9 * np.abs(y).max())[0]])
+    assert np.max(s * y) <= BELT_UNDERSHOOT["peak_max"] * (1 + 1e-6)
+    assert np.max(-s * y) <= BELT_UNDERSHOOT["undershoot_max"] * (1 + 1e-6)
+    assert np.max(-s * y) >= 0.99 * BELT_UNDERSHOOT["undershoot_max"]  # it binds
+    assert "undershoot 0.05" in str(d)
+    tighter = qd.design_socp(_problem("belt_axis_rd3", step={**BELT_UNDERSHOOT,
+                                                              "undershoot_max": 0.02}))
+    assert tighter.status in qd.result.SOLUTION_PRESENT
+    assert tighter.verified_gamma > d.verified_gamma * (1 + 1e-3)
+    assert tighter.info["time_specs"]["td:step"]["nominal"]["undershoot"] <= 0.02 * (1 + 1e-6)
+
+
 def test_a_step_spec_no_q_can_meet_is_named_infeasible():
     # before Q_d's delay acts the response is the loop's without the DOB: the first sample
     # after the step is P_nd's response alone (|y| = 7.7e-4 at 1 ms on the belt axis)
@@ -243,6 +273,10 @@ def test_specs_travel_in_the_json_and_the_text(belt, tmp_path):
     ({"noise": {"rms_max": 1.0}}, r"\[specs.noise\] needs noise_rms"),
     ({"noise": {"rms_max": 1.0, "signal": "torque"}}, "specs.noise.signal must be"),
     ({"overshoot": {}}, r"\[specs\] has unknown keys: overshoot"),
+    ({"step": {"recovery_band": 0.1, "recovery_time_s": 0.05, "undershoot_max": 0.1}},
+     "undershoot_max needs peak_max"),
+    ({"step": {"peak_max": 1.0, "undershoot_max": -0.1}}, "specs.step.undershoot_max"),
+    ({"step": {"peak_max": 1.0, "undershoot_max": True}}, "specs.step.undershoot_max"),
 ])
 def test_bad_specs_are_refused_with_their_reason(specs, message):
     with pytest.raises(qd.ProblemError, match=message):
