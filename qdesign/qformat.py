@@ -181,6 +181,12 @@ def _time_spec_lines(specs: dict) -> list[str]:
                          if rec.get("undershoot") else "")
                 text = (f"on {name}: peak |y| {rec['peak']:.4g} at {rec['peak_time_s'] * 1e3:.4g}"
                         f" ms{under}{back} (at the samples{tail})")
+            elif "damping" in rec:
+                where = (f" (at {rec['least_damped_hz']:.4g} Hz)"
+                         if rec.get("least_damped_hz") else "")
+                text = (f"of Q_d's {rec['poles']} shipped poles: least damping "
+                        f"{rec['damping']:.4g}{where}, longest time constant "
+                        f"{rec['time_constant_s'] * 1e3:.4g} ms (bounds in ball arithmetic)")
             elif "rms" in rec:
                 text = f"on {name}: rms {rec['rms']:.4g} (H2 norm of the sampled loop)"
             else:

@@ -323,6 +323,7 @@ _STEP_KEYS = ("at", "amplitude", "peak_max", "recovery_band", "recovery_time_s",
               "undershoot_max")
 _NOISE_KEYS = ("signal", "noise_rms", "rms_max")
 _MARGIN_KEYS = ("disk_min",)
+_QPOLES_KEYS = ("damping_min", "time_constant_max_s")
 # the balanced disk margin alpha lies in (0, 2): alpha = 2 is a loop with |S - 1/2| <= 1/2,
 # the best any loop has
 DISK_MAX = 2.0
@@ -510,12 +511,55 @@ class MarginSpec:
 
 
 @dataclass(frozen=True)
+class QPolesSpec:
+    """How Q's own modes may ring and linger: ``[specs.q_poles]``.
+
+    A pole ``p`` of a continuous Q (``ln(z) / dt`` of a pole ``z`` of Q_d) has damping
+    ``-Re p / |p|`` and time constant ``-1 / Re p``; a Q_d pole at ``z = 0`` dies in one
+    sample, one on the negative real axis rings at Nyquist (damping ``-ln|z| / |ln z|``).
+
+    Attributes
+    ----------
+    damping_min : float or None
+        The least damping of any pole, in (0, 1].
+    time_constant_max_s : float or None
+        The longest time constant of any pole (s).
+    """
+
+    damping_min: float | None = None
+    time_constant_max_s: float | None = None
+
+    @classmethod
+    def from_table(cls, t) -> QPolesSpec:
+        """Parse ``[specs.q_poles]``."""
+        _keys(t, "specs.q_poles", _QPOLES_KEYS)
+        s = cls(_number(t, "damping_min", "q_poles"),
+                _number(t, "time_constant_max_s", "q_poles"))
+        if s.damping_min is None and s.time_constant_max_s is None:
+            raise ProblemError("[specs.q_poles] needs damping_min or time_constant_max_s")
+        if s.damping_min is not None and s.damping_min > 1.0:
+            raise ProblemError(f"specs.q_poles.damping_min = {s.damping_min:g} is above 1 (a "
+                               "real pole's damping, the most any pole has)")
+        return s
+
+    def describe(self) -> str:
+        """One line: what the spec asks."""
+        parts = []
+        if self.damping_min is not None:
+            parts.append(f"damping >= {self.damping_min:g}")
+        if self.time_constant_max_s is not None:
+            parts.append(f"time constant <= {self.time_constant_max_s * 1e3:g} ms")
+        return "every pole of Q: " + ", ".join(parts)
+
+
+@dataclass(frozen=True)
 class TimeSpecs:
-    """The ``[specs]`` table: a step spec, a noise spec, a disk margin, or any of them."""
+    """The ``[specs]`` table: a step spec, a noise spec, a disk margin, Q's poles, or any."""
 
     step: StepSpec | None = None
     noise: NoiseSpec | None = None
     margin: MarginSpec | None = None
+    q_poles: QPolesSpec | None = None
 
     @classmethod
     def from_table(cls, table) -> TimeSpecs | None:
@@ -524,23 +568,24 @@ class TimeSpecs:
             return None
         if not isinstance(table, dict):
             raise ProblemError("[specs] must be a table")
-        unknown = set(table) - {"step", "noise", "margin"}
+        unknown = set(table) - {"step", "noise", "margin", "q_poles"}
         if unknown:
             raise ProblemError(f"[specs] has unknown keys: {', '.join(sorted(unknown))}; "
-                               "known: step, noise, margin")
+                               "known: step, noise, margin, q_poles")
         return cls(StepSpec.from_table(table["step"]) if "step" in table else None,
                    NoiseSpec.from_table(table["noise"]) if "noise" in table else None,
-                   MarginSpec.from_table(table["margin"]) if "margin" in table else None)
+                   MarginSpec.from_table(table["margin"]) if "margin" in table else None,
+                   QPolesSpec.from_table(table["q_poles"]) if "q_poles" in table else None)
 
     @property
     def keys(self) -> list[str]:
-        """The keys of the specs given: ``td:step``, ``td:noise``, ``dm:disk``."""
-        return [k for k, s in zip(SPEC_KEYS, (self.step, self.noise, self.margin))
+        """The keys of the specs given: ``td:step``, ``td:noise``, ``dm:disk``, ``td:q_poles``."""
+        return [k for k, s in zip(SPEC_KEYS, (self.step, self.noise, self.margin, self.q_poles))
                 if s is not None]
 
 
 # the constraint keys of [specs], in table order; a key's prefix says what it judges
-SPEC_KEYS = ("td:step", "td:noise", "dm:disk")
+SPEC_KEYS = ("td:step", "td:noise", "dm:disk", "td:q_poles")
 SPEC_PREFIXES = ("td:", "dm:")
 
 

@@ -154,16 +154,49 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
         if dt is None:
             raise ProblemError("the fir basis is discrete: give --dt SECONDS")
         return _in_loop(problem, fir_basis(n, dt), dt)
+    decay = slowest_decay(problem, family, opt)
     if family == "poles":
         if dt is not None:
             raise ProblemError("the poles basis is continuous; discrete designs use fir, "
                                "laguerre or kautz (a continuous design: --continuous)")
-        return poles_basis(lo / 10**opt.pole_decades_lo, hi * 10**opt.pole_decades_hi, n, r)
+        # [specs.q_poles] time_constant_max_s: no basis pole slower than it allows
+        lo_pole = max(lo / 10**opt.pole_decades_lo, decay)
+        hi_pole = max(hi * 10**opt.pole_decades_hi, 10 * lo_pole)
+        return poles_basis(lo_pole, hi_pole, n, r)
     if dt is not None and pole is not None and not pole < np.pi / dt:
         raise ProblemError(f"pole {pole:g} rad/s is above Nyquist ({np.pi / dt:g} rad/s)")
     a = pole if pole is not None else auto_pole(problem, family, dt, opt)
     b = _family(family, a, n, r, dt, opt.kautz_zeta)
     return _in_loop(problem, b, dt) if dt else b
+
+
+# the relative margin by which the basis poles are kept faster than [specs.q_poles] asks
+DECAY_MARGIN = 1e-6
+
+
+def slowest_decay(problem, family: str, options: SocpOptions | None = None) -> float:
+    """The least basis pole modulus (rad/s) ``[specs.q_poles]`` allows, 0 without it.
+
+    With the basis poles fixed, Q's poles are the basis poles: a Laguerre pole ``a`` decays at
+    ``a``, a Kautz pair at ``zeta a``, the poles basis at its slowest pole, so a longest time
+    constant ``tau`` asks ``a >= 1 / tau`` (``1 / (zeta tau)`` for Kautz); a real pole has
+    damping 1, a Kautz pair ``zeta``, and a ``damping_min`` above ``kautz_zeta`` is refused.
+    The design's Q is judged on the spec afterwards all the same
+    (:func:`qdesign.timespec.q_poles_certificate`).
+    """
+    spec = problem.specs.q_poles if problem.specs is not None else None
+    if spec is None:
+        return 0.0
+    opt = options or problem.options.socp
+    if family == "kautz" and spec.damping_min is not None and opt.kautz_zeta < spec.damping_min:
+        raise ProblemError(f"[specs.q_poles] damping_min = {spec.damping_min:g} is above the "
+                           f"Kautz basis's damping {opt.kautz_zeta:g}: raise [design.socp] "
+                           "kautz_zeta or use the laguerre basis (real poles)")
+    if spec.time_constant_max_s is None:
+        return 0.0
+    zeta = opt.kautz_zeta if family == "kautz" else 1.0
+    # a hair faster than the bound: a pole exactly at it is judged at 1 + rounding
+    return (1.0 + DECAY_MARGIN) / (zeta * spec.time_constant_max_s)
 
 
 def _in_loop(problem, b, dt):
@@ -193,7 +226,9 @@ def auto_pole(problem, family: str, dt: float | None = None,
     basis on a 100-point grid (a few tens of milliseconds), and the lowest wins. A step spec
     enters the score at :data:`SCORE_SPEC_ROWS` of its samples (evenly spread: a score, not
     the design's cones; on the belt axis with its specs the pole it picks costs 5% less than
-    one picked without them).
+    one picked without them). With ``[specs.q_poles] time_constant_max_s`` only candidates
+    at or above :func:`slowest_decay` are scored (the floor and two multiples of it where
+    fewer than three multiples of the crossover are).
     """
     opt = options or problem.options.socp
     w_c = weight_crossover_rad_s(problem)
@@ -202,17 +237,64 @@ def auto_pole(problem, family: str, dt: float | None = None,
     if dt:
         hi = np.pi / dt
     omega = log_grid(lo, hi, 100)
-    best = (np.inf, w_c)
-    for m in (0.5, 1.0, 2.0, 4.0, 8.0):
-        a = m * w_c
+    # [specs.q_poles]: candidates no slower than its time constant allows (the floor itself
+    # and multiples of it where every multiple of the crossover is slower)
+    floor = slowest_decay(problem, family, opt)
+    cands = [m * w_c for m in (0.5, 1.0, 2.0, 4.0, 8.0) if m * w_c >= floor]
+    if len(cands) < 3:
+        cands = sorted(set(cands) | {floor * m for m in (1.0, 2.0, 4.0)})
+    if dt and floor and not floor < 0.5 * np.pi / dt:
+        raise ProblemError(f"[specs.q_poles] time_constant_max_s asks basis poles of at least "
+                           f"{floor:.4g} rad/s, beyond half the Nyquist frequency "
+                           f"({0.5 * np.pi / dt:.4g} rad/s) at dt = {dt:g} s: give a longer "
+                           "time constant or the fir basis")
+    spec = problem.specs.q_poles if problem.specs is not None else None
+    if spec is not None and family == "kautz" and dt:
+        # Tustin warps a Kautz pair toward less damping and slower decay: a ladder of faster
+        # candidates, each kept only if its own poles in z meet the spec (below)
+        base = max(floor, w_c / 16)
+        cands = sorted(set(cands) | {base * 1.25**k for k in range(0, 40)})
+    best = (np.inf, w_c if w_c >= floor else floor)
+    met = False
+    for a in cands:
         if dt and not a < 0.5 * np.pi / dt:
             continue
         b = _family(family, a, 16, r, dt, opt.kautz_zeta)
+        if spec is not None and not basis_meets(b, spec):
+            continue
+        met = True
         res = GridSOCP(problem, _in_loop(problem, b, dt) if dt else b, omega,
                        options=opt, spec_rows=SCORE_SPEC_ROWS).solve()
         if res.gamma is not None and res.status in SOLUTION_PRESENT and res.gamma < best[0]:
             best = (res.gamma, a)
+    if spec is not None and not met:
+        raise ProblemError(f"no {family} pole below half the Nyquist frequency meets "
+                           f"[specs.q_poles] ({spec.describe()}) at dt = {dt:g} s: relax it, "
+                           "or use the laguerre basis (real poles)")
     return float(best[1])
+
+
+def basis_meets(b, spec) -> bool:
+    """Whether every pole of basis ``b`` meets ``[specs.q_poles]`` (a pole at z = 0 does).
+
+    With the basis poles fixed these are Q's poles; the design is certified on its shipped
+    sections afterwards (:func:`qdesign.timespec.q_poles_certificate`).
+    """
+    p = np.asarray(b.poles, complex)
+    if b.dt:
+        p = p[np.abs(p) > 0]
+        p = np.log(p) / b.dt
+    if not p.size:
+        return True
+    sigma = -p.real
+    if not np.all(sigma > 0):
+        return False
+    ok = True
+    if spec.damping_min is not None:
+        ok &= bool(np.all(sigma / np.abs(p) >= spec.damping_min * (1 + DECAY_MARGIN)))
+    if spec.time_constant_max_s is not None:
+        ok &= bool(np.all(1.0 / sigma <= spec.time_constant_max_s / (1 + DECAY_MARGIN)))
+    return ok
 
 
 def _plan(problem, formulation: str, hard) -> tuple[list, list]:

@@ -51,19 +51,21 @@ from .cone import HARD_LEVEL, Term
 from .discrete import delay_line, loop_model
 from .diskspec import DISK, judge_disk
 from .errors import ProblemError
-from .heavy import ct, sla
+from .heavy import ct, flint, load, sla
 from .lti import diagonal_scaling
-from .settings import NoiseSpec, StepSpec, TimeSpecs
+from .settings import NoiseSpec, QPolesSpec, StepSpec, TimeSpecs
 from .sim.controllers import make_controller
 from .sim.record import Disturbance
 from .sim.sampled import build_loop
 
-__all__ = ["StepSpec", "NoiseSpec", "TimeSpecs", "STEP", "NOISE", "spec_terms",
+__all__ = ["StepSpec", "NoiseSpec", "QPolesSpec", "TimeSpecs", "STEP", "NOISE", "Q_POLES",
+           "q_poles_certificate", "spec_terms",
            "infeasibility_reason", "judge", "MAX_HORIZON_SAMPLES", "response_model",
            "step_certificate", "noise_certificate", "term_values"]
 
 STEP = "td:step"
 NOISE = "td:noise"
+Q_POLES = "td:q_poles"
 # the design's horizon ends when the slowest mode of the nominal response has decayed this far
 HORIZON_DECAY = 1e-4
 # longest horizon, in samples, of the design's cones and of the certificate's iteration
@@ -460,6 +462,69 @@ def noise_certificate(loop, spec: NoiseSpec, sigma: float) -> dict:
     return {"ratio": rms / spec.rms_max, "rms": rms, "certified": True}
 
 
+def _section_roots(row):
+    """The poles of one section ``[b0, b1, b2, a0, a1, a2]`` as Arb balls (z = 0 left out).
+
+    ``a0 z^2 + a1 z + a2 = 0`` solved in ball arithmetic from the section's own floats: the
+    balls hold the true roots of the coefficients that ship.
+    """
+    arb, acb = flint.arb, flint.acb
+    a0, a1, a2 = (float(x) for x in row[3:6])
+    if a2 == 0.0:  # z (a0 z + a1): a root at 0 (a delay) and one at -a1/a0
+        return [] if a1 == 0.0 else [acb(-arb(a1) / arb(a0))]
+    disc = acb(arb(a1) * arb(a1) - 4 * arb(a0) * arb(a2)).sqrt()
+    return [(-acb(a1) + sign * disc) / (2 * acb(a0)) for sign in (1, -1)]
+
+
+def q_poles_certificate(sos, dt: float, spec: QPolesSpec) -> dict:
+    """The least damping and longest time constant of the poles of Q_d's shipped sections.
+
+    Every section's poles are enclosed in ball arithmetic (python-flint's Arb) from the
+    section's own coefficients, mapped to ``s = ln(z) / dt`` in the same arithmetic, and
+    the damping ``-Re s / |s|`` and time constant ``-1 / Re s`` reported are the worst
+    within the balls: a rigorous bound for the filter that ships (a continuous Q's is its
+    ZOH, the same s-plane poles). A pole at ``z = 0`` (a delay) decays in one sample and is
+    left out; a ball that reaches the unit circle makes the ratio infinite.
+
+    Returns
+    -------
+    dict
+        ``ratio`` (the larger of ``damping_min / damping`` and ``time_constant_s /
+        time_constant_max_s``: at most 1 met), ``damping``, ``time_constant_s``,
+        ``least_damped_hz`` (that pole's natural frequency), ``poles`` (counted),
+        ``certified``.
+    """
+    load(flint)
+    out = {"poles": 0, "damping": 1.0, "time_constant_s": 0.0, "least_damped_hz": None,
+           "certified": True, "ratio": 0.0}
+    worst_d, worst_tc = math.inf, 0.0
+    for row in np.asarray(sos, float):
+        for z in _section_roots(row):
+            out["poles"] += 1
+            s = z.log() / dt
+            sigma = float((-s.real).lower())
+            if not (math.isfinite(sigma) and sigma > 0):
+                out.update(ratio=math.inf, time_constant_s=math.inf,
+                           reason=f"a pole of Q_d at |z| = {float(abs(z.mid())):.9g} is not "
+                                  "certified inside the unit circle")
+                return out
+            damping = sigma / float(s.abs_upper())
+            if damping < worst_d:
+                worst_d = damping
+                out["least_damped_hz"] = float(abs(complex(s.mid()))) / (2 * np.pi)
+            worst_tc = max(worst_tc, 1.0 / sigma)
+    if out["poles"] == 0:
+        return out
+    ratios = [0.0]
+    if spec.damping_min is not None:
+        ratios.append(spec.damping_min / worst_d)
+    if spec.time_constant_max_s is not None:
+        ratios.append(worst_tc / spec.time_constant_max_s)
+    out.update(damping=float(min(worst_d, 1.0)), time_constant_s=worst_tc,
+               ratio=float(max(ratios)))
+    return out
+
+
 def judge(problem, design) -> dict:
     """Every ``[specs]`` entry of the problem judged on the filters ``design`` ships.
 
@@ -496,6 +561,11 @@ def judge(problem, design) -> dict:
         out[NOISE] = _summary(recs, specs.noise.describe(problem.loop))
     if specs.margin is not None:
         out[DISK] = judge_disk(problem, design)
+    if specs.q_poles is not None:  # Q's own: the same on every loop
+        rec = q_poles_certificate(dob.sos()["Q"], T, specs.q_poles)
+        out[Q_POLES] = {"ratio": rec["ratio"], "worst": "Q", "certified": rec["certified"],
+                        "method": "ball_arithmetic", "spec": specs.q_poles.describe(),
+                        "nominal": rec, "plants": {}}
     return out
 
 

@@ -167,6 +167,88 @@ def test_an_undershoot_bound_binds_and_holds_in_the_loop_built_from_the_export(b
     assert tighter.info["time_specs"]["td:step"]["nominal"]["undershoot"] <= 0.02 * (1 + 1e-6)
 
 
+# the belt axis's default design in z: a Laguerre pole at z = 0.568, time constant 1.77 ms
+BELT_TAU_S = 1.2e-3
+
+
+def _section_time_constants(data, dt):
+    """``-dt / ln|z|`` of every pole of the exported Q_d sections (numpy's roots, z != 0)."""
+    out = []
+    for row in np.asarray(data["filters"]["Q"]["sos"], float):
+        for z in np.roots(row[3:6]):
+            if abs(z) > 0:
+                out.append(-dt / np.log(abs(z)))
+    return np.array(out)
+
+
+def test_q_poles_are_imposed_by_the_basis_and_certified_on_the_shipped_sections(belt,
+                                                                                 tmp_path):
+    """``[specs.q_poles] time_constant_max_s``: the default's 1.77 ms misses 1.2 ms; the spec
+    design's Laguerre pole is kept at 1/1.2 ms, certified on its sections in Arb, and the
+    exported sections' poles (numpy's roots) agree; tightening it costs eq. (35)."""
+    p, d0, _ = belt
+    spec_p = _problem("belt_axis_rd3", q_poles={"time_constant_max_s": BELT_TAU_S})
+    before = judge(spec_p, d0)["td:q_poles"]
+    np.testing.assert_allclose(before["nominal"]["time_constant_s"], 1.7697e-3, rtol=1e-3,
+                               atol=0)
+    assert before["ratio"] > 1.4
+    d = qd.design_socp(spec_p)
+    assert d.status == "optimal" and d.spec["verdict"] == "met", d.spec
+    assert 0.99 <= d.constraints["td:q_poles"] <= 1.0
+    assert d.info["certificates"]["td:q_poles"]["method"] == "ball_arithmetic"
+    # numpy's roots of a section's double pole are good to sqrt(eps) only: 1e-7 here
+    tau = _section_time_constants(_exported(d, tmp_path), 1e-3)
+    assert tau.size >= 30 and tau.max() <= BELT_TAU_S * (1 + 1e-7)
+    np.testing.assert_allclose(tau.max(), d.info["time_specs"]["td:q_poles"]["nominal"][
+        "time_constant_s"], rtol=1e-7, atol=0)
+    assert "longest time constant 1.2 ms" in str(d)
+    faster = qd.design_socp(_problem("belt_axis_rd3", q_poles={"time_constant_max_s": 0.8e-3}))
+    assert faster.spec["verdict"] == "met"
+    assert faster.verified_gamma > d.verified_gamma * (1 + 1e-4)
+
+
+def test_the_pole_certificate_bounds_known_sections():
+    """Known poles: a pair r e^{+-j theta}, a double real pole, z = 0, and one outside."""
+    from qdesign.settings import QPolesSpec
+    from qdesign.timespec import q_poles_certificate
+
+    dt, r, th = 1e-3, 0.9, 0.3
+    pair = [1.0, 0.0, 0.0, 1.0, -2 * r * np.cos(th), r * r]
+    s = complex(np.log(r), th) / dt
+    zeta, tau = -s.real / abs(s), -1 / s.real
+    rec = q_poles_certificate([pair], dt, QPolesSpec(damping_min=0.1, time_constant_max_s=1))
+    assert rec["certified"] and rec["poles"] == 2
+    assert rec["damping"] <= zeta and rec["time_constant_s"] >= tau  # bounds, the safe way
+    np.testing.assert_allclose([rec["damping"], rec["time_constant_s"]], [zeta, tau],
+                               rtol=1e-12, atol=0)
+    np.testing.assert_allclose(rec["ratio"], 0.1 / rec["damping"], rtol=1e-15, atol=0)
+    a = 0.6  # (1 - a z^-1)^2: a double root, its ball may be complex, its damping ~1
+    double = q_poles_certificate([[1.0, 0, 0, 1.0, -2 * a, a * a]], dt,
+                                 QPolesSpec(time_constant_max_s=1.0))
+    np.testing.assert_allclose(double["time_constant_s"], -dt / np.log(a), rtol=1e-6, atol=0)
+    assert double["damping"] > 1 - 1e-6
+    delay = q_poles_certificate([[0.0, 1.0, 0.0, 1.0, 0.0, 0.0]], dt, QPolesSpec(0.5))
+    assert delay["poles"] == 0 and delay["ratio"] == 0.0
+    out = q_poles_certificate([[1.0, 0, 0, 1.0, -1.01, 0.0]], dt, QPolesSpec(0.5))
+    assert out["ratio"] == np.inf and "not certified inside the unit circle" in out["reason"]
+
+
+def test_q_poles_that_a_basis_cannot_have_are_refused():
+    with pytest.raises(qd.ProblemError, match="damping_min = 0.8 is above the Kautz basis's "
+                                              "damping 0.7"):
+        qd.design_socp(_problem("belt_axis_rd3", q_poles={"damping_min": 0.8}), basis="kautz")
+    with pytest.raises(qd.ProblemError, match="beyond half the Nyquist frequency"):
+        qd.design_socp(_problem("belt_axis_rd3", q_poles={"time_constant_max_s": 0.6e-3}))
+
+
+def test_another_routes_q_is_judged_on_its_poles():
+    h = qd.design_hinf(_problem("belt_axis_rd3", q_poles={"time_constant_max_s": 1e-3}))
+    rec = h.info["time_specs"]["td:q_poles"]
+    assert rec["method"] == "ball_arithmetic" and rec["nominal"]["poles"] >= 1
+    np.testing.assert_allclose(h.constraints["td:q_poles"], rec["ratio"], rtol=0, atol=0)
+    assert rec["ratio"] > 1  # its slowest pole (7.1 ms) is not within 1 ms: judged, not met
+
+
 def test_a_step_spec_no_q_can_meet_is_named_infeasible():
     # before Q_d's delay acts the response is the loop's without the DOB: the first sample
     # after the step is P_nd's response alone (|y| = 7.7e-4 at 1 ms on the belt axis)
@@ -277,6 +359,11 @@ def test_specs_travel_in_the_json_and_the_text(belt, tmp_path):
      "undershoot_max needs peak_max"),
     ({"step": {"peak_max": 1.0, "undershoot_max": -0.1}}, "specs.step.undershoot_max"),
     ({"step": {"peak_max": 1.0, "undershoot_max": True}}, "specs.step.undershoot_max"),
+    ({"q_poles": {}}, r"\[specs.q_poles\] needs damping_min or time_constant_max_s"),
+    ({"q_poles": {"damping_min": 1.5}}, "damping_min = 1.5 is above 1"),
+    ({"q_poles": {"damping_min": 0.0}}, "specs.q_poles.damping_min must be positive"),
+    ({"q_poles": {"time_constant_max_s": "1 ms"}}, "specs.q_poles.time_constant_max_s must be"),
+    ({"q_poles": {"zeta": 0.5}}, r"\[specs.q_poles\] has unknown keys: zeta"),
 ])
 def test_bad_specs_are_refused_with_their_reason(specs, message):
     with pytest.raises(qd.ProblemError, match=message):
