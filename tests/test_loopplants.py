@@ -11,11 +11,12 @@ import control as ct
 import numpy as np
 import pytest
 from reference_cases import DC_MOTOR
+from test_compare import png_width
 
 import qdesign as qd
 from qdesign.cli import main
 from qdesign.loopplants import MEASURED_FIT_TOLERANCE, loop_plants, measured_model
-from qdesign.plots import labelled_runs, plants_runs
+from qdesign.plots import MAX_FIGURE_WIDTH_PX, labelled_runs, plants_runs, plot_runs
 from qdesign.report import compare_report, plant_rows
 from qdesign.sim.controllers import make_controller
 from qdesign.simulation import generic_runs
@@ -159,7 +160,7 @@ def test_compare_simulates_every_design_on_every_plant(motor):
                                step.info["step_peak"], rtol=1e-9, atol=0)
 
 
-def test_table_report_and_figure_show_the_other_plants(motor):
+def test_table_report_and_figure_show_the_other_plants(motor, tmp_path):
     _, res = motor
     text = res.table()
     assert "simulated beyond P_n" in text
@@ -177,6 +178,8 @@ def test_table_report_and_figure_show_the_other_plants(motor):
     assert {(r.controller, r.plant) for r in drawn} == {
         (c, pl) for c in ("PI", "DOBC (socp)") for pl in ("nominal", "hot", "sweep (fit)")}
     assert len(runs) > len(drawn)
+    path = plot_runs(drawn, tmp_path, name="plants_responses.png")
+    assert png_width(path) <= MAX_FIGURE_WIDTH_PX
 
 
 def test_table_shows_each_step_peak_and_recovery(motor):
