@@ -26,7 +26,7 @@ from .parallel import fork_map
 from .sim.controllers import make_controller
 from .sim.runs import cross_coupling, sweep_suppression
 from .sim.sampled import build_loop
-from .timespec import step_certificate
+from .timespec import first_sign, step_certificate
 
 __all__ = ["plot_q_bounds", "q_bounds_data", "plot_measured", "measured_data", "pod_panels",
            "group_traces",
@@ -423,18 +423,21 @@ def runs_panels(runs, periods: float = 3.0) -> list:
                                f"peak {r.info.get('step_peak', float('nan')):.3g}, "
                                f"recovered {rec}", r.t_s[sel] - r.t_s[0], r.y[sel]))
             x_label = "time after the step (s)"
-        panels.append({"key": key, "kind": d.kind, "x_label": x_label,
+        panels.append({"key": key, "kind": d.kind, "x_label": x_label, "at": d.at,
                        "amplitude": d.amplitude, "disturbance": dist,
                        "curves": [(_group_label(n, x), t, y)
                                   for n, x, t, y in group_traces(curves)]})
     return panels
 
 
-def plot_runs(runs, out_dir, *, name: str = "time_responses.png", periods: float = 3.0) -> Path:
+def plot_runs(runs, out_dir, *, name: str = "time_responses.png", periods: float = 3.0,
+              step_spec=None) -> Path:
     """Output against time of sampled-loop runs (:class:`qdesign.sim.record.Run`).
 
     One panel per disturbance (:func:`runs_panels`): sinusoids in steady state, steps from
     their onset with each run's peak and recovery time (to 2% of its peak deviation).
+    ``step_spec`` (a ``[specs.step]``): its band drawn on a step panel of the same place
+    and size (:func:`draw_step_envelope`).
     """
     panels = runs_panels(runs, periods)
     fig, axes = plt.subplots(len(panels), 1, figsize=(10, 3.0 * len(panels)), squeeze=False)
@@ -443,6 +446,10 @@ def plot_runs(runs, out_dir, *, name: str = "time_responses.png", periods: float
     for ax, pan in zip(axes[:, 0], panels):
         _trace_panel(ax, pan["disturbance"], "disturbance", pan["curves"])
         ax.set_title(f"disturbance: {pan['key']}, amplitude {pan['amplitude']:g}", fontsize=10)
+        if step_spec is not None and pan["kind"] == "step" and pan["curves"] and \
+                step_spec.at == pan["at"] and step_spec.amplitude == pan["amplitude"]:
+            t_end = max(t[-1] for _, t, _ in pan["curves"])
+            draw_step_envelope(ax, step_spec, t_end, first_sign(pan["curves"][0][2]))
         ax.set_ylabel(f"plant output{unit}")
         ax.set_xlabel(pan["x_label"])
     # the legend clear of the disturbance's own axis on the right
@@ -762,6 +769,26 @@ def step_spec_data(problem, designs: dict) -> dict:
     return {k: (r["t_s"][:n], r["y"][:n]) for k, r in out.items() if "y" in r}
 
 
+def draw_step_envelope(ax, spec, t_end, s: float = 1.0, scale: float = 1.0) -> None:
+    """The band of ``[specs.step]`` on ``ax`` up to ``t_end`` (time in s times ``scale``).
+
+    ``|y| <= peak_max`` (``-undershoot_max <= s y <= peak_max`` with an undershoot bound, ``s``
+    the sign of the response's first deviation), then ``|y| <= recovery_band`` from
+    ``recovery_time_s`` on.
+    """
+    t_rec = (spec.recovery_time_s if spec.recovery_time_s is not None else np.inf) * scale
+    upper = spec.peak_max
+    lower = spec.peak_max if spec.undershoot_max is None else spec.undershoot_max
+    if upper is not None:
+        ax.hlines(s * upper, 0, min(t_rec, t_end), colors="k", lw=1.0, label="spec: peak")
+        ax.hlines(-s * lower, 0, min(t_rec, t_end), colors="k", lw=1.0, ls=":",
+                  label="spec: undershoot" if spec.undershoot_max is not None else None)
+    if spec.recovery_band is not None and t_rec < t_end:
+        band = spec.recovery_band
+        ax.hlines([s * band, -s * min(band, lower if lower is not None else band)], t_rec, t_end,
+                  colors="k", lw=1.0, ls="--", label="spec: recovery band")
+
+
 def plot_step_spec(problem, designs: dict, out_dir) -> Path:
     """``step_specs.png``: the load step of ``[specs.step]`` on P_n with its envelope.
 
@@ -775,15 +802,7 @@ def plot_step_spec(problem, designs: dict, out_dir) -> Path:
     for i, (label, (t, y)) in enumerate(data.items()):
         ax.step(t * 1e3, y, where="post", label=label, **style(i))
     t_end = max(t[-1] for t, _ in data.values()) * 1e3
-    t_rec = (spec.recovery_time_s or np.inf) * 1e3
-    pk = spec.peak_max
-    for sign in (1, -1):
-        if pk is not None:
-            ax.hlines(sign * pk, 0, min(t_rec, t_end), colors="k", lw=1.0,
-                      label="spec: peak" if sign > 0 else None)
-        if spec.recovery_band is not None:
-            ax.hlines(sign * spec.recovery_band, t_rec, t_end, colors="k", lw=1.0, ls="--",
-                      label="spec: recovery band" if sign > 0 else None)
+    draw_step_envelope(ax, spec, t_end, first_sign(next(iter(data.values()))[1]), scale=1e3)
     ax.set_xlabel("time after the step (ms)")
     ax.set_ylabel("plant output y")
     ax.set_title(f"{problem.name}: {spec.describe()} (sampled loop on P_n, at the samples)",
@@ -813,8 +832,10 @@ def compare_figures(problem, result, out_dir) -> list[Path]:
             jobs.append(_Job(out_dir / "time_responses.png", plot_time_responses, relabelled,
                              out_dir))
         else:
+            spec = problem.specs.step if problem.specs is not None else None
             jobs.append(_Job(out_dir / "time_responses.png", plot_runs,
-                             [r for r in relabelled if r.plant == "nominal"], out_dir))
+                             [r for r in relabelled if r.plant == "nominal"], out_dir,
+                             step_spec=spec))
             beyond = plants_runs(relabelled, problem.controller_name)
             if beyond:
                 jobs.append(_Job(out_dir / "plants_responses.png", plot_runs, beyond, out_dir,

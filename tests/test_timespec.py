@@ -431,3 +431,26 @@ def test_a_tail_bound_too_loose_for_the_band_is_not_a_violation():
     assert not rec["certified"] and "not within the band" in rec["reason"]
     assert rec["ratio"] == rec["samples_ratio"] <= 1.0
     np.testing.assert_allclose(rec["y_inf"], 0.01, rtol=1e-9, atol=0)
+
+
+def test_the_step_envelope_drawn_is_the_spec_along_the_first_deviation():
+    """Figure data (issue #32): the band of step_specs.png and time_responses.png's step panel
+    is the spec's, mirrored when the response first deviates downwards."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from qdesign.plots import draw_step_envelope
+    from qdesign.settings import StepSpec
+
+    spec = StepSpec(peak_max=1.2, undershoot_max=0.05, recovery_band=0.1, recovery_time_s=0.05)
+    for s in (1.0, -1.0):
+        fig, ax = plt.subplots()
+        draw_step_envelope(ax, spec, 0.2, s)
+        segs = [seg for c in ax.collections for seg in c.get_segments()]
+        got = sorted((float(a[0]), float(b[0]), float(a[1])) for a, b in segs)
+        plt.close(fig)
+        want = sorted([(0.0, 0.05, s * 1.2), (0.0, 0.05, -s * 0.05),
+                       (0.05, 0.2, s * 0.1), (0.05, 0.2, -s * 0.05)])
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
