@@ -30,6 +30,25 @@ def paper_comparison(paper):
     return qd.compare(paper, simulate=False, mc_samples=5, jobs=1)
 
 
+@pytest.fixture(scope="session")
+def high_rate_exported(tmp_path_factory):
+    """The 26 kHz axis of tests/test_high_rate designed and exported by the CLI, made once for
+    the modules of the ``high_rate`` xdist group: ``(Design, filters.json as a dict)``."""
+    import json
+
+    from test_high_rate import _toml
+
+    from qdesign.cli import main
+
+    tmp = tmp_path_factory.mktemp("hr")
+    spec = tmp / "hr.toml"
+    spec.write_text(_toml())
+    assert main(["design", str(spec), "--json", str(tmp / "d.json")]) == 0
+    assert main(["export", str(tmp / "d.json"), "--out", str(tmp / "exp")]) == 0
+    return (qd.Design.from_json(tmp / "d.json"),
+            json.loads((tmp / "exp" / "filters.json").read_text()))
+
+
 @pytest.fixture
 def write_problem(tmp_path):
     def _write(text, name="p.toml"):

@@ -229,6 +229,9 @@ def test_compare_exit_rule_and_strict(write_problem, tmp_path, capsys, monkeypat
     made, real = [], cmp_mod.compare
     monkeypatch.setattr(cmp_mod, "compare", lambda *a, **k: made[0] if made else
                         made.append(real(*a, **k)) or made[0])
+    # the exit rule reads the rows, whichever they are: two routes, one failing
+    monkeypatch.setattr(cmp_mod, "variants", lambda p: [("hinf", "hinf", {}),
+                                                        ("socp", "socp", {})])
     rc = main(["compare", path, "--out", str(out), "--no-sim", "--mc-samples", "5"])
     err = capsys.readouterr().err
     # made and written: exit 0, the failed designs named with their status

@@ -110,9 +110,10 @@ def test_the_belt_axis_gets_the_disk_margin_it_asks_for(tmp_path):
 # --- the 26 kHz axis: five perturbed plants, half planes round by round -------------------------
 
 @pytest.fixture(scope="module")
-def high_rate(tmp_path_factory):
+def high_rate(tmp_path_factory, high_rate_exported):
+    """The default design (conftest: shared with test_high_rate) and the one with a margin."""
     tmp = tmp_path_factory.mktemp("dm")
-    return (_design_and_export(_toml(), tmp / "default"),
+    return (high_rate_exported,
             _design_and_export(_toml() + "\n[specs.margin]\ndisk_min = 0.45\n", tmp / "spec"))
 
 

@@ -113,14 +113,9 @@ def _loops(data, P, C, delay, f_hz):
 
 
 @pytest.fixture(scope="module")
-def exported(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("hr")
-    spec = tmp / "hr.toml"
-    spec.write_text(_toml())
-    assert main(["design", str(spec), "--json", str(tmp / "d.json")]) == 0
-    assert main(["export", str(tmp / "d.json"), "--out", str(tmp / "exp")]) == 0
-    return (qd.Design.from_json(tmp / "d.json"),
-            json.loads((tmp / "exp" / "filters.json").read_text()))
+def exported(high_rate_exported):
+    """The axis's default design and its export (conftest: shared with test_diskspec)."""
+    return high_rate_exported
 
 
 def test_the_sampling_zero_near_minus_one_is_carried_not_inverted(exported):

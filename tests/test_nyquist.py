@@ -161,9 +161,14 @@ def test_an_unstable_sampled_loop_outranks_a_violated_condition():
     assert d.status == "loop_unstable" and d.info["sampled_loop"]["spectral_radius"] > 2.0
     assert d.info["status_before_loop_check"]["status"] == "constraint_violated"
     assert "rs:x3" in d.info["status_before_loop_check"]["reason"]
-    res = qd.compare(p, simulate=False, mc_samples=2, jobs=1)
-    row = next(r for r in res.rows if r["method"] == "nehari")
-    assert row["status"] == "loop_unstable" and row.get("margins") is None
+    # compare's row of that design (the comparison's own measuring of one variant, not the
+    # whole comparison: every other route is compared in tests/test_compare.py)
+    from qdesign import comparison
+
+    ctx = comparison._context(p, False, 2, None)
+    _, row, runs, _ = comparison._variant(p, [("nehari", "saved", {"design": d})], 0, None,
+                                          ctx)
+    assert row["status"] == "loop_unstable" and row.get("margins") is None and runs is None
 
 
 def _independent_socp(p, n=60, pole=1500.0):
