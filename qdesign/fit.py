@@ -119,8 +119,10 @@ class NominalFit:
         The pure delay fitted beside it (0 without): the data are ``P e^{-s delay_s}``; the
         delay is not in ``P`` (it becomes part of ``Delta``).
     errors : list of dict
-        Relative error ``|P e^{-j w delay} / P_meas - 1|`` per band: ``band_hz``,
-        ``points``, ``rms``, ``max``; the fitted band first, then the data above it.
+        Relative error of ``P`` as written, ``|P_meas / P - 1|`` (the model error ``Delta``
+        that W_MD covers; a fitted delay is not in ``P``, so it is in this error), per band:
+        ``band_hz``, ``points``, ``rms``, ``max``; the fitted band first (every point the
+        fit used), then the data above it.
     tolerance : float
         The rms relative error asked for in the fitted band, each sweep with its own gain
         factor (the gain spread between sweeps is uncertainty, not shape).
@@ -331,20 +333,22 @@ def nominal(data, *, order: int | None = None, rel_degree: int | None = None,
         raise ProblemError(f"no model of up to {max_order} poles explains the data in "
                            f"{lo:.4g}-{hi:.4g} Hz within {tolerance:.0%} rms (best: "
                            f"{best[1]:.1%} with {best[0]}); narrow --band-hz or give --order")
-    errors = [_band_error(P, w_all, p_all, tau, lo, hi)]
-    if hi < w_all[-1] / (2 * np.pi):
-        errors.append(_band_error(P, w_all, p_all, tau, hi, w_all[-1] / (2 * np.pi),
-                                  closed_lo=False))
+    # the error of P as written, on the very points the fit used (the same mask: a float
+    # comparison in Hz dropped a band edge's point), and on every point above the band
+    errors = [_band_error(P, w_all, p_all, sel, (lo, hi))]
+    above = w_all > w_all[sel].max()
+    if np.any(above):
+        errors.append(_band_error(P, w_all, p_all, above,
+                                  (hi, float(w_all[above].max() / (2 * np.pi)))))
     return NominalFit(P=P, order=n, rel_degree=r, band_hz=(lo, hi), delay_s=tau,
                       errors=errors, tolerance=float(tolerance), shape_rms=rms,
                       explained=explained)
 
 
-def _band_error(P, w, p, tau, lo, hi, closed_lo: bool = True) -> dict:
-    f = w / (2 * np.pi)
-    sel = ((f >= lo) if closed_lo else (f > lo)) & (f <= hi)
-    e = _rel_error(P, w[sel], p[sel], tau)
-    return {"band_hz": (float(lo), float(hi)), "points": int(sel.sum()),
+def _band_error(P, w, p, sel, band_hz) -> dict:
+    """``|P_meas / P - 1|`` at the points ``sel``: rms and largest (Delta's definition)."""
+    e = np.abs(p[sel] / freqresp(P, w[sel]) - 1.0)
+    return {"band_hz": (float(band_hz[0]), float(band_hz[1])), "points": int(sel.sum()),
             "rms": float(np.sqrt(np.mean(e ** 2))), "max": float(e.max())}
 
 

@@ -135,16 +135,18 @@ def problem_text(name, fit, cov, weights, measurement_files, *, controller=None,
         f"# poles at {_hz_list(ct.poles(fit.P))} Hz; "
         + (f"zeros at {_hz_list(ct.zeros(fit.P))} Hz." if fit.order > fit.rel_degree
            else "no zeros."),
-        "# relative error |P_n e^(-j w delay) / P_meas - 1| per band (stated tolerance "
-        f"{fit.tolerance:.0%} rms):",
+        f"# shape error {fit.shape_rms:.2%} rms (tolerance {fit.tolerance:.0%}, each sweep its "
+        "own gain" + (", the delay below" if fit.delay_s > 0 else "") + ");",
+        "# as written, |P_meas / P_n - 1| (the Delta W_MD covers) per band:",
     ]
     for e in fit.errors:
         b0, b1 = e["band_hz"]
         lines.append(f"#   {b0:9.4g} - {b1:<9.4g} Hz: rms {e['rms']:.2%}, max {e['max']:.2%} "
                      f"({e['points']} points)")
     if fit.delay_s > 0:
-        lines.append(f"# a pure delay of {fit.delay_s * 1e3:.4g} ms is fitted beside P_n (not "
-                     "in it: |Delta| and W_MD hold it).")
+        lines.append(f"# a pure delay of {fit.delay_s * 1e3:.4g} ms was fitted beside P_n to "
+                     "choose its order; it is not in P_n: the errors above hold it, and so do "
+                     "|Delta| and W_MD.")
     lines += ["[plant]", f"num = {pn}", f"den = {pd}", ""]
     if controller is not None:
         cn, cd = _tf_table(controller)
@@ -300,9 +302,10 @@ def write_fitted(path, sweeps, *, force: bool = False, **fit_options) -> list[st
     fit, cov = res.nominal, res.cover
     err = fit.errors[0]
     lines = [f"P_n: {fit.order} pole(s), relative degree {fit.rel_degree}, fitted in "
-             f"{fit.band_hz[0]:.4g}-{fit.band_hz[1]:.4g} Hz: rms error {err['rms']:.2%}, max "
-             f"{err['max']:.2%}" + (f"; delay {fit.delay_s * 1e3:.4g} ms beside it"
-                                    if fit.delay_s > 0 else ""),
+             f"{fit.band_hz[0]:.4g}-{fit.band_hz[1]:.4g} Hz: as written, |P_meas / P_n - 1| "
+             f"rms {err['rms']:.2%}, max {err['max']:.2%} over its {err['points']} points"
+             + (f" (a {fit.delay_s * 1e3:.4g} ms delay fitted beside it is not in P_n: "
+                "these errors and W_MD hold it)" if fit.delay_s > 0 else ""),
              f"W_MD: order {cov.order}, covers every measured point (smallest |W_MD|/|Delta| "
              f"{min(cov.margin.values()):.6f}), within {cov.tightness:.3g}x of the errors' "
              "envelope"]

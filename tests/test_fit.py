@@ -83,6 +83,33 @@ def test_nominal_fit_against_the_truth(name):
 
 
 @pytest.mark.parametrize("name", sorted(TRUTHS))
+def test_the_reported_error_is_that_of_the_model_written(name, tmp_path, capsys):
+    """Issue #28 item 2: the error a fit reports, in the file and on the screen, is
+    ``|P_meas / P_n - 1|`` of the P_n the file holds, over every point of the band (the
+    delay fitted beside it included, as Delta and W_MD hold it)."""
+    f, meas, _ = sweep(TRUTHS[name], seed=4)
+    src = write_sweep(tmp_path / "s.csv", f, meas)
+    out = tmp_path / "axis.toml"
+    assert main(["init", str(out), "--from", str(src)]) == 0
+    said = capsys.readouterr().out
+    p = qd.load_problem(out)
+    m = p.measurements[0]
+    res = fit.nominal(m)
+    lo, hi = res.band_hz
+    band = (m.omega_rad_s >= 2 * np.pi * lo) & (m.omega_rad_s <= 2 * np.pi * hi)
+    e = np.abs(m.response[band] / qd.lti.freqresp(p.plant, m.omega_rad_s[band]) - 1)
+    rms, top = float(np.sqrt(np.mean(e ** 2))), float(e.max())
+    first = res.errors[0]
+    assert first["points"] == int(band.sum())
+    np.testing.assert_allclose([first["rms"], first["max"]], [rms, top], rtol=1e-6, atol=0)
+    text = out.read_text()
+    assert f"rms {rms:.2%}, max {top:.2%} ({band.sum()} points)" in text
+    assert f"|P_meas / P_n - 1| rms {rms:.2%}, max {top:.2%} over its {band.sum()}" in said
+    if name == "delay":  # 1 ms beside P_n, not in it: the written error holds it (> 5%)
+        assert res.delay_s > 0 and rms > 0.05 and "is not in P_n" in text
+
+
+@pytest.mark.parametrize("name", sorted(TRUTHS))
 @pytest.mark.parametrize("order", [1, 2, 4])
 def test_cover_holds_at_every_point(name, order):
     sweeps = [sweep(TRUTHS[name], seed=s, k=k) for s, k in ((2, 1.1), (3, 0.95))]
