@@ -53,6 +53,14 @@ def _positive_float(text: str) -> float:
     return _number(text, 0.0, 1e12, "the value")
 
 
+def _cover_safety(text: str) -> float:
+    v = _number(text, 0.0, 10.0, "a safety factor")
+    if v < 1.0:
+        raise argparse.ArgumentTypeError(f"a safety factor below 1 would not cover the data, "
+                                         f"got {text!r}")
+    return v
+
+
 def _sample_time(text: str) -> float:
     v = _number(text, 0.0, 10.0, "a sample time in seconds")
     if v < 1e-7:
@@ -221,8 +229,12 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--band-hz", type=_positive_float, nargs=2, default=None,
                    metavar=("LO", "HI"), help="--from: the band P_n is fitted in (default: "
                    "to a third of the first resonance)")
-    i.add_argument("--cover-order", type=_int_in(1, 6), default=2,
-                   help="--from: order of the covering weight W_MD (default 2)")
+    i.add_argument("--cover-order", type=_int_in(1, 6), default=None,
+                   help="--from: the highest order of the covering weight W_MD; the tightest "
+                   "of orders 1 to it is kept (default 4)")
+    i.add_argument("--cover-safety", type=_cover_safety, default=None,
+                   metavar="FACTOR", help="--from: multiply the tightest W_MD by FACTOR, "
+                   "1 to 10 (room for what the sweeps did not see; default 1)")
     i.add_argument("--controller", default=None, metavar="NUM/DEN",
                    help="--from: the loop's controller, coefficients in descending powers of "
                    "s, comma-separated (e.g. 0.001,0.05/0.02,0); W_PD follows its crossover")
@@ -447,17 +459,19 @@ def _cmd_init(args) -> int:
 
     fit_flags = [f for f, v in (("--order", args.order), ("--rel-degree", args.rel_degree),
                                 ("--band-hz", args.band_hz), ("--controller", args.controller),
-                                ("--dt-s", args.dt_s)) if v is not None]
+                                ("--dt-s", args.dt_s), ("--cover-order", args.cover_order),
+                                ("--cover-safety", args.cover_safety)) if v is not None]
     if not args.sweeps:
-        if fit_flags or args.cover_order != 2:
-            raise ProblemError(f"{(fit_flags or ['--cover-order'])[0]} needs --from SWEEP.csv")
+        if fit_flags:
+            raise ProblemError(f"{fit_flags[0]} needs --from SWEEP.csv")
         print(f"wrote {write_template(args.path, force=args.force)}")
         return 0
     from .fromsweep import write_fitted
 
     for line in write_fitted(args.path, args.sweeps, force=args.force, order=args.order,
                              rel_degree=args.rel_degree, band_hz=args.band_hz,
-                             cover_order=args.cover_order, controller=args.controller,
+                             cover_order=args.cover_order, cover_safety=args.cover_safety,
+                             controller=args.controller,
                              dt_s=args.dt_s):
         print(line)
     return 0

@@ -38,6 +38,12 @@ MAX_ORDER = 6
 # nominal(max_order=...) beyond this is refused: each order fits every relative degree, and a
 # Sanathanan-Koerner fit of 30 poles is no servo model (a huge max_order ran for ever)
 MAX_ORDER_LIMIT = 20
+# the cover's default order: every order up to it is tried and the tightest kept (a lower one
+# where it is about as tight); order 2 was the default, and on a motor bench it stayed 1.18x
+# the envelope where order 3 reached 1.04x
+DEFAULT_COVER_ORDER = 4
+# the largest safety factor a cover may be multiplied by
+MAX_COVER_SAFETY = 10.0
 # a resonance or antiresonance: a local extremum of |P| standing out by this much (dB)
 FEATURE_DB = 3.0
 # the trusted band ends this factor below the first resonance or antiresonance
@@ -368,12 +374,19 @@ class Cover:
     margin : dict
         Per source, ``min |W| / |Delta_i|`` over its points (each >= 1: the covering
         checked point by point).
+    band_tightness : list of dict
+        ``{"band_hz", "points", "tightness"}`` for each band asked (``cover(bands_hz=...)``):
+        ``max |W| / envelope`` over the points in it.
+    safety : float
+        The factor the weight was multiplied by after the fit (1: the tightest cover).
     """
 
     W: ct.TransferFunction
     order: int
     tightness: float
     margin: dict = field(default_factory=dict)
+    band_tightness: list = field(default_factory=list)
+    safety: float = 1.0
 
 
 def _envelope(w, mag) -> np.ndarray:
@@ -478,7 +491,8 @@ def _realise(a, b, k, w0, w, d):
     return W * float(np.max(d / mag) * (1.0 + 1e-9))
 
 
-def cover(data, P_n, order: int = 2, *, plants=(), ext_decades: float = 2.0) -> Cover:
+def cover(data, P_n, order: int = DEFAULT_COVER_ORDER, *, plants=(), ext_decades: float = 2.0,
+          safety: float = 1.0, bands_hz=()) -> Cover:
     """A stable, minimum-phase ``W_MD`` with ``|W_MD| >= |P_i / P_n - 1|`` at every point.
 
     Parameters
@@ -496,6 +510,11 @@ def cover(data, P_n, order: int = 2, *, plants=(), ext_decades: float = 2.0) -> 
     ext_decades : float
         Decades beyond the data where ``A, B > 0`` is imposed; outside the data the weight
         stays at least at the nearest envelope value (the error there is unknown).
+    safety : float
+        A factor from 1 to :data:`MAX_COVER_SAFETY` the tightest weight is multiplied by
+        (room for what the sweeps did not see).
+    bands_hz : sequence of (float, float)
+        Bands whose tightness is reported (:attr:`Cover.band_tightness`).
 
     Returns
     -------
@@ -511,6 +530,11 @@ def cover(data, P_n, order: int = 2, *, plants=(), ext_decades: float = 2.0) -> 
             not 1 <= order <= MAX_ORDER:
         raise ProblemError(f"the cover's order must be an integer from 1 to {MAX_ORDER}, "
                            f"got {order!r}")
+    if isinstance(safety, bool) or not isinstance(safety, (int, float)) or \
+            not 1.0 <= safety <= MAX_COVER_SAFETY:
+        raise ProblemError(f"the cover's safety factor must be a number from 1 to "
+                           f"{MAX_COVER_SAFETY:g}, got {safety!r}")
+    bands = [_band(b, "bands_hz") for b in bands_hz]
     _continuous_siso(P_n, "P_n")
     plants = [_continuous_siso(P, f"plants[{i}]") for i, P in enumerate(plants)]
     ms = as_measurements(data)
@@ -570,9 +594,17 @@ def cover(data, P_n, order: int = 2, *, plants=(), ext_decades: float = 2.0) -> 
     if best is None:
         raise ProblemError(f"no weight of order up to {order} covers the model errors")
     W, tight, k = best
+    W = W * float(safety)
+    ratio = np.abs(freqresp(W, w)) / env
+    per_band = []
+    for lo_b, hi_b in bands:
+        sel = (w >= 2 * np.pi * lo_b * (1 - 1e-12)) & (w <= 2 * np.pi * hi_b * (1 + 1e-12))
+        per_band.append({"band_hz": (lo_b, hi_b), "points": int(sel.sum()),
+                         "tightness": float(ratio[sel].max()) if sel.any() else None})
     margin = {name: float(np.min(np.abs(freqresp(W, ww)) / np.maximum(dd, 1e-12)))
               for name, (ww, dd) in sources.items()}
-    return Cover(W=W, order=k, tightness=tight, margin=margin)
+    return Cover(W=W, order=k, tightness=float(ratio.max()), margin=margin,
+                 band_tightness=per_band, safety=float(safety))
 
 
 def _continuous_siso(sys, what: str):

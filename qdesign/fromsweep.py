@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ProblemError
-from .fit import cover, nominal, suggest_weights
+from .fit import DEFAULT_COVER_ORDER, cover, nominal, suggest_weights
 from .heavy import ct
 from .io import publish, write_text
 from .measurement import Measurement, parse_measurement
@@ -112,7 +112,8 @@ def _stability(P) -> str:
 
 
 def problem_text(name, fit, cov, weights, measurement_files, *, controller=None,
-                 dt_s=None, dt_derived: bool = False, delay_steps=None) -> str:
+                 dt_s=None, dt_derived: bool = False, delay_steps=None,
+                 cover_order: int = DEFAULT_COVER_ORDER) -> str:
     """The commented TOML text of the fitted problem."""
     pn, pd = _tf_table(fit.P)
     wn, wd = _tf_table(weights["W_MD"])
@@ -156,13 +157,18 @@ def problem_text(name, fit, cov, weights, measurement_files, *, controller=None,
         f"# {weights['why']}.",
         "[weights.W_PD]",
         f"num = {qn}", f"den = {qd}", "",
-        f"# W_MD: order {cov.order}, stable and minimum phase; |W_MD| >= |P_meas / P_n - 1| "
-        "at every measured",
-        "# point (smallest |W_MD| / |Delta| per sweep: "
-        + ", ".join(f"{k} {v:.6f}" for k, v in cov.margin.items())
-        + f"), within {cov.tightness:.3g}x of",
-        "# the errors' local envelope (+-1/6 decade); above the data it stays at least at the "
-        "last value.",
+        f"# W_MD: order {cov.order} (the tightest of orders 1-{cover_order}), stable and "
+        "minimum phase;"
+        + (f" the tightest cover times a safety factor {cov.safety:g};" if cov.safety != 1
+           else ""),
+        "# |W_MD| >= |P_meas / P_n - 1| at every measured point; smallest |W_MD| / |Delta| "
+        "per sweep:",
+        "#   " + ", ".join(f"{k} {v:.6f}" for k, v in cov.margin.items()),
+        f"# within {cov.tightness:.3g}x of the errors' local envelope (+-1/6 decade), per band:",
+        "#   " + "; ".join(f"{b['tightness']:.3g}x in {b['band_hz'][0]:.4g}-"
+                          f"{b['band_hz'][1]:.4g} Hz" for b in cov.band_tightness
+                          if b["tightness"] is not None),
+        "# above the data it stays at least at the last value.",
         "[weights.W_MD]",
         f"num = {wn}", f"den = {wd}", "",
         "[loop]             # the digital loop Q runs in (every key optional)",
@@ -204,7 +210,8 @@ def toml_string(text: str) -> str:
 
 
 def fit_sweeps(out_path, sweeps, *, order=None, rel_degree=None, band_hz=None,
-               cover_order: int = 2, controller=None, dt_s=None) -> SweepFit:
+               cover_order: int | None = None, cover_safety: float | None = None,
+               controller=None, dt_s=None) -> SweepFit:
     """Fit the models of ``init --from`` and build the problem text (nothing written).
 
     Parameters
@@ -215,8 +222,11 @@ def fit_sweeps(out_path, sweeps, *, order=None, rel_degree=None, band_hz=None,
         CSV files (``freq_hz,re,im`` or ``freq_hz,mag_db,phase_deg``).
     order, rel_degree, band_hz
         For :func:`qdesign.fit.nominal`.
-    cover_order : int
-        The order of ``W_MD`` (:func:`qdesign.fit.cover`).
+    cover_order : int, optional
+        The highest order of ``W_MD`` tried (:func:`qdesign.fit.cover`: the tightest of
+        orders 1 to it is kept); default :data:`qdesign.fit.DEFAULT_COVER_ORDER`.
+    cover_safety : float, optional
+        The factor ``W_MD`` is multiplied by (default 1: the tightest cover of the data).
     controller : str or LTI, optional
         ``"NUM/DEN"`` (:func:`parse_controller`) or a system: ``W_PD`` then follows its
         crossover, and the file holds it.
@@ -237,13 +247,16 @@ def fit_sweeps(out_path, sweeps, *, order=None, rel_degree=None, band_hz=None,
     for p in paths:
         if not p.is_file():
             raise ProblemError(f"sweep {p} does not exist or is not a file")
+    cover_order = DEFAULT_COVER_ORDER if cover_order is None else cover_order
+    cover_safety = 1.0 if cover_safety is None else cover_safety
     names = _names(paths)
     ms: list[Measurement] = [parse_measurement({"name": n, "file": str(p.resolve())}, i, None)
                              for i, (n, p) in enumerate(zip(names, paths))]
     if isinstance(controller, str):
         controller = parse_controller(controller)
     fit = nominal(ms, order=order, rel_degree=rel_degree, band_hz=band_hz)
-    cov = cover(ms, fit.P, cover_order)
+    cov = cover(ms, fit.P, cover_order, safety=cover_safety,
+                bands_hz=[e["band_hz"] for e in fit.errors])
     weights = suggest_weights(fit.P, cov.W, controller=controller, band_hz=fit.band_hz)
     base = out_path.resolve().parent
     # paths relative to the file, so that the pair moves together; absolute when its
@@ -253,7 +266,8 @@ def fit_sweeps(out_path, sweeps, *, order=None, rel_degree=None, band_hz=None,
     def build(dt, derived):
         steps = None if dt is None or fit.delay_s <= 0 else round(fit.delay_s / dt, 2)
         text = problem_text(out_path.stem, fit, cov, weights, files, controller=controller,
-                            dt_s=dt, dt_derived=derived, delay_steps=steps)
+                            dt_s=dt, dt_derived=derived, delay_steps=steps,
+                            cover_order=cover_order)
         try:
             return text, problem_from_toml_text(text, name=out_path.stem,
                                                 source=str(out_path), base_dir=base)
@@ -308,5 +322,8 @@ def write_fitted(path, sweeps, *, force: bool = False, **fit_options) -> list[st
                 "these errors and W_MD hold it)" if fit.delay_s > 0 else ""),
              f"W_MD: order {cov.order}, covers every measured point (smallest |W_MD|/|Delta| "
              f"{min(cov.margin.values()):.6f}), within {cov.tightness:.3g}x of the errors' "
-             "envelope"]
+             "envelope (" + ", ".join(f"{b['tightness']:.3g}x in {b['band_hz'][0]:.4g}-"
+                                      f"{b['band_hz'][1]:.4g} Hz" for b in cov.band_tightness
+                                      if b["tightness"] is not None) + ")"
+             + (f", times a safety factor {cov.safety:g}" if cov.safety != 1 else "")]
     return lines + [f"wrote {p}" for p in sorted(written, key=lambda q: q.suffix != ".png")]

@@ -118,7 +118,34 @@ def zeros(sys) -> np.ndarray:
         ev = sla.eigvals(M, N)
     scale = max(1.0, float(np.max(np.abs(np.linalg.eigvals(sys.A)))))
     ev = ev[np.isfinite(ev)]
-    return np.sort_complex(ev[np.abs(ev) < _INFINITE_ZERO_RATIO * scale])
+    ev = ev[np.abs(ev) < _INFINITE_ZERO_RATIO * scale]
+    # a strictly proper system of relative degree r has at most n - r finite zeros; the
+    # pencil's images of the zeros at infinity can fall below the ratio (a hinf Q with C B = 0
+    # exactly gave a pair at +-1.45e13 beside poles up to 3.5e5, and its zpk a gain of 0):
+    # the largest beyond n - r go, r read from the Markov parameters
+    keep = n - _markov_degree(sys)
+    if ev.size > keep:
+        ev = ev[np.argsort(np.abs(ev), kind="stable")[:max(keep, 0)]]
+    return np.sort_complex(ev)
+
+
+def _markov_degree(sys) -> int:
+    """The first ``k`` with ``C A^(k-1) B != 0`` exactly (0 when ``D`` is not), at most n.
+
+    Exactly: a Markov parameter that the realisation's structure makes zero is 0.0 in
+    floating point; one that is small only against a wide spread of poles (4e11 beside 59)
+    is not, and a tolerance would take it for zero. So this bounds the relative degree from
+    below, never above it.
+    """
+    if float(sys.D[0, 0]) != 0.0:
+        return 0
+    A, B, C = (np.asarray(M, float) for M in (sys.A, sys.B, sys.C))
+    v = B
+    for k in range(1, sys.nstates + 1):
+        if float((C @ v)[0, 0]) != 0.0:
+            return k
+        v = A @ v
+    return sys.nstates
 
 
 def relative_degree(sys) -> int:

@@ -109,6 +109,37 @@ def test_the_reported_error_is_that_of_the_model_written(name, tmp_path, capsys)
         assert res.delay_s > 0 and rms > 0.05 and "is not in P_n" in text
 
 
+def test_the_cover_says_how_tight_it_is_band_by_band_and_takes_a_safety_factor():
+    """Issue #28 item 1: the tightness per band is max |W| / envelope over the points in it
+    (recomputed here), the default order (4) is at least as tight as order 2, and a safety
+    factor multiplies the weight and its margins exactly."""
+    sweeps = [sweep(_two_mass, seed=s, k=k) for s, k in ((2, 1.1), (3, 0.95))]
+    ms = [from_frd(f"s{i}", ct.frd(p, 2 * np.pi * f)) for i, (f, p, _) in enumerate(sweeps)]
+    P_n = fit.nominal(ms).P
+    bands = [(0.5, 40.0), (40.0, 800.0)]
+    c4 = fit.cover(ms, P_n, bands_hz=bands)
+    c2 = fit.cover(ms, P_n, 2, bands_hz=bands)
+    assert fit.DEFAULT_COVER_ORDER == 4 and c4.tightness <= c2.tightness * (1 + 1e-3)
+    w = np.sort(np.concatenate([m.omega_rad_s for m in ms]))
+    d = np.concatenate([np.abs(m.response / qd.lti.freqresp(P_n, m.omega_rad_s) - 1)
+                        for m in ms])[np.argsort(np.concatenate([m.omega_rad_s for m in ms]),
+                                                 kind="stable")]
+    env = fit._envelope(w, np.maximum(d, 1e-12))
+    ratio = np.abs(qd.lti.freqresp(c4.W, w)) / env
+    for b, got in zip(bands, c4.band_tightness):
+        # the band's edges inclusive (to rounding: an edge is often a measured point)
+        sel = (w >= 2 * np.pi * b[0] * (1 - 1e-12)) & (w <= 2 * np.pi * b[1] * (1 + 1e-12))
+        assert got["points"] == int(sel.sum())
+        np.testing.assert_allclose(got["tightness"], ratio[sel].max(), rtol=1e-9, atol=0)
+    safe = fit.cover(ms, P_n, safety=1.5, bands_hz=bands)
+    assert safe.safety == 1.5
+    np.testing.assert_allclose(safe.tightness, 1.5 * c4.tightness, rtol=1e-9, atol=0)
+    for k in c4.margin:
+        np.testing.assert_allclose(safe.margin[k], 1.5 * c4.margin[k], rtol=1e-9, atol=0)
+    with pytest.raises(ProblemError, match="safety factor must be a number from 1 to 10"):
+        fit.cover(ms, P_n, safety=0.9)
+
+
 @pytest.mark.parametrize("name", sorted(TRUTHS))
 @pytest.mark.parametrize("order", [1, 2, 4])
 def test_cover_holds_at_every_point(name, order):
@@ -276,6 +307,11 @@ def test_measured_figure_data_is_the_problem_data(initialised):
     (["--from", "{cw}", "--controller", "1,x/1,0"], "its numerator is not a list of numbers"),
     (["--from", "{cw}", "--band-hz", "700", "710"], "a model needs at least 4"),
     (["--from", "{cw}", "--order", "9"], "argument --order: must lie in [1, 6], got 9"),
+    (["--cover-order", "3"], "--cover-order needs --from SWEEP.csv"),
+    (["--cover-safety", "2"], "--cover-safety needs --from SWEEP.csv"),
+    (["--from", "{cw}", "--cover-safety", "0.5"], "a safety factor below 1 would not cover"),
+    (["--from", "{cw}", "--cover-safety", "20"], "a safety factor must be a finite number"),
+    (["--from", "{cw}", "--cover-safety", "nan"], "a safety factor must be a finite number"),
 ])
 def test_init_from_bad_input_exit_2_nothing_written(initialised, tmp_path, capsys, args,
                                                      message):
