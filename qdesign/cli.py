@@ -123,6 +123,9 @@ def _add_design_args(d) -> None:
                    help="hinf: reduce Q to at most this order; socp: number of basis functions")
     d.add_argument("--max-order", type=_int_in(1, 64), default=None, metavar="K",
                    help="socp: a certified Q of at most K states (pole relocation)")
+    d.add_argument("--search", choices=("full", "quick"), default=None,
+                   help="socp --max-order: how hard the pole search works (default full; "
+                   "quick: half the evaluations, compare's low-order row)")
     d.add_argument("--gap", type=_positive_float, default=None, metavar="TOL",
                    help="socp: refine order and grid until the certified gap to the eq. (35) "
                         "lower bound is below TOL")
@@ -315,18 +318,20 @@ def _design_kwargs(args):
     """The keyword arguments of the chosen route, refusing flags of another route."""
     own = {"hinf": {"rho", "order", "timeout_s"},
            "socp": {"basis", "dt", "continuous", "formulation", "hard", "q0", "grid_points",
-                    "order", "max_order", "gap"},
+                    "order", "max_order", "gap", "search"},
            "nehari": set()}[args.method]
     flags = {"rho": args.rho, "order": args.order, "timeout_s": args.timeout_s,
              "basis": args.basis, "dt": args.dt, "continuous": args.continuous or None,
              "formulation": args.formulation,
              "hard": args.hard or None, "q0": args.q0 or None, "grid_points": args.grid_points,
-             "max_order": args.max_order, "gap": args.gap}
+             "max_order": args.max_order, "gap": args.gap, "search": args.search}
     for k, v in flags.items():
         if v is not None and k not in own:
             raise ProblemError(f"--{k.replace('_', '-')} does not apply to --method "
                                f"{args.method}")
     kw = {k: v for k, v in flags.items() if v is not None and k in own}
+    if "search" in kw and "max_order" not in kw:
+        raise ProblemError("--search applies to the low-order search: give --max-order K")
     if "grid_points" in kw:
         kw["n_grid"] = kw.pop("grid_points")
     return kw

@@ -68,7 +68,7 @@ SHIP_ORDER = 6
 def variants(problem) -> list:
     """``(label, method, kwargs)`` of the designs compared on this problem."""
     out = [("hinf", "hinf", {}), ("socp", "socp", {}),
-           (f"socp-order-{SHIP_ORDER}", "socp", {"max_order": SHIP_ORDER}),
+           (f"socp-order-{SHIP_ORDER}", "socp", {"max_order": SHIP_ORDER, "search": "quick"}),
            ("nehari", "nehari", {})]
     if problem.loop_dt_s is not None:  # the socp default designs in z; its continuous twin
         out.insert(3, ("socp-continuous", "socp", {"continuous": True}))
@@ -430,6 +430,9 @@ def _variant(problem, todo, i, bound, ctx):
     d = judge_saved(problem, kw["design"], label) if method == "saved" else \
         _design_one(problem, method, kw)
     row = _row(problem, label, d, bound)
+    # how to design this row again: its route and options (compare.json; report.md's command)
+    row["route"] = method
+    row["options"] = {k: v for k, v in kw.items() if not k.startswith("_") and k != "design"}
     runs = None
     if d.Q is not None and d.status in SOLUTION_PRESENT:
         runs = _measure(problem, d, row, ctx)

@@ -224,6 +224,12 @@ class Budget:
 # few default designs (each score is one small SOCP on the coarse grid)
 CONTINUOUS_BUDGET = Budget()
 Z_BUDGET = Budget(seeds=1, first_evals=8, round_evals=4, stop_rtol=1e-5)
+# search = "quick": the continuous search at half the evaluations (two seeds kept: one lost
+# rd3 at order 4, 0.945 for 0.802); a quarter of the time, within 1e-4 of the full search on
+# the reference problems (rd3 order 6: 0.801286 for 0.801284; the paper order 2: 5.0515 for
+# 5.05136): compare's low-order row, where what counts is its cost against the default's
+QUICK_BUDGET = Budget(seeds=2, first_evals=12, round_evals=6)
+SEARCHES = {"full": (CONTINUOUS_BUDGET, Z_BUDGET), "quick": (QUICK_BUDGET, Z_BUDGET)}
 
 
 def _search(problem, seeds, make, score_of, band, omega, coarse, formulation, hard, q0, opt,
@@ -268,7 +274,7 @@ def _search(problem, seeds, make, score_of, band, omega, coarse, formulation, ha
 @checks_loop
 def design_low_order(problem, max_order: int, *, basis=None, order=None, dt=None,
                      continuous=False, formulation="eq35", hard=(), q0=False, pole=None,
-                     options=None, **socp_options):
+                     options=None, search: str = "full", **socp_options):
     """A certified Q of at most ``max_order`` states from the convex route (module docstring).
 
     Parameters
@@ -276,6 +282,9 @@ def design_low_order(problem, max_order: int, *, basis=None, order=None, dt=None
     problem : Problem
     max_order : int
         At most this many states.
+    search : {"full", "quick"}
+        How hard the pole search works (:data:`SEARCHES`): ``"quick"`` halves the continuous
+        search's evaluations (in z both are :data:`Z_BUDGET`).
     basis, order, dt, continuous, formulation, hard, q0, pole, options :
         Of the high-order design it starts from (:func:`qdesign.socp.design_socp`); as
         there, a problem with a sample time is designed in z unless ``continuous``, and
@@ -308,20 +317,28 @@ def design_low_order(problem, max_order: int, *, basis=None, order=None, dt=None
     dt, basis = design_domain(problem, dt, continuous, basis)
     r = problem.q_relative_degree
     max_order = check_count(max_order, "max_order", upper=MAX_LOW_ORDER)
+    if not (isinstance(search, str) and search in SEARCHES):
+        raise ProblemError(f"search must be one of {', '.join(SEARCHES)}, got {search!r}")
+    s_budget, z_budget = SEARCHES[search]
     with blas_threads():
         if dt is not None:  # in z the delay is carried aside: no relative degree to reach
-            return _design_low_order_z(problem, max_order, dt, basis=basis, order=order,
-                                       formulation=formulation, hard=hard, q0=q0, pole=pole,
-                                       options=opt)
-        if max_order < r:
-            raise ProblemError(f"max_order {max_order} is below the relative degree {r} an "
-                               "admissible Q needs")
-        return _design_low_order_s(problem, max_order, basis=basis, order=order,
-                                   formulation=formulation, hard=hard, q0=q0, pole=pole,
-                                   options=opt)
+            d = _design_low_order_z(problem, max_order, dt, budget=z_budget, basis=basis,
+                                    order=order, formulation=formulation, hard=hard, q0=q0,
+                                    pole=pole, options=opt)
+        else:
+            if max_order < r:
+                raise ProblemError(f"max_order {max_order} is below the relative degree {r} "
+                                   "an admissible Q needs")
+            d = _design_low_order_s(problem, max_order, budget=s_budget, basis=basis,
+                                    order=order, formulation=formulation, hard=hard, q0=q0,
+                                    pole=pole, options=opt)
+    if isinstance(d.info.get("low_order"), dict):
+        d.info["low_order"]["search"] = search
+    return d
 
 
-def _design_low_order_s(problem, max_order, *, basis, order, formulation, hard, q0, pole,
+def _design_low_order_s(problem, max_order, *, budget, basis, order, formulation, hard, q0,
+                        pole,
                         options) -> Design:
     """The continuous search: relocated s-poles seeded by balanced truncations of Q."""
     opt = options
@@ -359,7 +376,7 @@ def _design_low_order_s(problem, max_order, *, basis, order, formulation, hard, 
         return _no_low_order(problem, high, max_order, {**log, "error": "no balanced "
                                                         "truncation gave a stable seed"}, t0)
     design, omega = _search(problem, seeds, make, score_of, band, omega, coarse, formulation,
-                            hard, q0, opt, log, CONTINUOUS_BUDGET)
+                            hard, q0, opt, log, budget)
     log["evaluations"] += score.evaluations
     for poles in _route_seeds(problem, formulation, max_order):
         # the hinf route's poles, certified with their best residues: kept only if lower (as
@@ -448,7 +465,8 @@ def _s_of_z(zp, dt):
     return np.array(out)
 
 
-def _design_low_order_z(problem, max_order, dt, *, basis, order, formulation, hard, q0, pole,
+def _design_low_order_z(problem, max_order, dt, *, budget, basis, order, formulation, hard, q0,
+                        pole,
                         options) -> Design:
     """The low-order search in z: ``Q_d = z^-d B_u X`` with X on relocated z-poles.
 
@@ -503,6 +521,6 @@ def _design_low_order_z(problem, max_order, dt, *, basis, order, formulation, ha
         return _no_low_order(problem, high, max_order, {**log, "error": "no balanced "
                                                         "truncation gave a stable seed"}, t0)
     design, _ = _search(problem, seeds, make, score_of, band, omega, coarse, formulation, hard,
-                        q0, opt, log, Z_BUDGET, keep)
+                        q0, opt, log, budget, keep)
     log["evaluations"] += score.evaluations
     return _finish_low_order(problem, high, design, max_order, log, t0, m.delay_samples)

@@ -19,7 +19,7 @@ from .shippable import recommend
 from .spec import NO_MARGIN_RTOL
 from .status import SOLUTION_PRESENT
 
-__all__ = ["compare_report", "plant_rows", "STATUS_MEANING", "FIGURES"]
+__all__ = ["compare_report", "plant_rows", "design_command", "STATUS_MEANING", "FIGURES"]
 
 # what each status means for the engineer reading the page
 STATUS_MEANING = {
@@ -322,6 +322,33 @@ def _ship_section(rows) -> list[str]:
                        f"{p['sections']} section(s) per filter), certified gamma "
                        f"{p['verified_gamma']:.6g} ({p['excess']:+.2%})")
     if rec["method"] is not None:
-        out += ["", f"**Ship {_code(rec['method'])}**: export it with `qdesign design P "
-                "--json D.json` (with the options of its row) and `qdesign export D.json`."]
+        row = next((r for r in rows if r["method"] == rec["method"]), {})
+        how = ("export its saved JSON as it is with `qdesign export`" if
+               row.get("route") == "saved" else f"design it again with "
+               f"`{design_command(row)}` and export it with `qdesign export D.json`")
+        out += ["", f"**Ship {_code(rec['method'])}**: {how}."]
     return out
+
+
+# the design flags of a row's options (compare.json "options"), in the CLI's spelling
+_FLAGS = {"max_order": "--max-order", "search": "--search", "formulation": "--formulation",
+          "continuous": "--continuous", "q0": "--q0", "hard": "--hard"}
+
+
+def design_command(row: dict) -> str:
+    """``qdesign design P ... --json D.json``: the command that designs a row's Q again."""
+    parts = ["qdesign design P"]
+    route = row.get("route")
+    if route in ("hinf", "nehari"):
+        parts.append(f"--method {route}")
+    for k, v in (row.get("options") or {}).items():
+        flag = _FLAGS.get(k)
+        if flag is None or v is None or v is False:
+            continue
+        if v is True:
+            parts.append(flag)
+        elif isinstance(v, (list, tuple)):
+            parts += [f"{flag} {x}" for x in v]
+        else:
+            parts.append(f"{flag} {v}")
+    return " ".join(parts + ["--json D.json"])

@@ -64,6 +64,24 @@ def test_report_recommends_from_the_rows(paper_comparison):
     assert rec["method"] == "socp-order-6"
     row = next(r for r in data["rows"] if r["method"] == "socp-order-6")
     assert row["order"] <= 6 + qd.load_problem("paper").loop.dob_delay + 1
+    # the command the page gives designs that very Q again (same process: same numbers)
+    cmd = "qdesign design P --max-order 6 --search quick --json D.json"
+    assert row["route"] == "socp" and row["options"] == {"max_order": 6, "search": "quick"}
+    assert f"`{cmd}`" in text
+    again = qd.design_low_order(qd.load_problem("paper"), 6, search="quick")
+    assert again.info["low_order"]["search"] == "quick"
+    assert abs(again.verified_gamma - row["verified_gamma"]) <= 1e-9 * row["verified_gamma"]
+    assert again.order == row["order"]
+
+
+def test_a_bad_search_is_refused(paper, capsys):
+    from qdesign.cli import main
+
+    with pytest.raises(qd.ProblemError, match="search must be one of full, quick, got 'fast'"):
+        qd.design_low_order(paper, 4, search="fast")
+    assert main(["design", "paper", "--search", "quick"]) == 2
+    assert "--search applies to the low-order search: give --max-order K" in \
+        capsys.readouterr().err
 
 
 @pytest.mark.slow  # a whole compare of the measured axis (15 s); the paper's is in the default run
