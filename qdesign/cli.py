@@ -53,6 +53,10 @@ def _positive_float(text: str) -> float:
     return _number(text, 0.0, 1e12, "the value")
 
 
+def _rejection_db(text: str) -> float:
+    return _number(text, 0.0, 120.0, "a rejection in dB")
+
+
 def _cover_safety(text: str) -> float:
     v = _number(text, 0.0, 10.0, "a safety factor")
     if v < 1.0:
@@ -235,6 +239,11 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--cover-order", type=_int_in(1, 6), default=None,
                    help="--from: the highest order of the covering weight W_MD; the tightest "
                    "of orders 1 to it is kept (default 4)")
+    i.add_argument("--bandwidth-hz", type=_positive_float, default=None, metavar="F",
+                   help="--from: the DOB bandwidth W_PD asks for, where |W_PD| = 1 (default: "
+                   "the crossover of P_n C, else the top of the trusted band)")
+    i.add_argument("--rejection-db", type=_rejection_db, default=None, metavar="DB",
+                   help="--from: the rejection W_PD asks for below the bandwidth (default 40)")
     i.add_argument("--cover-safety", type=_cover_safety, default=None,
                    metavar="FACTOR", help="--from: multiply the tightest W_MD by FACTOR, "
                    "1 to 10 (room for what the sweeps did not see; default 1)")
@@ -465,7 +474,9 @@ def _cmd_init(args) -> int:
     fit_flags = [f for f, v in (("--order", args.order), ("--rel-degree", args.rel_degree),
                                 ("--band-hz", args.band_hz), ("--controller", args.controller),
                                 ("--dt-s", args.dt_s), ("--cover-order", args.cover_order),
-                                ("--cover-safety", args.cover_safety)) if v is not None]
+                                ("--cover-safety", args.cover_safety),
+                                ("--bandwidth-hz", args.bandwidth_hz),
+                                ("--rejection-db", args.rejection_db)) if v is not None]
     if not args.sweeps:
         if fit_flags:
             raise ProblemError(f"{fit_flags[0]} needs --from SWEEP.csv")
@@ -476,6 +487,7 @@ def _cmd_init(args) -> int:
     for line in write_fitted(args.path, args.sweeps, force=args.force, order=args.order,
                              rel_degree=args.rel_degree, band_hz=args.band_hz,
                              cover_order=args.cover_order, cover_safety=args.cover_safety,
+                             bandwidth_hz=args.bandwidth_hz, rejection_db=args.rejection_db,
                              controller=args.controller,
                              dt_s=args.dt_s):
         print(line)

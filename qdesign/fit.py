@@ -645,14 +645,15 @@ def _crossing(sys, w_lo, w_hi, level=1.0) -> float | None:
 
 
 def suggest_weights(P_n, W_MD, *, controller=None, band_hz=None, rejection_db: float = 40.0,
-                    w_pd_inf: float = 0.5) -> dict:
+                    w_pd_inf: float = 0.5, bandwidth_hz: float | None = None) -> dict:
     """``W_PD`` for eq. (35) from the loop's bandwidth; ``W_MD`` as given (the cover).
 
     ``W_PD = w_inf (s + M w_1 / w_inf) / (s + w_1)``: ``M`` (``rejection_db``) below ``w_1``,
     ``w_inf`` (< 1, as every strictly proper Q needs) above; its magnitude crosses 1 near
     ``M w_1``, the DOB bandwidth asked for: the crossover of ``P_n C`` with a controller,
     else the top of the trusted band, and in either case at most a third of the frequency
-    where ``|W_MD|`` reaches 1 (there Q must already be small).
+    where ``|W_MD|`` reaches 1 (there Q must already be small). ``bandwidth_hz`` sets that
+    frequency instead (as the engineer asks; kept even above the third, and said so).
 
     Returns
     -------
@@ -665,8 +666,12 @@ def suggest_weights(P_n, W_MD, *, controller=None, band_hz=None, rejection_db: f
         _continuous_siso(controller, "controller")
     if not 0 < w_pd_inf < 1:
         raise ProblemError(f"w_pd_inf must be in (0, 1), got {w_pd_inf!r}")
-    if not 0 < rejection_db <= 120:
+    if isinstance(rejection_db, bool) or not isinstance(rejection_db, (int, float)) or \
+            not 0 < rejection_db <= 120:
         raise ProblemError(f"rejection_db must be in (0, 120], got {rejection_db!r}")
+    if bandwidth_hz is not None and (isinstance(bandwidth_hz, bool) or not isinstance(
+            bandwidth_hz, (int, float)) or not 0 < bandwidth_hz < 1e9):
+        raise ProblemError(f"bandwidth_hz must be a positive frequency, got {bandwidth_hz!r}")
     M = 10 ** (rejection_db / 20)
     lo_hz, hi_hz = _band(band_hz) if band_hz is not None else (0.1, 1e3)
     span = (2 * np.pi * lo_hz / 100, 2 * np.pi * hi_hz * 100)
@@ -680,7 +685,13 @@ def suggest_weights(P_n, W_MD, *, controller=None, band_hz=None, rejection_db: f
         wc = 2 * np.pi * hi_hz
         why = f"the top of the trusted band, {hi_hz:.3g} Hz"
     wd = _crossing(W_MD, *span)
-    if wd is not None and wc > wd / 3:
+    if bandwidth_hz is not None:
+        wc = 2 * np.pi * float(bandwidth_hz)
+        why = f"as asked, {bandwidth_hz:.3g} Hz"
+        if wd is not None and wc > wd / 3:
+            why += (f", above a third of where |W_MD| reaches 1 ({wd / (2 * np.pi):.3g} Hz): "
+                    "Q must be small there already")
+    elif wd is not None and wc > wd / 3:
         wc = wd / 3
         why += f", lowered to a third of where |W_MD| reaches 1 ({wd / (2 * np.pi):.3g} Hz)"
     w1 = wc / M

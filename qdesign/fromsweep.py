@@ -18,11 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ProblemError
+from .errors import ProblemError, QDesignError
 from .fit import DEFAULT_COVER_ORDER, cover, nominal, suggest_weights
 from .heavy import ct
 from .io import publish, write_text
+from .lti import freqresp
 from .measurement import Measurement, parse_measurement
+from .nehari import lower_bound
 from .plots import plot_measured
 from .problem import RESERVED_NAMES, Problem, problem_from_toml_text
 from .settings import nice_sample_time
@@ -42,6 +44,7 @@ class SweepFit:
     controller: object
     text: str
     problem: Problem
+    admits: str = ""
 
 
 def parse_controller(text: str) -> ct.TransferFunction:
@@ -113,7 +116,7 @@ def _stability(P) -> str:
 
 def problem_text(name, fit, cov, weights, measurement_files, *, controller=None,
                  dt_s=None, dt_derived: bool = False, delay_steps=None,
-                 cover_order: int = DEFAULT_COVER_ORDER) -> str:
+                 cover_order: int = DEFAULT_COVER_ORDER, admits: str = "") -> str:
     """The commented TOML text of the fitted problem."""
     pn, pd = _tf_table(fit.P)
     wn, wd = _tf_table(weights["W_MD"])
@@ -155,6 +158,7 @@ def problem_text(name, fit, cov, weights, measurement_files, *, controller=None,
                   f"num = {cn}", f"den = {cd}", ""]
     lines += [
         f"# {weights['why']}.",
+        *([f"# {admits}."] if admits else []),
         "[weights.W_PD]",
         f"num = {qn}", f"den = {qd}", "",
         f"# W_MD: order {cov.order} (the tightest of orders 1-{cover_order}), stable and "
@@ -211,7 +215,7 @@ def toml_string(text: str) -> str:
 
 def fit_sweeps(out_path, sweeps, *, order=None, rel_degree=None, band_hz=None,
                cover_order: int | None = None, cover_safety: float | None = None,
-               controller=None, dt_s=None) -> SweepFit:
+               controller=None, dt_s=None, bandwidth_hz=None, rejection_db=None) -> SweepFit:
     """Fit the models of ``init --from`` and build the problem text (nothing written).
 
     Parameters
@@ -232,6 +236,9 @@ def fit_sweeps(out_path, sweeps, *, order=None, rel_degree=None, band_hz=None,
         crossover, and the file holds it.
     dt_s : float, optional
         The loop's sample time, written to ``[loop]``.
+    bandwidth_hz, rejection_db : float, optional
+        Where ``|W_PD| = 1`` (the DOB bandwidth asked for) and the rejection asked below it
+        (:func:`qdesign.fit.suggest_weights`; default the crossover and 40 dB).
 
     Raises
     ------
@@ -257,17 +264,19 @@ def fit_sweeps(out_path, sweeps, *, order=None, rel_degree=None, band_hz=None,
     fit = nominal(ms, order=order, rel_degree=rel_degree, band_hz=band_hz)
     cov = cover(ms, fit.P, cover_order, safety=cover_safety,
                 bands_hz=[e["band_hz"] for e in fit.errors])
-    weights = suggest_weights(fit.P, cov.W, controller=controller, band_hz=fit.band_hz)
+    weights = suggest_weights(fit.P, cov.W, controller=controller, band_hz=fit.band_hz,
+                              bandwidth_hz=bandwidth_hz,
+                              rejection_db=40.0 if rejection_db is None else rejection_db)
     base = out_path.resolve().parent
     # paths relative to the file, so that the pair moves together; absolute when its
     # directory does not exist yet (a relative path through it cannot be checked now)
     files = [(n, Path(os.path.relpath(p.resolve(), base)).as_posix() if base.is_dir()
               else p.resolve().as_posix()) for n, p in zip(names, paths)]
-    def build(dt, derived):
+    def build(dt, derived, admits=""):
         steps = None if dt is None or fit.delay_s <= 0 else round(fit.delay_s / dt, 2)
         text = problem_text(out_path.stem, fit, cov, weights, files, controller=controller,
                             dt_s=dt, dt_derived=derived, delay_steps=steps,
-                            cover_order=cover_order)
+                            cover_order=cover_order, admits=admits)
         try:
             return text, problem_from_toml_text(text, name=out_path.stem,
                                                 source=str(out_path), base_dir=base)
@@ -280,8 +289,35 @@ def fit_sweeps(out_path, sweeps, *, order=None, rel_degree=None, band_hz=None,
         f_top = max(float(m.freq_hz[-1]) for m in ms)
         dt_s = min(build(None, True)[1].dt_s, nice_sample_time(f_top / 5.0))
     text, problem = build(dt_s, derived)
+    admits = weights_verdict(problem)
+    text, problem = build(dt_s, derived, admits)
     return SweepFit(measurements=ms, nominal=fit, cover=cov, weights=weights,
-                    controller=controller, text=text, problem=problem)
+                    controller=controller, text=text, problem=problem, admits=admits)
+
+
+def weights_verdict(problem) -> str:
+    """Whether the weights written admit a DOB: eq. (35)'s certified infimum against 1.
+
+    The infimum over continuous Q (:func:`qdesign.nehari.lower_bound`, W_PD, W_MD and the
+    relative degree alone) bounds every admissible Q's eq. (35) from below, the conditions
+    on the data and a design in z only raising it: above 1 no Q meets the weights, and the
+    line says what to relax; at or below 1 they leave room (the conditions may take some).
+    """
+    try:
+        b = lower_bound(problem)
+    except QDesignError as exc:
+        return f"no certified bound of eq. (35) for these weights ({' '.join(str(exc).split())})"
+    w = np.logspace(-3, 7, 2000)
+    always = bool(np.all(np.abs(freqresp(problem.W_MD, w)) >= 1.0))
+    if b.lo > 1.0:
+        return (f"these weights admit no DOB: every Q has eq. (35) >= {b.lo:.4g} > 1 "
+                "(certified)" + ("; |W_MD| >= 1 at every frequency: the cover allows no Q "
+                                 "near 1 anywhere (more sweeps, a tighter fit, --band-hz)"
+                                 if always else "")
+                + "; ask less rejection or a lower bandwidth (--rejection-db, "
+                  "--bandwidth-hz), or a tighter cover")
+    return (f"these weights admit eq. (35) down to {b.lo:.4g} <= 1 (certified infimum over "
+            "continuous Q; the measured points' conditions may raise it)")
 
 
 def write_fitted(path, sweeps, *, force: bool = False, **fit_options) -> list[str]:
@@ -315,6 +351,7 @@ def write_fitted(path, sweeps, *, force: bool = False, **fit_options) -> list[st
                       last=path.name, no_clobber=not force)
     fit, cov = res.nominal, res.cover
     err = fit.errors[0]
+    verdict = [res.admits[0].upper() + res.admits[1:]] if res.admits else []
     lines = [f"P_n: {fit.order} pole(s), relative degree {fit.rel_degree}, fitted in "
              f"{fit.band_hz[0]:.4g}-{fit.band_hz[1]:.4g} Hz: as written, |P_meas / P_n - 1| "
              f"rms {err['rms']:.2%}, max {err['max']:.2%} over its {err['points']} points"
@@ -325,5 +362,6 @@ def write_fitted(path, sweeps, *, force: bool = False, **fit_options) -> list[st
              "envelope (" + ", ".join(f"{b['tightness']:.3g}x in {b['band_hz'][0]:.4g}-"
                                       f"{b['band_hz'][1]:.4g} Hz" for b in cov.band_tightness
                                       if b["tightness"] is not None) + ")"
-             + (f", times a safety factor {cov.safety:g}" if cov.safety != 1 else "")]
+             + (f", times a safety factor {cov.safety:g}" if cov.safety != 1 else ""),
+             *verdict]
     return lines + [f"wrote {p}" for p in sorted(written, key=lambda q: q.suffix != ".png")]

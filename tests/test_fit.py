@@ -109,6 +109,33 @@ def test_the_reported_error_is_that_of_the_model_written(name, tmp_path, capsys)
         assert res.delay_s > 0 and rms > 0.05 and "is not in P_n" in text
 
 
+def test_the_file_says_whether_its_weights_admit_a_dob(initialised, tmp_path, capsys):
+    """Issue #28 item 5: the verdict written is eq. (35)'s certified infimum against 1; a
+    bandwidth and a rejection asked for go into W_PD, and asking too much is named."""
+    from qdesign.nehari import lower_bound
+
+    _, axis, paths = initialised
+    lo = lower_bound(qd.load_problem(axis)).lo
+    assert lo < 1 and f"admit eq. (35) down to {lo:.4g} <= 1" in axis.read_text()
+    greedy = tmp_path / "greedy.toml"
+    assert main(["init", str(greedy), "--from", str(paths[0]), "--from", str(paths[1]),
+                 "--controller", "0.001,0.05/0.02,0", "--dt-s", "0.0005",
+                 "--bandwidth-hz", "200", "--rejection-db", "60"]) == 0
+    said = capsys.readouterr().out
+    p = qd.load_problem(greedy)
+    lo = lower_bound(p).lo
+    assert lo > 1
+    line = f"admit no DOB: every Q has eq. (35) >= {lo:.4g} > 1 (certified)"
+    assert line in greedy.read_text() and line in said
+    # W_PD asks 60 dB below 200 Hz / 1000 and crosses 1 near 200 Hz
+    w = 2 * np.pi * np.array([0.01, 200.0])
+    mag = np.abs(qd.lti.freqresp(p.W_PD, w))
+    np.testing.assert_allclose(mag[0], 1000.0, rtol=0.01, atol=0)
+    assert 1.0 <= mag[1] <= 1.2
+    d = qd.design_socp(p, continuous=True)  # and no design gets below the bound
+    assert d.verified_gamma >= lo * (1 - 1e-9) and d.spec["verdict"] == "not_met"
+
+
 def test_the_cover_says_how_tight_it_is_band_by_band_and_takes_a_safety_factor():
     """Issue #28 item 1: the tightness per band is max |W| / envelope over the points in it
     (recomputed here), the default order (4) is at least as tight as order 2, and a safety
@@ -308,6 +335,10 @@ def test_measured_figure_data_is_the_problem_data(initialised):
     (["--from", "{cw}", "--band-hz", "700", "710"], "a model needs at least 4"),
     (["--from", "{cw}", "--order", "9"], "argument --order: must lie in [1, 6], got 9"),
     (["--cover-order", "3"], "--cover-order needs --from SWEEP.csv"),
+    (["--bandwidth-hz", "30"], "--bandwidth-hz needs --from SWEEP.csv"),
+    (["--from", "{cw}", "--rejection-db", "0"], "a rejection in dB must be a finite number"),
+    (["--from", "{cw}", "--rejection-db", "200"], "a rejection in dB must be a finite number"),
+    (["--from", "{cw}", "--bandwidth-hz", "-3"], "must be a finite number in (0"),
     (["--cover-safety", "2"], "--cover-safety needs --from SWEEP.csv"),
     (["--from", "{cw}", "--cover-safety", "0.5"], "a safety factor below 1 would not cover"),
     (["--from", "{cw}", "--cover-safety", "20"], "a safety factor must be a finite number"),
