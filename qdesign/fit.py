@@ -249,7 +249,7 @@ def _fit_one(w, p, n, r, delay: bool, groups):
 
 def nominal(data, *, order: int | None = None, rel_degree: int | None = None,
             band_hz=None, tolerance: float = FIT_TOLERANCE, max_order: int = MAX_ORDER,
-            delay: bool = True) -> NominalFit:
+            delay: bool = True, best_effort: bool = False) -> NominalFit:
     """A stable, minimum-phase nominal model ``P_n`` of measured responses.
 
     Parameters
@@ -268,6 +268,9 @@ def nominal(data, *, order: int | None = None, rel_degree: int | None = None,
         each sweep with its own gain factor (:attr:`NominalFit.shape_rms`).
     delay : bool
         Fit a pure delay beside the rational model (reported, not in ``P``).
+    best_effort : bool
+        Where no order explains the band, return the best fit (``explained`` False, its
+        error stated) instead of refusing.
 
     Returns
     -------
@@ -304,7 +307,7 @@ def nominal(data, *, order: int | None = None, rel_degree: int | None = None,
     orders = [int(order)] if order is not None else list(range(1, max_order + 1))
     # rational models first, at every order; a delay only where none explains the band (a
     # delay and a low order otherwise trade for a pole: the order that is there is kept)
-    found, tried = None, []
+    found, tried, by_order = None, [], {}
     for with_delay in ((False, True) if delay else (False,)):
         for n in orders:
             rs = [int(rel_degree)] if rel_degree is not None else list(range(1, n + 1))
@@ -321,6 +324,8 @@ def nominal(data, *, order: int | None = None, rel_degree: int | None = None,
                     and (f[2] <= tolerance or f[2] == least))
             P, tau, rms = fits[r]
             tried.append((n, rms))
+            if n not in by_order or rms < by_order[n][2]:
+                by_order[n] = (P, tau, rms, n, r)
             if found is None or rms < found[2]:
                 found = (P, tau, rms, n, r)
             if rms <= tolerance:
@@ -332,9 +337,15 @@ def nominal(data, *, order: int | None = None, rel_degree: int | None = None,
         raise ProblemError(f"no model of up to {max(orders)} poles could be fitted to the data "
                            f"in {lo:.4g}-{hi:.4g} Hz (every fit degenerate); check the sweep's "
                            "units and phase, or give --band-hz")
+    if found[2] > tolerance and best_effort:
+        # none explains the band: the lowest order about as good as the best (more poles that
+        # buy a tenth of the error or half a per cent are noise, not shape)
+        least = found[2]
+        found = min((f for f in by_order.values() if f[2] <= max(1.1 * least, least + 5e-3)),
+                    key=lambda f: f[3])
     P, tau, rms, n, r = found
     explained = rms <= tolerance
-    if not explained and order is None:
+    if not explained and order is None and not best_effort:
         best = min(tried, key=lambda t: t[1])
         raise ProblemError(f"no model of up to {max_order} poles explains the data in "
                            f"{lo:.4g}-{hi:.4g} Hz within {tolerance:.0%} rms (best: "

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ProblemError, QDesignError
-from .fit import DEFAULT_COVER_ORDER, cover, nominal, suggest_weights
+from .fit import DEFAULT_COVER_ORDER, MAX_ORDER, cover, nominal, suggest_weights
 from .heavy import ct
 from .io import publish, write_text
 from .lti import freqresp
@@ -140,7 +140,11 @@ def problem_text(name, fit, cov, weights, measurement_files, *, controller=None,
         + (f"zeros at {_hz_list(ct.zeros(fit.P))} Hz." if fit.order > fit.rel_degree
            else "no zeros."),
         f"# shape error {fit.shape_rms:.2%} rms (tolerance {fit.tolerance:.0%}, each sweep its "
-        "own gain" + (", the delay below" if fit.delay_s > 0 else "") + ");",
+        "own gain" + (", the delay below" if fit.delay_s > 0 else "") + ")"
+        + (";" if fit.explained else
+           f": NOT within the tolerance (no model of up to {MAX_ORDER} poles explains the band;"
+           f" the best, {fit.order} poles, is written, its error below and in W_MD; narrow "
+           "--band-hz or give --order);"),
         "# as written, |P_meas / P_n - 1| (the Delta W_MD covers) per band:",
     ]
     for e in fit.errors:
@@ -261,7 +265,9 @@ def fit_sweeps(out_path, sweeps, *, order=None, rel_degree=None, band_hz=None,
                              for i, (n, p) in enumerate(zip(names, paths))]
     if isinstance(controller, str):
         controller = parse_controller(controller)
-    fit = nominal(ms, order=order, rel_degree=rel_degree, band_hz=band_hz)
+    # the best model when none explains the band within the tolerance: written with its error
+    # stated (W_MD covers it), not refused (an engineer wants the rigid body and its 17%)
+    fit = nominal(ms, order=order, rel_degree=rel_degree, band_hz=band_hz, best_effort=True)
     cov = cover(ms, fit.P, cover_order, safety=cover_safety,
                 bands_hz=[e["band_hz"] for e in fit.errors])
     weights = suggest_weights(fit.P, cov.W, controller=controller, band_hz=fit.band_hz,
@@ -352,6 +358,11 @@ def write_fitted(path, sweeps, *, force: bool = False, **fit_options) -> list[st
     fit, cov = res.nominal, res.cover
     err = fit.errors[0]
     verdict = [res.admits[0].upper() + res.admits[1:]] if res.admits else []
+    if not fit.explained:
+        verdict.insert(0, f"P_n does NOT explain the band within {fit.tolerance:.0%} rms (shape "
+                          f"error {fit.shape_rms:.2%}; no model of up to {MAX_ORDER} poles "
+                          f"does): the best, {fit.order} poles, is written with its error, which "
+                          "W_MD covers; narrow --band-hz or give --order")
     lines = [f"P_n: {fit.order} pole(s), relative degree {fit.rel_degree}, fitted in "
              f"{fit.band_hz[0]:.4g}-{fit.band_hz[1]:.4g} Hz: as written, |P_meas / P_n - 1| "
              f"rms {err['rms']:.2%}, max {err['max']:.2%} over its {err['points']} points"

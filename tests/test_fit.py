@@ -109,6 +109,28 @@ def test_the_reported_error_is_that_of_the_model_written(name, tmp_path, capsys)
         assert res.delay_s > 0 and rms > 0.05 and "is not in P_n" in text
 
 
+def test_a_band_no_model_explains_gets_the_best_model_with_its_error(tmp_path, capsys):
+    """Issue #28 item 3: 10% noise on the rigid body: no model explains the band within 5%;
+    init writes the best (its stated shape error, the lowest order about as good) and says
+    so, where it refused before; the library's nominal() still refuses unless asked."""
+    f, meas, _ = sweep(_rigid, seed=3, noise=0.1)
+    src = write_sweep(tmp_path / "noisy.csv", f, meas)
+    m = from_frd("noisy", ct.frd(meas, 2 * np.pi * f))
+    with pytest.raises(ProblemError, match="no model of up to 6 poles explains the data"):
+        fit.nominal(m, band_hz=(0.5, 100.0))
+    best = fit.nominal(m, band_hz=(0.5, 100.0), best_effort=True)
+    assert not best.explained and best.shape_rms > 0.05 and best.order <= 6
+    out = tmp_path / "noisy.toml"
+    assert main(["init", str(out), "--from", str(src), "--band-hz", "0.5", "100"]) == 0
+    said = capsys.readouterr().out
+    line = (f"P_n does NOT explain the band within 5% rms (shape error {best.shape_rms:.2%}; "
+            f"no model of up to 6 poles does): the best, {best.order} poles, is written")
+    assert line in said
+    assert f"shape error {best.shape_rms:.2%} rms" in out.read_text() and \
+        "NOT within the tolerance" in out.read_text()
+    assert qd.load_problem(out).plant is not None
+
+
 def test_the_file_says_whether_its_weights_admit_a_dob(initialised, tmp_path, capsys):
     """Issue #28 item 5: the verdict written is eq. (35)'s certified infimum against 1; a
     bandwidth and a rejection asked for go into W_PD, and asking too much is named."""
