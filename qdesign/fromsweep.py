@@ -116,7 +116,8 @@ def _stability(P) -> str:
 
 def problem_text(name, fit, cov, weights, measurement_files, *, controller=None,
                  dt_s=None, dt_derived: bool = False, delay_steps=None,
-                 cover_order: int = DEFAULT_COVER_ORDER, admits: str = "") -> str:
+                 cover_order: int = DEFAULT_COVER_ORDER, admits: str = "",
+                 left_out=None) -> str:
     """The commented TOML text of the fitted problem."""
     pn, pd = _tf_table(fit.P)
     wn, wd = _tf_table(weights["W_MD"])
@@ -195,10 +196,27 @@ def problem_text(name, fit, cov, weights, measurement_files, *, controller=None,
                      f"{fit.delay_s * 1e3:.4g} ms{steps}; if it is the loop's own (not the "
                      "plant's), set it here")
     lines.append("")
-    for (mname, path) in measurement_files:
-        lines += ["[[measurements]]   # |Delta Q| <= 1 at its points, Delta = P_meas / P_n - 1",
-                  f"name = {toml_string(mname)}", f"file = {toml_string(str(path))}", ""]
+    for (mname, path), note in zip(measurement_files, left_out or [""] * len(measurement_files)):
+        lines += ["[[measurements]]   # |Delta Q| <= 1 at its points, Delta = P_meas / P_n - 1"]
+        if note:
+            lines.append(f"# {note}")
+        lines += [f"name = {toml_string(mname)}", f"file = {toml_string(str(path))}", ""]
     return "\n".join(lines)
+
+
+def left_out_note(m) -> str:
+    """One line on the points of a sweep its coherence or use column left out ('' if none)."""
+    ex = m.excluded or {}
+    parts = []
+    if ex.get("coherence"):
+        parts.append(f"{ex['coherence']} of coherence below {ex['min_coherence']:g} "
+                     "(min_coherence sets the floor)")
+    if ex.get("use"):
+        parts.append(f"{ex['use']} by its use column")
+    if not parts:
+        return ""
+    return (f"{m.name}: {' and '.join(parts)} left out, everywhere (fit, W_MD, conditions); "
+            f"{m.omega_rad_s.size} points kept")
 
 
 def toml_string(text: str) -> str:
@@ -282,7 +300,8 @@ def fit_sweeps(out_path, sweeps, *, order=None, rel_degree=None, band_hz=None,
         steps = None if dt is None or fit.delay_s <= 0 else round(fit.delay_s / dt, 2)
         text = problem_text(out_path.stem, fit, cov, weights, files, controller=controller,
                             dt_s=dt, dt_derived=derived, delay_steps=steps,
-                            cover_order=cover_order, admits=admits)
+                            cover_order=cover_order, admits=admits,
+                            left_out=[left_out_note(m) for m in ms])
         try:
             return text, problem_from_toml_text(text, name=out_path.stem,
                                                 source=str(out_path), base_dir=base)
@@ -358,6 +377,7 @@ def write_fitted(path, sweeps, *, force: bool = False, **fit_options) -> list[st
     fit, cov = res.nominal, res.cover
     err = fit.errors[0]
     verdict = [res.admits[0].upper() + res.admits[1:]] if res.admits else []
+    verdict = [n for n in (left_out_note(m) for m in res.measurements) if n] + verdict
     if not fit.explained:
         verdict.insert(0, f"P_n does NOT explain the band within {fit.tolerance:.0%} rms (shape "
                           f"error {fit.shape_rms:.2%}; no model of up to {MAX_ORDER} poles "

@@ -36,7 +36,7 @@ from .errors import ProblemError
 from .io import read_text
 
 __all__ = ["Measurement", "parse_measurement", "from_frd", "nyquist_refusal", "MIN_POINTS",
-           "MAX_POINTS", "COLUMN_SETS"]
+           "MAX_POINTS", "COLUMN_SETS", "OPTIONAL_COLUMNS", "DEFAULT_MIN_COHERENCE"]
 
 # Fewer points cannot say anything about a loop between them; more are not a sine sweep.
 MIN_POINTS = 8
@@ -49,6 +49,12 @@ MIN_FREQ_HZ = 1e-9
 # (1e300 overflowed there); a response outside is a unit slip, stated in other units
 MAX_RESPONSE = 1e100
 COLUMN_SETS = (("freq_hz", "re", "im"), ("freq_hz", "mag_db", "phase_deg"))
+# optional columns beside either set: the sweep's coherence (0 to 1) per point, and a mask
+# (use = 1 keeps a point, 0 leaves it out)
+OPTIONAL_COLUMNS = ("coherence", "use")
+# a point whose coherence is below this is noise, not plant: left out unless the table says
+# otherwise (min_coherence = 0 keeps every point)
+DEFAULT_MIN_COHERENCE = 0.5
 CONDITIONS = ("small_gain", "nyquist")
 MAX_MARGIN = 100.0  # a margin of 100 asks |Delta Q| <= 0.01: beyond, ask for a smaller Q
 
@@ -85,6 +91,11 @@ class Measurement:
         (``through_loop = true``). Default False: a response of the continuous plant, to
         which the sampled loop's ZOH and delays are added
         (:func:`qdesign.costs.sampled_model_error`).
+    excluded : dict
+        Points of the file left out, by reason: ``{"coherence": n, "use": n}`` (a
+        ``coherence`` column below ``min_coherence``, a ``use`` column of 0), and
+        ``min_coherence``; empty when every point is kept. What is left out is left out
+        everywhere: the fit, the cover, the conditions and the figures.
     """
 
     name: str
@@ -95,6 +106,7 @@ class Measurement:
     margin: float = 1.0
     reference: np.ndarray | None = None
     through_loop: bool = False
+    excluded: dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
         # the library checks what the file's parser checks (a Measurement made directly, or
@@ -156,8 +168,51 @@ def _numbers(values, what: str) -> np.ndarray:
     return np.asarray(out, float)
 
 
-def _build(name: str, columns: dict, what: str, source: str) -> Measurement:
-    """Check the columns (one of :data:`COLUMN_SETS`) and form the complex response."""
+def _mask(columns: dict, what: str, min_coherence: float | None) -> tuple[np.ndarray, dict]:
+    """The points kept by the optional columns (:data:`OPTIONAL_COLUMNS`), and what went."""
+    n = columns["freq_hz"].size
+    keep = np.ones(n, bool)
+    out = {}
+    if "use" in columns:
+        use = columns["use"]
+        if use.size != n or not np.all((use == 0) | (use == 1)):
+            raise ProblemError(f"{what}: the use column must hold 0 or 1 at every point")
+        keep &= use == 1
+        out["use"] = int(np.sum(use == 0))
+    if "coherence" in columns:
+        coh = columns["coherence"]
+        if coh.size != n or np.any(coh < 0) or np.any(coh > 1):
+            raise ProblemError(f"{what}: coherence must lie in [0, 1] at every point")
+        floor = DEFAULT_MIN_COHERENCE if min_coherence is None else min_coherence
+        low = coh < floor
+        out["coherence"] = int(np.sum(low & keep))
+        out["min_coherence"] = float(floor)
+        keep &= ~low
+    return keep, out
+
+
+def _build(name: str, columns: dict, what: str, source: str,
+           min_coherence: float | None = None) -> Measurement:
+    """Check the columns and form the complex response of the points kept.
+
+    One of :data:`COLUMN_SETS`, and any of :data:`OPTIONAL_COLUMNS` beside it.
+    """
+    columns = dict(columns)
+    if "freq_hz" not in columns or not set(OPTIONAL_COLUMNS) & set(columns):
+        return _build_columns(name, columns, what, source)  # it names what is missing
+    keep, excluded = _mask(columns, what, min_coherence)
+    for k in OPTIONAL_COLUMNS:
+        columns.pop(k, None)
+    if not keep.all():
+        if keep.sum() < MIN_POINTS:
+            raise ProblemError(f"{what}: {int(keep.sum())} points kept (coherence, use), "
+                               f"fewer than the minimum {MIN_POINTS}")
+        columns = {k: v[keep] if v.size == keep.size else v for k, v in columns.items()}
+    m = _build_columns(name, columns, what, source)
+    return dataclasses.replace(m, excluded=excluded) if excluded else m
+
+
+def _build_columns(name: str, columns: dict, what: str, source: str) -> Measurement:
     keys = set(columns)
     match = [c for c in COLUMN_SETS if set(c) == keys]
     if keys in ({"freq_hz", "mag_db"}, {"freq_hz", "mag"}):
@@ -252,7 +307,12 @@ def parse_measurement(table, index: int, base_dir: Path | None) -> Measurement:
         raise ProblemError(f"measurements[{index}] needs a non-empty string 'name'")
     what = f"measurements[{index}] ({name})"
     body = {k: v for k, v in table.items()
-            if k not in ("name", "condition", "margin", "through_loop")}
+            if k not in ("name", "condition", "margin", "through_loop", "min_coherence")}
+    min_coh = table.get("min_coherence")
+    if min_coh is not None and (isinstance(min_coh, bool) or not isinstance(
+            min_coh, (int, float)) or not 0.0 <= min_coh <= 1.0):
+        raise ProblemError(f"{what}: min_coherence must be a number from 0 to 1, got "
+                           f"{min_coh!r}")
     through = table.get("through_loop", False)
     if not isinstance(through, bool):
         raise ProblemError(f"{what}: through_loop must be true or false, got {through!r}")
@@ -273,10 +333,10 @@ def parse_measurement(table, index: int, base_dir: Path | None) -> Measurement:
         path = Path(body["file"])
         if not path.is_absolute() and base_dir is not None:
             path = base_dir / path
-        m = _build(name, _read_csv(path, what), what, str(path))
+        m = _build(name, _read_csv(path, what), what, str(path), min_coh)
     else:
         columns = {k: _numbers(v, f"{what}.{k}") for k, v in body.items()}
-        m = _build(name, columns, what, "inline")
+        m = _build(name, columns, what, "inline", min_coh)
     return dataclasses.replace(m, condition=condition, margin=float(margin),
                                through_loop=through)
 

@@ -2,6 +2,7 @@
 models, checked against the truth; ``qdesign init --from`` and the file it writes."""
 
 import json
+import re
 
 import control as ct
 import numpy as np
@@ -107,6 +108,70 @@ def test_the_reported_error_is_that_of_the_model_written(name, tmp_path, capsys)
     assert f"|P_meas / P_n - 1| rms {rms:.2%}, max {top:.2%} over its {band.sum()}" in said
     if name == "delay":  # 1 ms beside P_n, not in it: the written error holds it (> 5%)
         assert res.delay_s > 0 and rms > 0.05 and "is not in P_n" in text
+
+
+def _coherent_sweep(path, bad=(20, 40, 41), masked=(60,)):
+    """The two-mass sweep with a coherence and a use column: ``bad`` points at coherence
+    0.06 and 3x off (scatter), ``masked`` ones marked use = 0."""
+    f, meas, _ = sweep(_two_mass, seed=7, k=1.1)
+    coh, use = np.full(f.size, 0.95), np.ones(f.size)
+    meas = meas.copy()
+    coh[list(bad)], meas[list(bad)] = 0.06, 3.0 * meas[list(bad)]
+    use[list(masked)] = 0
+    rows = [f"{float(a)!r},{float(b.real)!r},{float(b.imag)!r},{float(c)!r},{int(u)}\n"
+            for a, b, c, u in zip(f, meas, coh, use)]
+    path.write_text("freq_hz,re,im,coherence,use\n" + "".join(rows))
+    return f, meas
+
+
+def test_low_coherence_and_masked_points_are_left_out_everywhere(tmp_path, capsys):
+    """Issue #28 item 4: a coherence column (below 0.5 by default, min_coherence to set) and
+    a use column leave points out of the measurement itself, so of the fit, W_MD and the
+    conditions: the 3x scatter at coherence 0.06 no longer sets W_MD."""
+    f, meas = _coherent_sweep(tmp_path / "coh.csv")
+    out = tmp_path / "coh.toml"
+    assert main(["init", str(out), "--from", str(tmp_path / "coh.csv")]) == 0
+    said = capsys.readouterr().out
+    note = ("coh: 3 of coherence below 0.5 (min_coherence sets the floor) and 1 by its use "
+            "column left out, everywhere (fit, W_MD, conditions); 76 points kept")
+    assert note in said and note in out.read_text()
+    p = qd.load_problem(out)
+    m = p.measurements[0]
+    assert m.omega_rad_s.size == 76 and m.excluded == {"use": 1, "coherence": 3,
+                                                       "min_coherence": 0.5}
+    gone = 2 * np.pi * f[[20, 40, 41, 60]]
+    assert not np.any(np.isin(m.omega_rad_s, gone))
+    # the cover holds every point kept, and not the scatter it left out
+    delta = np.abs(meas[[20, 40, 41]] / qd.lti.freqresp(p.plant, gone[:3]) - 1)
+    assert np.all(np.abs(qd.lti.freqresp(p.W_MD, gone[:3])) < delta)
+    # min_coherence = 0 keeps them (the use column still masks its point)
+    text = out.read_text().replace('file = "coh.csv"', 'file = "coh.csv"\nmin_coherence = 0')
+    (tmp_path / "all.toml").write_text(text)
+    assert qd.load_problem(tmp_path / "all.toml").measurements[0].omega_rad_s.size == 79
+
+
+@pytest.mark.parametrize("column, value, table, message", [
+    ("coherence", "1.5", "", "coherence must lie in [0, 1] at every point"),
+    ("use", "2", "", "the use column must hold 0 or 1 at every point"),
+    (None, None, "min_coherence = 2\n", "min_coherence must be a number from 0 to 1"),
+    (None, None, "min_coherence = 1.0\n", "points kept (coherence, use), fewer than"),
+])
+def test_bad_coherence_and_use_columns_are_refused(tmp_path, column, value, table, message):
+    _coherent_sweep(tmp_path / "s.csv")
+    if column is not None:
+        lines = (tmp_path / "s.csv").read_text().splitlines()
+        i = lines[0].split(",").index(column)
+        cells = lines[5].split(",")
+        cells[i] = value
+        lines[5] = ",".join(cells)
+        (tmp_path / "s.csv").write_text("\n".join(lines) + "\n")
+    text = ("[plant]\nnum = [50.0]\nden = [4e-5, 0.022, 1.0]\n"
+            "[weights.W_PD]\nnum = [0.5, 100.0]\nden = [1.0, 1.0]\n"
+            "[weights.W_MD]\nnum = [0.0016667, 0.5]\nden = [1.0]\n"
+            f"[[measurements]]\nname = 's'\nfile = 's.csv'\n{table}")
+    (tmp_path / "p.toml").write_text(text)
+    with pytest.raises(ProblemError, match=re.escape(message)):
+        qd.load_problem(tmp_path / "p.toml")
 
 
 def test_a_band_no_model_explains_gets_the_best_model_with_its_error(tmp_path, capsys):
