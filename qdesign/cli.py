@@ -239,6 +239,9 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--cover-order", type=_int_in(1, 6), default=None,
                    help="--from: the highest order of the covering weight W_MD; the tightest "
                    "of orders 1 to it is kept (default 4)")
+    i.add_argument("--integrators", type=_int_in(1, 3), default=None, metavar="K",
+                   help="--from: poles at the origin of the plant (a position from a current): "
+                   "the fit takes them out of the data first")
     i.add_argument("--bandwidth-hz", type=_positive_float, default=None, metavar="F",
                    help="--from: the DOB bandwidth W_PD asks for, where |W_PD| = 1 (default: "
                    "the crossover of P_n C, else the top of the trusted band)")
@@ -476,7 +479,8 @@ def _cmd_init(args) -> int:
                                 ("--dt-s", args.dt_s), ("--cover-order", args.cover_order),
                                 ("--cover-safety", args.cover_safety),
                                 ("--bandwidth-hz", args.bandwidth_hz),
-                                ("--rejection-db", args.rejection_db)) if v is not None]
+                                ("--rejection-db", args.rejection_db),
+                                ("--integrators", args.integrators)) if v is not None]
     if not args.sweeps:
         if fit_flags:
             raise ProblemError(f"{fit_flags[0]} needs --from SWEEP.csv")
@@ -488,6 +492,7 @@ def _cmd_init(args) -> int:
                              rel_degree=args.rel_degree, band_hz=args.band_hz,
                              cover_order=args.cover_order, cover_safety=args.cover_safety,
                              bandwidth_hz=args.bandwidth_hz, rejection_db=args.rejection_db,
+                             integrators=args.integrators or 0,
                              controller=args.controller,
                              dt_s=args.dt_s):
         print(line)

@@ -38,6 +38,8 @@ MAX_ORDER = 6
 # nominal(max_order=...) beyond this is refused: each order fits every relative degree, and a
 # Sanathanan-Koerner fit of 30 poles is no servo model (a huge max_order ran for ever)
 MAX_ORDER_LIMIT = 20
+# the most integrators nominal() takes out of the data
+MAX_INTEGRATORS = 3
 # the cover's default order: every order up to it is tried and the tightest kept (a lower one
 # where it is about as tight); order 2 was the default, and on a motor bench it stayed 1.18x
 # the envelope where order 3 reached 1.04x
@@ -249,7 +251,7 @@ def _fit_one(w, p, n, r, delay: bool, groups):
 
 def nominal(data, *, order: int | None = None, rel_degree: int | None = None,
             band_hz=None, tolerance: float = FIT_TOLERANCE, max_order: int = MAX_ORDER,
-            delay: bool = True, best_effort: bool = False) -> NominalFit:
+            delay: bool = True, best_effort: bool = False, integrators: int = 0) -> NominalFit:
     """A stable, minimum-phase nominal model ``P_n`` of measured responses.
 
     Parameters
@@ -271,6 +273,11 @@ def nominal(data, *, order: int | None = None, rel_degree: int | None = None,
     best_effort : bool
         Where no order explains the band, return the best fit (``explained`` False, its
         error stated) instead of refusing.
+    integrators : int
+        Poles at the origin the plant has (0 to :data:`MAX_INTEGRATORS`; a position from a
+        current, a velocity from a torque): the data times ``(j w)^k`` are fitted, and
+        ``order`` and ``rel_degree`` count the rest (the returned ``order`` and
+        ``rel_degree`` include the integrators).
 
     Returns
     -------
@@ -284,6 +291,11 @@ def nominal(data, *, order: int | None = None, rel_degree: int | None = None,
     """
     ms = as_measurements(data)
     w_all, p_all, g_all = _stack(ms)
+    if isinstance(integrators, bool) or not isinstance(integrators, (int, np.integer)) or \
+            not 0 <= integrators <= MAX_INTEGRATORS:
+        raise ProblemError(f"integrators must be an integer from 0 to {MAX_INTEGRATORS}, got "
+                           f"{integrators!r}")
+    k_int = int(integrators)
     if band_hz is None:
         band_hz = trusted_band_hz(ms)
     lo, hi = _band(band_hz)
@@ -303,7 +315,9 @@ def nominal(data, *, order: int | None = None, rel_degree: int | None = None,
         raise ProblemError(f"rel_degree {rel_degree} exceeds order {order}")
     if not (isinstance(tolerance, (int, float)) and 0 < tolerance < 1):
         raise ProblemError(f"tolerance must be in (0, 1), got {tolerance!r}")
-    w, p, groups = w_all[sel], p_all[sel], g_all[sel]
+    # the integrators taken out of the data: what is left is fitted (and the errors below
+    # are the whole model's, on the data as measured)
+    w, p, groups = w_all[sel], p_all[sel] * (1j * w_all[sel]) ** k_int, g_all[sel]
     orders = [int(order)] if order is not None else list(range(1, max_order + 1))
     # rational models first, at every order; a delay only where none explains the band (a
     # delay and a low order otherwise trade for a pole: the order that is there is kept)
@@ -344,6 +358,10 @@ def nominal(data, *, order: int | None = None, rel_degree: int | None = None,
         found = min((f for f in by_order.values() if f[2] <= max(1.1 * least, least + 5e-3)),
                     key=lambda f: f[3])
     P, tau, rms, n, r = found
+    if k_int:
+        num, den = P.num[0][0], P.den[0][0]
+        P = ct.tf(num, np.polymul(den, np.r_[1.0, np.zeros(k_int)]))
+        n, r = n + k_int, r + k_int
     explained = rms <= tolerance
     if not explained and order is None and not best_effort:
         best = min(tried, key=lambda t: t[1])

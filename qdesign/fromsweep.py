@@ -117,7 +117,7 @@ def _stability(P) -> str:
 def problem_text(name, fit, cov, weights, measurement_files, *, controller=None,
                  dt_s=None, dt_derived: bool = False, delay_steps=None,
                  cover_order: int = DEFAULT_COVER_ORDER, admits: str = "",
-                 left_out=None) -> str:
+                 left_out=None, measurements=()) -> str:
     """The commented TOML text of the fitted problem."""
     pn, pd = _tf_table(fit.P)
     wn, wd = _tf_table(weights["W_MD"])
@@ -140,6 +140,8 @@ def problem_text(name, fit, cov, weights, measurement_files, *, controller=None,
         f"# poles at {_hz_list(ct.poles(fit.P))} Hz; "
         + (f"zeros at {_hz_list(ct.zeros(fit.P))} Hz." if fit.order > fit.rel_degree
            else "no zeros."),
+        *([f"# {invented}."] if measurements and (invented := unmeasured_roots(
+            fit.P, min(float(m.freq_hz[0]) for m in measurements))) else []),
         f"# shape error {fit.shape_rms:.2%} rms (tolerance {fit.tolerance:.0%}, each sweep its "
         "own gain" + (", the delay below" if fit.delay_s > 0 else "") + ")"
         + (";" if fit.explained else
@@ -235,9 +237,29 @@ def toml_string(text: str) -> str:
     return '"' + "".join(out) + '"'
 
 
+def unmeasured_roots(P, f_lo_hz: float) -> str:
+    """One line on the poles and zeros of ``P`` below the lowest measured frequency ('' if none).
+
+    The data cannot tell such a root from one at the origin or from none: it is the fit's
+    invention, and it lies where the DOB acts. Integrators (poles at 0) are the plant's
+    when asked for (``--integrators``) and are not listed.
+    """
+    w_lo = 2 * np.pi * f_lo_hz
+    out = []
+    for kind, roots in (("pole", ct.poles(P)), ("zero", ct.zeros(P))):
+        low = [x for x in np.atleast_1d(roots) if 0 < abs(x) < w_lo and np.imag(x) >= 0]
+        out += [f"a {kind} at {abs(x) / (2 * np.pi):.4g} Hz" for x in low]
+    if not out:
+        return ""
+    return (f"P_n has {', '.join(out)} below the lowest measured frequency ({f_lo_hz:.4g} Hz): "
+            "the data cannot tell it from an integrator or from none (--integrators k if the "
+            "plant integrates; measure lower to know)")
+
+
 def fit_sweeps(out_path, sweeps, *, order=None, rel_degree=None, band_hz=None,
                cover_order: int | None = None, cover_safety: float | None = None,
-               controller=None, dt_s=None, bandwidth_hz=None, rejection_db=None) -> SweepFit:
+               controller=None, dt_s=None, bandwidth_hz=None, rejection_db=None,
+               integrators: int = 0) -> SweepFit:
     """Fit the models of ``init --from`` and build the problem text (nothing written).
 
     Parameters
@@ -261,6 +283,8 @@ def fit_sweeps(out_path, sweeps, *, order=None, rel_degree=None, band_hz=None,
     bandwidth_hz, rejection_db : float, optional
         Where ``|W_PD| = 1`` (the DOB bandwidth asked for) and the rejection asked below it
         (:func:`qdesign.fit.suggest_weights`; default the crossover and 40 dB).
+    integrators : int
+        Poles at the origin of the plant (:func:`qdesign.fit.nominal`).
 
     Raises
     ------
@@ -285,7 +309,8 @@ def fit_sweeps(out_path, sweeps, *, order=None, rel_degree=None, band_hz=None,
         controller = parse_controller(controller)
     # the best model when none explains the band within the tolerance: written with its error
     # stated (W_MD covers it), not refused (an engineer wants the rigid body and its 17%)
-    fit = nominal(ms, order=order, rel_degree=rel_degree, band_hz=band_hz, best_effort=True)
+    fit = nominal(ms, order=order, rel_degree=rel_degree, band_hz=band_hz, best_effort=True,
+                  integrators=integrators)
     cov = cover(ms, fit.P, cover_order, safety=cover_safety,
                 bands_hz=[e["band_hz"] for e in fit.errors])
     weights = suggest_weights(fit.P, cov.W, controller=controller, band_hz=fit.band_hz,
@@ -301,7 +326,7 @@ def fit_sweeps(out_path, sweeps, *, order=None, rel_degree=None, band_hz=None,
         text = problem_text(out_path.stem, fit, cov, weights, files, controller=controller,
                             dt_s=dt, dt_derived=derived, delay_steps=steps,
                             cover_order=cover_order, admits=admits,
-                            left_out=[left_out_note(m) for m in ms])
+                            left_out=[left_out_note(m) for m in ms], measurements=ms)
         try:
             return text, problem_from_toml_text(text, name=out_path.stem,
                                                 source=str(out_path), base_dir=base)
@@ -342,7 +367,8 @@ def weights_verdict(problem) -> str:
                 + "; ask less rejection or a lower bandwidth (--rejection-db, "
                   "--bandwidth-hz), or a tighter cover")
     return (f"these weights admit eq. (35) down to {b.lo:.4g} <= 1 (certified infimum over "
-            "continuous Q; the measured points' conditions may raise it)")
+            "continuous Q; a design in z at the loop's dt and the measured points' conditions "
+            "may raise it: qdesign bound and design say by how much)")
 
 
 def write_fitted(path, sweeps, *, force: bool = False, **fit_options) -> list[str]:
@@ -377,6 +403,9 @@ def write_fitted(path, sweeps, *, force: bool = False, **fit_options) -> list[st
     fit, cov = res.nominal, res.cover
     err = fit.errors[0]
     verdict = [res.admits[0].upper() + res.admits[1:]] if res.admits else []
+    invented = unmeasured_roots(fit.P, min(float(m.freq_hz[0]) for m in res.measurements))
+    if invented:
+        verdict.insert(0, invented)
     verdict = [n for n in (left_out_note(m) for m in res.measurements) if n] + verdict
     if not fit.explained:
         verdict.insert(0, f"P_n does NOT explain the band within {fit.tolerance:.0%} rms (shape "

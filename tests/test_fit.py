@@ -174,6 +174,35 @@ def test_bad_coherence_and_use_columns_are_refused(tmp_path, column, value, tabl
         qd.load_problem(tmp_path / "p.toml")
 
 
+def test_an_integrating_plant_gets_its_integrator_and_an_invented_pole_is_named(tmp_path,
+                                                                                capsys):
+    """Issue #28 item 3: a current-to-position axis, 5000 / (s (s / 2 pi 40 + 1)) measured
+    from 2 Hz: without --integrators the fit puts a pole far below the data, and init says
+    so; with --integrators 1 P_n has its pole at the origin and its error is as small."""
+    f = np.logspace(np.log10(2.0), np.log10(200.0), 60)
+    s = 2j * np.pi * f
+    rng = np.random.default_rng(2)
+    meas = 5000.0 / (s * (s / (2 * np.pi * 40) + 1)) * (
+        1 + 0.01 * (rng.standard_normal(f.size) + 1j * rng.standard_normal(f.size)))
+    src = write_sweep(tmp_path / "screw.csv", f, meas)
+    assert main(["init", str(tmp_path / "a.toml"), "--from", str(src)]) == 0
+    said = capsys.readouterr().out
+    assert "below the lowest measured frequency (2 Hz)" in said and \
+        "--integrators k if the plant integrates" in (tmp_path / "a.toml").read_text()
+    assert main(["init", str(tmp_path / "b.toml"), "--from", str(src),
+                 "--integrators", "1"]) == 0
+    said = capsys.readouterr().out
+    assert "below the lowest measured frequency" not in said
+    p = qd.load_problem(tmp_path / "b.toml")
+    poles = np.sort(np.abs(ct.poles(p.plant)))
+    assert poles[0] == 0.0 and abs(poles[1] / (2 * np.pi * 40) - 1) < 0.05
+    m = p.measurements[0]
+    e = np.abs(m.response / qd.lti.freqresp(p.plant, m.omega_rad_s) - 1)
+    assert np.sqrt(np.mean(e ** 2)) < 0.03  # the noise's size
+    with pytest.raises(ProblemError, match="integrators must be an integer from 0 to 3"):
+        fit.nominal(m, integrators=4)
+
+
 def test_a_band_no_model_explains_gets_the_best_model_with_its_error(tmp_path, capsys):
     """Issue #28 item 3: 10% noise on the rigid body: no model explains the band within 5%;
     init writes the best (its stated shape error, the lowest order about as good) and says
@@ -423,6 +452,8 @@ def test_measured_figure_data_is_the_problem_data(initialised):
     (["--from", "{cw}", "--order", "9"], "argument --order: must lie in [1, 6], got 9"),
     (["--cover-order", "3"], "--cover-order needs --from SWEEP.csv"),
     (["--bandwidth-hz", "30"], "--bandwidth-hz needs --from SWEEP.csv"),
+    (["--integrators", "1"], "--integrators needs --from SWEEP.csv"),
+    (["--from", "{cw}", "--integrators", "4"], "argument --integrators: must lie in [1, 3]"),
     (["--from", "{cw}", "--rejection-db", "0"], "a rejection in dB must be a finite number"),
     (["--from", "{cw}", "--rejection-db", "200"], "a rejection in dB must be a finite number"),
     (["--from", "{cw}", "--bandwidth-hz", "-3"], "must be a finite number in (0"),
