@@ -284,6 +284,25 @@ def test_the_cover_says_how_tight_it_is_band_by_band_and_takes_a_safety_factor()
 
 
 @pytest.mark.parametrize("name", sorted(TRUTHS))
+def test_the_default_cover_is_within_a_stated_factor_of_the_true_errors(name):
+    """Issue #28: against the noiseless truth (not the noisy data it was fitted to), the
+    default cover of two noisy sweeps holds |P_true / P_n - 1| to within the noise (at least
+    0.9 of it at every point) and is at most 2x the true errors' local envelope."""
+    sweeps = [sweep(TRUTHS[name], seed=s, k=k) for s, k in ((7, 1.1), (8, 0.95))]
+    ms = [from_frd(f"s{i}", ct.frd(p, 2 * np.pi * f)) for i, (f, p, _) in enumerate(sweeps)]
+    P_n = fit.nominal(ms).P
+    cov = fit.cover(ms, P_n)
+    w = np.concatenate([2 * np.pi * f for f, _, _ in sweeps])
+    true = np.concatenate([np.abs(t / qd.lti.freqresp(P_n, 2 * np.pi * f) - 1)
+                           for f, _, t in sweeps])
+    W = np.abs(qd.lti.freqresp(cov.W, w))
+    assert np.min(W / true) >= 0.9, name
+    idx = np.argsort(w, kind="stable")
+    env = fit._envelope(w[idx], np.maximum(true[idx], 1e-12))
+    assert np.max(W[idx] / env) <= 2.0, name
+
+
+@pytest.mark.parametrize("name", sorted(TRUTHS))
 @pytest.mark.parametrize("order", [1, 2, 4])
 def test_cover_holds_at_every_point(name, order):
     sweeps = [sweep(TRUTHS[name], seed=s, k=k) for s, k in ((2, 1.1), (3, 0.95))]
@@ -418,6 +437,9 @@ def test_init_from_writes_a_problem_that_designs_compares_and_exports(initialise
     q = json.loads((d / "q.json").read_text())
     assert q["status"] == "optimal" and all(q["constraints"][f"rs:{n}"] <= 1
                                             for n in ("cw", "ccw"))
+    # issue #28: the default design of the written file meets its weights where the truth
+    # allows it (the two-mass axis with a PI: certified eq. (35) 0.6 here)
+    assert q["verified_gamma"] <= 1.0 and q["spec"]["verdict"] in ("met", "no_margin")
     assert main(["compare", str(axis), "--out", str(d / "cmp"), "--mc-samples", "5",
                  "--no-sim"]) == 0
     assert (d / "cmp" / "measured.png").stat().st_size > 0
