@@ -48,6 +48,9 @@ DEFAULT_COVER_ORDER = 4
 MAX_COVER_SAFETY = 10.0
 # a resonance or antiresonance: a local extremum of |P| standing out by this much (dB)
 FEATURE_DB = 3.0
+# ... or by this many times the sweep's own scatter (scatter_db), where that is more: a 10%
+# noise (0.9 dB) made ripples of 3 dB that were taken for the first resonance
+NOISE_SIGMAS = 6.0
 # the trusted band ends this factor below the first resonance or antiresonance
 BELOW_FEATURE = 3.0
 # the cover's tightness is judged against the local maximum of |Delta| over +-1/6 decade
@@ -84,12 +87,28 @@ def _stack(ms) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return w[order], p[order], g[order]
 
 
+def scatter_db(mag_db) -> float:
+    """The point-to-point scatter (standard deviation, dB) of a sweep's magnitude.
+
+    From the second differences, ``m[i+1] - 2 m[i] + m[i-1]`` (a smooth response leaves
+    little there; white scatter of deviation s gives 6 s^2), by their median absolute
+    deviation (a resonance's few points do not move it): ``1.4826 MAD / sqrt(6)``.
+    """
+    mag_db = np.asarray(mag_db, float)
+    if mag_db.size < 5:
+        return 0.0
+    d2 = mag_db[2:] - 2 * mag_db[1:-1] + mag_db[:-2]
+    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / np.sqrt(6.0))
+
+
 def trusted_band_hz(data) -> tuple[float, float]:
     """The band a low-order model is trusted in: to a third of the first resonance.
 
     The first resonance or antiresonance is the lowest local extremum of ``|P|`` (dB) of
-    any sweep standing out by :data:`FEATURE_DB` (``scipy.signal.find_peaks`` prominence);
-    without one, the whole measured band.
+    any sweep standing out by :data:`FEATURE_DB` (``scipy.signal.find_peaks`` prominence),
+    or by :data:`NOISE_SIGMAS` times the sweep's own point-to-point scatter where that is
+    more (:func:`scatter_db`: a ripple of the noise is not a resonance); without one, the
+    whole measured band.
     """
     ms = as_measurements(data)
     lo = min(m.freq_hz[0] for m in ms)
@@ -97,8 +116,9 @@ def trusted_band_hz(data) -> tuple[float, float]:
     first = np.inf
     for m in ms:
         mag = 20 * np.log10(np.abs(m.response))
+        floor = max(FEATURE_DB, NOISE_SIGMAS * scatter_db(mag))
         for sign in (1.0, -1.0):
-            peaks, _ = signal.find_peaks(sign * mag, prominence=FEATURE_DB)
+            peaks, _ = signal.find_peaks(sign * mag, prominence=floor)
             if peaks.size:
                 first = min(first, m.freq_hz[peaks[0]])
     if np.isfinite(first):

@@ -283,6 +283,23 @@ def test_the_cover_says_how_tight_it_is_band_by_band_and_takes_a_safety_factor()
         fit.cover(ms, P_n, safety=0.9)
 
 
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_ripple_of_the_noise_is_not_a_resonance(seed):
+    """Issue #28 item 4: at 10% noise (0.9 dB of scatter) the rigid body's ripples stood out
+    by 3-5 dB and were taken for the first resonance (init refused: 'too close to the lowest
+    measured frequency'); the threshold now follows the sweep's own scatter, and the two-mass
+    resonance at 239 Hz is still found through the same noise."""
+    f, meas, _ = sweep(_rigid, seed=seed, noise=0.1)
+    m = from_frd("rigid", ct.frd(meas, 2 * np.pi * f))
+    true_db = np.std(20 * np.log10(np.abs(meas / _rigid(2j * np.pi * f))))
+    np.testing.assert_allclose(fit.scatter_db(20 * np.log10(np.abs(meas))), true_db,
+                               rtol=0.3, atol=0)
+    assert fit.trusted_band_hz(m) == (f[0], f[-1])
+    f, meas, _ = sweep(_two_mass, seed=seed, noise=0.1)
+    lo, hi = fit.trusted_band_hz(from_frd("tm", ct.frd(meas, 2 * np.pi * f)))
+    assert 1500 / (2 * np.pi) / 6 <= hi <= 1500 / (2 * np.pi) / 3
+
+
 @pytest.mark.parametrize("name", sorted(TRUTHS))
 def test_the_default_cover_is_within_a_stated_factor_of_the_true_errors(name):
     """Issue #28: against the noiseless truth (not the noisy data it was fitted to), the
