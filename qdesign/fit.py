@@ -78,13 +78,35 @@ def as_measurements(data) -> list[Measurement]:
     return out
 
 
-def _stack(ms) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Every point of every measurement, sorted by frequency, and the index of its sweep."""
+# the largest coherence a fit's weight is computed with (1 would be an infinite weight)
+MAX_COHERENCE_WEIGHT = 0.999
+
+
+def point_weights(m) -> np.ndarray:
+    """The fit's weight of each point of a measurement: 1, or from its coherence.
+
+    The relative error of a point measured at coherence ``c`` has a standard deviation
+    proportional to ``sqrt(1 - c^2) / c`` (Bendat and Piersol, *Random Data*, ch. 9): the
+    weight is its inverse, scaled so that the sweep's largest weight is 1.
+    """
+    if m.coherence is None:
+        return np.ones(m.omega_rad_s.size)
+    c = np.clip(np.asarray(m.coherence, float), 1e-3, MAX_COHERENCE_WEIGHT)
+    wt = c / np.sqrt(1.0 - c * c)
+    return wt / wt.max()
+
+
+def _stack(ms) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Every point of every measurement, sorted by frequency, with its sweep and weight.
+
+    The sweep's index and the fit's weight (:func:`point_weights`) of each point.
+    """
     w = np.concatenate([m.omega_rad_s for m in ms])
     p = np.concatenate([m.response for m in ms])
     g = np.concatenate([np.full(m.omega_rad_s.size, i) for i, m in enumerate(ms)])
+    k = np.concatenate([point_weights(m) for m in ms])
     order = np.argsort(w, kind="stable")
-    return w[order], p[order], g[order]
+    return w[order], p[order], g[order], k[order]
 
 
 def scatter_db(mag_db) -> float:
@@ -171,16 +193,17 @@ class NominalFit:
     explained: bool
 
 
-def _sk(w, p, n, r, iters: int = 40):
+def _sk(w, p, n, r, iters: int = 40, weights=None):
     """Sanathanan-Koerner iteration: ``N/D`` of ``n`` poles and ``n - r`` zeros.
 
-    Fits ``p`` at ``w`` in relative error; ``s`` scaled by the geometric centre of ``w``.
-    Returns ``(zeros, poles)`` in rad/s (any half plane).
+    Fits ``p`` at ``w`` in relative error, each point times its weight (default 1); ``s``
+    scaled by the geometric centre of ``w``. Returns ``(zeros, poles)`` in rad/s (any half
+    plane).
     """
     w0 = float(np.exp(np.mean(np.log(w))))
     s = 1j * w / w0
     m = n - r
-    base = 1.0 / np.abs(p)  # relative error
+    base = (1.0 if weights is None else np.asarray(weights, float)) / np.abs(p)
     d_prev = np.ones_like(s)
     for _ in range(iters):
         wt = base / np.abs(d_prev)
@@ -243,13 +266,13 @@ def _shape_rms(P, w, p, tau, groups) -> float:
     return float(np.sqrt(np.mean(err ** 2)))
 
 
-def _fit_one(w, p, n, r, delay: bool, groups):
+def _fit_one(w, p, n, r, delay: bool, groups, weights=None):
     """One (order, relative degree): stable minimum-phase model and delay; shape error."""
     tau = 0.0
     best = None
     for _ in range(6 if delay else 1):
         try:
-            zeros, poles = _sk(w, p * np.exp(1j * w * tau), n, r)
+            zeros, poles = _sk(w, p * np.exp(1j * w * tau), n, r, weights=weights)
         except np.linalg.LinAlgError:  # LAPACK on a degenerate system: no model here
             return best if best is not None else (None, tau, np.inf)
         P = _model(_left(zeros), _left(poles), w, p * np.exp(1j * w * tau))
@@ -310,7 +333,7 @@ def nominal(data, *, order: int | None = None, rel_degree: int | None = None,
         up to ``max_order`` that explains the band within ``tolerance``.
     """
     ms = as_measurements(data)
-    w_all, p_all, g_all = _stack(ms)
+    w_all, p_all, g_all, k_all = _stack(ms)
     if isinstance(integrators, bool) or not isinstance(integrators, (int, np.integer)) or \
             not 0 <= integrators <= MAX_INTEGRATORS:
         raise ProblemError(f"integrators must be an integer from 0 to {MAX_INTEGRATORS}, got "
@@ -338,6 +361,7 @@ def nominal(data, *, order: int | None = None, rel_degree: int | None = None,
     # the integrators taken out of the data: what is left is fitted (and the errors below
     # are the whole model's, on the data as measured)
     w, p, groups = w_all[sel], p_all[sel] * (1j * w_all[sel]) ** k_int, g_all[sel]
+    weights = k_all[sel]
     orders = [int(order)] if order is not None else list(range(1, max_order + 1))
     # rational models first, at every order; a delay only where none explains the band (a
     # delay and a low order otherwise trade for a pole: the order that is there is kept)
@@ -345,7 +369,7 @@ def nominal(data, *, order: int | None = None, rel_degree: int | None = None,
     for with_delay in ((False, True) if delay else (False,)):
         for n in orders:
             rs = [int(rel_degree)] if rel_degree is not None else list(range(1, n + 1))
-            fits = {r: _fit_one(w, p, n, r, with_delay, groups) for r in rs if r <= n}
+            fits = {r: _fit_one(w, p, n, r, with_delay, groups, weights) for r in rs if r <= n}
             if not fits:
                 continue
             least = min(f[2] for f in fits.values())

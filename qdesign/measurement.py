@@ -91,6 +91,9 @@ class Measurement:
         (``through_loop = true``). Default False: a response of the continuous plant, to
         which the sampled loop's ZOH and delays are added
         (:func:`qdesign.costs.sampled_model_error`).
+    coherence : numpy.ndarray or None
+        The sweep's coherence at the points kept (a ``coherence`` column), or None: it
+        weights the fit of ``P_n`` (:func:`qdesign.fit.nominal`).
     excluded : dict
         Points of the file left out, by reason: ``{"coherence": n, "use": n}`` (a
         ``coherence`` column below ``min_coherence``, a ``use`` column of 0), and
@@ -107,6 +110,7 @@ class Measurement:
     reference: np.ndarray | None = None
     through_loop: bool = False
     excluded: dict = dataclasses.field(default_factory=dict)
+    coherence: np.ndarray | None = None
 
     def __post_init__(self):
         # the library checks what the file's parser checks (a Measurement made directly, or
@@ -129,6 +133,10 @@ class Measurement:
         if w.ndim != 1 or r.shape != w.shape or w.size < MIN_POINTS:
             raise ProblemError(f"{what}: omega_rad_s and response must be 1-d arrays of one "
                                f"length, at least {MIN_POINTS} points")
+        if self.coherence is not None:
+            c = np.asarray(self.coherence, float)
+            if c.shape != w.shape or not np.all((c >= 0) & (c <= 1)):
+                raise ProblemError(f"{what}: coherence must be one value in [0, 1] per point")
 
     @property
     def freq_hz(self) -> np.ndarray:
@@ -151,6 +159,9 @@ class Measurement:
             out.update(condition=self.condition, margin=self.margin)
         if self.through_loop:
             out["through_loop"] = True
+        if self.coherence is not None:  # kept points only; their floor with them
+            out["coherence"] = np.asarray(self.coherence, float).tolist()
+            out["min_coherence"] = float((self.excluded or {}).get("min_coherence", 0.0))
         return out
 
 
@@ -201,6 +212,7 @@ def _build(name: str, columns: dict, what: str, source: str,
     if "freq_hz" not in columns or not set(OPTIONAL_COLUMNS) & set(columns):
         return _build_columns(name, columns, what, source)  # it names what is missing
     keep, excluded = _mask(columns, what, min_coherence)
+    coherence = columns.get("coherence")
     for k in OPTIONAL_COLUMNS:
         columns.pop(k, None)
     if not keep.all():
@@ -209,7 +221,8 @@ def _build(name: str, columns: dict, what: str, source: str,
                                f"fewer than the minimum {MIN_POINTS}")
         columns = {k: v[keep] if v.size == keep.size else v for k, v in columns.items()}
     m = _build_columns(name, columns, what, source)
-    return dataclasses.replace(m, excluded=excluded) if excluded else m
+    return dataclasses.replace(m, excluded=excluded,
+                               coherence=None if coherence is None else coherence[keep])
 
 
 def _build_columns(name: str, columns: dict, what: str, source: str) -> Measurement:

@@ -283,6 +283,33 @@ def test_the_cover_says_how_tight_it_is_band_by_band_and_takes_a_safety_factor()
         fit.cover(ms, P_n, safety=0.9)
 
 
+def test_coherence_weights_the_fit():
+    """Issue #28 item 4: points of coherence c scatter as sqrt(1 - c^2) / c; weighted by its
+    inverse the fit of P_n lands closer to the truth than the unweighted one (rms relative
+    error to the noiseless rigid body, mean over five sweeps: at least 20% closer), and the
+    weights travel with the measurement (to_dict)."""
+    from qdesign.measurement import Measurement
+
+    f = np.logspace(np.log10(0.5), 2.0, 80)
+    true = _rigid(2j * np.pi * f)
+    plain, weighted = [], []
+    for seed in range(5):
+        rng = np.random.default_rng(11 + seed)
+        coh = np.where(rng.random(f.size) < 0.3, 0.6, 0.99)
+        sd = np.sqrt(1 - coh ** 2) / coh * 0.05
+        meas = true * (1 + sd * (rng.standard_normal(f.size) + 1j * rng.standard_normal(f.size)))
+        for m, out in ((Measurement("a", 2 * np.pi * f, meas), plain),
+                       (Measurement("a", 2 * np.pi * f, meas, coherence=coh), weighted)):
+            P = fit.nominal(m, band_hz=(0.5, 100.0), order=2).P
+            e = np.abs(qd.lti.freqresp(P, 2 * np.pi * f) / true - 1)
+            out.append(float(np.sqrt(np.mean(e ** 2))))
+    assert np.mean(weighted) <= 0.8 * np.mean(plain), (weighted, plain)
+    d = Measurement("a", 2 * np.pi * f, meas, coherence=coh).to_dict()
+    assert d["coherence"] == coh.tolist() and d["min_coherence"] == 0.0
+    with pytest.raises(ProblemError, match="coherence must be one value in"):
+        Measurement("a", 2 * np.pi * f, meas, coherence=coh[:-1])
+
+
 @pytest.mark.parametrize("seed", [3, 4, 5])
 def test_ripple_of_the_noise_is_not_a_resonance(seed):
     """Issue #28 item 4: at 10% noise (0.9 dB of scatter) the rigid body's ripples stood out
