@@ -160,10 +160,13 @@ def measured_data(problem, band_hz=None) -> dict:
 
     Returns ``{"band_hz", "nyquist_hz", "measured": {name: (f_hz, response)}, "model":
     (f_hz, P_n), "delta": {name: (f_hz, |Delta|)}, "delta_sampled": {name: (f_hz,
-    |Delta_d|)}, "reach": {name: fraction of Nyquist}, "w_md": (f_hz, |W_MD|)}``, with
-    ``Delta = P_meas / P_n - 1`` at the measured points, ``Delta_d`` the sampled loop's
-    (:func:`qdesign.costs.sampled_model_error`, at the points below Nyquist, when the problem
-    has a loop) and the model on a grid over the measured band.
+    |Delta_d|)}, "reach": {name: fraction of Nyquist}, "w_md": (f_hz, |W_MD|),
+    "w_md_beyond": [(f_hz, |W_MD|), ...]}``, with ``Delta = P_meas / P_n - 1`` at the
+    measured points, ``Delta_d`` the sampled loop's (:func:`qdesign.costs.sampled_model_error`,
+    at the points below Nyquist, when the problem has a loop) and the model on a grid over the
+    measured band; ``w_md_beyond`` is the weight a decade below the data and above it (to
+    Nyquist with a loop, else a decade): where nothing was measured, what the design holds
+    there is the weight's shape alone.
     """
     ms = problem.measurements
     lo = min(m.omega_rad_s[0] for m in ms)
@@ -185,7 +188,11 @@ def measured_data(problem, band_hz=None) -> dict:
             "delta": {m.name: (m.freq_hz, np.abs(m.response / freqresp(problem.plant,
                                                                         m.omega_rad_s) - 1))
                       for m in ms},
-            "w_md": (w / (2 * np.pi), np.abs(freqresp(problem.W_MD, w)))}
+            "w_md": (w / (2 * np.pi), np.abs(freqresp(problem.W_MD, w))),
+            "w_md_beyond": [(x / (2 * np.pi), np.abs(freqresp(problem.W_MD, x)))
+                            for x in (log_grid(lo / 10, lo, 100),
+                                      log_grid(hi, np.pi / dt if dt and np.pi / dt > hi
+                                               else 10 * hi, 100))]}
 
 
 def plot_measured(problem, out_dir, *, name: str = "measured.png", band_hz=None) -> Path:
@@ -211,6 +218,10 @@ def plot_measured(problem, out_dir, *, name: str = "measured.png", band_hz=None)
                      label="P_n (model)")
     axes[2].semilogx(*[data["w_md"][0], db(data["w_md"][1])], color="k", lw=1.4,
                      label="|W_MD| (must lie above every |Delta|)")
+    for j, (f, mag) in enumerate(data["w_md_beyond"]):
+        axes[2].semilogx(f, db(mag), color="k", lw=1.0, ls=":",
+                         label="|W_MD| beyond the data (its shape alone: nothing measured)"
+                         if j == 0 else None)
     for j, (mname, (f, dd)) in enumerate(data["delta_sampled"].items()):
         axes[2].semilogx(f, db(dd), "x", color=f"C{(j + 1) % 10}", ms=3,
                          label=f"|Delta_d|, {mname}: in the sampled loop (ZOH, delays)")

@@ -502,6 +502,14 @@ def test_measured_figure_data_is_the_problem_data(initialised):
         np.testing.assert_allclose(
             delta, np.abs(m.response / qd.lti.freqresp(p.plant, m.omega_rad_s) - 1),
             rtol=1e-12, atol=0)
+    # the weight beyond the data: a decade below, and up to the loop's Nyquist (2 kHz here)
+    (f_lo, m_lo), (f_hi, m_hi) = data["w_md_beyond"]
+    f0 = min(m.freq_hz[0] for m in p.measurements)
+    f1 = max(m.freq_hz[-1] for m in p.measurements)
+    np.testing.assert_allclose([f_lo[0], f_lo[-1], f_hi[0], f_hi[-1]],
+                               [f0 / 10, f0, f1, 0.5 / p.loop_dt_s], rtol=1e-9, atol=0)
+    np.testing.assert_allclose(m_hi, np.abs(qd.lti.freqresp(p.W_MD, 2 * np.pi * f_hi)),
+                               rtol=1e-12, atol=0)
     d = qd.design_socp(p, order=12)
     sg = q_bounds_data(p, [d])["small_gain"]
     for m in p.measurements:  # 1/|Delta| on the |Q| panel: the small-gain bound
