@@ -129,7 +129,7 @@ def _add_design_args(d) -> None:
                    help="socp: a certified Q of at most K states (pole relocation)")
     d.add_argument("--search", choices=("full", "quick"), default=None,
                    help="socp --max-order: how hard the pole search works (default full; "
-                   "quick: half the evaluations, compare's low-order row)")
+                   "quick: fewer evaluations, compare's low-order row)")
     d.add_argument("--gap", type=_positive_float, default=None, metavar="TOL",
                    help="socp: refine order and grid until the certified gap to the eq. (35) "
                         "lower bound is below TOL")

@@ -224,8 +224,9 @@ class Budget:
 # few default designs (each score is one small SOCP on the coarse grid)
 CONTINUOUS_BUDGET = Budget()
 Z_BUDGET = Budget(seeds=1, first_evals=8, round_evals=4, stop_rtol=1e-5)
-# search = "quick": the continuous search at half the evaluations (two seeds kept: one lost
-# rd3 at order 4, 0.945 for 0.802); a quarter of the time, within 1.4e-4 of the full search
+# search = "quick": the continuous search on about half the evaluations per relocation (two
+# seeds kept: one lost rd3 at order 4, 0.945 for 0.802); 205 evaluations for 755 on rd3 at
+# order 6, within 1.4e-4 of the full search
 # on the reference problems (the belt axis at order 4: 0.610376 for 0.610293; the paper at
 # order 2: 5.0515 for 5.05136): compare's low-order row, where what counts is its cost
 # against the default's (1% and 5%, qdesign.shippable)
@@ -284,8 +285,8 @@ def design_low_order(problem, max_order: int, *, basis=None, order=None, dt=None
     max_order : int
         At most this many states.
     search : {"full", "quick"}
-        How hard the pole search works (:data:`SEARCHES`): ``"quick"`` halves the continuous
-        search's evaluations (in z both are :data:`Z_BUDGET`).
+        How hard the pole search works (:data:`SEARCHES`): ``"quick"`` runs the continuous
+        search on fewer evaluations, :data:`QUICK_BUDGET` (in z both are :data:`Z_BUDGET`).
     basis, order, dt, continuous, formulation, hard, q0, pole, options :
         Of the high-order design it starts from (:func:`qdesign.socp.design_socp`); as
         there, a problem with a sample time is designed in z unless ``continuous``, and
