@@ -193,7 +193,8 @@ def test_q_poles_are_imposed_by_the_basis_and_certified_on_the_shipped_sections(
                                atol=0)
     assert before["ratio"] > 1.4
     d = qd.design_socp(spec_p)
-    assert d.status == "optimal" and d.spec["verdict"] == "met", d.spec
+    # optimal, or optimal_inaccurate where Clarabel ends "almost solved" on another machine
+    assert d.status in qd.result.SOLUTION_PRESENT and d.spec["verdict"] == "met", d.spec
     assert 0.99 <= d.constraints["td:q_poles"] <= 1.0
     assert d.info["certificates"]["td:q_poles"]["method"] == "ball_arithmetic"
     # numpy's roots of a section's double pole are good to sqrt(eps) only: 1e-7 here
