@@ -40,19 +40,33 @@ pytestmark = pytest.mark.xdist_group("high_rate")
 
 def _loop_factors(data, P, C, delay):
     """``(z -> L(z), closed-loop spectral radius)`` of the exported DOB on plant ``P``."""
-    Fu, Fy, Pd, Cd, _, _, radius = exported_loop(data, P, C, delay)
+    _, _, Pd, Cd, _, _, radius = exported_loop(data, P, C, delay)
 
-    def resp(sys, z):  # C (zI - A)^-1 B + D, batched in numpy (python-control's call is slow)
+    def resp(sys, z):  # C (zI - A)^-1 B + D on many points, in numpy alone
         A, B, C, D = (np.asarray(M, float) for M in (sys.A, sys.B, sys.C, sys.D))
         if A.size == 0:
             return np.full(z.shape, D[0, 0], complex)
-        M = z[:, None, None] * np.eye(A.shape[0]) - A
-        return (C @ np.linalg.solve(M, np.broadcast_to(B, (z.size, *B.shape))))[:, 0, 0] \
-            + D[0, 0]
+        lam, V = np.linalg.eig(A)
+        if np.linalg.cond(V) < 1e6:  # distinct, well-separated poles: partial fractions
+            r = (C @ V)[0] * np.linalg.solve(V, B)[:, 0]
+            return (r / (z[:, None] - lam)).sum(axis=1) + D[0, 0]
+        out = np.empty(z.shape, complex)  # otherwise a batched solve, in chunks
+        for i in range(0, z.size, 2000):
+            M = z[i:i + 2000, None, None] * np.eye(A.shape[0]) - A
+            out[i:i + 2000] = (C @ np.linalg.solve(
+                M, np.broadcast_to(B, (M.shape[0], *B.shape))))[:, 0, 0] + D[0, 0]
+        return out
+
+    def sections(name, z):  # the exported cascade itself, section by section
+        zi = 1.0 / z
+        out = np.ones(z.shape, complex)
+        for b0, b1, b2, a0, a1, a2 in data["filters"][name]["sos"]:
+            out *= (b0 + zi * (b1 + zi * b2)) / (a0 + zi * (a1 + zi * a2))
+        return out
 
     def L(z):
         z = np.atleast_1d(z)
-        k = (resp(Cd, z) + resp(Fy, z)) / (1.0 - resp(Fu, z))
+        k = (resp(Cd, z) + sections("Q_Pn_inv", z)) / (1.0 - sections("Q", z))
         return resp(Pd, z) * k * z ** -delay
 
     return L, radius
