@@ -24,6 +24,34 @@ def paper_hinf(paper):
 
 
 @pytest.fixture(scope="session")
+def paper_cli_compare(tmp_path_factory):
+    """``qdesign compare paper --out DIR --mc-samples 5 --design mine=low.json`` run once (with
+    the time domain and every figure) for the modules of the ``paper_comparison`` group.
+
+    Returns a dict: ``low`` (the saved order-3 Q in z), ``saved`` (its JSON), ``out`` (the
+    directory), ``data`` (compare.json), ``rc``, ``stdout`` and ``stderr`` of the command.
+    """
+    import contextlib
+    import io
+    import json
+
+    from qdesign.cli import main
+
+    d = tmp_path_factory.mktemp("cmp")
+    low = qd.design_low_order(qd.load_problem("paper"), 3)
+    saved = d / "low.json"
+    saved.write_text(low.to_json())
+    out = d / "out"
+    so, se = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(so), contextlib.redirect_stderr(se):
+        rc = main(["compare", "paper", "--out", str(out), "--mc-samples", "5",
+                   "--design", f"mine={saved}"])
+    return {"low": low, "saved": saved, "out": out, "rc": rc, "stdout": so.getvalue(),
+            "stderr": se.getvalue(), "data": json.loads((out / "compare.json").read_text())
+            if rc == 0 else None}
+
+
+@pytest.fixture(scope="session")
 def paper_comparison(paper):
     """``qd.compare(paper)`` without the time domain, made once for the modules that read it
     (their xdist group, ``paper_comparison``, keeps them on one worker)."""

@@ -128,10 +128,11 @@ def test_noise_measures(paper, result):
     assert 0 < row["noise"]["noise_rms_gain"] < 10
 
 
-def test_cli_compare_writes_everything(tmp_path, capsys):
-    out = tmp_path / "cmp"
-    rc = main(["compare", "paper", "--out", str(out), "--mc-samples", "5"])
-    assert rc == 0
+def test_cli_compare_writes_everything(paper_cli_compare):
+    # conftest: `qdesign compare paper --out DIR --mc-samples 5 --design mine=low.json`
+    c = paper_cli_compare
+    out = c["out"]
+    assert c["rc"] == 0, c["stderr"]
     data = json.loads((out / "compare.json").read_text())
     assert data["problem"] == "paper" and data["bound"]["certified"]
     row = data["rows"][0]
@@ -150,8 +151,8 @@ def test_cli_compare_writes_everything(tmp_path, capsys):
     from qdesign.plots import MAX_FIGURE_WIDTH_PX
 
     assert png_width(out / "time_responses.png") <= MAX_FIGURE_WIDTH_PX
-    captured = capsys.readouterr()
-    assert "hinf" in captured.out and "[1/8]" in captured.err  # table and progress
+    # the table and the progress: eight routes and the saved design
+    assert "hinf" in c["stdout"] and "mine" in c["stdout"] and "[1/9]" in c["stderr"]
 
 
 class _Cols:

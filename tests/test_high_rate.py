@@ -316,7 +316,8 @@ def test_the_measured_figure_says_how_far_the_data_reach(write_problem, tmp_path
     assert plot_measured(p, tmp_path).stat().st_size > 10_000
 
 
-def test_the_exchange_falls_back_to_one_working_set_when_its_own_sets_stall(monkeypatch):
+def test_the_exchange_falls_back_to_one_working_set_when_its_own_sets_stall(monkeypatch,
+                                                                           exported):
     """Per-cost working sets of very different sizes left Clarabel without progress on a
     ten-plant axis (solver_error); the exchange then puts every cost on their union. Here
     every solve on unequal sets is made to fail: the design still ends optimal, with the
@@ -324,7 +325,7 @@ def test_the_exchange_falls_back_to_one_working_set_when_its_own_sets_stall(monk
     import qdesign.socp as socp
 
     p = qd.problem_from_toml_text(_toml())
-    clean = qd.design_socp(p)
+    clean = exported[0]  # the same problem's default design, made without failures
     failed = []
     monkeypatch.setattr(socp, "solve", stalling_solve(
         socp.solve, failed, lambda terms: len({t.offsets[0].size for t in terms}) > 1))

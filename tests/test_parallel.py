@@ -43,7 +43,14 @@ def test_compare_is_the_same_with_and_without_workers(monkeypatch, write_problem
     """Every number of a comparison is the same computed in workers or in this process."""
     from reference_cases import DC_MOTOR
 
+    import qdesign.comparison as cmp_mod
+
     p = qd.load_problem(write_problem(DC_MOTOR))
+    # three routes are enough to see a difference the workers make (the low-order row, the
+    # costliest, runs through the same fork_map)
+    every = cmp_mod.variants(p)
+    monkeypatch.setattr(cmp_mod, "variants", lambda prob: [v for v in every if v[0] in
+                                                          ("hinf", "socp", "nehari")])
     out = {}
     for n_jobs in ("1", "2"):
         monkeypatch.setenv("QDESIGN_JOBS", n_jobs)

@@ -19,16 +19,12 @@ pytestmark = pytest.mark.xdist_group("paper_comparison")
 
 
 @pytest.fixture(scope="module")
-def compared(tmp_path_factory):
-    d = tmp_path_factory.mktemp("cmp")
-    low = qd.design_low_order(qd.load_problem("paper"), 3)  # a saved order-3 Q in z
-    saved = d / "low.json"
-    saved.write_text(low.to_json())
-    out = d / "out"
-    rc = main(["compare", "paper", "--out", str(out), "--mc-samples", "5", "--no-sim",
-               "--design", f"mine={saved}"])
-    assert rc == 0
-    return low, saved, out, json.loads((out / "compare.json").read_text())
+def compared(paper_cli_compare):
+    """The CLI's comparison of the paper with a saved order-3 Q (conftest: shared with
+    test_compare)."""
+    c = paper_cli_compare
+    assert c["rc"] == 0, c["stderr"]
+    return c["low"], c["saved"], c["out"], c["data"]
 
 
 def test_a_saved_design_is_judged_exactly_as_saved(compared):
