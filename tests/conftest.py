@@ -52,6 +52,12 @@ def paper_cli_compare(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def paper_closed_loop(paper):
+    """The paper's continuous socp design of eq. (27) with eq. (31) held (about 8 s)."""
+    return qd.design_socp(paper, continuous=True, formulation="closed_loop", hard=["eq31"])
+
+
+@pytest.fixture(scope="session")
 def paper_comparison(paper):
     """``qd.compare(paper)`` without the time domain, made once for the modules that read it
     (their xdist group, ``paper_comparison``, keeps them on one worker)."""

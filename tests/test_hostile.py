@@ -594,17 +594,40 @@ def test_property_any_csv_gives_a_problem_or_one_line(tmp_path_factory, rows, se
 
 
 
-@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                HealthCheck.function_scoped_fixture])
-@given(st.integers(8, 80), st.floats(-5.0, 6.0), st.floats(0.3, 5.0),
-       st.lists(st.floats(-8.0, 10.0), min_size=1, max_size=5),
-       st.lists(st.floats(-8.0, 10.0), max_size=3), st.floats(-100.0, 100.0),
-       st.floats(0.0, 0.5), st.floats(0.0, 1e-3))
+_ANY_SWEEP = (st.integers(8, 80), st.floats(-5.0, 6.0), st.floats(0.3, 5.0),
+              st.lists(st.floats(-8.0, 10.0), min_size=1, max_size=5),
+              st.lists(st.floats(-8.0, 10.0), max_size=3), st.floats(-100.0, 100.0),
+              st.floats(0.0, 0.5), st.floats(0.0, 1e-3))
+
+
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                               HealthCheck.function_scoped_fixture])
+@given(*_ANY_SWEEP)
 def test_property_any_sweep_gives_a_problem_or_one_line(tmp_path_factory, n, f0, decades,
                                                          poles, zeros, gain_db, noise, delay):
     """Sweeps of any stable model (poles and zeros at 1e-8 to 1e10 rad/s, any gain), measured
     over any band from 1e-5 Hz, with noise and a delay: init --from writes a problem that
-    loads, or says why in one line and writes nothing."""
+    loads, or says why in one line and writes nothing.
+
+    Four examples by default (each is a fit, about 1.5 s); ``-m slow`` runs forty."""
+    _any_sweep_gives_a_problem_or_one_line(tmp_path_factory, n, f0, decades, poles, zeros,
+                                           gain_db, noise, delay)
+
+
+@pytest.mark.slow
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                HealthCheck.function_scoped_fixture])
+@given(*_ANY_SWEEP)
+def test_property_any_sweep_gives_a_problem_or_one_line_slow(tmp_path_factory, n, f0, decades,
+                                                              poles, zeros, gain_db, noise,
+                                                              delay):
+    """The property above on forty examples (small sibling: the default run's four)."""
+    _any_sweep_gives_a_problem_or_one_line(tmp_path_factory, n, f0, decades, poles, zeros,
+                                           gain_db, noise, delay)
+
+
+def _any_sweep_gives_a_problem_or_one_line(tmp_path_factory, n, f0, decades, poles, zeros,
+                                           gain_db, noise, delay):
     d = tmp_path_factory.mktemp("sweep")
     f = np.logspace(f0, f0 + decades, n)
     s = 2j * np.pi * f

@@ -120,10 +120,11 @@ def test_paper_nehari_q_is_the_papers_shape(paper):
     np.testing.assert_allclose(qd.lti.dc_gain(d.Q), 0.9159, rtol=1e-3, atol=0)
 
 
-def test_no_bound_where_it_does_not_apply(paper, write_problem):
+@pytest.mark.xdist_group("closed_loop")  # one worker makes the shared design
+def test_no_bound_where_it_does_not_apply(paper_closed_loop, write_problem):
     from reference_cases import PAPER_TOML
 
-    d = qd.design_socp(paper, continuous=True, formulation="closed_loop", hard=["eq31"])
+    d = paper_closed_loop
     assert d.gamma_lower_bound is None and d.gap is None
     assert "objective is eq27" in d.info["bound"]
     multi = qd.load_problem(write_problem(

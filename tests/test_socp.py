@@ -101,8 +101,9 @@ def test_q0_equals_one(paper):
     assert d.verified_gamma >= PAPER_HINF_LIMIT
 
 
-def test_closed_loop_formulation(paper):
-    d = qd.design_socp(paper, continuous=True, formulation="closed_loop", hard=["eq31"])
+@pytest.mark.xdist_group("closed_loop")  # one worker makes the shared design
+def test_closed_loop_formulation(paper_closed_loop):
+    d = paper_closed_loop
     # Clarabel may end this one optimal_inaccurate; it is reported so, and certified
     assert d.status in qd.result.SOLUTION_PRESENT
     assert d.constraints["eq31"] <= 1 + 1e-3
