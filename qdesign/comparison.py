@@ -65,6 +65,12 @@ __all__ = ["compare", "Comparison", "variants", "noise_measures", "measured_loop
 SHIP_ORDER = 6
 
 
+# how the table's legend names an objective other than eq. (35)
+_OBJECTIVE_WORDS = {"eq27": "eq. 27's norm",
+                    "td:step": "the step's ratio to its envelope, [specs] objective",
+                    "td:noise": "the noise rms over rms_max, [specs] objective"}
+
+
 def variants(problem) -> list:
     """``(label, method, kwargs)`` of the designs compared on this problem."""
     out = [("hinf", "hinf", {}), ("socp", "socp", {}),
@@ -223,8 +229,17 @@ class Comparison:
                      "; none applies to a design in z here"))
         else:
             lb = "gap: no certified bound"
-        text = [f"gamma = certified norm of the design's objective (eq. 35; eq. 27 for "
-                f"socp-closed-loop); * = grid value, not certified; {lb}",
+        # each row's objective, from the rows: eq. (35) unless a formulation or a [specs]
+        # objective says otherwise
+        others = {}
+        for r in self.rows:
+            obj = "+".join(r.get("objective") or ["eq35"])
+            if obj != "eq35":
+                others.setdefault(obj, []).append(r["method"])
+        own = "; ".join(f"{_OBJECTIVE_WORDS.get(k, k)} for {', '.join(v)}"
+                        for k, v in others.items())
+        text = [f"gamma = certified value of the design's objective (eq. 35's norm"
+                f"{'; ' + own if own else ''}); * = grid value, not certified; {lb}",
                 "spec = whether the problem's weights are met, from the certified numbers: "
                 "met (every requirement <= 1), no_margin (met, a condition within "
                 f"{100 * NO_MARGIN_RTOL:g}% of 1), not_met (a requirement > 1 or the sampled "

@@ -165,8 +165,20 @@ def checked(problem, design):
             info["disk_margin"] = judge_disk(problem, design, DEFAULT_DISK_MIN)
         except ProblemError as exc:
             info["disk_margin"] = {"error": " ".join(str(exc).split())}
+    verified, certified = design.verified_gamma, design.certified
     if problem.specs is not None:
         status = _time_specs(problem, design, info, constraints, status)
+        minimised = _minimised_spec(design)
+        if minimised:  # the design's objective: its certified value on P_n, as shipped
+            tds = info.get("time_specs") or {}
+            verified = (tds[minimised]["nominal"]["ratio"] if minimised in tds else None)
+            certified = certified and minimised in tds and \
+                bool(tds[minimised]["nominal"]["certified"])
+            if verified is None and status in SOLUTION_PRESENT:
+                status = UNCERTIFIED
+                info["status_reason"] = (f"the objective {minimised} could not be judged on "
+                                         "the shipped filters: "
+                                         + info.get("time_specs_error", "no record"))
     reason = loop_failure(problem, rec)
     if reason is not None and status in HAS_Q:
         # the loop that runs decides first: an unstable loop outranks an uncertified cost or a
@@ -176,7 +188,14 @@ def checked(problem, design):
                                                 "reason": info["status_reason"]}
         status = LOOP_UNSTABLE
         info["status_reason"] = reason
-    return dataclasses.replace(design, status=status, info=info, constraints=constraints)
+    return dataclasses.replace(design, status=status, info=info, constraints=constraints,
+                               verified_gamma=verified, certified=certified)
+
+
+def _minimised_spec(design) -> str | None:
+    """The ``[specs]`` key a design minimised (its ``info["objective"]``), or None."""
+    objective = design.info.get("objective") or []
+    return objective[0] if len(objective) == 1 and objective[0].startswith("td:") else None
 
 
 def _time_specs(problem, design, info, constraints, status) -> str:
@@ -184,7 +203,9 @@ def _time_specs(problem, design, info, constraints, status) -> str:
 
     Each spec's ratio to its bound joins ``constraints`` and ``info["certificates"]``
     (method ``time_domain``); above 1 on ``P_n`` or on any ``[[plants]]`` entry makes a
-    certified design :data:`VIOLATED`, with the loop and the value in the reason.
+    certified design :data:`VIOLATED`, with the loop and the value in the reason. The spec a
+    design minimised (``[specs] objective``) is its objective, not a constraint: above 1 it
+    is the best this basis does, and the verdict says the spec is not met.
     """
     try:
         tds = judge(problem, design)
@@ -194,6 +215,7 @@ def _time_specs(problem, design, info, constraints, status) -> str:
     info["time_specs"] = tds
     certs = dict(info.get("certificates") or {})
     above = []
+    minimised = _minimised_spec(design)
     for k, r in tds.items():
         if not math.isfinite(r["ratio"]):
             continue
@@ -202,7 +224,7 @@ def _time_specs(problem, design, info, constraints, status) -> str:
                     "grid_norm": None, "gap": None,
                     "method": r.get("method", "time_domain") if r["certified"] else "grid",
                     "max_pole_real": None, "note": r["spec"], "certified": r["certified"]}
-        if r["ratio"] > 1.0:
+        if r["ratio"] > 1.0 and k != minimised:  # an objective above 1: the verdict's
             above.append(f"{k} = {r['ratio']:.6g} > 1 on {r['worst']} ({r['spec']})")
     info["certificates"] = certs
     if above and status in SOLUTION_PRESENT:

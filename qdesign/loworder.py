@@ -32,7 +32,7 @@ from .errors import ProblemError
 from .grid import band_rad_s, refine
 from .heavy import ct, optimize
 from .hinf import design_hinf
-from .loopcheck import checks_loop
+from .loopcheck import checked, checks_loop
 from .lti import pair_roots, ss_from_dict, zpk_data
 from .options import SocpOptions, check_count, options_of
 from .reduce import _cancellations
@@ -45,9 +45,11 @@ from .socp import (
     design_on_basis,
     design_socp,
     make_basis,
+    spec_objective,
 )
 from .status import SOLUTION_PRESENT, SOLVER_ERROR
 from .threads import blas_threads
+from .timespec import MAX_HORIZON_SAMPLES
 
 __all__ = ["design_low_order", "MAX_LOW_ORDER"]
 
@@ -253,8 +255,9 @@ def _search(problem, seeds, make, score_of, band, omega, coarse, formulation, ha
     poles, design, prev = best[1], None, np.inf
     evaluations = score.evaluations
     for rnd in range(opt.reduction_rounds):
-        d = design_on_basis(problem, make(poles), formulation=formulation, hard=hard, q0=q0,
-                            options=opt, omega=omega)
+        d = _objective_judged(problem, design_on_basis(
+            problem, make(poles), formulation=formulation, hard=hard, q0=q0, options=opt,
+            omega=omega))
         v = d.verified_gamma if d.status in SOLUTION_PRESENT else None
         log["iterations"].append({"step": f"certify {rnd + 1}", "order": d.order,
                                   "status": d.status, "verified_gamma": v,
@@ -383,8 +386,9 @@ def _design_low_order_s(problem, max_order, *, budget, basis, order, formulation
     for poles in _route_seeds(problem, formulation, max_order):
         # the hinf route's poles, certified with their best residues: kept only if lower (as
         # a seed of the search they displaced better truncations on the coarse grid)
-        d = design_on_basis(problem, make(poles), formulation=formulation, hard=hard, q0=q0,
-                            options=opt, omega=omega)
+        d = _objective_judged(problem, design_on_basis(
+            problem, make(poles), formulation=formulation, hard=hard, q0=q0, options=opt,
+            omega=omega))
         v = d.verified_gamma if d.status in SOLUTION_PRESENT else None
         keep = v is not None and (design is None or v < design.verified_gamma)
         log["iterations"].append({"step": "hinf route's poles", "order": d.order,
@@ -399,6 +403,32 @@ def _design_low_order_s(problem, max_order, *, budget, basis, order, formulation
 # the high-order design the search starts from, not checked in the sampled loop: it only seeds
 # the poles, and the low-order design returned is checked (design_low_order's decorator)
 _seed_design = design_socp.__wrapped__
+
+
+# a step spec is certified over at most MAX_HORIZON_SAMPLES samples, its tail bounded by the
+# closed loop's decay: a pole of Q slower than this many time constants over that horizon
+# leaves a tail the certificate can not fit in the band (the search's scores, on the spec's
+# samples alone, would not see it)
+TAIL_TIME_CONSTANTS = 8.0
+
+
+def _slowest_certifiable(problem, dt) -> float:
+    """The slowest pole (rad/s) the search in z may place: 0 without a ``[specs.step]``."""
+    if problem.specs is None or problem.specs.step is None:
+        return 0.0
+    return TAIL_TIME_CONSTANTS / (MAX_HORIZON_SAMPLES * dt)
+
+
+def _objective_judged(problem, d):
+    """``d`` with its value when its objective is a ``[specs]`` entry, else as it is.
+
+    That value is certified on the shipped filters in the loop that runs
+    (:func:`qdesign.loopcheck.checked`), not by the frequency certificates; the search's
+    other designs skip the loop check (it is the route's last step).
+    """
+    if d.Q is not None and spec_objective(problem, d.dt):
+        return checked(problem, d)
+    return d
 
 
 def _seed_log(high, seeds) -> dict:
@@ -484,8 +514,9 @@ def _design_low_order_z(problem, max_order, dt, *, budget, basis, order, formula
     if kx < 1:
         raise ProblemError(f"max_order {max_order} leaves no state for Q_d beyond the "
                            f"{m.zeros.size} sampled plant zero(s) it must carry")
-    high = _seed_design(problem, basis=basis, order=order, dt=dt, formulation=formulation,
-                        hard=hard, q0=q0, pole=pole, options=opt)
+    high = _objective_judged(problem, _seed_design(
+        problem, basis=basis, order=order, dt=dt, formulation=formulation, hard=hard, q0=q0,
+        pole=pole, options=opt))
     if high.status not in SOLUTION_PRESENT:
         return _no_low_order(problem, high, max_order, {
             "error": f"the high-order design it starts from is {high.status}: "
@@ -507,7 +538,8 @@ def _design_low_order_z(problem, max_order, dt, *, budget, basis, order, formula
     b0 = make_basis(problem, basis, order, dt, pole, opt)
     omega = keep(refine(_design_grid(problem, b0, opt.grid_points)[0], _peaks(high)))
     coarse = keep(refine(_design_grid(problem, b0, SCORE_POINTS)[0], _peaks(high), n=11))
-    band = (np.log(1e-6 * np.pi / dt), np.log(np.pi / dt))
+    band = (np.log(max(1e-6 * np.pi / dt, _slowest_certifiable(problem, dt))),
+            np.log(np.pi / dt))
     score = score_of(coarse)
     seeds = []
     for k in range(min(kx, X.nstates), 0, -1):

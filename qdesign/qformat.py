@@ -95,9 +95,15 @@ def _gamma_line(d) -> str:
     bound = f"lower bound = {lb:.6g}" if lb is not None else "lower bound: none applies"
     gap = f" (gap {d.gap:.3g})" if d.gap is not None else ""
     own = f"method's gamma = {d.gamma:.6g}; " if d.gamma is not None else ""
+    objective = list(d.info.get("objective") or ["eq35"])
+    # a formulation's or a [specs] objective other than eq. (35): say what gamma is
+    what = "" if objective == ["eq35"] else f" of the objective {'+'.join(objective)}"
+    if d.verified_gamma is None:
+        return f"  gamma{what}: not judged; {own}{bound}"
     if d.certified:
-        return f"  verified gamma (certified) = {d.verified_gamma:.6g}; {own}{bound}{gap}"
-    return f"  gamma (grid value, not certified) = {d.verified_gamma:.6g}; {own}{bound}"
+        return (f"  verified gamma{what} (certified) = {d.verified_gamma:.6g}; "
+                f"{own}{bound}{gap}")
+    return f"  gamma{what} (grid value, not certified) = {d.verified_gamma:.6g}; {own}{bound}"
 
 
 def describe(d) -> str:

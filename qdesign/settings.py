@@ -554,12 +554,23 @@ class QPolesSpec:
 
 @dataclass(frozen=True)
 class TimeSpecs:
-    """The ``[specs]`` table: a step spec, a noise spec, a disk margin, Q's poles, or any."""
+    """The ``[specs]`` table: a step spec, a noise spec, a disk margin, Q's poles, or any.
+
+    Attributes
+    ----------
+    step, noise, margin, q_poles : spec or None
+    objective : str or None
+        ``"step"`` or ``"noise"`` (``[specs] objective``): the design in z minimises that
+        spec's ratio to its bound (the step's envelope scaled, or the rms over ``rms_max``)
+        with eq. (35) held at most 1, instead of minimising eq. (35) with the spec held.
+        None: every spec is a constraint.
+    """
 
     step: StepSpec | None = None
     noise: NoiseSpec | None = None
     margin: MarginSpec | None = None
     q_poles: QPolesSpec | None = None
+    objective: str | None = None
 
     @classmethod
     def from_table(cls, table) -> TimeSpecs | None:
@@ -568,20 +579,48 @@ class TimeSpecs:
             return None
         if not isinstance(table, dict):
             raise ProblemError("[specs] must be a table")
-        unknown = set(table) - {"step", "noise", "margin", "q_poles"}
+        unknown = set(table) - {"step", "noise", "margin", "q_poles", "objective"}
         if unknown:
             raise ProblemError(f"[specs] has unknown keys: {', '.join(sorted(unknown))}; "
-                               "known: step, noise, margin, q_poles")
-        return cls(StepSpec.from_table(table["step"]) if "step" in table else None,
-                   NoiseSpec.from_table(table["noise"]) if "noise" in table else None,
-                   MarginSpec.from_table(table["margin"]) if "margin" in table else None,
-                   QPolesSpec.from_table(table["q_poles"]) if "q_poles" in table else None)
+                               "known: step, noise, margin, q_poles, objective")
+        out = cls(StepSpec.from_table(table["step"]) if "step" in table else None,
+                  NoiseSpec.from_table(table["noise"]) if "noise" in table else None,
+                  MarginSpec.from_table(table["margin"]) if "margin" in table else None,
+                  QPolesSpec.from_table(table["q_poles"]) if "q_poles" in table else None,
+                  _spec_objective(table))
+        if out.objective == "step" and out.step.undershoot_max is not None:
+            raise ProblemError("[specs] objective = 'step' scales the step's envelope; it does "
+                               "not take specs.step.undershoot_max (hold the undershoot as a "
+                               "constraint: leave objective out)")
+        return out
 
     @property
     def keys(self) -> list[str]:
         """The keys of the specs given: ``td:step``, ``td:noise``, ``dm:disk``, ``td:q_poles``."""
         return [k for k, s in zip(SPEC_KEYS, (self.step, self.noise, self.margin, self.q_poles))
                 if s is not None]
+
+    @property
+    def objective_key(self) -> str | None:
+        """The constraint key of the spec minimised (``td:step``, ``td:noise``), or None."""
+        return None if self.objective is None else f"td:{self.objective}"
+
+
+# what [specs] objective may name: the specs whose ratio the SOCP in z can minimise
+SPEC_OBJECTIVES = ("step", "noise")
+
+
+def _spec_objective(table) -> str | None:
+    obj = table.get("objective")
+    if obj is None:
+        return None
+    if not isinstance(obj, str) or obj not in SPEC_OBJECTIVES:
+        raise ProblemError(f"[specs] objective must be one of {', '.join(SPEC_OBJECTIVES)} "
+                           f"(the spec the design minimises), got {obj!r}")
+    if obj not in table:
+        raise ProblemError(f"[specs] objective = {obj!r} needs a [specs.{obj}] table (the "
+                           "spec whose ratio to its bound is minimised)")
+    return obj
 
 
 # the constraint keys of [specs], in table order; a key's prefix says what it judges

@@ -297,10 +297,23 @@ def basis_meets(b, spec) -> bool:
     return ok
 
 
-def _plan(problem, formulation: str, hard) -> tuple[list, list]:
+def spec_objective(problem, dt) -> str | None:
+    """The ``[specs]`` key a design in z at ``dt`` minimises (``[specs] objective``), or None.
+
+    Only a design in z imposes ``[specs]`` (:mod:`qdesign.timespec`); a continuous one keeps
+    its formulation's objective and is judged on the specs.
+    """
+    specs = problem.specs
+    return specs.objective_key if specs is not None and dt else None
+
+
+def _plan(problem, formulation: str, hard, dt=None) -> tuple[list, list]:
     """``(objective keys, hard keys)`` of a formulation with the user's ``hard`` moved over.
 
-    Every condition of the problem (``rs:W_T``, each plant and measurement) is hard.
+    Every condition of the problem (``rs:W_T``, each plant and measurement) is hard. With a
+    ``[specs] objective`` in z the formulation's own objective costs are held at most 1 and
+    the cost objective is empty: the spec's cone is the one bounded by gamma
+    (:func:`spec_objective`, :func:`qdesign.timespec.spec_terms`).
     """
     if formulation not in FORMULATIONS:
         raise ProblemError(f"unknown formulation {formulation!r}; choose from "
@@ -320,6 +333,8 @@ def _plan(problem, formulation: str, hard) -> tuple[list, list]:
     bad = [k for k in requested if costs[k].condition or k == "eq35"]
     if bad:
         raise ProblemError(f"--hard {', '.join(bad)}: not a cost a formulation can hold <= 1")
+    if spec_objective(problem, dt):
+        return [], list(dict.fromkeys([*objective, *hard_keys]))
     return objective, hard_keys
 
 
@@ -413,7 +428,7 @@ class GridSOCP:
         self.spec_rows = spec_rows  # at most this many samples of a step spec (a score)
         self.options = options or problem.options.socp
         self.omega = np.asarray(omega, float)
-        self.objective, self.hard_keys = _plan(problem, formulation, hard)
+        self.objective, self.hard_keys = _plan(problem, formulation, hard, basis.dt)
         self.phi = basis.evaluate(self.omega)
         self.T, self.keep = orthonormalize(self.phi)
         self.equalities = list(basis.equalities) + ([(basis.dc_row(), 1.0)] if q0 else [])
@@ -551,7 +566,8 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step, lev
     def ratios_of(res):
         """Each exchanged cost's ratio to its level on its full set of points."""
         q = phi @ res.theta
-        return {k: (term_values(full[k], res.theta) / full[k].level if k in full else
+        return {k: (term_values(full[k], res.theta) / (full[k].level if full[k].hard else
+                                                        res.gamma) if k in full else
                     costs[k].on_grid(problem, q, omega, b.dt) / (res.gamma if k in objective
                                                            else 1.0)) for k in gridded}
 
@@ -615,6 +631,9 @@ def _finish(problem, b, res, certs, objective, hard_keys, opt, info, t0):
                       solve_time_s=elapsed, info=info, problem_data=problem.data)
     Q = info.pop("_Q")
     v = max(certs[k].norm for k in objective) if objective else None
+    minimised = spec_objective(problem, b.dt)
+    if minimised:  # certified on the shipped filters in the loop that runs (loopcheck)
+        info["objective_grid_value"] = res.gamma
     certified = all(c.certified for c in certs.values())
     info["certificates"] = {k: c.to_dict() for k, c in certs.items()}
     for k, c in certs.items():
@@ -644,7 +663,7 @@ def _finish(problem, b, res, certs, objective, hard_keys, opt, info, t0):
     elif status == INACCURATE:
         info["status_reason"] = ("the solver ended inaccurate (Clarabel 'AlmostSolved'); the "
                                  "returned Q is certified all the same")
-    if v is None:
+    if v is None and not minimised:
         v = max(certs[k].norm for k in hard_keys)
     return Design(
         problem=problem.name, method="socp", status=status, Q=Q, gamma=res.gamma,
@@ -935,7 +954,8 @@ def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = F
     """One design of :func:`design_on_basis` (one round of the Nyquist condition)."""
     opt = options or problem.options.socp
     t0 = time.perf_counter()
-    objective, hard_keys = _plan(problem, formulation, tuple(hard))
+    objective, hard_keys = _plan(problem, formulation, tuple(hard), b.dt)
+    minimised = spec_objective(problem, b.dt)  # a [specs] objective: its cone <= gamma
     omega0, lo, hi = _design_grid(problem, b, opt.grid_points)
     omega = omega0 if omega is None else np.asarray(omega, float)
     lb = asymptotic_bounds(problem)
@@ -943,9 +963,11 @@ def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = F
     # any constraint beyond eq. (35) (hard costs, the problem's conditions, Q(0) = 1) leaves
     # the design without a bound that applies to it
     own = [k for k in hard_keys if not costs_for(problem)[k].condition]
-    bound, bound_info = reference_bound(problem, objective, own + (["q0"] if q0 else []), b.dt)
+    bound, bound_info = reference_bound(problem, [minimised] if minimised else objective,
+                                        own + (["q0"] if q0 else []), b.dt)
     info = {"basis": b.family, "backend": opt.backend, "order": b.size,
-            "formulation": formulation, "objective": objective, "hard": hard_keys, "q0": q0,
+            "formulation": formulation, "objective": [minimised] if minimised else objective,
+            "hard": hard_keys, "q0": q0,
             "gamma_asymptote": lb, "notes": list(lb["notes"]), "iterations": [],
             "options": opt.to_dict(), **bound_info, "_bound": bound}
     if b.dt:
@@ -1008,7 +1030,7 @@ def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = F
         # the [specs] on the model are exact at the samples: a solver that ended a few 1e-5
         # above a cone's level (Clarabel's AlmostSolved) is held lower by that excess
         over = {t.name: float(term_values(t, res.theta).max(initial=0.0))
-                for t in spec_terms(problem, b) + disk_terms(problem, b)}
+                for t in spec_terms(problem, b) + disk_terms(problem, b) if t.hard}
         if DISK in over:  # the disk between its grid points: exact on the realised filters
             peaks = _disk_peaks(problem, Q, info)
             worse = {k: w for k, (v, w) in peaks.items() if v > 1.0 and w}

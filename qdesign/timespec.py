@@ -43,7 +43,7 @@ response there is not affine in Q). The step is judged at the samples, not betwe
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -263,8 +263,9 @@ def spec_terms(problem, basis, max_rows: int | None = None) -> list:
     """The cones of the problem's ``[specs]`` for a basis in z (hard, held at HARD_LEVEL).
 
     ``td:step``: one cone per sample of the horizon, ``|a (v_n - H_n theta)| / bound_n <= 1``;
-    ``td:noise``: ``sigma ||Gamma^(1/2) [1; -theta]|| / rms_max <= 1``. ``max_rows``: at
-    most that many of the step's samples, evenly spread (a quick score, not a design).
+    ``td:noise``: ``sigma ||Gamma^(1/2) [1; -theta]|| / rms_max <= 1``. The spec named by
+    ``[specs] objective`` is soft instead (``<= gamma``: its ratio is minimised). ``max_rows``:
+    at most that many of the step's samples, evenly spread (a quick score, not a design).
     """
     specs = problem.specs
     if specs is None or not basis.dt:
@@ -277,8 +278,11 @@ def spec_terms(problem, basis, max_rows: int | None = None) -> list:
         terms = _spec_terms(problem, basis)
         _MEMO.insert(0, (problem, basis, terms))
         del _MEMO[_MEMO_SIZE:]
+    # the spec a [specs] objective names is bounded by gamma, not held at its level
+    minimised = specs.objective_key
+    terms = [replace(t, hard=False) if t.name == minimised else t for t in terms]
     if max_rows is None:
-        return list(terms)
+        return terms
     return [t.select(np.unique(np.linspace(0, t.n_points - 1, max_rows).astype(int)))
             if t.name == STEP and t.n_points > max_rows else t for t in terms]
 

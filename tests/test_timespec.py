@@ -365,6 +365,15 @@ def test_specs_travel_in_the_json_and_the_text(belt, tmp_path):
     ({"q_poles": {"damping_min": 0.0}}, "specs.q_poles.damping_min must be positive"),
     ({"q_poles": {"time_constant_max_s": "1 ms"}}, "specs.q_poles.time_constant_max_s must be"),
     ({"q_poles": {"zeta": 0.5}}, r"\[specs.q_poles\] has unknown keys: zeta"),
+    ({"objective": "overshoot", "step": {"peak_max": 1.0}},
+     r"\[specs\] objective must be one of step, noise \(the spec the design minimises\), "
+     "got 'overshoot'"),
+    ({"objective": 1, "step": {"peak_max": 1.0}}, r"\[specs\] objective must be one of"),
+    ({"objective": "noise", "step": {"peak_max": 1.0}},
+     r"\[specs\] objective = 'noise' needs a \[specs.noise\] table"),
+    ({"objective": "step", "step": {"peak_max": 1.2, "undershoot_max": 0.05}},
+     "objective = 'step' scales the step's envelope; it does not take "
+     "specs.step.undershoot_max"),
 ])
 def test_bad_specs_are_refused_with_their_reason(specs, message):
     with pytest.raises(qd.ProblemError, match=message):
@@ -455,3 +464,94 @@ def test_the_step_envelope_drawn_is_the_spec_along_the_first_deviation():
         want = sorted([(0.0, 0.05, s * 1.2), (0.0, 0.05, -s * 0.05),
                        (0.05, 0.2, s * 0.1), (0.05, 0.2, -s * 0.05)])
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
+
+
+# --- a spec as the objective: minimised, eq. (35) held at most 1 ----------------------------------
+
+@pytest.fixture(scope="module")
+def belt_objectives():
+    """The belt axis with both specs, the noise minimised, then the step's envelope."""
+    return {obj: qd.design_socp(_problem("belt_axis_rd3", step=BELT_STEP, noise=BELT_NOISE,
+                                         objective=obj)) for obj in ("noise", "step")}
+
+
+def test_a_spec_as_the_objective_is_minimised_with_eq35_held(belt, belt_objectives,
+                                                              tmp_path):
+    p, _, held = belt
+    d = belt_objectives["noise"]
+    assert d.status == qd.result.OPTIMAL and d.certified, d.info.get("status_reason")
+    assert d.info["objective"] == ["td:noise"] and d.gamma_lower_bound is None
+    # gamma is the objective's ratio, certified on the shipped filters (the Gramian of the
+    # loop that runs), and it equals the design's own value on the DOB's model (the loop
+    # that runs is that model here: one sample of delay, no sensor) to the solver's digits
+    assert d.verified_gamma == d.constraints["td:noise"]
+    np.testing.assert_allclose(d.verified_gamma, d.gamma, rtol=1e-6, atol=0)
+    # eq. (35) is the constraint now: held at most 1, and binding (the noise gives way to it)
+    assert 0.99 <= d.constraints["eq35"] <= 1.0 and d.spec["verdict"] == "met"
+    # minimised: well below the design that only holds rms <= 0.012 (ratio 1 there)
+    assert d.verified_gamma < 0.5 * held.constraints["td:noise"]
+    # the independent check: the loop built from the exported sections with python-control
+    _, u_n = _loop_from_export(p, _exported(d, tmp_path))
+    rms = BELT_NOISE["noise_rms"] * float(ct.norm(u_n, 2))
+    np.testing.assert_allclose(rms / BELT_NOISE["rms_max"], d.verified_gamma, rtol=1e-6, atol=0)
+
+
+def test_the_objectives_optimum_is_the_constraint_its_bound_can_be(belt_objectives):
+    # the smallest rms with eq. (35) <= 1, asked as a constraint 2% above it: eq. (35) can
+    # then be met (at most 1, certified); 2% below it, eq. (35) must exceed 1
+    r = belt_objectives["noise"].verified_gamma * BELT_NOISE["rms_max"]
+    above = qd.design_socp(_problem("belt_axis_rd3", step=BELT_STEP,
+                                    noise={**BELT_NOISE, "rms_max": 1.02 * r}))
+    below = qd.design_socp(_problem("belt_axis_rd3", step=BELT_STEP,
+                                    noise={**BELT_NOISE, "rms_max": 0.98 * r}))
+    # (optimal_inaccurate where Clarabel ends almost solved: certified all the same)
+    assert above.status in qd.result.SOLUTION_PRESENT and above.certified
+    assert above.verified_gamma <= 1.0
+    assert below.status not in qd.result.SOLUTION_PRESENT or below.verified_gamma > 1.0
+
+
+def test_the_step_envelope_as_the_objective_is_its_simulated_ratio(belt_objectives, tmp_path):
+    d = belt_objectives["step"]
+    p = _problem("belt_axis_rd3", step=BELT_STEP, noise=BELT_NOISE, objective="step")
+    assert d.status == qd.result.OPTIMAL and d.info["objective"] == ["td:step"]
+    assert d.constraints["eq35"] <= 1.0 and d.constraints["td:noise"] <= 1.0
+    # the smallest multiple of the envelope (|y| <= 1, then <= 0.1 from 50 ms) the response
+    # fits in: 0.65 of it here (the design that holds the envelope: 1.0)
+    assert d.verified_gamma < 0.8
+    y_d, _ = _loop_from_export(p, _exported(d, tmp_path))
+    t = np.arange(4000) * 1e-3
+    y = ct.forced_response(y_d, T=t, U=np.ones(t.size)).outputs
+    bound = np.where(t >= BELT_STEP["recovery_time_s"], BELT_STEP["recovery_band"],
+                     BELT_STEP["peak_max"])
+    np.testing.assert_allclose(np.max(np.abs(y) / bound), d.verified_gamma, rtol=1e-6, atol=0)
+    text = str(d)
+    assert "verified gamma of the objective td:step (certified) = " in text
+
+
+def test_an_objective_the_weights_leave_no_room_for_is_no_q(belt):
+    # eq. (35) held at most 1 with weights no Q meets (W_PD 4x): no admissible Q, said so
+    data = _data("belt_axis_rd3")
+    data["weights"]["W_PD"]["num"] = [4 * c for c in data["weights"]["W_PD"]["num"]]
+    data["specs"] = {"step": BELT_STEP, "objective": "step"}
+    d = qd.design_socp(problem_from_dict(data, name="too_tight"))
+    assert d.Q is None and d.status == qd.result.INFEASIBLE
+    assert d.spec["verdict"] == "no_q"
+
+
+@pytest.mark.slow  # the low-order search with [specs] (30 s); the route's rules run by default
+def test_the_low_order_route_minimises_a_spec_and_certifies_it():
+    p = _problem("belt_axis_rd3", step=BELT_STEP, noise=BELT_NOISE, objective="step")
+    d = qd.design_low_order(p, 6, search="quick")
+    assert d.status == qd.result.OPTIMAL and d.order <= 7 and d.certified
+    assert d.constraints["eq35"] <= 1.0 and d.verified_gamma == d.constraints["td:step"]
+    assert d.verified_gamma < 1.0  # the envelope is met with room at six states
+
+
+def test_the_low_order_search_keeps_q_poles_the_step_certificate_can_see():
+    from qdesign.loworder import TAIL_TIME_CONSTANTS, _slowest_certifiable
+    from qdesign.timespec import MAX_HORIZON_SAMPLES
+
+    p = _problem("belt_axis_rd3", step=BELT_STEP)
+    # a pole slower than this leaves more than e^-8 of its mode after the longest horizon
+    assert _slowest_certifiable(p, 1e-3) == TAIL_TIME_CONSTANTS / (MAX_HORIZON_SAMPLES * 1e-3)
+    assert _slowest_certifiable(_problem("belt_axis_rd3", noise=BELT_NOISE), 1e-3) == 0.0
