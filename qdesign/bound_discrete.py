@@ -278,6 +278,19 @@ class _QOnCircle:
         return prefix[n], d
 
     def at(self, omega):
+        """``(Q, dQ/domega)`` at ``e^{j omega T}``.
+
+        The last grid asked is kept: every cost's bound starts on the same one.
+        """
+        key = (omega.shape, omega.tobytes())
+        memo = getattr(self, "_memo", None)
+        if memo is not None and memo[0] == key:
+            return memo[1]
+        out = self._at(omega)
+        self._memo = (key, out)
+        return out
+
+    def _at(self, omega):
         z = np.exp(1j * omega * self.T)
         if self.sections is not None:
             q, d = self._eval_sections(z)

@@ -33,7 +33,8 @@ from .grid import band_rad_s, refine
 from .heavy import ct, optimize
 from .hinf import design_hinf
 from .loopcheck import checked, checks_loop
-from .lti import pair_roots, ss_from_dict, zpk_data
+from .lti import pair_roots, relative_degree, ss_from_dict, zpk_data
+from .nehari import design_nehari
 from .options import SocpOptions, check_count, options_of
 from .reduce import _cancellations
 from .result import Design
@@ -138,25 +139,40 @@ def _relocate(score, poles, max_evals: int, band):
 
 
 def _route_seeds(problem, formulation, max_order) -> list:
-    """The poles of the hinf route's Q when it has at most ``max_order`` states (eq. (35)).
+    """Pole sets of the other routes' Qs (hinf, Nehari) of at most ``max_order`` states.
 
-    Balanced truncations of the high-order socp Q can miss a low-order optimum another route
-    finds: on rd2_resonant_weight the search from them ended at order 5 and 1.728 where the
-    hinf route's order-4 Q certifies 0.5002. The fixed-pole basis of its poles holds that Q
-    itself, so its best residues are at most its cost: ``--max-order K`` is never worse.
+    Each route's Q itself when it has at most ``max_order`` states, else its balanced
+    truncation to ``max_order`` (the route's own order-K Q) when that keeps Q's relative
+    degree and stability. Balanced truncations of the high-order socp Q can miss a low-order
+    optimum another route finds: on rd2_resonant_weight the search from them ended at order 5
+    and 1.728 where the hinf route's order-4 Q certifies 0.5002; on the paper the Nehari Q cut
+    to three states certifies 5.051094 where the search stopped at 5.051358. The fixed-pole
+    basis of such a Q's poles holds that Q itself, so its best residues are at most its cost:
+    ``--max-order K`` is never worse than either route's order-K Q (eq. (35)).
     """
     if formulation != "eq35":
         return []
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            d = design_hinf.__wrapped__(problem)
-    except (ProblemError, ValueError, np.linalg.LinAlgError):
-        return []
-    if d.Q is None or d.status not in SOLUTION_PRESENT or d.order > max_order:
-        return []
-    p = np.linalg.eigvals(ct.ss(d.Q).A)
-    return [p] if p.size and np.all(p.real < 0) else []
+    out = []
+    for route in (design_hinf, design_nehari):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                d = route.__wrapped__(problem)
+                if d.Q is None or d.status not in SOLUTION_PRESENT:
+                    continue
+                Q = ct.ss(d.Q)
+                if Q.nstates > max_order:
+                    Q = ct.balred(Q, max_order, method="truncate")
+        except (ProblemError, ValueError, np.linalg.LinAlgError, ct.ControlArgument,
+                ct.ControlSlycot):
+            continue
+        except Exception:  # noqa: BLE001 - a truncation slycot refuses is skipped
+            continue
+        p = np.linalg.eigvals(Q.A)
+        if p.size and np.all(p.real < 0) and \
+                relative_degree(Q) >= problem.q_relative_degree:
+            out.append(p)
+    return out
 
 
 def _seeds(Q, max_order, r):
@@ -384,14 +400,14 @@ def _design_low_order_s(problem, max_order, *, budget, basis, order, formulation
                             hard, q0, opt, log, budget)
     log["evaluations"] += score.evaluations
     for poles in _route_seeds(problem, formulation, max_order):
-        # the hinf route's poles, certified with their best residues: kept only if lower (as
-        # a seed of the search they displaced better truncations on the coarse grid)
+        # the hinf and Nehari routes' poles, certified with their best residues: kept only if
+        # lower (as seeds of the search they displaced better truncations on the coarse grid)
         d = _objective_judged(problem, design_on_basis(
             problem, make(poles), formulation=formulation, hard=hard, q0=q0, options=opt,
             omega=omega))
         v = d.verified_gamma if d.status in SOLUTION_PRESENT else None
         keep = v is not None and (design is None or v < design.verified_gamma)
-        log["iterations"].append({"step": "hinf route's poles", "order": d.order,
+        log["iterations"].append({"step": "another route's poles", "order": d.order,
                                   "status": d.status, "verified_gamma": v, "kept": bool(keep)})
         if keep:
             design = d

@@ -436,6 +436,30 @@ def test_max_order_is_never_worse_than_the_hinf_routes_q_of_that_order():
     assert d.verified_gamma <= h.verified_gamma * (1 + p.options.socp.tol)
 
 
+def test_max_order_is_never_worse_than_the_nehari_q_cut_to_that_order(paper):
+    """Issue #31: the paper's Nehari Q (four states, two of them near cancellations) cut to
+    three by balanced truncation certifies 5.051094, where ``--max-order 3`` ended at
+    5.051358 (order 2); the cut Q's poles are now a seed, so the route is never worse."""
+    import warnings
+
+    from qdesign.lti import relative_degree
+    from qdesign.verify import certify
+
+    n = qd.design_nehari(paper)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cut = ct.balred(ct.ss(n.Q), 3, method="truncate")
+    # the route's own order-3 Q: admissible (relative degree 2) and certified
+    assert relative_degree(cut) >= paper.q_relative_degree
+    c = certify(paper, cut)["eq35"]
+    assert c.stable and c.certified
+    d = qd.design_low_order(paper, 3, continuous=True)
+    assert d.status in qd.result.SOLUTION_PRESENT and d.certified and d.order <= 3
+    assert d.verified_gamma <= c.norm * (1 + paper.options.socp.tol)
+    # and above the certified infimum, as every Q is (nehari.lower_bound, 5.05108916)
+    assert d.verified_gamma >= qd.lower_bound(paper).lo
+
+
 @pytest.mark.parametrize("kwargs, message", [
     ({"order": 0}, "order of the poles basis must lie in"),
     ({"order": 2.7}, "order of the poles basis must be an integer"),
