@@ -138,7 +138,7 @@ def _relocate(score, poles, max_evals: int, band):
     return np.asarray(poles), f0
 
 
-def _route_seeds(problem, formulation, max_order) -> list:
+def _route_seeds(problem, formulation, max_order, pole_limit=np.inf) -> list:
     """Pole sets of the other routes' Qs (hinf, Nehari) of at most ``max_order`` states.
 
     Each route's Q itself when it has at most ``max_order`` states, else its balanced
@@ -148,12 +148,15 @@ def _route_seeds(problem, formulation, max_order) -> list:
     and 1.728 where the hinf route's order-4 Q certifies 0.5002; on the paper the Nehari Q cut
     to three states certifies 5.051094 where the search stopped at 5.051358. The fixed-pole
     basis of such a Q's poles holds that Q itself, so its best residues are at most its cost:
-    ``--max-order K`` is never worse than either route's order-K Q (eq. (35)).
+    ``--max-order K`` is never worse than either route's order-K Q (eq. (35)). The Nehari
+    Q's roll-off pole, which its construction places far above the band (3.8e8 rad/s on the
+    paper), is brought down to ``pole_limit`` (:func:`_seed_pole_limit`).
     """
     if formulation != "eq35":
         return []
     out = []
     for route in (design_hinf, design_nehari):
+        limit = np.inf if route is design_hinf else pole_limit
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -171,8 +174,24 @@ def _route_seeds(problem, formulation, max_order) -> list:
         p = np.linalg.eigvals(Q.A)
         if p.size and np.all(p.real < 0) and \
                 relative_degree(Q) >= problem.q_relative_degree:
+            fast = np.abs(p) > limit
+            p[fast] = p[fast] * (limit / np.abs(p[fast]))
             out.append(p)
     return out
+
+
+# on a problem whose loop is sampled, the Nehari seed's roll-off is kept within this multiple
+# of Nyquist (or the search band's top): sampled by Tustin, a pole far above Nyquist lands
+# next to z = -1 and the Q's sections lose digits (at 1e5 x Nyquist, 1.4e-5 on the paper:
+# export refuses above 1e-5), for a cost below 1e-5 of eq. (35)
+SEED_NYQUIST_FACTOR = 1e2
+
+
+def _seed_pole_limit(problem, band) -> float:
+    """The largest |pole| of the Nehari seed (rad/s): unlimited without a sample time."""
+    if problem.loop_dt_s is None:
+        return np.inf
+    return max(float(np.exp(band[1])), SEED_NYQUIST_FACTOR * np.pi / problem.loop_dt_s)
 
 
 def _seeds(Q, max_order, r):
@@ -399,7 +418,7 @@ def _design_low_order_s(problem, max_order, *, budget, basis, order, formulation
     design, omega = _search(problem, seeds, make, score_of, band, omega, coarse, formulation,
                             hard, q0, opt, log, budget)
     log["evaluations"] += score.evaluations
-    for poles in _route_seeds(problem, formulation, max_order):
+    for poles in _route_seeds(problem, formulation, max_order, _seed_pole_limit(problem, band)):
         # the hinf and Nehari routes' poles, certified with their best residues: kept only if
         # lower (as seeds of the search they displaced better truncations on the coarse grid)
         d = _objective_judged(problem, design_on_basis(

@@ -421,43 +421,75 @@ def test_paper_max_order_4_within_0p1_percent(paper):
 def test_max_order_is_never_worse_than_the_hinf_routes_q_of_that_order():
     """Issue #31: on rd2_resonant_weight the search seeded by balanced truncations of the
     high-order Q ended at order 5 and 1.728, where the hinf route's order-4 Q certifies
-    0.5002 (its infimum is 0.5); the hinf Q's poles are now a seed."""
+    0.5002 (its infimum is 0.5); the hinf and Nehari Qs' poles are now seeds."""
     from pathlib import Path
 
     p = qd.load_problem(Path(__file__).resolve().parents[1] / "experiments" / "problems"
                         / "rd2_resonant_weight.toml")
     h = qd.design_hinf(p)
     assert h.order <= 6
+    n = qd.design_nehari(p)
+    assert n.order <= 6
     d = qd.design_low_order(p, 6, continuous=True)
     assert d.status in qd.result.SOLUTION_PRESENT and d.certified and d.order <= 6
-    # the hinf Q lies in the fixed-pole basis of its poles: its best residues are at most its
-    # grid cost, and the route certifies within its tolerance of the grid (1e-3); here
-    # 0.500051 against 0.500164, so a regression to 1.728 or 0.534 fails by far
+    # the hinf and Nehari Qs lie in the fixed-pole bases of their poles: their best residues
+    # are at most their grid costs, and the route certifies within its tolerance of the grid
+    # (1e-3); here 0.500001 against 0.500164 (hinf) and 0.500005 (Nehari), so a regression to
+    # 1.728 or 0.534 fails by far
     assert d.verified_gamma <= h.verified_gamma * (1 + p.options.socp.tol)
+    assert d.verified_gamma <= n.verified_gamma * (1 + p.options.socp.tol)
 
 
-def test_max_order_is_never_worse_than_the_nehari_q_cut_to_that_order(paper):
-    """Issue #31: the paper's Nehari Q (four states, two of them near cancellations) cut to
-    three by balanced truncation certifies 5.051094, where ``--max-order 3`` ended at
-    5.051358 (order 2); the cut Q's poles are now a seed, so the route is never worse."""
+def test_max_order_is_never_worse_than_the_nehari_q_cut_to_that_order():
+    """Issue #31: the paper's weights without a loop (no controller: no sample time). Its
+    Nehari Q (four states, two in near cancellations) cut to three by balanced truncation
+    certifies 5.051094, where ``--max-order 3`` had ended at 5.051358 (order 2); the cut Q's
+    poles are now a seed, so the route is never worse than it."""
     import warnings
 
     from qdesign.lti import relative_degree
+    from qdesign.problem import embedded_data, problem_from_dict
     from qdesign.verify import certify
 
-    n = qd.design_nehari(paper)
+    data = embedded_data("paper")
+    for k in ("controller", "pseudo_plant", "loop", "pod", "disturbance", "monte_carlo"):
+        data.pop(k, None)
+    for k in ("W_P", "W_M"):
+        data["weights"].pop(k, None)
+    p = problem_from_dict(data, name="paper_without_loop")
+    assert p.loop_dt_s is None
+    n = qd.design_nehari(p)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         cut = ct.balred(ct.ss(n.Q), 3, method="truncate")
-    # the route's own order-3 Q: admissible (relative degree 2) and certified
-    assert relative_degree(cut) >= paper.q_relative_degree
-    c = certify(paper, cut)["eq35"]
+    # the route's own order-3 Q: admissible (relative degree 2), stable and certified
+    assert relative_degree(cut) >= p.q_relative_degree
+    c = certify(p, cut)["eq35"]
     assert c.stable and c.certified
-    d = qd.design_low_order(paper, 3, continuous=True)
+    d = qd.design_low_order(p, 3)
     assert d.status in qd.result.SOLUTION_PRESENT and d.certified and d.order <= 3
-    assert d.verified_gamma <= c.norm * (1 + paper.options.socp.tol)
-    # and above the certified infimum, as every Q is (nehari.lower_bound, 5.05108916)
-    assert d.verified_gamma >= qd.lower_bound(paper).lo
+    assert d.verified_gamma <= c.norm * (1 + p.options.socp.tol)
+    # and above the certified infimum, as every Q is (nehari.lower_bound: 5.05108916)
+    assert d.verified_gamma >= qd.lower_bound(p).lo
+
+
+def test_a_nehari_seed_on_a_sampled_problem_keeps_its_poles_below_the_limit(paper):
+    """The paper's Nehari Q cut to three states has its roll-off at 3.8e8 rad/s (1.2e5 x
+    Nyquist of its 1 kHz loop): as a seed it comes down to the search band's top, so no
+    low-order Q carries a pole whose sampled sections lose digits."""
+    from qdesign.loworder import SEED_NYQUIST_FACTOR, _route_seeds, _seed_pole_limit
+
+    band = (np.log(1.0), np.log(1e6))
+    limit = _seed_pole_limit(paper, band)
+    np.testing.assert_allclose(limit, max(1e6, SEED_NYQUIST_FACTOR * np.pi / 1e-3), rtol=1e-12,
+                               atol=0)
+    free, held = _route_seeds(paper, "eq35", 3), _route_seeds(paper, "eq35", 3, limit)
+    assert max(np.abs(free[-1])) > 1e8 and max(np.abs(held[-1])) <= limit * (1 + 1e-12)
+    np.testing.assert_allclose(np.sort(np.abs(held[0])), np.sort(np.abs(free[0])), rtol=1e-12,
+                               atol=0)  # the hinf route's poles as they are
+    assert _seed_pole_limit(qd.problem_from_toml_text(
+        "[plant]\nnum = [1.0]\nden = [1.0, 1.0]\n[weights.W_PD]\nnum = [1.0]\nden = [1.0]\n"
+        "[weights.W_MD]\nnum = [1.0]\nden = [1.0]\n"), band) == np.inf
 
 
 @pytest.mark.parametrize("kwargs, message", [
