@@ -18,6 +18,9 @@ from qdesign.costs import (
 )
 from qdesign.lti import freqresp, ss_response
 
+# its module fixtures are made once: one worker runs the module (--dist loadgroup)
+pytestmark = pytest.mark.xdist_group("costs")
+
 W = np.logspace(-2, 6, 700)
 
 MEASURED = PAPER_TOML + (

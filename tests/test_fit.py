@@ -14,6 +14,9 @@ from qdesign.cli import main
 from qdesign.errors import ProblemError
 from qdesign.measurement import from_frd
 
+# its module fixtures are made once: one worker runs the module (--dist loadgroup)
+pytestmark = pytest.mark.xdist_group("fit")
+
 NOISE = 0.01  # complex Gaussian noise, relative, per point (1% in each of re and im)
 
 

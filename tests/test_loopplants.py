@@ -21,6 +21,9 @@ from qdesign.report import compare_report, plant_rows
 from qdesign.sim.controllers import make_controller
 from qdesign.simulation import generic_runs
 
+# its module fixtures are made once: one worker runs the module (--dist loadgroup)
+pytestmark = pytest.mark.xdist_group("loopplants")
+
 F_HZ = np.logspace(np.log10(0.5), np.log10(800.0), 60)
 WR, ZETA, TAU_S = 1500.0, 0.05, 2e-4
 HOT = "[[plants]]\nname = 'hot'\nnum = [40.0]\nden = [4.4e-5, 0.023, 1.0]\n"

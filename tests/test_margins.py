@@ -10,6 +10,9 @@ from qdesign.margins import disk_alpha, loop_margins, margins_on_points, sampled
 from qdesign.sim.controllers import make_controller
 from qdesign.sim.sampled import build_loop
 
+# its module fixtures are made once: one worker runs the module (--dist loadgroup)
+pytestmark = pytest.mark.xdist_group("margins")
+
 
 @pytest.mark.parametrize("dt", [0.0, 1e-3])
 def test_pointwise_disk_margin_is_python_controls(dt):

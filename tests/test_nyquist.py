@@ -10,6 +10,9 @@ import pytest
 import qdesign as qd
 from qdesign.lti import freqresp
 
+# its module fixtures are made once: one worker runs the module (--dist loadgroup)
+pytestmark = pytest.mark.xdist_group("nyquist")
+
 PROBLEMS = Path(__file__).resolve().parent.parent / "experiments" / "problems"
 
 

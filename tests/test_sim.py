@@ -14,6 +14,9 @@ from qdesign.cli import main
 from qdesign.sim.friction import friction_array, friction_step, stribeck_g
 from qdesign.sim.runs import cross_coupling, run_controllers
 
+# its module fixtures are made once: one worker runs the module (--dist loadgroup)
+pytestmark = pytest.mark.xdist_group("sim")
+
 P0 = sim.GimbalParams()  # the pod's parameters, with the paper's loop (1 kHz, 1 + 3 samples)
 
 

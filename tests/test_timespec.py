@@ -21,6 +21,9 @@ from qdesign.cli import main
 from qdesign.problem import embedded_data, problem_from_dict
 from qdesign.timespec import judge
 
+# its module fixtures are made once: one worker runs the module (--dist loadgroup)
+pytestmark = pytest.mark.xdist_group("timespec")
+
 PROBLEMS = Path(__file__).resolve().parents[1] / "experiments" / "problems"
 
 # the belt axis's default design (checked below): a unit step of load peaks at |y| = 1.14 at
