@@ -485,10 +485,11 @@ def _finish_low_order(problem, high, design, max_order, log, t0, delays: int = 0
                  "of pure delay the DOB's model carries)")
     else:
         where = f"order {design.order} <= {max_order}"
+    ref = (f", {design.verified_gamma / high.verified_gamma - 1:+.2e} from the "
+           f"order-{high.order} design ({high.verified_gamma:.6g})"
+           if high.verified_gamma else f" (the order-{high.order} design is not judged)")
     design.info.setdefault("notes", []).append(
-        f"{where}: certified {design.verified_gamma:.6g}, "
-        f"{design.verified_gamma / high.verified_gamma - 1:+.2e} from the order-{high.order} "
-        f"design ({high.verified_gamma:.6g})")
+        f"{where}: certified {design.verified_gamma:.6g}{ref}")
     return dataclasses.replace(design, solve_time_s=time.perf_counter() - t0)
 
 

@@ -903,7 +903,10 @@ def design_on_basis(problem, b, *, formulation: str = "eq35", hard=(), q0: bool 
     disk = bool(b.dt) and needs_rounds(problem, b.dt)
     if not (nyq or disk) or d.Q is None or d.status not in SOLUTION_PRESENT:
         return d
-    best, rounds = d, [d.verified_gamma]
+    def value(x):  # the certified objective; the grid's while a [specs] objective awaits
+        return x.verified_gamma if x.verified_gamma is not None else x.gamma  # its judge
+
+    best, rounds = d, [value(d)]
     for _ in range(NYQUIST_ROUNDS - 1):
         refs = {}
         for m in nyq:  # N / N_c of the best design so far at the points: the new centre
@@ -915,9 +918,9 @@ def design_on_basis(problem, b, *, formulation: str = "eq35", hard=(), q0: bool 
         if disk:  # the disk margin's half planes: centred on the best design's N
             moved = with_references(moved, best.Q)
         nxt = _design_once(moved, b, **kw)
-        rounds.append(nxt.verified_gamma)
+        rounds.append(value(nxt) if nxt.Q is not None else None)
         if nxt.Q is None or nxt.status not in SOLUTION_PRESENT or \
-                nxt.verified_gamma > best.verified_gamma * (1 - NYQUIST_RTOL):
+                value(nxt) > value(best) * (1 - NYQUIST_RTOL):
             break
         best = nxt
     best.info["nyquist_rounds"] = rounds

@@ -558,3 +558,18 @@ def test_the_low_order_search_keeps_q_poles_the_step_certificate_can_see():
     # a pole slower than this leaves more than e^-8 of its mode after the longest horizon
     assert _slowest_certifiable(p, 1e-3) == TAIL_TIME_CONSTANTS / (MAX_HORIZON_SAMPLES * 1e-3)
     assert _slowest_certifiable(_problem("belt_axis_rd3", noise=BELT_NOISE), 1e-3) == 0.0
+
+
+def test_a_spec_objective_runs_the_disk_margins_rounds_on_its_plants():
+    # [specs.margin] with a [[plants]] entry: half planes round by round, each round judged by
+    # the objective's grid value until the judge certifies the last (was None: a TypeError)
+    data = _data("belt_axis_rd3")
+    data["plants"] = [{"name": "hot", "num": [1.1 * c for c in data["plant"]["num"]],
+                       "den": data["plant"]["den"]}]
+    data["specs"] = {"noise": BELT_NOISE, "margin": {"disk_min": 0.8}, "objective": "noise"}
+    d = qd.design_socp(problem_from_dict(data, name="belt_hot"))
+    assert d.status in qd.result.SOLUTION_PRESENT and d.certified, d.info.get("status_reason")
+    assert d.info["objective"] == ["td:noise"] and d.verified_gamma is not None
+    assert d.constraints["dm:disk"] <= 1.0 and d.constraints["eq35"] <= 1.0
+    assert len(d.info["nyquist_rounds"]) >= 2  # the half planes moved at least once
+    assert "round(s) of half planes" in " ".join(d.info["notes"])
