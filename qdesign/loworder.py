@@ -411,10 +411,10 @@ def _design_low_order_s(problem, max_order, *, budget, basis, order, formulation
     score = score_of(coarse)
     seeds = [(score(p), p) for p in _seeds(high.Q, max_order, r)]
     log = _seed_log(high, seeds)
+    tried = len(seeds)
     seeds = sorted([x for x in seeds if np.isfinite(x[0])], key=lambda x: x[0])
     if not seeds:
-        return _no_low_order(problem, high, max_order, {**log, "error": "no balanced "
-                                                        "truncation gave a stable seed"}, t0)
+        return _no_low_order(problem, high, max_order, {**log, "error": _no_seed(tried)}, t0)
     design, omega = _search(problem, seeds, make, score_of, band, omega, coarse, formulation,
                             hard, q0, opt, log, budget)
     log["evaluations"] += score.evaluations
@@ -445,6 +445,15 @@ _seed_design = design_socp.__wrapped__
 # leaves a tail the certificate can not fit in the band (the search's scores, on the spec's
 # samples alone, would not see it)
 TAIL_TIME_CONSTANTS = 8.0
+
+
+def _no_seed(tried: int) -> str:
+    """Why the search has no seed: no stable truncation, or none whose SOCP is solvable."""
+    if not tried:
+        return "no balanced truncation gave a stable seed"
+    return (f"none of the {tried} balanced truncations' pole sets admits the problem's "
+            "constraints at this order (each seed's SOCP infeasible or failed: at most "
+            "max_order states may not hold them all)")
 
 
 def _slowest_certifiable(problem, dt) -> float:
@@ -586,10 +595,10 @@ def _design_low_order_z(problem, max_order, dt, *, budget, basis, order, formula
         if s.size == k and np.all(s.real < 0):
             seeds.append((score(s), s))
     log = {**_seed_log(high, seeds), "domain": f"z, dt = {dt:g} s"}
+    tried = len(seeds)
     seeds = sorted([x for x in seeds if np.isfinite(x[0])], key=lambda x: x[0])
     if not seeds:
-        return _no_low_order(problem, high, max_order, {**log, "error": "no balanced "
-                                                        "truncation gave a stable seed"}, t0)
+        return _no_low_order(problem, high, max_order, {**log, "error": _no_seed(tried)}, t0)
     design, _ = _search(problem, seeds, make, score_of, band, omega, coarse, formulation, hard,
                         q0, opt, log, budget, keep)
     log["evaluations"] += score.evaluations

@@ -573,3 +573,14 @@ def test_a_spec_objective_runs_the_disk_margins_rounds_on_its_plants():
     assert d.constraints["dm:disk"] <= 1.0 and d.constraints["eq35"] <= 1.0
     assert len(d.info["nyquist_rounds"]) >= 2  # the half planes moved at least once
     assert "round(s) of half planes" in " ".join(d.info["notes"])
+
+
+def test_a_low_order_search_without_a_feasible_seed_says_so():
+    # the command noise minimised with the step's envelope and eq. (35) both held: no
+    # balanced truncation's poles to six states hold them all (each seed's SOCP infeasible);
+    # said so, not passed off as "no stable seed"
+    d = qd.design_low_order(qd.load_problem(PROBLEMS / "belt_axis_min_noise.toml"), 6,
+                            search="quick")
+    assert d.Q is None and d.spec["verdict"] == "no_q"
+    assert "balanced truncations' pole sets admits the problem's constraints" in \
+        d.info["error"]
