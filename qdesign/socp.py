@@ -22,6 +22,7 @@ from .basis import (
     poles_basis,
     prefixed,
 )
+from .bound_z import discrete_lower_bound
 from .cone import HARD_LEVEL, orthonormalize
 from .costs import REGISTRY, costs_for, resolve_key
 from .discrete import loop_model
@@ -34,7 +35,7 @@ from .diskspec import (
     with_points,
     with_references,
 )
-from .errors import ProblemError
+from .errors import ProblemError, QDesignError
 from .grid import band_rad_s, characteristic_frequencies, log_grid, refine, weight_crossover_rad_s
 from .heavy import ct
 from .loopcheck import checks_loop
@@ -377,6 +378,26 @@ def _terms_at_one(problem, phi, omega, objective, hard_keys, basis, spec_rows=No
         disk = [t.select(np.unique(np.linspace(0, t.n_points - 1, 4 * spec_rows).astype(int)))
                 for t in disk]
     return terms + spec_terms(problem, basis, spec_rows) + disk
+
+
+def _held_eq35_reason(problem, hard_keys, dt, minimised) -> str | None:
+    """Why eq. (35), held at most 1 under a ``[specs]`` objective, admits no Q in z.
+
+    Its certified infimum over every admissible Q_d
+    (:func:`qdesign.bound_z.discrete_lower_bound`, the weights alone) is a lower bound under
+    any further constraint: above 1, no Q meets the weights, whatever the spec minimised.
+    """
+    if not (minimised and dt and "eq35" in hard_keys):
+        return None
+    try:
+        lb = discrete_lower_bound(problem, dt)
+    except QDesignError:
+        return None
+    if lb.lo <= 1.0:
+        return None
+    return (f"eq35 is held at most 1 under the [specs] objective {minimised}, but its certified "
+            f"infimum over every Q_d at dt = {dt:g} s is {lb.lo:.6g} > 1 (qdesign.bound_z): "
+            "no Q meets the weights; relax them or leave the objective out")
 
 
 def _own_points(name: str, costs) -> bool:
@@ -980,7 +1001,8 @@ def _design_once(problem, b, *, formulation: str = "eq35", hard=(), q0: bool = F
     if problem.specs is not None:
         info["notes"] += [n for n in (spec_model_note(problem, b.dt),
                                       disk_model_note(problem, b.dt)) if n]
-    reason = _infeasibility_reason(problem, hard_keys) or spec_infeasibility(problem, b)
+    reason = _infeasibility_reason(problem, hard_keys) or spec_infeasibility(problem, b) or \
+        _held_eq35_reason(problem, hard_keys, b.dt, minimised)
     if reason:
         info["error"] = reason
         return Design(problem.name, "socp", INFEASIBLE, None, None, None, info.pop("_bound"),

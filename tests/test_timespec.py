@@ -393,6 +393,9 @@ def test_specs_need_a_controller():
 def test_the_cli_refuses_a_bad_spec_in_one_line(refused_design):
     refused_design((PROBLEMS / "belt_axis_rd3.toml").read_text()
                    + "\n[specs.step]\npeak_max = 0\n", "specs.step.peak_max")
+    refused_design((PROBLEMS / "belt_axis_rd3.toml").read_text()
+                   + "\n[specs]\nobjective = 'noise'\n[specs.step]\npeak_max = 1.0\n",
+                   "[specs] objective = 'noise' needs a [specs.noise] table")
 
 
 def test_qdesign_bound_names_an_infeasible_step_spec(tmp_path, capsys):
@@ -482,19 +485,22 @@ def test_a_spec_as_the_objective_is_minimised_with_eq35_held(belt, belt_objectiv
                                                               tmp_path):
     p, _, held = belt
     d = belt_objectives["noise"]
-    assert d.status == qd.result.OPTIMAL and d.certified, d.info.get("status_reason")
+    # (optimal_inaccurate where Clarabel ends almost solved: certified all the same)
+    assert d.status in qd.result.SOLUTION_PRESENT and d.certified, d.info.get("status_reason")
     assert d.info["objective"] == ["td:noise"] and d.gamma_lower_bound is None
     # gamma is the objective's ratio, certified on the shipped filters (the Gramian of the
     # loop that runs), and it equals the design's own value on the DOB's model (the loop
     # that runs is that model here: one sample of delay, no sensor) to the solver's digits
+    # (1e-11 here; 1e-4 allows another machine's solver tolerance)
     assert d.verified_gamma == d.constraints["td:noise"]
-    np.testing.assert_allclose(d.verified_gamma, d.gamma, rtol=1e-6, atol=0)
+    np.testing.assert_allclose(d.verified_gamma, d.gamma, rtol=1e-4, atol=0)
     # eq. (35) is the constraint now: held at most 1, and binding (the noise gives way to it)
     assert 0.99 <= d.constraints["eq35"] <= 1.0 and d.spec["verdict"] == "met"
     # minimised: well below the design that only holds rms <= 0.012 (ratio 1 there)
     assert d.verified_gamma < 0.5 * held.constraints["td:noise"]
     # the independent check: the loop built from the exported sections with python-control
-    _, u_n = _loop_from_export(p, _exported(d, tmp_path))
+    y_d, u_n = _loop_from_export(p, _exported(d, tmp_path))
+    assert np.max(np.abs(ct.poles(y_d))) < 1.0  # the loop that runs is stable
     rms = BELT_NOISE["noise_rms"] * float(ct.norm(u_n, 2))
     np.testing.assert_allclose(rms / BELT_NOISE["rms_max"], d.verified_gamma, rtol=1e-6, atol=0)
 
@@ -516,12 +522,13 @@ def test_the_objectives_optimum_is_the_constraint_its_bound_can_be(belt_objectiv
 def test_the_step_envelope_as_the_objective_is_its_simulated_ratio(belt_objectives, tmp_path):
     d = belt_objectives["step"]
     p = _problem("belt_axis_rd3", step=BELT_STEP, noise=BELT_NOISE, objective="step")
-    assert d.status == qd.result.OPTIMAL and d.info["objective"] == ["td:step"]
+    assert d.status in qd.result.SOLUTION_PRESENT and d.info["objective"] == ["td:step"]
     assert d.constraints["eq35"] <= 1.0 and d.constraints["td:noise"] <= 1.0
     # the smallest multiple of the envelope (|y| <= 1, then <= 0.1 from 50 ms) the response
     # fits in: 0.65 of it here (the design that holds the envelope: 1.0)
     assert d.verified_gamma < 0.8
     y_d, _ = _loop_from_export(p, _exported(d, tmp_path))
+    assert np.max(np.abs(ct.poles(y_d))) < 1.0
     t = np.arange(4000) * 1e-3
     y = ct.forced_response(y_d, T=t, U=np.ones(t.size)).outputs
     bound = np.where(t >= BELT_STEP["recovery_time_s"], BELT_STEP["recovery_band"],
@@ -531,33 +538,57 @@ def test_the_step_envelope_as_the_objective_is_its_simulated_ratio(belt_objectiv
     assert "verified gamma of the objective td:step (certified) = " in text
 
 
-def test_an_objective_the_weights_leave_no_room_for_is_no_q(belt):
-    # eq. (35) held at most 1 with weights no Q meets (W_PD 4x): no admissible Q, said so
+def test_an_objective_the_weights_leave_no_room_for_is_no_q():
+    # eq. (35) held at most 1 with weights no Q meets (W_PD 4x): its certified infimum in z
+    # (2.28 here) is above 1, so no Q of any basis meets them: infeasible before any solve
+    from qdesign.bound_z import discrete_lower_bound
+
     data = _data("belt_axis_rd3")
     data["weights"]["W_PD"]["num"] = [4 * c for c in data["weights"]["W_PD"]["num"]]
     data["specs"] = {"step": BELT_STEP, "objective": "step"}
-    d = qd.design_socp(problem_from_dict(data, name="too_tight"))
+    p = problem_from_dict(data, name="too_tight")
+    d = qd.design_socp(p)
     assert d.Q is None and d.status == qd.result.INFEASIBLE
     assert d.spec["verdict"] == "no_q"
+    lb = discrete_lower_bound(p, 1e-3).lo
+    assert lb > 2.0
+    assert f"certified infimum over every Q_d at dt = 0.001 s is {lb:.6g} > 1" in d.info["error"]
+    # the same weights at their own scale leave room: no such refusal
+    ok = _problem("belt_axis_rd3", step=BELT_STEP, objective="step")
+    assert discrete_lower_bound(ok, 1e-3).lo < 1.0
 
 
 @pytest.mark.slow  # the low-order search with [specs] (30 s); the route's rules run by default
 def test_the_low_order_route_minimises_a_spec_and_certifies_it():
     p = _problem("belt_axis_rd3", step=BELT_STEP, noise=BELT_NOISE, objective="step")
     d = qd.design_low_order(p, 6, search="quick")
-    assert d.status == qd.result.OPTIMAL and d.order <= 7 and d.certified
+    assert d.status in qd.result.SOLUTION_PRESENT and d.order <= 7 and d.certified
     assert d.constraints["eq35"] <= 1.0 and d.verified_gamma == d.constraints["td:step"]
     assert d.verified_gamma < 1.0  # the envelope is met with room at six states
 
 
-def test_the_low_order_search_keeps_q_poles_the_step_certificate_can_see():
-    from qdesign.loworder import TAIL_TIME_CONSTANTS, _slowest_certifiable
+def test_the_low_order_search_keeps_q_poles_the_step_certificate_can_see(monkeypatch):
+    # the search in z relocates poles within its band: with a step spec the band's slow end
+    # is 8 time constants over the certificate's longest horizon (a slower pole leaves a tail
+    # no bound fits in the band: the search ended uncertified on a mode at radius 0.99999)
+    from qdesign import loworder
     from qdesign.timespec import MAX_HORIZON_SAMPLES
 
-    p = _problem("belt_axis_rd3", step=BELT_STEP)
-    # a pole slower than this leaves more than e^-8 of its mode after the longest horizon
-    assert _slowest_certifiable(p, 1e-3) == TAIL_TIME_CONSTANTS / (MAX_HORIZON_SAMPLES * 1e-3)
-    assert _slowest_certifiable(_problem("belt_axis_rd3", noise=BELT_NOISE), 1e-3) == 0.0
+    bands = []
+
+    def caught(problem, seeds, make, score_of, band, *args, **kwargs):
+        bands.append(band)
+        raise RuntimeError("band caught")
+
+    monkeypatch.setattr(loworder, "_search", caught)
+    for p in (_problem("belt_axis_rd3", step=BELT_STEP), _problem("belt_axis_rd3",
+                                                                   noise=BELT_NOISE)):
+        with pytest.raises(RuntimeError, match="band caught"):
+            qd.design_low_order(p, 4)
+    with_step, without = (float(np.exp(b[0])) for b in bands)
+    np.testing.assert_allclose(with_step, loworder.TAIL_TIME_CONSTANTS
+                               / (MAX_HORIZON_SAMPLES * 1e-3), rtol=1e-9, atol=0)
+    np.testing.assert_allclose(without, 1e-6 * np.pi / 1e-3, rtol=1e-9, atol=0)
 
 
 def test_a_spec_objective_runs_the_disk_margins_rounds_on_its_plants():
