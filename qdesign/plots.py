@@ -309,6 +309,19 @@ def group_traces(traces, rel_tol: float = COINCIDE_TRACE) -> list:
     return [tuple(g) for g in groups]
 
 
+def _grouped_curves(traces) -> dict:
+    """``{"curves": [(label, t, y)], "styles": [i]}`` of a panel's traces, grouped.
+
+    A group's style is its first member's place among the panel's traces, which every panel
+    lists in the same order: a design keeps its colour and dash from panel to panel however
+    the others group (the 3 Hz panel's groups used to take the 0.5 Hz panel's styles).
+    """
+    names = [name for name, *_ in traces]
+    groups = group_traces(traces)
+    return {"curves": [(_group_label(n, x), t, y) for n, x, t, y in groups],
+            "styles": [names.index(n[0]) for n, *_ in groups]}
+
+
 def _group_label(names, texts) -> str:
     """One legend entry for a group: ``DOBC (a = b): text`` (distinct texts joined by /)."""
     heads = {n.split(" (", 1)[0] for n in names}
@@ -330,13 +343,15 @@ def _wrapped_label(label: str) -> str:
     return "\n".join(textwrap.wrap(label, LEGEND_WRAP, break_on_hyphens=False)) or label
 
 
-def _trace_panel(ax, reference, reference_label, curves, ref_unit=""):
+def _trace_panel(ax, reference, reference_label, curves, ref_unit="", styles=None):
     """One time panel: two quantities, two axes.
 
-    Each (grouped) output curve on the left axis, the disturbance on its own right axis
-    (grey), labelled with its unit.
+    Each (grouped) output curve on the left axis, in its style (``styles``, the same design
+    the same style in every panel), the disturbance on its own right axis (grey), labelled
+    with its unit.
     """
-    for j, (label, t, y) in enumerate(curves):
+    styles = styles or list(range(len(curves)))
+    for j, (label, t, y) in zip(styles, curves):
         ax.plot(t, y, **style(j), label=_wrapped_label(label))
     twin = ax.twinx()
     twin.plot(*reference, color="0.6", lw=1, label=reference_label)
@@ -366,8 +381,7 @@ def pod_panels(results, periods: float = 3.0) -> list:
         sel = rs[0].t_s >= rs[0].t_s[-1] - span
         panels.append({"freq_hz": f, "amplitude": rs[0].disturbance.amplitude,
                        "base": (rs[0].t_s[sel] - rs[0].t_s[-1], rs[0].d[sel]),
-                       "curves": [(_group_label(n, x), t, y)
-                                  for n, x, t, y in group_traces(traces)]})
+                       **_grouped_curves(traces)})
     return panels
 
 
@@ -382,7 +396,7 @@ def plot_time_responses(results, out_dir, *, name: str = "time_responses.png",
     panels = pod_panels(results, periods)
     fig, axes = plt.subplots(len(panels), 1, figsize=(10, 3.0 * len(panels)), squeeze=False)
     for ax, pan in zip(axes[:, 0], panels):
-        _trace_panel(ax, pan["base"], "base rate", pan["curves"], unit)
+        _trace_panel(ax, pan["base"], "base rate", pan["curves"], unit, pan.get("styles"))
         ax.set_title(f"{what} in steady state against a {pan['freq_hz']:g} Hz base rotation "
                      f"of {pan['amplitude']:g} {unit}", fontsize=10)
         ax.set_ylabel(f"{what} ({unit})")
@@ -436,8 +450,7 @@ def runs_panels(runs, periods: float = 3.0) -> list:
             x_label = "time after the step (s)"
         panels.append({"key": key, "kind": d.kind, "x_label": x_label, "at": d.at,
                        "amplitude": d.amplitude, "disturbance": dist,
-                       "curves": [(_group_label(n, x), t, y)
-                                  for n, x, t, y in group_traces(curves)]})
+                       **_grouped_curves(curves)})
     return panels
 
 
@@ -455,7 +468,8 @@ def plot_runs(runs, out_dir, *, name: str = "time_responses.png", periods: float
     units = {r.units for r in runs if r.units}
     unit = f" ({units.pop()})" if len(units) == 1 else " (problem units)"
     for ax, pan in zip(axes[:, 0], panels):
-        _trace_panel(ax, pan["disturbance"], "disturbance", pan["curves"])
+        _trace_panel(ax, pan["disturbance"], "disturbance", pan["curves"],
+                     styles=pan.get("styles"))
         ax.set_title(f"disturbance: {pan['key']}, amplitude {pan['amplitude']:g}", fontsize=10)
         if step_spec is not None and pan["kind"] == "step" and pan["curves"] and \
                 step_spec.at == pan["at"] and step_spec.amplitude == pan["amplitude"]:

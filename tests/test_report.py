@@ -222,6 +222,28 @@ def test_coinciding_time_traces_are_one_curve_named_together():
         np.testing.assert_allclose([tt[0], tt[-1]], [-2.0, 0.0], rtol=0, atol=1e-12)
 
 
+def test_a_design_keeps_its_style_in_every_panel():
+    # two panels that group differently: in the second, a and b coincide and c follows them;
+    # c is drawn in its own style (its place among the traces, 3) in both, not the second's 2
+    from types import SimpleNamespace
+
+    from qdesign.plots import pod_panels
+
+    t = np.linspace(0.0, 4.0, 4001)
+
+    def run(f, name, y):
+        return SimpleNamespace(freq_hz=f, t_s=t, y=y, d=np.sin(t), value=-10.0, controller=name,
+                               disturbance=SimpleNamespace(amplitude=1.0), info={})
+
+    y = np.sin(2 * np.pi * t)
+    runs = [run(1.0, "zero-type", 3 * y), run(1.0, "DOBC (a)", y), run(1.0, "DOBC (b)", 2 * y),
+            run(1.0, "DOBC (c)", -y), run(2.0, "zero-type", 3 * y), run(2.0, "DOBC (a)", y),
+            run(2.0, "DOBC (b)", y), run(2.0, "DOBC (c)", -y)]
+    first, second = pod_panels(runs, periods=2.0)
+    assert first["styles"] == [0, 1, 2, 3] and second["styles"] == [0, 1, 3]
+    assert second["curves"][2][0].startswith("DOBC (c)")
+
+
 def test_table_headers_say_what_each_column_is(paper_compared):
     """Two header lines: what the column is, then its equation or unit and which way is good;
     a status column with a header; the legend decodes every cost column."""
