@@ -223,7 +223,7 @@ def large_rows(table, hinf, baseline_dir, rev):
     import warnings
 
     import qdesign as qd
-    from qdesign.options import SocpOptions
+    from qdesign.core.options import SocpOptions
 
     warnings.simplefilter("ignore")
     for label, kw in LARGE.items():

@@ -3,10 +3,10 @@
 from _common import FIGURES
 
 import qdesign as qd
-from qdesign.plots import plot_coupling
-from qdesign.repro import COUPLING_FREQS_HZ
+from qdesign.harness.plots import plot_coupling
+from qdesign.harness.repro import COUPLING_FREQS_HZ
+from qdesign.harness.runs import cross_coupling
 from qdesign.sim.pod import params
-from qdesign.sim.runs import cross_coupling
 
 p = qd.load_problem("paper")
 c = [cross_coupling(p, params(p), driven=d, freqs_hz=COUPLING_FREQS_HZ) for d in ("el", "az")]

@@ -3,6 +3,6 @@
 from _common import FIGURES
 
 import qdesign as qd
-from qdesign.plots import plot_weights
+from qdesign.harness.plots import plot_weights
 
 print("wrote", plot_weights(qd.load_problem("paper"), FIGURES))

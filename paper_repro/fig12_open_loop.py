@@ -4,7 +4,7 @@ import control as ct
 from _common import FIGURES
 
 import qdesign as qd
-from qdesign.plots import plot_open_loop
+from qdesign.harness.plots import plot_open_loop
 
 p = qd.load_problem("paper")
 designs = {"hinf": qd.design_hinf(p), "socp": qd.design_socp(p)}

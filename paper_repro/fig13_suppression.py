@@ -3,9 +3,9 @@
 from _common import FIGURES
 
 import qdesign as qd
-from qdesign.plots import plot_suppression
+from qdesign.harness.plots import plot_suppression
+from qdesign.harness.runs import sweep_suppression
 from qdesign.sim.pod import params
-from qdesign.sim.runs import sweep_suppression
 
 p = qd.load_problem("paper")
 sweep = sweep_suppression(p, params(p), Q=qd.design_hinf(p).Q)

@@ -3,9 +3,9 @@
 from _common import FIGURES
 
 import qdesign as qd
-from qdesign.plots import plot_time_responses
+from qdesign.harness.plots import plot_time_responses
+from qdesign.harness.runs import run_controllers
 from qdesign.sim.pod import params
-from qdesign.sim.runs import run_controllers
 
 p = qd.load_problem("paper")
 runs = run_controllers(p, params(p), Q=qd.design_hinf(p).Q)

@@ -4,8 +4,8 @@ import _common  # noqa: F401
 import control as ct
 
 import qdesign as qd
-from qdesign.lti import zpk_data
-from qdesign.repro import printed_k, printed_q
+from qdesign.core.lti import zpk_data
+from qdesign.harness.repro import printed_k, printed_q
 
 p = qd.load_problem("paper")
 Qp = printed_q()

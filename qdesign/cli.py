@@ -18,15 +18,15 @@ import warnings
 from pathlib import Path
 
 from ._version import __version__
-from .errors import ProblemError, QDesignError
-from .threads import limit_by_environment
+from .core.errors import ProblemError, QDesignError
+from .core.threads import limit_by_environment
 
 __all__ = ["main", "build_parser"]
 
 METHODS = ("hinf", "socp", "nehari")
 BASES = ("poles", "laguerre", "kautz", "fir")
 FORMULATIONS = ("eq35", "separate", "closed_loop", "pointwise")
-# the largest of qdesign.socp's basis limits (the CLI imports no numerics at its door); the
+# the largest of qdesign.routes.socp's basis limits (the CLI imports no numerics at its door); the
 # route refuses an order above its basis' own limit
 MAX_ORDER_ARG = 256
 
@@ -97,7 +97,7 @@ def _int_in(lo: int, hi: int):
 
 
 def _add_design_args(d) -> None:
-    from .costs import hardable_keys
+    from .problem.costs import hardable_keys
 
     d.add_argument("problem", help="'paper' or the path of a problem TOML file")
     d.add_argument("--method", choices=METHODS, default=None,
@@ -294,7 +294,7 @@ def _inputs(args) -> list:
 
 def _check_outputs(args) -> None:
     """Outputs writable, and none of them an input of the same command."""
-    from .io import check_output_dir, check_output_file
+    from .core.io import check_output_dir, check_output_file
 
     inputs = _inputs(args)
     for flag in ("json",):
@@ -357,10 +357,10 @@ def _cmd_design(args) -> int:
     args.method = args.method or "socp"
     kwargs = _design_kwargs(args)
     _check_problem(args.problem, kwargs.get("order") if args.method == "hinf" else None)
-    from .io import write_json
+    from .certified.status import SOLUTION_PRESENT
+    from .core.io import write_json
     from .problem import load_problem
     from .routes import design
-    from .status import SOLUTION_PRESENT
 
     problem = load_problem(args.problem)
     if default_route:
@@ -374,7 +374,7 @@ def _cmd_design(args) -> int:
         print(f"qdesign: design failed: {d.status}: {why}", file=sys.stderr)
         return 1
     if args.plot is not None:  # figures first: a failure to plot leaves no JSON behind
-        from .plots import plot_q_bounds
+        from .harness.plots import plot_q_bounds
 
         print(f"wrote {plot_q_bounds(problem, d, args.plot)}")
     if args.json is not None:
@@ -386,8 +386,8 @@ def _cmd_design(args) -> int:
 def _cmd_simulate(args) -> int:
     _check_outputs(args)
     _check_problem(args.problem)
+    from .harness.simulation import run_simulate_command
     from .problem import load_problem
-    from .simulation import run_simulate_command
 
     problem = load_problem(args.problem)
     return run_simulate_command(problem, args)
@@ -396,7 +396,7 @@ def _cmd_simulate(args) -> int:
 def _cmd_compare(args) -> int:
     _check_outputs(args)
     _check_problem(args.problem)
-    from .comparison import run_compare_command
+    from .harness.comparison import run_compare_command
     from .problem import load_problem
 
     return run_compare_command(load_problem(args.problem), args)
@@ -404,7 +404,7 @@ def _cmd_compare(args) -> int:
 
 def _cmd_repro(args) -> int:
     _check_outputs(args)
-    from .repro import write_report
+    from .harness.repro import write_report
 
     for path in write_report(args.out, progress=lambda m: print(m, file=sys.stderr, flush=True)):
         print(f"wrote {path}")
@@ -413,7 +413,7 @@ def _cmd_repro(args) -> int:
 
 def _cmd_export(args) -> int:
     _check_outputs(args)
-    from .export import run_export_command
+    from .loop.export import run_export_command
 
     return run_export_command(args)
 
@@ -421,11 +421,11 @@ def _cmd_export(args) -> int:
 def _cmd_bound(args) -> int:
     _check_outputs(args)
     _check_problem(args.problem)
-    from .bound_z import discrete_lower_bound
-    from .io import write_json
-    from .nehari import bound_applies, lower_bound
+    from .core.io import write_json
+    from .loop.timespec import infeasibility_reason
     from .problem import load_problem
-    from .timespec import infeasibility_reason
+    from .routes.bound_z import discrete_lower_bound
+    from .routes.nehari import bound_applies, lower_bound
 
     problem = load_problem(args.problem)
     res = lower_bound(problem, rtol=args.rtol)
@@ -456,8 +456,8 @@ def _cmd_bound(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    from .io import check_output_file, write_text
-    from .report import report_from_json
+    from .core.io import check_output_file, write_text
+    from .harness.report import report_from_json
 
     if args.out is not None:
         check_output_file(args.out, "--out")
@@ -472,7 +472,7 @@ def _cmd_report(args) -> int:
 
 
 def _cmd_init(args) -> int:
-    from .template import write_template
+    from .problem.template import write_template
 
     fit_flags = [f for f, v in (("--order", args.order), ("--rel-degree", args.rel_degree),
                                 ("--band-hz", args.band_hz), ("--controller", args.controller),
@@ -486,7 +486,7 @@ def _cmd_init(args) -> int:
             raise ProblemError(f"{fit_flags[0]} needs --from SWEEP.csv")
         print(f"wrote {write_template(args.path, force=args.force)}")
         return 0
-    from .fromsweep import write_fitted
+    from .harness.fromsweep import write_fitted
 
     for line in write_fitted(args.path, args.sweeps, force=args.force, order=args.order,
                              rel_degree=args.rel_degree, band_hz=args.band_hz,

@@ -137,13 +137,14 @@ def refused_design(tmp_path, capsys):
 
 
 def stalling_solve(real, failed, unequal):
-    """A stand-in for ``qdesign.socp.solve`` that fails every solve whose working sets differ.
+    """A stand-in for ``qdesign.routes.socp.solve`` that fails every solve whose working sets
+    differ.
 
     ``unequal(terms)`` says whether they do; each failed solve's terms' sizes go to
     ``failed``. The rest go to ``real``.
     """
-    from qdesign.result import SOLVER_ERROR
-    from qdesign.solvers import SOCPResult
+    from qdesign.certified.result import SOLVER_ERROR
+    from qdesign.routes.solvers import SOCPResult
 
     def stalling(terms, n, **kw):
         if unequal(terms):

@@ -7,7 +7,7 @@ All frequencies in rad/s. Values "from the paper" are Section IV of Ren, Qiao, N
 import control as ct
 import numpy as np
 
-from qdesign.lti import zpk_to_ss
+from qdesign.core.lti import zpk_to_ss
 
 s = ct.tf("s")
 

@@ -16,7 +16,7 @@ import pytest
 import scipy.signal as sig
 
 import qdesign as qd
-from qdesign.lti import freqresp
+from qdesign.core.lti import freqresp
 from qdesign.problem import problem_from_toml_text
 
 DT = 3.79e-5

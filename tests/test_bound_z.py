@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import qdesign as qd
-from qdesign.bound_z import _coeffs, discrete_lower_bound, discrete_weight, two_block_infimum
-from qdesign.lti import freqresp
+from qdesign.core.lti import freqresp
+from qdesign.routes.bound_z import _coeffs, discrete_lower_bound, discrete_weight, two_block_infimum
 
 PROBLEMS = Path(__file__).resolve().parents[1] / "experiments" / "problems"
 
@@ -86,7 +86,7 @@ def test_zeros_the_design_carries_enter_as_they_constrain(write_problem):
 
 
 def test_no_bound_in_z_where_the_problem_changes_the_infimum():
-    from qdesign.nehari import bound_applies
+    from qdesign.routes.nehari import bound_applies
 
     p = _load("measured_axis.toml")  # conditions on its measurements
     assert "conditions" in bound_applies(p, ["eq35"], [], p.loop_dt_s)
@@ -116,7 +116,7 @@ def test_the_bound_is_tight_for_its_own_discrete_weights():
     not the Nehari step's."""
     import cvxpy as cp
 
-    from qdesign.basis import laguerre_basis
+    from qdesign.routes.basis import laguerre_basis
 
     p = qd.load_problem("paper")
     T = p.loop_dt_s

@@ -13,7 +13,7 @@ from qdesign import comparison as cmp
 from qdesign import montecarlo as mc
 from qdesign import sim
 from qdesign.cli import main
-from qdesign.costs import table_columns
+from qdesign.problem.costs import table_columns
 
 # one worker runs this module and test_report under pytest-xdist (--dist loadgroup): the
 # paper's comparison they read (conftest's paper_comparison) is made once
@@ -58,7 +58,7 @@ def test_gap_column(result):
         np.testing.assert_allclose(by[m]["gap"], by[m]["verified_gamma"] / result.bound["lo"] - 1,
                                    rtol=1e-12, atol=0)
     assert by["nehari"]["gap"] < 1e-4 < by["hinf"]["gap"]
-    # a design in z is judged up to Nyquist only, by its own bound in z (qdesign.bound_z)
+    # a design in z is judged up to Nyquist only, by its own bound in z (qdesign.routes.bound_z)
     for m in ("socp", f"socp-order-{cmp.SHIP_ORDER}"):
         np.testing.assert_allclose(by[m]["gap"], by[m]["verified_gamma"]
                                    / by[m]["gamma_lower_bound"] - 1, rtol=1e-12, atol=0)
@@ -148,7 +148,7 @@ def test_cli_compare_writes_everything(paper_cli_compare):
     for name in ("q_bounds.png", "s_clo.png", "open_loop.png", "time_responses.png"):
         assert (out / name).stat().st_size > 20_000
     # issue #29: a legend no longer widens the canvas (time_responses was 2856 px wide)
-    from qdesign.plots import MAX_FIGURE_WIDTH_PX
+    from qdesign.harness.plots import MAX_FIGURE_WIDTH_PX
 
     assert png_width(out / "time_responses.png") <= MAX_FIGURE_WIDTH_PX
     # the table and the progress: eight routes and the saved design
@@ -225,7 +225,7 @@ def test_compare_exit_rule_and_strict(write_problem, tmp_path, capsys, monkeypat
                          f"freq_hz = {f}\nre = {[v.real for v in r]}\nim = {[v.imag for v in r]}\n")
     out = tmp_path / "o"
     path = str(write_problem(text))
-    import qdesign.comparison as cmp_mod
+    import qdesign.harness.comparison as cmp_mod
 
     made, real = [], cmp_mod.compare
     monkeypatch.setattr(cmp_mod, "compare", lambda *a, **k: made[0] if made else
@@ -264,9 +264,9 @@ def test_library_compare_refuses_bad_arguments(paper, kwargs, message):
 def test_the_rejection_column_is_the_dob_over_the_loop_without_it():
     """Issue #29: the table's rejection is |S_dob / S_C| at the disturbance frequencies (not
     the plant-unit |y/d| it showed as "suppression"), checked against an independent
-    evaluation: the sampled open loops with and without the DOB (qdesign.margins), closed
+    evaluation: the sampled open loops with and without the DOB (qdesign.loop.margins), closed
     here as (1 + L_C) / (1 + L_dob) at e^{j w T}."""
-    from qdesign.margins import sampled_open_loop
+    from qdesign.loop.margins import sampled_open_loop
     from qdesign.sim.controllers import make_controller
 
     p = qd.load_problem(Path(__file__).resolve().parents[1] / "experiments" / "problems"

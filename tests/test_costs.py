@@ -6,7 +6,8 @@ import pytest
 from reference_cases import PAPER_TOML, paper_printed_q
 
 import qdesign as qd
-from qdesign.costs import (
+from qdesign.core.lti import freqresp, ss_response
+from qdesign.problem.costs import (
     ALIASES,
     REGISTRY,
     Component,
@@ -16,7 +17,6 @@ from qdesign.costs import (
     resolve_key,
     table_columns,
 )
-from qdesign.lti import freqresp, ss_response
 
 # its module fixtures are made once: one worker runs the module (--dist loadgroup)
 pytestmark = pytest.mark.xdist_group("costs")
@@ -68,7 +68,7 @@ def test_registry_walk_grid_against_system(paper, paper_designs):
 
 def test_registry_walk_cone_matches_grid(paper):
     """The cone face is the grid face: ||[c + M theta; d]|| at each point."""
-    from qdesign.socp import make_basis
+    from qdesign.routes.socp import make_basis
 
     b = make_basis(paper, "poles", 8)
     theta = np.linspace(0.1, 0.3, b.size)
@@ -137,7 +137,7 @@ def test_adding_a_cost_is_one_entry():
 
 def test_square_completion_is_exact_where_a_weight_vanishes():
     """Two components, one gain zero at some points, offsets that nearly cancel elsewhere."""
-    from qdesign.cone import complete_square
+    from qdesign.core.cone import complete_square
 
     rng = np.random.default_rng(3)
     n = 200

@@ -243,7 +243,7 @@ def test_the_exchange_fallback_keeps_the_disk_on_its_own_points(monkeypatch):
     disk's points index its own term (every loop's frequencies), never the grid's (an
     IndexError on the 26 kHz axis with --max-order before). Every solve whose grid costs have
     unequal sets is made to fail here: the design still holds the disk margin."""
-    import qdesign.socp as socp
+    import qdesign.routes.socp as socp
 
     data = tomllib.loads((PROBLEMS / "belt_axis_rd3.toml").read_text())
     data["specs"] = {"margin": {"disk_min": 1.5}}

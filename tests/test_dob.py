@@ -1,8 +1,8 @@
 import control as ct
 import numpy as np
 
-from qdesign.dob import S_DOB, T_DOB, S_clo, T_clo, check_eq28, check_eq33, eq33_bound
-from qdesign.lti import freqresp
+from qdesign.core.dob import S_DOB, T_DOB, S_clo, T_clo, check_eq28, check_eq33, eq33_bound
+from qdesign.core.lti import freqresp
 
 s = ct.tf("s")
 W = np.logspace(-2, 4, 400)

@@ -11,10 +11,10 @@ import scipy.signal as ss
 from reference_cases import OWN_PROBLEMS
 
 import qdesign as qd
+from qdesign.certified.result import Design
 from qdesign.cli import main
-from qdesign.discrete import sos_response
-from qdesign.export import export_design
-from qdesign.result import Design
+from qdesign.core.discrete import sos_response
+from qdesign.loop.export import export_design
 
 # one worker runs this module under pytest-xdist (--dist loadgroup): its module
 # fixtures are computed once, not once per worker

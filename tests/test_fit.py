@@ -11,8 +11,8 @@ import pytest
 import qdesign as qd
 from qdesign import fit
 from qdesign.cli import main
-from qdesign.errors import ProblemError
-from qdesign.measurement import from_frd
+from qdesign.core.errors import ProblemError
+from qdesign.problem.measurement import from_frd
 
 # its module fixtures are made once: one worker runs the module (--dist loadgroup)
 pytestmark = pytest.mark.xdist_group("fit")
@@ -231,7 +231,7 @@ def test_a_band_no_model_explains_gets_the_best_model_with_its_error(tmp_path, c
 def test_the_file_says_whether_its_weights_admit_a_dob(initialised, tmp_path, capsys):
     """Issue #28 item 5: the verdict written is eq. (35)'s certified infimum against 1; a
     bandwidth and a rejection asked for go into W_PD, and asking too much is named."""
-    from qdesign.nehari import lower_bound
+    from qdesign.routes.nehari import lower_bound
 
     _, axis, paths = initialised
     lo = lower_bound(qd.load_problem(axis)).lo
@@ -291,7 +291,7 @@ def test_coherence_weights_the_fit():
     inverse the fit of P_n lands closer to the truth than the unweighted one (rms relative
     error to the noiseless rigid body, mean over five sweeps: at least 20% closer), and the
     weights travel with the measurement (to_dict)."""
-    from qdesign.measurement import Measurement
+    from qdesign.problem.measurement import Measurement
 
     f = np.logspace(np.log10(0.5), 2.0, 80)
     true = _rigid(2j * np.pi * f)
@@ -494,7 +494,7 @@ def test_init_from_writes_a_problem_that_designs_compares_and_exports(initialise
 
 
 def test_measured_figure_data_is_the_problem_data(initialised):
-    from qdesign.plots import measured_data, q_bounds_data
+    from qdesign.harness.plots import measured_data, q_bounds_data
 
     _, axis, _ = initialised
     p = qd.load_problem(axis)

@@ -302,7 +302,7 @@ def test_a_bad_plant_margin_is_refused(write_problem, value):
 
 
 def test_the_measured_figure_says_how_far_the_data_reach(write_problem, tmp_path):
-    from qdesign.plots import measured_data, plot_measured
+    from qdesign.harness.plots import measured_data, plot_measured
 
     p = qd.load_problem(write_problem(_toml().split("[[plants]]")[0] + _sweeps(False)))
     data = measured_data(p)
@@ -322,7 +322,7 @@ def test_the_exchange_falls_back_to_one_working_set_when_its_own_sets_stall(monk
     ten-plant axis (solver_error); the exchange then puts every cost on their union. Here
     every solve on unequal sets is made to fail: the design still ends optimal, with the
     same gamma as without the failures, and says that it fell back."""
-    import qdesign.socp as socp
+    import qdesign.routes.socp as socp
 
     p = qd.problem_from_toml_text(_toml())
     clean = exported[0]  # the same problem's default design, made without failures

@@ -15,7 +15,7 @@ from reference_cases import (
 
 import qdesign as qd
 from qdesign import hinf
-from qdesign.lti import freqresp, is_stable, relative_degree, ss_from_dict
+from qdesign.core.lti import freqresp, is_stable, relative_degree, ss_from_dict
 
 
 def test_paper_design_meets_issue_2(paper_hinf):

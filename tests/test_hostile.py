@@ -15,7 +15,7 @@ from reference_cases import DC_MOTOR, PAPER_TOML
 from test_cli import assert_contract, run
 
 import qdesign as qd
-from qdesign.io import publish
+from qdesign.core.io import publish
 
 # one worker runs this module under pytest-xdist (--dist loadgroup): its module
 # fixtures are computed once, not once per worker
@@ -46,7 +46,7 @@ def test_inputs_that_are_not_regular_files_or_too_large(tmp_path, make, monkeypa
     elif make == "device":
         path, message = Path("/dev/zero"), "is not a regular file"
     else:
-        import qdesign.io as qio
+        import qdesign.core.io as qio
 
         monkeypatch.setattr(qio, "MAX_INPUT_BYTES", 1000)
         path = tmp_path / "p.toml"
@@ -287,7 +287,7 @@ def test_property_nothing_above_1_is_called_met_slow(wt_gain, plant_gain, plant_
 
 
 def _nothing_above_1_is_called_met(wt_gain, plant_gain, plant_lag, method):
-    from qdesign.costs import costs_for
+    from qdesign.problem.costs import costs_for
     from qdesign.routes import design
 
     # gain 1 and lag 1 is P_n itself, refused as such (tests/test_socp.py); hypothesis finds it
@@ -322,7 +322,7 @@ def test_arguments_that_would_run_for_minutes_are_refused_at_the_door(args, mess
 
 
 def test_the_nyquist_limit_is_in_the_library_too():
-    from qdesign.socp import MAX_NYQUIST_RATIO
+    from qdesign.routes.socp import MAX_NYQUIST_RATIO
 
     p = qd.load_problem("paper")  # fastest corner 1000 rad/s
     dt_ok = np.pi / (MAX_NYQUIST_RATIO * 1000.0) * 1.01
@@ -461,7 +461,7 @@ def _unstable_but_consistent(d):
     """The design record with Q replaced by an unstable filter, q and q_ss agreeing."""
     import control as ct
 
-    from qdesign.lti import ss_to_dict
+    from qdesign.core.lti import ss_to_dict
 
     Q = ct.ss(ct.tf([0.5, 0.0], [1.0, -1.2], 1e-3))
     d = copy.deepcopy(d)
@@ -649,8 +649,8 @@ def _library_calls():
     import control as ct
 
     from qdesign import fit, margins
-    from qdesign.measurement import from_frd
-    from qdesign.options import HinfOptions, SocpOptions
+    from qdesign.core.options import HinfOptions, SocpOptions
+    from qdesign.problem.measurement import from_frd
 
     m = from_frd("m", ct.frd(_P, 2 * np.pi * _F))
     P = ct.tf([2.2], [7.5e-5, 0.076, 1.0])
@@ -681,9 +681,9 @@ def _library_calls():
         (lambda: margins.loop_margins(paper, "C"), "controller must be a qdesign.sim.controllers"),
         (lambda: margins.sampled_open_loop(paper, None), "controller must be a qdesign.sim"),
         (lambda: qd.design_socp(paper, options=HinfOptions()),
-         "options must be a qdesign.options.SocpOptions, got a HinfOptions"),
+         "options must be a qdesign.core.options.SocpOptions, got a HinfOptions"),
         (lambda: qd.design_hinf(paper, options=SocpOptions()),
-         "options must be a qdesign.options.HinfOptions, got a SocpOptions"),
+         "options must be a qdesign.core.options.HinfOptions, got a SocpOptions"),
     ]
 
 

@@ -186,7 +186,7 @@ def test_compare_and_simulate_exit_0_on_loops_that_are_not_the_papers(name, tmp_
     assert (out / "margins.png").exists()
     from test_compare import png_width
 
-    from qdesign.plots import MAX_FIGURE_WIDTH_PX
+    from qdesign.harness.plots import MAX_FIGURE_WIDTH_PX
 
     assert png_width(out / "time_responses.png") <= MAX_FIGURE_WIDTH_PX
     assert main(["simulate", spec, "--json", str(tmp_path / "s.json")]) == 0

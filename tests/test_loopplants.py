@@ -15,11 +15,11 @@ from test_compare import png_width
 
 import qdesign as qd
 from qdesign.cli import main
-from qdesign.loopplants import MEASURED_FIT_TOLERANCE, loop_plants, measured_model
-from qdesign.plots import MAX_FIGURE_WIDTH_PX, labelled_runs, plants_runs, plot_runs
-from qdesign.report import compare_report, plant_rows
+from qdesign.harness.loopplants import MEASURED_FIT_TOLERANCE, loop_plants, measured_model
+from qdesign.harness.plots import MAX_FIGURE_WIDTH_PX, labelled_runs, plants_runs, plot_runs
+from qdesign.harness.report import compare_report, plant_rows
+from qdesign.harness.simulation import generic_runs
 from qdesign.sim.controllers import make_controller
-from qdesign.simulation import generic_runs
 
 # its module fixtures are made once: one worker runs the module (--dist loadgroup)
 pytestmark = pytest.mark.xdist_group("loopplants")

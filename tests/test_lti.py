@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from qdesign import ProblemError
-from qdesign.lti import (
+from qdesign.core.lti import (
     balance,
     freqresp,
     relative_degree,
@@ -109,7 +109,7 @@ def test_tf_from_coeffs_strips_leading_zeros():
 
 def test_block_triangular_response_matches_dense_solves():
     """The forward substitution over 1x1/2x2 blocks equals a dense solve at every point."""
-    from qdesign.lti import _triangular_blocks, ss_response
+    from qdesign.core.lti import _triangular_blocks, ss_response
 
     rng = np.random.default_rng(7)
     n = 9

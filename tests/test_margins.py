@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import qdesign as qd
-from qdesign.margins import disk_alpha, loop_margins, margins_on_points, sampled_open_loop
+from qdesign.loop.margins import disk_alpha, loop_margins, margins_on_points, sampled_open_loop
 from qdesign.sim.controllers import make_controller
 from qdesign.sim.sampled import build_loop
 
@@ -94,8 +94,8 @@ def test_measured_loops_have_margins_on_their_points():
 
 
 def test_loop_response_from_factors_is_the_open_loop(paper_loop):
-    from qdesign.lti import freqresp
-    from qdesign.margins import _loop_response, model_grid
+    from qdesign.core.lti import freqresp
+    from qdesign.loop.margins import _loop_response, model_grid
 
     p, c, _ = paper_loop
     loop = build_loop(p, c)

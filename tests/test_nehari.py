@@ -6,7 +6,7 @@ import pytest
 from reference_cases import DC_MOTOR, OWN_PROBLEMS
 
 import qdesign as qd
-from qdesign.lti import freqresp
+from qdesign.core.lti import freqresp
 
 REFERENCE = {"paper": None, **OWN_PROBLEMS, "dc_motor": DC_MOTOR}
 

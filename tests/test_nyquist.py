@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import qdesign as qd
-from qdesign.lti import freqresp
+from qdesign.core.lti import freqresp
 
 # its module fixtures are made once: one worker runs the module (--dist loadgroup)
 pytestmark = pytest.mark.xdist_group("nyquist")
@@ -74,8 +74,8 @@ def test_the_nyquist_condition_reaches_a_lower_eq35_certified_on_the_data(pair):
                                    rtol=1e-9, atol=0)
         used |= np.abs(delta * freqresp(d_nyq.Q, m.omega_rad_s[:delta.size])).max() > 1
     assert used  # where |Delta Q| > 1: small gain would have refused this Q
-    # and the sampled loop on the data, by qdesign.margins: stable there, with a disk margin
-    from qdesign.margins import loop_margins
+    # and the sampled loop on the data, by qdesign.loop.margins: stable there, with a disk margin
+    from qdesign.loop.margins import loop_margins
     from qdesign.sim.controllers import make_controller
 
     c = make_controller("C+dobc", nyq, nyq.dt_s, Q=d_nyq)

@@ -1,4 +1,4 @@
-"""Workers by fork (qdesign.parallel) and BLAS threads under control (qdesign.threads)."""
+"""Workers by fork (qdesign.core.parallel) and BLAS threads under control (qdesign.core.threads)."""
 
 import os
 import subprocess
@@ -7,7 +7,7 @@ import sys
 import pytest
 
 import qdesign as qd
-from qdesign.parallel import fork_map, jobs
+from qdesign.core.parallel import fork_map, jobs
 
 
 def _square(i):
@@ -43,7 +43,7 @@ def test_compare_is_the_same_with_and_without_workers(monkeypatch, write_problem
     """Every number of a comparison is the same computed in workers or in this process."""
     from reference_cases import DC_MOTOR
 
-    import qdesign.comparison as cmp_mod
+    import qdesign.harness.comparison as cmp_mod
 
     p = qd.load_problem(write_problem(DC_MOTOR))
     # three routes are enough to see a difference the workers make (the low-order row, the
@@ -65,7 +65,7 @@ def test_compare_is_the_same_with_and_without_workers(monkeypatch, write_problem
 
 def test_blas_is_limited_when_entered_before_numpy():
     """The CLI enters blas_threads before any numerics are imported: the limit must hold."""
-    code = ("from qdesign.threads import blas_threads\n"
+    code = ("from qdesign.core.threads import blas_threads\n"
             "with blas_threads():\n"
             "    import numpy\n"
             "    from threadpoolctl import threadpool_info\n"
@@ -94,7 +94,7 @@ def test_cli_limits_blas_through_the_environment():
                                    "123456789012345678901234567890"])
 def test_bad_blas_thread_count_is_refused(monkeypatch, value):
     """Issue #30: 30 digits was an internal error and 'none' was taken for 'all'."""
-    from qdesign.threads import configured_threads
+    from qdesign.core.threads import configured_threads
 
     monkeypatch.setenv("QDESIGN_BLAS_THREADS", value)
     with pytest.raises(qd.ProblemError, match="QDESIGN_BLAS_THREADS must be a positive integer "
@@ -103,7 +103,7 @@ def test_bad_blas_thread_count_is_refused(monkeypatch, value):
 
 
 def test_blas_thread_count_words(monkeypatch):
-    from qdesign.threads import configured_threads
+    from qdesign.core.threads import configured_threads
 
     for value, n in (("", 1), ("3", 3), ("all", None), ("0", None)):
         monkeypatch.setenv("QDESIGN_BLAS_THREADS", value)

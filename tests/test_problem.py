@@ -5,7 +5,7 @@ from reference_cases import PAPER_TOML
 
 import qdesign as qd
 from qdesign import ProblemError, load_problem
-from qdesign.lti import freqresp
+from qdesign.core.lti import freqresp
 
 
 def _replace(table, new):
@@ -102,7 +102,7 @@ def test_validation_needs_no_python_control(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text(_replace("plant", "num = [true]\nden = [1.0, 1.0]"))
     code = ("import sys\nfrom qdesign.problem import check_problem_file\n"
-            "from qdesign.errors import ProblemError\n"
+            "from qdesign.core.errors import ProblemError\n"
             f"try:\n    check_problem_file({str(bad)!r})\nexcept ProblemError as e:\n"
             "    print(e)\nprint('control' in sys.modules, 'scipy' in sys.modules)\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

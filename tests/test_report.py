@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 import qdesign as qd
 from qdesign.cli import main
-from qdesign.report import STATUS_MEANING, report_from_json
+from qdesign.harness.report import STATUS_MEANING, report_from_json
 
 # one worker runs this module and test_compare under pytest-xdist (--dist loadgroup): the
 # paper's comparison they read (conftest's paper_comparison) is made once
@@ -119,7 +119,7 @@ def paper_compared(paper, paper_comparison):
 def test_s_clo_figure_data_one_quantity_per_axis_grouped_to_nyquist(paper_compared):
     """Issue #19: the figure's data, not its pixels: the grid ends at Nyquist, coinciding
     designs are one curve named together, each curve is the |S_clo| of its design."""
-    from qdesign.plots import COINCIDE_DB, s_clo_data
+    from qdesign.harness.plots import COINCIDE_DB, s_clo_data
 
     p, res = paper_compared
     data = s_clo_data(p, res)
@@ -152,9 +152,9 @@ def test_step_response_peak_and_recovery_from_its_onset():
 def test_step_panel_starts_at_the_step(write_problem):
     from reference_cases import DC_MOTOR
 
-    from qdesign.plots import runs_panels
+    from qdesign.harness.plots import runs_panels
+    from qdesign.harness.simulation import generic_runs
     from qdesign.sim.controllers import make_controller
-    from qdesign.simulation import generic_runs
 
     p = qd.load_problem(write_problem(DC_MOTOR))
     d = qd.design_socp(p, order=12)
@@ -173,7 +173,7 @@ def test_step_panel_starts_at_the_step(write_problem):
 def test_q_bounds_data_grouped_to_nyquist_outlier_off_the_scale(paper_compared):
     """The eq. (35) bound of socp-closed-loop (judged by eq. (27), 26.1 against 5.05) is
     drawn and marked but does not set the scale; every |Q| curve is inside the scale."""
-    from qdesign.plots import COINCIDE_DB, OUTLIER_RATIO, q_bounds_data
+    from qdesign.harness.plots import COINCIDE_DB, OUTLIER_RATIO, q_bounds_data
 
     p, res = paper_compared
     designs = {k: d for k, d in res.designs.items() if d.Q is not None}
@@ -202,7 +202,7 @@ def test_q_bounds_data_grouped_to_nyquist_outlier_off_the_scale(paper_compared):
 def test_coinciding_time_traces_are_one_curve_named_together():
     from types import SimpleNamespace
 
-    from qdesign.plots import COINCIDE_TRACE, pod_panels
+    from qdesign.harness.plots import COINCIDE_TRACE, pod_panels
 
     t = np.linspace(0.0, 4.0, 4001)
     base = 10 * np.sin(2 * np.pi * t)
@@ -227,7 +227,7 @@ def test_a_design_keeps_its_style_in_every_panel():
     # c is drawn in its own style (its place among the traces, 3) in both, not the second's 2
     from types import SimpleNamespace
 
-    from qdesign.plots import pod_panels
+    from qdesign.harness.plots import pod_panels
 
     t = np.linspace(0.0, 4.0, 4001)
 
@@ -247,7 +247,7 @@ def test_a_design_keeps_its_style_in_every_panel():
 def test_table_headers_say_what_each_column_is(paper_compared):
     """Two header lines: what the column is, then its equation or unit and which way is good;
     a status column with a header; the legend decodes every cost column."""
-    from qdesign.costs import COST_COLUMNS, COST_LABELS, table_columns
+    from qdesign.problem.costs import COST_COLUMNS, COST_LABELS, table_columns
 
     _, res = paper_compared
     lines = res.table().splitlines()
@@ -266,7 +266,7 @@ def test_table_headers_say_what_each_column_is(paper_compared):
 def test_a_saved_design_name_that_would_break_the_tables_is_refused(name, paper):
     """Issue #30: a name with ``|`` or a line break broke report.md's table; refused at the
     door (library and CLI) with the rule."""
-    from qdesign.comparison import check_label
+    from qdesign.harness.comparison import check_label
 
     with pytest.raises(qd.ProblemError, match="must be 1-40 letters, digits or _ . [+] -"):
         check_label(name)
@@ -276,7 +276,7 @@ def test_a_saved_design_name_that_would_break_the_tables_is_refused(name, paper)
 
 def test_report_text_from_a_json_is_escaped(compared):
     """Whatever compare.json holds (an edited file), the report's tables keep their shape."""
-    from qdesign.report import compare_report
+    from qdesign.harness.report import compare_report
 
     data = json.loads(json.dumps(compared[3]))
     data["rows"][0]["method"] = "evil|name\nsplit"
@@ -296,8 +296,8 @@ def test_property_any_name_or_reason_keeps_the_tables_shape(compared, name, reas
     """Issue #30's names, open-ended: any text as a method name or a reason in compare.json
     leaves every row of report.md's table with the header's cells; a name is either a valid
     label or refused at the door with the rule."""
-    from qdesign.comparison import check_label
-    from qdesign.report import compare_report
+    from qdesign.harness.comparison import check_label
+    from qdesign.harness.report import compare_report
 
     try:
         check_label(name)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import qdesign as qd
-from qdesign.repro import SECTIONS, judge, paper_numbers, report_table
+from qdesign.harness.repro import SECTIONS, judge, paper_numbers, report_table
 
 # one worker runs this module under pytest-xdist (--dist loadgroup): its module
 # fixtures are computed once, not once per worker
@@ -72,7 +72,7 @@ def test_status_follows_the_inputs(write_problem):
     g = crossover.values["gain_for_14_3"]
     assert 1.03 < g < 1.04  # 14.3 Hz / 13.85 Hz with the loop's slope there
     p = qd.load_problem("paper")
-    text = resources.files("qdesign.problems").joinpath("paper.toml").read_text("utf-8")
+    text = resources.files("qdesign.problem.files").joinpath("paper.toml").read_text("utf-8")
     num = [6.072 * g, 157.3 * g, 550.0 * g]
     text = text.replace("num = [6.072, 157.3, 550.0]", f"num = {num}")
     assert str(num) in text
@@ -109,7 +109,7 @@ def test_sections_cover_the_report(report):
 
 def test_the_report_figures_are_drawn(report, tmp_path):
     """Every figure qdesign repro writes, from the same numbers (Figs. 8-14 analogues)."""
-    from qdesign.repro import report_figures
+    from qdesign.harness.repro import report_figures
 
     paths = report_figures(report, tmp_path)
     assert sorted(p.name for p in paths) == [

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 
 import qdesign as qd
-from qdesign.report import compare_report
-from qdesign.shippable import describe, recommend, running_gamma
+from qdesign.harness.report import compare_report
+from qdesign.harness.shippable import describe, recommend, running_gamma
 
 
 def _row(method, gamma, order, *, status="optimal", spec="met", mc=1.0, dt=0.001,

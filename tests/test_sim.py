@@ -11,8 +11,8 @@ from reference_cases import paper_printed_q
 import qdesign as qd
 from qdesign import sim
 from qdesign.cli import main
+from qdesign.harness.runs import cross_coupling, run_controllers
 from qdesign.sim.friction import friction_array, friction_step, stribeck_g
-from qdesign.sim.runs import cross_coupling, run_controllers
 
 # its module fixtures are made once: one worker runs the module (--dist loadgroup)
 pytestmark = pytest.mark.xdist_group("sim")
@@ -234,7 +234,7 @@ def motor(tmp_path_factory):
 
 @pytest.mark.parametrize("name", ["PI", "PI+dobc"])
 def test_sampled_loop_agrees_with_its_linear_prediction(motor, name):
-    from qdesign.simulation import generic_runs
+    from qdesign.harness.simulation import generic_runs
 
     d = qd.design_socp(motor)  # in z at the motor's 2 kHz: the Design carries its filters
     c = sim.make_controller(name, motor, motor.dt_s, Q=d)
@@ -250,7 +250,7 @@ def test_sampled_loop_agrees_with_its_linear_prediction(motor, name):
 
 
 def test_dob_improves_the_motor_at_low_frequency(motor):
-    from qdesign.simulation import generic_predictions
+    from qdesign.harness.simulation import generic_predictions
 
     d = qd.design_hinf(motor)
     base = generic_predictions(motor, sim.make_controller("PI", motor, motor.dt_s),
@@ -264,7 +264,7 @@ def test_dob_improves_the_motor_at_low_frequency(motor):
 def test_sampled_loop_with_a_sensor_and_output_disturbance(write_problem):
     from reference_cases import DC_MOTOR
 
-    from qdesign.simulation import generic_runs
+    from qdesign.harness.simulation import generic_runs
 
     text = DC_MOTOR.replace("[disturbance]\n", "[disturbance]\nat = 'output'\n") + \
         "[loop.sensor]\nnum = [1.0]\nden = [2e-4, 1.0]\n"
@@ -325,8 +325,8 @@ def test_cli_simulate_pod_with_thousands_of_samples_of_delay_exits_1(tmp_path, c
 def test_every_simulated_loop_returns_the_one_run_record(motor, paper):
     """The pod and the sampled loop of any problem return the same record (issue #21), whose
     summary has the same keys; each measures its output the same way (record.measure)."""
+    from qdesign.harness.simulation import generic_runs
     from qdesign.sim.record import Run, fit_sinusoid
-    from qdesign.simulation import generic_runs
 
     P = sim.params_for_problem(paper)
     pod_run = sim.simulate(P, sim.make_controller("zero-type", paper, P.sample_time_s), 3.0)

@@ -7,10 +7,10 @@ from reference_cases import OWN_PROBLEMS, PAPER_HINF_LIMIT, PAPER_TOML
 
 import qdesign as qd
 from qdesign import problem_from_toml_text
-from qdesign.basis import fir_basis, kautz_basis, laguerre_basis, poles_basis
-from qdesign.grid import log_grid
-from qdesign.lti import relative_degree
-from qdesign.verify import grid_costs
+from qdesign.certified.verify import grid_costs
+from qdesign.core.grid import log_grid
+from qdesign.core.lti import relative_degree
+from qdesign.routes.basis import fir_basis, kautz_basis, laguerre_basis, poles_basis
 
 
 @pytest.fixture(scope="module", params=sorted(OWN_PROBLEMS))
@@ -191,7 +191,7 @@ def test_solver_failure_is_reported(paper, monkeypatch):
 
 
 def test_grid_socp_goes_through_the_retry(paper, monkeypatch):
-    from qdesign.socp import GridSOCP, make_basis
+    from qdesign.routes.socp import GridSOCP, make_basis
 
     _clarabel_reporting("AlmostSolved", monkeypatch)
     res = GridSOCP(paper, make_basis(paper, order=8), np.logspace(-2, 6, 100)).solve()
@@ -275,7 +275,7 @@ def test_discrete_kautz(paper):
 
 
 def test_grid_resolve_with_new_weights(paper):
-    from qdesign.socp import GridSOCP, make_basis
+    from qdesign.routes.socp import GridSOCP, make_basis
 
     g = GridSOCP(paper, make_basis(paper), np.logspace(-3, 7, 100))
     base = g.solve()
@@ -447,9 +447,9 @@ def test_max_order_is_never_worse_than_the_nehari_q_cut_to_that_order():
     poles are now a seed, so the route is never worse than it."""
     import warnings
 
-    from qdesign.lti import relative_degree
+    from qdesign.certified.verify import certify
+    from qdesign.core.lti import relative_degree
     from qdesign.problem import embedded_data, problem_from_dict
-    from qdesign.verify import certify
 
     data = embedded_data("paper")
     for k in ("controller", "pseudo_plant", "loop", "pod", "disturbance", "monte_carlo"):
@@ -477,7 +477,7 @@ def test_a_nehari_seed_on_a_sampled_problem_keeps_its_poles_below_the_limit(pape
     """The paper's Nehari Q cut to three states has its roll-off at 3.8e8 rad/s (1.2e5 x
     Nyquist of its 1 kHz loop): as a seed it comes down to the search band's top, so no
     low-order Q carries a pole whose sampled sections lose digits."""
-    from qdesign.loworder import SEED_NYQUIST_FACTOR, _route_seeds, _seed_pole_limit
+    from qdesign.routes.loworder import SEED_NYQUIST_FACTOR, _route_seeds, _seed_pole_limit
 
     band = (np.log(1.0), np.log(1e6))
     limit = _seed_pole_limit(paper, band)
@@ -528,7 +528,7 @@ def test_bad_low_order_arguments(paper, kwargs, message):
 # --- the exchange scheme and the gap (issues #11, #12) ----------------------------------------
 
 def test_exchange_gives_the_full_grid_answer(paper):
-    from qdesign.options import SocpOptions
+    from qdesign.core.options import SocpOptions
 
     big = SocpOptions(grid_points=4000, exchange=True, exchange_min_points=2000)
     full = SocpOptions(grid_points=4000, exchange=False)
@@ -549,7 +549,7 @@ def test_exchange_gives_the_full_grid_answer(paper):
 
 def test_exchange_on_a_discrete_fir(paper):
     """The FIR grid has a uniform part up to Nyquist; the exchange gives the full answer."""
-    from qdesign.options import SocpOptions
+    from qdesign.core.options import SocpOptions
 
     kw = {"basis": "fir", "order": 40, "dt": 1e-3}
     a = qd.design_socp(paper, options=SocpOptions(exchange_min_points=400), **kw)
@@ -567,7 +567,7 @@ def test_gap_refinement_reaches_its_target(paper):
 
 
 def test_gap_stops_before_a_round_past_its_time_limit(paper, monkeypatch):
-    import qdesign.socp as socp_mod
+    import qdesign.routes.socp as socp_mod
 
     monkeypatch.setattr(socp_mod, "GAP_TIME_LIMIT_S", 1e-3)  # any round predicts past it
     d = qd.design_socp(paper, continuous=True, gap=1e-9, order=12)

@@ -98,8 +98,8 @@ def test_the_json_carries_the_verdict_and_reading_it_back_recomputes_it(measured
 
 
 def test_compare_shows_the_verdict_in_its_table_csv_and_report(paper_comparison, tmp_path):
-    from qdesign.comparison import csv_columns, csv_rows
-    from qdesign.report import compare_report
+    from qdesign.harness.comparison import csv_columns, csv_rows
+    from qdesign.harness.report import compare_report
 
     res = paper_comparison
     for r in res.rows:

@@ -69,7 +69,7 @@ def _cycles(edges) -> list:
 
 def test_no_import_cycle():
     mods = _modules()
-    assert "qdesign.socp" in mods and "qdesign.sim.sampled" in mods
+    assert "qdesign.routes.socp" in mods and "qdesign.sim.sampled" in mods
     assert _cycles(_edges(mods)) == []
 
 
@@ -80,7 +80,7 @@ def test_the_cycle_finder_finds_a_cycle():
 
 def test_the_problem_layer_does_not_reach_the_simulator():
     """Reading a problem (its modules and all they import, at any depth) never imports
-    qdesign.sim: the pod's parameters live in qdesign.podparams, below both."""
+    qdesign.sim: the pod's parameters live in qdesign.core.podparams, below both."""
     edges = _edges(_modules())
     seen, todo = set(), ["qdesign.problem"]
     while todo:
@@ -88,18 +88,18 @@ def test_the_problem_layer_does_not_reach_the_simulator():
         if m not in seen:
             seen.add(m)
             todo += sorted(edges[m])
-    assert "qdesign.podparams" in seen
+    assert "qdesign.core.podparams" in seen
     assert not [m for m in seen if m == "qdesign.sim" or m.startswith("qdesign.sim.")]
 
 
 # The one documented place where qdesign imports its own modules inside functions: the
 # command line's door. Everything below the door imports numpy at its top, and the door sets
-# the BLAS thread variables before numpy reads them (qdesign.threads.limit_by_environment) and
+# the BLAS thread variables before numpy reads them (qdesign.core.threads.limit_by_environment) and
 # answers --help and argument errors without it. The package's namespace (qdesign/__init__)
 # is the door's other half: its names are resolved on first use (PEP 562), because the
 # console script imports the package before qdesign.cli.
 LAZY_PLACE = "qdesign/cli.py"
-# qdesign's heavy third-party packages: imported by qdesign.heavy only, on first use
+# qdesign's heavy third-party packages: imported by qdesign.core.heavy only, on first use
 HEAVY = ("control", "scipy", "cvxpy", "clarabel", "slycot", "matplotlib", "numba", "flint",
          "joblib", "dask")
 
@@ -135,7 +135,7 @@ def _heavy_imports(root=ROOT) -> list:
     found = []
     for p in sorted(root.rglob("*.py")):
         rel = p.relative_to(root.parent).as_posix()
-        if rel == "qdesign/heavy.py":
+        if rel == "qdesign/core/heavy.py":
             continue
         for x in ast.walk(ast.parse(p.read_text())):
             names = ([a.name for a in x.names] if isinstance(x, ast.Import) else
@@ -179,7 +179,7 @@ def _loaded_after(code: str, watch=HEAVY + ("numpy",)) -> list:
 
 def test_the_probe_sees_a_loaded_package():
     assert _loaded_after("import numpy") == ["numpy"]
-    assert _loaded_after("from qdesign.heavy import ct\nct.tf", ["control", "scipy", "cvxpy"]
+    assert _loaded_after("from qdesign.core.heavy import ct\nct.tf", ["control", "scipy", "cvxpy"]
                          ) == ["control", "scipy"]  # python-control loads scipy, not cvxpy
 
 
@@ -187,7 +187,7 @@ def test_the_door_and_the_problem_layer_load_no_numerical_stack():
     """Why the door is lazy: the CLI module, the package, reading and checking a problem
     file and the registry's keys load neither numpy nor any heavy package."""
     code = ("import qdesign, qdesign.cli\nfrom qdesign.problem import check_problem_file\n"
-            "from qdesign.costs import hardable_keys\nimport qdesign.result\n"
+            "from qdesign.problem.costs import hardable_keys\nimport qdesign.certified.result\n"
             "check_problem_file('paper'); hardable_keys()")
     loaded = _loaded_after(code)
     assert loaded == ["numpy"]  # the problem layer is numpy's (its checks need arrays)
@@ -196,7 +196,7 @@ def test_the_door_and_the_problem_layer_load_no_numerical_stack():
 
 def test_the_door_answers_help_and_a_bad_file_with_numpy_alone(tmp_path):
     """``qdesign --help`` and a refused problem file load none of the heavy packages, and the
-    BLAS thread variables are set before numpy loads (qdesign.threads.limit_by_environment)."""
+    BLAS thread variables are set before numpy loads (qdesign.core.threads.limit_by_environment)."""
     bad = tmp_path / "bad.toml"
     bad.write_text('name = "x"\n')
     for argv in (["--help"], ["design", str(bad)]):
@@ -230,13 +230,14 @@ def test_importing_every_module_loads_no_heavy_package_until_used():
     assert set(_loaded_after(code, HEAVY)) == {"numba", "scipy"}
     reach = _reaches_sim()
     below = [m for m in mods if m not in reach]
-    assert "qdesign.problem" in below and "qdesign.lti" in below
+    assert "qdesign.problem" in below and "qdesign.core.lti" in below
     code = "import importlib\n" + "".join(f"importlib.import_module({m!r})\n" for m in below)
     assert _loaded_after(code, HEAVY) == []
 
 
 def _reaches_sim() -> set:
-    """The modules that import qdesign.sim, at any depth."""
+    """The modules that import qdesign.sim, at any depth (importing a module runs its
+    packages' ``__init__`` first: those count too)."""
     edges = _edges(_modules())
     out = set()
     for m in edges:
@@ -245,65 +246,81 @@ def _reaches_sim() -> set:
             x = todo.pop()
             if x not in seen:
                 seen.add(x)
-                todo += sorted(edges[x])
+                parents = [".".join(x.split(".")[:k]) for k in range(2, x.count(".") + 1)]
+                todo += sorted(edges[x]) + parents
         if any(x == "qdesign.sim" or x.startswith("qdesign.sim.") for x in seen):
             out.add(m)
     return out
 
 
-# The layers, in import order: a module imports only from its own layer and the ones before
-# it. The README's layout paragraph ("In import order ...") names them; the test below holds
-# it to this table, and this table to the graph.
-LAYERS = [
-    ("foundations", {"qdesign", "_version", "errors", "heavy", "io", "threads", "parallel",
-                     "options", "lti", "dob", "grid", "cone", "coeffs", "certificate", "reduce",
-                     "qformat", "discrete", "podparams", "basis", "sim"}),
-    ("problem", {"settings", "measurement", "template", "blocks", "problem", "costs", "fit"}),
-    ("certified design", {"status", "spec", "bound_discrete", "verify", "records", "result",
-                          "margins", "diskspec", "timespec", "loopcheck", "saved", "export"}),
-    ("routes", {"solvers", "bound_z", "nehari", "hinf", "socp", "loworder", "routes"}),
-    ("comparison and simulation", {"montecarlo", "report", "plots", "simulation",
-                                   "comparison", "repro", "fromsweep", "sweep", "sim.runs",
-                                   "shippable", "loopplants"}),
-    ("the door", {"cli"}),
-]
+# The layers are qdesign's subpackages, in the import order the package's docstring lists
+# them (qdesign/__init__.py): a module imports only from its own layer and the ones before it.
+# The layer of a module is the first package of its path; the package's own __init__ and
+# _version sit with the foundations, the door (cli) on top.
+TOP_LEVEL = {"qdesign", "qdesign._version", "qdesign.cli"}
+
+
+def _layer_order() -> list:
+    import re
+
+    doc = ast.get_docstring(ast.parse((ROOT / "__init__.py").read_text()))
+    return list(dict.fromkeys(re.findall(r"^``qdesign\.(\w+)``$", doc, flags=re.M)))
 
 
 def _layer(module: str) -> int:
-    """The layer of a module: its own name first (``sim.runs``), else its package's."""
-    short = "qdesign" if module == "qdesign" else module.removeprefix("qdesign.")
-    for name in (short, short.split(".")[0]):
-        for i, (_, names) in enumerate(LAYERS):
-            if name in names:
-                return i
-    raise KeyError(f"{module} is in no layer of tests/test_structure.py LAYERS")
+    order = _layer_order()
+    if module in ("qdesign", "qdesign._version"):
+        return order.index("core")
+    return order.index(module.split(".")[1])
+
+
+def test_every_module_lives_in_a_layer_package():
+    order = _layer_order()
+    assert order[0] == "core" and order[-1] == "cli" and len(order) == 8, order
+    packages = {p.name for p in ROOT.iterdir() if (p / "__init__.py").is_file()}
+    assert packages == set(order) - {"cli"}, packages
+    loose = sorted(m for m in _modules() if m.count(".") == 1 and m not in TOP_LEVEL
+                   and m.split(".")[1] not in packages)
+    assert not loose, loose
 
 
 def test_every_import_goes_down_the_layers():
+    order = _layer_order()
     edges = _edges(_modules())
-    up = [f"{m} ({LAYERS[_layer(m)][0]}) imports {x} ({LAYERS[_layer(x)][0]})"
+    up = [f"{m} ({order[_layer(m)]}) imports {x} ({order[_layer(x)]})"
           for m in sorted(edges) for x in sorted(edges[m]) if _layer(x) > _layer(m)]
     assert not up, up
 
 
-def test_the_readme_layout_paragraph_is_the_import_graph():
-    """The README names every module in its layout paragraph, and its import-order sentence
-    puts each module it names in the layer the graph gives it."""
-    import re
+def test_the_layer_check_finds_an_import_up_the_layers(tmp_path):
+    """The edge walker sees a core module importing a route, which the layer order forbids."""
+    pkg = tmp_path / "qdesign"
+    for sub in ("core", "routes"):
+        (pkg / sub).mkdir(parents=True)
+        (pkg / sub / "__init__.py").write_text("")
+    (pkg / "core" / "lti.py").write_text("from ..routes.socp import design_socp\n")
+    (pkg / "routes" / "socp.py").write_text("from ..core.lti import x\n")
+    mods = {}
+    for p in pkg.rglob("*.py"):
+        parts = p.relative_to(tmp_path).with_suffix("").parts
+        mods[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = p
+    edges = _edges(mods)
+    assert edges["qdesign.core.lti"] == {"qdesign.routes.socp"}
+    assert _layer("qdesign.routes.socp") > _layer("qdesign.core.lti")
 
-    text = (ROOT.parent / "README.md").read_text()
-    para = text[text.index("The layout follows the data"):text.index("## Contributing")]
-    named = set(re.findall(r"`([\w/.]+)`", para))
-    files = {p.relative_to(ROOT).with_suffix("").as_posix() for p in ROOT.rglob("*.py")}
-    missing = sorted(f for f in files if not (
-        f in named or f.removesuffix("/__init__") + "/" in named
-        or f.split("/")[0] + "/" in named or f.replace("/", ".") in named))
-    assert not missing, missing
-    order = para[para.index("In import order"):]
-    order = order[order.index(": ") + 2:order.index("(`cli`)") + len("(`cli`)")]
-    groups = order.split(" -> ")
-    assert [g.split(" (")[0].strip() for g in groups] == [n for n, _ in LAYERS]
-    for i, g in enumerate(groups):
-        for name in re.findall(r"`([\w/.]+)`", g):
-            mod = "qdesign." + name.strip("/").replace("/", ".")
-            assert _layer(mod) == i, (name, LAYERS[i][0], LAYERS[_layer(mod)][0])
+
+def test_old_import_paths_are_the_modules_themselves():
+    """A module's path before the layers were packages gives the same module object."""
+    import importlib
+
+    import qdesign
+
+    for old, new in [("qdesign.socp", "qdesign.routes.socp"),
+                     ("qdesign.costs", "qdesign.problem.costs"),
+                     ("qdesign.basis.kautz", "qdesign.routes.basis.kautz"),
+                     ("qdesign.sim.runs", "qdesign.harness.runs")]:
+        assert importlib.import_module(old) is importlib.import_module(new)
+        assert importlib.import_module(new).__spec__.name == new
+    from qdesign.lti import freqresp  # noqa: F401 - the old form of an import
+    assert qdesign.lti is importlib.import_module("qdesign.core.lti")
+    assert set(qdesign.MOVED.values()) <= set(_modules())

@@ -10,7 +10,7 @@ import pytest
 from sweep_cases import must_not_run, socp_case, square
 
 import qdesign as qd
-from qdesign.sweep import case_id, load_results, run_sweep
+from qdesign.harness.sweep import case_id, load_results, run_sweep
 
 HERE = Path(__file__).resolve().parent
 CASES = [{"order": o, "grid_points": g, "pause_s": 0.4} for o in (6, 8, 10, 12) for g in (100, 150)]
@@ -41,7 +41,7 @@ def test_case_id_is_stable_and_order_free():
 def test_killed_sweep_resumes_to_the_same_results(tmp_path):
     killed, clean = tmp_path / "killed", tmp_path / "clean"
     script = (f"import sys; sys.path.insert(0, {str(HERE)!r})\n"
-              "from sweep_cases import socp_case\nfrom qdesign.sweep import run_sweep\n"
+              "from sweep_cases import socp_case\nfrom qdesign.harness.sweep import run_sweep\n"
               f"run_sweep(socp_case, {CASES!r}, {str(killed)!r}, backend='loky', n_jobs=2, "
               "progress=False)\n")
     proc = subprocess.Popen([sys.executable, "-c", script], start_new_session=True)
@@ -114,7 +114,7 @@ def _group_members(pgid: int) -> list[int]:
 def test_killing_only_the_parent_leaves_no_workers(tmp_path):
     cases = [{"order": 6, "grid_points": 100, "pause_s": 30.0 + i} for i in range(2)]
     script = (f"import sys; sys.path.insert(0, {str(HERE)!r})\n"
-              "from sweep_cases import socp_case\nfrom qdesign.sweep import run_sweep\n"
+              "from sweep_cases import socp_case\nfrom qdesign.harness.sweep import run_sweep\n"
               f"run_sweep(socp_case, {cases!r}, {str(tmp_path)!r}, backend='loky', n_jobs=2, "
               "progress=False)\n")
     proc = subprocess.Popen([sys.executable, "-c", script], start_new_session=True)

@@ -18,8 +18,8 @@ from test_loop_design import exported_loop_parts
 
 import qdesign as qd
 from qdesign.cli import main
+from qdesign.loop.timespec import judge
 from qdesign.problem import embedded_data, problem_from_dict
-from qdesign.timespec import judge
 
 # its module fixtures are made once: one worker runs the module (--dist loadgroup)
 pytestmark = pytest.mark.xdist_group("timespec")
@@ -213,8 +213,8 @@ def test_q_poles_are_imposed_by_the_basis_and_certified_on_the_shipped_sections(
 
 def test_the_pole_certificate_bounds_known_sections():
     """Known poles: a pair r e^{+-j theta}, a double real pole, z = 0, and one outside."""
-    from qdesign.settings import QPolesSpec
-    from qdesign.timespec import q_poles_certificate
+    from qdesign.loop.timespec import q_poles_certificate
+    from qdesign.problem.settings import QPolesSpec
 
     dt, r, th = 1e-3, 0.9, 0.3
     pair = [1.0, 0.0, 0.0, 1.0, -2 * r * np.cos(th), r * r]
@@ -434,8 +434,8 @@ def test_a_tail_bound_too_loose_for_the_band_is_not_a_violation():
     the samples' largest ratio, labelled not certified, never a violation."""
     from types import SimpleNamespace
 
-    from qdesign.settings import StepSpec
-    from qdesign.timespec import step_certificate
+    from qdesign.loop.timespec import step_certificate
+    from qdesign.problem.settings import StepSpec
 
     A = np.array([[0.5, 0.0, 0.5], [0.0, 0.99999, 1e-7], [0.0, 0.0, 1.0]])
     c = np.array([[1.0, 1.0, -1.0]])  # y -> 1 + 0.01 - 1 = 0.01
@@ -457,8 +457,8 @@ def test_the_step_envelope_drawn_is_the_spec_along_the_first_deviation():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from qdesign.plots import draw_step_envelope
-    from qdesign.settings import StepSpec
+    from qdesign.harness.plots import draw_step_envelope
+    from qdesign.problem.settings import StepSpec
 
     spec = StepSpec(peak_max=1.2, undershoot_max=0.05, recovery_band=0.1, recovery_time_s=0.05)
     for s in (1.0, -1.0):
@@ -541,7 +541,7 @@ def test_the_step_envelope_as_the_objective_is_its_simulated_ratio(belt_objectiv
 def test_an_objective_the_weights_leave_no_room_for_is_no_q():
     # eq. (35) held at most 1 with weights no Q meets (W_PD 4x): its certified infimum in z
     # (2.28 here) is above 1, so no Q of any basis meets them: infeasible before any solve
-    from qdesign.bound_z import discrete_lower_bound
+    from qdesign.routes.bound_z import discrete_lower_bound
 
     data = _data("belt_axis_rd3")
     data["weights"]["W_PD"]["num"] = [4 * c for c in data["weights"]["W_PD"]["num"]]
@@ -572,7 +572,7 @@ def test_the_low_order_search_keeps_q_poles_the_step_certificate_can_see(monkeyp
     # is 8 time constants over the certificate's longest horizon (a slower pole leaves a tail
     # no bound fits in the band: the search ended uncertified on a mode at radius 0.99999)
     from qdesign import loworder
-    from qdesign.timespec import MAX_HORIZON_SAMPLES
+    from qdesign.loop.timespec import MAX_HORIZON_SAMPLES
 
     bands = []
 

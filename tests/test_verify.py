@@ -12,8 +12,8 @@ from reference_cases import (
 
 import qdesign as qd
 from qdesign import verify
-from qdesign.lti import zpk_to_ss
-from qdesign.verify import cost_systems, gamma_lower_bound, grid_costs, hinf_norm
+from qdesign.certified.verify import cost_systems, gamma_lower_bound, grid_costs, hinf_norm
+from qdesign.core.lti import zpk_to_ss
 
 s = ct.tf("s")
 
@@ -97,7 +97,7 @@ def test_discrete_fir_design_bound_holds_on_a_dense_grid(paper):
 
 
 def test_derivative_norms_of_fir_match_ab13dd():
-    from qdesign.bound_discrete import _derivative_systems, derivative_norms
+    from qdesign.certified.bound_discrete import _derivative_systems, derivative_norms
 
     taps = np.array([0.0, 0.3, -0.2, 0.5, 0.1])
     Q = ct.ss(ct.tf(taps, [1.0, 0, 0, 0, 0], 1e-3))
@@ -118,7 +118,7 @@ def test_slycot_failure_is_a_grid_value_not_certified(monkeypatch):
     assert c.method == "bound" and c.certified and "did not converge" in c.note
     assert RESONANT_PEAK <= c.norm <= RESONANT_PEAK * (1 + 1e-9) * (1 + 1e-8) * (1 + 1e-12)
     # where it cannot decide either, the grid value, labelled
-    import qdesign.verify as v
+    import qdesign.certified.verify as v
 
     monkeypatch.setattr(v, "_hamiltonian_bound", lambda *a, **k: None)
     c = hinf_norm(RESONANT)
@@ -174,8 +174,8 @@ def test_forced_slycot_failure_labels_the_design(paper, monkeypatch, capsys):
 
 def test_truncation_bound_is_an_upper_bound():
     """||S|| <= ||S_r|| + 2 sum(tail) (Glover 1984), on a system with a known norm."""
-    from qdesign.options import CertifyOptions
-    from qdesign.verify import _truncation_bound
+    from qdesign.certified.verify import _truncation_bound
+    from qdesign.core.options import CertifyOptions
 
     # 1/(s^2 + 0.2 s + 1) (norm 5.02519, test_exact_norm_closed_form) in series with 20 fast,
     # nearly uncontrollable modes: a realisation with small Hankel singular values to cut
@@ -243,7 +243,7 @@ def _hp_gain(S, w, prec=256):
 def test_no_certified_value_below_a_256_bit_evaluation(paper, route):
     """Issue #20: an exact norm is rounded up; it is never below the cost in 256-bit arithmetic
     at and around its own peak (the same float system, evaluated as enclosures)."""
-    from qdesign.costs import costs_for
+    from qdesign.problem.costs import costs_for
     from qdesign.routes import design
 
     d = design(paper, route)
@@ -271,9 +271,9 @@ def _lightly_damped(seed):
 def test_hamiltonian_bound_is_an_upper_bound_at_the_norm(seed):
     """The second method (issue #20): from a coarse lower start it climbs to the norm, and the
     level it certifies is above ab13dd's value by at most its tolerance."""
-    from qdesign.grid import system_grid
-    from qdesign.options import CertifyOptions
-    from qdesign.verify import _gain_on, _hamiltonian_bound, _linfnorm
+    from qdesign.certified.verify import _gain_on, _hamiltonian_bound, _linfnorm
+    from qdesign.core.grid import system_grid
+    from qdesign.core.options import CertifyOptions
 
     sys = _lightly_damped(seed)
     exact, _, failure = _linfnorm(sys, 1e-12)
@@ -289,7 +289,7 @@ def test_hamiltonian_bound_is_an_upper_bound_at_the_norm(seed):
 def test_where_ab13dd_misreads_the_hamiltonian_test_decides(monkeypatch):
     """ab13dd made to read 10% low and the balanced truncation made to give up: the norm is
     still certified (method bound), above the true norm and within 1e-8 of it."""
-    import qdesign.verify as v
+    import qdesign.certified.verify as v
 
     sys = _lightly_damped(3)
     true, _, _ = v._linfnorm(sys, 1e-12)
@@ -309,9 +309,9 @@ def test_the_nehari_q_flat_eq35_is_read_again_where_ab13dd_reads_low(paper):
     (5.0510942 on this machine) is certified, never the low reading: the value is asserted
     against a dense grid of the same system (at or above its peak, within 1e-6 of it), not
     against one machine's digits; the 50-digit check is the 256-bit test above."""
-    from qdesign.costs import costs_for
+    from qdesign.certified.verify import _gain_on
+    from qdesign.problem.costs import costs_for
     from qdesign.routes import design
-    from qdesign.verify import _gain_on
 
     d = design(paper, "nehari")
     cert = d.info["certificates"]["eq35"]
@@ -327,7 +327,7 @@ def test_ab13dd_low_at_every_tolerance_is_decided_by_the_hamiltonian_test(monkey
     grid, which an earlier check took for rounding): the grid shows it, the Hamiltonian test
     certifies a value at or above the true norm; with that test undecided too, the value is
     the refined grid peak, labelled grid and not certified."""
-    import qdesign.verify as v
+    import qdesign.certified.verify as v
 
     sys = _lightly_damped(1)
     true, _, _ = v._linfnorm(sys, 1e-12)

@@ -7,7 +7,7 @@
 * ``<name>+dobc`` (``C+dobc``; the paper's ``zero-type+dobc``): C plus the DOB of Figs. 3-5
   on the nominal plant P_n: the disturbance estimate ``d_hat = (Q P_n^-1) y - Q u`` is
   subtracted from the controller's output, with the filters of
-  :func:`qdesign.discrete.dob_filters` (``Q_d`` and ``Q_d P_nd^-1``, exact on the sampled
+  :func:`qdesign.core.discrete.dob_filters` (``Q_d`` and ``Q_d P_nd^-1``, exact on the sampled
   nominal plant).
 """
 
@@ -17,11 +17,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..discrete import DiscreteDOB
-from ..discrete import dob_filters as discrete_filters
-from ..errors import ProblemError
-from ..heavy import ct, optimize
-from ..lti import ss_response
+from ..core.discrete import DiscreteDOB
+from ..core.discrete import dob_filters as discrete_filters
+from ..core.errors import ProblemError
+from ..core.heavy import ct, optimize
+from ..core.lti import ss_response
 
 __all__ = ["Filter", "Controller", "tune_pid", "make_controller",
            "CONTROLLERS", "controller_names", "canonical_controller"]
@@ -87,7 +87,7 @@ class Controller:
         How it was made (gains, margins).
     estimator : control.StateSpace or None
         The two DOB filters as one system ``[y, u] -> d_hat`` with one copy of Q's states
-        (:func:`qdesign.discrete.estimator`), for :meth:`as_lti`.
+        (:func:`qdesign.core.discrete.estimator`), for :meth:`as_lti`.
     """
 
     name: str
@@ -251,8 +251,8 @@ def make_controller(name: str, problem, T: float, Q=None) -> Controller:
     """A controller of :func:`controller_names`, discretised for the control period ``T`` (s).
 
     The DOB variant needs ``Q``: a continuous Q (sampled by
-    :func:`qdesign.discrete.dob_filters`), a :class:`qdesign.Design` (its own filters:
-    :meth:`qdesign.Design.discretize`) or the :class:`qdesign.discrete.DiscreteDOB` itself.
+    :func:`qdesign.core.discrete.dob_filters`), a :class:`qdesign.Design` (its own filters:
+    :meth:`qdesign.Design.discretize`) or the :class:`qdesign.core.discrete.DiscreteDOB` itself.
     """
     canon = canonical_controller(problem, name)
     if problem.controller is None:

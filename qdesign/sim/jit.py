@@ -7,7 +7,7 @@ first simulator module is imported (decorating a function needs it), not before.
 
 from __future__ import annotations
 
-from ..heavy import load, numba
+from ..core.heavy import load, numba
 
 __all__ = ["jit", "available"]
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..heavy import ct, optimize
+from ..core.heavy import ct, optimize
 
 __all__ = ["drive_gains", "axis_model", "current_to_rate", "estimate_loop_delay",
            "predicted_rate_response", "sampled_rate_response", "gyro_model",

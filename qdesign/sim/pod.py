@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..heavy import ct
-from ..podparams import params_for_problem
+from ..core.heavy import ct
+from ..core.podparams import params_for_problem
 from .controllers import make_controller
 from .linear import gyro_model, predicted_rate_response
 from .podsim import simulate

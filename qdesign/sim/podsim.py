@@ -21,9 +21,9 @@ import math
 
 import numpy as np
 
-from ..errors import DependencyError, ProblemError, SimulationDiverged
-from ..heavy import sla
-from ..podparams import DEG
+from ..core.errors import DependencyError, ProblemError, SimulationDiverged
+from ..core.heavy import sla
+from ..core.podparams import DEG
 from .friction import friction_array
 from .gimbal import inertia_tuple
 from .kernel import available as kernel_available

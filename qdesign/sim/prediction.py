@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ..heavy import ct
+from ..core.heavy import ct
 
 __all__ = ["predicted_response", "predicted_quantity"]
 

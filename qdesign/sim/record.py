@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ProblemError
+from ..core.errors import ProblemError
 
 __all__ = ["Disturbance", "Run", "measure", "fit_sinusoid", "step_response", "RECOVERY_BAND",
            "STEP_KEYS", "QUANTITIES"]

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ProblemError, SimulationDiverged
-from ..heavy import ct, sla
+from ..core.errors import ProblemError, SimulationDiverged
+from ..core.heavy import ct, sla
 from .jit import jit
 from .prediction import predicted_quantity
 from .record import QUANTITIES, Disturbance, Run, measure
