@@ -1,6 +1,13 @@
-"""Monte Carlo robustness with the nonlinear simulator, one perturbed pod per case.
+"""
+Monte Carlo in the nonlinear simulator
+======================================
 
-python experiments/03_monte_carlo.py [--backend loky|dask|serial] [--n-jobs 2] [--out DIR]
+One perturbed pod per case (inertia, viscous friction per direction, Coulomb friction, extra
+loop delay, ranges in ``configs/03_monte_carlo.toml``), simulated with the zero-type loop and
+with the DOBC of each route's Q: which loops stay stable and how much each suppresses. Run
+it alone with::
+
+    python experiments/03_monte_carlo.py [--backend loky|dask|serial] [--n-jobs 2] [--out DIR]
 """
 
 import dataclasses
@@ -46,7 +53,7 @@ def case(problem, q_method, seed, freq_hz, inertia_scale, f_m_scale, coulomb_sca
 
 
 if __name__ == "__main__":
-    from _common import parse, write_summary
+    from _common import parse, save_figure, write_summary
 
     args, cfg = parse("03_monte_carlo", __doc__)
     keys = ("freq_hz", "inertia_scale", "f_m_scale", "coulomb_scale", "extra_delay_samples")
@@ -66,3 +73,20 @@ if __name__ == "__main__":
         sup = [x["zero-type+dobc_suppression_db"] for x in rs if x["zero-type+dobc_stable"]]
         print(f"{m}: {sum(st)}/{len(st)} stable, worst suppression "
               f"{max(sup) if sup else float('nan'):.2f} dB")
+
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
+    for m in cfg["q_methods"]:
+        rs = [r["result"] for r in records if r["case"]["q_method"] == m]
+        ok = [x for x in rs if x["zero-type+dobc_stable"]]
+        ax.scatter([x["extra_delay"] for x in ok],
+                   [x["zero-type+dobc_suppression_db"] for x in ok], s=14,
+                   label=f"C+DOBC, {m} Q: {len(ok)}/{len(rs)} stable")
+    base = [r["result"] for r in records if r["result"]["zero-type_stable"]]
+    ax.scatter([x["extra_delay"] for x in base], [x["zero-type_suppression_db"] for x in base],
+               s=14, marker="x", color="0.4", label="zero-type loop, no DOB")
+    ax.set(xlabel="extra loop delay (samples)", ylabel=f"suppression at {cfg['freq_hz']:g} Hz (dB)",
+           title="perturbed pods, nonlinear simulation")
+    ax.legend(fontsize=7)
+    save_figure(fig, args.out, "03_monte_carlo")

@@ -1,6 +1,10 @@
-"""Low-order Q on every reference problem: socp --max-order K against the full-order designs.
+"""
+Low-order Q on every reference problem
+======================================
 
-python experiments/04_low_order.py [--backend loky|dask|serial] [--n-jobs 2] [--out DIR]
+``socp --max-order K`` against the full-order designs. Run it alone with::
+
+    python experiments/04_low_order.py [--backend loky|dask|serial] [--n-jobs 2] [--out DIR]
 
 For each problem of the config (the paper and the files in experiments/problems/): the
 continuous socp design, socp with ``max_order`` for each K of the config, the hinf route and
@@ -9,13 +13,14 @@ certified lower bound; and, where the problem states a sample time, the same des
 (the default there: ``design_socp`` and ``design_low_order`` without ``continuous``, their
 order counted without the DOB's pure delays, no gap: the continuous bound does not apply) and
 the certified cost of the hinf Q as it runs sampled. Writes ``summary.csv`` and ``table.md``
-(the table the README shows).
+(the tables of the docs' low-order page) and a figure of each design's gap.
 """
 
 import warnings
 from pathlib import Path
 
-from _common import HERE, parse, write_summary
+import numpy as np
+from _common import HERE, parse, save_figure, write_summary
 
 import qdesign as qd
 
@@ -103,3 +108,29 @@ if __name__ == "__main__":
     (args.out / "table.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     print(f"wrote {args.out / 'table.md'}")
+
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 3.8), layout="constrained")
+    probs = cfg["problems"]
+    routes = [("socp", None), *[("socp", k) for k in cfg["max_orders"]], ("hinf", None),
+              ("nehari", None)]
+    res = {(r["case"]["problem"], r["case"]["route"], r["case"].get("max_order")): r["result"]
+           for r in records}
+    width = 0.8 / len(routes)
+    for j, (route, k) in enumerate(routes):
+        ratio = []
+        for prob in probs:
+            v = res.get((prob, route, k), {})
+            lb = v.get("lower_bound") or next((x["lower_bound"] for (p2, _, _), x in res.items()
+                                               if p2 == prob and x.get("lower_bound")), None)
+            g = v.get("verified_gamma")
+            ratio.append(g / lb - 1 if g and lb else np.nan)
+        ax.bar(np.arange(len(probs)) + j * width, np.maximum(ratio, 1e-7), width,
+               label=route if k is None else f"{route} max_order {k}")
+    ax.set(yscale="log", ylabel="certified eq. (35) / lower bound - 1",
+           xticks=np.arange(len(probs)) + 0.4 - width / 2,
+           title="continuous designs: distance to the certified infimum")
+    ax.set_xticklabels([Path(p).stem for p in probs], rotation=20, fontsize=7)
+    ax.legend(fontsize=7, ncol=3)
+    save_figure(fig, args.out, "04_low_order")

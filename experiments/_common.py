@@ -34,3 +34,11 @@ def write_summary(out, records, columns):
             flat = {**r["case"], **r["result"]}
             w.writerow([flat.get(c, "") for c in columns])
     print(f"wrote {out / 'summary.csv'} ({len(records)} cases)")
+
+
+def save_figure(fig, out, name):
+    """Write the sweep's figure beside its summary (and leave it open: the docs' gallery, which
+    runs these scripts, shows the figures they leave open)."""
+    out.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out / f"{name}.png", dpi=120)
+    print(f"wrote {out / (name + '.png')}")

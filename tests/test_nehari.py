@@ -145,7 +145,7 @@ def test_bound_is_below_a_dense_grid_of_any_q(paper):
         assert cost.max() >= b.lo
 
 
-# docs/bench.toml without its sweep (written by the README's `init --from`): a W_MD with a
+# docs/bench/bench.toml without its sweep (written by the README's `init --from`): a W_MD with a
 # lightly damped pole pair (the bench's 77 Hz resonance) on which the Nehari construction
 # broke down (its Q certified eq. (35) = 6.71 against the certified infimum 0.5967) while W_MD's
 # poles were rooted from Q's expanded numerator instead of kept as Q's zeros

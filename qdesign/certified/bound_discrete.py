@@ -3,11 +3,11 @@
 The weights live at ``s = j omega`` and a discrete Q at ``z = exp(j omega T)``: the cost
 ``f(omega) = ||[c_j(j omega) + m_j(j omega) Q(e^{j omega T})]_j||`` has no finite state-space
 realisation, so its supremum over ``[0, pi/T]`` cannot be an ab13dd norm. It is bounded here
-interval by interval with Taylor's theorem to second order: on ``I = [omega_0 - h, omega_0 + h]``
+interval by interval with Taylor's theorem to second order: on ``I = [omega_0 - h, omega_0 + h]``::
 
     |f(omega)| <= max_{t = +-h} ||f(omega_0) + t f'(omega_0)|| + h^2/2 sup_I ||f''||,
 
-(``||a + t b||`` is convex in t, so the linear part peaks at an end), with
+(``||a + t b||`` is convex in t, so the linear part peaks at an end), with::
 
     f_j'' = c_j'' + m_j'' Q + 2 m_j' Q_w + m_j Q_ww.
 

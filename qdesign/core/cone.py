@@ -138,7 +138,7 @@ def complete_square(offsets, gains):
 
 @dataclass(frozen=True)
 class ConeProgram:
-    """``min q^T x  s.t.  b - A x in K`` over ``x = [eta, gamma]`` (Clarabel's form).
+    """``min q^T x`` subject to ``b - A x in K``, ``x = [eta, gamma]`` (Clarabel's form).
 
     Attributes
     ----------

@@ -80,7 +80,7 @@ def _pole_summary(Q) -> str:
 
 
 def format_q(Q) -> str:
-    """Q in factored form, ``k (s - z)... / ((s - p)...)`` (z for a discrete Q)."""
+    """Q in factored form, ``k (s - z_1)(s - z_2) / ((s - p_1)(s - p_2))`` (z for a discrete Q)."""
     z, p, k = zpk_data(Q)
     var = "z" if ct.isdtime(Q, strict=True) else "s"
     num = _factors(z, var)
@@ -107,7 +107,7 @@ def _gamma_line(d) -> str:
 
 
 def describe(d) -> str:
-    """The text of a :class:`qdesign.Design` (``str(design)``, what ``qdesign design`` prints).
+    """The text of a design, as ``str(design)`` and ``qdesign design`` print it.
 
     Its status and reason, Q (order, relative degree, stability, sample time, Q(0), factors),
     the verified gamma with its kind and the lower bound, each cost (a grid value labelled),

@@ -365,7 +365,7 @@ def noise_measures(problem, controller, Q, sensor=None) -> dict:
 
     ``noise_rms_gain``: RMS of the output over RMS of white measurement noise (the discrete
     transfer ``P_d z^-d K / (1 + (S P)_d z^-d K)`` averaged over 0..Nyquist); ``noise_peak_db``
-    its peak; ``q_gain_db_at_hz``: |Q| at a tenth, a half and the whole Nyquist frequency.
+    its peak; ``q_gain_db_at_hz``: ``|Q|`` at a tenth, a half and the whole Nyquist frequency.
     """
     T = problem.dt_s
     d = problem.loop.delay_samples
@@ -756,7 +756,7 @@ CSV_BASE_COLUMNS = ["method", "status", "spec", "certified", "verified_gamma",
 
 
 def csv_columns(result) -> list:
-    """CSV columns: the base ones, the registry's cost columns, rs:*, measures."""
+    """CSV columns: the base ones, the registry's cost columns, ``rs:*``, measures."""
     rs = sorted({k for r in result.rows for k in r["constraints"] if k.startswith("rs:")})
     td = [k for k in SPEC_KEYS if any(k in r["constraints"] for r in result.rows)]
     f = [f"{x:g}" for x in result.freqs_hz]

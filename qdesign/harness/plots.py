@@ -50,7 +50,7 @@ COINCIDE_MARGIN = 0.01  # disk margins (alpha) this close at every frequency: on
 
 
 def db(x) -> np.ndarray:
-    """20 log10 |x|."""
+    """``20 log10 |x|``."""
     return 20.0 * np.log10(np.maximum(np.abs(x), 1e-300))
 
 
@@ -95,7 +95,7 @@ def q_bounds_data(problem, designs, labels=None) -> dict:
 
     Returns ``{"f_hz", "curves": [(names, w_rad_s, |Q| dB, |1-Q| dB)], "bounds": [(gamma,
     names, outlier, gamma/|W_MD| dB, gamma/|W_PD| dB)], "ylim": ((lo, hi), (lo, hi))}``.
-    Designs whose |Q| and |1 - Q| coincide within :data:`COINCIDE_DB` on the whole grid are
+    Designs whose ``|Q|`` and ``|1 - Q|`` coincide within :data:`COINCIDE_DB` on the whole grid are
     one curve; eq. (35) values 0.1% apart share one bound. A bound more than
     :data:`OUTLIER_RATIO` times the lowest (a design judged by another objective) is drawn but
     marked an outlier and does not set the scale.
@@ -252,7 +252,7 @@ def plot_measured(problem, out_dir, *, name: str = "measured.png", band_hz=None)
 
 def plot_q_bounds(problem, designs, out_dir, *, name: str = "q_bounds.png",
                   labels=None) -> Path:
-    """|Q| and |1 - Q| in dB against Hz with the bounds gamma/|W_MD| and gamma/|W_PD|.
+    """``|Q|`` and ``|1 - Q|`` in dB against Hz with the bounds ``gamma/|W_MD|``, ``gamma/|W_PD|``.
 
     The analogue of the paper's Figs. 10-11 for the Q filter: a design with cost gamma has
     ``|Q| <= gamma / |W_MD|`` and ``|1 - Q| <= gamma / |W_PD|`` at every frequency (eq. (35)).
@@ -554,7 +554,7 @@ def s_clo_data(problem, comparison) -> dict:
 
 
 def plot_s_clo(problem, comparison, out_dir, *, name: str = "s_clo.png") -> Path:
-    """The closed loop's rejection with each DOB: linear |S_clo| above, simulated below.
+    """The closed loop's rejection with each DOB: linear ``|S_clo|`` above, simulated below.
 
     Top: the linear ``|S_clo| = |1 - Q| / |1 + L|`` (eq. (24)) of each design against
     ``|1 / (1 + L)|`` without the DOB, to Nyquist; designs within :data:`COINCIDE_DB` of each
@@ -724,7 +724,7 @@ def plot_open_loop(problem, designs, out_dir, *, name: str = "open_loop.png",
 
 
 def plot_weights(problem, out_dir, *, name: str = "fig10_11_weights.png") -> Path:
-    """Figs. 10-11: |S| and |T| of the loop against 1/|W_P| and 1/|W_M|."""
+    """Figs. 10-11: ``|S|`` and ``|T|`` of the loop against ``1/|W_P|`` and ``1/|W_M|``."""
     f = np.logspace(-2, 3, 800)
     w = 2 * np.pi * f
     Lw = freqresp(problem.L, w)

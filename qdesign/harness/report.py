@@ -337,7 +337,7 @@ _FLAGS = {"max_order": "--max-order", "search": "--search", "formulation": "--fo
 
 
 def design_command(row: dict) -> str:
-    """``qdesign design P ... --json D.json``: the command that designs a row's Q again."""
+    """The command that designs a row's Q again (``qdesign design P [options] --json D.json``)."""
     parts = ["qdesign design P"]
     route = row.get("route")
     if route in ("hinf", "nehari"):

@@ -1,7 +1,7 @@
 """How far from the best possible: the exact infimum of eq. (35), certified, and its Q.
 
 **The two-block problem.** With ``M`` the outer spectral factor of ``W_PD~ W_PD + W_MD~ W_MD``
-(improper when W_MD is), completing the square gives on the imaginary axis
+(improper when W_MD is), completing the square gives on the imaginary axis::
 
     |W_PD (1-Q)|^2 + |W_MD Q|^2 = |M Q - R|^2 + Phi,   R = W_PD~ W_PD / M~,
     Phi = |W_PD W_MD / M|^2.
@@ -571,7 +571,7 @@ def _nehari_q(problem, gamma):
     # Q = M^-1 F X = (b d f / m^2) (N+ / (f b) + Nx / Dx) = d (N+ Dx + b f Nx) / (m^2 Dx).
     # W_MD's poles (the roots of d) are zeros of Q, kept exactly: rooted from the expanded
     # numerator they moved off a lightly damped pair by enough for |W_MD Q| to peak there
-    # (eq. (35) = 6.71 against the infimum 0.5967 on docs/bench.toml, tests/test_nehari.py)
+    # (eq. (35) = 6.71 against the infimum 0.5967 on docs/bench/bench.toml, tests/test_nehari.py)
     Xtf = ct.tf(Xm)
     Nx = np.atleast_1d(np.squeeze(Xtf.num[0][0])).astype(float)
     Dx = np.atleast_1d(np.squeeze(Xtf.den[0][0])).astype(float)

@@ -47,7 +47,7 @@ def friction_step(fr, v, z, h):
 
     LuGre: ``dz/dt = v - sigma0 |v| z / g(v)``, ``F = sigma0 z + sigma1 dz/dt + f_m v``. With v
     held, the bristle equation is linear in z and is integrated exactly (it is stiff at speed:
-    its rate sigma0 |v| / g reaches 1e4 1/s), and ``dz/dt`` is its mean over the step.
+    its rate ``sigma0 |v| / g`` reaches 1e4 1/s), and ``dz/dt`` is its mean over the step.
     """
     model = int(fr[0])
     fm = fr[(_POS if v >= 0.0 else _NEG) + 3]

@@ -153,7 +153,7 @@ class SampledLoop:
         return A, Bn, Cyo, dyn, Cu, Dk, x0, ng
 
     def spectral_radius(self) -> float:
-        """Largest |eigenvalue| of the closed loop (below 1: stable)."""
+        """The largest modulus of the closed loop's eigenvalues (below 1: stable)."""
         A = self.closed_loop(None)[0]
         return float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
 

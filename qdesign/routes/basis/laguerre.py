@@ -21,7 +21,7 @@ def laguerre_basis(a: float, n: int, relative_degree: int, dt: float | None = No
     Parameters
     ----------
     a : float
-        Continuous: the pole modulus in rad/s (> 0). Discrete: the z-plane pole, |a| < 1.
+        Continuous: the pole modulus in rad/s (> 0). Discrete: the z-plane pole, ``|a| < 1``.
     n : int
         Number of functions.
     relative_degree : int
