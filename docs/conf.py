@@ -54,6 +54,7 @@ sphinx_gallery_conf = {
     "abort_on_example_error": True,
     "min_reported_time": 0,
     "remove_config_comments": True,
+    "reset_argv": "_common.gallery_argv",
 }
 
 html_theme = "pydata_sphinx_theme"

@@ -16,9 +16,10 @@ from _common import parse, save_figure, write_summary
 import qdesign as qd
 
 
-def case(problem, basis, order, grid_points):
+def case(problem, basis, order, grid_points, continuous=False):
     warnings.simplefilter("ignore")
-    d = qd.design_socp(qd.load_problem(problem), basis=basis, order=order, n_grid=grid_points)
+    d = qd.design_socp(qd.load_problem(problem), basis=basis, order=order, n_grid=grid_points,
+                       continuous=continuous)
     return {"status": d.status, "verified_gamma": d.verified_gamma, "grid_gamma": d.gamma,
             "iterations": d.info["n_iterations"], "final_grid_points": d.info["grid_points"],
             "solve_time_s": d.solve_time_s}
@@ -26,7 +27,8 @@ def case(problem, basis, order, grid_points):
 
 if __name__ == "__main__":
     args, cfg = parse("01_order_grid", __doc__)
-    cases = [{"problem": cfg["problem"], "basis": b, "order": o, "grid_points": g}
+    cases = [{"problem": cfg["problem"], "basis": b, "order": o, "grid_points": g,
+              "continuous": cfg.get("continuous", False)}
              for b in cfg["bases"] for o in cfg["orders"] for g in cfg["grid_points"]]
     records = qd.run_sweep(case, cases, args.out, backend=args.backend, n_jobs=args.n_jobs,
                            scheduler=args.scheduler)
@@ -54,5 +56,8 @@ if __name__ == "__main__":
              title="gamma of the Q returned")
     ax_t.set(xscale="log", yscale="log", xlabel="basis order", ylabel="solve time (s)",
              title="time")
+    for ax in (ax_g, ax_t):
+        ax.set_xticks(cfg["orders"], [str(o) for o in cfg["orders"]])
+        ax.minorticks_off()
     ax_g.legend(fontsize=7)
     save_figure(fig, args.out, "01_order_grid")

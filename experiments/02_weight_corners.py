@@ -30,7 +30,7 @@ def case(problem, W_PD_zero_rad_s, W_MD_corner_rad_s, method, freqs_hz):  # noqa
            "eq31": d.constraints.get("eq31"),
            "rs_margin": 1.0 / d.constraints["eq31"] if d.constraints.get("eq31") else None}
     P = pod_params(p)
-    c = make_controller("C+dobc", p, P.sample_time_s, Q=d.Q)
+    c = make_controller("C+dobc", p, P.sample_time_s, Q=d)
     for f in freqs_hz:
         out[f"suppression_db_{f:g}"] = float(
             20 * np.log10(abs(predicted_rate_response(P.linear(), c, f)[0])))
@@ -65,8 +65,8 @@ if __name__ == "__main__":
         im = ax.imshow(grid, origin="lower", cmap="viridis")
         for i in range(len(zs)):
             for j in range(len(ws)):
-                ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", color="w",
-                        fontsize=8)
+                ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", fontsize=8,
+                        bbox={"facecolor": "w", "alpha": 0.7, "linewidth": 0})
         ax.set(xticks=range(len(ws)), xticklabels=[f"{w:g}" for w in ws],
                yticks=range(len(zs)), yticklabels=[f"{z:g}" for z in zs],
                xlabel="W_MD corner (rad/s)", ylabel="W_PD zero (rad/s)", title=title)

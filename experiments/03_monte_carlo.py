@@ -42,7 +42,7 @@ def case(problem, q_method, seed, freq_hz, inertia_scale, f_m_scale, coulomb_sca
     elev = make_controller("C", p, P.sample_time_s)
     out = {"inertia": ji, "f_m_pos": fp, "f_m_neg": fn, "coulomb": cs, "extra_delay": dx}
     for name in ("C", "C+dobc"):
-        c = make_controller(name, p, P.sample_time_s, Q=d.Q)
+        c = make_controller(name, p, P.sample_time_s, Q=d)
         key = "zero-type" if name == "C" else "zero-type+dobc"
         try:
             r = simulate(P, c, freq_hz, elevation_controller=elev, seed=seed)

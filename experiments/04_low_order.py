@@ -128,7 +128,7 @@ if __name__ == "__main__":
             ratio.append(g / lb - 1 if g and lb else np.nan)
         ax.bar(np.arange(len(probs)) + j * width, np.maximum(ratio, 1e-7), width,
                label=route if k is None else f"{route} max_order {k}")
-    ax.set(yscale="log", ylabel="certified eq. (35) / lower bound - 1",
+    ax.set(yscale="log", ylabel="certified eq. (35) / lower bound - 1\n(floored at 1e-7)",
            xticks=np.arange(len(probs)) + 0.4 - width / 2,
            title="continuous designs: distance to the certified infimum")
     ax.set_xticklabels([Path(p).stem for p in probs], rotation=20, fontsize=7)

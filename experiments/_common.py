@@ -42,3 +42,16 @@ def save_figure(fig, out, name):
     out.mkdir(parents=True, exist_ok=True)
     fig.savefig(out / f"{name}.png", dpi=120)
     print(f"wrote {out / (name + '.png')}")
+
+
+_GALLERY_OUT = []
+
+
+def gallery_argv(gallery_conf, script_vars):
+    """The docs' gallery (``reset_argv`` of docs/conf.py) runs each experiment with a fresh
+    ``--out``, one temporary directory per build: a build never resumes the cases of another."""
+    import tempfile
+
+    if not _GALLERY_OUT:
+        _GALLERY_OUT.append(Path(tempfile.mkdtemp(prefix="qdesign-gallery-")))
+    return ["--out", str(_GALLERY_OUT[0] / Path(script_vars["src_file"]).stem)]

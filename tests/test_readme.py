@@ -114,3 +114,26 @@ def test_the_architecture_page_names_every_module_in_its_layer():
                              rows[layer]):
                 missing.append(f"{layer}/{name}")
     assert not missing, missing
+
+
+def _library_block() -> str:
+    return PAGES["library.md"].split("```python\n", 1)[1].split("```", 1)[0]
+
+
+def test_the_library_example_runs_as_written_but_its_compare():
+    """The library page's block, line by line as written (its last line, ``qd.compare``, the
+    whole harness, runs under -m slow): every name is the public API's."""
+    lines = _library_block().splitlines()
+    assert lines[-1].startswith("result = qd.compare(problem)")
+    ns = {}
+    exec("\n".join(lines[:-1]), ns)  # noqa: S102 - the docs' own example
+    assert ns["design"].certified and ns["low"].order <= 5
+    assert ns["bound"].certified and ns["bound"].lo <= ns["design"].verified_gamma
+    assert set(ns["certs"]) >= {"eq35"}
+
+
+@pytest.mark.slow
+def test_the_library_example_runs_as_written():
+    ns = {}
+    exec(_library_block(), ns)  # noqa: S102 - the docs' own example
+    assert ns["result"].rows
