@@ -615,3 +615,77 @@ def test_a_low_order_search_without_a_feasible_seed_says_so():
     assert d.Q is None and d.spec["verdict"] == "no_q"
     assert "balanced truncations' pole sets admits the problem's constraints" in \
         d.info["error"]
+
+
+# the belt 20% softer ([[plants]] "soft"): the default design's step leaves the recovery band
+# late on it (its band ratio 1.37), the nominal's is met
+SOFT = {"name": "soft", "num": [8.0e7 * 0.8], "den": list(np.poly([-20.0, -200.0, -2000.0]))}
+
+
+@pytest.fixture(scope="module")
+def belt_soft():
+    """The belt axis with [specs.step] and the soft plant: the problem and its design."""
+    data = _data("belt_axis_rd3")
+    data["specs"] = {"step": BELT_STEP}
+    data["plants"] = [SOFT]
+    p = problem_from_dict(data, name="belt_axis_rd3")
+    return p, qd.design_socp(p)
+
+
+def test_the_plants_linearised_step_is_exact_at_its_reference_and_its_slope(belt, belt_soft):
+    """plant_step_rows at a design's Q gives the response of the loop built from the
+    shipped filters (to 1e-9 of its peak), and its slope along Q itself the difference
+    quotient of two responses (to second order)."""
+    from qdesign.loop.timespec import plant_step_rows, step_certificate
+    from qdesign.sim.controllers import make_controller
+    from qdesign.sim.sampled import build_loop
+
+    p, _ = belt_soft
+    _, d0, _ = belt
+    n = 400
+
+    class Zero:
+        dt = d0.dt
+
+        @staticmethod
+        def evaluate(w):
+            return np.zeros((len(w), 0), complex)
+
+    (name, y0, y_off, _), = plant_step_rows(p, Zero, n, d0.Q)
+    dob = d0.discretize(d0.dt, problem=p)
+    loop = build_loop(p, make_controller("C+dobc", p, d0.dt, Q=dob), plant=p.plants[0][1],
+                      plant_name=name, dt=d0.dt)
+    y = step_certificate(loop, p.specs.step, n)["y"][:n]
+    np.testing.assert_allclose(y0, y, rtol=0, atol=1e-9 * np.max(np.abs(y)))
+    eps = 1e-4
+    (_, y1, _, _), = plant_step_rows(p, Zero, n, (1 + eps) * d0.Q)
+    slope = y0 - y_off  # J theta_0: the derivative along Q_0
+    np.testing.assert_allclose((y1 - y0) / eps, slope, rtol=0,
+                               atol=1e-3 * np.max(np.abs(slope)))
+
+
+def test_a_step_spec_is_imposed_on_every_plant(belt, belt_soft, tmp_path):
+    """The design with [specs.step] and a [[plants]] entry meets the band on that plant too:
+    1.37 for a design that imposes the nominal's rows only, at most 1 (to the solver's
+    1e-4) in the loop built from the exported sections around the plant."""
+    import types
+
+    p, d = belt_soft
+    _, d0, _ = belt
+    r0 = judge(p, d0)["td:step"]["plants"]["soft"]["ratio"]
+    assert r0 > 1.3
+    assert d.status in qd.result.SOLUTION_PRESENT, d.info.get("status_reason")
+    rounds = d.info["plant_step_rounds"]
+    assert len(rounds) >= 2 and rounds[0] > 1.3 and rounds[-1] <= 1.0 + 1e-4
+    rec = d.info["time_specs"]["td:step"]
+    assert rec["plants"]["soft"]["ratio"] <= 1.0 + 1e-4 and rec["certified"]
+    assert d.spec["verdict"] in ("met", "no_margin"), d.spec["reason"]
+    assert any("imposed on each [[plants]] entry" in n for n in d.info["notes"])
+    soft = types.SimpleNamespace(plant=p.plants[0][1], controller=p.controller, loop=p.loop)
+    y_d, _ = _loop_from_export(soft, _exported(d, tmp_path))
+    t = np.arange(4000) * 1e-3
+    y = ct.forced_response(y_d, T=t, U=np.ones(t.size)).outputs
+    late = t >= BELT_STEP["recovery_time_s"]
+    assert np.max(np.abs(y)) <= BELT_STEP["peak_max"] * (1 + 1e-4)
+    assert np.max(np.abs(y[late])) <= BELT_STEP["recovery_band"] * (1 + 1e-4)
+    assert np.max(np.abs(y[late])) >= 0.99 * BELT_STEP["recovery_band"]  # it binds there

@@ -36,8 +36,11 @@ a Gramian). Each spec's value is reported as its ratio to the bound (at most 1: 
 
 What is and is not imposed: the cones hold the DOB's own nominal model (``z^-d P_nd``, the
 delay the DOB carries, no sensor dynamics) for the nominal plant; a loop with more delay or
-a sensor, and every ``[[plants]]`` entry, are judged by :func:`judge`, not imposed (the
-response there is not affine in Q). The step is judged at the samples, not between them.
+a sensor is judged by :func:`judge`, not imposed. On a ``[[plants]]`` entry the response is
+not affine in Q: the route imposes the step there by rounds, each linearising every plant's
+response about the last round's Q (:func:`plant_step_rows`, exact at that Q; without sensor
+dynamics), the judge deciding whether it is met; the noise there is judged only. The step is
+judged at the samples, not between them.
 """
 
 from __future__ import annotations
@@ -51,7 +54,7 @@ from ..core.cone import HARD_LEVEL, Term
 from ..core.discrete import delay_line, loop_model
 from ..core.errors import ProblemError
 from ..core.heavy import ct, flint, load, sla
-from ..core.lti import diagonal_scaling
+from ..core.lti import diagonal_scaling, freqresp, ss_response
 from ..problem.settings import NoiseSpec, QPolesSpec, StepSpec, TimeSpecs
 from ..sim.controllers import make_controller
 from ..sim.record import Disturbance
@@ -61,7 +64,8 @@ from .diskspec import DISK, judge_disk
 __all__ = ["StepSpec", "NoiseSpec", "QPolesSpec", "TimeSpecs", "STEP", "NOISE", "Q_POLES",
            "q_poles_certificate", "spec_terms",
            "infeasibility_reason", "judge", "MAX_HORIZON_SAMPLES", "response_model",
-           "step_certificate", "noise_certificate", "term_values"]
+           "step_certificate", "noise_certificate", "term_values", "imposes_plants",
+           "plant_step_rows", "plant_step_ratio", "with_step_reference"]
 
 STEP = "td:step"
 NOISE = "td:noise"
@@ -191,6 +195,104 @@ def _step_rows(problem, basis, rm: ResponseModel):
     return t, v, H, spec.bounds(t)
 
 
+def imposes_plants(problem, T) -> bool:
+    """True when a design in z at ``T`` imposes ``[specs.step]`` on the ``[[plants]]`` too.
+
+    It does by rounds (:func:`plant_step_rows`) on a loop without sensor dynamics (its
+    response to a load is then the plant's own, at the samples); with a sensor the plants
+    are judged only.
+    """
+    specs = problem.specs
+    return bool(T) and specs is not None and specs.step is not None and \
+        bool(problem.plants) and problem.loop.sensor is None
+
+
+def _fft_points(n: int, T: float):
+    """``(w, z, N)``: ``N >= 4 n`` points on the unit circle, offset half a bin from z = 1."""
+    N = 1 << max(10, int(math.ceil(math.log2(4 * n))))
+    w = 2.0 * np.pi * (np.arange(N) + 0.5) / (N * T)
+    return w, np.exp(1j * w * T), N
+
+
+def _steps_from_spectra(H, n: int, N: int) -> np.ndarray:
+    """Step responses at samples ``0..n-1`` of the spectra ``H`` (rows) on :func:`_fft_points`.
+
+    ``h_k = (1/N) sum_j H(z_j) z_j^k`` is the impulse response up to aliasing by the samples
+    beyond ``N`` (alternating in sign, the points being offset half a bin): ``N >= 4 n``
+    keeps it below the decay the horizon asks (:data:`HORIZON_DECAY`).
+    """
+    h = np.fft.ifft(H, axis=-1) * np.exp(1j * np.pi * np.arange(N) / N)
+    return np.cumsum(np.real(h), axis=-1)[..., :n]
+
+
+def plant_step_rows(problem, basis, n: int, Q0) -> list:
+    """``[(name, y0, y_off, J), ...]``: each ``[[plants]]`` entry's step response, linearised.
+
+    With the true plant ``p`` (sampled by ZOH, the loop's delay) and the DOB on the nominal
+    model ``G = z^-d P_nd`` (``F_y = Q_d / G``), a step at the plant input gives
+    ``y = a P (1 - Q_d) / (1 + p c + Q_d Delta)``, ``Delta = p / G - 1``, ``c`` the controller
+    as it runs: not affine in Q_d where ``Delta`` is not zero. About ``Q0``,
+    ``y ~ y_off + J theta`` with ``dy/dQ_d = -a P (1 + p c + Delta) / (1 + p c + Q0 Delta)^2``
+    (at the output ``a`` for ``a P``), exact at ``Q0``: ``y0`` is the response there. The
+    spectra are evaluated on :func:`_fft_points` (every factor an exact frequency response)
+    and brought to the samples by an inverse FFT.
+    """
+    spec = problem.specs.step
+    T = basis.dt
+    w, z, N = _fft_points(n, T)
+    Pnd = ct.ss(ct.c2d(ct.ss(problem.plant), T, "zoh"))
+    G = ss_response(Pnd, z)[0, 0] * z ** (-problem.loop.dob_delay)
+    c = make_controller("C", problem, T).K_eff(w, T)
+    q0 = freqresp(Q0, w)
+    phi = basis.evaluate(w).T  # (K, N)
+    out = []
+    for name, P, _ in problem.plants:
+        pk = ss_response(ct.ss(ct.c2d(ct.ss(P), T, "zoh")), z)[0, 0]
+        p = pk * z ** (-problem.loop.delay_samples)
+        delta = p / G - 1.0
+        D = 1.0 + p * c + q0 * delta
+        num = spec.amplitude * (pk if spec.at == "input" else 1.0)
+        H0 = num * (1.0 - q0) / D
+        dH = -num * (1.0 + p * c + delta) / D ** 2
+        y0, y_off = _steps_from_spectra(np.vstack([H0, H0 - q0 * dH]), n, N)
+        J = _steps_from_spectra(phi * dH, n, N).T  # (n, K)
+        out.append((name, y0, y_off, J))
+    return out
+
+
+def plant_step_ratio(problem, basis, Q) -> float:
+    """The largest band ratio of the ``[[plants]]`` entries' step responses with ``Q``.
+
+    At the samples of the design's horizon for ``basis`` (the route's check between rounds,
+    on the exact frequency responses; the certificate, tail included, is :func:`judge`'s).
+    """
+    spec = problem.specs.step
+    T = basis.dt
+    n = _horizon(problem, spec, basis, response_model(problem, T))
+
+    class _Zero:  # a basis of no function: only y0 is wanted
+        dt = T
+
+        @staticmethod
+        def evaluate(w):
+            return np.zeros((len(w), 0), complex)
+
+    t = np.arange(n) * T
+    worst = 0.0
+    for _, y0, _, _ in plant_step_rows(problem, _Zero, n, Q):
+        s = first_sign(y0)
+        c, h = band_rows(spec, t, s)
+        worst = max(worst, float(np.max(np.abs(s * y0 - c) / h)))
+    return worst
+
+
+def with_step_reference(problem, Q):
+    """A copy of ``problem`` whose ``[[plants]]`` step rows linearise about ``Q`` (in z)."""
+    specs = problem.specs
+    step = replace(specs.step, references=Q)
+    return replace(problem, specs=replace(specs, step=step))
+
+
 def infeasibility_reason(problem, basis=None, dt: float | None = None) -> str | None:
     """Why no admissible Q meets the step spec: a sample before Q_d acts is beyond its bound.
 
@@ -299,9 +401,20 @@ def _spec_terms(problem, basis) -> list:
         s = first_sign(v)
         c, h = band_rows(specs.step, t, s)
         keep = np.isfinite(h) & np.any(H != 0.0, axis=1)
-        terms.append(Term(STEP, [((s * v - c) / h)[keep].astype(complex)],
-                          [(-s * H / h[:, None])[keep].astype(complex)], True,
-                          level=HARD_LEVEL))
+        offs, mats = [((s * v - c) / h)[keep]], [(-s * H / h[:, None])[keep]]
+        if specs.step.references is not None and imposes_plants(problem, basis.dt):
+            # each [[plants]] entry's response linearised about the round's Q: the same band
+            # along its own first deviation (its first samples come before Q_d acts too),
+            # its rows in the one td:step term (the exchange keeps one working set a name)
+            for _, y0, y_off, J in plant_step_rows(problem, basis, t.size,
+                                                   specs.step.references):
+                sk = first_sign(y0)
+                ck, hk = band_rows(specs.step, t, sk)
+                keep = np.isfinite(hk)
+                offs.append(((sk * y_off - ck) / hk)[keep])
+                mats.append((sk * J / hk[:, None])[keep])
+        terms.append(Term(STEP, [np.concatenate(offs).astype(complex)],
+                          [np.vstack(mats).astype(complex)], True, level=HARD_LEVEL))
     if specs.noise is not None:
         gram = _noise_gram(problem, basis, rm)
         lam, V = np.linalg.eigh(0.5 * (gram + gram.T))
@@ -332,8 +445,12 @@ def spec_model_note(problem, dt) -> str | None:
     where = ("; the loop that runs differs: " + "; ".join(gaps) +
              "; the loop that runs is judged, not imposed") if gaps else \
         " (the loop that runs, exactly, at the samples)"
+    plants = ("; [specs.step] imposed on each [[plants]] entry too, linearised about each "
+              "round's Q and the rounds repeated until the plants' responses meet it (their "
+              "noise judged, not imposed)" if imposes_plants(problem, dt) else
+              "; [[plants]] entries are judged, not imposed" if problem.plants else "")
     return ("[specs] imposed on the DOB's nominal sampled model z^-d P_nd, sample by sample "
-            "over the horizon" + where + "; [[plants]] entries are judged, not imposed")
+            "over the horizon" + where + plants)
 
 
 def term_values(term: Term, theta) -> np.ndarray:

@@ -370,6 +370,10 @@ class StepSpec:
         at every sample, ``s`` the sign of the first nonzero sample. Needs ``peak_max``: the
         response then lies in ``[-undershoot_max, peak_max]`` along ``s`` (within the
         recovery band after its time).
+    references : control.StateSpace or None
+        The Q_d (in z) about which the convex route's current round linearises each
+        ``[[plants]]`` entry's step response (:mod:`qdesign.loop.timespec`; set by the route,
+        never read from a file).
     """
 
     at: str = "input"
@@ -379,6 +383,7 @@ class StepSpec:
     recovery_time_s: float | None = None
     horizon_s: float | None = None
     undershoot_max: float | None = None
+    references: object = field(default=None, compare=False, repr=False)
 
     @classmethod
     def from_table(cls, t) -> StepSpec:

@@ -50,7 +50,15 @@ from ..loop.diskspec import (
     with_references,
 )
 from ..loop.loopcheck import checks_loop
-from ..loop.timespec import STEP, spec_model_note, spec_terms, term_values
+from ..loop.timespec import (
+    STEP,
+    imposes_plants,
+    plant_step_ratio,
+    spec_model_note,
+    spec_terms,
+    term_values,
+    with_step_reference,
+)
 from ..loop.timespec import infeasibility_reason as spec_infeasibility
 from ..problem.costs import REGISTRY, costs_for, resolve_key
 from ..problem.measurement import nyquist_refusal
@@ -928,6 +936,8 @@ def design_on_basis(problem, b, *, formulation: str = "eq35", hard=(), q0: bool 
     d = _design_once(problem, b, **kw)
     nyq = [m for m in problem.measurements if m.condition == "nyquist"]
     disk = bool(b.dt) and needs_rounds(problem, b.dt)
+    if imposes_plants(problem, b.dt) and d.Q is not None and d.status in SOLUTION_PRESENT:
+        return _plant_step_rounds(problem, b, d, kw, disk)
     if not (nyq or disk) or d.Q is None or d.status not in SOLUTION_PRESENT:
         return d
     def value(x):  # the certified objective; the grid's while a [specs] objective awaits
@@ -956,6 +966,51 @@ def design_on_basis(problem, b, *, formulation: str = "eq35", hard=(), q0: bool 
     best.info.setdefault("notes", []).append(
         f"{what}: {len(rounds)} round(s) of half planes, certified gamma "
         + " -> ".join(f"{g:.6g}" if g is not None else "-" for g in rounds))
+    return best
+
+
+# rounds of [specs.step] on the [[plants]]: each linearises the plants' step responses about
+# the last round's Q, until they meet the band (to PLANT_STEP_RTOL) or stop improving
+PLANT_STEP_ROUNDS = 6
+PLANT_STEP_RTOL = 1e-6
+
+
+def _plant_step_rounds(problem, b, d, kw, disk: bool) -> Design:
+    """:func:`design_on_basis` with ``[specs.step]`` imposed on every ``[[plants]]`` entry.
+
+    The first round imposes the nominal model's rows only; each next one adds each plant's
+    response linearised about the last round's Q (:func:`qdesign.loop.timespec.plant_step_rows`,
+    exact there), and the disk margin's half planes centred on it too. The first design whose
+    plants meet the band at the samples is returned, else the one nearest to it; either is
+    judged exactly on its shipped filters (the status says whether the spec is met).
+    """
+    def entry(x):
+        return plant_step_ratio(problem, b, x.Q)
+
+    best, ratio = d, entry(d)
+    rounds, cur = [ratio], d
+    for _ in range(PLANT_STEP_ROUNDS - 1):
+        if rounds[-1] is not None and rounds[-1] <= 1.0 + PLANT_STEP_RTOL:
+            break
+        moved = with_step_reference(problem, cur.Q)
+        if disk:
+            moved = with_references(moved, cur.Q)
+        nxt = _design_once(moved, b, **kw)
+        if nxt.Q is None or nxt.status not in SOLUTION_PRESENT:
+            rounds.append(None)
+            break
+        r = entry(nxt)
+        rounds.append(r)
+        if r < ratio:
+            best, ratio = nxt, r
+        if r > rounds[-2] * (1 - 1e-3) and r > 1.0 + PLANT_STEP_RTOL:
+            break  # the rounds no longer bring the plants in
+        cur = nxt
+    best.info["plant_step_rounds"] = rounds
+    best.info.setdefault("notes", []).append(
+        f"[specs.step] on the [[plants]]: {len(rounds)} round(s) of linearisation, the plants' "
+        "worst band ratio at the samples " +
+        " -> ".join(f"{r:.6g}" if r is not None else "-" for r in rounds))
     return best
 
 
