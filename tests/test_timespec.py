@@ -689,3 +689,16 @@ def test_a_step_spec_is_imposed_on_every_plant(belt, belt_soft, tmp_path):
     assert np.max(np.abs(y)) <= BELT_STEP["peak_max"] * (1 + 1e-4)
     assert np.max(np.abs(y[late])) <= BELT_STEP["recovery_band"] * (1 + 1e-4)
     assert np.max(np.abs(y[late])) >= 0.99 * BELT_STEP["recovery_band"]  # it binds there
+
+
+def test_a_step_no_q_meets_on_a_plant_is_named_infeasible_before_any_solve():
+    # the belt 3x stiffer in gain: 2 ms after the step, before Q_d acts, it is at 0.132
+    # whatever Q is (the nominal at 0.044), so peak_max = 0.08 is infeasible on it alone
+    data = _data("belt_axis_rd3")
+    data["specs"] = {"step": {"peak_max": 0.08}}
+    data["plants"] = [{"name": "hard", "num": [8.0e7 * 3.0],
+                       "den": list(np.poly([-20.0, -200.0, -2000.0]))}]
+    d = qd.design_socp(problem_from_dict(data, name="belt_axis_rd3"))
+    assert d.status == qd.result.INFEASIBLE and d.Q is None
+    assert "on [[plants]] 'hard'" in d.info["error"] and "|y| = 0.1322 > 0.08" in \
+        d.info["error"], d.info["error"]

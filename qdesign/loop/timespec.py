@@ -225,6 +225,17 @@ def _steps_from_spectra(H, n: int, N: int) -> np.ndarray:
     return np.cumsum(np.real(h), axis=-1)[..., :n]
 
 
+@dataclass(frozen=True)
+class _NoBasis:
+    """A basis of no function at sample time ``dt``: :func:`plant_step_rows`' ``y0`` alone."""
+
+    dt: float
+
+    @staticmethod
+    def evaluate(w):
+        return np.zeros((len(w), 0), complex)
+
+
 def plant_step_rows(problem, basis, n: int, Q0) -> list:
     """``[(name, y0, y_off, J), ...]``: each ``[[plants]]`` entry's step response, linearised.
 
@@ -269,17 +280,9 @@ def plant_step_ratio(problem, basis, Q) -> float:
     spec = problem.specs.step
     T = basis.dt
     n = _horizon(problem, spec, basis, response_model(problem, T))
-
-    class _Zero:  # a basis of no function: only y0 is wanted
-        dt = T
-
-        @staticmethod
-        def evaluate(w):
-            return np.zeros((len(w), 0), complex)
-
     t = np.arange(n) * T
     worst = 0.0
-    for _, y0, _, _ in plant_step_rows(problem, _Zero, n, Q):
+    for _, y0, _, _ in plant_step_rows(problem, _NoBasis(T), n, Q):
         s = first_sign(y0)
         c, h = band_rows(spec, t, s)
         worst = max(worst, float(np.max(np.abs(s * y0 - c) / h)))
@@ -330,6 +333,19 @@ def infeasibility_reason(problem, basis=None, dt: float | None = None) -> str | 
                 f"(sample {k}, before Q_d's {delay} samples of delay act) the response of the "
                 f"loop without the DOB swings back by {-s * v[k]:.4g} > undershoot_max "
                 f"{lower[k]:.4g}")
+    if imposes_plants(problem, T):  # the same on each plant the step is imposed on
+        zero = ct.ss([], [], [], [[0.0]], T)
+        for name, y, _, _ in plant_step_rows(problem, _NoBasis(T), n, zero):
+            nz = np.flatnonzero(np.abs(y) > 1e-9 * np.max(np.abs(y), initial=0.0))  # FFT: 1e-17s
+            fixed = np.arange(min(int(nz[0]) + delay, n)) if nz.size else np.arange(0)
+            tk = fixed * T
+            ratio = np.abs(y[fixed]) / spec.bounds(tk) if fixed.size else np.zeros(0)
+            if np.any(ratio > 1.0):
+                k = int(fixed[np.argmax(ratio)])
+                return (f"[specs.step] is infeasible for every admissible Q on [[plants]] "
+                        f"{name!r}: at t = {tk[k] * 1e3:.4g} ms (sample {k}, before Q_d's "
+                        f"{delay} samples of delay act) its response is the loop's without "
+                        f"the DOB, |y| = {abs(y[k]):.4g} > {spec.bounds(tk)[k]:.4g}")
     return None
 
 
