@@ -702,3 +702,56 @@ def test_a_step_no_q_meets_on_a_plant_is_named_infeasible_before_any_solve():
     assert d.status == qd.result.INFEASIBLE and d.Q is None
     assert "on [[plants]] 'hard'" in d.info["error"] and "|y| = 0.1322 > 0.08" in \
         d.info["error"], d.info["error"]
+
+
+def _belt_q_poles_objective(**q_poles):
+    # W_PD 1.2x the belt's: eq. (35) <= 1 is then reachable at order 4 only with Q's slowest
+    # pole slow enough (10 ms: 0.83; 1 ms: 1.04), so the search's answer lies in between
+    data = _data("belt_axis_rd3")
+    data["weights"]["W_PD"]["num"] = [1.2 * c for c in data["weights"]["W_PD"]["num"]]
+    data["specs"] = {"q_poles": q_poles or {"time_constant_max_s": 0.01},
+                     "objective": "q_poles"}
+    return problem_from_dict(data, name="belt_axis_rd3")
+
+
+def test_q_poles_as_the_objective_finds_the_fastest_q_eq35_admits():
+    """[specs] objective = "q_poles": the slowest time constant of Q's shipped poles over
+    time_constant_max_s, certified in ball arithmetic; eq. (35) held at most 1 there, and a
+    time constant 2% shorter admits no Q (the search's tolerance is 1%)."""
+    from qdesign.loop.timespec import q_poles_certificate
+    from qdesign.problem.settings import QPolesSpec
+
+    p = _belt_q_poles_objective()
+    d = qd.design_socp(p, order=4, basis="laguerre")
+    assert d.status == qd.result.OPTIMAL and d.certified, d.info.get("status_reason")
+    assert d.info["objective"] == ["td:q_poles"] and d.gamma_lower_bound is None
+    assert 0.1 < d.verified_gamma < 1.0 and d.constraints["eq35"] <= 1.0
+    dob = d.discretize(d.dt, problem=p)
+    rec = q_poles_certificate(dob.sos()["Q"], d.dt, QPolesSpec(time_constant_max_s=0.01))
+    assert rec["certified"]
+    np.testing.assert_allclose(rec["time_constant_s"] / 0.01, d.verified_gamma, rtol=1e-9,
+                               atol=0)
+    assert "verified gamma of the objective td:q_poles (certified)" in str(d)
+    # Q's slowest pole is the basis pole: its time constant is the design side's value
+    pole = max(r["pole_rad_s"] for r in d.info["q_poles_search"]
+               if r["verified_gamma"] is not None and r["verified_gamma"] <= 1.0)
+    np.testing.assert_allclose(d.gamma, 1.0 / pole / 0.01, rtol=1e-6, atol=0)
+    # binding: the basis pole 2% faster admits no Q (eq. (35) above 1)
+    data = dict(p.data)
+    data["specs"] = {"q_poles": {"time_constant_max_s": 0.01}}
+    faster = qd.design_socp(problem_from_dict(data, name="belt_axis_rd3"), order=4,
+                            basis="laguerre", pole=1.02 * pole)
+    assert faster.Q is None or faster.constraints["eq35"] > 1.0
+
+
+def test_q_poles_as_the_objective_needs_a_time_constant_and_the_full_order_route():
+    with pytest.raises(qd.ProblemError, match="needs time_constant_max_s"):
+        _belt_q_poles_objective(damping_min=0.7)
+    p = _belt_q_poles_objective()
+    with pytest.raises(qd.ProblemError, match="max_order does not take it"):
+        qd.design_low_order(p, 4)
+    with pytest.raises(qd.ProblemError, match="--gap does not apply"):
+        qd.design_socp(p, gap=1e-3)
+    from qdesign.harness.comparison import variants
+
+    assert not [v for v in variants(p) if "max_order" in v[2]]  # compare leaves that row out

@@ -15,8 +15,9 @@ from .heavy import ct
 __all__ = ["Certificate", "CERTIFIED_METHODS", "max_pole_real", "unstable_certificate"]
 
 # time_domain: a time-domain spec judged on the loop's exact samples with a rigorous tail bound
-# (qdesign.loop.timespec)
-CERTIFIED_METHODS = ("exact", "bound", "data", "time_domain")
+# (qdesign.loop.timespec); ball_arithmetic: Q's poles as python-flint balls around the roots of
+# its shipped sections ([specs.q_poles])
+CERTIFIED_METHODS = ("exact", "bound", "data", "time_domain", "ball_arithmetic")
 
 
 @dataclass(frozen=True)

@@ -69,7 +69,9 @@ SHIP_ORDER = 6
 # how the table's legend names an objective other than eq. (35)
 _OBJECTIVE_WORDS = {"eq27": "eq. 27's norm",
                     "td:step": "the step's ratio to its envelope, [specs] objective",
-                    "td:noise": "the noise rms over rms_max, [specs] objective"}
+                    "td:noise": "the noise rms over rms_max, [specs] objective",
+                    "td:q_poles": "Q's slowest time constant over time_constant_max_s, "
+                                  "[specs] objective"}
 
 
 def variants(problem) -> list:
@@ -87,6 +89,10 @@ def variants(problem) -> list:
                                                  "hard": ["eq31"]}))
         out.append(("socp-eq35+eq31", "socp", {"hard": ["eq31"]}))
     out.append(("socp-q0", "socp", {"q0": True}))
+    if problem.loop_dt_s is not None and problem.specs is not None and \
+            problem.specs.objective == "q_poles":
+        # Q's poles searched on the full-order basis: the low-order route does not take it
+        out = [v for v in out if "max_order" not in v[2]]
     if problem.specs is not None and problem.loop_dt_s is not None:
         # the default design without the [specs] imposed, judged on them all the same: the
         # trade-off with eq. (35)

@@ -30,7 +30,7 @@ from ..problem import as_problem
 from ..sim.controllers import make_controller
 from ..sim.sampled import build_loop
 from .diskspec import DEFAULT_DISK_MIN, judge_disk
-from .timespec import judge
+from .timespec import Q_POLES, judge
 
 __all__ = ["sampled_loop_check", "checked", "loop_failure", "checks_loop", "implemented_costs",
            "IMPLEMENTED_MAX_ORDER"]
@@ -178,7 +178,7 @@ def checked(problem, design):
         minimised = _minimised_spec(design)
         if minimised:  # the design's objective: its certified value on P_n, as shipped
             tds = info.get("time_specs") or {}
-            verified = (tds[minimised]["nominal"]["ratio"] if minimised in tds else None)
+            verified = _objective_value(problem, minimised, tds)
             certified = certified and minimised in tds and \
                 bool(tds[minimised]["nominal"]["certified"])
             if verified is None and status in SOLUTION_PRESENT:
@@ -197,6 +197,21 @@ def checked(problem, design):
         info["status_reason"] = reason
     return dataclasses.replace(design, status=status, info=info, constraints=constraints,
                                verified_gamma=verified, certified=certified)
+
+
+def _objective_value(problem, key: str, tds: dict) -> float | None:
+    """The certified value of a ``[specs]`` objective on ``P_n``, as shipped.
+
+    The spec's ratio to its bound; for ``td:q_poles`` the slowest time constant of Q's poles
+    over ``time_constant_max_s`` (what its search minimises; a damping asked is held).
+    """
+    if key not in tds:
+        return None
+    rec = tds[key]["nominal"]
+    if key == Q_POLES:
+        tc = rec.get("time_constant_s")
+        return None if tc is None else tc / problem.specs.q_poles.time_constant_max_s
+    return rec["ratio"]
 
 
 def _minimised_spec(design) -> str | None:

@@ -607,12 +607,13 @@ class TimeSpecs:
 
     @property
     def objective_key(self) -> str | None:
-        """The constraint key of the spec minimised (``td:step``, ``td:noise``), or None."""
+        """The key of the spec minimised (``td:step``, ``td:noise``, ``td:q_poles``), or None."""
         return None if self.objective is None else f"td:{self.objective}"
 
 
-# what [specs] objective may name: the specs whose ratio the SOCP in z can minimise
-SPEC_OBJECTIVES = ("step", "noise")
+# what [specs] objective may name: the specs whose ratio the SOCP in z can minimise, and Q's
+# slowest time constant (a search over the basis poles, qdesign.routes.socp)
+SPEC_OBJECTIVES = ("step", "noise", "q_poles")
 
 
 def _spec_objective(table) -> str | None:
@@ -625,6 +626,9 @@ def _spec_objective(table) -> str | None:
     if obj not in table:
         raise ProblemError(f"[specs] objective = {obj!r} needs a [specs.{obj}] table (the "
                            "spec whose ratio to its bound is minimised)")
+    if obj == "q_poles" and table["q_poles"].get("time_constant_max_s") is None:
+        raise ProblemError("[specs] objective = 'q_poles' minimises Q's slowest time constant: "
+                           "[specs.q_poles] needs time_constant_max_s (the longest it may be)")
     return obj
 
 

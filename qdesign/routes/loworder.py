@@ -355,6 +355,10 @@ def design_low_order(problem, max_order: int, *, basis=None, order=None, dt=None
     opt = options_of(options, SocpOptions, problem.options.socp).with_(
         grid_points=n_grid, **socp_options)
     dt, basis = design_domain(problem, dt, continuous, basis)
+    if dt is not None and problem.specs is not None and problem.specs.objective == "q_poles":
+        raise ProblemError("[specs] objective = 'q_poles' searches the poles of a full-order "
+                           "basis; max_order does not take it (hold [specs.q_poles] as a "
+                           "constraint: leave objective out)")
     r = problem.q_relative_degree
     max_order = check_count(max_order, "max_order", upper=MAX_LOW_ORDER)
     if not (isinstance(search, str) and search in SEARCHES):

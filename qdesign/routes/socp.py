@@ -10,6 +10,7 @@ refined at the peaks until grid and certificate agree.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 
 import numpy as np
@@ -51,6 +52,7 @@ from ..loop.diskspec import (
 )
 from ..loop.loopcheck import checks_loop
 from ..loop.timespec import (
+    Q_POLES,
     STEP,
     imposes_plants,
     plant_step_ratio,
@@ -319,7 +321,8 @@ def spec_objective(problem, dt) -> str | None:
     its formulation's objective and is judged on the specs.
     """
     specs = problem.specs
-    return specs.objective_key if specs is not None and dt else None
+    key = specs.objective_key if specs is not None and dt else None
+    return None if key == Q_POLES else key  # not a cone: a search over the basis poles
 
 
 def _plan(problem, formulation: str, hard, dt=None) -> tuple[list, list]:
@@ -791,6 +794,13 @@ def design_socp(problem, *, basis: str | None = None, order: int | None = None,
         grid_points=n_grid, tol=tol, max_iter=max_iter, backend=backend,
         solver_options=solver_options)
     dt, basis = design_domain(problem, dt, continuous, basis)
+    if dt and problem.specs is not None and problem.specs.objective_key == Q_POLES:
+        if gap is not None:
+            raise ProblemError("[specs] objective = 'q_poles' searches the basis poles; "
+                               "--gap does not apply to it")
+        with blas_threads():
+            return _q_poles_search(problem, basis, order, dt, formulation, tuple(hard), q0,
+                                   pole, opt)
     if gap is not None:
         gap = check_positive(gap, "gap", upper=1.0)
         with blas_threads():
@@ -800,6 +810,84 @@ def design_socp(problem, *, basis: str | None = None, order: int | None = None,
         b = make_basis(problem, basis, order, dt, pole, opt)
         return design_on_basis(problem, b, formulation=formulation, hard=tuple(hard), q0=q0,
                                options=opt)
+
+
+# the q_poles objective's search ends when its bracket of basis poles is this narrow; its
+# fastest probe puts the pole at this fraction of Nyquist (z = e^-3.1: nearly an FIR)
+Q_POLES_SEARCH_RTOL = 0.01
+Q_POLES_FASTEST_NYQUIST = 0.99
+
+
+def _q_poles_search(problem, basis, order, dt, formulation, hard, q0, pole, opt) -> Design:
+    """``[specs] objective = "q_poles"``: the fastest Q's poles the problem's other specs admit.
+
+    Q's poles are the basis poles: a Laguerre pole ``a`` (rad/s) is Q's slowest mode, time
+    constant ``1 / a`` (a Kautz pair's ``1 / (zeta a)``). The search starts from the design
+    with the file's ``[specs.q_poles]`` as a constraint (its pole chosen as the route
+    chooses it, no slower than the spec allows) and bisects, in log, the pole between it and
+    :data:`Q_POLES_FASTEST_NYQUIST` of Nyquist, each probe a full design on a basis with that
+    pole; a probe admits its pole when its Q is admissible and the formulation's objective is
+    certified at most 1 (the SOCP holding the other specs). The probe with the fastest admitted
+    pole is returned, its objective ``td:q_poles``: the certified slowest time constant of its
+    shipped sections over ``time_constant_max_s`` (set by the loop check; a damping asked is held by
+    the basis). Between the probes' poles eq. (35) is assumed to rise with the pole (one
+    valley): what is returned is admitted and certified either way.
+    """
+    spec = problem.specs.q_poles
+    p = dataclasses.replace(problem, specs=dataclasses.replace(problem.specs, objective=None))
+    tried = []
+
+    def admitted(d):
+        return d.Q is not None and d.status in SOLUTION_PRESENT and d.certified and \
+            d.verified_gamma is not None and d.verified_gamma <= 1.0
+
+    def probe(a):
+        d = design_on_basis(p, make_basis(p, family, order, dt, a, opt),
+                            formulation=formulation, hard=hard, q0=q0, options=opt)
+        tried.append((a, d.verified_gamma if d.Q is not None else None))
+        return d
+
+    t0 = time.perf_counter()
+    b0 = make_basis(p, basis, order, dt, pole, opt)
+    family = b0.family
+    if family not in ("laguerre", "kautz"):
+        raise ProblemError(f"[specs] objective = 'q_poles' moves the basis pole; the {family} "
+                           "basis has none to move (use laguerre or kautz)")
+    lo = pole if pole is not None else auto_pole(p, family, dt, opt)
+    zeta = opt.kautz_zeta if family == "kautz" else 1.0
+    best = design_on_basis(p, b0, formulation=formulation, hard=hard, q0=q0, options=opt)
+    tried.append((lo, best.verified_gamma if best.Q is not None else None))
+    if not admitted(best):  # the file's own spec admits no Q: that design says why
+        return _tag_q_poles(best, None, tried, t0)
+    hi = Q_POLES_FASTEST_NYQUIST * np.pi / dt
+    if hi > lo:
+        d = probe(hi)
+        if admitted(d):
+            best, lo = d, hi
+        else:
+            while hi / lo > 1.0 + Q_POLES_SEARCH_RTOL:
+                mid = math.sqrt(lo * hi)
+                d = probe(mid)
+                if admitted(d):
+                    best, lo = d, mid
+                else:
+                    hi = mid
+    # the design side's value: the pole's time constant over the spec's
+    return _tag_q_poles(best, 1.0 / (zeta * lo) / spec.time_constant_max_s, tried, t0)
+
+
+def _tag_q_poles(d: Design, value, tried: list, t0: float) -> Design:
+    """The search's design with its objective ``td:q_poles`` and how the search went."""
+    info = dict(d.info)
+    info["objective"] = [Q_POLES]
+    info["q_poles_search"] = [{"pole_rad_s": a, "verified_gamma": g} for a, g in tried]
+    info["notes"] = [*info.get("notes", []), (
+        f"[specs] objective q_poles: {len(tried)} designs bisecting the basis pole, the fastest "
+        f"admitted at {max(a for a, g in tried if g is not None and g <= 1.0):.6g} rad/s"
+        if value is not None else "[specs] objective q_poles: no Q admitted with the file's "
+        "[specs.q_poles] itself (its design below)") + "; no bound applies to this objective"]
+    return dataclasses.replace(d, gamma=value, gamma_lower_bound=None, info=info,
+                               solve_time_s=time.perf_counter() - t0)
 
 
 # A design in z whose Nyquist lies this far above the problem's fastest corner has its
