@@ -369,7 +369,7 @@ def test_specs_travel_in_the_json_and_the_text(belt, tmp_path):
     ({"q_poles": {"time_constant_max_s": "1 ms"}}, "specs.q_poles.time_constant_max_s must be"),
     ({"q_poles": {"zeta": 0.5}}, r"\[specs.q_poles\] has unknown keys: zeta"),
     ({"objective": "overshoot", "step": {"peak_max": 1.0}},
-     r"\[specs\] objective must be one of step, noise \(the spec the design minimises\), "
+     r"\[specs\] objective must be one of step, noise, q_poles \(the spec the design minimises\), "
      "got 'overshoot'"),
     ({"objective": 1, "step": {"peak_max": 1.0}}, r"\[specs\] objective must be one of"),
     ({"objective": "noise", "step": {"peak_max": 1.0}},
