@@ -11,7 +11,7 @@ continuous socp design, socp with ``max_order`` for each K of the config, the hi
 the nehari route, each with its certified eq. (35) cost, its order and its gap to the
 certified lower bound; and, where the problem states a sample time, the same designs in z
 (the default there: ``design_socp`` and ``design_low_order`` without ``continuous``, their
-order counted without the DOB's pure delays, no gap: the continuous bound does not apply) and
+order counted without the DOB's pure delays, the gap to the certified bound in z) and
 the certified cost of the hinf Q as it runs sampled. Writes ``summary.csv`` and ``table.md``
 (the tables of the docs' low-order page) and a figure of each design's gap.
 """
