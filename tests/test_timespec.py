@@ -682,7 +682,12 @@ def test_a_step_spec_is_imposed_on_every_plant(belt, belt_soft, tmp_path):
     assert d.spec["verdict"] in ("met", "no_margin"), d.spec["reason"]
     assert any("imposed on each [[plants]] entry" in n for n in d.info["notes"])
     soft = types.SimpleNamespace(plant=p.plants[0][1], controller=p.controller, loop=p.loop)
-    y_d, _ = _loop_from_export(soft, _exported(d, tmp_path))
+    exported = _exported(d, tmp_path)
+    # the loop around the soft plant, every state of every exported section kept: stable
+    Pd, K, delay = exported_loop_parts(soft, exported)
+    closed = ct.feedback(ct.series(delay, Pd), K)
+    assert float(np.max(np.abs(np.linalg.eigvals(closed.A)))) < 1.0 - 1e-3
+    y_d, _ = _loop_from_export(soft, exported)
     t = np.arange(4000) * 1e-3
     y = ct.forced_response(y_d, T=t, U=np.ones(t.size)).outputs
     late = t >= BELT_STEP["recovery_time_s"]
