@@ -580,3 +580,15 @@ def test_gap_without_a_bound_says_why(paper):
     d = qd.design_socp(paper, continuous=True, gap=1e-4, hard=["eq31"], order=12)
     assert d.gap is None and d.gamma_lower_bound is None
     assert any("no bound" in n for n in d.info["notes"])
+
+
+def test_a_point_where_a_term_vanishes_is_scaled_no_more_than_the_range():
+    # phi = 0 at Nyquist (a Q_d carrying the sampling zero at z = -1): the point's cone was
+    # scaled by 1e17, which stalled Clarabel (the double integrator with [[plants]])
+    from qdesign.core.cone import POINT_SCALE_RANGE, Term, scaled_components
+
+    M = np.array([[2.0, 0.0], [0.0, 1.0], [1e-17, 0.0]], complex)
+    t = Term("rs:x", [np.zeros(3, complex)], [M], True)
+    _, inv = scaled_components(t, np.eye(2), np.arange(2), 1.0)
+    np.testing.assert_allclose(inv[:2], [0.5, 1.0], rtol=1e-15, atol=0)
+    np.testing.assert_allclose(inv[2], 1.0 / (2.0 * POINT_SCALE_RANGE), rtol=1e-15, atol=0)

@@ -341,3 +341,68 @@ def test_ab13dd_low_at_every_tolerance_is_decided_by_the_hamiltonian_test(monkey
     c = v.hinf_norm(sys)
     assert c.method == "grid" and not c.certified and "not certified" in c.note
     assert c.norm <= true * (1 + 1e-12)
+
+
+# --- [[plants]] of a double integrator: integrators the DOB's model shares ---------------------
+
+DI_PLANTS = """
+[[plants]]
+name = "heavier"
+num = [1.0]
+den = [0.012, 0.0, 0.0]     # the mass 20% above the model's
+
+[[plants]]
+name = "lagging"
+num = [1.0]
+den = [2e-5, 0.01, 0.0, 0.0]  # an actuator lag of 2 ms the model lacks
+"""
+
+
+@pytest.fixture(scope="module")
+def integrator_plants():
+    from qdesign.problem import problem_from_toml_text
+
+    root = __import__("pathlib").Path(__file__).parents[1]
+    text = (root / "experiments/problems/double_integrator_1khz.toml").read_text()
+    return problem_from_toml_text(text + DI_PLANTS)
+
+
+def test_plants_sharing_the_models_integrators_are_certified_in_the_sampled_loop(
+        integrator_plants):
+    # both plants' sampled Delta_d Q_d are stable transfer functions, though their series
+    # realisation z^-D P_d F_y - Q_d keeps the poles at z = 1 that F_y's zeros cancel; before,
+    # the design ended solver_error (a cone scaled by 1e17 at Nyquist, where phi = 0) and then
+    # "the realised Q is unstable" (the exact norm refused the realisation)
+    from qdesign.problem.costs import sampled_plant_error
+
+    p = integrator_plants
+    d = qd.design_socp(p)
+    assert d.status == "optimal", d.info.get("error")
+    dob = d.discretize(d.dt, problem=p)
+    # up to just below Nyquist: there Q_d's zero at z = -1 meets Delta_d's pole (P_nd's zero)
+    # and the product of the two responses is 0 * inf, where the realisation is exact
+    w = np.linspace(np.pi / d.dt / 20000, np.pi / d.dt * (1 - 1e-4), 20000)
+    q = np.asarray(dob.Q_d(np.exp(1j * w * d.dt))).ravel()
+    for name, P, _ in p.plants:
+        c = d.info["certificates"][f"rs:{name}"]
+        assert c["certified"] and c["method"] == "exact", c
+        assert "removed from the realisation" in c["note"]
+        # the exact norm against the frequency response of Delta_d on a dense grid: at least
+        # the grid's peak (to rounding), and within 1e-3 of it
+        grid = float(np.max(np.abs(sampled_plant_error(p, P, w, d.dt) * q)))
+        assert grid * (1 - 1e-9) <= c["norm"] <= grid * (1 + 1e-3)
+        assert c["norm"] < 1.0
+
+
+def test_a_pole_the_sampled_loop_keeps_gets_no_bound_and_a_note(integrator_plants):
+    # a continuous Q runs with ZOH(Q P_n^-1) (the sampled P_n has its zero on the circle),
+    # whose zeros at z = 1 do not cancel the plants' double integrator: Delta_d Q_d keeps a
+    # pole there (its residue 1e-6 of the realisation's scale, not rounding). Named, never a
+    # crash (it was a TypeError in the implemented costs)
+    d = qd.design_socp(integrator_plants, continuous=True)
+    imp = d.info["implemented"]
+    assert set(imp["unbounded"]) == {"rs:heavier", "rs:lagging"}
+    assert imp["costs"]["rs:heavier"] is None and imp["change"]["rs:heavier"] is None
+    assert imp["certified"] is False
+    assert any("rs:heavier has no finite bound in the loop that runs" in n
+               for n in d.info["notes"])

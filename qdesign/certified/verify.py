@@ -448,10 +448,56 @@ def _sampled_plant_certificate(problem, Q, cost, Fy, opt) -> Certificate:
                            max_pole_real(Q), "the sampled loop's Delta_d Q_d on a grid: the "
                            "DOB's measurement filter was not given")
     H = ct.ss(ct.series(ct.ss(Fy), sampled_plant_sys(problem, cost.plant, Q.dt))) - ct.ss(Q)
+    H, hidden = _without_hidden_modes(H)
     c = hinf_norm(H * cost.margin, loop_grid(H), options=opt)
     note = ("in the sampled loop: ||Delta_d Q_d|| = ||z^-D P_d F_y - Q_d||, exact (the ZOH of "
             "the plant, the loop's delay and sensor against the DOB's model z^-d P_nd)")
+    if hidden:
+        note += (f"; {hidden} mode(s) of z^-D P_d on or outside the unit circle that F_y's "
+                 "zeros cancel (the DOB's model has them too) removed from the realisation")
+    elif not c.stable:
+        note += ("; Delta_d Q_d has a pole on or outside the unit circle that Q_d does not "
+                 "cancel: the plant's small-gain condition cannot hold")
     return dataclasses.replace(c, note=note, max_pole_real=max_pole_real(Q))
+
+
+# the modes of H on or outside the unit circle are dropped only when their residues (the Markov
+# parameters of that part) are below this, relative to ||B|| ||C|| of the realisation: rounding
+# (1e-15 on the double integrator's cancelled integrators; 1e-6 where ZOH(Q P_n^-1) leaves
+# one of them: a pole the transfer function has)
+HIDDEN_RTOL = 1e-10
+
+
+def _without_hidden_modes(H):
+    """``(H', removed)``: ``H`` without the unit-circle modes its transfer function lacks.
+
+    Else ``(H, 0)``: the modes are dropped only when their residues are rounding.
+
+    ``z^-D P_d F_y`` of a plant with integrators realises ``P_d``'s poles at ``z = 1``, which
+    ``F_y``'s zeros (those of the DOB's model ``P_nd``) cancel: the transfer function is
+    stable, its series realisation is not, and the exact norm refuses it. python-control's
+    ``minreal`` (slycot ``tb01pd``) keeps them (a double pole cancels only to the square root
+    of rounding, as the zeros split), so the modes are split off instead: an ordered real
+    Schur form and a Sylvester equation give ``H = H_s + H_u`` with ``H_u`` the part on or
+    outside the circle; it is dropped when its Markov parameters are at most
+    :data:`HIDDEN_RTOL` of ``||B|| ||C||`` in those coordinates (exactly zero for the transfer
+    function without those poles).
+    """
+    if is_stable(H):
+        return H, 0
+    A, B, C, D = (np.asarray(x, float) for x in (H.A, H.B, H.C, H.D))
+    S, U, sdim = sla.schur(A, output="real", sort=lambda re, im: np.hypot(re, im) < 1 - 1e-9)
+    Bt, Ct = U.T @ B, C @ U
+    A11, A12, A22 = S[:sdim, :sdim], S[:sdim, sdim:], S[sdim:, sdim:]
+    X = sla.solve_sylvester(A11, -A22, -A12)  # [[I, X], [0, I]] block-diagonalises S
+    Bs, Cs = Bt[:sdim] - X @ Bt[sdim:], Ct[:, :sdim]
+    Bu, Cu = Bt[sdim:], Ct[:, sdim:] + Cs @ X
+    residue = max(abs((Cu @ np.linalg.matrix_power(A22, k) @ Bu).item())
+                  for k in range(A22.shape[0]))
+    scale = float(np.linalg.norm(np.vstack([Bs, Bu])) * np.linalg.norm(np.hstack([Cs, Cu])))
+    if residue <= HIDDEN_RTOL * scale:
+        return ct.ss(A11, Bs, Cs, D, H.dt), A22.shape[0]
+    return H, 0
 
 
 def _data_certificate(problem, Q, cost) -> Certificate:

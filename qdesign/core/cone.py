@@ -174,6 +174,10 @@ def orthonormalize(phi: np.ndarray, rtol: float = 1e-10):
     return T, keep
 
 
+# the smallest point scale of a term, relative to its largest (see scaled_components)
+POINT_SCALE_RANGE = 1e-4
+
+
 def scaled_components(term: Term, T, keep, scale_power: float):
     """``([(c_j, M_j T), ...], inv)``: the term in orthonormal coordinates and its point scales."""
     comps = [(c, M[:, keep] @ T) for c, M in zip(term.offsets, term.matrices)]
@@ -183,6 +187,12 @@ def scaled_components(term: Term, T, keep, scale_power: float):
     if term.rhs is not None:
         size = np.maximum(size, np.maximum(np.abs(term.rhs[0]),
                                            np.linalg.norm(term.rhs[1][:, keep] @ T, axis=1)))
+    # a point where the term's coefficients all but vanish (a Q_d carrying the sampling zero
+    # at z = -1 has phi = 0 at Nyquist) would be scaled by 1e17: its cone, trivially met, then
+    # stalls Clarabel (InsufficientProgress on the double integrator with a [[plants]] entry).
+    # Scaled no further than POINT_SCALE_RANGE below the term's largest point, as an
+    # equilibration would (the constraint is the same; only its conditioning changes).
+    size = np.maximum(size, POINT_SCALE_RANGE * float(np.max(size, initial=0.0)))
     return comps, 1.0 / np.maximum(size, 1e-300) ** scale_power
 
 

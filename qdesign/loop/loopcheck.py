@@ -97,11 +97,17 @@ def implemented_costs(problem, design, dt: float) -> dict:
     certs = certify(problem, dob.Q_d, options=problem.options.certify,
                     measurement_filter=dob.Q_Pn_inv)
     costs = {k: c.norm for k, c in certs.items()}
-    change = {k: (v / design.constraints[k] - 1.0) if design.constraints.get(k) else None
+    change = {k: (v / design.constraints[k] - 1.0)
+              if v is not None and design.constraints.get(k) else None
               for k, v in costs.items()}
-    return {"dt_s": dt, "how": dob.method, "costs": costs, "change": change,
-            "methods": {k: c.method for k, c in certs.items()},
-            "certified": all(c.certified for c in certs.values())}
+    out = {"dt_s": dt, "how": dob.method, "costs": costs, "change": change,
+           "methods": {k: c.method for k, c in certs.items()},
+           "certified": all(c.certified and c.norm is not None for c in certs.values())}
+    unbounded = [k for k, c in certs.items() if c.norm is None]
+    if unbounded:  # e.g. a [[plants]] condition whose Delta_d Q_d keeps a pole on the circle
+        out["unbounded"] = {k: " ".join((certs[k].note or "not stable").split())
+                            for k in unbounded}
+    return out
 
 
 def loop_failure(problem, rec) -> str | None:
@@ -162,6 +168,10 @@ def checked(problem, design):
                 f"a continuous Q: it runs sampled at dt = {imp['dt_s']:g} s ({imp['how']}), "
                 f"where eq35 is {imp['costs']['eq35']:.6g} (certified bound, "
                 f"{imp['change']['eq35']:+.2%}); the socp route designs Q_d in z for this loop")]
+        for k, why in imp.get("unbounded", {}).items():
+            info["notes"] = [*info.get("notes", []), (
+                f"a continuous Q: sampled at dt = {imp['dt_s']:g} s, {k} has no finite bound in "
+                f"the loop that runs ({why}); the socp route designs Q_d in z for this loop")]
     status = design.status
     constraints = dict(design.constraints)
     if rec.get("checked") and rec.get("stable") and (problem.specs is None or
