@@ -13,9 +13,11 @@ from qdesign.routes.bound_z import _coeffs, discrete_lower_bound, discrete_weigh
 PROBLEMS = Path(__file__).resolve().parents[1] / "experiments" / "problems"
 
 # problem and the gap the bound is within, to an independent optimum (a Laguerre SOCP of
-# qdesign's own, 64 functions: paper 5.36544; 96 functions: paper 5.365282, belt 0.687401,
-# double integrator 0.519934; bounds 5.36279, 0.686652, 0.519346: gaps 0.05-0.11%)
-CASES = [("paper", 0.001), ("belt_axis_rd3.toml", 0.002),
+# qdesign's own, 64 functions: paper 5.365440, belt 0.687411; 96 functions: paper 5.365282,
+# belt 0.687401, double integrator 0.519934; bounds with the weights' fit of degree 12
+# 5.364849, 0.687229, 0.519400: gaps 1.1e-4, 2.6e-4 (64 functions) and 1.0e-3 (96); with the
+# former warp series the bounds were 5.36279, 0.686652, 0.519346)
+CASES = [("paper", 2e-4), ("belt_axis_rd3.toml", 5e-4),
          # the double integrator's designs in z take 20 s to certify: the same property at
          # the paper's and the belt axis's size runs by default
          pytest.param("double_integrator_1khz.toml", 0.002, marks=pytest.mark.slow)]
@@ -136,3 +138,50 @@ def test_the_bound_is_tight_for_its_own_discrete_weights():
     # the grid's optimum is at most the true one with V, which the bound is below
     assert b.lo <= g.value * (1 + 1e-6)
     assert g.value / b.lo - 1.0 < 1e-4
+
+
+def test_a_fit_that_fails_falls_back_to_a_lower_degree_and_says_so(monkeypatch):
+    # weights of high order lose their digits near z = 1 as polynomials in z, where the fit of
+    # degree 12 cannot be certified (a weight of order 4 with a pole at 0.05 rad/s at 1 kHz):
+    # the bound takes degree 6, then Tustin's weights alone, never no bound for that reason
+    from qdesign.core.errors import ProblemError
+    from qdesign.routes import bound_z
+
+    real = bound_z.discrete_weight
+
+    def failing(W, T, order=bound_z.FIT_ORDER):
+        if order == bound_z.FIT_ORDER:
+            raise ProblemError("no discrete weight below the continuous one could be "
+                               "certified on [0, Nyquist]")
+        return real(W, T, order)
+
+    monkeypatch.setattr(bound_z, "discrete_weight", failing)
+    monkeypatch.setattr(bound_z, "_CACHE", {})
+    p = _load("paper")
+    b = discrete_lower_bound(p)
+    assert b.info["fit_order"] == 6
+    assert any("fit of degree 12" in n and "uses degree 6" in n for n in b.notes)
+    # a lower degree is a looser bound, still below the degree-12 one and above Tustin's
+    monkeypatch.setattr(bound_z, "discrete_weight", real)
+    monkeypatch.setattr(bound_z, "_CACHE", {})
+    full = discrete_lower_bound(p)
+    assert 5.35155 < b.lo < full.lo
+
+
+@pytest.mark.slow  # the certificate of an order-4 weight takes 180000 pieces (about 15 s)
+def test_weights_of_order_four_get_a_bound_below_the_default_design():
+    import numpy as np
+
+    text = (PROBLEMS / "double_integrator_1khz.toml").read_text()
+
+    def lst(x):
+        return "[" + ", ".join(f"{float(v):.12g}" for v in x) + "]"
+
+    text = text.replace("num = [0.5, 5.0]\nden = [1.0, 0.05]",
+                        f"num = {lst(0.5 * np.poly([-10, -20, -30, -40]))}\n"
+                        f"den = {lst(np.poly([-0.05, -1, -2, -3]))}")
+    p = qd.problem_from_toml_text(text)
+    b = discrete_lower_bound(p)
+    d = qd.design_socp(p)  # 64 functions: six minutes on this problem
+    assert d.status in qd.result.SOLUTION_PRESENT and d.certified
+    assert b.lo <= d.verified_gamma < b.lo * 1.02  # measured 1.5% (fit of degree 6)

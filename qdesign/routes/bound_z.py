@@ -6,16 +6,15 @@ on ``[0, Nyquist]`` against the continuous weights at ``s = j omega``. The conti
 :mod:`qdesign.routes.nehari` does not bound it. This module does, in three steps:
 
 1. **Discrete weights below the continuous ones.** ``V(z) = kappa T(W)(z) ((1 + z^-1)/2)^k
-   s(z)^k``: ``T`` the bilinear (Tustin) substitution, ``k`` the excess of an improper W (its
-   pole at z = -1 cancelled), ``s`` a correction of Tustin's warp (:func:`_warp_factor`),
-   ``kappa <= 1`` the largest factor with ``|V(e^{j theta})| <=
-   |W(j theta / T)|`` on ``[0, pi]``, **certified** in ball arithmetic (python-flint's Arb) by
-   subdividing ``[0, pi]`` until every piece's enclosure of
-   ``|W|^2 |den V|^2 - kappa^2 |num V|^2 |den W|^2`` is positive. A cost with smaller weights is
-   smaller for every Q, so the infimum with ``V`` is a lower bound of the infimum with ``W``.
-   Tustin is exact at DC and warps frequency upward, ``(2/T) tan(theta/2) >= theta/T``: a
-   weight that falls with frequency stays below itself (``kappa = 1`` up to the margin), a
-   rising one is brought under by ``cos(theta/2)^k`` and back up to it by ``s(z)^k``.
+   h(z) z^-K``: ``T`` the bilinear (Tustin) substitution, ``k`` the excess of an improper W (its
+   pole at z = -1 cancelled), ``h`` a correction of degree ``K`` fitted to what Tustin's warp
+   leaves (:func:`_fitted_correction`: a cosine polynomial below the ratio of the squared
+   moduli, least slack by a linear program, its minimum-phase spectral factor), ``kappa <= 1``
+   the largest factor with ``|V(e^{j theta})| <= |W(j theta / T)|`` on ``[0, pi]``,
+   **certified** in ball arithmetic (python-flint's Arb) by subdividing ``[0, pi]`` until
+   every piece's enclosure of ``|W|^2 |den V|^2 - kappa^2 |num V|^2 |den W|^2`` (a
+   second-order Taylor form) is positive. A cost with smaller weights is smaller for every Q,
+   so the infimum with ``V`` is a lower bound of the infimum with ``W``.
 2. **The discrete two-block problem in s.** ``s = (z - 1)/(z + 1)`` maps the outside of the
    unit disk onto the right half plane: a stable discrete X is a stable continuous one, the
    delay ``z^-r`` is the inner factor ``((1 - s)/(1 + s))^r`` (a zero of order r at s = 1), a
@@ -47,7 +46,7 @@ import numpy as np
 
 from ..core.discrete import ZERO_RADIUS, loop_model
 from ..core.errors import ProblemError, SolverError
-from ..core.heavy import ct, flint, load, sla
+from ..core.heavy import flint, load, optimize, signal, sla
 from ..core.lti import improper_degree
 
 __all__ = ["DiscreteBound", "discrete_lower_bound", "discrete_weight", "two_block_infimum",
@@ -121,103 +120,106 @@ def _even(p):
     return np.polyadd(np.polymul(re[::-1], re[::-1]), np.polymul(im[::-1], im[::-1]))
 
 
-def _certify_below(W, num, den, kappa, T):
-    """Pieces of ``[0, pi]`` on which ``kappa |V| <= |W|`` is shown in Arb; None if it fails."""
-    load(flint)
-    arb = flint.arb  # bound once: each attribute of the lazy module costs a lookup
-    a, b = _coeffs(W)
-    A2, B2 = _even(a), _even(b)  # |W|^2 = A2(w) / B2(w), w = theta / T
-    tn, td = _trig(num), _trig(den)
-    k2 = arb(kappa) ** 2
-    Tq = arb(T)
-    # coefficients as balls once; the derivatives' too
-    cA2, cB2 = [arb(float(x)) for x in A2], [arb(float(x)) for x in B2]
-    cdA2 = [arb(float(x)) for x in np.polyder(A2)] if A2.size > 1 else [arb(0)]
-    cdB2 = [arb(float(x)) for x in np.polyder(B2)] if B2.size > 1 else [arb(0)]
-    ctn = [(k, arb(float(x))) for k, x in enumerate(tn) if x != 0.0]
-    ctd = [(k, arb(float(x))) for k, x in enumerate(td) if x != 0.0]
-    zero = arb(0)
+# working precision (bits) of the certificate: the trigonometric sums become polynomials in
+# cos(theta) with Chebyshev coefficients up to 2^(degree - 1), which 53 bits would blur
+CERT_PREC = 128
 
-    def poly_at(p, x):
-        y = zero
-        for cf in p:
-            y = y * x + cf
-        return y
 
-    def trig_pair(t, th):
-        """``(sum t_k cos(k th), -sum k t_k sin(k th))``."""
-        c, d = zero, zero
-        for k, tk in t:
-            if k == 0:
-                c += tk
-                continue
-            kth = th * k
-            c += tk * kth.cos()
-            d -= tk * k * kth.sin()
-        return c, d
-
-    def f_and_df(th):
-        w = th / Tq
-        cd, dd = trig_pair(ctd, th)
-        cn, dn = trig_pair(ctn, th)
-        pa, pb = poly_at(cA2, w), poly_at(cB2, w)
-        f = pa * cd - k2 * pb * cn
-        df = (poly_at(cdA2, w) / Tq * cd + pa * dd
-              - k2 * (poly_at(cdB2, w) / Tq * cn + pb * dn))
-        return f, df
-
-    # the mean-value form f(mid) + f'([lo, hi]) [-h, h]: the two terms of f are large and
-    # nearly equal (kappa ~ 1), which a direct enclosure of f overestimates by their size
-    stack = [(0.0, math.pi)]
-    pieces = 0
-    while stack:
-        lo, hi = stack.pop()
-        pieces += 1
-        if pieces > _MAX_PIECES:
-            return None
-        h = 0.5 * (hi - lo)
-        fm, _ = f_and_df(arb(lo + h))
-        _, dfi = f_and_df(arb(lo + h, h))
-        if fm + dfi * arb(0, h) > 0:
+def _chebyshev(t, arb_poly):
+    """``sum_k t_k cos(k theta)`` as an Arb polynomial in ``x = cos(theta)`` (exact)."""
+    out = arb_poly([0])
+    prev, cur = arb_poly([1]), arb_poly([0, 1])  # T_0, T_1
+    for k, tk in enumerate(t):
+        if k == 0:
+            out += arb_poly([float(tk)])
             continue
-        if fm < 0 or hi - lo < 1e-13:
-            return None
-        stack += [(lo, lo + h), (lo + h, hi)]
-    return pieces
+        if k > 1:
+            prev, cur = cur, cur * arb_poly([0, 2]) - prev  # T_k = 2 x T_(k-1) - T_(k-2)
+        out += arb_poly([float(tk)]) * cur
+    return out
 
 
-# terms of the warp factor's series (degree in z per excess of an improper weight): on the
-# paper the bound in z rises from 5.35155 to 5.36279 with 8 (the best design: 5.36524)
-WARP_TERMS = 8
+def _certify_below(W, num, den, kappa, T):
+    """``(pieces, None)``: ``kappa |V| <= |W|`` shown in Arb on that many pieces of ``[0, pi]``.
 
+    ``(None, theta)`` where it fails (the inequality false at ``theta``), ``(None, "pieces")``
+    when the pieces run out.
 
-def _warp_factor(K: int) -> np.ndarray:
-    """``s(z)``, degree K, with ``|s(e^{j theta})|^2 = sum_{n<=K} f_n u^{2n}`` and s(1) = 1.
-
-    ``u = 2 sin(theta/2)``, ``f_n`` the coefficients of ``(arcsin(x)/x)^2`` in ``x^2 = u^2/4``:
-    all positive, so the truncation lies below ``((theta/2)/sin(theta/2))^2``.
+    ``f(theta) = |W|^2 |den V|^2 - kappa^2 |num V|^2 |den W|^2`` with ``|W(j w)|^2 =
+    A2(w)/B2(w)`` (``w = theta/T``) and ``|p(e^{j theta})|^2`` a polynomial in ``cos theta``
+    (:func:`_chebyshev`). Each piece ``[m - h, m + h]`` is shown positive by the second-order
+    form ``f(m) + f'(m) [-h, h] + f''([m - h, m + h]) [0, h^2] / 2``: the two terms of f are
+    large and nearly equal (kappa ~ 1, and 1e27 each for a weight of order 4 at 1 kHz), which
+    an enclosure of f or f' over the piece overestimates by their size; with f'' only, the
+    pieces need a width of the square root of the margin, not the margin (a weight of order
+    4 took over 200000 pieces with the first-order form and failed). Every polynomial is
+    evaluated by Arb in C at :data:`CERT_PREC` bits.
     """
-    a = np.array([math.comb(2 * n, n) / (4.0 ** n * (2 * n + 1)) for n in range(K + 1)])
-    f = np.convolve(a, a)[:K + 1] / 4.0 ** np.arange(K + 1)
-    lp = np.zeros(2 * K + 1)  # z^K F(2 - z - 1/z), descending
-    up = np.ones(1)
-    for n in range(K + 1):
-        if n:
-            up = np.polymul(up, [-1.0, 2.0, -1.0])
-        lp[K - n:K - n + up.size] += f[n] * up
-    r = np.roots(lp)
-    sf = np.real(np.poly(r[np.abs(r) < 1.0]))
-    return sf / abs(np.polyval(sf, 1.0))
+    load(flint)
+    arb, P = flint.arb, flint.arb_poly
+    prec = flint.ctx.prec
+    flint.ctx.prec = CERT_PREC
+    try:
+        a, b = _coeffs(W)
+        A2 = P([float(x) for x in _even(a)[::-1]])  # ascending coefficients
+        B2 = P([float(x) for x in _even(b)[::-1]])
+        TN, TD = _chebyshev(_trig(num), P), _chebyshev(_trig(den), P)
+        dA2, dB2, dTN, dTD = A2.derivative(), B2.derivative(), TN.derivative(), TD.derivative()
+        ddA2, ddB2, ddTN, ddTD = (x.derivative() for x in (dA2, dB2, dTN, dTD))
+        k2, Tq = arb(kappa) ** 2, arb(T)
+
+        def product(A, dA, ddA, D, dD, ddD, w, c, sn):
+            """``g = A(theta/T) D(cos theta)`` and its first two derivatives in theta."""
+            a0, a1, a2 = A(w), dA(w) / Tq, ddA(w) / (Tq * Tq)
+            d0, d1 = D(c), dD(c)
+            return (a0 * d0, a1 * d0 - a0 * d1 * sn,
+                    a2 * d0 - 2 * a1 * d1 * sn + a0 * (ddD(c) * sn * sn - d1 * c))
+
+        def derivatives(th):
+            w, c, sn = th / Tq, th.cos(), th.sin()
+            g = product(A2, dA2, ddA2, TD, dTD, ddTD, w, c, sn)
+            q = product(B2, dB2, ddB2, TN, dTN, ddTN, w, c, sn)
+            return [x - k2 * y for x, y in zip(g, q)]
+
+        stack = [(0.0, math.nextafter(math.pi, math.inf))]  # the float above pi: all of it
+        pieces = 0
+        while stack:
+            lo, hi = stack.pop()
+            pieces += 1
+            if pieces > _MAX_PIECES:
+                return None, "pieces"
+            m = lo + 0.5 * (hi - lo)
+            h = math.nextafter(max(m - lo, hi - m), math.inf)  # [m - h, m + h] covers it
+            f0, f1, _ = derivatives(arb(m))
+            _, _, f2 = derivatives(arb(m, h))
+            if f0 + f1 * arb(0, h) + f2 * arb(h * h / 4, h * h / 4) > 0:
+                continue
+            if f0 < 0:
+                return None, m  # kappa |V| > |W| at m (between the grid's points)
+            if hi - lo < 1e-13:
+                return None, "pieces"
+            stack += [(lo, m), (m, hi)]
+        return pieces, None
+    finally:
+        flint.ctx.prec = prec
 
 
-def discrete_weight(W, T: float) -> DiscreteWeight:
-    """``V(z)`` below the continuous weight ``W`` on ``[0, Nyquist]``, certified (step 1).
+# degree in z of the correction fitted to each weight (see discrete_weight): on the paper the
+# bound in z is 5.35155 with Tustin alone, 5.36279 with the former warp series (8 terms),
+# 5.36458 / 5.36485 / 5.36497 with a fit of degree 8 / 12 / 16 (the best design at 96
+# functions: 5.365282); the belt axis 0.686652 (warp series) -> 0.687229 (12), the double
+# integrator 0.519346 -> 0.519400; 16 costs 1.6x the time of 12 and overflows sooner
+FIT_ORDER = 12
+# the orders tried in turn when the two-block step fails in floating point (a weight of high
+# order times the fit: the polynomials of step 2 overflow near degree 80); 0 is Tustin alone
+FIT_FALLBACK = (FIT_ORDER, 6, 0)
+# points of [0, pi] the fit is made on: uniform, and as many again clustered at Nyquist, where
+# an even extension of |W(j theta/T)| has its corner and the fit leaves its slack
+FIT_POINTS = 3000
 
-    Raises
-    ------
-    ProblemError
-        If no factor ``kappa`` can be certified (W vanishing on the band).
-    """
+
+def _base_weight(W, T):
+    """Tustin's ``T(W)``, with ``((1 + z^-1)/2)^k`` for an improper W of excess k."""
     a, b = _coeffs(W)
     k = max(0, improper_degree(W))
     n = max(a.size, b.size) - 1
@@ -225,18 +227,65 @@ def discrete_weight(W, T: float) -> DiscreteWeight:
     # V_T = sum a_i c^i (z-1)^i (z+1)^(n-i) / sum b_j c^j (z-1)^j (z+1)^(n-j); with k > 0 the
     # denominator carries (z+1)^k, which ((z+1)/(2z))^k cancels: den = b-part (2z)^k
     num = _bilinear(a, n, c)
-    den = _bilinear(b, n - k, c)
-    den = np.polymul(den, _pow([2.0, 0.0], k))
-    if k:
-        # Tustin's warp makes an improper W's |T(W)| ~ |W| tan(theta/2)/(theta/2) high up, and
-        # cos(theta/2)^k takes it to (sin(theta/2)/(theta/2))^k, 36% low at Nyquist; the
-        # factor |s(e^{j theta})|^2 = F(u^2) ~ ((theta/2)/sin(theta/2))^2 restores it from
-        # below (F the power series of (arcsin(x)/x)^2, x = u/2 = sin(theta/2), truncated:
-        # its coefficients are positive), per excess
-        sf = _warp_factor(WARP_TERMS)
-        for _ in range(k):
-            num = np.polymul(num, sf)
-            den = np.polymul(den, np.concatenate([[1.0], np.zeros(sf.size - 1)]))
+    den = np.polymul(_bilinear(b, n - k, c), _pow([2.0, 0.0], k))
+    return num, den, k
+
+
+def _fitted_correction(W, T, num, den, K):
+    """``h`` (descending in z, over ``z^K``): ``|h|^2`` fitted below ``|W|^2 / |num/den|^2``.
+
+    Tustin warps frequency, ``(2/T) tan(theta/2) >= theta/T``: ``|T(W)|`` is a little off
+    ``|W(j theta/T)|`` all along the band (3e-4 below the paper's W_PD) and, for an improper
+    W under ``cos(theta/2)^k``, far below it near Nyquist (36% per excess). The ratio ``r``
+    is fitted by a cosine polynomial ``R = sum c_n cos(n theta)`` with ``R <= r`` on the
+    points, the relative slack ``sum (r - R)/r`` least (a linear program, scipy's HiGHS:
+    the slack gathers where no degree-K polynomial follows r, at the corner its even
+    extension has at Nyquist), and ``R = |h(e^{j theta})|^2`` by the minimum-phase spectral
+    factor (Kolmogorov's cepstral method). None when no positive fit is found; the weight
+    is then Tustin's alone. Nothing here needs to be exact: the factor kappa and its
+    certificate in Arb (discrete_weight) are taken on the product as it is.
+    """
+    load(optimize)
+    a, b = _coeffs(W)
+    th = np.unique(np.concatenate([np.linspace(0.0, math.pi, FIT_POINTS),
+                                   math.pi * np.sin(np.linspace(0.0, math.pi / 2, FIT_POINTS))]))
+    z = np.exp(1j * th)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        r = (np.abs(np.polyval(a, 1j * th / T) / np.polyval(b, 1j * th / T))
+             / np.abs(np.polyval(num, z) / np.polyval(den, z))) ** 2
+    if not np.all(np.isfinite(r) & (r > 0)):
+        return None
+    C = np.cos(np.outer(th, np.arange(K + 1))) / r[:, None]
+    res = optimize.linprog(-C.sum(axis=0), A_ub=C, b_ub=np.ones(th.size),
+                           bounds=[(None, None)] * (K + 1), method="highs")
+    if res.x is None:
+        return None
+    n_fft = 1 << 15
+    R = np.cos(np.outer(2 * math.pi * np.arange(n_fft) / n_fft, np.arange(K + 1))) @ res.x
+    if not np.min(R) > 0:
+        return None
+    cep = np.fft.ifft(np.log(R) / 2).real
+    fold = np.zeros(n_fft)
+    fold[0], fold[1:n_fft // 2] = cep[0], 2 * cep[1:n_fft // 2]
+    return np.fft.ifft(np.exp(np.fft.fft(fold))).real[:K + 1]
+
+
+def discrete_weight(W, T: float, order: int = FIT_ORDER) -> DiscreteWeight:
+    """``V(z)`` below the continuous weight ``W`` on ``[0, Nyquist]``, certified (step 1).
+
+    ``order``: the degree of the fitted correction (:func:`_fitted_correction`; 0: none).
+
+    Raises
+    ------
+    ProblemError
+        If no factor ``kappa`` can be certified (W vanishing on the band).
+    """
+    a, b = _coeffs(W)
+    num, den, k = _base_weight(W, T)
+    h = _fitted_correction(W, T, num, den, order) if order else None
+    if h is not None:
+        num = np.polymul(num, h)
+        den = np.polymul(den, np.concatenate([[1.0], np.zeros(h.size - 1)]))
     th = np.linspace(0.0, math.pi, 20001)
     z = np.exp(1j * th)
     v = np.abs(np.polyval(num, z) / np.polyval(den, z))
@@ -244,11 +293,24 @@ def discrete_weight(W, T: float) -> DiscreteWeight:
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(v > 0, wv / v, np.inf)
     kappa = min(1.0, float(np.min(ratio))) * (1.0 - KAPPA_MARGIN)
+    ran_out = 0
     for _ in range(8):
-        pieces = _certify_below(W, num, den, kappa, T)
+        pieces, where = _certify_below(W, num, den, kappa, T)
         if pieces is not None:
             return DiscreteWeight(num * kappa, den, kappa, k, pieces)
-        kappa *= 0.999
+        if where == "pieces":
+            # the enclosures do not separate f from 0 (expanded polynomials in z with roots
+            # crowding z = 1 lose their digits there): more room once, then no weight
+            ran_out += 1
+            if ran_out > 1:
+                break
+            kappa *= 1.0 - 1e-4
+            continue
+        # false at a point between the grid's: kappa below the ratio there
+        zw = np.exp(1j * where)
+        r_w = abs(np.polyval(a, 1j * where / T) / np.polyval(b, 1j * where / T)) / abs(
+            np.polyval(num, zw) / np.polyval(den, zw))
+        kappa = min(kappa * (1.0 - KAPPA_MARGIN), r_w * (1.0 - KAPPA_MARGIN))
     raise ProblemError("no discrete weight below the continuous one could be certified on "
                        "[0, Nyquist]")
 
@@ -288,10 +350,21 @@ def _hurwitz(N):
 
 def _antistable_hankel(P, Q) -> float:
     """Hankel norm of the antistable part of ``P / Q`` (a proper rational function)."""
-    sys = ct.ss(ct.tf(P, Q))
-    A, B, C = (np.asarray(x, float) for x in (sys.A, sys.B, sys.C))
+    # the controllable canonical form, diagonally balanced: python-control's tf -> ss takes
+    # the polynomials' roots and common denominators first (2/3 of the bound's time on the
+    # paper, the same bound to every digit)
+    if not (np.all(np.isfinite(P)) and np.all(np.isfinite(Q))):
+        raise FloatingPointError("the two-block polynomials overflow")
+    A, B, C, _ = signal.tf2ss(P, Q)
     if A.size == 0:
         return 0.0
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(C))):
+        raise FloatingPointError("the two-block realisation overflows")
+    with np.errstate(invalid="ignore"):  # LAPACK's scaling of a hopeless matrix: caught next
+        A, (scale, _) = sla.matrix_balance(A, permute=False, separate=True)
+    if not (np.all(np.isfinite(scale)) and np.all(scale > 0) and np.all(np.isfinite(A))):
+        raise FloatingPointError("the two-block realisation cannot be balanced")
+    B, C = B / scale[:, None], C * scale[None, :]
     S, U, sdim = sla.schur(A, output="real", sort="rhp")
     if sdim == 0:
         return 0.0
@@ -411,10 +484,7 @@ def _cached(key, W_PD, W_MD, model):  # noqa: N803 - the paper's symbols
 def _bound(W_PD, W_MD, model, rtol, max_steps) -> DiscreteBound:  # noqa: N803
     t0 = time.perf_counter()
     T = model.dt
-    V1, V2 = discrete_weight(W_PD, T), discrete_weight(W_MD, T)
     r = model.delay_samples + 1
-    a, b = _to_s(V1.num), _to_s(V1.den)
-    c, d = _to_s(V2.num), _to_s(V2.den)
     rhp = [1.0] * r
     on_circle, notes, cons = [], [], [f"z^-{r} (zero of order {r} at s = 1)"]
     for zi in model.zeros:
@@ -430,13 +500,37 @@ def _bound(W_PD, W_MD, model, rtol, max_steps) -> DiscreteBound:  # noqa: N803
         else:
             notes.append(f"the carried zero {complex(zi):.4g} inside the circle is invertible "
                          "in H-infinity: it constrains no bound")
-    lo, hi, steps, floor = two_block_infimum(
-        (a, b), (c, d), rhp, rtol=rtol, max_steps=max_steps,
-        floors=[abs(np.polyval(V1.num, zi) / np.polyval(V1.den, zi)) for zi in on_circle])
+    failed = []
+    for order in FIT_FALLBACK:
+        try:
+            V1, V2 = discrete_weight(W_PD, T, order), discrete_weight(W_MD, T, order)
+        except ProblemError as exc:
+            if order == FIT_FALLBACK[-1]:
+                raise
+            failed.append(f"{order} ({' '.join(str(exc).split())})")
+            continue
+        try:
+            lo, hi, steps, floor = two_block_infimum(
+                (_to_s(V1.num), _to_s(V1.den)), (_to_s(V2.num), _to_s(V2.den)), rhp,
+                rtol=rtol, max_steps=max_steps,
+                floors=[abs(np.polyval(V1.num, zi) / np.polyval(V1.den, zi))
+                        for zi in on_circle])
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                raise FloatingPointError("a level that is not finite")
+        except (np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
+            failed.append(f"{order} ({' '.join(str(exc).split())})")
+            continue
+        break
+    else:
+        raise SolverError("no bound in z: the two-block test failed in floating point with "
+                          "fits of degree " + ", ".join(failed))
+    if failed:
+        notes.append("the weights' fit of degree " + ", ".join(failed) + " failed; the bound "
+                     f"uses degree {order}" + (" (Tustin's weights alone)" if not order else ""))
     return DiscreteBound(lo, hi, T, "weights below W certified in Arb; Hankel test in double "
                          f"precision (infeasible only above 1 + {DECIDE_MARGIN:g})",
                          {"W_PD": V1.kappa, "W_MD": V2.kappa}, floor, r, tuple(cons), steps,
-                         time.perf_counter() - t0, tuple(notes))
+                         time.perf_counter() - t0, tuple(notes), {"fit_order": order})
 
 
 def two_block_infimum(v1, v2, rhp, *, rtol: float = 1e-7, max_steps: int = 100, floors=()):
@@ -462,8 +556,11 @@ def two_block_infimum(v1, v2, rhp, *, rtol: float = 1e-7, max_steps: int = 100, 
     # supremum, so still a lower bound), and the costs no Q moves
     th = np.linspace(0.0, math.pi, 20001)
     sj = 1j * np.tan(th[:-1] / 2)
-    phi = np.abs(np.polyval(aac, sj) / np.polyval(mm, sj))
-    floor = max([float(math.sqrt(max(float(np.max(phi)), 0.0))), *map(float, floors)])
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        phi = np.abs(np.polyval(aac, sj) / np.polyval(mm, sj))
+    phi = phi[np.isfinite(phi)]  # any subset of the axis still bounds the supremum below
+    floor = max([float(math.sqrt(max(float(np.max(phi, initial=0.0)), 0.0))),
+                 *map(float, floors)])
 
     def feasible(g):
         f = _hurwitz(np.polysub(g * g * mm, aac))
