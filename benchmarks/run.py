@@ -196,7 +196,7 @@ def low_order_rows(table, hinf, repeat):
 
 
 def bound_z_rows(table, hinf):
-    """The bound in z of the paper at 1 kHz (issue #31), and ``--gap 1e-5`` against it."""
+    """The bound in z of the paper at 1 kHz (issue #31), and ``--gap`` 1e-4 and 1e-5 against it."""
     import time
     import warnings
 
@@ -211,13 +211,14 @@ def bound_z_rows(table, hinf):
     t_b = time.perf_counter() - t0
     table.add("discrete_lower_bound(paper)", "in z at 1 kHz, cold", t_b, hinf=hinf,
               check=f"[{b.lo:.7g}, {b.hi:.7g}], {b.steps} steps")
-    t0 = time.perf_counter()
-    d = qd.design_socp(p, gap=1e-5)
-    t_g = time.perf_counter() - t0
-    reached = d.info.get("gap_refinement", {}).get("reached")
-    table.add("design_socp(paper, gap=1e-5)", "in z at 1 kHz", t_g, hinf=hinf,
-              check=f"gap {d.gap:.2e} at order {d.info.get('order')}, target "
-                    f"{'reached' if reached else 'NOT reached'}")
+    for target in (1e-4, 1e-5):
+        t0 = time.perf_counter()
+        d = qd.design_socp(p, gap=target)
+        t_g = time.perf_counter() - t0
+        reached = d.info.get("gap_refinement", {}).get("reached")
+        table.add(f"design_socp(paper, gap={target:g})", "in z at 1 kHz", t_g, hinf=hinf,
+                  check=f"gap {d.gap:.2e} at order {d.info.get('order')}, target "
+                        f"{'reached' if reached else 'NOT reached'}")
 
 
 def large_rows(table, hinf, baseline_dir, rev):

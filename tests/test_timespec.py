@@ -666,9 +666,8 @@ def test_the_plants_linearised_step_is_exact_at_its_reference_and_its_slope(belt
 
 def test_a_step_spec_is_imposed_on_every_plant(belt, belt_soft, tmp_path):
     """The design with [specs.step] and a [[plants]] entry meets the band on that plant too:
-    1.29 to 1.37 (the nominal rows' optimum is not unique: the solver's path picks one) for a
-    design that imposes the nominal's rows only, at most 1 (to the solver's 1e-4) in the loop
-    built from the exported sections around the plant."""
+    1.37 for a design that imposes the nominal's rows only, at most 1 (to the solver's
+    1e-4) in the loop built from the exported sections around the plant."""
     import types
 
     p, d = belt_soft
@@ -677,7 +676,7 @@ def test_a_step_spec_is_imposed_on_every_plant(belt, belt_soft, tmp_path):
     assert r0 > 1.3
     assert d.status in qd.result.SOLUTION_PRESENT, d.info.get("status_reason")
     rounds = d.info["plant_step_rounds"]
-    assert len(rounds) >= 2 and rounds[0] > 1.2 and rounds[-1] <= 1.0 + 1e-4
+    assert len(rounds) >= 2 and rounds[0] > 1.3 and rounds[-1] <= 1.0 + 1e-4
     rec = d.info["time_specs"]["td:step"]
     assert rec["plants"]["soft"]["ratio"] <= 1.0 + 1e-4 and rec["certified"]
     assert d.spec["verdict"] in ("met", "no_margin"), d.spec["reason"]

@@ -187,12 +187,16 @@ def scaled_components(term: Term, T, keep, scale_power: float):
     if term.rhs is not None:
         size = np.maximum(size, np.maximum(np.abs(term.rhs[0]),
                                            np.linalg.norm(term.rhs[1][:, keep] @ T, axis=1)))
-    # a point where the term's coefficients all but vanish (a Q_d carrying the sampling zero
-    # at z = -1 has phi = 0 at Nyquist) would be scaled by 1e17: its cone, trivially met, then
-    # stalls Clarabel (InsufficientProgress on the double integrator with a [[plants]] entry).
-    # Scaled no further than POINT_SCALE_RANGE below the term's largest point, as an
-    # equilibration would (the constraint is the same; only its conditioning changes).
-    size = np.maximum(size, POINT_SCALE_RANGE * float(np.max(size, initial=0.0)))
+    if term.hard and term.rhs is None and term.constant is None and \
+            not any(np.any(c) for c, _ in comps):
+        # a condition |M theta| <= level whose row all but vanishes at a point (a Q_d carrying
+        # the sampling zero at z = -1 has phi = 0 at Nyquist) would be scaled by 1e17 there:
+        # that cone, met by every theta, stalled Clarabel (InsufficientProgress on the double
+        # integrator with a [[plants]] entry). Scaled no further than POINT_SCALE_RANGE below
+        # the term's largest point (the constraint is the same; only its conditioning
+        # changes). Terms with offsets keep the exact scale: a [specs.step] design of order 6
+        # on the belt axis fails with the floor.
+        size = np.maximum(size, POINT_SCALE_RANGE * float(np.max(size, initial=0.0)))
     return comps, 1.0 / np.maximum(size, 1e-300) ** scale_power
 
 
