@@ -108,6 +108,8 @@ def test_qdesign_bound_prints_both_bounds(capsys, tmp_path):
     assert "infimum over admissible Q_d at dt = 0.001 s" in text
     data = json.loads(out.read_text())
     assert data["bound_z"]["applies"] and 5.35 < data["bound_z"]["lo"] < 5.3665
+    assert data["bound_z"]["fit_order"] == 12
+    assert "with a fitted correction of degree 12" in text
 
 
 @pytest.mark.slow  # a 6000-point SOCP of its own (about a minute)

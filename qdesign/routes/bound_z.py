@@ -427,7 +427,8 @@ class DiscreteBound:
                 "kappa": dict(self.kappa), "floor": self.floor,
                 "delay_samples": self.delay_samples, "constraints": list(self.constraints),
                 "relative_width": self.width, "steps": self.steps, "time_s": self.time_s,
-                "notes": list(self.notes), "certified": True, "kind": "nehari-z"}
+                "notes": list(self.notes), "fit_order": self.info.get("fit_order"),
+                "certified": True, "kind": "nehari-z"}
 
     def __str__(self) -> str:
         return "\n".join([
@@ -437,7 +438,9 @@ class DiscreteBound:
             f"  Q_d = z^-{self.delay_samples} B_u X; constraints: "
             + (", ".join(self.constraints) or "none beyond the delay"),
             f"  weights below the continuous ones on [0, Nyquist]: kappa W_PD "
-            f"{self.kappa['W_PD']:.9g}, W_MD {self.kappa['W_MD']:.9g}"]
+            f"{self.kappa['W_PD']:.9g}, W_MD {self.kappa['W_MD']:.9g} (Tustin's, "
+            + (f"with a fitted correction of degree {self.info['fit_order']})"
+               if self.info.get("fit_order") else "uncorrected)")]
             + [f"  note: {n}" for n in self.notes])
 
 
