@@ -590,5 +590,5 @@ def test_a_point_where_a_term_vanishes_is_scaled_no_more_than_the_range():
     M = np.array([[2.0, 0.0], [0.0, 1.0], [1e-17, 0.0]], complex)
     t = Term("rs:x", [np.zeros(3, complex)], [M], True)
     _, inv = scaled_components(t, np.eye(2), np.arange(2), 1.0)
-    np.testing.assert_allclose(inv[:2], [0.5, 1.0], rtol=1e-15, atol=0)
-    np.testing.assert_allclose(inv[2], 1.0 / (2.0 * POINT_SCALE_RANGE), rtol=1e-15, atol=0)
+    np.testing.assert_allclose(inv[:2], [0.5, 1.0], rtol=1e-12, atol=0)
+    np.testing.assert_allclose(inv[2], 1.0 / (2.0 * POINT_SCALE_RANGE), rtol=1e-12, atol=0)

@@ -368,7 +368,7 @@ def integrator_plants():
 
 
 def test_plants_sharing_the_models_integrators_are_certified_in_the_sampled_loop(
-        integrator_plants):
+        integrator_plants, tmp_path):
     # both plants' sampled Delta_d Q_d are stable transfer functions, though their series
     # realisation z^-D P_d F_y - Q_d keeps the poles at z = 1 that F_y's zeros cancel; before,
     # the design ended solver_error (a cone scaled by 1e17 at Nyquist, where phi = 0) and then
@@ -392,6 +392,38 @@ def test_plants_sharing_the_models_integrators_are_certified_in_the_sampled_loop
         grid = float(np.max(np.abs(sampled_plant_error(p, P, w, d.dt) * q)))
         assert grid * (1 - 1e-9) <= c["norm"] <= grid * (1 + 1e-3)
         assert c["norm"] < 1.0
+    # outside the design code: the loop built from the design's filters as second-order
+    # sections (float64, what an export writes) around each plant, every state kept, is
+    # stable with room (measured radii 0.9956 and 0.9956)
+    import types
+
+    from test_loop_design import exported_loop_parts
+
+    from qdesign.core.discrete import sos_of
+
+    data = {"dt": d.dt, "filters": {"Q": {"sos": sos_of(dob.Q_d).tolist()},
+                                    "Q_Pn_inv": {"sos": sos_of(dob.Q_Pn_inv).tolist()}}}
+    for name, P, _ in p.plants:
+        Pd, K, delay = exported_loop_parts(
+            types.SimpleNamespace(plant=P, controller=p.controller, loop=p.loop), data)
+        closed = ct.feedback(ct.series(delay, Pd), K)
+        assert float(np.max(np.abs(np.linalg.eigvals(closed.A)))) < 1.0 - 1e-3, name
+
+
+def test_an_export_whose_sections_leave_a_plant_condition_unbounded_is_refused(
+        integrator_plants, tmp_path, capsys):
+    # the cascade of F_y splits its double zero at z = 1 by 1e-6: the shipped Delta_d Q_d keeps
+    # the plants' integrators, and the certified design is not what would ship. One line,
+    # exit 2, nothing written (it was an internal error)
+    from qdesign.cli import main
+
+    src = tmp_path / "d.json"
+    src.write_text(qd.design_socp(integrator_plants).to_json())
+    out = tmp_path / "exp"
+    assert main(["export", str(src), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "without a finite bound" in err and "rs:" in err
+    assert not out.exists()
 
 
 def test_a_pole_the_sampled_loop_keeps_gets_no_bound_and_a_note(integrator_plants):

@@ -225,6 +225,16 @@ def export_design(design, dt: float | None = None, out_dir=None, *, float32: boo
     keys = [k for k in certs if k in design.constraints or costs_all[k].condition]
     cont = {k: design.constraints.get(k) for k in keys}
     disc = {k: certs[k].norm for k in keys}
+    unbounded = [k for k in keys if disc[k] is None and cont[k] is not None]
+    if unbounded:
+        # e.g. a [[plants]] condition of a double integrator: the design's F_y cancels the
+        # plant's poles at z = 1, its cascade only to the sections' rounding (its zeros there
+        # split by 1e-6), and the shipped Delta_d Q_d keeps them
+        k = unbounded[0]
+        raise ProblemError(f"refused: the exported cascades leave {k} without a finite bound "
+                           f"(certified {cont[k]:.6g} for the design's filters): "
+                           + " ".join((certs[k].note or "not stable").split())
+                           + "; nothing written")
     change = {k: (disc[k] / cont[k] - 1.0) if cont[k] else None for k in keys}
     peak_hz = {k: (certs[k].peak_omega_rad_s / (2 * np.pi) if certs[k].peak_omega_rad_s
                    else None) for k in keys}
