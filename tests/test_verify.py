@@ -410,15 +410,60 @@ def test_plants_sharing_the_models_integrators_are_certified_in_the_sampled_loop
         assert float(np.max(np.abs(np.linalg.eigvals(closed.A)))) < 1.0 - 1e-3, name
 
 
-def test_an_export_whose_sections_leave_a_plant_condition_unbounded_is_refused(
-        integrator_plants, tmp_path, capsys):
-    # the cascade of F_y splits its double zero at z = 1 by 1e-6: the shipped Delta_d Q_d keeps
-    # the plants' integrators, and the certified design is not what would ship. One line,
-    # exit 2, nothing written (it was an internal error)
+def test_an_exported_double_integrator_keeps_its_plants_conditions(integrator_plants, tmp_path):
+    # F_y's double zero at z = 1 split by 1e-6 in its sections (the shipped Delta_d Q_d kept
+    # the plants' integrators: the export was refused); now the sections hold it exactly
+    # (sos_of's exact_zeros), the factor is divided out of F_y and P_d before the product,
+    # and the export writes filters whose conditions are certified
+    import json
+    import types
+
+    from test_loop_design import exported_loop_parts
+
+    from qdesign.cli import main
+    from qdesign.problem.costs import sampled_plant_error
+
+    p = integrator_plants
+    d = qd.design_socp(p)
+    src = tmp_path / "d.json"
+    src.write_text(d.to_json())
+    out = tmp_path / "exp"
+    assert main(["export", str(src), "--out", str(out)]) == 0
+    data = json.loads((out / "filters.json").read_text())
+    # the double zero at z = 1, exactly, in one section of F_y
+    assert sum(1 for r in data["filters"]["Q_Pn_inv"]["sos"] if r[:3] == [1.0, -2.0, 1.0]) == 1
+    # each condition as exported against Delta_d Q_d of the exported sections on a dense grid
+    # to DC (its peak there: 0.1659048 for the heavier mass), from below to 1e-4 above (the
+    # realisation near DC is accurate to a few 1e-6, export.CANCELLED_RTOL); the design's
+    # value within the same
+    from qdesign.core.discrete import sos_response
+
+    w = np.concatenate([[1e-6], np.logspace(-4, np.log10(np.pi / d.dt * (1 - 1e-4)), 20000)])
+    z = np.exp(1j * w * d.dt)
+    q = sos_response(np.array(data["filters"]["Q"]["sos"]), z)
+    for name, P, _ in p.plants:
+        v = data["costs"]["implemented"][f"rs:{name}"]
+        grid = float(np.max(np.abs(sampled_plant_error(p, P, w, d.dt) * q)))
+        assert grid * (1 - 1e-9) <= v <= grid * (1 + 1e-4), (name, v, grid)
+        assert abs(v / d.constraints[f"rs:{name}"] - 1) <= 1e-4
+    # outside the design code: the loop from the written sections around each plant is
+    # stable with room (measured 0.9966 and 0.9965)
+    for name, P, _ in p.plants:
+        Pd, K, delay = exported_loop_parts(
+            types.SimpleNamespace(plant=P, controller=p.controller, loop=p.loop), data)
+        closed = ct.feedback(ct.series(delay, Pd), K)
+        assert float(np.max(np.abs(np.linalg.eigvals(closed.A)))) < 1.0 - 1e-3, name
+
+
+def test_an_export_that_leaves_a_plant_condition_unbounded_is_refused(integrator_plants,
+                                                                     tmp_path, capsys):
+    # a continuous Q of the double integrator runs as ZOH(Q P_n^-1), whose zeros at z = 1 do
+    # not cancel the plants' integrators (the next test): the shipped Delta_d Q_d has a pole
+    # there. One line, exit 2, nothing written (it was an internal error)
     from qdesign.cli import main
 
     src = tmp_path / "d.json"
-    src.write_text(qd.design_socp(integrator_plants).to_json())
+    src.write_text(qd.design_socp(integrator_plants, continuous=True).to_json())
     out = tmp_path / "exp"
     assert main(["export", str(src), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()

@@ -24,6 +24,7 @@ import warnings
 import numpy as np
 
 from ..core.certificate import CERTIFIED_METHODS, Certificate, max_pole_real, unstable_certificate
+from ..core.discrete import sos_system, unit_circle_poles
 from ..core.errors import DependencyError, ProblemError
 from ..core.grid import band_rad_s, log_grid, mode_windows, refine, system_grid
 from ..core.heavy import ct, load, sla, slycot
@@ -447,8 +448,16 @@ def _sampled_plant_certificate(problem, Q, cost, Fy, opt) -> Certificate:
         return Certificate(True, float(vals[i]), float(omega[i]), float(vals[i]), None, "grid",
                            max_pole_real(Q), "the sampled loop's Delta_d Q_d on a grid: the "
                            "DOB's measurement filter was not given")
-    H = ct.ss(ct.series(ct.ss(Fy), sampled_plant_sys(problem, cost.plant, Q.dt))) - ct.ss(Q)
-    H, hidden = _without_hidden_modes(H)
+    Pd = sampled_plant_sys(problem, cost.plant, Q.dt)
+    cancelled = _cancelled_on_circle(problem, cost.plant, Fy, Pd, Q.dt) \
+        if isinstance(Fy, np.ndarray) else None
+    if cancelled is not None:
+        Fy, Pd, hidden = cancelled
+        H = ct.ss(ct.series(Fy, Pd)) - ct.ss(Q)
+    else:
+        Fy = sos_system(Fy, Q.dt) if isinstance(Fy, np.ndarray) else ct.ss(Fy)
+        H = ct.ss(ct.series(Fy, Pd)) - ct.ss(Q)
+        H, hidden = _without_hidden_modes(H)
     c = hinf_norm(H * cost.margin, loop_grid(H), options=opt)
     note = ("in the sampled loop: ||Delta_d Q_d|| = ||z^-D P_d F_y - Q_d||, exact (the ZOH of "
             "the plant, the loop's delay and sensor against the DOB's model z^-d P_nd)")
@@ -459,6 +468,47 @@ def _sampled_plant_certificate(problem, Q, cost, Fy, opt) -> Certificate:
         note += ("; Delta_d Q_d has a pole on or outside the unit circle that Q_d does not "
                  "cancel: the plant's small-gain condition cannot hold")
     return dataclasses.replace(c, note=note, max_pole_real=max_pole_real(Q))
+
+
+def _cancelled_on_circle(problem, plant, sections, Pd, dt):
+    """``(F_y', P_d', m)``: a factor on the unit circle divided out of F_y and P_d.
+
+    The factor is ``prod (1 - r z^-1)`` over the ``m`` unit-circle poles ``r`` the plant
+    shares with the DOB's model; None when there is none or a section does not hold it.
+
+    The cascade holds those roots exactly (:func:`qdesign.core.discrete.sos_of` with
+    ``exact_zeros``); realised in series with ``P_d`` they cancel only to the square root of
+    rounding (a double integrator's residue 5e-9 of the realisation's scale, a genuine pole's
+    5e-6: no threshold tells them apart), so the factor goes before the product is formed.
+    """
+    shared, model = [], list(unit_circle_poles(problem.plant, dt))
+    for r in unit_circle_poles(plant, dt):
+        j = next((i for i, x in enumerate(model) if abs(x - r) <= 1e-12), None)
+        if j is not None:
+            shared.append(model.pop(j))
+    shared = [r for r in shared if r.imag >= 0]  # a complex pair once, as its quadratic
+    if not shared:
+        return None
+    sos = np.array(sections, float, copy=True)
+    u = np.ones(1)  # prod f(z^-1), ascending in z^-1
+    P = np.polynomial.polynomial
+    for r in shared:
+        f = [1.0, -1.0 * r.real] if r.imag == 0 else [1.0, -2 * r.real, abs(r) ** 2]
+        for row in sos:  # the numerator b0 + b1 x + b2 x^2 in x = z^-1
+            q, rem = P.polydiv(row[:3], f)
+            if np.all(np.abs(rem) <= 1e-12 * np.abs(row[:3]).max()):
+                row[:3] = np.concatenate([q, np.zeros(3 - q.size)])
+                break
+        else:
+            return None
+        u = P.polymul(u, f)
+    # P_d u(z^-1): the FIR's zeros meet P_d's poles with nothing else near them (its own
+    # poles at 0), so the split of the unit-circle modes is well conditioned (residues 1e-16)
+    fir = ct.tf(u, np.concatenate([[1.0], np.zeros(u.size - 1)]), dt)
+    Pu, removed = _without_hidden_modes(ct.ss(ct.series(ct.ss(fir), Pd)))
+    if removed != u.size - 1:
+        return None
+    return sos_system(sos, dt), Pu, removed
 
 
 # the modes of H on or outside the unit circle are dropped only when their residues (the Markov
@@ -550,11 +600,12 @@ def certify(problem, Q, keys=None, *, options: CertifyOptions | None = None,
     sections : numpy.ndarray, optional
         Second-order sections of the same discrete Q: the bound evaluates the cascade from its
         own coefficients, as it is implemented (:mod:`qdesign.loop.export`).
-    measurement_filter : control.StateSpace, optional
+    measurement_filter : control.StateSpace or numpy.ndarray, optional
         The DOB's ``Q_d (z^-d P_nd)^-1`` beside a discrete Q (the filter it ships,
-        :class:`qdesign.core.discrete.DiscreteDOB`): with it each ``[[plants]]`` condition is the
-        exact norm of the sampled loop's ``Delta_d Q_d = z^-D P_d F_y - Q_d``
-        (:func:`_sampled_plant_certificate`); without, a grid value.
+        :class:`qdesign.core.discrete.DiscreteDOB`), as a state space or as its second-order
+        sections: with it each ``[[plants]]`` condition is the exact norm of the sampled
+        loop's ``Delta_d Q_d = z^-D P_d F_y - Q_d`` (:func:`_sampled_plant_certificate`);
+        without, a grid value.
 
     Returns
     -------

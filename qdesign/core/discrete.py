@@ -314,19 +314,57 @@ def dob_filters(problem, Q, T: float, method: str | None = None, *, with_estimat
     return (Fy, Qd, info, estimator(Fy, Qd, Pinv)) if with_estimator else (Fy, Qd, info)
 
 
-def sos_of(sys) -> np.ndarray:
+# a zero of a filter this close (relative) to a root it must hold exactly is that root
+EXACT_ZERO_RTOL = 1e-4
+
+
+def snap_zeros(zz, exact) -> np.ndarray:
+    """``zz`` with its nearest zero to each root of ``exact`` replaced by that root.
+
+    Only within :data:`EXACT_ZERO_RTOL` (relative to ``max(1, |root|)``), each zero once. A
+    multiple zero computed from a realisation splits by the square root of the rounding (a
+    double zero at z = 1 by 1e-6 to 3e-8): snapped, the section's numerator holds it exactly.
+    """
+    zz = [complex(x) for x in np.atleast_1d(zz)]
+    free = list(range(len(zz)))
+    for r in np.atleast_1d(np.asarray(exact, complex)):
+        if not free:
+            break
+        i = min(free, key=lambda j: abs(zz[j] - r))
+        if abs(zz[i] - r) <= EXACT_ZERO_RTOL * max(1.0, abs(r)):
+            zz[i] = complex(r)
+            free.remove(i)
+    return np.array(zz, complex)
+
+
+def unit_circle_poles(plant, T: float) -> np.ndarray:
+    """The sampled plant's poles on the unit circle, exactly.
+
+    ``e^{p T}`` of the poles on the imaginary axis: an integrator's ``z = 1`` to the bit.
+    """
+    p = np.atleast_1d(ct.poles(plant)).astype(complex)
+    scale = max(1.0, float(np.max(np.abs(p), initial=0.0)))
+    on = p[np.abs(p.real) <= 1e-12 * scale]
+    return np.array([1.0 + 0j if abs(x) <= 1e-12 * scale else np.exp(1j * x.imag * T)
+                     for x in on], complex)
+
+
+def sos_of(sys, exact_zeros=()) -> np.ndarray:
     """Second-order sections ``[[b0, b1, b2, 1, a1, a2], ...]`` (in z^-1) of a discrete SISO system.
 
     Sections from ``scipy.signal.zpk2sos`` (its pairing of poles with the nearest zeros).
     ``zpk2sos`` writes ``k prod(z - z_i) / prod(z - p_j)`` with zeros at the origin added to
     match the poles, i.e. ``z^r`` times the system when it has relative degree ``r``; the
     ``r`` samples of delay are put back by shifting numerators that end in a zero.
+    ``exact_zeros``: roots the cascade must hold exactly (:func:`snap_zeros`), e.g. the
+    plant's poles on the unit circle in ``F_y = Q_d (z^-d P_nd)^-1``, which cancel them in the
+    loop.
     """
     sys = ct.ss(sys)
     if sys.nstates == 0:
         return np.array([[float(sys.D[0, 0]), 0.0, 0.0, 1.0, 0.0, 0.0]])
     p = np.linalg.eigvals(sys.A)
-    zz = zeros(sys)
+    zz = snap_zeros(zeros(sys), exact_zeros)
     # fast continuous poles sample to z ~ 1e-17 and meet zeros as small: each such pair is
     # z / z = 1 to within their size, and their zpk is ill-conditioned; they cancel here
     tiny = 1e-9

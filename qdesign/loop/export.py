@@ -28,7 +28,7 @@ from ..certified.records import clean
 from ..certified.result import Design
 from ..certified.status import SOLUTION_PRESENT
 from ..certified.verify import certify
-from ..core.discrete import DiscreteDOB, sos_of, sos_response, sos_system
+from ..core.discrete import DiscreteDOB, sos_of, sos_response, sos_system, unit_circle_poles
 from ..core.errors import ProblemError
 from ..core.io import check_output_dir, write_json, write_text
 from ..core.lti import dc_gain, freqresp
@@ -125,6 +125,11 @@ def _checks(design, dob, sos, dt, precision) -> dict:
 RESPONSE_RTOL = {"float64": 1e-5, "float32": 1e-2}
 # a design in z exports unchanged: its re-certified costs may move by rounding only
 UNCHANGED_RTOL = 1e-6
+# but a [[plants]] condition of a plant with poles on the unit circle (an integrator): the
+# realisation of Delta_d Q_d, with the poles F_y's zeros cancel divided out, is accurate to a
+# few 1e-6 near DC only (the double integrator's rs:heavier moves by 1.5e-5, to 0.1659073 from
+# 0.1659048, the value at DC; its limit, 1, is checked on the exported value all the same)
+CANCELLED_RTOL = 1e-4
 
 
 def _refuse_bad_sections(checks, dt, precision) -> None:
@@ -214,14 +219,20 @@ def export_design(design, dt: float | None = None, out_dir=None, *, float32: boo
     dt = check_positive(dt, "dt", upper=10.0)
     dob = design.discretize(dt, problem=problem, method=method)
     precision = "float32" if float32 else "float64"
-    sos = {"Q": _round(sos_of(dob.Q_d), float32), "Q_Pn_inv": _round(sos_of(dob.Q_Pn_inv),
-                                                                      float32)}
+    # a design in z: F_y = (z X)(z^-1 R) carries the model's poles as zeros by construction,
+    # and those on the unit circle cancel the plant's in the loop: held exactly by its
+    # sections (rounded, a double integrator's split by 1e-6 and the shipped Delta_d Q_d of a
+    # [[plants]] entry kept the integrators). A sampled continuous Q has no such zeros (the
+    # ZOH of Q P_n^-1 keeps one of two at z = 1): nothing is snapped there
+    exact = unit_circle_poles(problem.plant, dt) if design.dt is not None else ()
+    sos = {"Q": _round(sos_of(dob.Q_d), float32),
+           "Q_Pn_inv": _round(sos_of(dob.Q_Pn_inv, exact), float32)}
     checks = _checks(design, dob, sos, dt, precision)
     _refuse_bad_sections(checks, dt, precision)
     Qi = sos_system(sos["Q"], dt)
     costs_all = costs_for(problem)
     certs = certify(problem, Qi, sections=sos["Q"], options=problem.options.certify,
-                    measurement_filter=sos_system(sos["Q_Pn_inv"], dt))
+                    measurement_filter=sos["Q_Pn_inv"])
     keys = [k for k in certs if k in design.constraints or costs_all[k].condition]
     cont = {k: design.constraints.get(k) for k in keys}
     disc = {k: certs[k].norm for k in keys}
@@ -269,7 +280,13 @@ def export_design(design, dt: float | None = None, out_dir=None, *, float32: boo
                            f"{problem.loop.delay_samples} samples of delay) is unstable on "
                            f"{where}; design it at this dt (qdesign design P)")
     if in_z:
-        moved = [k for k in keys if change[k] is not None and abs(change[k]) > UNCHANGED_RTOL
+        on_circle = unit_circle_poles(problem.plant, dt).size > 0
+
+        def limit(k):  # a [[plants]] condition of a plant with poles on the unit circle
+            return CANCELLED_RTOL if on_circle and costs_all[k].sampled is not None \
+                else UNCHANGED_RTOL
+
+        moved = [k for k in keys if change[k] is not None and abs(change[k]) > limit(k)
                  and not float32]
         if moved:
             raise ProblemError("the exported cascades change the design's certified costs ("

@@ -586,7 +586,10 @@ def _design_low_order_z(problem, max_order, dt, *, budget, basis, order, formula
 
     b0 = make_basis(problem, basis, order, dt, pole, opt)
     omega = keep(refine(_design_grid(problem, b0, opt.grid_points)[0], _peaks(high)))
-    coarse = keep(refine(_design_grid(problem, b0, SCORE_POINTS)[0], _peaks(high), n=11))
+    # the scores' grid in z is sized to the Q they judge (max_order + 1 coefficients), not to
+    # the high-order basis: on the paper 733 points were 270, the search 2.5x cheaper
+    coarse = keep(refine(_design_grid(problem, b0, SCORE_POINTS, size=max_order + 1)[0],
+                         _peaks(high), n=11))
     band = (np.log(max(1e-6 * np.pi / dt, _slowest_certifiable(problem, dt))),
             np.log(np.pi / dt))
     score = score_of(coarse)

@@ -517,8 +517,12 @@ def realize(b, theta):
 DISCRETE_POINTS_PER_COEF = 16
 
 
-def _design_grid(problem, b, n_grid):
-    """The initial grid: the problem's band, widened to the basis' poles (or to Nyquist)."""
+def _design_grid(problem, b, n_grid, size=None):
+    """The initial grid: the problem's band, widened to the basis' poles (or to Nyquist).
+
+    ``size`` (default the basis') sets the uniform part of a grid in z: the number of
+    coefficients the Q designed on it has.
+    """
     lo, hi = band_rad_s(problem)
     if b.dt:
         hi = np.pi / b.dt
@@ -526,8 +530,8 @@ def _design_grid(problem, b, n_grid):
         # a discrete Q of n coefficients varies on the scale pi / (n dt) all the way to
         # Nyquist, where a log grid is sparse: a uniform grid of DISCRETE_POINTS_PER_COEF
         # points per coefficient keeps the certified bound near the grid value from the start
-        uniform = np.linspace(hi / (DISCRETE_POINTS_PER_COEF * b.size), hi,
-                              DISCRETE_POINTS_PER_COEF * b.size)
+        n = DISCRETE_POINTS_PER_COEF * (b.size if size is None else size)
+        uniform = np.linspace(hi / n, hi, n)
         return np.union1d(log_grid(lo, hi, n_grid), uniform), lo, hi
     else:
         p = np.abs(b.poles[np.abs(b.poles) > 0])
