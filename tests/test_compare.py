@@ -259,39 +259,6 @@ def test_cli_compare_bad_input(tmp_path, capsys):
 def test_library_compare_refuses_bad_arguments(paper, kwargs, message):
     with pytest.raises(qd.ProblemError, match=message):
         qd.compare(paper, **kwargs)
-
-
-def test_the_rejection_column_is_the_dob_over_the_loop_without_it():
-    """Issue #29: the table's rejection is |S_dob / S_C| at the disturbance frequencies (not
-    the plant-unit |y/d| it showed as "suppression"), checked against an independent
-    evaluation: the sampled open loops with and without the DOB (qdesign.loop.margins), closed
-    here as (1 + L_C) / (1 + L_dob) at e^{j w T}."""
-    from qdesign.loop.margins import sampled_open_loop
-    from qdesign.sim.controllers import make_controller
-
-    p = qd.load_problem(Path(__file__).resolve().parents[1] / "experiments" / "problems"
-                        / "belt_axis_rd3.toml")
-    res = qd.compare(p, simulate=False, mc_samples=2, jobs=1)
-    LC = sampled_open_loop(p, make_controller("C", p, p.dt_s))
-    checked = 0
-    lines = res.table().splitlines()
-    for r in res.rows:
-        if r["status"] not in qd.result.SOLUTION_PRESENT:
-            continue
-        LD = sampled_open_loop(p, make_controller("C+dobc", p, p.dt_s, Q=res.designs[
-            r["method"]]))
-        for x, v in r["rejection_db"].items():
-            z = np.exp(2j * np.pi * float(x) * p.dt_s)
-            ref = 20 * np.log10(abs((1 + complex(LC(z))) / (1 + complex(LD(z)))))
-            np.testing.assert_allclose(v, ref, rtol=0, atol=1e-6)
-            line = next(ln for ln in lines if ln.split()[:1] == [r["method"]])
-            assert f"{v:.4g}" in line.split()
-            checked += 1
-        assert r["rejection_db"]["0.5"] < -10  # the DOB rejects at low frequency
-    assert checked >= 3
-    assert "rej 0.5Hz" in lines[0] and "dB vs C" in lines[1]
-
-
 def png_width(path) -> int:
     """The width in pixels of a PNG, from its IHDR chunk."""
     import struct

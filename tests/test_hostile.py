@@ -337,14 +337,11 @@ _COMPARE = ["compare", "paper", "--mc-samples", "5", "--no-sim", "--jobs", "2"]
 
 
 @pytest.fixture(scope="module")
-def old_set(tmp_path_factory):
-    import subprocess
-    import sys
-
-    out = tmp_path_factory.mktemp("old") / "o"
-    subprocess.run([sys.executable, "-m", "qdesign.cli", *_COMPARE, "--out", str(out)],
-                   check=True, capture_output=True)
-    return {p.name: p.read_bytes() for p in out.iterdir()}
+def old_set():
+    """A previous output set of ``qdesign compare paper``: the committed docs/paper (written
+    by that command, with the time domain: one figure more than the runs below write)."""
+    docs = Path(__file__).resolve().parents[1] / "docs" / "paper"
+    return {p.name: p.read_bytes() for p in docs.iterdir()}
 
 
 @pytest.mark.parametrize("delay_s", SIGNAL_TIMES + [0.05])
@@ -371,7 +368,8 @@ def test_a_signal_at_any_time_leaves_the_old_set_or_the_new_one(tmp_path, old_se
     kids = parent.children(recursive=True) if proc.poll() is None else []
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode in (0, 128 + signal.SIGTERM, -signal.SIGTERM), proc.returncode
+    assert proc.returncode in (0, 128 + signal.SIGTERM, -signal.SIGTERM), \
+        (proc.returncode, err[-800:])
     assert "Traceback" not in err
     if proc.returncode == 128 + signal.SIGTERM:
         assert err.strip().splitlines()[-1].startswith("qdesign: terminated (SIGTERM)")

@@ -168,13 +168,38 @@ def test_export_closes_the_loop_with_the_exported_sections(paper, tmp_path, caps
     assert "spectral radius 1.136" in err and "design it at this dt" in err
 
 
+def _cli_compare(spec, out):
+    """``qdesign compare SPEC --out OUT --mc-samples 5 --jobs 1``: ``(rc, stdout, stderr)``."""
+    import contextlib
+    import io
+
+    so, se = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(so), contextlib.redirect_stderr(se):
+        rc = main(["compare", spec, "--out", str(out), "--mc-samples", "5", "--jobs", "1"])
+    return rc, so.getvalue(), se.getvalue()
+
+
+@pytest.fixture(scope="session")
+def belt_compare(tmp_path_factory):
+    """The CLI's comparison of the belt axis, with the time domain, made once for the tests
+    of the ``belt_compare`` xdist group: ``(rc, stdout, stderr, out_dir)``."""
+    out = tmp_path_factory.mktemp("belt") / "cmp"
+    return (*_cli_compare(_spec("belt_axis_rd3.toml"), out), out)
+
+
 # the double integrator is the slow one (17 s); the belt axis holds the property by default
+@pytest.mark.xdist_group("belt_compare")
 @pytest.mark.parametrize("name", ["belt_axis_rd3.toml", pytest.param(
     "double_integrator_1khz.toml", marks=pytest.mark.slow)])
-def test_compare_and_simulate_exit_0_on_loops_that_are_not_the_papers(name, tmp_path, capsys):
+def test_compare_and_simulate_exit_0_on_loops_that_are_not_the_papers(name, tmp_path, capsys,
+                                                                      request):
     spec = _spec(name)
-    out = tmp_path / "cmp"
-    assert main(["compare", spec, "--out", str(out), "--mc-samples", "5", "--jobs", "1"]) == 0
+    if name == "belt_axis_rd3.toml":
+        rc, _, err, out = request.getfixturevalue("belt_compare")
+    else:
+        out = tmp_path / "cmp"
+        rc, _, err = _cli_compare(spec, out)
+    assert rc == 0, err
     data = json.loads((out / "compare.json").read_text())
     by = {r["method"]: r for r in data["rows"]}
     assert by["socp"]["status"] == "optimal" and by["socp"]["sampled_loop"]["stable"]
@@ -213,6 +238,54 @@ def test_the_belt_axis_without_its_loop_designs_compares_and_simulates(tmp_path,
     assert d.status == qd.result.OPTIMAL and d.dt == p.dt_s
     assert d.info["sampled_loop"]["spectral_radius"] < 1.0
     assert main(["compare", str(spec), "--out", str(tmp_path / "c"), "--mc-samples", "5",
-                 "--no-sim"]) == 0  # the time domain: simulate, next
-    assert main(["simulate", str(spec)]) == 0
+                 "--no-sim"]) == 0  # the time domain: simulate, next, on the design made above
+    # (simulate designing its own DOB is the same design_socp call as `design`'s)
+    assert main(["simulate", str(spec), "--design", str(tmp_path / "d.json")]) == 0
     capsys.readouterr()
+
+
+def _dob_of_row(p, r):
+    """A row's DOB from compare.json: a Q in z from its free part X (the loop's own filters,
+    qdesign.core.discrete.loop_filters), a continuous Q as its state space."""
+    from qdesign.core.discrete import METHOD_LOOP, DiscreteDOB, loop_filters, loop_model
+    from qdesign.core.lti import ss_from_dict
+
+    q = r["q"]
+    if q["q_structure"] is None:
+        return ss_from_dict(q["q_ss"], q["dt_s"])
+    dt = q["dt_s"]
+    Fy, Qd, _ = loop_filters(p, ss_from_dict(q["q_structure"]["x_ss"], dt), loop_model(p, dt))
+    return DiscreteDOB(dt, METHOD_LOOP, Qd, Fy)
+
+
+@pytest.mark.xdist_group("belt_compare")
+def test_the_rejection_column_is_the_dob_over_the_loop_without_it(belt_compare):
+    """Issue #29: the table's rejection is |S_dob / S_C| at the disturbance frequencies (not
+    the plant-unit |y/d| it showed as "suppression"), checked against an independent
+    evaluation: the sampled open loops with and without the DOB (qdesign.loop.margins), closed
+    here as (1 + L_C) / (1 + L_dob) at e^{j w T}, each Q rebuilt from compare.json."""
+    from qdesign.loop.margins import sampled_open_loop
+    from qdesign.sim.controllers import make_controller
+
+    rc, stdout, err, out = belt_compare
+    assert rc == 0, err
+    p = qd.load_problem(_spec("belt_axis_rd3.toml"))
+    rows = json.loads((out / "compare.json").read_text())["rows"]
+    LC = sampled_open_loop(p, make_controller("C", p, p.dt_s))
+    lines = stdout.splitlines()
+    checked = 0
+    for r in rows:
+        if r["status"] not in qd.result.SOLUTION_PRESENT:
+            continue
+        LD = sampled_open_loop(p, make_controller("C+dobc", p, p.dt_s, Q=_dob_of_row(p, r)))
+        for x, v in r["rejection_db"].items():
+            z = np.exp(2j * np.pi * float(x) * p.dt_s)
+            ref = 20 * np.log10(abs((1 + complex(LC(z))) / (1 + complex(LD(z)))))
+            np.testing.assert_allclose(v, ref, rtol=0, atol=1e-6)
+            line = next(ln for ln in lines if ln.split()[:1] == [r["method"]])
+            assert f"{v:.4g}" in line.split()
+            checked += 1
+        assert r["rejection_db"]["0.5"] < -10  # the DOB rejects at low frequency
+    assert checked >= 3
+    head = next(i for i, ln in enumerate(lines) if "rej 0.5Hz" in ln)
+    assert "dB vs C" in lines[head + 1]
