@@ -14,10 +14,11 @@ PROBLEMS = Path(__file__).resolve().parents[1] / "experiments" / "problems"
 
 # problem and the gap the bound is within, to an independent optimum (a Laguerre SOCP of
 # qdesign's own, 64 functions: paper 5.365440, belt 0.687411; 96 functions: paper 5.365282,
-# belt 0.687401, double integrator 0.519934; bounds with the weights' fit of degree 12
-# 5.364849, 0.687229, 0.519400: gaps 1.1e-4, 2.6e-4 (64 functions) and 1.0e-3 (96); with the
-# former warp series the bounds were 5.36279, 0.686652, 0.519346)
-CASES = [("paper", 2e-4), ("belt_axis_rd3.toml", 5e-4),
+# belt 0.687401, double integrator 0.519934; bounds with the weights' fit of degree 16 over
+# the pole at z = -0.9: 5.365010, 0.687324, 0.519413: gaps 8.0e-5, 1.3e-4 (64 functions) and
+# 1.0e-3 (96), each asserted at twice that; with the polynomial fit of degree 12 the bounds
+# were 5.364849, 0.687229, 0.519400, with the former warp series 5.36279, 0.686652, 0.519346)
+CASES = [("paper", 1.6e-4), ("belt_axis_rd3.toml", 2.6e-4),
          # the double integrator's designs in z take 20 s to certify: the same property at
          # the paper's and the belt axis's size runs by default
          pytest.param("double_integrator_1khz.toml", 0.002, marks=pytest.mark.slow)]
@@ -108,8 +109,8 @@ def test_qdesign_bound_prints_both_bounds(capsys, tmp_path):
     assert "infimum over admissible Q_d at dt = 0.001 s" in text
     data = json.loads(out.read_text())
     assert data["bound_z"]["applies"] and 5.35 < data["bound_z"]["lo"] < 5.3665
-    assert data["bound_z"]["fit_order"] == 12
-    assert "with a fitted correction of degree 12" in text
+    assert data["bound_z"]["fit_order"] == 16
+    assert "with a fitted correction of degree 16 over a pole at z = -0.9" in text
 
 
 @pytest.mark.slow  # a 6000-point SOCP of its own (about a minute)
@@ -143,16 +144,17 @@ def test_the_bound_is_tight_for_its_own_discrete_weights():
 
 
 def test_a_fit_that_fails_falls_back_to_a_lower_degree_and_says_so(monkeypatch):
-    # weights of high order lose their digits near z = 1 as polynomials in z, where the fit of
-    # degree 12 cannot be certified (a weight of order 4 with a pole at 0.05 rad/s at 1 kHz):
-    # the bound takes degree 6, then Tustin's weights alone, never no bound for that reason
+    # weights of high order lose their digits near z = 1 as polynomials in z, where the fits
+    # of degree 16 and 12 cannot be certified (a weight of order 4 with a pole at 0.05 rad/s at
+    # 1 kHz): the bound takes degree 6, then Tustin's weights alone, never no bound for that
+    # reason
     from qdesign.core.errors import ProblemError
     from qdesign.routes import bound_z
 
     real = bound_z.discrete_weight
 
     def failing(W, T, order=bound_z.FIT_ORDER):
-        if order == bound_z.FIT_ORDER:
+        if order > 6:
             raise ProblemError("no discrete weight below the continuous one could be "
                                "certified on [0, Nyquist]")
         return real(W, T, order)
@@ -162,8 +164,9 @@ def test_a_fit_that_fails_falls_back_to_a_lower_degree_and_says_so(monkeypatch):
     p = _load("paper")
     b = discrete_lower_bound(p)
     assert b.info["fit_order"] == 6
-    assert any("fit of degree 12" in n and "uses degree 6" in n for n in b.notes)
-    # a lower degree is a looser bound, still below the degree-12 one and above Tustin's
+    assert any("fit of degree 16" in n and ", 12 (" in n and "uses degree 6" in n
+               for n in b.notes)
+    # a lower degree is a looser bound, still below the degree-16 one and above Tustin's
     monkeypatch.setattr(bound_z, "discrete_weight", real)
     monkeypatch.setattr(bound_z, "_CACHE", {})
     full = discrete_lower_bound(p)

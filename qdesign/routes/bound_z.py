@@ -206,13 +206,20 @@ def _certify_below(W, num, den, kappa, T):
 
 # degree in z of the correction fitted to each weight (see discrete_weight): on the paper the
 # bound in z is 5.35155 with Tustin alone, 5.36279 with the former warp series (8 terms),
-# 5.36458 / 5.36485 / 5.36497 with a fit of degree 8 / 12 / 16 (the best design at 96
-# functions: 5.365282); the belt axis 0.686652 (warp series) -> 0.687229 (12), the double
-# integrator 0.519346 -> 0.519400; 16 costs 1.6x the time of 12 and overflows sooner
-FIT_ORDER = 12
+# 5.36458 / 5.36485 / 5.36497 with a polynomial fit of degree 8 / 12 / 16, 5.36501 with degree
+# 16 over the pole FIT_POLE (the best design at 96 functions: 5.365282); the belt axis 0.686652
+# (warp series) -> 0.687229 (12) -> 0.687324 (16 over the pole), the double integrator
+# 0.519346 -> 0.519400 -> 0.519413. Degree 20 goes wrong in floating point in the two-block
+# step (its bounds come out lower)
+FIT_ORDER = 16
+# the correction's fixed pole, at z = -FIT_POLE: |h|^2 = P(cos theta) / |1 + FIT_POLE z^-1|^2
+# follows the corner the even extension of |W(j theta/T)|^2 has at Nyquist (an improper W_MD
+# is largest there, where Tustin's weight is flat) better than a polynomial of that degree: on
+# the paper 5.36501 against 5.36497 (poles at -0.7 and -0.9: 5.36500; -0.97: 5.36499)
+FIT_POLE = 0.9
 # the orders tried in turn when the two-block step fails in floating point (a weight of high
 # order times the fit: the polynomials of step 2 overflow near degree 80); 0 is Tustin alone
-FIT_FALLBACK = (FIT_ORDER, 6, 0)
+FIT_FALLBACK = (FIT_ORDER, 12, 6, 0)
 # points of [0, pi] the fit is made on: uniform, and as many again clustered at Nyquist, where
 # an even extension of |W(j theta/T)| has its corner and the fit leaves its slack
 FIT_POINTS = 3000
@@ -232,18 +239,20 @@ def _base_weight(W, T):
 
 
 def _fitted_correction(W, T, num, den, K):
-    """``h`` (descending in z, over ``z^K``): ``|h|^2`` fitted below ``|W|^2 / |num/den|^2``.
+    """``(p, d)``: ``h = p(z^-1) / d(z^-1)`` with ``|h|^2`` fitted below ``|W|^2 / |num/den|^2``.
 
     Tustin warps frequency, ``(2/T) tan(theta/2) >= theta/T``: ``|T(W)|`` is a little off
     ``|W(j theta/T)|`` all along the band (3e-4 below the paper's W_PD) and, for an improper
     W under ``cos(theta/2)^k``, far below it near Nyquist (36% per excess). The ratio ``r``
-    is fitted by a cosine polynomial ``R = sum c_n cos(n theta)`` with ``R <= r`` on the
-    points, the relative slack ``sum (r - R)/r`` least (a linear program, scipy's HiGHS:
-    the slack gathers where no degree-K polynomial follows r, at the corner its even
-    extension has at Nyquist), and ``R = |h(e^{j theta})|^2`` by the minimum-phase spectral
-    factor (Kolmogorov's cepstral method). None when no positive fit is found; the weight
-    is then Tustin's alone. Nothing here needs to be exact: the factor kappa and its
-    certificate in Arb (discrete_weight) are taken on the product as it is.
+    is fitted by ``R = sum c_n cos(n theta) / |d(e^{j theta})|^2``, ``d = 1 + FIT_POLE z^-1``
+    fixed (:data:`FIT_POLE`), with ``R <= r`` on the points and the relative slack
+    ``sum (r - R)/r`` least (a linear program in the ``c_n``, scipy's HiGHS: the slack gathers
+    where no such R follows r, at the corner its even extension has at Nyquist), and
+    ``R |d|^2 = |p(e^{j theta})|^2`` by the minimum-phase spectral factor (Kolmogorov's
+    cepstral method); ``p`` and ``d`` are in ascending powers of ``z^-1``. None when no
+    positive fit is found; the weight is then Tustin's alone. Nothing here needs to be exact:
+    the factor kappa and its certificate in Arb (discrete_weight) are taken on the product as
+    it is.
     """
     load(optimize)
     a, b = _coeffs(W)
@@ -255,7 +264,9 @@ def _fitted_correction(W, T, num, den, K):
              / np.abs(np.polyval(num, z) / np.polyval(den, z))) ** 2
     if not np.all(np.isfinite(r) & (r > 0)):
         return None
-    C = np.cos(np.outer(th, np.arange(K + 1))) / r[:, None]
+    d = np.array([1.0, FIT_POLE])
+    d2 = np.abs(np.polyval(d[::-1], z)) ** 2  # |d(e^{j theta})|^2
+    C = np.cos(np.outer(th, np.arange(K + 1))) / (r * d2)[:, None]
     res = optimize.linprog(-C.sum(axis=0), A_ub=C, b_ub=np.ones(th.size),
                            bounds=[(None, None)] * (K + 1), method="highs")
     if res.x is None:
@@ -267,7 +278,7 @@ def _fitted_correction(W, T, num, den, K):
     cep = np.fft.ifft(np.log(R) / 2).real
     fold = np.zeros(n_fft)
     fold[0], fold[1:n_fft // 2] = cep[0], 2 * cep[1:n_fft // 2]
-    return np.fft.ifft(np.exp(np.fft.fft(fold))).real[:K + 1]
+    return np.fft.ifft(np.exp(np.fft.fft(fold))).real[:K + 1], d
 
 
 def discrete_weight(W, T: float, order: int = FIT_ORDER) -> DiscreteWeight:
@@ -284,8 +295,10 @@ def discrete_weight(W, T: float, order: int = FIT_ORDER) -> DiscreteWeight:
     num, den, k = _base_weight(W, T)
     h = _fitted_correction(W, T, num, den, order) if order else None
     if h is not None:
-        num = np.polymul(num, h)
-        den = np.polymul(den, np.concatenate([[1.0], np.zeros(h.size - 1)]))
+        # h = p(z^-1)/d(z^-1) = (p(z) z^-K) / (d(z) z^-M), p and d read as descending in z
+        p, d = h
+        num = np.polymul(num, np.concatenate([p, np.zeros(d.size - 1)]))
+        den = np.polymul(den, np.concatenate([d, np.zeros(p.size - 1)]))
     th = np.linspace(0.0, math.pi, 20001)
     z = np.exp(1j * th)
     v = np.abs(np.polyval(num, z) / np.polyval(den, z))
@@ -439,7 +452,8 @@ class DiscreteBound:
             + (", ".join(self.constraints) or "none beyond the delay"),
             f"  weights below the continuous ones on [0, Nyquist]: kappa W_PD "
             f"{self.kappa['W_PD']:.9g}, W_MD {self.kappa['W_MD']:.9g} (Tustin's, "
-            + (f"with a fitted correction of degree {self.info['fit_order']})"
+            + (f"with a fitted correction of degree {self.info['fit_order']} over a pole at "
+               f"z = -{FIT_POLE:g})"
                if self.info.get("fit_order") else "uncorrected)")]
             + [f"  note: {n}" for n in self.notes])
 
