@@ -223,3 +223,28 @@ def test_cli_export_bad_design_file(tmp_path, capsys, content, message):
     rc = main(["export", str(src), "--dt", "0.001", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert rc == 2 and message in err and not (tmp_path / "o").exists()
+
+
+def test_snap_zeros_holds_each_exact_root_once_and_only_near_it():
+    # a double zero at z = 1 split by the square root of rounding (as F_y's is), a distinct
+    # slow zero 1e-3 away and a zero elsewhere: the two near 1 become exactly 1, nothing else
+    from qdesign.core.discrete import EXACT_ZERO_RTOL, snap_zeros, unit_circle_poles
+
+    zz = [1 - 2.5e-8, 1 + 2.5e-8, 1 - 1e-3, 0.5]
+    out = snap_zeros(zz, [1.0, 1.0])
+    assert sorted(out.real.tolist()) == [0.5, 1 - 1e-3, 1.0, 1.0]
+    # a single exact root takes the nearest zero only; one farther than the tolerance none
+    one = snap_zeros(zz, [1.0]).real.tolist()
+    assert one.count(1.0) == 1 and sorted(one)[:2] == [0.5, 1 - 1e-3]
+    assert len({x for x in one if abs(x - 1) < 1e-7}) == 2  # the other half of the pair kept
+    far = 1 - 10 * EXACT_ZERO_RTOL
+    assert snap_zeros([far], [1.0]).tolist() == [far]
+    # the exact roots of a sampled plant: an integrator's z = 1 to the bit, an undamped mode's
+    # e^{+-j w T}, a stable pole none
+    import control as ct
+
+    r = unit_circle_poles(ct.tf([1.0], [1.0, 0.0, 0.0]), 1e-3)
+    assert r.tolist() == [1.0, 1.0]
+    r = unit_circle_poles(ct.tf([1.0], [1.0, 0.0, 100.0 ** 2]) * ct.tf([1.0], [1.0, 5.0]), 1e-3)
+    np.testing.assert_allclose(sorted(r, key=lambda x: x.imag),
+                               [np.exp(-0.1j), np.exp(0.1j)], rtol=0, atol=1e-15)
