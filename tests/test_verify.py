@@ -430,8 +430,10 @@ def test_an_exported_double_integrator_keeps_its_plants_conditions(integrator_pl
     out = tmp_path / "exp"
     assert main(["export", str(src), "--out", str(out)]) == 0
     data = json.loads((out / "filters.json").read_text())
-    # the double zero at z = 1, exactly, in one section of F_y
-    assert sum(1 for r in data["filters"]["Q_Pn_inv"]["sos"] if r[:3] == [1.0, -2.0, 1.0]) == 1
+    # the double zero at z = 1, exactly, in one section of F_y: k (1 - 2 z^-1 + z^-2), whichever
+    # section zpk2sos gives the gain (k times 1 and -2 is exact in floating point)
+    assert sum(1 for r in data["filters"]["Q_Pn_inv"]["sos"]
+               if r[1] == -2.0 * r[0] and r[2] == r[0]) == 1
     # each condition as exported against Delta_d Q_d of the exported sections on a dense grid
     # to DC (its peak there: 0.1659048 for the heavier mass), from below to 1e-4 above (the
     # realisation near DC is accurate to a few 1e-6, export.CANCELLED_RTOL); the design's
