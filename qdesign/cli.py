@@ -179,6 +179,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--design", action="append", default=None, metavar="NAME=DESIGN.json",
                    help="also judge a saved design (qdesign design --json), its Q exactly as "
                         "saved, as row NAME (repeatable)")
+    c.add_argument("--routes", default=None, metavar="LABEL[,LABEL...]",
+                   help="only these rows of the comparison, by label (e.g. hinf,socp; "
+                        "default: every route; the loop without DOB and --design always)")
     c.add_argument("--strict", action="store_true",
                    help="exit 1 when any design has no admissible Q (default: exit 0 once the "
                         "comparison is made and written, each design's status in its row)")

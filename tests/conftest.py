@@ -64,6 +64,32 @@ def paper_comparison(paper):
     return qd.compare(paper, simulate=False, mc_samples=5, jobs=1)
 
 
+# the paper's loop with a "measured" plant 3x the nominal gain (|Delta| = 2): the hinf and
+# Nehari Qs keep the sampled loop stable but cannot impose the data, the socp one can
+X3_FREQ_HZ = [0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0]
+
+
+def paper_x3_toml() -> str:
+    """The paper's problem file with the measurement ``x3`` of ``6.6 / (7.5e-5 s^2 + 0.076 s
+    + 1)`` (the nominal gain times 3) at :data:`X3_FREQ_HZ`."""
+    import control as ct
+    import numpy as np
+    from reference_cases import PAPER_TOML
+
+    r = [complex(ct.tf([6.6], [7.5e-5, 0.076, 1.0])(2j * np.pi * x)) for x in X3_FREQ_HZ]
+    return PAPER_TOML + ("[[measurements]]\nname = 'x3'\n" f"freq_hz = {X3_FREQ_HZ}\n"
+                         f"re = {[v.real for v in r]}\nim = {[v.imag for v in r]}\n")
+
+
+@pytest.fixture(scope="session")
+def paper_x3():
+    """``(problem, comparison)`` of :func:`paper_x3_toml`: hinf, socp and nehari compared
+    without the time domain, made once for the tests of the ``paper_x3`` xdist group."""
+    p = qd.problem_from_toml_text(paper_x3_toml(), name="paper_x3")
+    return p, qd.compare(p, simulate=False, mc_samples=2, jobs=1,
+                         routes=["hinf", "socp", "nehari"])
+
+
 @pytest.fixture(scope="session")
 def high_rate_exported(tmp_path_factory):
     """The 26 kHz axis of tests/test_high_rate designed and exported by the CLI, made once for

@@ -275,10 +275,7 @@ def problem_files(draw):
         "utf-8", "replace")
 
 
-@settings(max_examples=300, deadline=None,
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-@given(problem_files())
-def test_property_problem_files_keep_the_contract(content):
+def _problem_file_keeps_the_contract(content):
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "p.toml"
         path.write_bytes(content)
@@ -289,6 +286,24 @@ def test_property_problem_files_keep_the_contract(content):
             json.loads(out.read_text())
         else:
             assert_contract(rc, err, [out])
+
+
+# each example designs (0.2 s): 60 by default, 300 with the slow cases
+_FILES = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                    HealthCheck.data_too_large])
+
+
+@settings(max_examples=60, **_FILES)
+@given(problem_files())
+def test_property_problem_files_keep_the_contract(content):
+    _problem_file_keeps_the_contract(content)
+
+
+@pytest.mark.slow
+@settings(max_examples=300, **_FILES)
+@given(problem_files())
+def test_property_problem_files_keep_the_contract_at_length(content):
+    _problem_file_keeps_the_contract(content)
 
 
 ARGS = st.lists(st.sampled_from([

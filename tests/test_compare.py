@@ -203,7 +203,10 @@ def test_compare_with_measurements_reports_the_measured_loop(write_problem, tmp_
     r = [complex(P(2j * np.pi * x)) for x in f]
     text = DC_MOTOR + (f"[[measurements]]\nname = 'sweep'\nfreq_hz = {f}\n"
                        f"re = {[v.real for v in r]}\nim = {[v.imag for v in r]}\n")
-    res = qd.compare(qd.load_problem(write_problem(text)), simulate=False, mc_samples=10)
+    # a continuous Q and one in z (each row's measured loop is the same code)
+    res = qd.compare(qd.load_problem(write_problem(text)), simulate=False, mc_samples=10,
+                     routes=["hinf", "socp"])
+    assert len(res.rows) == 2
     for row in res.rows:
         if row["status"] not in ("optimal", "optimal_inaccurate"):
             continue
@@ -212,27 +215,19 @@ def test_compare_with_measurements_reports_the_measured_loop(write_problem, tmp_
         assert "rs:sweep" in row["constraints"]
 
 
-def test_compare_exit_rule_and_strict(write_problem, tmp_path, capsys, monkeypatch):
-    from reference_cases import PAPER_TOML
+@pytest.mark.xdist_group("paper_x3")
+def test_compare_exit_rule_and_strict(write_problem, tmp_path, capsys, monkeypatch, paper_x3):
+    from conftest import paper_x3_toml
 
     # a plant 3x off in gain, as a measurement the hinf route cannot impose: it fails
-    f = [0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0]
-    import control as ct
-
-    P3 = ct.tf([6.6], [7.5e-5, 0.076, 1.0])
-    r = [complex(P3(2j * np.pi * x)) for x in f]
-    text = PAPER_TOML + ("[[measurements]]\nname = 'x3'\n"
-                         f"freq_hz = {f}\nre = {[v.real for v in r]}\nim = {[v.imag for v in r]}\n")
     out = tmp_path / "o"
-    path = str(write_problem(text))
+    path = str(write_problem(paper_x3_toml()))
     import qdesign.harness.comparison as cmp_mod
 
-    made, real = [], cmp_mod.compare
-    monkeypatch.setattr(cmp_mod, "compare", lambda *a, **k: made[0] if made else
-                        made.append(real(*a, **k)) or made[0])
-    # the exit rule reads the rows, whichever they are: two routes, one failing
-    monkeypatch.setattr(cmp_mod, "variants", lambda p: [("hinf", "hinf", {}),
-                                                        ("socp", "socp", {})])
+    # the exit rule reads the rows, whichever they are: three routes, two failing (the
+    # comparison made once, conftest's: each run gets it)
+    monkeypatch.setattr(cmp_mod, "compare", lambda *a, **k: paper_x3[1])
+    monkeypatch.setattr(cmp_mod, "compare_figures", lambda *a, **k: [])  # drawn above
     rc = main(["compare", path, "--out", str(out), "--no-sim", "--mc-samples", "5"])
     err = capsys.readouterr().err
     # made and written: exit 0, the failed designs named with their status
@@ -251,11 +246,28 @@ def test_cli_compare_bad_input(tmp_path, capsys):
     assert "exists and is not a directory" in capsys.readouterr().err
     assert main(["compare", "paper", "--mc-samples", "-1"]) == 2
     assert "must be at least 1" in capsys.readouterr().err
+    out = tmp_path / "o"
+    for routes, named in (("socp,bogus", "routes bogus:"), ("", "routes (none):")):
+        assert main(["compare", "paper", "--out", str(out), "--routes", routes]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "Traceback" not in err and not out.exists()
+        assert named in err
+        assert "not a row of this problem's comparison; choose from hinf, socp," in err
+
+
+def test_compare_designs_only_the_routes_asked_for(paper):
+    res = qd.compare(paper, simulate=False, mc_samples=5, routes=["socp", "hinf"])
+    # in the variants' order, whatever the order asked; the loop without DOB is still judged
+    assert [r["method"] for r in res.rows] == ["hinf", "socp"]
+    assert res.settings["routes"] == ["hinf", "socp"]
+    assert res.baseline and set(res.designs) == {"hinf", "socp"}
 
 
 @pytest.mark.parametrize("kwargs, message", [({"mc_samples": -1}, "mc_samples must lie in"),
                                              ({"mc_samples": 2.5}, "must be an integer"),
-                                             ({"seed": -3}, "seed must lie in")])
+                                             ({"seed": -3}, "seed must lie in"),
+                                             ({"routes": ["socp-order-99"]},
+                                              "routes socp-order-99: not a row")])
 def test_library_compare_refuses_bad_arguments(paper, kwargs, message):
     with pytest.raises(qd.ProblemError, match=message):
         qd.compare(paper, **kwargs)

@@ -132,16 +132,11 @@ def test_bad_conditions_are_refused(line, message):
         qd.problem_from_toml_text(text, base_dir=PROBLEMS)
 
 
-def test_designs_without_an_admissible_q_get_their_margins():
-    # the paper's loop with a "measured" plant 3x the nominal gain (|Delta| = 2): the hinf
-    # and Nehari Qs keep the sampled loop stable but cannot impose the data
-    from reference_cases import PAPER_TOML
-
-    f = [0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0]
-    r3 = [complex(ct.tf([6.6], [7.5e-5, 0.076, 1.0])(2j * np.pi * x)) for x in f]
-    text = PAPER_TOML + ("[[measurements]]\nname = 'x3'\n" f"freq_hz = {f}\n"
-                         f"re = {[v.real for v in r3]}\nim = {[v.imag for v in r3]}\n")
-    res = qd.compare(qd.problem_from_toml_text(text), simulate=False, mc_samples=2, jobs=1)
+@pytest.mark.xdist_group("paper_x3")
+def test_designs_without_an_admissible_q_get_their_margins(paper_x3):
+    # conftest: the paper's loop with a "measured" plant 3x the nominal gain (|Delta| = 2):
+    # the hinf and Nehari Qs keep the sampled loop stable but cannot impose the data
+    _, res = paper_x3
     bad = [r for r in res.rows if r["status"] == "constraint_violated"]
     assert "hinf" in {r["method"] for r in bad}
     for r in bad:

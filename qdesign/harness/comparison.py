@@ -100,6 +100,26 @@ def variants(problem) -> list:
     return out
 
 
+def chosen_variants(problem, routes=None) -> list:
+    """The :func:`variants` named in ``routes`` (labels), in the variants' order; all for None.
+
+    Raises
+    ------
+    ProblemError
+        On an empty selection or a label that is not one of this problem's rows.
+    """
+    every = variants(problem)
+    if routes is None:
+        return every
+    names = [str(r).strip() for r in routes]
+    labels = [v[0] for v in every]
+    unknown = [n for n in names if n not in labels]
+    if unknown or not names:
+        raise ProblemError(f"routes {', '.join(unknown) or '(none)'}: not a row of this "
+                           f"problem's comparison; choose from {', '.join(labels)}")
+    return [v for v in every if v[0] in names]
+
+
 @dataclass
 class Comparison:
     """The outcome of :func:`compare`.
@@ -633,7 +653,7 @@ def _baseline(problem, ctx):
 
 def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
             seed: int | None = None, progress=None, jobs: int | None = None,
-            saved=None) -> Comparison:
+            saved=None, routes=None) -> Comparison:
     """Design by every route, certify, and measure side by side.
 
     Parameters
@@ -651,6 +671,9 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
     saved : dict, optional
         ``{label: Design}``: saved designs judged beside the routes, their Q exactly as saved
         (:func:`qdesign.loop.saved.judge_saved`).
+    routes : sequence of str, optional
+        The rows of :func:`variants` to design, by label, in their own order (default: every
+        one; the loop without DOB and the saved designs are always judged).
 
     Returns
     -------
@@ -669,6 +692,7 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
         seed = check_count(seed, "seed", lower=0, upper=2**63 - 1)
     for label in saved or {}:
         check_label(label)
+    chosen = chosen_variants(problem, routes)
     say = progress or (lambda msg: None)
     t_all = time.perf_counter()
     with blas_threads():
@@ -681,7 +705,7 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
         # the same word as design and bound: a problem's conditions leave no design judged by it
         cond = bound_applies(problem, ["eq35"], [])
         bound.update(applies=not cond, why_not=cond)
-        todo = variants(problem) + [(label, "saved", {"design": d})
+        todo = chosen + [(label, "saved", {"design": d})
                                     for label, d in (saved or {}).items()]
         # the loop without DOB (None) and every variant, each in a worker where there are cores
         pieces = ([None] if problem.controller is not None else []) + list(range(len(todo)))
@@ -733,8 +757,9 @@ def compare(problem, *, simulate: bool = True, mc_samples: int | None = None,
                 "disturbance": {"freq_hz": list(ctx["freqs"]),
                                 "amplitude": problem.disturbance.amplitude,
                                 "at": problem.disturbance.at},
-                "simulated": simulate, "model": "pod" if problem.pod is not None else
-                "sampled-data loop", "source": problem.source,
+                "routes": [v[0] for v in chosen], "simulated": simulate,
+                "model": "pod" if problem.pod is not None else "sampled-data loop",
+                "source": problem.source,
                 "simulated_plants": [lp.to_dict() for lp in ctx.get("plants", ())]}
     return Comparison(problem.name, rows, designs, sim_runs, baseline, bound, timings,
                       notes, ctx["freqs"], problem.controller_name, settings)
@@ -850,8 +875,9 @@ def run_compare_command(problem, args) -> int:
         if label in saved or label in {v[0] for v in variants(problem)}:
             raise ProblemError(f"--design {label}: the name is taken")
         saved[label] = Design.from_json(path)
+    routes = None if args.routes is None else args.routes.split(",")
     result = compare(problem, simulate=not args.no_sim, mc_samples=args.mc_samples,
-                     seed=args.seed, progress=say, jobs=args.jobs, saved=saved)
+                     seed=args.seed, progress=say, jobs=args.jobs, saved=saved, routes=routes)
     print(result.table())
     for note in result.notes:
         print(f"note: {note}")
