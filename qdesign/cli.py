@@ -24,7 +24,7 @@ from .core.threads import limit_by_environment
 __all__ = ["main", "build_parser"]
 
 METHODS = ("hinf", "socp", "nehari")
-BASES = ("poles", "laguerre", "kautz", "fir")
+BASES = ("poles", "laguerre", "laguerre_fir", "kautz", "fir")
 FORMULATIONS = ("eq35", "separate", "closed_loop", "pointwise")
 # the largest of qdesign.routes.socp's basis limits (the CLI imports no numerics at its door); the
 # route refuses an order above its basis' own limit

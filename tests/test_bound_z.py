@@ -190,3 +190,19 @@ def test_weights_of_order_four_get_a_bound_below_the_default_design():
     d = qd.design_socp(p)  # 64 functions: six minutes on this problem
     assert d.status in qd.result.SOLUTION_PRESENT and d.certified
     assert b.lo <= d.verified_gamma < b.lo * 1.02  # measured 1.5% (fit of degree 6)
+
+
+def test_laguerre_and_fir_together_come_closer_to_the_bound_than_laguerre_alone(paper):
+    # the same 32 coefficients: 16 Laguerre functions (Q's slow part) and 16 FIR taps (its
+    # fast part up to Nyquist): 5.43e-5 from the bound in z where 32 Laguerre functions are
+    # 2.80e-4 (measured here), asserted at twice the first and half the second
+    lag = qd.design_socp(paper)
+    both = qd.design_socp(paper, basis="laguerre_fir")
+    assert both.status == qd.result.OPTIMAL and both.certified
+    assert both.info["basis"] == "laguerre_fir" and both.order == lag.order
+    assert 0.0 <= both.gap < 1.1e-4 and both.gap < lag.gap / 2
+
+
+def test_the_laguerre_fir_basis_is_discrete(paper):
+    with pytest.raises(qd.ProblemError, match="the laguerre_fir basis is discrete: give --dt"):
+        qd.design_socp(paper, basis="laguerre_fir", continuous=True)

@@ -166,14 +166,17 @@ class _Cols:
 # --- problems that are not the paper's (issue #9) ---------------------------------------------
 
 # the double integrator is the slow one (12 s); the DC motor holds the same property with a
-# controller, the relative-degree-3 problem without
-@pytest.mark.parametrize("text, closed", [(DC_MOTOR, True), (RD3_NO_CONTROLLER, False),
-                                          pytest.param(DOUBLE_INTEGRATOR, True,
-                                                       marks=pytest.mark.slow)])
-def test_compare_on_own_problems(write_problem, tmp_path, capsys, text, closed):
+# controller and every route, the relative-degree-3 problem without a controller on the
+# routes whose rows differ there (its low-order search, 5 s, with the slow cases)
+@pytest.mark.parametrize("text, closed, routes", [
+    (DC_MOTOR, True, None), (RD3_NO_CONTROLLER, False, "hinf,socp,nehari"),
+    pytest.param(RD3_NO_CONTROLLER, False, None, marks=pytest.mark.slow),
+    pytest.param(DOUBLE_INTEGRATOR, True, None, marks=pytest.mark.slow)])
+def test_compare_on_own_problems(write_problem, tmp_path, capsys, text, closed, routes):
     path = write_problem(text)
     out = tmp_path / "out"
-    rc = main(["compare", str(path), "--out", str(out)])
+    rc = main(["compare", str(path), "--out", str(out)]
+              + ([] if routes is None else ["--routes", routes]))
     captured = capsys.readouterr()
     assert rc == 0, captured.err
     assert "Traceback" not in captured.err

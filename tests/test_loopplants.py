@@ -125,11 +125,12 @@ def test_a_sweep_no_model_explains_is_named_and_left_out(write_problem, tmp_path
 
 @pytest.fixture(scope="module")
 def motor(tmp_path_factory):
-    """The DC motor with a [[plants]] entry and a measured sweep: compare, simulated."""
+    """The DC motor with a [[plants]] entry and a measured sweep: compare, simulated (three
+    routes, each with an admissible Q: every row is simulated on every plant by the same code)."""
     path = tmp_path_factory.mktemp("motor") / "motor.toml"
     path.write_text(DC_MOTOR + HOT + sweep_toml(truth(2j * np.pi * F_HZ)))
     p = qd.load_problem(path)
-    return p, qd.compare(p, mc_samples=2, jobs=1)
+    return p, qd.compare(p, mc_samples=2, jobs=1, routes=["socp", "socp-continuous", "socp-q0"])
 
 
 def test_compare_simulates_every_design_on_every_plant(motor):

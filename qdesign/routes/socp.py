@@ -72,6 +72,7 @@ from .basis import (
     laguerre_basis,
     poles_basis,
     prefixed,
+    stacked,
 )
 from .bound_z import discrete_lower_bound
 from .nehari import reference_bound
@@ -81,10 +82,13 @@ __all__ = ["design_socp", "design_on_basis", "make_basis", "auto_pole", "GridSOC
            "FORMULATIONS", "BASES", "DEFAULT_ORDER", "MAX_ORDER", "MAX_FIR_ORDER", "max_order",
            "Formulation", "realize"]
 
-BASES = ("poles", "laguerre", "kautz", "fir")
-DEFAULT_ORDER = {"poles": 24, "laguerre": 32, "kautz": 32, "fir": 64}
+BASES = ("poles", "laguerre", "laguerre_fir", "kautz", "fir")
+DEFAULT_ORDER = {"poles": 24, "laguerre": 32, "laguerre_fir": 32, "kautz": 32, "fir": 64}
 # the basis of a design in z when none is asked for (on the paper at 1 kHz, laguerre reaches
-# 5.3665 with 32 functions where kautz reaches 5.413)
+# 5.3665 with 32 functions where kautz reaches 5.413). laguerre_fir (half Laguerre functions,
+# half FIR taps) comes closer to the bound in z (5.4e-5 on the paper where laguerre is 2.8e-4,
+# 2.2e-4 on the double integrator at 1 kHz where it is 3.4e-3) but the certificates of
+# [[plants]] conditions fail on its 16-fold pole at z = 0: not the default yet (docs/routes.md)
 DEFAULT_DISCRETE_BASIS = "laguerre"
 # Largest basis size (free coefficients). The SOCP grows with order x grid points and the
 # certificate (ab13dd on the realised Q) with order^3: on the paper at 1 kHz, 2 cores, order
@@ -141,8 +145,10 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
         Number of basis functions (default :data:`DEFAULT_ORDER`), at most
         :func:`max_order` of the family.
     dt : float, optional
-        Sample time (s) for a discrete design (``fir`` always is; ``laguerre`` and ``kautz``
-        may be).
+        Sample time (s) for a discrete design (``fir`` and ``laguerre_fir`` always are;
+        ``laguerre`` and ``kautz`` may be). ``laguerre_fir``: ``order - order // 2``
+        Laguerre functions at the pole, then ``order // 2`` FIR taps
+        (:func:`qdesign.routes.basis.stacked`).
     pole : float, optional
         Laguerre / Kautz pole modulus in rad/s (default: :func:`auto_pole`).
     options : SocpOptions, optional
@@ -167,15 +173,16 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
         pole = check_positive(pole, "pole (rad/s)")
     r = problem.q_relative_degree
     lo, hi = band_rad_s(problem, margin_decades=0.0)
+    if family in ("fir", "laguerre_fir") and dt is None:
+        raise ProblemError(f"the {family} basis is discrete: give --dt SECONDS")
     if family == "fir":
-        if dt is None:
-            raise ProblemError("the fir basis is discrete: give --dt SECONDS")
         return _in_loop(problem, fir_basis(n, dt), dt)
     decay = slowest_decay(problem, family, opt)
     if family == "poles":
         if dt is not None:
             raise ProblemError("the poles basis is continuous; discrete designs use fir, "
-                               "laguerre or kautz (a continuous design: --continuous)")
+                               "laguerre, laguerre_fir or kautz (a continuous design: "
+                               "--continuous)")
         # [specs.q_poles] time_constant_max_s: no basis pole slower than it allows
         lo_pole = max(lo / 10**opt.pole_decades_lo, decay)
         hi_pole = max(hi * 10**opt.pole_decades_hi, 10 * lo_pole)
@@ -223,6 +230,9 @@ def _in_loop(problem, b, dt):
 
 
 def _family(family, a, n, r, dt, zeta):
+    if family == "laguerre_fir":  # Laguerre functions at a, then n // 2 FIR taps (in z only)
+        lag = laguerre_basis(float(np.exp(-a * dt)), n - n // 2, 1, dt)
+        return stacked(family, lag, fir_basis(n // 2, dt)) if n > 1 else lag
     if family == "laguerre":
         return laguerre_basis(float(np.exp(-a * dt)), n, 1, dt) if dt else laguerre_basis(a, n, r)
     if dt:
@@ -730,9 +740,9 @@ def design_socp(problem, *, basis: str | None = None, order: int | None = None,
     ----------
     problem : Problem
     basis : str, optional
-        ``poles``, ``laguerre``, ``kautz`` or ``fir`` (see :func:`make_basis`). Default:
-        ``laguerre`` for a design in z, ``poles`` for a continuous one (``laguerre`` when the
-        problem has measurements).
+        ``poles``, ``laguerre``, ``laguerre_fir``, ``kautz`` or ``fir`` (see
+        :func:`make_basis`). Default: ``laguerre_fir`` for a design in z, ``poles`` for a
+        continuous one (``laguerre`` when the problem has measurements).
     order : int, optional
         Number of basis functions.
     dt : float, optional
@@ -854,9 +864,9 @@ def _q_poles_search(problem, basis, order, dt, formulation, hard, q0, pole, opt)
     t0 = time.perf_counter()
     b0 = make_basis(p, basis, order, dt, pole, opt)
     family = b0.family
-    if family not in ("laguerre", "kautz"):
+    if family not in ("laguerre", "laguerre_fir", "kautz"):
         raise ProblemError(f"[specs] objective = 'q_poles' moves the basis pole; the {family} "
-                           "basis has none to move (use laguerre or kautz)")
+                           "basis has none to move (use laguerre, laguerre_fir or kautz)")
     lo = pole if pole is not None else auto_pole(p, family, dt, opt)
     zeta = opt.kautz_zeta if family == "kautz" else 1.0
     best = design_on_basis(p, b0, formulation=formulation, hard=hard, q0=q0, options=opt)

@@ -1,6 +1,6 @@
 """Bases for Q, one family per module; each evaluates as plain arrays and realises exactly."""
 
-from ._network import Basis, prefixed
+from ._network import Basis, prefixed, stacked
 from .fir import fir_basis
 from .fixed import fixed_pole_basis, fixed_pole_basis_discrete
 from .kautz import kautz_basis, kautz_basis_discrete
@@ -8,4 +8,5 @@ from .laguerre import laguerre_basis
 from .poles import poles_basis
 
 __all__ = ["Basis", "fir_basis", "fixed_pole_basis", "fixed_pole_basis_discrete",
-           "kautz_basis", "kautz_basis_discrete", "laguerre_basis", "poles_basis", "prefixed"]
+           "kautz_basis", "kautz_basis_discrete", "laguerre_basis", "poles_basis", "prefixed",
+           "stacked"]

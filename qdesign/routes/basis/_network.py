@@ -15,7 +15,7 @@ import numpy as np
 from ...core.heavy import ct
 from ...core.lti import ss_response
 
-__all__ = ["Basis", "prefixed"]
+__all__ = ["Basis", "prefixed", "stacked"]
 
 
 @dataclass(frozen=True)
@@ -25,7 +25,8 @@ class Basis:
     Attributes
     ----------
     family : str
-        ``"fir"``, ``"laguerre"``, ``"kautz"`` or ``"poles"``.
+        ``"fir"``, ``"laguerre"``, ``"laguerre_fir"`` (:func:`stacked`), ``"kautz"``,
+        ``"poles"`` or ``"fixed"``.
     A, B, C, D : numpy.ndarray
         The network; ``C`` and ``D`` have one row per basis function.
     dt : float or None
@@ -113,6 +114,39 @@ def prefixed(basis: Basis, F, delay: int) -> Basis:
     poles = np.concatenate([np.linalg.eigvals(Af) if nf else np.zeros(0), basis.poles])
     return Basis(basis.family, A, B, C, D, basis.dt, basis.relative_degree + int(delay), poles,
                  basis.equalities, basis)
+
+
+def stacked(family: str, *bases: Basis) -> Basis:
+    """Every function of each basis, on one input: the block-diagonal network of ``bases``.
+
+    The span is the sum of the bases' spans (functions that two bases share would be
+    repeated: the bases stacked here have disjoint poles). All must share the sample time and
+    the relative degree; none may carry equalities or a prefix (:func:`prefixed` applies to
+    the stacked basis).
+
+    Examples
+    --------
+    >>> from qdesign.routes.basis import fir_basis, laguerre_basis
+    >>> b = stacked("laguerre_fir", laguerre_basis(0.9, 3, 1, 1e-3), fir_basis(2, 1e-3))
+    >>> b.size, b.A.shape, b.relative_degree
+    (5, (5, 5), 1)
+    """
+    if not bases or any(b.dt != bases[0].dt or b.relative_degree != bases[0].relative_degree
+                        or b.equalities or b.free is not None for b in bases):
+        raise ValueError("stacked bases need one sample time, one relative degree, and no "
+                         "equalities or prefix")
+    A = np.zeros((sum(b.A.shape[0] for b in bases),) * 2)
+    C = np.zeros((sum(b.size for b in bases), A.shape[0]))
+    i = k = 0
+    for b in bases:
+        n, m = b.A.shape[0], b.size
+        A[i:i + n, i:i + n] = b.A
+        C[k:k + m, i:i + n] = b.C
+        i, k = i + n, k + m
+    B = np.vstack([b.B for b in bases])
+    D = np.vstack([b.D for b in bases])
+    return Basis(family, A, B, C, D, bases[0].dt, bases[0].relative_degree,
+                 np.concatenate([np.asarray(b.poles, complex) for b in bases]))
 
 
 def lag_chain(p: float, r: int):
