@@ -124,28 +124,3 @@ def test_block_triangular_response_matches_dense_solves():
     np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12)
     A[2, 3] = A[3, 4] = 1.0  # two superdiagonal entries in a row couple a 3x3 block: dense
     assert _triangular_blocks(A) is None
-
-
-@pytest.mark.parametrize("kind", ["jordan", "dense"])
-def test_the_schur_form_response_matches_python_controls(kind):
-    """Back substitution on the Schur form (qdesign.core.lti._schur_response) equals
-    python-control's per-point evaluation (slycot tb05ad), where the modal form does not
-    apply (a Jordan block: an FIR part's shift register closed in a loop) and on a dense A."""
-    from qdesign.core.lti import SCHUR_MIN_POINTS, _modal_response, _schur_response, ss_response
-
-    rng = np.random.default_rng(11)
-    n = 30
-    if kind == "jordan":  # a 20-sample shift register (one Jordan block at z = 0) feeding a
-        A = np.diag(rng.uniform(-0.9, 0.9, n))  # stable 10-state part: not triangular
-        A[10:, 10:] = np.eye(n - 10, k=-1)
-        A[:10, 10:] = rng.normal(size=(10, n - 10)) * 0.1
-    else:
-        A = rng.normal(size=(n, n)) / np.sqrt(n) * 0.9
-    B, C, D = rng.normal(size=(n, 1)), rng.normal(size=(2, n)), rng.normal(size=(2, 1))
-    sys = ct.ss(A, B, C, D, 1e-3)
-    x = np.exp(1j * np.linspace(1e-3, np.pi, SCHUR_MIN_POINTS))
-    if kind == "jordan":
-        assert _modal_response(sys, x) is None  # the path under test is the Schur form's
-    want = np.stack([np.asarray(sys(xi)).reshape(2, 1) for xi in x], axis=-1)
-    for got in (_schur_response(sys, x), ss_response(sys, x)):
-        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * np.abs(want).max())

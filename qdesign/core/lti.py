@@ -181,12 +181,6 @@ def relative_degree(sys) -> int:
     return n - zeros(sys).size
 
 
-# from this many points on, a system the modal form does not suit is evaluated on its Schur
-# form (O(n^2) per point) rather than by LU solves (O(n^3) per point): on 2 cores at 2000
-# points 4x faster with 4 states, 18x with 24, 19x with 64; at 64 points a draw
-SCHUR_MIN_POINTS = 256
-
-
 def _dense_response(sys, x, out):
     """Batched LU solves, in chunks of bounded memory."""
     n, m = sys.nstates, sys.ninputs
@@ -198,26 +192,6 @@ def _dense_response(sys, x, out):
         X = np.linalg.solve(M, np.broadcast_to(sys.B, (xs.size, n, m)))
         out[:, :, i:i + chunk] = np.moveaxis(np.matmul(sys.C, X), 0, -1) + sys.D[:, :, None]
     return out
-
-
-def _schur_response(sys, x):
-    """``Ct (x I - T)^-1 Bt + D`` on the complex Schur form ``A = Z T Z^H``: O(n^2) per point.
-
-    One unitary reduction (O(n^3)), then back substitution over the triangular T for every
-    point at once: backward stable like the LU solves of :func:`_dense_response` (which
-    cost O(n^3) per point), and indifferent to repeated poles and Jordan blocks (an FIR
-    part's shift register), where the modal form does not apply. The reduction MATLAB's
-    freqresp and slycot's tb05ad make with a Hessenberg form, vectorised over the points.
-    """
-    n, m = sys.nstates, sys.ninputs
-    T, Z = sla.schur(np.asarray(sys.A, float), output="complex")
-    Bt, Ct = Z.conj().T @ sys.B, sys.C @ Z
-    Y = np.empty((n, m, x.size), complex)
-    diag = np.diagonal(T)
-    for k in range(n - 1, -1, -1):  # (x - t_kk) y_k = b_k + sum_{j > k} t_kj y_j
-        r = np.tensordot(T[k, k + 1:], Y[k + 1:], axes=(0, 0)) if k < n - 1 else 0.0
-        Y[k] = (Bt[k][:, None] + r) / (x - diag[k])
-    return np.tensordot(Ct, Y, axes=(1, 0)) + sys.D[:, :, None]
 
 
 def _modal_response(sys, x):
@@ -299,8 +273,7 @@ def ss_response(sys, x) -> np.ndarray:
 
     Block lower-triangular A with 1x1 and 2x2 diagonal blocks (every basis network, the DOB
     filters): forward substitution, O(n^2) per point at most. Larger
-    systems on many points: the modal form when it is accurate (checked against dense solves);
-    else, on :data:`SCHUR_MIN_POINTS` points or more, back substitution on the Schur form.
+    systems on many points: the modal form when it is accurate (checked against dense solves).
     Otherwise batched LU solves: the same accuracy as python-control's per-point evaluation
     (slycot tb05ad) at a fraction of its cost on dense grids.
     """
@@ -318,8 +291,6 @@ def ss_response(sys, x) -> np.ndarray:
         res = _modal_response(sys, x)
         if res is not None:
             return res
-    if x.size >= SCHUR_MIN_POINTS:
-        return _schur_response(sys, x)
     return _dense_response(sys, x, out)
 
 
