@@ -367,9 +367,10 @@ def _cmd_design(args) -> int:
 
     problem = load_problem(args.problem)
     if default_route:
-        print("route: socp (the default: it imposes every condition the problem states and "
-              "designs Q_d in z at the problem's sample time; the paper's hinfsyn route is "
-              "--method hinf)")
+        where = "Q in s (--continuous)" if kwargs.get("continuous") else \
+            "Q_d in z at the problem's sample time"
+        print(f"route: socp (the default: it imposes every condition the problem states and "
+              f"designs {where}; the paper's hinfsyn route is --method hinf)")
     d = design(problem, args.method, **kwargs)
     print(d)
     if d.status not in SOLUTION_PRESENT:

@@ -330,3 +330,11 @@ def test_the_cli_order_limit_is_the_routes():
     from qdesign import cli, socp
 
     assert cli.MAX_ORDER_ARG == max(socp.max_order(b) for b in socp.BASES)
+
+
+def test_the_default_route_line_says_where_q_is_designed():
+    rc, out, _ = run(["design", "paper", "--continuous", "--order", "8"])
+    first = out.splitlines()[0]
+    assert rc == 0 and "designs Q in s (--continuous)" in first and "Q_d in z" not in first
+    rc, out, _ = run(["design", "paper", "--order", "8"])
+    assert rc == 0 and "designs Q_d in z at the problem's sample time" in out
