@@ -124,3 +124,49 @@ def test_block_triangular_response_matches_dense_solves():
     np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12)
     A[2, 3] = A[3, 4] = 1.0  # two superdiagonal entries in a row couple a 3x3 block: dense
     assert _triangular_blocks(A) is None
+
+
+@pytest.mark.parametrize("dt", [None, 1e-3])
+def test_laguerre_rows_are_read_by_their_recursion_and_match_dense_solves(dt):
+    """A Laguerre network's rows are scaled copies of the row above (its all-pass cascade):
+    forward substitution reads them in O(1) per row and still equals a dense solve."""
+    from qdesign.core.lti import _couplings, _triangular_blocks, ss_response
+    from qdesign.routes.basis.laguerre import laguerre_basis
+
+    basis = laguerre_basis(300.0, 24, 2) if dt is None else laguerre_basis(0.7, 24, 2, dt)
+    net = basis.network()
+    kinds = [c[0] for c in _couplings(net.A, _triangular_blocks(net.A))]
+    assert kinds.count("scaled") >= 20
+    x = 1j * np.logspace(0, 4, 40) if dt is None else np.exp(1j * np.linspace(0, 3.1, 40))
+    got = ss_response(net, x)
+    want = np.stack([net.C @ np.linalg.solve(xi * np.eye(net.nstates) - net.A, net.B)
+                     for xi in x], axis=-1)
+    np.testing.assert_allclose(got, want, rtol=1e-11, atol=1e-13)
+    A = net.A.copy()
+    A[10, 2] *= 1 + 1e-6  # one entry off the pattern: that row is read in full
+    kinds = [c[0] for c in _couplings(A, _triangular_blocks(A))]
+    assert kinds[10] == "rows" and kinds.count("scaled") >= 19
+
+
+def test_response_and_derivative_is_the_derivative_systems_response():
+    """``G`` and ``z G'`` from two order-n solves equal the order-2n derivative system's
+    response (bound_discrete's realisation), on a triangular Q and on a dense one."""
+    from qdesign.certified.bound_discrete import _derivative_systems
+    from qdesign.core.lti import response_and_derivative, ss_response
+    from qdesign.routes.basis.laguerre import laguerre_basis
+
+    basis = laguerre_basis(0.6, 12, 1, 1e-3)
+    rng = np.random.default_rng(3)
+    tri = basis.realize(rng.normal(size=basis.size))
+    dense = ct.ss(ct.tf([1.0, 0.2, 0.3], [1.0, -0.5, 0.4, 0.1], 1e-3))
+    z = np.exp(1j * np.linspace(0.0, np.pi, 33) * (1 - 1e-6))
+    for Q in (tri, dense):
+        g, zg = response_and_derivative(Q, z)
+        np.testing.assert_allclose(g, ss_response(Q, z)[0, 0], rtol=1e-12, atol=0)
+        want = ss_response(_derivative_systems(Q)[0], z)[0, 0]
+        np.testing.assert_allclose(zg, want, rtol=1e-11, atol=1e-12 * np.abs(want).max())
+        # and it is z G'(z): a central difference along the circle, to its truncation
+        h = 1e-6
+        fd = (ss_response(Q, z * np.exp(1j * h))[0, 0]
+              - ss_response(Q, z * np.exp(-1j * h))[0, 0]) / (2j * h)
+        np.testing.assert_allclose(zg, fd, rtol=1e-6, atol=1e-8 * np.abs(want).max())

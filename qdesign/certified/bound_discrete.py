@@ -32,7 +32,7 @@ import numpy as np
 from ..core.certificate import Certificate, max_pole_real
 from ..core.grid import band_rad_s
 from ..core.heavy import ct
-from ..core.lti import ss_response
+from ..core.lti import Resolvent, ss_response
 from ..problem.costs import costs_for
 
 __all__ = ["certify_discrete", "derivative_norms"]
@@ -86,22 +86,39 @@ def derivative_norms(Q) -> tuple[float, float, float]:
     """``(||Q||, ||Q_w||, ||Q_ww||)`` over the unit circle (w the frequency in rad/s).
 
     Exact norms (ab13dd) inflated by their tolerance, or a rigorous trigonometric-polynomial
-    bound for an FIR Q.
+    bound for an FIR Q. The last few are kept: a design's Q is certified by the route, by the
+    loop checks and again by compare, and its three norms are the same each time.
     """
+    key = (float(Q.dt), Q.A.shape) + tuple(np.ascontiguousarray(M, float).tobytes()
+                                           for M in (Q.A, Q.B, Q.C, Q.D))
+    if key in _NORMS:
+        return _NORMS[key]
+    norms, fell_back = _derivative_norms(Q)
+    if not fell_back:  # a fallback's looser bound is not kept for the next caller
+        if len(_NORMS) >= 16:
+            _NORMS.pop(next(iter(_NORMS)))
+        _NORMS[key] = norms
+    return norms
+
+
+_NORMS: dict = {}
+
+
+def _derivative_norms(Q) -> tuple[float, float, float]:
     T = float(Q.dt)
     taps = _fir_taps(Q)
     if taps is not None:
         k = np.arange(taps.size, dtype=float)
-        return (_trig_sup(taps), T * _trig_sup(taps * k), T * T * _trig_sup(taps * k * k))
+        return (_trig_sup(taps), T * _trig_sup(taps * k), T * T * _trig_sup(taps * k * k)), False
     D1, D2 = _derivative_systems(Q)
-    out = []
+    out, fell_back = [], False
     for sys, scale in ((Q, 1.0), (D1, T), (D2, T * T)):
         try:
             val = float(ct.linfnorm(sys, tol=1e-10)[0])
         except Exception:  # noqa: BLE001 - fall back to the (looser) triangle inequality
-            val = _resolvent_bound(sys)
+            val, fell_back = _resolvent_bound(sys), True
         out.append(scale * val * (1 + _NORM_MARGIN))
-    return tuple(out)
+    return tuple(out), fell_back
 
 
 def _resolvent_bound(sys) -> float:
@@ -217,7 +234,9 @@ class _QOnCircle:
     Evaluated in modal form, ``Q(z) = sum r_i / (z - l_i) + D`` and
     ``z Q'(z) = -z sum r_i / (z - l_i)^2`` (linear in the order per point), when the
     eigenvectors are well conditioned and the modal values agree with dense solves at test
-    points to ``1e-10``; otherwise by batched dense solves.
+    points to ``1e-10``; otherwise from two solves with ``(z I - A)`` per point
+    (:class:`qdesign.core.lti.Resolvent`: forward substitution on a basis network, O(n) per
+    point on a Laguerre one, whose repeated pole has no modal form).
     """
 
     def __init__(self, Q, sections=None):
@@ -231,6 +250,7 @@ class _QOnCircle:
         self.taps = _fir_taps(self.Q) if sections is None else None
         self.modal = self._modal() if (self.Q.nstates and sections is None
                                        and self.taps is None) else None
+        self.resolvent = Resolvent(self.Q)
 
     def _modal(self):
         A, B, C = self.Q.A, self.Q.B, self.Q.C
@@ -305,7 +325,7 @@ class _QOnCircle:
         if self.modal is not None:
             q, d = self._eval(*self.modal, z)
         else:
-            q, d = ss_response(self.Q, z)[0, 0], ss_response(self.D1, z)[0, 0]
+            q, d = self.resolvent.response_and_derivative(z)
         return q, 1j * self.T * d
 
 

@@ -21,6 +21,8 @@ __all__ = [
     "improper_degree",
     "freqresp",
     "ss_response",
+    "response_and_derivative",
+    "Resolvent",
     "balance",
     "zpk_data",
     "zpk_to_ss",
@@ -241,31 +243,141 @@ def _triangular_blocks(A):
     return blocks
 
 
-def _block_forward(sys, x, blocks):
-    """``C (x I - A)^-1 B + D`` by forward substitution over 1x1 and 2x2 diagonal blocks."""
-    A = sys.A
-    n, m, p = sys.nstates, sys.ninputs, sys.noutputs
-    X = np.empty((n, m, x.size), complex)
-    nonzero = A != 0  # the coupling pattern, read once
-    for j, size in blocks:
-        rhs = np.empty((size, m, x.size), complex)
-        rhs[...] = sys.B[j:j + size][:, :, None]
-        if j:
-            nz = np.flatnonzero(nonzero[j:j + size, :j].any(axis=0))
-            rows = A[j:j + size, :j]
-            if nz.size == 1:  # a chain (FIR shift register, Laguerre network)
-                rhs += rows[:, nz[0]][:, None, None] * X[nz[0]][None]
-            elif nz.size:
-                rhs += (rows[:, nz] @ X[nz].reshape(nz.size, -1)).reshape(size, m, x.size)
+_ROW_RTOL = 8 * np.finfo(float).eps
+
+
+def _couplings(A, blocks):
+    """Per diagonal block, how its rows read the earlier states (the pattern, read once).
+
+    ``("none",)``; ``("one", k)``: one earlier state (an FIR shift register);
+    ``("scaled", rho)``: a 1x1 block whose row, left of the previous state, is ``rho`` times
+    the previous row (to ``8 eps``): its sum is ``rho`` times the previous one plus one term,
+    O(1) per point where the dense row costs O(n) (a Laguerre network, continuous or discrete:
+    a cascade of all-pass sections, whose feedthroughs fill the lower triangle geometrically);
+    ``("rows", index)``: the earlier states read, a slice where they are contiguous.
+    """
+    nonzero = A != 0
+    out = []
+    for b, (j, size) in enumerate(blocks):
+        nz = np.flatnonzero(nonzero[j:j + size, :j].any(axis=0))
+        if nz.size == 0:
+            out.append(("none",))
+            continue
+        if nz.size == 1:
+            out.append(("one", int(nz[0])))
+            continue
+        if size == 1 and b and blocks[b - 1][1] == 1 and out[-1][0] != "none":
+            row, prev = A[j, :j - 1], A[j - 1, :j - 1]
+            k = int(np.argmax(np.abs(prev)))
+            if prev[k] != 0:
+                rho = row[k] / prev[k]
+                if np.max(np.abs(row - rho * prev)) <= _ROW_RTOL * np.max(np.abs(row)):
+                    out.append(("scaled", float(rho)))
+                    continue
+        lo, hi = int(nz[0]), int(nz[-1]) + 1
+        out.append(("rows", slice(lo, hi) if hi - lo == nz.size else nz))
+    return out
+
+
+def _forward_solve(A, rhs, x, blocks, couplings):
+    """``(x I - A)^-1 rhs`` per point for block lower-triangular A; rhs ``(n, m, points)``.
+
+    Forward substitution over the 1x1 and 2x2 diagonal blocks; ``rhs`` is overwritten.
+    """
+    X = rhs
+    m = X.shape[1]
+    coupled = None  # the previous 1x1 row's sum over the earlier states
+    inverse = {}  # 1 / (x - a) per diagonal value (a Laguerre network repeats one pole)
+    for (j, size), how in zip(blocks, couplings):
+        r = X[j:j + size]
+        kind = how[0]
+        if kind == "one":  # a chain (FIR shift register)
+            term = A[j:j + size, how[1]][:, None, None] * X[how[1]][None]
+            r += term
+            coupled = term[0] if size == 1 else None
+        elif kind == "scaled":
+            coupled = how[1] * coupled + A[j, j - 1] * X[j - 1]
+            r[0] += coupled
+        elif kind == "rows":
+            idx = how[1]
+            cols = A[j:j + size, idx]
+            prev = X[idx]
+            count = prev.shape[0]
+            s = (cols @ prev.reshape(count, -1)).reshape(size, m, x.size)
+            r += s
+            coupled = s[0] if size == 1 else None
         if size == 1:
-            np.divide(rhs[0], x - A[j, j], out=X[j])
+            a = A[j, j]
+            inv = inverse.get(a)
+            if inv is None:
+                inv = inverse[a] = 1.0 / (x - a)
+            np.multiply(r[0], inv, out=X[j])
         else:  # (x I - [[a, b], [c, d]])^-1 = [[x - d, b], [c, x - a]] / det
             a, b_, c, d = A[j, j], A[j, j + 1], A[j + 1, j], A[j + 1, j + 1]
             xa, xd = x - a, x - d
             det = xa * xd - b_ * c
-            X[j] = (xd * rhs[0] + b_ * rhs[1]) / det
-            X[j + 1] = (c * rhs[0] + xa * rhs[1]) / det
+            r0 = (xd * r[0] + b_ * r[1]) / det
+            X[j + 1] = (c * r[0] + xa * r[1]) / det
+            X[j] = r0
+    return X
+
+
+def _block_forward(sys, x, blocks):
+    """``C (x I - A)^-1 B + D`` by forward substitution over 1x1 and 2x2 diagonal blocks."""
+    n, m, p = sys.nstates, sys.ninputs, sys.noutputs
+    X = np.empty((n, m, x.size), complex)
+    X[...] = sys.B[:, :, None]
+    X = _forward_solve(sys.A, X, x, blocks, _couplings(sys.A, blocks))
     return (sys.C @ X.reshape(n, -1)).reshape(p, m, x.size) + sys.D[:, :, None]
+
+
+class Resolvent:
+    """``(x I - A)^-1 B`` of one SISO system at many sets of points, its structure read once.
+
+    A block lower-triangular A (every basis network, a Q built on one, the DOB filters) is
+    solved by forward substitution (:func:`_couplings` says how each row is read); any other
+    by batched LU solves.
+    """
+
+    def __init__(self, sys):
+        self.sys = ct.ss(sys)
+        A = self.sys.A
+        self.blocks = _triangular_blocks(A) if self.sys.nstates else None
+        self.couplings = None if self.blocks is None else _couplings(A, self.blocks)
+        self.CA = self.sys.C @ A
+
+    def _solve(self, rhs, x):
+        if self.blocks is not None:
+            return _forward_solve(self.sys.A, rhs, x, self.blocks, self.couplings)
+        M = x[:, None, None] * np.eye(self.sys.nstates) - self.sys.A
+        return np.moveaxis(np.linalg.solve(M, np.moveaxis(rhs, -1, 0)), 0, -1)
+
+    def response_and_derivative(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """``G(x)`` and ``x G'(x)`` at complex points ``x`` (two 1-D arrays).
+
+        ``x G'(x) = -C X_1 - C A X_2`` with ``X_1 = (x I - A)^-1 B`` and
+        ``X_2 = (x I - A)^-1 X_1``: the response of the order-2n system ``[[A, 0], [I, A]]``
+        (the derivative's realisation in :mod:`qdesign.certified.bound_discrete`) from two
+        solves of order n.
+        """
+        sys = self.sys
+        x = np.atleast_1d(np.asarray(x, complex)).ravel()
+        if sys.nstates == 0:
+            return np.full(x.shape, complex(sys.D[0, 0])), np.zeros(x.shape, complex)
+        X1 = np.empty((sys.nstates, 1, x.size), complex)
+        X1[...] = sys.B[:, :, None]
+        X1 = self._solve(X1, x)
+        X2 = self._solve(X1.copy(), x)
+        cx1 = (sys.C @ X1[:, 0, :])[0]
+        return cx1 + sys.D[0, 0], -(cx1 + (self.CA @ X2[:, 0, :])[0])
+
+
+def response_and_derivative(sys, x) -> tuple[np.ndarray, np.ndarray]:
+    """A SISO system's ``G(x)`` and ``x G'(x)`` at complex points ``x``.
+
+    See :meth:`Resolvent.response_and_derivative` (build one to evaluate many point sets).
+    """
+    return Resolvent(sys).response_and_derivative(x)
 
 
 def ss_response(sys, x) -> np.ndarray:
