@@ -33,6 +33,7 @@ import numpy as np
 from .errors import ProblemError
 from .heavy import ct, signal
 from .lti import dc_gain, pair_roots, weighted, zeros
+from .memo import per_problem
 from .options import check_positive
 
 __all__ = ["METHOD", "METHOD_SEPARATE", "METHOD_LOOP", "DiscreteDOB", "discretize",
@@ -151,6 +152,10 @@ def loop_model(problem, T: float, delay_samples: int | None = None) -> LoopModel
         If the sampled plant has more than one sample of delay.
     """
     d = problem.loop.dob_delay if delay_samples is None else int(delay_samples)
+    return per_problem(problem, ("loop_model", float(T), d), lambda: _loop_model(problem, T, d))
+
+
+def _loop_model(problem, T: float, d: int) -> LoopModel:
     Pd = ct.tf(ct.c2d(ct.ss(problem.plant), T, "zoh"))
     b = _poly_coeffs(Pd.num[0][0])
     a = _poly_coeffs(Pd.den[0][0])

@@ -6,6 +6,7 @@ import numpy as np
 
 from .heavy import ct
 from .lti import freqresp
+from .memo import per_problem
 
 __all__ = ["characteristic_frequencies", "band_rad_s", "log_grid", "refine", "system_grid",
            "weight_crossover_rad_s", "crossover_rad_s"]
@@ -49,9 +50,10 @@ def band_rad_s(problem, *extra, margin_decades: float = MARGIN_DECADES) -> tuple
     (float, float)
         ``(omega_lo, omega_hi)`` in rad/s.
     """
-    systems = [problem.plant, problem.controller, problem.pseudo_plant, problem.open_loop,
-               *problem.weights.values(), *extra]
-    f = characteristic_frequencies(*systems)
+    own = per_problem(problem, "corner_frequencies", lambda: characteristic_frequencies(
+        problem.plant, problem.controller, problem.pseudo_plant, problem.open_loop,
+        *problem.weights.values()))
+    f = np.concatenate([own, characteristic_frequencies(*extra)]) if extra else own
     if f.size == 0:
         f = np.array([1.0])
     m = 10.0 ** margin_decades
