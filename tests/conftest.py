@@ -4,6 +4,13 @@ import warnings
 import pytest
 
 import qdesign as qd
+from qdesign.core.threads import limit_by_environment
+
+# BLAS as the command line runs it: its thread variables set before numpy loads (one thread
+# unless QDESIGN_BLAS_THREADS says otherwise), for the library and for the tests' own
+# reference numerics alike; two OpenBLAS threads per worker beside a busy core spin against
+# each other (the suite took 10% longer so)
+limit_by_environment()
 
 # One process per design in the suite: pytest-xdist's workers are its parallelism, and worker
 # processes of compare inside them would only contend for the same cores. The tests of the

@@ -33,6 +33,7 @@ from ..core.errors import ProblemError
 from ..core.io import check_output_dir, write_json, write_text
 from ..core.lti import dc_gain, freqresp
 from ..core.options import check_positive
+from ..core.threads import limit_blas
 from ..problem.costs import costs_for
 from ..sim.controllers import make_controller
 from ..sim.sampled import build_loop
@@ -168,6 +169,7 @@ def _sampled_loop_radii(problem, sos, dt) -> dict:
     return out
 
 
+@limit_blas
 def export_design(design, dt: float | None = None, out_dir=None, *, float32: bool = False,
                   max_degradation: float = DEFAULT_MAX_DEGRADATION, force: bool = False,
                   method: str | None = None) -> Export:

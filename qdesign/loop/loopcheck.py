@@ -26,6 +26,7 @@ from ..certified.status import (
 )
 from ..certified.verify import certify
 from ..core.errors import ProblemError
+from ..core.threads import blas_threads
 from ..problem import as_problem
 from ..sim.controllers import make_controller
 from ..sim.sampled import build_loop
@@ -280,6 +281,7 @@ def checks_loop(route):
     @functools.wraps(route)
     def wrapper(problem, *args, **kwargs):
         problem = as_problem(problem)
-        return checked(problem, route(problem, *args, **kwargs))
+        with blas_threads():  # the loop checks too, not only the route's solves
+            return checked(problem, route(problem, *args, **kwargs))
 
     return wrapper
