@@ -16,10 +16,18 @@ __all__ = ["solve"]
 
 
 def _cones(spec):
-    out = []
-    for kind, size in spec:
-        out.append(clarabel.ZeroConeT(size) if kind == "zero" else clarabel.SecondOrderConeT(size))
-    return out
+    """Clarabel's cone list of a ``[(kind, size)]`` spec; the last few kept (a search solves
+    hundreds of programs of one shape, each with a cone per grid point)."""
+    key = tuple(spec)
+    if key not in _CONES:
+        if len(_CONES) >= 8:
+            _CONES.pop(next(iter(_CONES)))
+        _CONES[key] = [clarabel.ZeroConeT(size) if kind == "zero"
+                       else clarabel.SecondOrderConeT(size) for kind, size in key]
+    return _CONES[key]
+
+
+_CONES: dict = {}
 
 
 def solve(terms, T, keep, equalities, scale_power, opts):
