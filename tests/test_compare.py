@@ -166,10 +166,13 @@ class _Cols:
 # --- problems that are not the paper's (issue #9) ---------------------------------------------
 
 # the double integrator is the slow one (12 s); the DC motor holds the same property with a
-# controller and every route, the relative-degree-3 problem without a controller on the
-# routes whose rows differ there (its low-order search, 5 s, with the slow cases)
+# controller on a continuous Q and one in z (every route with the slow cases: the belt axis
+# compares every route by default, tests/test_loop_design), the relative-degree-3 problem
+# without a controller on the routes whose rows differ there (its low-order search, 5 s,
+# with the slow cases)
 @pytest.mark.parametrize("text, closed, routes", [
-    (DC_MOTOR, True, None), (RD3_NO_CONTROLLER, False, "hinf,socp,nehari"),
+    (DC_MOTOR, True, "hinf,socp"), (RD3_NO_CONTROLLER, False, "hinf,socp,nehari"),
+    pytest.param(DC_MOTOR, True, None, marks=pytest.mark.slow),
     pytest.param(RD3_NO_CONTROLLER, False, None, marks=pytest.mark.slow),
     pytest.param(DOUBLE_INTEGRATOR, True, None, marks=pytest.mark.slow)])
 def test_compare_on_own_problems(write_problem, tmp_path, capsys, text, closed, routes):

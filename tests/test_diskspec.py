@@ -123,16 +123,42 @@ def test_the_belt_axis_gets_the_disk_margin_it_asks_for(tmp_path):
 
 # --- the 26 kHz axis: five perturbed plants, half planes round by round -------------------------
 
+# the belt axis with a plant 30% hotter: the same property as on the 26 kHz axis below, on
+# two plants of a small problem (by default; the 26 kHz axis with the slow cases)
+HOT = "\n[[plants]]\nname = 'hot'\nnum = [1.04e8]\nden = [1.0, 2220.0, 444000.0, 8000000.0]\n"
+
+
+def test_every_plant_of_the_belt_axis_keeps_the_disk_margin_asked_for(tmp_path):
+    base = (PROBLEMS / "belt_axis_rd3.toml").read_text()
+    p = qd.load_problem(PROBLEMS / "belt_axis_rd3.toml")
+    d, data = _design_and_export(base + HOT + "\n[specs.margin]\ndisk_min = 1.3\n", tmp_path)
+    assert d.status == qd.result.OPTIMAL and d.spec["verdict"] == "met"
+    rec = d.info["time_specs"]["dm:disk"]
+    assert d.constraints["dm:disk"] <= 1.0 and rec["worst"] == "hot"
+    plants = {"nominal": (p.plant, rec["nominal"]),
+              "hot": (ct.tf([1.04e8], [1.0, 2220.0, 444000.0, 8000000.0]), rec["plants"]["hot"])}
+    for name, (P, cert) in plants.items():
+        L, radius = _loop_factors(data, P, p.controller, p.loop.delay_samples)
+        assert radius < 1.0, name
+        alpha = _disk_from_grid(L, data["dt"])
+        assert cert["method"] == "exact"
+        assert alpha >= 1.3 * (1 - 1e-9), (name, alpha)
+        assert alpha <= cert["alpha"] * (1 + 1e-6), (name, alpha, cert["alpha"])
+    # the target binds on the hot plant (1.3000004 here; the nominal loop keeps 1.37): it is
+    # imposed, not met by chance
+    assert rec["plants"]["hot"]["alpha"] <= 1.3 * (1 + 1e-4) < rec["nominal"]["alpha"]
+
+
 @pytest.fixture(scope="module")
-def high_rate(tmp_path_factory, high_rate_exported):
-    """The default design (conftest: shared with test_high_rate) and the one with a margin."""
+def high_rate(tmp_path_factory):
+    """The 26 kHz axis designed with a margin."""
     tmp = tmp_path_factory.mktemp("dm")
-    return (high_rate_exported,
-            _design_and_export(_toml() + "\n[specs.margin]\ndisk_min = 0.45\n", tmp / "spec"))
+    return _design_and_export(_toml() + "\n[specs.margin]\ndisk_min = 0.45\n", tmp / "spec")
 
 
-def test_every_true_plant_keeps_the_disk_margin_asked_for(high_rate):
-    (d0, data0), (d, data) = high_rate
+@pytest.mark.slow
+def test_every_true_plant_keeps_the_disk_margin_asked_for(high_rate, high_rate_exported):
+    (_, data0), (d, data) = high_rate_exported, high_rate
     _, C, plants = _models()
     before = {k: _disk_from_grid(_loop_factors(data0, P, C, 1)[0], data0["dt"])
               for k, P in plants.items()}
@@ -159,8 +185,9 @@ def test_every_true_plant_keeps_the_disk_margin_asked_for(high_rate):
         assert gain < 0.03, (name, gain)
 
 
-def test_the_default_floor_judges_a_design_that_states_no_margin(high_rate, monkeypatch):
-    (d0, data0), _ = high_rate
+def test_the_default_floor_judges_a_design_that_states_no_margin(high_rate_exported,
+                                                               monkeypatch):
+    d0, data0 = high_rate_exported
     dm = d0.info["disk_margin"]
     _, C, plants = _models()
     alpha = _disk_from_grid(_loop_factors(data0, plants["gain"], C, 1)[0], data0["dt"])
