@@ -10,8 +10,9 @@ from qdesign.loop.margins import disk_alpha, loop_margins, margins_on_points, sa
 from qdesign.sim.controllers import make_controller
 from qdesign.sim.sampled import build_loop
 
-# its module fixtures are made once: one worker runs the module (--dist loadgroup)
-pytestmark = pytest.mark.xdist_group("margins")
+# its module fixtures are made once: one worker runs the module (--dist loadgroup), the one
+# that makes the paper's comparison one of its tests reads (conftest's paper_comparison)
+pytestmark = pytest.mark.xdist_group("paper_comparison")
 
 
 @pytest.mark.parametrize("dt", [0.0, 1e-3])

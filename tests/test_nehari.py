@@ -121,7 +121,6 @@ def test_paper_nehari_q_is_the_papers_shape(paper):
 
 
 @pytest.mark.xdist_group("closed_loop")  # one worker makes the shared design
-@pytest.mark.xdist_group("closed_loop")  # the worker that makes test_socp's shared design
 def test_no_bound_where_it_does_not_apply(paper_closed_loop, write_problem):
     from reference_cases import PAPER_TOML
 

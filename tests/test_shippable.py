@@ -10,6 +10,9 @@ import qdesign as qd
 from qdesign.harness.report import compare_report
 from qdesign.harness.shippable import describe, recommend, running_gamma
 
+# the paper's comparison a test reads (conftest's paper_comparison) is made once
+pytestmark = pytest.mark.xdist_group("paper_comparison")
+
 
 def _row(method, gamma, order, *, status="optimal", spec="met", mc=1.0, dt=0.001,
          implemented=None, objective=("eq35",), stable=True):
