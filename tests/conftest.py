@@ -91,8 +91,8 @@ def paper_x3_toml() -> str:
 @pytest.fixture(scope="session")
 def paper_x3():
     """``(problem, comparison)`` of :func:`paper_x3_toml`: hinf, socp and nehari compared
-    without the time domain, made once for the tests that read it (their xdist group:
-    ``paper_comparison``)."""
+    without the time domain, made once for the two tests that read it (their xdist group:
+    ``nyquist_paper_comparison``)."""
     p = qd.problem_from_toml_text(paper_x3_toml(), name="paper_x3")
     return p, qd.compare(p, simulate=False, mc_samples=2, jobs=1,
                          routes=["hinf", "socp", "nehari"])

@@ -221,6 +221,7 @@ def test_compare_with_measurements_reports_the_measured_loop(write_problem, tmp_
         assert "rs:sweep" in row["constraints"]
 
 
+@pytest.mark.xdist_group("nyquist")  # with test_nyquist's reader of paper_x3: one group
 def test_compare_exit_rule_and_strict(write_problem, tmp_path, capsys, monkeypatch, paper_x3):
     from conftest import paper_x3_toml
 

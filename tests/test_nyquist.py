@@ -10,10 +10,8 @@ import pytest
 import qdesign as qd
 from qdesign.core.lti import freqresp
 
-# its module fixtures are made once: one worker runs the module (--dist loadgroup), the one
-# that runs test_compare, with which it shares conftest's paper_x3 (xdist joins the names of
-# a test's groups: a group of its own on the test would make a third group)
-pytestmark = pytest.mark.xdist_group("paper_comparison")
+# its module fixtures are made once: one worker runs the module (--dist loadgroup)
+pytestmark = pytest.mark.xdist_group("nyquist")
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "experiments" / "problems"
 
@@ -134,6 +132,9 @@ def test_bad_conditions_are_refused(line, message):
         qd.problem_from_toml_text(text, base_dir=PROBLEMS)
 
 
+# conftest's paper_x3 is shared with test_compare's exit-rule test: xdist joins the names of a
+# test's groups, so both carry both modules' names and make one group of their own
+@pytest.mark.xdist_group("paper_comparison")
 def test_designs_without_an_admissible_q_get_their_margins(paper_x3):
     # conftest: the paper's loop with a "measured" plant 3x the nominal gain (|Delta| = 2):
     # the hinf and Nehari Qs keep the sampled loop stable but cannot impose the data
