@@ -170,3 +170,18 @@ def test_response_and_derivative_is_the_derivative_systems_response():
         fd = (ss_response(Q, z * np.exp(1j * h))[0, 0]
               - ss_response(Q, z * np.exp(-1j * h))[0, 0]) / (2j * h)
         np.testing.assert_allclose(zg, fd, rtol=1e-6, atol=1e-8 * np.abs(want).max())
+
+
+def test_the_dense_resolvent_solves_in_chunks_as_one_batch():
+    """A dense A large enough that its batched solves run in chunks (order 150: 88 points a
+    chunk): the same values as one solve per point."""
+    from qdesign.core.lti import Resolvent
+
+    rng = np.random.default_rng(5)
+    n = 150
+    A = rng.normal(size=(n, n)) / (2 * np.sqrt(n))  # spectral radius about 1/2: stable in z
+    sys = ct.ss(A, rng.normal(size=(n, 1)), rng.normal(size=(1, n)), [[0.0]], 1e-3)
+    z = np.exp(1j * np.linspace(0.0, np.pi, 200))
+    g, _ = Resolvent(sys).response_and_derivative(z)
+    want = np.array([(sys.C @ np.linalg.solve(zi * np.eye(n) - A, sys.B))[0, 0] for zi in z])
+    np.testing.assert_allclose(g, want, rtol=1e-10, atol=1e-12 * np.abs(want).max())

@@ -349,8 +349,15 @@ class Resolvent:
     def _solve(self, rhs, x):
         if self.blocks is not None:
             return _forward_solve(self.sys.A, rhs, x, self.blocks, self.couplings)
-        M = x[:, None, None] * np.eye(self.sys.nstates) - self.sys.A
-        return np.moveaxis(np.linalg.solve(M, np.moveaxis(rhs, -1, 0)), 0, -1)
+        n = self.sys.nstates
+        out = np.empty_like(rhs)
+        chunk = max(1, int(2e6 // (n * n + n)))  # batched LU solves in bounded memory
+        eye = np.eye(n)
+        for i in range(0, x.size, chunk):
+            M = x[i:i + chunk, None, None] * eye - self.sys.A
+            out[:, :, i:i + chunk] = np.moveaxis(
+                np.linalg.solve(M, np.moveaxis(rhs[:, :, i:i + chunk], -1, 0)), 0, -1)
+        return out
 
     def response_and_derivative(self, x) -> tuple[np.ndarray, np.ndarray]:
         """``G(x)`` and ``x G'(x)`` at complex points ``x`` (two 1-D arrays).

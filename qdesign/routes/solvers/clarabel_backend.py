@@ -16,8 +16,11 @@ __all__ = ["solve"]
 
 
 def _cones(spec):
-    """Clarabel's cone list of a ``[(kind, size)]`` spec; the last few kept (a search solves
-    hundreds of programs of one shape, each with a cone per grid point)."""
+    """Clarabel's cone list of a ``[(kind, size)]`` spec.
+
+    The last few are kept: a search solves hundreds of programs of one shape, each with a
+    cone per grid point.
+    """
     key = tuple(spec)
     if key not in _CONES:
         if len(_CONES) >= 8:
