@@ -231,3 +231,24 @@ def test_problem_error_is_value_error():
 
 def test_weights_are_lti(paper):
     assert all(isinstance(w, ct.TransferFunction) for w in paper.weights.values())
+
+
+def test_what_is_kept_on_a_problem_is_not_kept_on_its_replacement():
+    """qdesign.core.memo keeps a problem's corner frequencies and sampled model on the
+    object: a problem made from it with another plant computes its own, and the first keeps
+    its values."""
+    import dataclasses
+
+    from qdesign.core.discrete import loop_model
+    from qdesign.core.grid import band_rad_s
+    from qdesign.core.lti import dc_gain
+
+    p = qd.load_problem("paper")
+    band, model = band_rad_s(p), loop_model(p, 1e-3)
+    # ten times the gain, poles ten times faster: a wider band, an inverse 10x smaller at DC
+    other = dataclasses.replace(p, plant=ct.tf([2.2], [7.5e-7, 0.0076, 1.0]) * 10)
+    assert band_rad_s(other)[1] > 5 * band[1]
+    np.testing.assert_allclose(dc_gain(loop_model(other, 1e-3).inverse),
+                               dc_gain(model.inverse) / 10, rtol=1e-6, atol=0)
+    assert band_rad_s(p) == band and loop_model(p, 1e-3) is model
+    assert band_rad_s(qd.load_problem("paper")) == band  # as a problem that kept nothing
