@@ -132,7 +132,8 @@ def test_every_plant_of_the_belt_axis_keeps_the_disk_margin_asked_for(tmp_path):
     base = (PROBLEMS / "belt_axis_rd3.toml").read_text()
     p = qd.load_problem(PROBLEMS / "belt_axis_rd3.toml")
     d, data = _design_and_export(base + HOT + "\n[specs.margin]\ndisk_min = 1.3\n", tmp_path)
-    assert d.status == qd.result.OPTIMAL and d.spec["verdict"] == "met"
+    # optimal here; another machine's Clarabel may end it "almost solved": certified the same
+    assert d.status in qd.result.SOLUTION_PRESENT and d.spec["verdict"] == "met"
     rec = d.info["time_specs"]["dm:disk"]
     assert d.constraints["dm:disk"] <= 1.0 and rec["worst"] == "hot"
     plants = {"nominal": (p.plant, rec["nominal"]),
