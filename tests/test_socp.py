@@ -473,6 +473,31 @@ def test_max_order_is_never_worse_than_the_nehari_q_cut_to_that_order():
     assert d.verified_gamma >= qd.lower_bound(p).lo
 
 
+@pytest.mark.parametrize("hard", [(), ("eq31",)])
+def test_the_scores_exchange_is_the_whole_grids_optimum(paper, hard):
+    """The low-order search scores a pole set by exchange from the last score's working sets
+    (qdesign.routes.loworder._Scorer): each score is the optimum of every point of its grid,
+    to the solver's accuracy, on a path of nearby pole sets as Nelder-Mead walks it."""
+    from qdesign.routes.basis import fixed_pole_basis
+    from qdesign.routes.loworder import SCORE_POINTS, _Scorer
+    from qdesign.routes.socp import SCORE_SPEC_ROWS, GridSOCP
+
+    omega = log_grid(1e-2, 1e6, SCORE_POINTS)
+    opt = paper.options.socp
+    score = _Scorer(paper, omega, "eq35", hard, False, opt)
+    base = np.array([-60.0 + 90.0j, -60.0 - 90.0j, -400.0, -3000.0])
+    rng = np.random.default_rng(7)
+    for step in range(6):
+        poles = base * np.exp(0.05 * step * rng.standard_normal())
+        poles = np.where(np.abs(poles.imag) > 0, poles, poles.real * (1 + 0.1 * step))
+        whole = GridSOCP(paper, fixed_pole_basis(poles, paper.q_relative_degree), omega,
+                         "eq35", hard, options=opt, spec_rows=SCORE_SPEC_ROWS).solve()
+        # Clarabel's tolerances are 1e-8; the exchange's 1e-8 (relative)
+        np.testing.assert_allclose(score(poles), whole.gamma, rtol=1e-6, atol=0)
+    # and the working sets kept are a few points of each cost, not the grid
+    assert score.working and all(w.size < omega.size / 4 for w in score.working.values())
+
+
 def test_a_nehari_seed_on_a_sampled_problem_keeps_its_poles_below_the_limit(paper):
     """The paper's Nehari Q cut to three states has its roll-off at 3.8e8 rad/s (1.2e5 x
     Nyquist of its 1 kHz loop): as a seed it comes down to the search band's top, so no

@@ -9,7 +9,8 @@ a search over a few pole locations (variable projection):
    ab09ad) give pole sets; each is scored by the grid optimum of the residues with those
    poles fixed and the relative degree held;
 3. the best are relocated by Nelder-Mead on the log-poles (each step one small SOCP), and the
-   result is solved, certified and its grid refined like every socp design;
+   result is solved, certified and its grid refined like every socp design (a score is solved
+   by exchange from the last score's working sets, :class:`_Scorer`);
 4. while the certified cost falls, the grid is refined at the certificate's peaks and the
    poles relocated again.
 
@@ -99,13 +100,30 @@ def _decode(x, kinds, band=(-np.inf, np.inf)):
     return np.array(poles)
 
 
+# the score's exchange (:class:`_Scorer`): points beyond the working sets' optimum by more than
+# this (relative) join them; points within SCORE_KEEP of it are kept for the next pole set
+SCORE_EXCHANGE_RTOL = 1e-8
+SCORE_KEEP = 0.98
+SCORE_MAX_ROUNDS = 30
+
+
 class _Scorer:
-    """The grid optimum of the residues for a pole set (one small SOCP), remembered."""
+    """The grid optimum of the residues for a pole set (one small SOCP), remembered.
+
+    Solved by exchange (active sets): each cost's cones on a working set of its points, the
+    points the optimum violates added until none exceeds it by :data:`SCORE_EXCHANGE_RTOL`
+    (the working sets' optimum is at most the grid's, so the score is the grid's optimum to
+    that tolerance). Nelder-Mead moves the poles a little from one call to the next, and the
+    binding points move less: the sets of the last call start the next one, and most scores
+    are one or two solves of a few dozen cones instead of one of every grid point (on the
+    paper at order 4: 534 scores in 3.7 s, 7.0 s on the whole coarse grid).
+    """
 
     def __init__(self, problem, omega, formulation, hard, q0, options, make=None):
         self.args = (problem, omega, formulation, hard, q0, options)
         self.make = make or (lambda poles: fixed_pole_basis(poles, problem.q_relative_degree))
         self.evaluations = 0
+        self.working: dict = {}  # (position, cost, points) -> indices kept from the last score
 
     def __call__(self, poles) -> float:
         problem, omega, formulation, hard, q0, options = self.args
@@ -114,13 +132,44 @@ class _Scorer:
             b = self.make(poles)
             # a score: a step spec's samples and the disk margin's points thinned as in
             # auto_pole (the certify rounds impose them whole)
-            res = GridSOCP(problem, b, omega, formulation, hard, q0, options,
-                           spec_rows=SCORE_SPEC_ROWS).solve()
+            grid = GridSOCP(problem, b, omega, formulation, hard, q0, options,
+                            spec_rows=SCORE_SPEC_ROWS)
+            res = self._exchange(grid, grid.terms())
         except (ValueError, np.linalg.LinAlgError, ProblemError):
             return np.inf
         if res.status not in SOLUTION_PRESENT or res.gamma is None:
             return np.inf
         return float(res.gamma)
+
+    def _exchange(self, grid, terms):
+        """The optimum of ``terms`` by exchange from the last call's working sets."""
+        pinned = len(grid.keep) + 1  # an optimum of k coefficients is pinned by k + 1 points
+        keys = [(i, t.name, t.n_points) for i, t in enumerate(terms)]
+        working = {}
+        for key, t in zip(keys, terms):
+            spread = np.linspace(0, t.n_points - 1, min(t.n_points, 2 * pinned)).astype(int)
+            working[key] = np.union1d(spread, self.working.get(key, spread))
+        res = ratios = None
+        for _ in range(SCORE_MAX_ROUNDS):
+            res = grid.solve_terms([t.select(working[k]) for k, t in zip(keys, terms)])
+            if res.status not in SOLUTION_PRESENT or res.gamma is None:
+                return grid.solve_terms(terms)  # the whole grid, as without the exchange
+            ratios = {k: t.values(res.theta) / (t.level if t.hard else res.gamma)
+                      for k, t in zip(keys, terms)}
+            grown = False
+            for k, r in ratios.items():
+                out = r > 1.0 + SCORE_EXCHANGE_RTOL
+                out[working[k]] = False
+                if out.any():
+                    idx = np.flatnonzero(out)
+                    working[k] = np.union1d(working[k], idx[np.argsort(-r[idx])[:pinned]])
+                    grown = True
+            if not grown:
+                break
+        else:  # not converged: the whole grid
+            return grid.solve_terms(terms)
+        self.working = {k: w[ratios[k][w] >= SCORE_KEEP] for k, w in working.items()}
+        return res
 
 
 def _relocate(score, poles, max_evals: int, band):

@@ -488,18 +488,25 @@ class GridSOCP:
         -------
         qdesign.routes.solvers.SOCPResult
         """
+        return self.solve_terms(self.terms(**weights))
+
+    def terms(self, **weights):
+        """The grid's cones (:class:`qdesign.core.cone.Term`), with some weights replaced."""
         problem = self.problem
         if weights:
             unknown = set(weights) - set(problem.weights)
             if unknown:
                 raise ProblemError(f"unknown weights: {', '.join(sorted(unknown))}")
             problem = dataclasses.replace(problem, weights={**problem.weights, **weights})
-        terms = _terms(problem, self.phi, self.omega, self.objective, self.hard_keys,
-                       self.basis, spec_rows=self.spec_rows)
+        return _terms(problem, self.phi, self.omega, self.objective, self.hard_keys,
+                      self.basis, spec_rows=self.spec_rows)
+
+    def solve_terms(self, terms, retry: bool = True):
+        """One solve of ``terms`` (all of :meth:`terms` or a selection of their points)."""
         with blas_threads():
             return solve(terms, self.basis.size, T=self.T, keep=self.keep,
                          equalities=self.equalities, solver_options=self.options.solver_options,
-                         backend=self.options.backend)
+                         backend=self.options.backend, retry=retry)
 
 
 def realize(b, theta):
