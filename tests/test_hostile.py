@@ -331,9 +331,12 @@ def test_the_nyquist_limit_is_in_the_library_too():
         qd.design_socp(p, dt=dt_ok / 1.02)
 
 
-_RNG = random.Random(20)  # one random time in each third of a run (about 6 s)
-SIGNAL_TIMES = [round(_RNG.uniform(a, a + 2.0), 2) for a in (0.2, 2.2, 4.2)]
-_COMPARE = ["compare", "paper", "--mc-samples", "5", "--no-sim", "--jobs", "2"]
+# one random time in each third of a run (about 4.5 s: two routes write the whole set as
+# eight do, the phases of a run are the same: start-up, workers, the writes)
+_RNG = random.Random(20)
+SIGNAL_TIMES = [round(_RNG.uniform(a, a + 1.4), 2) for a in (0.2, 1.6, 3.0)]
+_COMPARE = ["compare", "paper", "--mc-samples", "5", "--no-sim", "--jobs", "2", "--routes",
+            "hinf,socp"]
 
 
 @pytest.fixture(scope="module")
