@@ -32,8 +32,10 @@ def paper_hinf(paper):
 
 @pytest.fixture(scope="session")
 def paper_cli_compare(tmp_path_factory):
-    """``qdesign compare paper --out DIR --mc-samples 5 --design mine=low.json`` run once (with
-    the time domain and every figure) for the modules of the ``paper_comparison`` group.
+    """``qdesign compare paper --out DIR --mc-samples 5 --design mine=low.json --routes
+    hinf,socp,socp-closed-loop`` run once (with the time domain and every figure) for the
+    modules of the ``paper_comparison`` group: a continuous Q, one in z, one judged by another
+    objective (eq. (27)) and a saved one; every route is compared by ``paper_comparison``.
 
     Returns a dict: ``low`` (the saved order-3 Q in z), ``saved`` (its JSON), ``out`` (the
     directory), ``data`` (compare.json), ``rc``, ``stdout`` and ``stderr`` of the command.
@@ -52,7 +54,7 @@ def paper_cli_compare(tmp_path_factory):
     so, se = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(so), contextlib.redirect_stderr(se):
         rc = main(["compare", "paper", "--out", str(out), "--mc-samples", "5",
-                   "--design", f"mine={saved}"])
+                   "--design", f"mine={saved}", "--routes", "hinf,socp,socp-closed-loop"])
     return {"low": low, "saved": saved, "out": out, "rc": rc, "stdout": so.getvalue(),
             "stderr": se.getvalue(), "data": json.loads((out / "compare.json").read_text())
             if rc == 0 else None}

@@ -129,7 +129,8 @@ def test_noise_measures(paper, result):
 
 
 def test_cli_compare_writes_everything(paper_cli_compare):
-    # conftest: `qdesign compare paper --out DIR --mc-samples 5 --design mine=low.json`
+    # conftest: `qdesign compare paper --out DIR --mc-samples 5 --design mine=low.json
+    # --routes hinf,socp,socp-closed-loop`
     c = paper_cli_compare
     out = c["out"]
     assert c["rc"] == 0, c["stderr"]
@@ -151,8 +152,9 @@ def test_cli_compare_writes_everything(paper_cli_compare):
     from qdesign.harness.plots import MAX_FIGURE_WIDTH_PX
 
     assert png_width(out / "time_responses.png") <= MAX_FIGURE_WIDTH_PX
-    # the table and the progress: eight routes and the saved design
-    assert "hinf" in c["stdout"] and "mine" in c["stdout"] and "[1/9]" in c["stderr"]
+    # the table and the progress: the three routes asked for and the saved design
+    assert [r["method"] for r in data["rows"]] == ["hinf", "socp", "socp-closed-loop", "mine"]
+    assert "hinf" in c["stdout"] and "mine" in c["stdout"] and "[1/4]" in c["stderr"]
 
 
 class _Cols:
