@@ -87,6 +87,34 @@ def test_discrete_certificate_is_a_rigorous_bound(paper):
     assert cd.norm <= cd.grid_norm * (1 + 1e-6 + 1e-8)
 
 
+def test_a_q_whose_curvature_peaks_at_dc_gets_a_tight_bound(paper):
+    """The local bounds of ||Q_ww|| (qdesign.certified.bound_discrete: above 1e-3, 1e-2 and
+    1e-1 of Nyquist): the paper's printed Q with a lag-lead at 0.01 rad/s, sampled at 1 kHz,
+    has |Q_ww| near 1e2 at DC and far less above. With the global norm alone its eq. (35)
+    bound spent the 400 000-interval budget at 2% above the grid value (5.190 for 5.091)."""
+    from qdesign.certified.bound_discrete import _derivative_systems, _QOnCircle
+    from qdesign.core.lti import ss_response
+
+    T = 1e-3
+    Qd = ct.c2d(ct.ss(paper_printed_q() * ct.tf([1.0, 0.0101], [1.0, 0.01])), T, "tustin")
+    c = qd.certify(paper, Qd, ["eq35"])["eq35"]
+    assert c.method == "bound" and c.certified and "budget" not in c.note
+    # above the cost on a dense grid, and within the bound tolerance (1e-6) of its best value
+    w = np.concatenate([np.linspace(0.0, np.pi / T, 400_000),
+                        np.logspace(-4, np.log10(np.pi / T), 400_000)])
+    g = grid_costs(paper, Qd, w, keys=("eq35",))["eq35"]
+    assert g.max() <= c.norm <= c.grid_norm * (1 + 1e-6 + 1e-8)
+    # each local bound holds on a dense grid above its frequency, far below the global norm
+    qc = _QOnCircle(Qd)
+    qc.localize()
+    assert len(qc.s2_above) == 3
+    _, D2 = _derivative_systems(Qd)
+    qww = T * T * np.abs(ss_response(D2, np.exp(1j * w * T))).ravel()
+    for ws, bound in qc.s2_above:
+        assert qww[w >= ws].max() <= bound
+    assert qc.s2_above[-1][1] < 1e-4 * qc.S2
+
+
 def test_discrete_fir_design_bound_holds_on_a_dense_grid(paper):
     d = qd.design_socp(paper, basis="fir", order=48, dt=1e-3)
     assert d.status in qd.result.SOLUTION_PRESENT and d.certified

@@ -16,11 +16,16 @@ zeros and poles (products of distances, and Cauchy's estimate ``|r^(n)| <= n! M_
 (rho - h)^n`` on a larger disc); those of Q and its frequency derivatives are global:
 ``||Q||``, ``||Q_w|| = T ||z Q'||`` and ``||Q_ww|| = T^2 ||z Q' + z^2 Q''||``, exact H-infinity
 norms of discrete LTI systems (slycot ab13dd; for an FIR Q a trigonometric-polynomial bound
-through Bernstein's inequality), inflated by their tolerance. Intervals whose bound exceeds
-the best value seen by more than ``bound_rtol`` are halved until none does (or the interval
-budget is spent); the reported value is the largest interval bound, so it holds either way.
-The floating-point evaluation of each interval is the only thing not enclosed; its error is
-many orders below the ``1e-9`` relative margin added at the end.
+through Bernstein's inequality), inflated by their tolerance. Where the intervals grow many
+(:data:`LOCAL_S2_AFTER`), ``||Q_ww||`` is also bounded above a few frequencies ``omega_s``, as
+``T^2 ||H^2 (z Q' + z^2 Q'')|| / |H(omega_s)|^2`` with the high-pass
+``H = (z - 1)/(z - e^{-omega_s T})`` (``|H|`` grows with omega on the circle): a Q whose second
+derivative peaks near DC (a continuous design's slow poles, sampled) is then not refined for
+it decades above. Intervals whose bound exceeds the best value seen by more than
+``bound_rtol`` are halved until none does (or the interval budget is spent); the reported
+value is the largest interval bound, so it holds either way. The floating-point evaluation of
+each interval is the only thing not enclosed; its error is many orders below the ``1e-9``
+relative margin added at the end.
 """
 
 from __future__ import annotations
@@ -41,6 +46,12 @@ __all__ = ["certify_discrete", "derivative_norms"]
 _NORM_MARGIN = 1e-8
 _RESULT_MARGIN = 1e-9
 _THETAS = np.array([0.05, 0.15, 0.35, 0.6, 0.85])
+# the local bounds of ||Q_ww|| (module text) are formed once a bound needs this many intervals
+# (their three norms cost about as much as 60 000 intervals of an order-48 Q), above these
+# fractions of Nyquist; their ab13dd tolerance and the margin added to each
+LOCAL_S2_AFTER = 60_000
+LOCAL_S2_AT = (1e-3, 1e-2, 1e-1)
+_LOCAL_TOL, _LOCAL_MARGIN = 1e-6, 1e-4
 
 
 def _derivative_systems(Q):
@@ -89,8 +100,7 @@ def derivative_norms(Q) -> tuple[float, float, float]:
     bound for an FIR Q. The last few are kept: a design's Q is certified by the route, by the
     loop checks and again by compare, and its three norms are the same each time.
     """
-    key = (float(Q.dt), Q.A.shape) + tuple(np.ascontiguousarray(M, float).tobytes()
-                                           for M in (Q.A, Q.B, Q.C, Q.D))
+    key = _key(Q)
     if key in _NORMS:
         return _NORMS[key]
     norms, fell_back = _derivative_norms(Q)
@@ -102,6 +112,13 @@ def derivative_norms(Q) -> tuple[float, float, float]:
 
 
 _NORMS: dict = {}
+_LOCAL_S2: dict = {}
+
+
+def _key(Q) -> tuple:
+    """A discrete Q's identity for the caches: its sample time and state-space bytes."""
+    return (float(Q.dt), Q.A.shape) + tuple(np.ascontiguousarray(M, float).tobytes()
+                                            for M in (Q.A, Q.B, Q.C, Q.D))
 
 
 def _derivative_norms(Q) -> tuple[float, float, float]:
@@ -251,6 +268,46 @@ class _QOnCircle:
         self.modal = self._modal() if (self.Q.nstates and sections is None
                                        and self.taps is None) else None
         self.resolvent = Resolvent(self.Q)
+        self.s2_above = None  # [(omega_s, bound of |Q_ww| for omega >= omega_s)], localize()
+
+    def localize(self):
+        """Bounds of ``|Q_ww|`` above the frequencies :data:`LOCAL_S2_AT` (module text), once.
+
+        A split whose norm slycot does not return is left out: the global ``S2`` holds there.
+        """
+        if self.s2_above is not None:
+            return
+        key = _key(self.Q) + (self.S2,)
+        if key in _LOCAL_S2:
+            self.s2_above = _LOCAL_S2[key]
+            return
+        self.s2_above = []
+        if not self.Q.nstates or not np.isfinite(self.S2):
+            return
+        _, D2 = _derivative_systems(self.Q)
+        T, best = self.T, self.S2
+        for frac in LOCAL_S2_AT:
+            ws = frac * np.pi / T
+            H = ct.ss(ct.tf([1.0, -1.0], [1.0, -np.exp(-ws * T)], T))
+            try:
+                with np.errstate(all="ignore"):
+                    val = float(ct.linfnorm(H * H * D2, tol=_LOCAL_TOL)[0])
+            except Exception:  # noqa: BLE001 - that split is left out
+                continue
+            h_at = abs(np.exp(1j * ws * T) - 1.0) / abs(np.exp(1j * ws * T) - np.exp(-ws * T))
+            if np.isfinite(val) and h_at > 0:
+                best = min(best, T * T * val * (1 + _LOCAL_MARGIN) / (h_at * h_at))
+                self.s2_above.append((ws, best))
+        if len(_LOCAL_S2) >= 16:
+            _LOCAL_S2.pop(next(iter(_LOCAL_S2)))
+        _LOCAL_S2[key] = self.s2_above
+
+    def s2_on(self, lo):
+        """A bound of ``|Q_ww|`` on intervals whose lower ends are ``lo`` (rad/s)."""
+        s2 = np.full(np.shape(lo), self.S2)
+        for ws, val in self.s2_above or ():
+            s2 = np.where(lo >= ws, np.minimum(s2, val), s2)
+        return s2
 
     def _modal(self):
         A, B, C = self.Q.A, self.Q.B, self.Q.C
@@ -337,14 +394,15 @@ def _interval_bounds(parts, qc: _QOnCircle, w0, h):
     lin_hi = np.zeros(w0.shape)
     rem = np.zeros(w0.shape)
     val = np.zeros(w0.shape)
-    q1sup = np.minimum(qc.S1, np.abs(q1) + h * qc.S2)
+    s2 = qc.s2_on(w0 - h)
+    q1sup = np.minimum(qc.S1, np.abs(q1) + h * s2)
     q0sup = np.minimum(qc.S0, np.abs(q0) + h * q1sup)
     for part in parts:
         mv, md = part.m.value_and_derivative(x0)
         f0 = mv * q0
         f1 = 1j * md * q0 + mv * q1
         m0, m1, m2 = part.m.disc_bounds(x0, h)
-        r = m2 * q0sup + 2 * m1 * q1sup + m0 * qc.S2
+        r = m2 * q0sup + 2 * m1 * q1sup + m0 * s2
         if part.c is not None:
             cv, cd = part.c.value_and_derivative(x0)
             f0 = f0 + cv
@@ -374,6 +432,8 @@ def rigorous_sup(parts, qc: _QOnCircle, omega_lo: float, nyquist: float, rtol: f
         if not bad.any():
             return float(done_ub.max()), best, w_best, done_ub.size, True
         total = done_ub.size + 2 * int(bad.sum())
+        if total > LOCAL_S2_AFTER and qc.s2_above is None:
+            qc.localize()
         if total > max_intervals:
             return float(max(done_ub.max(initial=0.0), ub[bad].max())), best, w_best, \
                 done_ub.size + int(bad.sum()), False
