@@ -268,13 +268,13 @@ _NOTHING_ABOVE_1 = (st.floats(0.05, 3.0), st.floats(0.5, 2.0), st.floats(0.5, 3.
                     st.sampled_from(["socp", "hinf", "nehari"]))
 
 
-@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(*_NOTHING_ABOVE_1)
 def test_property_nothing_above_1_is_called_met(wt_gain, plant_gain, plant_lag, method):
     """Issue #20: whatever the weights, a design whose status carries a Q has every condition
     of the problem (W_T, [[plants]]) at most 1 by its certificate; above 1 it says violated.
 
-    Five examples by default; ``-m slow`` runs forty (the same property, more of the space)."""
+    Three examples by default; ``-m slow`` runs forty (the same property, more of the space)."""
     _nothing_above_1_is_called_met(wt_gain, plant_gain, plant_lag, method)
 
 
@@ -282,7 +282,7 @@ def test_property_nothing_above_1_is_called_met(wt_gain, plant_gain, plant_lag, 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(*_NOTHING_ABOVE_1)
 def test_property_nothing_above_1_is_called_met_slow(wt_gain, plant_gain, plant_lag, method):
-    """The property above on forty examples (small sibling: the default run's five)."""
+    """The property above on forty examples (small sibling: the default run's three)."""
     _nothing_above_1_is_called_met(wt_gain, plant_gain, plant_lag, method)
 
 

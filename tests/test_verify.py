@@ -173,10 +173,20 @@ def test_balanced_retry_is_kept(monkeypatch):
     assert RESONANT_PEAK <= c.norm <= RESONANT_PEAK * (1 + 1.1e-8)
 
 
-def test_forced_slycot_failure_labels_the_design(paper, monkeypatch, capsys):
+def test_forced_slycot_failure_labels_the_design(monkeypatch, capsys):
+    from qdesign.problem import embedded_data, problem_from_dict
+
     def fail(*args, **kwargs):
         raise ValueError("QR algorithm did not converge")
 
+    # the paper's weights without its loop: the design's own certificates are what fails here
+    # (a sampled loop's would spend the bound's interval budget on the fallbacks' norms)
+    data = embedded_data("paper")
+    for k in ("controller", "pseudo_plant", "loop", "pod", "disturbance", "monte_carlo"):
+        data.pop(k, None)
+    for k in ("W_P", "W_M"):
+        data["weights"].pop(k, None)
+    paper = problem_from_dict(data, name="paper_without_loop")
     # every certificate fails: ab13dd, and the two fallbacks (tested on their own below)
     monkeypatch.setattr(ct, "linfnorm", fail)
     monkeypatch.setattr(verify, "_truncation_bound", lambda *a, **k: None)

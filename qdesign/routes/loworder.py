@@ -115,8 +115,9 @@ class _Scorer:
     (the working sets' optimum is at most the grid's, so the score is the grid's optimum to
     that tolerance). Nelder-Mead moves the poles a little from one call to the next, and the
     binding points move less: the sets of the last call start the next one, and most scores
-    are one or two solves of a few dozen cones instead of one of every grid point (on the
-    paper at order 4: 534 scores in 3.7 s, 7.0 s on the whole coarse grid).
+    are one or two solves of a few dozen cones instead of one of every grid point (the
+    continuous search on the paper at order 4: 2.9 s, 6.5 s with every score on the whole
+    coarse grid).
     """
 
     def __init__(self, problem, omega, formulation, hard, q0, options, make=None):
