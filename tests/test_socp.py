@@ -418,10 +418,14 @@ def test_paper_max_order_4_within_0p1_percent(paper):
         assert d.verified_gamma == min(certified)
 
 
+@pytest.mark.slow
 def test_max_order_is_never_worse_than_the_hinf_routes_q_of_that_order():
     """Issue #31: on rd2_resonant_weight the search seeded by balanced truncations of the
     high-order Q ended at order 5 and 1.728, where the hinf route's order-4 Q certifies
-    0.5002 (its infimum is 0.5); the hinf and Nehari Qs' poles are now seeds."""
+    0.5002 (its infimum is 0.5); the hinf and Nehari Qs' poles are now seeds.
+
+    With the slow cases (order 6, 5 s); the same property by default at order 3 on the paper's
+    weights (the Nehari Q cut to three states, below)."""
     from pathlib import Path
 
     p = qd.load_problem(Path(__file__).resolve().parents[1] / "experiments" / "problems"
