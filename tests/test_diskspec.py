@@ -99,6 +99,30 @@ def _design_and_export(text, tmp):
 
 # --- the belt axis: the nominal loop, exact cones ----------------------------------------------
 
+def test_the_judges_grid_is_the_loop_from_its_factors():
+    """exact_on_model's grid beside ab13dd (qdesign.loop.diskspec.factored_gain): the loop
+    from its factors' responses is |S - 1/2| of the loop's state space, at every point of
+    its grid (Nyquist, where the DOB's filters have a pole, from the state space), on the
+    belt axis's default design and on its hot plant."""
+    from qdesign.certified.verify import loop_grid
+    from qdesign.core.lti import ss_response
+    from qdesign.loop.diskspec import _return_difference, factored_gain
+    from qdesign.sim.controllers import make_controller
+    from qdesign.sim.sampled import build_loop
+
+    p = qd.load_problem(PROBLEMS / "belt_axis_rd3.toml")
+    d = qd.design_socp(p)
+    ctl = make_controller("C+dobc", p, p.dt_s, Q=d.discretize(p.dt_s, problem=p))
+    for plant in (None, ct.tf([1.04e8], [1.0, 2220.0, 444000.0, 8000000.0])):
+        H = _return_difference(p, ctl, plant)
+        w = loop_grid(H)
+        g = factored_gain(build_loop(p, ctl, plant=plant), ctl, H, w)
+        ref = np.abs(ss_response(H, np.exp(1j * w * H.dt))[0, 0])
+        assert np.all(np.isfinite(g)) and w[-1] == np.pi / H.dt
+        # two evaluations of one loop in floating point (rounding of the 70-state resolvent)
+        np.testing.assert_allclose(g, ref, rtol=1e-8, atol=1e-12)
+
+
 def test_the_belt_axis_gets_the_disk_margin_it_asks_for(tmp_path):
     base = (PROBLEMS / "belt_axis_rd3.toml").read_text()
     p = qd.load_problem(PROBLEMS / "belt_axis_rd3.toml")

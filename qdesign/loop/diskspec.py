@@ -40,10 +40,12 @@ from ..core.lti import freqresp, ss_response
 from ..problem.costs import sampled_model_error
 from ..problem.settings import MarginSpec
 from ..sim.controllers import make_controller
-from .margins import disk_alpha, measured_loop, model_grid, sampled_open_loop
+from ..sim.sampled import build_loop
+from .margins import _loop_response, disk_alpha, measured_loop, model_grid, sampled_open_loop
 
-__all__ = ["DISK", "DEFAULT_DISK_MIN", "disk_terms", "needs_rounds", "exact_on_model", "judge_disk",
-           "loop_parts", "disk_model_note", "with_references", "with_points", "peaks_on_models"]
+__all__ = ["DISK", "DEFAULT_DISK_MIN", "disk_terms", "needs_rounds", "exact_on_model",
+           "factored_gain", "judge_disk", "loop_parts", "disk_model_note", "with_references",
+           "with_points", "peaks_on_models"]
 
 DISK = "dm:disk"
 # the disk margin every design with a controller is judged on when its problem states none
@@ -200,10 +202,35 @@ def peaks_on_models(problem, controller) -> dict:
     return out
 
 
+def factored_gain(loop, controller, H, w) -> np.ndarray:
+    """``|S - 1/2|`` at ``w`` (rad/s) from the loop's factors.
+
+    From ``H`` (its state space) where a factor's pole sits on a point (a DOB filter's at
+    z = -1: Nyquist), or at every point where a factor's solve is singular there.
+    """
+    w = np.asarray(w, float)
+    try:
+        with np.errstate(all="ignore"):
+            g = np.abs(1.0 / (1.0 + _loop_response(loop, controller, w)) - 0.5)
+    except np.linalg.LinAlgError:
+        g = np.full(w.shape, np.nan)
+    bad = ~np.isfinite(g)
+    if bad.any():
+        g[bad] = np.abs(ss_response(H, np.exp(1j * w[bad] * H.dt))[0, 0])
+    return g
+
+
 def exact_on_model(problem, controller, plant=None) -> dict:
-    """``max |S - 1/2|`` of a sampled model loop as an exact norm (stability first)."""
+    """``max |S - 1/2|`` of a sampled model loop as an exact norm (stability first).
+
+    The grid beside ab13dd's value is the loop from its factors' responses
+    (:func:`qdesign.loop.margins._loop_response`): an independent evaluation, and a tenth of
+    the cost of the loop's own resolvent (a Laguerre Q in it has no modal form).
+    """
     H = _return_difference(problem, controller, plant)
-    cert = hinf_norm(H, loop_grid(H))
+    loop = build_loop(problem, controller, plant=plant)
+    cert = hinf_norm(H, loop_grid(H),
+                     grid_gain=lambda w: factored_gain(loop, controller, H, w))
     if not cert.stable:
         return {"alpha": 0.0, "certified": True, "method": "exact",
                 "reason": "the loop is unstable"}
