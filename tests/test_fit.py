@@ -487,9 +487,10 @@ def test_init_from_writes_a_problem_that_designs_compares_and_exports(initialise
     # issue #28: the default design of the written file meets its weights where the truth
     # allows it (the two-mass axis with a PI: certified eq. (35) 0.6 here)
     assert q["verified_gamma"] <= 1.0 and q["spec"]["verdict"] in ("met", "no_margin")
-    # compare's plumbing on the written file (its routes one by one: tests/test_compare.py)
+    # compare's plumbing on the written file, its default route (every route one by one:
+    # tests/test_compare.py)
     assert main(["compare", str(axis), "--out", str(d / "cmp"), "--mc-samples", "5",
-                 "--no-sim", "--routes", "hinf,socp"]) == 0
+                 "--no-sim", "--routes", "socp"]) == 0
     assert (d / "cmp" / "measured.png").stat().st_size > 0
     assert main(["export", str(d / "q.json"), "--out", str(d / "exp")]) == 0
 

@@ -601,7 +601,7 @@ _ANY_SWEEP = (st.integers(8, 80), st.floats(-5.0, 6.0), st.floats(0.3, 5.0),
               st.floats(0.0, 0.5), st.floats(0.0, 1e-3))
 
 
-@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                HealthCheck.function_scoped_fixture])
 @given(*_ANY_SWEEP)
 def test_property_any_sweep_gives_a_problem_or_one_line(tmp_path_factory, n, f0, decades,
@@ -610,7 +610,7 @@ def test_property_any_sweep_gives_a_problem_or_one_line(tmp_path_factory, n, f0,
     over any band from 1e-5 Hz, with noise and a delay: init --from writes a problem that
     loads, or says why in one line and writes nothing.
 
-    Four examples by default (each is a fit, about 1.5 s); ``-m slow`` runs forty."""
+    Three examples by default (each is a fit, about 1.5 s); ``-m slow`` runs forty."""
     _any_sweep_gives_a_problem_or_one_line(tmp_path_factory, n, f0, decades, poles, zeros,
                                            gain_db, noise, delay)
 
@@ -622,7 +622,7 @@ def test_property_any_sweep_gives_a_problem_or_one_line(tmp_path_factory, n, f0,
 def test_property_any_sweep_gives_a_problem_or_one_line_slow(tmp_path_factory, n, f0, decades,
                                                               poles, zeros, gain_db, noise,
                                                               delay):
-    """The property above on forty examples (small sibling: the default run's four)."""
+    """The property above on forty examples (small sibling: the default run's three)."""
     _any_sweep_gives_a_problem_or_one_line(tmp_path_factory, n, f0, decades, poles, zeros,
                                            gain_db, noise, delay)
 
