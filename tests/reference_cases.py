@@ -17,6 +17,18 @@ PAPER_Q_GAIN = 4.0451e06
 PAPER_K = (1.658e04 * s + 4.045e06) / (s**2 + 7.434e04 * s + 3.717e05)  # printed K
 
 
+def paper_without_loop():
+    """The paper's weights W_PD, W_MD alone: no controller, no loop, no sample time."""
+    from qdesign.problem import embedded_data, problem_from_dict
+
+    data = embedded_data("paper")
+    for k in ("controller", "pseudo_plant", "loop", "pod", "disturbance", "monte_carlo"):
+        data.pop(k, None)
+    for k in ("W_P", "W_M"):
+        data["weights"].pop(k, None)
+    return problem_from_dict(data, name="paper_without_loop")
+
+
 def paper_printed_q():
     """The paper's printed Q, realised as a cascade (state space)."""
     return zpk_to_ss([], list(PAPER_Q_POLES), PAPER_Q_GAIN)

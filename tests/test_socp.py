@@ -451,16 +451,12 @@ def test_max_order_is_never_worse_than_the_nehari_q_cut_to_that_order():
     poles are now a seed, so the route is never worse than it."""
     import warnings
 
+    from reference_cases import paper_without_loop
+
     from qdesign.certified.verify import certify
     from qdesign.core.lti import relative_degree
-    from qdesign.problem import embedded_data, problem_from_dict
 
-    data = embedded_data("paper")
-    for k in ("controller", "pseudo_plant", "loop", "pod", "disturbance", "monte_carlo"):
-        data.pop(k, None)
-    for k in ("W_P", "W_M"):
-        data["weights"].pop(k, None)
-    p = problem_from_dict(data, name="paper_without_loop")
+    p = paper_without_loop()
     assert p.loop_dt_s is None
     n = qd.design_nehari(p)
     with warnings.catch_warnings():

@@ -174,19 +174,14 @@ def test_balanced_retry_is_kept(monkeypatch):
 
 
 def test_forced_slycot_failure_labels_the_design(monkeypatch, capsys):
-    from qdesign.problem import embedded_data, problem_from_dict
+    from reference_cases import paper_without_loop
 
     def fail(*args, **kwargs):
         raise ValueError("QR algorithm did not converge")
 
     # the paper's weights without its loop: the design's own certificates are what fails here
     # (a sampled loop's would spend the bound's interval budget on the fallbacks' norms)
-    data = embedded_data("paper")
-    for k in ("controller", "pseudo_plant", "loop", "pod", "disturbance", "monte_carlo"):
-        data.pop(k, None)
-    for k in ("W_P", "W_M"):
-        data["weights"].pop(k, None)
-    paper = problem_from_dict(data, name="paper_without_loop")
+    paper = paper_without_loop()
     # every certificate fails: ab13dd, and the two fallbacks (tested on their own below)
     monkeypatch.setattr(ct, "linfnorm", fail)
     monkeypatch.setattr(verify, "_truncation_bound", lambda *a, **k: None)
