@@ -123,6 +123,38 @@ def test_the_judges_grid_is_the_loop_from_its_factors():
         np.testing.assert_allclose(g, ref, rtol=1e-8, atol=1e-12)
 
 
+def test_the_judges_grid_falls_back_to_the_state_space(monkeypatch):
+    """Where a factor's response is not finite (a pole on a point: a DOB filter's at z = -1
+    after Tustin) or its solve is singular (test_blocks met one), factored_gain takes those
+    points, or all of them, from the loop's state space."""
+    from qdesign.certified.verify import loop_grid
+    from qdesign.core.lti import ss_response
+    from qdesign.loop import diskspec
+    from qdesign.sim.controllers import make_controller
+    from qdesign.sim.sampled import build_loop
+
+    p = qd.load_problem(PROBLEMS / "belt_axis_rd3.toml")
+    d = qd.design_socp(p)
+    ctl = make_controller("C+dobc", p, p.dt_s, Q=d.discretize(p.dt_s, problem=p))
+    H = diskspec._return_difference(p, ctl, None)
+    w = loop_grid(H)
+    loop = build_loop(p, ctl)
+    ref = np.abs(ss_response(H, np.exp(1j * w * H.dt))[0, 0])
+    real = diskspec._loop_response
+
+    def pole_at_nyquist(lp, c, ww):
+        v = real(lp, c, ww)
+        return np.where(ww == np.pi / H.dt, np.inf, v)
+
+    def singular(lp, c, ww):
+        raise np.linalg.LinAlgError("Singular matrix")
+
+    for fake in (pole_at_nyquist, singular):
+        monkeypatch.setattr(diskspec, "_loop_response", fake)
+        g = diskspec.factored_gain(loop, ctl, H, w)
+        np.testing.assert_allclose(g, ref, rtol=1e-8, atol=1e-12)
+
+
 def test_the_belt_axis_gets_the_disk_margin_it_asks_for(tmp_path):
     base = (PROBLEMS / "belt_axis_rd3.toml").read_text()
     p = qd.load_problem(PROBLEMS / "belt_axis_rd3.toml")

@@ -211,10 +211,13 @@ def factored_gain(loop, controller, H, w) -> np.ndarray:
     w = np.asarray(w, float)
     try:
         with np.errstate(all="ignore"):
-            g = np.abs(1.0 / (1.0 + _loop_response(loop, controller, w)) - 0.5)
+            lv = _loop_response(loop, controller, w)
+            g = np.abs(1.0 / (1.0 + lv) - 0.5)
     except np.linalg.LinAlgError:
-        g = np.full(w.shape, np.nan)
-    bad = ~np.isfinite(g)
+        lv = g = np.full(w.shape, np.nan)
+    # L itself must be finite: an infinite factor (a pole another factor's zero cancels in
+    # the loop) would read S = 0 there
+    bad = ~np.isfinite(lv) | ~np.isfinite(g)
     if bad.any():
         g[bad] = np.abs(ss_response(H, np.exp(1j * w[bad] * H.dt))[0, 0])
     return g
