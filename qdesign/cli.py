@@ -516,6 +516,21 @@ class _Terminated(BaseException):  # noqa: N818 - a signal, like KeyboardInterru
         self.signum = signum
 
 
+def _signal_in(exc):
+    """The ``_Terminated`` or ``KeyboardInterrupt`` an exception wraps, or None.
+
+    A signal whose handler raises while Python runs ``__set_name__`` (a class being made: a
+    signal during an import, e.g. matplotlib's) arrives wrapped in a RuntimeError.
+    """
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, (_Terminated, KeyboardInterrupt)):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
 def _one_line(exc) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
@@ -553,21 +568,29 @@ def main(argv=None) -> int:
         print("qdesign: out of memory (the request is too large for this machine)",
               file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print("qdesign: interrupted", file=sys.stderr)
-        return 130
-    except _Terminated as exc:
-        name = signal.Signals(exc.signum).name
-        print(f"qdesign: terminated ({name}); nothing of this run's outputs is left "
-              "half-written", file=sys.stderr)
-        return 128 + exc.signum
+    except (KeyboardInterrupt, _Terminated) as exc:
+        return _ended_by(exc)
     except BrokenPipeError:  # the reader of stdout went away (qdesign ... | head)
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except Exception as exc:  # noqa: BLE001 - a bug must still not print a traceback
+        sig = _signal_in(exc)
+        if sig is not None:
+            return _ended_by(sig)
         print(f"qdesign: internal error ({type(exc).__name__}: {_one_line(exc)}); please "
               "report it with the command line", file=sys.stderr)
         return 1
+
+
+def _ended_by(exc) -> int:
+    """The line and the exit status of a run ended by Ctrl-C, SIGTERM or SIGHUP."""
+    if isinstance(exc, KeyboardInterrupt):
+        print("qdesign: interrupted", file=sys.stderr)
+        return 130
+    name = signal.Signals(exc.signum).name
+    print(f"qdesign: terminated ({name}); nothing of this run's outputs is left "
+          "half-written", file=sys.stderr)
+    return 128 + exc.signum
 
 
 if __name__ == "__main__":  # pragma: no cover

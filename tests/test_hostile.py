@@ -213,6 +213,29 @@ def test_a_signal_ends_compare_and_its_workers_with_one_line(tmp_path, sig):
         else True
 
 
+@pytest.mark.parametrize("wrapped, code, line", [
+    ("terminated", 143, "qdesign: terminated (SIGTERM)"),
+    ("interrupt", 130, "qdesign: interrupted")])
+def test_a_signal_wrapped_by_an_import_ends_the_run_as_the_signal(monkeypatch, capsys, wrapped,
+                                                                   code, line):
+    """A signal during an import (matplotlib's, in compare's figures) reached the handler
+    inside ``__set_name__``, which Python wraps in a RuntimeError: compare said "internal
+    error" and exit 1 (the signal test at 2.56 s met it); it ends as the signal does."""
+    import signal
+
+    import qdesign.cli as cli
+
+    def raises(args):
+        cause = cli._Terminated(signal.SIGTERM) if wrapped == "terminated" else \
+            KeyboardInterrupt()
+        raise RuntimeError("Error calling __set_name__ on '_deprecated_property'") from cause
+
+    monkeypatch.setitem(cli.COMMANDS, "design", raises)
+    assert cli.main(["design", "paper"]) == code
+    err = capsys.readouterr().err
+    assert err.strip().startswith(line) and err.count("\n") == 1 and "internal" not in err
+
+
 def test_a_measurement_equal_to_the_nominal_plant_designs():
     import control as ct
     import numpy as np
