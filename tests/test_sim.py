@@ -137,6 +137,26 @@ def test_loop_delay_estimate(paper):
     assert d["extra_delay_samples"] == P0.extra_delay_samples == 3
 
 
+@pytest.mark.parametrize("delay_s", [0.0, 0.0045])
+def test_margins_with_a_delay_are_python_controls_of_the_exact_response(paper, delay_s):
+    """The margins of L e^{-s T} as control.stability_margins reads them from dense data
+    (its spline's error far below the 1e-8 asserted: 1e-11 apart on 40 000 points), and a
+    delay only turns the phase: PM(T) = PM(0) - w_c T, at the same crossover."""
+    L = ct.series(ct.ss(paper.controller), ct.ss(paper.plant))
+    w = np.logspace(-1, 4, 5000)
+    pm, gm_db, wc = sim.linear.margins_with_delay(L, delay_s, np.logspace(-1, 4, 500))
+    resp = np.asarray(L(1j * w)).ravel() * np.exp(-1j * w * delay_s)
+    gm, pm_ref, _, _, wc_ref, _ = ct.stability_margins(
+        (np.abs(resp), np.degrees(np.unwrap(np.angle(resp))), w))
+    np.testing.assert_allclose([pm, wc], [pm_ref, wc_ref], rtol=1e-8, atol=0)
+    if delay_s:
+        np.testing.assert_allclose(gm_db, 20 * np.log10(gm), rtol=1e-8, atol=0)
+        pm0, _, wc0 = sim.linear.margins_with_delay(L, 0.0, np.logspace(-1, 4, 500))
+        np.testing.assert_allclose(pm, pm0 - np.degrees(wc0 * delay_s), rtol=1e-10, atol=0)
+    else:
+        assert gm_db == np.inf and not np.isfinite(gm)  # no phase crossover without it
+
+
 @pytest.mark.parametrize("integrators", [1, 2])
 def test_pid_tuning_meets_crossover_and_margin(paper, integrators):
     C, info = sim.tune_pid(paper, integrators)

@@ -10,6 +10,7 @@ from qdesign import problem_from_toml_text
 from qdesign.certified.verify import grid_costs
 from qdesign.core.grid import log_grid
 from qdesign.core.lti import relative_degree
+from qdesign.core.options import SocpOptions
 from qdesign.routes.basis import fir_basis, kautz_basis, laguerre_basis, poles_basis
 
 
@@ -197,6 +198,29 @@ def test_grid_socp_goes_through_the_retry(paper, monkeypatch):
     res = GridSOCP(paper, make_basis(paper, order=8), np.logspace(-2, 6, 100)).solve()
     assert res.status == qd.result.INACCURATE
     assert [a["status"] for a in res.info["attempts"]] == ["AlmostSolved"] * 2
+
+
+def test_a_retry_never_repeats_a_solve(paper, monkeypatch):
+    """The exchange's rounds solve unscaled cones without retry; its last round, inaccurate, is
+    retried with the other scaling only (the same solve again ends where it did)."""
+    from qdesign.core.cone import cone_program
+    from qdesign.routes.solvers import SCALE_POWERS, clarabel_backend
+
+    real, seen = clarabel_backend.solve, []
+
+    def solve(terms, T, keep, equalities, scale_power, opts):
+        cp = cone_program(terms, T, keep, equalities, scale_power)
+        seen.append((cp.A.shape, cp.A.data.tobytes(), cp.b.tobytes(), scale_power))
+        status, x, info = real(terms, T, keep, equalities, scale_power, opts)
+        return ("AlmostSolved" if scale_power == SCALE_POWERS[0] else status), x, info
+
+    monkeypatch.setattr(clarabel_backend, "solve", solve)
+    d = qd.design_socp(paper, options=SocpOptions(exchange_min_points=200))  # by exchange
+    assert len(seen) == len(set(seen)) and d.info["iterations"][0]["exchange_rounds"] >= 2
+    attempts = d.info["iterations"][0]["attempts"]
+    assert [(a["scale_power"], a["status"]) for a in attempts] == [
+        (SCALE_POWERS[0], "AlmostSolved"), (SCALE_POWERS[1], "Solved")]
+    assert d.status == qd.result.OPTIMAL and d.certified
 
 
 @pytest.mark.parametrize("formulation, hard", [("eq35", ()), ("separate", ("eq34",))])
@@ -553,7 +577,6 @@ def test_bad_low_order_arguments(paper, kwargs, message):
 # --- the exchange scheme and the gap (issues #11, #12) ----------------------------------------
 
 def test_exchange_gives_the_full_grid_answer(paper):
-    from qdesign.core.options import SocpOptions
 
     big = SocpOptions(grid_points=4000, exchange=True, exchange_min_points=2000)
     full = SocpOptions(grid_points=4000, exchange=False)
@@ -574,7 +597,6 @@ def test_exchange_gives_the_full_grid_answer(paper):
 
 def test_exchange_on_a_discrete_fir(paper):
     """The FIR grid has a uniform part up to Nyquist; the exchange gives the full answer."""
-    from qdesign.core.options import SocpOptions
 
     kw = {"basis": "fir", "order": 40, "dt": 1e-3}
     a = qd.design_socp(paper, options=SocpOptions(exchange_min_points=400), **kw)

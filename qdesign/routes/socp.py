@@ -617,10 +617,11 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step, lev
                                                              else len(keep) + 1)).astype(int))
                for k in gridded}
 
-    def solve_on(retry):
+    def solve_on(retry, after=None):
         sub = [t.select(working[t.name]) if t.name in working else t for t in terms]
         return solve(sub, b.size, T=T, keep=keep, equalities=eqs,
-                     solver_options=opt.solver_options, backend=opt.backend, retry=retry)
+                     solver_options=opt.solver_options, backend=opt.backend, retry=retry,
+                     after=after)
 
     def ratios_of(res):
         """Each exchanged cost's ratio to its level on its full set of points."""
@@ -636,7 +637,7 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step, lev
         step["exchange_rounds"] = rounds
         step["working_points"] = int(sum(working[k].size for k in working))
         if res.status not in SOLUTION_PRESENT:
-            res = solve_on(retry=True)  # the full solve path before giving up
+            res = solve_on(retry=True, after=res)  # the full solve path before giving up
         if res.status not in SOLUTION_PRESENT and len({w.size for w in working.values()}) > 1:
             # sets of very different sizes can leave the interior point method without
             # progress (ten [[plants]] on a 26 kHz axis): every cost on the union of them
@@ -666,7 +667,7 @@ def _exchange_solve(problem, b, omega, objective, hard_keys, eqs, opt, step, lev
         step["exchange_converged"] = not grown
         if not grown:
             if res.status != OPTIMAL:  # an inaccurate last round gets the retry it skipped
-                again = solve_on(retry=True)
+                again = solve_on(retry=True, after=res)
                 # the retry solves the working sets only: its optimum can sit elsewhere and
                 # break the full grid (a step spec's samples did, by 70%): kept only if not
                 if again.status in SOLUTION_PRESENT and all(

@@ -67,14 +67,36 @@ def gyro_model(P) -> ct.TransferFunction:
 def margins_with_delay(L, delay_s, omega):
     """``(phase margin deg, gain margin dB, crossover rad/s)`` of ``L e^{-s delay}``.
 
-    ``control.stability_margins`` on the frequency response (magnitude, unwrapped phase),
-    since python-control has no pure delay but as a Pade approximation.
+    The margins ``control.stability_margins`` gives, with its choice among several crossings
+    (the gain margin closest to 0 dB, the phase margin closest to 0), of the exact response:
+    python-control takes a pure delay only as frequency-response data, whose spline it
+    evaluates point by point in its root finding (0.7 s a call on 2000 points, most of the
+    paper report's loop section). Here each crossing is bracketed on ``omega`` and refined by
+    brentq on ``L(j w) e^{-j w delay}`` itself, so nothing is interpolated.
     """
-    resp = np.asarray(L(1j * omega)).ravel() * np.exp(-1j * omega * delay_s)
-    gm, pm, _, _, wgc, _ = ct.stability_margins(
-        (np.abs(resp), np.degrees(np.unwrap(np.angle(resp))), omega))
+    from ..core.lti import freqresp
+
+    omega = np.asarray(omega, float)
+
+    def H(w):
+        return complex(freqresp(L, np.array([w]))[0]) * np.exp(-1j * w * delay_s)
+
+    resp = freqresp(L, omega) * np.exp(-1j * omega * delay_s)
+    # gain crossovers: |H| - 1 changes sign between two grid points
+    mod = np.abs(resp) - 1.0
+    wc = [optimize.brentq(lambda w: abs(H(w)) - 1.0, omega[i], omega[i + 1])
+          for i in np.flatnonzero(np.diff(np.sign(mod)))]
+    # phase crossovers: the angle of -H changes sign where H crosses the negative real axis
+    arg = np.angle(-resp)
+    w180 = [optimize.brentq(lambda w: np.angle(-H(w)), omega[i], omega[i + 1])
+            for i in np.flatnonzero(np.diff(np.sign(arg))) if resp[i].real <= 0.0]
+    pms = [np.remainder(np.degrees(np.angle(H(w))), 360.0) - 180.0 for w in wc]
+    gms = [1.0 / abs(H(w)) for w in w180]
+    pm = float(min(pms, key=abs)) if pms else float("inf")
+    wgc = float(wc[int(np.argmin(np.abs(pms)))]) if pms else float("nan")
+    gm = min(gms, key=lambda g: abs(np.log(g))) if gms else float("inf")
     gm_db = 20 * np.log10(gm) if np.isfinite(gm) and gm > 0 else np.inf
-    return float(pm), float(gm_db), float(wgc)
+    return pm, float(gm_db), wgc
 
 
 def estimate_loop_delay(problem, P=None, pm_deg: float = 54.3, gm_db: float = 10.2) -> dict:

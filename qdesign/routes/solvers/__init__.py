@@ -68,7 +68,8 @@ def _backend(name):
 
 
 def solve(terms, n: int, *, T, keep, equalities=(), solver_options=None,
-          backend: str = "clarabel", retry: bool = True) -> SOCPResult:
+          backend: str = "clarabel", retry: bool = True,
+          after: SOCPResult | None = None) -> SOCPResult:
     """Minimise gamma subject to the terms, in the orthonormal coordinates ``(T, keep)``.
 
     Parameters
@@ -86,6 +87,10 @@ def solve(terms, n: int, *, T, keep, equalities=(), solver_options=None,
     retry : bool
         Retry an inaccurate solve with the other cone scaling (off for the intermediate rounds
         of the exchange scheme, which only pick points).
+    after : SOCPResult, optional
+        An earlier solve of these same terms: the retry goes on from the scalings it tried
+        (the same solve again would end where it did), and its attempts are kept in ``info``.
+        Returned unchanged when it tried every scaling or was not inaccurate.
 
     Returns
     -------
@@ -97,7 +102,16 @@ def solve(terms, n: int, *, T, keep, equalities=(), solver_options=None,
     t0 = time.perf_counter()
     opts = dict(solver_options or {})
     attempts, mapped, x = [], SOLVER_ERROR, None
-    for scale_power in SCALE_POWERS if retry else SCALE_POWERS[:1]:
+    scales = SCALE_POWERS if retry else SCALE_POWERS[:1]
+    if after is not None:
+        if after.status != INACCURATE:
+            return after
+        attempts = list(after.info.get("attempts", []))
+        tried = {a["scale_power"] for a in attempts}
+        scales = [s for s in scales if s not in tried]
+        if not scales:
+            return after
+    for scale_power in scales:
         raw, x, info = mod.solve(terms, T, keep, equalities, scale_power, opts)
         mapped = STATUS.get(raw, SOLVER_ERROR)
         if mapped not in (OPTIMAL, INACCURATE):
@@ -112,6 +126,7 @@ def solve(terms, n: int, *, T, keep, equalities=(), solver_options=None,
         g = float(x[-1]) if np.isfinite(x[-1]) else None
     if all(t.hard for t in terms):
         g = None
-    return SOCPResult(mapped, theta, g, attempts[-1]["status"], time.perf_counter() - t0,
+    spent = time.perf_counter() - t0 + (after.solve_time_s if after is not None else 0.0)
+    return SOCPResult(mapped, theta, g, attempts[-1]["status"], spent,
                       {"attempts": attempts, "n_kept": int(len(keep)), "n": int(n),
                        "backend": backend})
