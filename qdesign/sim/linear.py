@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.heavy import ct, optimize
+from ..core.lti import freqresp
 
 __all__ = ["drive_gains", "axis_model", "current_to_rate", "estimate_loop_delay",
            "predicted_rate_response", "sampled_rate_response", "gyro_model",
@@ -74,8 +75,6 @@ def margins_with_delay(L, delay_s, omega):
     paper report's loop section). Here each crossing is bracketed on ``omega`` and refined by
     brentq on ``L(j w) e^{-j w delay}`` itself, so nothing is interpolated.
     """
-    from ..core.lti import freqresp
-
     omega = np.asarray(omega, float)
 
     def H(w):
