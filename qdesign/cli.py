@@ -175,6 +175,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--mc-samples", type=_int_in(1, 100_000), default=None,
                    help="Monte Carlo samples per design (default: [monte_carlo])")
     c.add_argument("--no-sim", action="store_true", help="skip the time-domain simulation")
+    c.add_argument("--no-figures", action="store_true",
+                   help="write compare.json, compare.csv and report.md without the figures "
+                        "(a sweep's runs: drawing them is most of a small comparison's time)")
     c.add_argument("--seed", type=_int_in(0, 2**31 - 1), default=None)
     c.add_argument("--design", action="append", default=None, metavar="NAME=DESIGN.json",
                    help="also judge a saved design (qdesign design --json), its Q exactly as "

@@ -178,10 +178,12 @@ class _Cols:
     pytest.param(RD3_NO_CONTROLLER, False, None, marks=pytest.mark.slow),
     pytest.param(DOUBLE_INTEGRATOR, True, None, marks=pytest.mark.slow)])
 def test_compare_on_own_problems(write_problem, tmp_path, capsys, text, closed, routes):
+    # the default cases without the figures (--no-figures; the figures of a problem that is
+    # not the paper's: the belt axis in tests/test_loop_design and the slow cases here)
     path = write_problem(text)
     out = tmp_path / "out"
     rc = main(["compare", str(path), "--out", str(out)]
-              + ([] if routes is None else ["--routes", routes]))
+              + ([] if routes is None else ["--routes", routes, "--no-figures"]))
     captured = capsys.readouterr()
     assert rc == 0, captured.err
     assert "Traceback" not in captured.err
@@ -200,7 +202,12 @@ def test_compare_on_own_problems(write_problem, tmp_path, capsys, text, closed, 
         assert "closed-loop columns" in captured.out and "need one" in captured.out
         assert "loop" in data["rows"][0]["monte_carlo"] and "1 + Delta" in \
             data["rows"][0]["monte_carlo"]["loop"]
-    assert (out / "q_bounds.png").exists()
+    if routes is None:
+        assert (out / "q_bounds.png").exists()
+    else:  # the same tables, no figure written or linked
+        assert sorted(p.name for p in out.iterdir()) == ["compare.csv", "compare.json",
+                                                         "report.md"]
+        assert ".png" not in (out / "report.md").read_text()
 
 
 def test_compare_with_measurements_reports_the_measured_loop(write_problem, tmp_path, capsys):

@@ -239,8 +239,8 @@ def test_the_belt_axis_without_its_loop_designs_compares_and_simulates(tmp_path,
     assert d.info["sampled_loop"]["spectral_radius"] < 1.0
     # (every route on the belt axis with its loop: belt_compare above)
     assert main(["compare", str(spec), "--out", str(tmp_path / "c"), "--mc-samples", "5",
-                 "--no-sim", "--routes", "hinf,socp"]) == 0  # the time domain: simulate,
-    # next, on the design made above
+                 "--no-sim", "--no-figures", "--routes", "hinf,socp"]) == 0
+    # the time domain: simulate, next, on the design made above
     # (simulate designing its own DOB is the same design_socp call as `design`'s)
     assert main(["simulate", str(spec), "--design", str(tmp_path / "d.json")]) == 0
     capsys.readouterr()

@@ -891,7 +891,8 @@ def run_compare_command(problem, args) -> int:
         w.writerow({k: ("" if v is None else v) for k, v in clean(row).items()})
 
     def write_all(tmp):
-        figures = compare_figures(problem, result, tmp)
+        figures = [] if args.no_figures else \
+            compare_figures(problem, result, tmp)
         payload = result.to_dict()
         report = compare_report(payload, [f.name for f in figures])
         return [write_text(tmp / "compare.csv", buf.getvalue()), *figures,
