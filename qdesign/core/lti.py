@@ -387,6 +387,15 @@ def response_and_derivative(sys, x) -> tuple[np.ndarray, np.ndarray]:
     return Resolvent(sys).response_and_derivative(x)
 
 
+def _state_space(sys) -> ct.StateSpace:
+    """``sys`` itself when it is a state space (only read here), else ``control.ss(sys)``.
+
+    ``control.ss`` of a state space builds a copy (its signal names, 0.1-0.2 ms); the
+    responses below are asked for tens of thousands of times in a comparison.
+    """
+    return sys if isinstance(sys, ct.StateSpace) else ct.ss(sys)
+
+
 def ss_response(sys, x) -> np.ndarray:
     """``C (x I - A)^-1 B + D`` at complex points ``x``, shape ``(p, m, len(x))``.
 
@@ -396,7 +405,7 @@ def ss_response(sys, x) -> np.ndarray:
     Otherwise batched LU solves: the same accuracy as python-control's per-point evaluation
     (slycot tb05ad) at a fraction of its cost on dense grids.
     """
-    sys = ct.ss(sys)
+    sys = _state_space(sys)
     x = np.atleast_1d(np.asarray(x, complex)).ravel()
     n, m, p = sys.nstates, sys.ninputs, sys.noutputs
     out = np.empty((p, m, x.size), complex)
@@ -430,7 +439,7 @@ def freqresp(sys, omega) -> np.ndarray:
         num = np.squeeze(sys.num[0][0]).astype(float)
         den = np.squeeze(sys.den[0][0]).astype(float)
         return np.polyval(np.atleast_1d(num), x) / np.polyval(np.atleast_1d(den), x)
-    sys = ct.ss(sys)
+    sys = _state_space(sys)
     if sys.noutputs == 1 and sys.ninputs == 1:
         return ss_response(sys, x.ravel())[0, 0].reshape(omega.shape)
     raise ValueError("freqresp expects a SISO system")
