@@ -71,6 +71,25 @@ def test_weighted_improper_weight_matches_pointwise_product():
                                rtol=1e-9, atol=0)
 
 
+def test_weighted_drops_the_rounding_of_its_division_without_a_warning():
+    """1/P_n of the belt axis (a cubic over 8e7): polydiv leaves 9e-10 of rounding where the
+    remainder is zero, which scipy trimmed with a BadCoefficients warning on every DOB of
+    that plant; no warning now, the same response (eq. (34)'s improper weights the same)."""
+    import warnings
+
+    from scipy.signal import BadCoefficients
+
+    W = ct.tf([1.0, 2220.0, 444000.0, 8e6], [8e7])
+    G = ct.ss(ct.tf([1.0], [1.0, 3.0, 3.0, 1.0]))
+    w = np.logspace(-2, 4, 50)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", BadCoefficients)
+        WG = weighted(W, G)
+    np.testing.assert_allclose(freqresp(WG, w), freqresp(W, w) * freqresp(G, w), rtol=1e-10,
+                               atol=0)
+    assert WG.nstates == G.nstates
+
+
 def test_weighted_refuses_improper_product():
     with pytest.raises(ProblemError, match="is improper"):
         weighted(s**2 / 1, ct.ss(1 / (s + 1)))

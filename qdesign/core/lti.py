@@ -643,7 +643,13 @@ def weighted(W: ct.TransferFunction, G, *, keep_input: bool = False) -> ct.State
             D_poly = D_poly + q[-1 - k] * (CAk @ B)  # C A^(k-1) B
             CAk = CAk @ A
             C_poly = C_poly + q[-1 - k] * CAk
+        # polydiv's rounding: python-control's tf -> ss (scipy's normalize) drops leading
+        # terms within 1e-14 of zero once den is monic, with a BadCoefficients warning a
+        # user cannot act on; they are dropped here first (the remainder of a division by
+        # a constant, 9e-10 for 1/P_n of the belt axis, is all rounding: no remainder)
         rem = _strip(rem)
+        tiny = np.abs(rem / den[0]) <= 1e-14
+        rem = rem[int(np.argmin(tiny)):] if not tiny.all() else rem[:0]
     else:
         C_poly, D_poly, rem = np.zeros_like(C), np.zeros_like(D), num
     if rem.size and np.any(rem):
