@@ -311,6 +311,7 @@ ARGS = st.lists(st.sampled_from([
     "100000", "--dt", "0", "1e-12", "abc", "--rho", "inf", "--grid-points", "7", "--hard",
     "eq29", "eq99", "--q0", "--formulation", "closed_loop", "bogus", "--max-order", "99",
     "--gap", "-1", "--timeout-s", "nan", "--plot", "/proc/x", "--freq-hz", "--seed",
+    "--no-figures", "--no-sim",
 ]), max_size=6)
 
 
