@@ -217,10 +217,12 @@ def test_a_retry_never_repeats_a_solve(paper, monkeypatch):
     monkeypatch.setattr(clarabel_backend, "solve", solve)
     d = qd.design_socp(paper, options=SocpOptions(exchange_min_points=200))  # by exchange
     assert len(seen) == len(set(seen)) and d.info["iterations"][0]["exchange_rounds"] >= 2
+    # the last round: the first scaling (made inaccurate), then the other one only (its own
+    # status is Clarabel's: solved here, possibly almost solved elsewhere)
     attempts = d.info["iterations"][0]["attempts"]
-    assert [(a["scale_power"], a["status"]) for a in attempts] == [
-        (SCALE_POWERS[0], "AlmostSolved"), (SCALE_POWERS[1], "Solved")]
-    assert d.status == qd.result.OPTIMAL and d.certified
+    assert [a["scale_power"] for a in attempts] == list(SCALE_POWERS)
+    assert attempts[0]["status"] == "AlmostSolved"
+    assert d.status in qd.result.SOLUTION_PRESENT and d.certified
 
 
 @pytest.mark.parametrize("formulation, hard", [("eq35", ()), ("separate", ("eq34",))])
