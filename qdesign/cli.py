@@ -261,6 +261,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "s, comma-separated (e.g. 0.001,0.05/0.02,0); W_PD follows its crossover")
     i.add_argument("--dt-s", type=_positive_float, default=None,
                    help="--from: the loop's sample time (s), written to [loop]")
+    i.add_argument("--no-figures", action="store_true",
+                   help="--from: write the problem file without <name>_measured.png (fits of "
+                   "many sweeps from a script: drawing it is a third of a fit's time)")
     return p
 
 
@@ -487,7 +490,8 @@ def _cmd_init(args) -> int:
                                 ("--cover-safety", args.cover_safety),
                                 ("--bandwidth-hz", args.bandwidth_hz),
                                 ("--rejection-db", args.rejection_db),
-                                ("--integrators", args.integrators)) if v is not None]
+                                ("--integrators", args.integrators),
+                                ("--no-figures", args.no_figures or None)) if v is not None]
     if not args.sweeps:
         if fit_flags:
             raise ProblemError(f"{fit_flags[0]} needs --from SWEEP.csv")
@@ -501,7 +505,7 @@ def _cmd_init(args) -> int:
                              bandwidth_hz=args.bandwidth_hz, rejection_db=args.rejection_db,
                              integrators=args.integrators or 0,
                              controller=args.controller,
-                             dt_s=args.dt_s):
+                             dt_s=args.dt_s, figure=not args.no_figures):
         print(line)
     return 0
 

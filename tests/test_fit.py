@@ -94,8 +94,11 @@ def test_the_reported_error_is_that_of_the_model_written(name, tmp_path, capsys)
     f, meas, _ = sweep(TRUTHS[name], seed=4)
     src = write_sweep(tmp_path / "s.csv", f, meas)
     out = tmp_path / "axis.toml"
-    assert main(["init", str(out), "--from", str(src)]) == 0
+    assert main(["init", "--no-figures", str(out), "--from", str(src)]) == 0
     said = capsys.readouterr().out
+    # --no-figures: the problem file alone (init's figure: the tests of `initialised`)
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["axis.toml", "s.csv"]
+    assert f"wrote {out}" in said and "_measured.png" not in said
     p = qd.load_problem(out)
     m = p.measurements[0]
     res = fit.nominal(m)
@@ -133,7 +136,7 @@ def test_low_coherence_and_masked_points_are_left_out_everywhere(tmp_path, capsy
     conditions: the 3x scatter at coherence 0.06 no longer sets W_MD."""
     f, meas = _coherent_sweep(tmp_path / "coh.csv")
     out = tmp_path / "coh.toml"
-    assert main(["init", str(out), "--from", str(tmp_path / "coh.csv")]) == 0
+    assert main(["init", "--no-figures", str(out), "--from", str(tmp_path / "coh.csv")]) == 0
     said = capsys.readouterr().out
     note = ("coh: 3 of coherence below 0.5 (min_coherence sets the floor) and 1 by its use "
             "column left out, everywhere (fit, W_MD, conditions); 76 points kept")
@@ -188,11 +191,11 @@ def test_an_integrating_plant_gets_its_integrator_and_an_invented_pole_is_named(
     meas = 5000.0 / (s * (s / (2 * np.pi * 40) + 1)) * (
         1 + 0.01 * (rng.standard_normal(f.size) + 1j * rng.standard_normal(f.size)))
     src = write_sweep(tmp_path / "screw.csv", f, meas)
-    assert main(["init", str(tmp_path / "a.toml"), "--from", str(src)]) == 0
+    assert main(["init", "--no-figures", str(tmp_path / "a.toml"), "--from", str(src)]) == 0
     said = capsys.readouterr().out
     assert "below the lowest measured frequency (2 Hz)" in said and \
         "--integrators k if the plant integrates" in (tmp_path / "a.toml").read_text()
-    assert main(["init", str(tmp_path / "b.toml"), "--from", str(src),
+    assert main(["init", "--no-figures", str(tmp_path / "b.toml"), "--from", str(src),
                  "--integrators", "1"]) == 0
     said = capsys.readouterr().out
     assert "below the lowest measured frequency" not in said
@@ -218,7 +221,8 @@ def test_a_band_no_model_explains_gets_the_best_model_with_its_error(tmp_path, c
     best = fit.nominal(m, band_hz=(0.5, 100.0), best_effort=True)
     assert not best.explained and best.shape_rms > 0.05 and best.order <= 6
     out = tmp_path / "noisy.toml"
-    assert main(["init", str(out), "--from", str(src), "--band-hz", "0.5", "100"]) == 0
+    assert main(["init", "--no-figures", str(out), "--from", str(src), "--band-hz", "0.5",
+                 "100"]) == 0
     said = capsys.readouterr().out
     line = (f"P_n does NOT explain the band within 5% rms (shape error {best.shape_rms:.2%}; "
             f"no model of up to 6 poles does): the best, {best.order} poles, is written")
@@ -237,8 +241,8 @@ def test_the_file_says_whether_its_weights_admit_a_dob(initialised, tmp_path, ca
     lo = lower_bound(qd.load_problem(axis)).lo
     assert lo < 1 and f"admit eq. (35) down to {lo:.4g} <= 1" in axis.read_text()
     greedy = tmp_path / "greedy.toml"
-    assert main(["init", str(greedy), "--from", str(paths[0]), "--from", str(paths[1]),
-                 "--controller", "0.001,0.05/0.02,0", "--dt-s", "0.0005",
+    assert main(["init", "--no-figures", str(greedy), "--from", str(paths[0]), "--from",
+                 str(paths[1]), "--controller", "0.001,0.05/0.02,0", "--dt-s", "0.0005",
                  "--bandwidth-hz", "200", "--rejection-db", "60"]) == 0
     said = capsys.readouterr().out
     p = qd.load_problem(greedy)
@@ -537,6 +541,7 @@ def test_measured_figure_data_is_the_problem_data(initialised):
     (["--from", "{cw}", "--rejection-db", "200"], "a rejection in dB must be a finite number"),
     (["--from", "{cw}", "--bandwidth-hz", "-3"], "must be a finite number in (0"),
     (["--cover-safety", "2"], "--cover-safety needs --from SWEEP.csv"),
+    (["--no-figures"], "--no-figures needs --from SWEEP.csv"),
     (["--from", "{cw}", "--cover-safety", "0.5"], "a safety factor below 1 would not cover"),
     (["--from", "{cw}", "--cover-safety", "20"], "a safety factor must be a finite number"),
     (["--from", "{cw}", "--cover-safety", "nan"], "a safety factor must be a finite number"),

@@ -311,3 +311,37 @@ def test_property_any_name_or_reason_keeps_the_tables_shape(compared, name, reas
     table = [ln for ln in md.splitlines() if ln.startswith("| ")]
     widths = {len(re.findall(r"(?<!\\)\|", ln)) for ln in table if "---" not in ln}
     assert len(widths) == 1, (name, reason)
+
+
+@pytest.mark.parametrize("lims", [(5e-4, 500.0), (3.0, 20.0), (0.02, 0.05)])
+def test_log_axes_are_labelled_with_plain_numbers_at_the_ticks_matplotlib_labels(lims):
+    # plain_log_labels writes what matplotlib's LogFormatterSciNotation writes as mathtext
+    # ($\mathdefault{10^{2}}$, $\mathdefault{2\times10^{1}}$) as plain numbers, at the same
+    # ticks: decades over a wide span, the minor ticks too over a narrow one
+    from qdesign.core.heavy import plt
+    from qdesign.harness.plots import plain_log_labels
+
+    labels = []
+    for plain in (False, True):
+        fig, ax = plt.subplots()
+        ax.semilogx(lims, [0.0, 1.0])
+        ax.set_xlim(*lims)
+        if plain:
+            plain_log_labels(ax.xaxis)
+        fig.canvas.draw()
+        labels.append([[t.get_text() for t in ticks] for ticks in
+                       (ax.get_xticklabels(), ax.get_xticklabels(minor=True))])
+        plt.close(fig)
+    (mathtext, plain) = labels
+    # decades labelled always, minor ticks over less than a decade (measured, matplotlib 3.11)
+    assert any(plain[0]) and any(plain[1]) == (lims[1] / lims[0] < 10)
+    for default, ours in zip(mathtext, plain):
+        assert [bool(t) for t in default] == [bool(t) for t in ours]
+        assert all("$" not in t for t in ours)
+        for t_default, t_ours in zip(default, ours):
+            if t_default:  # the same number: 10^{-2} is 0.01, 2\times10^{1} is 20
+                m = re.fullmatch(r"\$\\mathdefault\{(?:(\d+)\\times)?10\^\{(-?\d+)\}\}\$",
+                                 t_default)
+                assert m is not None, t_default
+                value = float(m.group(1) or 1) * 10.0 ** int(m.group(2))
+                assert float(t_ours) == pytest.approx(value, rel=1e-12, abs=0)

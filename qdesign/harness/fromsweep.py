@@ -371,12 +371,14 @@ def weights_verdict(problem) -> str:
             "may raise it: qdesign bound and design say by how much)")
 
 
-def write_fitted(path, sweeps, *, force: bool = False, **fit_options) -> list[str]:
+def write_fitted(path, sweeps, *, force: bool = False, figure: bool = True,
+                 **fit_options) -> list[str]:
     """Fit, then write the problem file and ``<stem>_measured.png`` beside it, as one set.
 
     Nothing is written when a check or the fit fails; the TOML is moved in last
-    (:func:`qdesign.core.io.publish`). Returns the lines ``init`` prints: the fit's summary and
-    what was written.
+    (:func:`qdesign.core.io.publish`). With ``figure=False`` (``init --no-figures``) the
+    problem file alone is written (and a figure of that name is neither checked nor touched).
+    Returns the lines ``init`` prints: the fit's summary and what was written.
 
     Raises
     ------
@@ -385,18 +387,19 @@ def write_fitted(path, sweeps, *, force: bool = False, **fit_options) -> list[st
         :func:`fit_sweeps` raises.
     """
     path = check_init_target(path, force=force)
-    figure = path.with_name(f"{path.stem}_measured.png")
-    if figure.exists() and not force:  # a file of the user's: never written over silently
-        raise ProblemError(f"{figure} exists (init writes the measured-response figure "
+    png = path.with_name(f"{path.stem}_measured.png")
+    if figure and png.exists() and not force:  # a file of the user's: never written over
+        raise ProblemError(f"{png} exists (init writes the measured-response figure "
                            "there); remove it or pass --force to overwrite it")
     for p in sweeps:
-        if Path(p).exists() and Path(p).resolve() in (path.resolve(), figure.resolve()):
+        if Path(p).exists() and Path(p).resolve() in (path.resolve(), png.resolve()):
             raise ProblemError(f"{p} is a sweep init reads; write the problem elsewhere")
     res = fit_sweeps(path, sweeps, **fit_options)
 
     def write_all(tmp):
-        fig = plot_measured(res.problem, tmp, name=figure.name, band_hz=res.nominal.band_hz)
-        return [fig, write_text(Path(tmp) / path.name, res.text)]
+        figs = [plot_measured(res.problem, tmp, name=png.name, band_hz=res.nominal.band_hz)
+                ] if figure else []
+        return figs + [write_text(Path(tmp) / path.name, res.text)]
 
     written = publish(path.parent if str(path.parent) else Path("."), write_all,
                       last=path.name, no_clobber=not force)

@@ -9,6 +9,7 @@ and curves that may lie on top of each other get distinct colours *and* dash pat
 from __future__ import annotations
 
 import dataclasses
+import functools
 import io
 import textwrap
 from pathlib import Path
@@ -33,7 +34,7 @@ __all__ = ["plot_q_bounds", "q_bounds_data", "plot_measured", "measured_data", "
            "plot_time_responses", "plot_suppression", "plants_runs", "labelled_runs",
            "plot_coupling",
            "plot_s_clo", "plot_open_loop", "plot_step_spec", "step_spec_data", "plot_weights",
-           "plot_runs", "finish", "style",
+           "plot_runs", "finish", "style", "plain_log_labels",
            "compare_figures", "simulate_figures", "render", "db"]
 
 _DASHES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 1)))
@@ -66,6 +67,10 @@ def finish(fig, axes, path, *, legend: str = "inside", fontsize: int = 8,
     The PNG is written atomically (qdesign.core.io) with the umask's permissions.
     """
     axes = np.atleast_1d(axes).ravel()
+    for ax in axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            if axis.get_scale() == "log":
+                plain_log_labels(axis)
     # the layout first, the legends after: an outside legend then widens the saved canvas
     # (bbox_inches="tight") instead of squeezing the axes
     fig.tight_layout()
@@ -83,6 +88,32 @@ def finish(fig, axes, path, *, legend: str = "inside", fontsize: int = 8,
     fig.savefig(buf, dpi=120, format="png", bbox_inches="tight")  # legends outside the axes
     plt.close(fig)
     return write_bytes(Path(path), buf.getvalue())
+
+
+@functools.cache
+def _plain_log_formatter():
+    """The class of a ``LogFormatter`` writing its labels as plain numbers (0.01, 1, 100)."""
+
+    class PlainLogFormatter(plt.LogFormatter):
+        # which ticks get a label stays the LogFormatter's (decades; the minor ticks of an
+        # axis spanning few decades), only how it is written changes
+        def __call__(self, x, pos=None):
+            return f"{x:g}" if super().__call__(x, pos) else ""
+
+    return PlainLogFormatter
+
+
+def plain_log_labels(axis) -> None:
+    """Label a log axis with plain numbers (0.01, 0.1, 1, 10 Hz), not powers of ten.
+
+    matplotlib's default writes each label as mathtext (``$10^{2}$``), whose parse
+    (pyparsing) and layout are a third of a Bode figure's drawing time: measured on the
+    comparison's figures, 1.0 s a figure against 0.7 s with plain labels. The same ticks are
+    labelled as before.
+    """
+    cls = _plain_log_formatter()  # the formatters LogScale sets, as LogScale sets them
+    axis.set_major_formatter(cls())
+    axis.set_minor_formatter(cls(labelOnlyBase=False))
 
 
 def _poles(sys) -> np.ndarray:
