@@ -106,12 +106,12 @@ def test_condition_family_on_plants_and_measurements():
                                atol=0)
 
 
-def test_keys_name_their_equation_and_aliases_stay_in_json(paper):
+def test_keys_name_their_equation_and_aliases_stay_in_json(paper, paper_hinf):
     assert resolve_key("eq30") == "eq31" and resolve_key("eq18") == "rs:W_T"
     assert ALIASES == {"eq30": "eq31", "eq18": "rs:W_T"}
     assert table_columns() == ["eq27", "eq29", "eq31", "eq34", "eq35"]
     assert set(hardable_keys()) == {"eq27", "eq29", "eq31", "eq34", "eq30"}
-    data = qd.design_hinf(paper).to_dict()
+    data = paper_hinf.to_dict()
     assert data["constraints"]["eq30"] == data["constraints"]["eq31"]
     assert data["key_aliases"] == {"eq30": "eq31"}
     # the old key still works where a user names a cost

@@ -25,11 +25,11 @@ N = 10_000
 
 
 @pytest.fixture(scope="module")
-def designs(paper):
+def designs(paper, paper_hinf):
     # socp designs in z at the paper's 1 kHz; hinf and the continuous low-order Q are sampled
     # (the export's properties hold for any continuous Q of few states: the quick search's,
     # half the full one's evaluations; the full search is tested in test_socp)
-    return {"hinf": qd.design_hinf(paper), "socp": qd.design_socp(paper),
+    return {"hinf": paper_hinf, "socp": qd.design_socp(paper),
             "socp4": qd.design_low_order(paper, 4, continuous=True, search="quick")}
 
 

@@ -221,8 +221,8 @@ def test_bad_arguments_are_refused_at_the_door(paper, kwargs, message):
         qd.design_hinf(paper, **kwargs)
 
 
-def test_near_cancellations_are_removed_or_reported(paper):
-    d = qd.design_hinf(paper)
+def test_near_cancellations_are_removed_or_reported(paper_hinf):
+    d = paper_hinf
     # the pair of P~'s poles that K cancels is removed (order 5 -> 3) and nothing near is left
     assert "pole_zero_cancellation" in d.info["simplification"]
     assert "near_cancellations_kept" not in d.info["simplification"]

@@ -156,11 +156,11 @@ def test_low_order_in_z_reaches_the_high_order_design(paper):
     assert d.verified_gamma <= ref.verified_gamma * (1 + 1e-3)
 
 
-def test_export_closes_the_loop_with_the_exported_sections(paper, tmp_path, capsys):
+def test_export_closes_the_loop_with_the_exported_sections(paper_hinf, tmp_path, capsys):
     # the paper's hinf Q is admissible at 1 kHz; at 5 ms the same loop (4 samples of delay,
     # now 20 ms) is unstable with its DOB: refused even with --force, nothing written
     src = tmp_path / "h.json"
-    src.write_text(qd.design_hinf(paper).to_json())
+    src.write_text(paper_hinf.to_json())
     out = tmp_path / "o"
     rc = main(["export", str(src), "--dt", "0.005", "--out", str(out), "--force"])
     err = capsys.readouterr().err.strip()

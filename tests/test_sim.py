@@ -21,8 +21,8 @@ P0 = sim.GimbalParams()  # the pod's parameters, with the paper's loop (1 kHz, 1
 
 
 @pytest.fixture(scope="module")
-def hinf_q(paper):
-    return qd.design_hinf(paper).Q
+def hinf_q(paper_hinf):
+    return paper_hinf.Q
 
 
 def _open():

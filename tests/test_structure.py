@@ -1,9 +1,16 @@
 """The package's import graph (issue #21): no cycle among qdesign's modules, at any depth."""
 
 import ast
+import functools
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1] / "qdesign"
+
+
+@functools.lru_cache(maxsize=512)
+def _parsed(text: str) -> ast.Module:
+    """The syntax tree of a source text, parsed once per worker (the walkers only read it)."""
+    return ast.parse(text)
 
 
 def _modules() -> dict:
@@ -19,7 +26,7 @@ def _edges(mods) -> dict:
     edges = {m: set() for m in mods}
     for m, p in mods.items():
         pkg = m if p.name == "__init__.py" else m.rsplit(".", 1)[0]
-        for n in ast.walk(ast.parse(p.read_text())):
+        for n in ast.walk(_parsed(p.read_text())):
             if isinstance(n, ast.ImportFrom):
                 if n.level:
                     base = pkg.split(".")[: len(pkg.split(".")) - n.level + 1]
@@ -33,6 +40,12 @@ def _edges(mods) -> dict:
                 continue
             edges[m] |= {o for o in outs if o in mods and o not in (m, "qdesign")}
     return edges
+
+
+@functools.cache
+def _package_edges() -> dict:
+    """qdesign's own import graph, made once per worker (the tests only read it)."""
+    return _edges(_modules())
 
 
 def _cycles(edges) -> list:
@@ -70,7 +83,7 @@ def _cycles(edges) -> list:
 def test_no_import_cycle():
     mods = _modules()
     assert "qdesign.routes.socp" in mods and "qdesign.sim.sampled" in mods
-    assert _cycles(_edges(mods)) == []
+    assert _cycles(_package_edges()) == []
 
 
 def test_the_cycle_finder_finds_a_cycle():
@@ -81,7 +94,7 @@ def test_the_cycle_finder_finds_a_cycle():
 def test_the_problem_layer_does_not_reach_the_simulator():
     """Reading a problem (its modules and all they import, at any depth) never imports
     qdesign.sim: the pod's parameters live in qdesign.core.podparams, below both."""
-    edges = _edges(_modules())
+    edges = _package_edges()
     seen, todo = set(), ["qdesign.problem"]
     while todo:
         m = todo.pop()
@@ -108,7 +121,7 @@ def _function_imports(root=ROOT):
     """(file, line, module, own) of every import statement inside a function body."""
     for p in sorted(root.rglob("*.py")):
         rel = p.relative_to(root.parent).as_posix()
-        tree = ast.parse(p.read_text())
+        tree = _parsed(p.read_text())
         for fn in (n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef,
                                                                 ast.AsyncFunctionDef))):
             for x in ast.walk(fn):
@@ -137,7 +150,7 @@ def _heavy_imports(root=ROOT) -> list:
         rel = p.relative_to(root.parent).as_posix()
         if rel == "qdesign/core/heavy.py":
             continue
-        for x in ast.walk(ast.parse(p.read_text())):
+        for x in ast.walk(_parsed(p.read_text())):
             names = ([a.name for a in x.names] if isinstance(x, ast.Import) else
                      [x.module] if isinstance(x, ast.ImportFrom) and not x.level else [])
             found += [f"{rel}:{x.lineno} {n}" for n in names
@@ -179,8 +192,9 @@ def _loaded_after(code: str, watch=HEAVY + ("numpy",)) -> list:
 
 def test_the_probe_sees_a_loaded_package():
     assert _loaded_after("import numpy") == ["numpy"]
-    assert _loaded_after("from qdesign.core.heavy import ct\nct.tf", ["control", "scipy", "cvxpy"]
-                         ) == ["control", "scipy"]  # python-control loads scipy, not cvxpy
+    # a deferred module loads on its first attribute, and nothing else heavy with it
+    assert _loaded_after("from qdesign.core.heavy import sla\nsla.norm",
+                         ["scipy", "control", "cvxpy"]) == ["scipy"]
 
 
 def test_the_door_and_the_problem_layer_load_no_numerical_stack():
@@ -238,7 +252,7 @@ def test_importing_every_module_loads_no_heavy_package_until_used():
 def _reaches_sim() -> set:
     """The modules that import qdesign.sim, at any depth (importing a module runs its
     packages' ``__init__`` first: those count too)."""
-    edges = _edges(_modules())
+    edges = _package_edges()
     out = set()
     for m in edges:
         seen, todo = set(), [m]
@@ -286,7 +300,7 @@ def test_every_module_lives_in_a_layer_package():
 
 def test_every_import_goes_down_the_layers():
     order = _layer_order()
-    edges = _edges(_modules())
+    edges = _package_edges()
     up = [f"{m} ({order[_layer(m)]}) imports {x} ({order[_layer(x)]})"
           for m in sorted(edges) for x in sorted(edges[m]) if _layer(x) > _layer(m)]
     assert not up, up
