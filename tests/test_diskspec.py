@@ -155,6 +155,9 @@ def test_the_judges_grid_falls_back_to_the_state_space(monkeypatch):
         np.testing.assert_allclose(g, ref, rtol=1e-8, atol=1e-12)
 
 
+# with the slow cases: every property but the default design's margin and the price is held
+# by default on two plants of the same axis (the next test)
+@pytest.mark.slow
 def test_the_belt_axis_gets_the_disk_margin_it_asks_for(tmp_path):
     base = (PROBLEMS / "belt_axis_rd3.toml").read_text()
     p = qd.load_problem(PROBLEMS / "belt_axis_rd3.toml")
@@ -201,6 +204,8 @@ def test_every_plant_of_the_belt_axis_keeps_the_disk_margin_asked_for(tmp_path):
         assert cert["method"] == "exact"
         assert alpha >= 1.3 * (1 - 1e-9), (name, alpha)
         assert alpha <= cert["alpha"] * (1 + 1e-6), (name, alpha, cert["alpha"])
+        # the certificate is an exact norm: the grid's margin is not below it (rounding only)
+        np.testing.assert_allclose(alpha, cert["alpha"], rtol=1e-5, atol=0, err_msg=name)
     # the target binds on the hot plant (1.3000004 here; the nominal loop keeps 1.37): it is
     # imposed, not met by chance
     assert rec["plants"]["hot"]["alpha"] <= 1.3 * (1 + 1e-4) < rec["nominal"]["alpha"]
