@@ -7,6 +7,8 @@ from qdesign.core.lti import (
     balance,
     freqresp,
     relative_degree,
+    section_ss,
+    sorted_roots,
     ss_from_dict,
     ss_to_dict,
     stack_outputs,
@@ -36,7 +38,7 @@ def test_zeros_survive_a_wide_pole_spread():
     z = np.array([-20 - 98j, -20 + 98j])
     p = np.array([-4e11, -2374, -59.5, -20 - 97.9j, -20 + 97.9j])
     sys = zpk_to_ss(z, p, 5e16)
-    np.testing.assert_allclose(np.sort_complex(zeros(sys)), np.sort_complex(z), rtol=1e-6, atol=0)
+    np.testing.assert_allclose(zeros(sys), sorted_roots(z), rtol=1e-6, atol=0)
     assert relative_degree(sys) == 3
 
 
@@ -47,8 +49,10 @@ def test_zpk_roundtrip_keeps_response():
     ref = k * np.prod([x - zi for zi in z], axis=0) / np.prod([x - pi for pi in p], axis=0)
     np.testing.assert_allclose(freqresp(sys, W), ref, rtol=1e-9, atol=0)
     z2, p2, k2 = zpk_data(sys)
-    np.testing.assert_allclose(np.sort_complex(z2), np.sort_complex(z), rtol=1e-8, atol=1e-8)
-    np.testing.assert_allclose(np.sort_complex(p2), np.sort_complex(p), rtol=1e-8, atol=1e-8)
+    # (zpk_data's roots in sorted_roots' order: a conjugate pair whose real parts differ by
+    # rounding stays in order)
+    np.testing.assert_allclose(z2, sorted_roots(z), rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(p2, sorted_roots(p), rtol=1e-8, atol=1e-8)
     np.testing.assert_allclose(k2, k, rtol=1e-9, atol=0)
 
 
@@ -204,3 +208,31 @@ def test_the_dense_resolvent_solves_in_chunks_as_one_batch():
     g, _ = Resolvent(sys).response_and_derivative(z)
     want = np.array([(sys.C @ np.linalg.solve(zi * np.eye(n) - A, sys.B))[0, 0] for zi in z])
     np.testing.assert_allclose(g, want, rtol=1e-10, atol=1e-12 * np.abs(want).max())
+
+
+def test_sorted_roots_keeps_a_conjugate_pair_whose_real_parts_differ_by_rounding():
+    # np.sort_complex puts -1 + 2j first when the pair's real parts are -1 - 1e-16 and -1
+    r = np.array([-0.9999999999999999 - 2j, -1.0000000000000002 + 2j, -3.0])
+    np.testing.assert_array_equal(sorted_roots(r), [-3.0, -0.9999999999999999 - 2j,
+                                                    -1.0000000000000002 + 2j])
+    assert np.sort_complex(r)[1].imag > 0  # what it replaces does swap them
+
+
+@pytest.mark.parametrize("dt", [None, 1e-3])
+def test_a_section_in_companion_form_is_python_controls_section(dt):
+    # section_ss against control.ss(control.tf(num, den)) on random sections of degree 0-2
+    # (the same response to 1e-10; 2e-13 measured on these), the same number of states, and a
+    # section with a common root or a zero numerator cancelled as python-control does
+    rng = np.random.default_rng(5)
+    w = np.logspace(-1, 3, 40) if dt is None else np.linspace(0.1, 3000.0, 40)
+    for _ in range(200):
+        n = int(rng.integers(0, 3))
+        den = np.concatenate([[rng.uniform(0.5, 2.0)], 10 * rng.standard_normal(n)])
+        num = rng.standard_normal(int(rng.integers(0, n + 1)) + 1)
+        ours = section_ss(num, den, dt)
+        ref = ct.ss(ct.tf(num, den) if dt is None else ct.tf(num, den, dt))
+        assert ours.nstates == ref.nstates and ours.dt == ref.dt
+        np.testing.assert_allclose(freqresp(ours, w), freqresp(ref, w), rtol=1e-10, atol=1e-14)
+    for num, den in (([1.0, 2.0], [1.0, 2.0]), ([1.0, 3.0, 2.0], [1.0, 4.0, 3.0]),
+                     ([0.0], [1.0, 4.0, 3.0])):
+        assert section_ss(num, den).nstates == ct.ss(ct.tf(num, den)).nstates < len(den) - 1

@@ -32,7 +32,7 @@ import numpy as np
 
 from .errors import ProblemError
 from .heavy import ct, signal
-from .lti import dc_gain, pair_roots, weighted, zeros
+from .lti import dc_gain, pair_roots, section_ss, weighted, zeros
 from .memo import per_problem
 from .options import check_positive
 
@@ -405,7 +405,7 @@ def sos_system(sos: np.ndarray, dt: float) -> ct.StateSpace:
         den = np.array([1.0, a1 / a0, a2 / a0])
         while den.size > 1 and den[-1] == 0.0 and num[-1] == 0.0:
             num, den = num[:-1], den[:-1]
-        sys = ct.series(sys, ct.ss(ct.tf(num, den, dt)))
+        sys = ct.series(sys, section_ss(num, den, dt))
     return sys
 
 

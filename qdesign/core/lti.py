@@ -15,6 +15,8 @@ from .heavy import ct, sla
 
 __all__ = [
     "diagonal_scaling",
+    "section_ss",
+    "sorted_roots",
     "tf_from_coeffs",
     "relative_degree",
     "zeros",
@@ -101,6 +103,19 @@ def improper_degree(W: ct.TransferFunction) -> int:
     return (num.size - 1) - (den.size - 1)
 
 
+def sorted_roots(roots) -> np.ndarray:
+    """Roots by real part, then imaginary part, real parts compared to 1e-9 of the largest.
+
+    A conjugate pair keeps its order when rounding moves one real part by an ulp
+    (``np.sort_complex`` would swap the pair).
+    """
+    r = np.asarray(roots, complex).ravel()
+    if r.size < 2:
+        return r
+    scale = max(float(np.max(np.abs(r))), 1e-300)
+    return r[np.lexsort((r.imag, np.round(r.real / scale, 9)))]
+
+
 def zeros(sys) -> np.ndarray:
     """Finite transmission zeros of a SISO state-space system (QZ on the Rosenbrock pencil).
 
@@ -128,7 +143,7 @@ def zeros(sys) -> np.ndarray:
     keep = n - _markov_degree(sys)
     if ev.size > keep:
         ev = ev[np.argsort(np.abs(ev), kind="stable")[:max(keep, 0)]]
-    return np.sort_complex(ev)
+    return sorted_roots(ev)
 
 
 def _markov_degree(sys) -> int:
@@ -511,7 +526,7 @@ def zpk_data(sys) -> tuple[np.ndarray, np.ndarray, float]:
         return np.zeros(0, complex), poles, 0.0
     else:
         gain = float((sys.C @ np.linalg.matrix_power(sys.A, r - 1) @ sys.B)[0, 0])
-    return zeros(sys), np.sort_complex(poles), gain
+    return zeros(sys), sorted_roots(poles), gain
 
 
 def pair_roots(roots) -> list[np.ndarray]:
@@ -572,6 +587,51 @@ def _pair_sections(poles, zeros):
              np.real(np.poly(sec["p"]))) for sec in secs]
 
 
+# a section's numerator and denominator closer than this (relative) to a common root are left
+# to python-control, whose realisation (slycot td04ad) is minimal: the companion form is not
+_SECTION_COMMON_ROOT = 1e-8
+
+
+def section_ss(num, den, dt=None) -> ct.StateSpace:
+    """State space of one section ``num/den`` (proper, degree at most 2), companion form.
+
+    ``A = [[-a1, -a2], [1, 0]]``, ``B = [1, 0]^T``, ``C = [b1 - b0 a1, b2 - b0 a2]``,
+    ``D = b0`` for the monic ``den``: exact in the section's own coefficients. Why not
+    ``control.ss(control.tf(num, den))``: its conversion (common denominator, slycot td04ad)
+    costs 2 ms a section against 0.08 ms here, and the cascades of sections behind every
+    zpk and exported filter made it 6% of the test suite's time. A section whose numerator
+    shares a root with its denominator (:data:`_SECTION_COMMON_ROOT`), or of higher degree,
+    goes to python-control, which cancels it.
+    """
+    num = np.atleast_1d(np.asarray(num, float))
+    den = np.atleast_1d(np.asarray(den, float))
+    num, den = _strip(num), _strip(den)
+    n = den.size - 1
+    if num.size == 0 or den.size == 0 or n > 2 or num.size - 1 > n or _common_root(num, den):
+        return ct.ss(ct.tf(num, den) if dt is None else ct.tf(num, den, dt))
+    num, den = num / den[0], den / den[0]
+    b = np.concatenate([np.zeros(n + 1 - num.size), num])
+    d = b[0]
+    c = b[1:] - d * den[1:]
+    if n == 0:
+        A, B, C = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0))
+    else:
+        A = np.vstack([-den[1:], np.eye(n)[:-1]]) if n == 2 else -den[1:].reshape(1, 1)
+        B = np.eye(n)[:, :1]
+        C = c.reshape(1, n)
+    args = (A, B, C, [[d]]) if dt is None else (A, B, C, [[d]], dt)
+    return ct.ss(*args)
+
+
+def _common_root(num: np.ndarray, den: np.ndarray) -> bool:
+    """Whether a root of ``num`` lies within :data:`_SECTION_COMMON_ROOT` of one of ``den``."""
+    if num.size < 2 or den.size < 2:
+        return False
+    zs, ps = np.roots(num), np.roots(den)
+    scale = max(np.max(np.abs(ps)), np.max(np.abs(zs)), 1e-300)
+    return bool(np.min(np.abs(zs[:, None] - ps[None, :])) <= _SECTION_COMMON_ROOT * scale)
+
+
 def zpk_to_ss(zeros, poles, gain: float, dt=None) -> ct.StateSpace:
     """State-space realisation of ``gain * prod(s - z) / prod(s - p)`` as a cascade of sections.
 
@@ -588,8 +648,7 @@ def zpk_to_ss(zeros, poles, gain: float, dt=None) -> ct.StateSpace:
     poles = np.atleast_1d(np.asarray(poles, dtype=complex))
     if zeros.size > poles.size:
         raise ProblemError(f"zpk with {zeros.size} zeros and {poles.size} poles is improper")
-    blocks = [ct.ss(ct.tf(num, den) if dt is None else ct.tf(num, den, dt))
-              for num, den in _pair_sections(poles, zeros)]
+    blocks = [section_ss(num, den, dt) for num, den in _pair_sections(poles, zeros)]
     sys = ct.ss([], [], [], [[gain]]) if dt is None else ct.ss([], [], [], [[gain]], dt)
     for b in blocks:
         sys = ct.series(sys, b)
