@@ -88,6 +88,13 @@ def test_every_relative_link_of_the_readme_and_the_docs_resolves():
     assert not broken, broken
 
 
+@pytest.mark.parametrize("path", sorted((ROOT / "docs").rglob("*.toml")), ids=lambda p: p.name)
+def test_every_problem_file_of_the_docs_loads_with_its_data(path):
+    # docs/bench/bench.toml named its sweep from where it stood before the docs moved (a
+    # file that did not exist, found when init --from rewrote it): each file loads as shipped
+    assert qd.load_problem(path).name == path.stem
+
+
 def test_the_link_check_finds_a_broken_link(tmp_path):
     (tmp_path / "a.md").write_text("# A\n\n## Here\n")
     text = "[ok](a.md#here) [no file](b.md) [no anchor](a.md#there) [self](#gone)"
