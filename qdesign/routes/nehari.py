@@ -584,11 +584,15 @@ def _nehari_q(problem, gamma):
     return Q, sigma, rel
 
 
-def _minimal(problem, Q, rtol=1e-7):
+def _minimal(problem, Q, rtol=1e-6):
     """Q with the pole-zero pairs that cancel removed.
 
-    The parallel form duplicates m's roots; each removal is kept only if the eq. (35) cost on a
-    dense grid moves by less than ``rtol``.
+    The parallel form duplicates m's roots (to 1e-7 or so: they come from separate root
+    finders); each removal is kept only if the eq. (35) cost on a dense grid moves by less
+    than ``rtol``, the margin above the bound the Q is built at (``gamma_margin``, 1e-6).
+    These pairs used to vanish inside python-control's tf -> ss of each section (slycot td04ad
+    cancels to its own tolerance); sections are now realised as given (qdesign.core.lti.
+    section_ss), so the rule that removes them is this one, stated.
     """
     lo, hi = band_rad_s(problem)
     omega = log_grid(lo, hi * 1e3, 4000)
