@@ -312,9 +312,9 @@ class Budget:
 CONTINUOUS_BUDGET = Budget()
 Z_BUDGET = Budget(seeds=1, first_evals=8, round_evals=4, stop_rtol=1e-5)
 # search = "quick": the continuous search on about half the evaluations per relocation (two
-# seeds kept: one lost rd3 at order 4, 0.945 for 0.802); 420 evaluations for 649 on rd3 at
+# seeds kept: one lost rd3 at order 4, 0.945 for 0.802); 291 evaluations for 755 on rd3 at
 # order 6, within 2e-4 of the full search
-# on the reference problems (the belt axis at order 4: 0.610376 for 0.610257; the paper at
+# on the reference problems (the belt axis at order 4: 0.610376 for 0.610279; the paper at
 # order 2: 5.0515 for 5.05136): compare's low-order row, where what counts is its cost
 # against the default's (1% and 5%, qdesign.harness.shippable)
 QUICK_BUDGET = Budget(seeds=2, first_evals=12, round_evals=6)
