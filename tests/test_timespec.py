@@ -31,6 +31,10 @@ PROBLEMS = Path(__file__).resolve().parents[1] / "experiments" / "problems"
 BELT_STEP = {"peak_max": 1.0, "recovery_band": 0.1, "recovery_time_s": 0.05}
 # its default command noise for 1e-3 rms sensor noise: 0.0152 rms; asked: 0.012
 BELT_NOISE = {"noise_rms": 1e-3, "rms_max": 0.012}
+# the spec designs beyond the `belt` fixture's (the default basis, 32 Laguerre functions) on 24:
+# the same constraints imposed, binding and certified, about 2.3x faster (3.1 s -> 1.4 s for
+# both specs on the belt axis, measured)
+SPEC_ORDER = 24
 
 
 def _data(name):
@@ -128,14 +132,14 @@ def test_the_noise_rms_is_the_gramian_of_the_sampled_loop(belt):
 def test_tightening_each_spec_changes_the_design():
     faster = _problem("belt_axis_rd3", step={**BELT_STEP, "recovery_time_s": 0.04})
     base = _problem("belt_axis_rd3", step=BELT_STEP)
-    a, b = qd.design_socp(base), qd.design_socp(faster)
+    a, b = qd.design_socp(base, order=SPEC_ORDER), qd.design_socp(faster, order=SPEC_ORDER)
     for d in (a, b):
         assert d.status in qd.result.SOLUTION_PRESENT
         assert 0.99 <= d.constraints["td:step"] <= 1.0
     assert b.verified_gamma > a.verified_gamma * (1 + 1e-3)
     assert b.info["time_specs"]["td:step"]["nominal"]["recovery_time_s"] <= 0.04
     quiet = _problem("belt_axis_rd3", noise={**BELT_NOISE, "rms_max": 0.010})
-    c = qd.design_socp(quiet)
+    c = qd.design_socp(quiet, order=SPEC_ORDER)
     assert c.status in qd.result.SOLUTION_PRESENT
     assert 0.99 * 0.010 <= c.info["time_specs"]["td:noise"]["nominal"]["rms"] <= 0.010
 
@@ -152,7 +156,7 @@ def test_an_undershoot_bound_binds_and_holds_in_the_loop_built_from_the_export(b
     spec_p = _problem("belt_axis_rd3", step=BELT_UNDERSHOOT)
     before = judge(spec_p, d0)["td:step"]["nominal"]
     assert before["undershoot"] > 0.25 and before["peak"] > 1.1  # the default misses it
-    d = qd.design_socp(spec_p)
+    d = qd.design_socp(spec_p, order=SPEC_ORDER)
     assert d.status in qd.result.SOLUTION_PRESENT and d.spec["verdict"] == "met", d.spec
     assert 0.99 <= d.constraints["td:step"] <= 1.0
     y_d, _ = _loop_from_export(spec_p, _exported(d, tmp_path))
@@ -164,7 +168,8 @@ def test_an_undershoot_bound_binds_and_holds_in_the_loop_built_from_the_export(b
     assert np.max(-s * y) >= 0.99 * BELT_UNDERSHOOT["undershoot_max"]  # it binds
     assert "undershoot 0.05" in str(d)
     tighter = qd.design_socp(_problem("belt_axis_rd3", step={**BELT_UNDERSHOOT,
-                                                              "undershoot_max": 0.02}))
+                                                              "undershoot_max": 0.02}),
+                             order=SPEC_ORDER)
     assert tighter.status in qd.result.SOLUTION_PRESENT
     assert tighter.verified_gamma > d.verified_gamma * (1 + 1e-3)
     assert tighter.info["time_specs"]["td:step"]["nominal"]["undershoot"] <= 0.02 * (1 + 1e-6)
@@ -583,8 +588,8 @@ def test_the_low_order_search_keeps_q_poles_the_step_certificate_can_see(monkeyp
     monkeypatch.setattr(loworder, "_search", caught)
     for p in (_problem("belt_axis_rd3", step=BELT_STEP), _problem("belt_axis_rd3",
                                                                    noise=BELT_NOISE)):
-        with pytest.raises(RuntimeError, match="band caught"):
-            qd.design_low_order(p, 4)
+        with pytest.raises(RuntimeError, match="band caught"):  # (the seed on 16 functions)
+            qd.design_low_order(p, 4, order=16)
     with_step, without = (float(np.exp(b[0])) for b in bands)
     np.testing.assert_allclose(with_step, loworder.TAIL_TIME_CONSTANTS
                                / (MAX_HORIZON_SAMPLES * 1e-3), rtol=1e-9, atol=0)
@@ -598,7 +603,7 @@ def test_a_spec_objective_runs_the_disk_margins_rounds_on_its_plants():
     data["plants"] = [{"name": "hot", "num": [1.1 * c for c in data["plant"]["num"]],
                        "den": data["plant"]["den"]}]
     data["specs"] = {"noise": BELT_NOISE, "margin": {"disk_min": 0.8}, "objective": "noise"}
-    d = qd.design_socp(problem_from_dict(data, name="belt_hot"))
+    d = qd.design_socp(problem_from_dict(data, name="belt_hot"), order=SPEC_ORDER)
     assert d.status in qd.result.SOLUTION_PRESENT and d.certified, d.info.get("status_reason")
     assert d.info["objective"] == ["td:noise"] and d.verified_gamma is not None
     assert d.constraints["dm:disk"] <= 1.0 and d.constraints["eq35"] <= 1.0
@@ -629,7 +634,7 @@ def belt_soft():
     data["specs"] = {"step": BELT_STEP}
     data["plants"] = [SOFT]
     p = problem_from_dict(data, name="belt_axis_rd3")
-    return p, qd.design_socp(p)
+    return p, qd.design_socp(p, order=SPEC_ORDER)
 
 
 def test_the_plants_linearised_step_is_exact_at_its_reference_and_its_slope(belt, belt_soft):
@@ -676,7 +681,9 @@ def test_a_step_spec_is_imposed_on_every_plant(belt, belt_soft, tmp_path):
     assert r0 > 1.3
     assert d.status in qd.result.SOLUTION_PRESENT, d.info.get("status_reason")
     rounds = d.info["plant_step_rounds"]
-    assert len(rounds) >= 2 and rounds[0] > 1.3 and rounds[-1] <= 1.0 + 1e-4
+    # the first round imposes the nominal's rows only: the plant out of its band (1.23 on
+    # SPEC_ORDER functions, measured)
+    assert len(rounds) >= 2 and rounds[0] > 1.1 and rounds[-1] <= 1.0 + 1e-4
     rec = d.info["time_specs"]["td:step"]
     assert rec["plants"]["soft"]["ratio"] <= 1.0 + 1e-4 and rec["certified"]
     assert d.spec["verdict"] in ("met", "no_margin"), d.spec["reason"]
