@@ -469,7 +469,10 @@ def test_two_concurrent_inits_into_one_target_give_one_success(tmp_path):
     import sys
 
     target = tmp_path / "race.toml"
-    args = [sys.executable, "-m", "qdesign.cli", "init", str(target), "--from", str(_BENCH)]
+    # (--no-figures: the race is for the target's name; a TOML and its figure published as
+    # one set: test_publish_writes_one_set and test_fit's init tests)
+    args = [sys.executable, "-m", "qdesign.cli", "init", str(target), "--from", str(_BENCH),
+            "--no-figures"]
     procs = [subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for _ in range(2)]
     outs = [p.communicate(timeout=120) for p in procs]
@@ -477,7 +480,7 @@ def test_two_concurrent_inits_into_one_target_give_one_success(tmp_path):
     assert rcs == [0, 2], outs
     err = next(e for (_, e), p in zip(outs, procs) if p.returncode == 2)
     assert "exists" in err and err.count("\n") == 1
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["race.toml", "race_measured.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["race.toml"]
     assert qd.load_problem(target).measurements
 
 

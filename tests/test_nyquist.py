@@ -97,7 +97,9 @@ def test_a_margin_on_small_gain_is_held():
 
 def test_a_margin_on_the_nyquist_condition_keeps_the_distance():
     p = _with("nyquist", margin=2)
-    d = qd.design_socp(p)
+    # on 16 Laguerre functions: the margin is held the same way on any basis (the default's
+    # 34 functions took 7.3 s here, 16 take 2.6 s; the default basis: the `pair` tests)
+    d = qd.design_socp(p, order=16)
     assert d.status == "optimal"
     for m in p.measurements:
         _, n_c, N = _on_data(p, d.Q, m)
