@@ -2,6 +2,7 @@ import os
 import warnings
 
 import pytest
+from hypothesis import settings
 
 import qdesign as qd
 from qdesign.core.threads import limit_by_environment
@@ -16,6 +17,12 @@ limit_by_environment()
 # processes of compare inside them would only contend for the same cores. The tests of the
 # workers themselves ask for them (``--jobs 2``, ``QDESIGN_JOBS`` set by monkeypatch).
 os.environ.setdefault("QDESIGN_JOBS", "1")
+
+# The property tests draw the same examples on every machine and in every run (derandomize):
+# the default run is reproducible, its time too (an unlucky draw of hard examples had one
+# property take 7.6 s for 1.7 s); the -m slow variants cover more of each space.
+settings.register_profile("qdesign", derandomize=True)
+settings.load_profile("qdesign")
 
 
 @pytest.fixture(scope="session")
