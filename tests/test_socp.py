@@ -426,9 +426,12 @@ def test_measurement_from_frd(paper):
 
 # --- low order (issue #10) ------------------------------------------------------------------
 
-def test_paper_max_order_4_within_0p1_percent(paper):
+# the quick search by default (the same search on a smaller budget), the full one
+# with the slow cases (and in docs/low_order.md's table, experiments/04_low_order.py)
+@pytest.mark.parametrize("search", ["quick", pytest.param("full", marks=pytest.mark.slow)])
+def test_paper_max_order_4_within_0p1_percent(paper, search):
     ref = qd.design_socp(paper, continuous=True)
-    d = qd.design_low_order(paper, 4, continuous=True)
+    d = qd.design_low_order(paper, 4, continuous=True, search=search)
     assert d.status == qd.result.OPTIMAL and d.certified and d.order <= 4
     assert d.relative_degree >= paper.relative_degree
     assert d.verified_gamma <= ref.verified_gamma * (1 + 1e-3)
