@@ -252,7 +252,7 @@ def test_a_controller_given_in_z_runs_unchanged(write_problem):
     z = np.exp(1j * w * DT)
     ran = make_controller("C", p, DT).C.freq(z)
     np.testing.assert_allclose(ran, Cd(z).ravel(), rtol=1e-7, atol=0)
-    d = qd.design_socp(p)
+    d = qd.design_socp(p, order=16)  # (a design in that loop; 16 functions: 3.7 s -> 1.3 s)
     assert d.status == qd.result.OPTIMAL and d.dt == DT
 
 
@@ -281,7 +281,7 @@ def test_a_margin_on_a_plant_is_a_target_the_design_holds(write_problem):
     for name in ("m11k_delay", "gain"):
         text = text.replace(f'name = "{name}"\n', f'name = "{name}"\nmargin = 1.25\n')
     p = qd.load_problem(write_problem(text))
-    d = qd.design_socp(p)
+    d = qd.design_socp(p, order=16)  # (the margin holds on any basis: 3.4 s -> 1.6 s)
     assert d.status == qd.result.OPTIMAL
     Pn, _, plants = _models()
     w = np.linspace(1.0, np.pi / DT, 20000)
