@@ -24,6 +24,15 @@ ROOT = Path(__file__).resolve().parents[1] / "paper_repro"
 # The report's numbers come from deterministic designs and seeded simulations; these
 # tolerances absorb BLAS/LAPACK rounding across machines only (far below the printed digits).
 RTOL, ATOL = 1e-4, 1e-6
+# A simulation through the gyro's quantizer is a discontinuous map of its inputs: a rounding
+# difference flips a sample to the next level and moves the improvement by a few 1e-3 dB
+# (-19.7797 dB on a 2-core AMD EPYC, -19.7773 dB on an Intel Xeon, same packages). Such a
+# value is checked to 0.01 dB, five times finer than the 0.1 dB the report prints.
+QUANTIZED_ATOL_DB = 0.01
+
+
+def _tolerance(key):
+    return (0.0, QUANTIZED_ATOL_DB) if "quantization" in key else (RTOL, ATOL)
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +56,8 @@ def test_values_match_the_committed_json(report):
             if value is None or (isinstance(value, float) and not np.isfinite(value)):
                 assert want[key] is None, (quantity, key)
             else:
-                np.testing.assert_allclose(value, want[key], rtol=RTOL, atol=ATOL,
+                rtol, atol = _tolerance(key)
+                np.testing.assert_allclose(value, want[key], rtol=rtol, atol=atol,
                                            err_msg=f"{quantity}: {key}")
 
 
