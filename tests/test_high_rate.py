@@ -143,6 +143,30 @@ def test_every_true_plant_stays_stable_and_the_dob_still_rejects(exported):
         assert np.all(gain < 0.03), (name, gain)
 
 
+def test_a_q_with_sixteen_poles_at_z_0_has_its_plants_conditions_certified(write_problem):
+    # laguerre_fir: 16 Laguerre functions and 16 FIR taps (a 16-fold pole at z = 0). Its
+    # Delta_d Q_d = z^-D P_d F_y - Q_d realised in series has entries of 1e8 (F_y's gain
+    # against P_d's at 26 kHz): the grid read it 1e-2 off and ab13dd 3e-4 low, and every
+    # rs:<plant> was a grid value (uncertified). Scaled first, and bounded by the
+    # Hamiltonian test in z where ab13dd still reads low: each one certified
+    p = qd.load_problem(write_problem(_toml()))
+    d = qd.design_socp(p, basis="laguerre_fir")
+    assert d.status == qd.result.OPTIMAL and d.certified
+    # each against |Delta_d Q_d| from python-control alone (ZOH plants, the same delay on
+    # both sides: Delta_d = P_d / P_nd - 1) on a dense grid to Nyquist: at or above its
+    # largest value, within 1e-5 of it
+    Pn, _, plants = _models()
+    w = np.linspace(np.pi / DT / 40000, np.pi / DT * (1 - 1e-5), 40000)
+    z = np.exp(1j * w * DT)
+    q = np.asarray(d.Q(z)).ravel()
+    pnd = ct.c2d(ct.ss(Pn), DT, "zoh")(z).ravel()
+    for name, P in plants.items():
+        c = d.info["certificates"][f"rs:{name}"]
+        assert c["method"] in ("exact", "bound") and c["certified"], (name, c["note"])
+        grid = float(np.max(np.abs((ct.c2d(ct.ss(P), DT, "zoh")(z).ravel() / pnd - 1) * q)))
+        assert grid * (1 - 1e-9) <= c["norm"] <= grid * (1 + 1e-5), (name, c["norm"], grid)
+
+
 def test_inverting_the_sampling_zero_is_found_unstable_on_the_true_plants(write_problem):
     # carry_zero_radius = 1 inverts the zero at -0.992 (qdesign before issue #26): every
     # small-gain condition |Delta_d,i Q_d| <= 1 holds in the sampled loop (that of the DOB

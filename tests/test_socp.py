@@ -225,6 +225,34 @@ def test_a_retry_never_repeats_a_solve(paper, monkeypatch):
     assert d.status in qd.result.SOLUTION_PRESENT and d.certified
 
 
+def test_a_stalled_solve_is_retried_at_the_other_scaling(paper, monkeypatch):
+    """Clarabel stopping for lack of progress (InsufficientProgress) at the first scaling: the
+    other scaling is tried, as for an inaccurate solve (a belt axis with a step envelope and
+    an rms bound stalled on one machine's BLAS and solved there at 0.5); stalled at both, the
+    design is a solver error that names it."""
+    from qdesign.routes.solvers import SCALE_POWERS, clarabel_backend
+
+    real = clarabel_backend.solve
+
+    def stall_first(terms, T, keep, equalities, scale_power, opts):
+        status, x, info = real(terms, T, keep, equalities, scale_power, opts)
+        return ("InsufficientProgress" if scale_power == SCALE_POWERS[0] else status), x, info
+
+    monkeypatch.setattr(clarabel_backend, "solve", stall_first)
+    d = qd.design_socp(paper, continuous=True, order=8)
+    attempts = d.info["iterations"][0]["attempts"]
+    assert [a["scale_power"] for a in attempts] == list(SCALE_POWERS)
+    assert attempts[0]["status"] == "InsufficientProgress"
+    assert d.status in qd.result.SOLUTION_PRESENT and d.certified
+
+    _clarabel_reporting("InsufficientProgress", monkeypatch)
+    d = qd.design_socp(paper, continuous=True, order=8)
+    assert d.status == qd.result.SOLVER_ERROR and d.Q is None
+    assert [a["status"] for a in d.info["iterations"][0]["attempts"]] == \
+        ["InsufficientProgress"] * 2
+    assert "InsufficientProgress" in d.info["error"]
+
+
 @pytest.mark.parametrize("formulation, hard", [("eq35", ()), ("separate", ("eq34",))])
 def test_backends_agree(paper, formulation, hard):
     a = qd.design_socp(paper, continuous=True, order=12, formulation=formulation, hard=hard)

@@ -336,6 +336,55 @@ def test_where_ab13dd_misreads_the_hamiltonian_test_decides(monkeypatch):
     assert true <= c.norm <= true * (1 + 1e-9) * (1 + 1e-8) * (1 + 1e-12)
 
 
+def test_in_z_where_ab13dd_misreads_the_hamiltonian_test_decides(monkeypatch):
+    """The same in z: the Hamiltonian test through s = (z - 1)/(z + 1) (the same norm), the
+    gains checked on the discrete system itself. Before, a discrete norm ab13dd read low was
+    a grid value (the Hamiltonian test was continuous only)."""
+    import qdesign.certified.verify as v
+
+    cont = _lightly_damped(3)
+    dt = 0.2 / float(np.max(np.abs(ct.poles(cont))))  # the resonance well below Nyquist
+    sys = ct.c2d(cont, dt, "zoh")
+    true, _, _ = v._linfnorm(sys, 1e-12)
+    real = v._linfnorm
+    monkeypatch.setattr(v, "_linfnorm", lambda s, tol: (lambda r: (0.9 * r[0], r[1], r[2]))(
+        real(s, tol)))
+    monkeypatch.setattr(v, "_truncation_bound", lambda *a, **k: None)
+    c = v.hinf_norm(sys)
+    assert c.method == "bound" and c.certified and "Hamiltonian test" in c.note
+    assert true <= c.norm <= true * (1 + 1e-9) * (1 + 1e-8) * (1 + 1e-12)
+    # its peak frequency mapped back to rad/s of the discrete system (0 < w < Nyquist)
+    assert 0 < c.peak_omega_rad_s < np.pi / dt
+
+
+def test_the_bilinear_map_keeps_the_response_on_the_circle():
+    from qdesign.certified.verify import _bilinear_ss
+
+    dt = 1e-3
+    sys = ct.c2d(_lightly_damped(1), dt, "zoh")
+    theta = np.linspace(0.01, np.pi - 0.01, 50)
+    want = np.asarray(sys(np.exp(1j * theta)))[:, 0, :]
+    got = np.asarray(_bilinear_ss(sys)(1j * np.tan(theta / 2)))[:, 0, :]
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+
+
+def test_truncation_bound_in_z_is_an_upper_bound():
+    """Discrete balanced truncation (slycot's ab09ad with dico 'D'; 'C' was passed for every
+    system, and a discrete one was never bounded): ||S|| <= ||S_r|| + 2 sum(tail)."""
+    from qdesign.certified.verify import _truncation_bound
+    from qdesign.core.options import CertifyOptions
+
+    base = ct.ss(ct.tf([1.0], [1.0, 0.2, 1.0]))
+    fast = ct.ss(np.diag(-np.logspace(1, 2, 12)), np.full((12, 1), 1e-6), np.ones((1, 12)),
+                 [[1.0]])
+    S = ct.c2d(ct.series(fast, base), 0.01, "zoh")
+    exact = float(ct.linfnorm(S)[0])
+    opt = CertifyOptions()
+    value, w_pk, order, tail = _truncation_bound(S, exact, opt, lambda v: v >= exact * (1 - 1e-9))
+    assert order < S.nstates and tail <= exact * opt.norm_tol
+    assert exact * (1 - 1e-9) <= value <= exact * (1 + 1e-6)
+
+
 def test_the_nehari_q_flat_eq35_is_read_again_where_ab13dd_reads_low(paper):
     """Issue #30: ab13dd at tol 1e-10 read the Nehari Q's flat eq. (35) as 5.051066 where the
     gain at a grid point is 5.051094 (5.5e-6 above): the exact norm read again at tol 1e-12

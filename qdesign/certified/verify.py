@@ -19,6 +19,7 @@ certified.
 from __future__ import annotations
 
 import dataclasses
+import math
 import warnings
 
 import numpy as np
@@ -146,7 +147,12 @@ def hinf_norm(sys, omega=None, *, grid_gain=None, options: CertifyOptions | None
     """
     require_slycot()
     opt = options or CertifyOptions()
-    sys = ct.ss(sys)
+    # scaled by gebal first (powers of two: the same transfer function, exactly). A series of
+    # filters with gains 1e8 apart (F_y = Q_d (z^-d P_nd)^-1 at 26 kHz times P_d) has entries
+    # of 1e8, where both ab13dd and the grid's resolvents lose digits: the grid read 1.45e-6
+    # at 60 Hz where the realisation's exact value (Arb, 300 bits) is 6.2e-5, and ab13dd 3e-4
+    # below the norm; scaled, both agree with the exact value to 1e-8
+    sys = balance(ct.ss(sys))
     mpr = max_pole_real(sys)
     if not is_stable(sys):
         return Certificate(False, None, None, None, None, "exact", mpr)
@@ -265,11 +271,13 @@ def _truncation_bound(sys, grid, opt, consistent):
     if sys.ninputs == 0 or sys.noutputs == 0 or sys.nstates < 2:
         return None
     n, m, p = sys.nstates, sys.ninputs, sys.noutputs
+    # discrete balanced truncation obeys the same bound (Al-Saggaf and Franklin 1987)
+    dico = "D" if ct.isdtime(sys, strict=True) else "C"
 
     try:
         with warnings.catch_warnings():  # "order greater than a minimal realisation": expected
             warnings.simplefilter("ignore")
-            *_, hsv = slycot.ab09ad("C", "B", "S", n, m, p, sys.A, sys.B, sys.C, nr=n)
+            *_, hsv = slycot.ab09ad(dico, "B", "S", n, m, p, sys.A, sys.B, sys.C, nr=n)
         hsv = np.sort(np.abs(np.asarray(hsv, float)))[::-1]
         tails = 2.0 * np.concatenate([np.cumsum(hsv[::-1])[::-1], [0.0]])
         budget = max(grid, 1e-300) * opt.norm_tol
@@ -278,11 +286,11 @@ def _truncation_bound(sys, grid, opt, consistent):
             return None
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            nr, Ar, Br, Cr, _ = slycot.ab09ad("C", "B", "S", n, m, p, sys.A, sys.B, sys.C, nr=r)
+            nr, Ar, Br, Cr, _ = slycot.ab09ad(dico, "B", "S", n, m, p, sys.A, sys.B, sys.C, nr=r)
     except Exception:  # noqa: BLE001 - slycot's own error types: no bound, the grid stays
         return None
     tail = float(tails[nr])  # ab09ad may return fewer states (the minimal order)
-    red = ct.ss(Ar[:nr, :nr], Br[:nr, :], Cr[:, :nr], sys.D)
+    red = ct.ss(Ar[:nr, :nr], Br[:nr, :], Cr[:, :nr], sys.D, sys.dt)
     peak, fpeak, failure = _linfnorm(red, opt.norm_tol)
     if failure or peak is None or not consistent(peak + tail):
         return None
@@ -325,7 +333,13 @@ def _hamiltonian_bound(sys, lo, w_lo, opt, gain, max_rounds: int = 40, tol=None,
     rounds stop finding a larger gain the test cannot decide and returns None.
     """
     if ct.isdtime(sys, strict=True):
-        return None
+        # in z through s = (z - 1)/(z + 1): the unit circle onto the imaginary axis
+        # (theta = 2 atan(w)), the same norm; the gains checked are still those of sys
+        dt = float(sys.dt)
+        mapped = _hamiltonian_bound(_bilinear_ss(sys), lo, math.tan(0.5 * w_lo * dt), opt,
+                                    lambda w: gain(2.0 * np.arctan(w) / dt), max_rounds, tol,
+                                    balanced)
+        return None if mapped is None else (mapped[0], 2.0 * math.atan(mapped[1]) / dt)
     A, B, C, D = (np.asarray(x, float) for x in (sys.A, sys.B, sys.C, sys.D))
     tol = max(opt.norm_tol, 1e-9) if tol is None else tol
     d_norm = float(np.linalg.norm(D, 2))
@@ -369,6 +383,23 @@ def _hamiltonian_bound(sys, lo, w_lo, opt, gain, max_rounds: int = 40, tol=None,
             return None  # crossings at g, no larger gain between them: undecided
         lo, w_best = float(vals[k]), float(pts[k])
     return None
+
+
+def _bilinear_ss(sys) -> ct.StateSpace:
+    """The continuous ``G_c(s) = G_d((1 + s)/(1 - s))`` of a stable discrete state space.
+
+    ``A_c = (I + A)^-1 (A - I)``, ``B_c = sqrt(2) (I + A)^-1 B``, ``C_c = sqrt(2) C (I + A)^-1``,
+    ``D_c = D - C (I + A)^-1 B``: ``G_c(j w) = G_d(e^{j theta})`` with ``theta = 2 atan(w)``,
+    so both have the same H-infinity norm. (python-control has no d2c; scipy's
+    ``cont2discrete`` goes the other way.) ``I + A`` is invertible: a stable A has no
+    eigenvalue at -1, and the realisation is balanced by :func:`hinf_norm` first.
+    """
+    A, B, C, D = (np.asarray(x, float) for x in (sys.A, sys.B, sys.C, sys.D))
+    lu = sla.lu_factor(np.eye(A.shape[0]) + A)
+    MB = sla.lu_solve(lu, B)
+    CM = sla.lu_solve(lu, C.T, trans=1).T
+    return ct.ss(sla.lu_solve(lu, A - np.eye(A.shape[0])), math.sqrt(2.0) * MB,
+                 math.sqrt(2.0) * CM, D - C @ MB)
 
 
 def _hamiltonian_certificate(ham, grid, mpr, why) -> Certificate:
@@ -459,8 +490,12 @@ def _sampled_plant_certificate(problem, Q, cost, Fy, opt) -> Certificate:
         H = ct.ss(ct.series(Fy, Pd)) - ct.ss(Q)
         H, hidden = _without_hidden_modes(H)
     c = hinf_norm(H * cost.margin, loop_grid(H), options=opt)
-    note = ("in the sampled loop: ||Delta_d Q_d|| = ||z^-D P_d F_y - Q_d||, exact (the ZOH of "
-            "the plant, the loop's delay and sensor against the DOB's model z^-d P_nd)")
+    note = ("in the sampled loop: ||Delta_d Q_d|| = ||z^-D P_d F_y - Q_d||, "
+            + ("exact" if c.method == "exact" else c.method)
+            + " (the ZOH of the plant, the loop's delay and sensor against the DOB's model "
+            "z^-d P_nd)")
+    if c.note:  # how the norm was bounded, or why it is a grid value
+        note += f"; {c.note}"
     if hidden:
         note += (f"; {hidden} mode(s) of z^-D P_d on or outside the unit circle that F_y's "
                  "zeros cancel (the DOB's model has them too) removed from the realisation")

@@ -87,8 +87,9 @@ DEFAULT_ORDER = {"poles": 24, "laguerre": 32, "laguerre_fir": 32, "kautz": 32, "
 # the basis of a design in z when none is asked for (on the paper at 1 kHz, laguerre reaches
 # 5.3665 with 32 functions where kautz reaches 5.413). laguerre_fir (half Laguerre functions,
 # half FIR taps) comes closer to the bound in z (5.4e-5 on the paper where laguerre is 2.8e-4,
-# 2.2e-4 on the double integrator at 1 kHz where it is 3.4e-3) but the certificates of
-# [[plants]] conditions fail on its 16-fold pole at z = 0: not the default yet (docs/routes.md)
+# 2.2e-4 on the double integrator at 1 kHz where it is 3.4e-3) but on the 26 kHz axis designed
+# from sweeps measured through the loop one true plant's loop ends unstable with it (radius
+# 1.008, 0.988 with laguerre): not the default (docs/routes.md)
 DEFAULT_DISCRETE_BASIS = "laguerre"
 # Largest basis size (free coefficients). The SOCP grows with order x grid points and the
 # certificate (ab13dd on the realised Q) with order^3: on the paper at 1 kHz, 2 cores, order

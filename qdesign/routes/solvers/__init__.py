@@ -17,7 +17,7 @@ from ...certified.status import INACCURATE, INFEASIBLE, OPTIMAL, SOLVER_ERROR
 from ...core.errors import ProblemError
 from . import clarabel_backend, cvxpy_backend
 
-__all__ = ["solve", "SOCPResult", "STATUS", "BACKENDS"]
+__all__ = ["solve", "SOCPResult", "STATUS", "BACKENDS", "STALLED"]
 
 BACKENDS = ("clarabel", "cvxpy")
 # the one status map: each backend's own status strings -> qdesign statuses
@@ -29,8 +29,12 @@ STATUS = {
     "optimal": OPTIMAL, "optimal_inaccurate": INACCURATE,
     "infeasible": INFEASIBLE, "infeasible_inaccurate": INFEASIBLE,
 }
-# scalings of the cones tried in turn while a solve ends inaccurate
+# scalings of the cones tried in turn while a solve ends inaccurate or stalls
 SCALE_POWERS = (1.0, 0.5)
+# a solve that stopped for lack of progress: a solver error if it is the last attempt, but
+# the other scaling is tried first (the belt axis with a step envelope and an rms bound
+# stalled Clarabel at 34 iterations on one machine's BLAS, and solved at the other scaling)
+STALLED = ("InsufficientProgress",)
 
 
 @dataclass(frozen=True)
@@ -85,18 +89,19 @@ def solve(terms, n: int, *, T, keep, equalities=(), solver_options=None,
     backend : str
         ``"clarabel"`` (direct) or ``"cvxpy"``.
     retry : bool
-        Retry an inaccurate solve with the other cone scaling (off for the intermediate rounds
-        of the exchange scheme, which only pick points).
+        Retry an inaccurate or stalled (:data:`STALLED`) solve with the other cone scaling
+        (off for the intermediate rounds of the exchange scheme, which only pick points).
     after : SOCPResult, optional
         An earlier solve of these same terms: the retry goes on from the scalings it tried
         (the same solve again would end where it did), and its attempts are kept in ``info``.
-        Returned unchanged when it tried every scaling or was not inaccurate.
+        Returned unchanged when it tried every scaling or was neither inaccurate nor stalled.
 
     Returns
     -------
     SOCPResult
-        Only a solved problem maps to OPTIMAL; an inaccurate one is retried with the cones
-        scaled differently and, if still inaccurate, reported as INACCURATE.
+        Only a solved problem maps to OPTIMAL; an inaccurate or stalled one is retried with
+        the cones scaled differently and, if still inaccurate, reported as INACCURATE (still
+        stalled: SOLVER_ERROR).
     """
     mod = _backend(backend)
     t0 = time.perf_counter()
@@ -104,7 +109,7 @@ def solve(terms, n: int, *, T, keep, equalities=(), solver_options=None,
     attempts, mapped, x = [], SOLVER_ERROR, None
     scales = SCALE_POWERS if retry else SCALE_POWERS[:1]
     if after is not None:
-        if after.status != INACCURATE:
+        if after.status != INACCURATE and after.solver_status not in STALLED:
             return after
         attempts = list(after.info.get("attempts", []))
         tried = {a["scale_power"] for a in attempts}
@@ -117,7 +122,7 @@ def solve(terms, n: int, *, T, keep, equalities=(), solver_options=None,
         if mapped not in (OPTIMAL, INACCURATE):
             x = None
         attempts.append({"scale_power": scale_power, "status": raw, **info})
-        if mapped != INACCURATE:
+        if mapped != INACCURATE and raw not in STALLED:
             break
     theta = g = None
     if x is not None:
