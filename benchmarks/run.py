@@ -478,13 +478,33 @@ def remove_worktree(path):
         shutil.rmtree(path, ignore_errors=True)
 
 
+def cpu_model() -> str:
+    """The processor's name (``/proc/cpuinfo`` on Linux), its family and model where given.
+
+    ``platform.processor()`` says ``x86_64`` on Linux; timings differ 1.8x between two
+    2-core x86_64 machines of this project (an AMD EPYC and an Intel Xeon), so the table
+    names the machine it was taken on.
+    """
+    fields = {}
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            fields.setdefault(key.strip(), value.strip())
+    except OSError:
+        pass
+    name = fields.get("model name") or platform.processor() or platform.machine()
+    if "cpu family" in fields and "model" in fields:
+        name += f", family {fields['cpu family']} model {fields['model']}"
+    return f"{name}, {platform.machine()}"
+
+
 def write(table, args, t_total):
     import numpy
     from threadpoolctl import threadpool_info
 
     blas = sorted({f"{i['internal_api']} {i.get('version')}" for i in threadpool_info()
                    if i["user_api"] == "blas"})
-    cpu = platform.processor() or platform.machine()
+    cpu = cpu_model()
     head = (f"Measured {datetime.now(UTC):%Y-%m-%d} by `python benchmarks/run.py"
             f"{' --quick' if args.quick else ''}{' --idle' if args.idle else ''}` in "
             f"{t_total / 60:.0f} min: {os.cpu_count()} cores ({cpu}), "
