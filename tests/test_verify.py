@@ -425,6 +425,29 @@ def test_ab13dd_low_at_every_tolerance_is_decided_by_the_hamiltonian_test(monkey
     assert c.norm <= true * (1 + 1e-12)
 
 
+
+def test_ab13dd_low_on_a_large_realisation_its_balanced_truncation_decides(monkeypatch):
+    """ab13dd made to read 4e-6 low on the full realisation only (as it read 1e-8 low on the
+    513-state eq. (35) of an order-128 poles Q on a Zen 5 EPYC) and the Hamiltonian test
+    undecided: the balanced truncation, read to EXACT_MARGIN, bounds the norm from above.
+    The system: the resonance of _lightly_damped in series with 20 fast, nearly
+    uncontrollable modes (Hankel singular values below 1e-9), so S_r has fewer states."""
+    import qdesign.certified.verify as v
+
+    base = _lightly_damped(2)
+    fast = ct.ss(np.diag(-np.logspace(4, 6, 20)), np.full((20, 1), 1e-6), np.ones((1, 20)),
+                 [[1.0]])
+    sys = ct.series(base, fast)
+    true, _, _ = v._linfnorm(sys, 1e-12)
+    real = ct.linfnorm
+    monkeypatch.setattr(ct, "linfnorm", lambda s, tol=1e-10: (lambda r: (
+        r[0] * (1 - 4e-6 * (s.nstates == sys.nstates)), r[1]))(real(s, tol=tol)))
+    monkeypatch.setattr(v, "_hamiltonian_bound", lambda *a, **k: None)
+    c = v.hinf_norm(sys)
+    assert c.method == "bound" and c.certified, c.note
+    assert "balanced truncation" in c.note and "below the grid" in c.note
+    assert true * (1 - 1e-9) <= c.norm <= true * (1 + 1e-6)
+
 # --- [[plants]] of a double integrator: integrators the DOB's model shares ---------------------
 
 DI_PLANTS = """

@@ -133,7 +133,8 @@ def hinf_norm(sys, omega=None, *, grid_gain=None, options: CertifyOptions | None
         system's lightly damped modes (:func:`qdesign.core.grid.mode_windows`) and every local peak
         near its top refined. Where the grid exceeds ab13dd's value by more than
         :data:`EXACT_MARGIN`, ab13dd is read again at tol 1e-12 (as given and balanced); if
-        that still reads low, the Hamiltonian test bounds the norm (``method="bound"``).
+        that still reads low, the Hamiltonian test bounds the norm, failing that a balanced
+        truncation read to the same margin (``method="bound"``).
         Where ab13dd fails (after a retry on a balanced realisation) or reads below the grid
         and no second method decides, ``method="grid"``: the refined grid peak, a lower
         bound of the norm, not certified.
@@ -245,10 +246,18 @@ def hinf_norm(sys, omega=None, *, grid_gain=None, options: CertifyOptions | None
                                              balanced=balanced)
                     if ham is not None:
                         return _hamiltonian_certificate(ham, grid, mpr, why)
+            # a large non-minimal realisation (eq. (35) of an order-128 poles Q: 513 states,
+            # ||H|| 2.5e14, so 100 eps ||H|| counts 282 eigenvalues as on the axis) leaves the
+            # Hamiltonian test undecided; its balanced truncation (order 96, tail 9e-13) reads
+            # consistently, now to the margin the full reading missed (seen on a Zen 5 EPYC)
+            bound = _truncation_bound(
+                sys, grid, opt, lambda p: p is not None and grid <= p * (1.0 + EXACT_MARGIN))
+            if bound is not None:
+                return _bound_certificate(bound, grid, mpr, why)
             return Certificate(True, max(refined, grid), w_pk, grid, 0.0, "grid", mpr,
-                               f"{why}, also at tol 1e-12, and the Hamiltonian test is "
-                               "undecided: the refined grid peak is reported, a lower bound "
-                               "of the norm, not certified")
+                               f"{why}, also at tol 1e-12, and neither the Hamiltonian test "
+                               "nor a balanced truncation decides: the refined grid peak is "
+                               "reported, a lower bound of the norm, not certified")
     peak = max(peak, grid) * (1.0 + max(opt.norm_tol, EXACT_MARGIN))
     gap = (peak - grid) / peak if peak > 0 else 0.0
     return Certificate(True, peak, fpeak if np.isfinite(fpeak) else None, grid, gap, "exact",
