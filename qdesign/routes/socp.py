@@ -750,8 +750,9 @@ def design_socp(problem, *, basis: str | None = None, order: int | None = None,
     problem : Problem
     basis : str, optional
         ``poles``, ``laguerre``, ``laguerre_fir``, ``kautz`` or ``fir`` (see
-        :func:`make_basis`). Default: ``laguerre_fir`` for a design in z, ``poles`` for a
-        continuous one (``laguerre`` when the problem has measurements).
+        :func:`make_basis`). Default: ``laguerre`` (:data:`DEFAULT_DISCRETE_BASIS`) for a
+        design in z, ``poles`` for a continuous one (``laguerre`` when the problem has
+        measurements).
     order : int, optional
         Number of basis functions.
     dt : float, optional
