@@ -319,12 +319,19 @@ def test_hamiltonian_bound_is_an_upper_bound_at_the_norm(seed):
     assert exact * (1 - 1e-12) <= bound <= top * (1 + 1e-12)
 
 
-def test_where_ab13dd_misreads_the_hamiltonian_test_decides(monkeypatch):
+@pytest.mark.parametrize("in_z", [False, True], ids=["continuous", "in_z"])
+def test_where_ab13dd_misreads_the_hamiltonian_test_decides(monkeypatch, in_z):
     """ab13dd made to read 10% low and the balanced truncation made to give up: the norm is
-    still certified (method bound), above the true norm and within 1e-8 of it."""
+    still certified (method bound), above the true norm and within 1e-8 of it. In z the same
+    through s = (z - 1)/(z + 1) (the same norm), the gains checked on the discrete system
+    itself (before, a discrete norm ab13dd read low was a grid value: the Hamiltonian test was
+    continuous only), its peak mapped back to rad/s below Nyquist."""
     import qdesign.certified.verify as v
 
     sys = _lightly_damped(3)
+    dt = 0.2 / float(np.max(np.abs(ct.poles(sys))))  # the resonance well below Nyquist
+    if in_z:
+        sys = ct.c2d(sys, dt, "zoh")
     true, _, _ = v._linfnorm(sys, 1e-12)
     real = v._linfnorm
     monkeypatch.setattr(v, "_linfnorm", lambda s, tol: (lambda r: (0.9 * r[0], r[1], r[2]))(
@@ -334,27 +341,8 @@ def test_where_ab13dd_misreads_the_hamiltonian_test_decides(monkeypatch):
     assert c.method == "bound" and c.certified and "Hamiltonian test" in c.note
     # above by at most the test's level step (norm_tol, 1e-9 at least) and EXACT_MARGIN (1e-8)
     assert true <= c.norm <= true * (1 + 1e-9) * (1 + 1e-8) * (1 + 1e-12)
-
-
-def test_in_z_where_ab13dd_misreads_the_hamiltonian_test_decides(monkeypatch):
-    """The same in z: the Hamiltonian test through s = (z - 1)/(z + 1) (the same norm), the
-    gains checked on the discrete system itself. Before, a discrete norm ab13dd read low was
-    a grid value (the Hamiltonian test was continuous only)."""
-    import qdesign.certified.verify as v
-
-    cont = _lightly_damped(3)
-    dt = 0.2 / float(np.max(np.abs(ct.poles(cont))))  # the resonance well below Nyquist
-    sys = ct.c2d(cont, dt, "zoh")
-    true, _, _ = v._linfnorm(sys, 1e-12)
-    real = v._linfnorm
-    monkeypatch.setattr(v, "_linfnorm", lambda s, tol: (lambda r: (0.9 * r[0], r[1], r[2]))(
-        real(s, tol)))
-    monkeypatch.setattr(v, "_truncation_bound", lambda *a, **k: None)
-    c = v.hinf_norm(sys)
-    assert c.method == "bound" and c.certified and "Hamiltonian test" in c.note
-    assert true <= c.norm <= true * (1 + 1e-9) * (1 + 1e-8) * (1 + 1e-12)
-    # its peak frequency mapped back to rad/s of the discrete system (0 < w < Nyquist)
-    assert 0 < c.peak_omega_rad_s < np.pi / dt
+    if in_z:
+        assert 0 < c.peak_omega_rad_s < np.pi / dt
 
 
 def test_the_bilinear_map_keeps_the_response_on_the_circle():
