@@ -171,6 +171,15 @@ def route_rows(table, repeat):
         table.add(f"{name}(paper)", "no limit (QDESIGN_BLAS_THREADS=all)", t_all, t_one,
                   "single", hinf)
         out[name] = t_def
+    # the continuous design the default design in z is measured against (issue #31: within 2x)
+    cont = lambda: qd.design_socp(p, continuous=True)  # noqa: E731
+    cont()
+    t_c, dc = median_time(cont, repeat)
+    r = out["design_socp"] / t_c
+    table.add("design_socp(paper, continuous=True)", "default threads", t_c,
+              hinf=out["design_hinf"],
+              check=f"gamma {dc.verified_gamma:.6f}; the default design in z takes "
+                    f"{r:.2f}x this ({'within' if r <= 2 else 'ABOVE'} 2x)")
     return out["design_hinf"]
 
 
