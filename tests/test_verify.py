@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import control as ct
 import numpy as np
 import pytest
@@ -14,6 +16,8 @@ import qdesign as qd
 from qdesign import verify
 from qdesign.certified.verify import cost_systems, gamma_lower_bound, grid_costs, hinf_norm
 from qdesign.core.lti import zpk_to_ss
+
+PROBLEMS = Path(__file__).resolve().parents[1] / "experiments" / "problems"
 
 s = ct.tf("s")
 
@@ -435,6 +439,43 @@ def test_ab13dd_low_on_a_large_realisation_its_balanced_truncation_decides(monke
     assert c.method == "bound" and c.certified, c.note
     assert "balanced truncation" in c.note and "below the grid" in c.note
     assert true * (1 - 1e-9) <= c.norm <= true * (1 + 1e-6)
+
+
+def test_a_hamiltonian_undecided_below_1e_5_bounds_the_norm_at_1e_5(monkeypatch):
+    """The last level tried, 1e-5 above the largest gain known: with ab13dd made to read 4e-6
+    low, the truncation giving up and the Hamiltonian test undecided at every tighter level,
+    the norm is still bounded (method bound), at or above the true norm, at most 1e-5 (and
+    EXACT_MARGIN) above it."""
+    import qdesign.certified.verify as v
+
+    sys = _lightly_damped(4)
+    true, _, _ = v._linfnorm(sys, 1e-12)
+    real_norm, real_ham = ct.linfnorm, v._hamiltonian_bound
+    monkeypatch.setattr(ct, "linfnorm", lambda s, tol=1e-10: (lambda r: (
+        r[0] * (1 - 4e-6), r[1]))(real_norm(s, tol=tol)))
+    monkeypatch.setattr(v, "_truncation_bound", lambda *a, **k: None)
+    monkeypatch.setattr(v, "_hamiltonian_bound", lambda *a, tol=None, **k: None
+                        if tol is None or tol < 1e-5 else real_ham(*a, tol=tol, **k))
+    c = v.hinf_norm(sys)
+    assert c.method == "bound" and c.certified, c.note
+    assert true <= c.norm <= true * (1 + 1e-5) * (1 + 1e-8) * (1 + 1e-12)
+
+
+def test_a_norm_just_above_the_feedthrough_of_a_large_q_is_certified():
+    """rd1_lag's eq. (29) with an order-128 poles Q on a 20000-point grid: 2e-8 above
+    sigma_max(D) = 0.5 (W_PD(inf)) at 4.2e5 rad/s, 129 states. On a Zen 5 EPYC ab13dd read
+    0.5 and the Hamiltonian test was undecided to 1e-6 (slow eigenvalues inside its rounding
+    estimate): a grid value, status uncertified. Certified now, against python-control's
+    response of the factors on a dense grid: at or above it, within 2e-5."""
+    rd1 = qd.load_problem(str(PROBLEMS / "rd1_lag.toml"))
+    d = qd.design_socp(rd1, order=128, n_grid=20000, continuous=True)
+    assert d.status == qd.result.OPTIMAL and d.certified
+    c = d.info["certificates"]["eq29"]
+    w = np.concatenate([np.logspace(-3, 8, 20001),  # and densely around the certified peak
+                        c["peak_omega_rad_s"] * np.logspace(-0.5, 0.5, 4001)])
+    q = ct.frequency_response(d.Q, w).complex.ravel()
+    dense = float(np.max(np.abs(ct.frequency_response(rd1.W_PD, w).complex.ravel() * (1 - q))))
+    assert c["certified"] and dense * (1 - 1e-9) <= c["norm"] <= dense * (1 + 2e-5)
 
 # --- [[plants]] of a double integrator: integrators the DOB's model shares ---------------------
 

@@ -134,7 +134,8 @@ def hinf_norm(sys, omega=None, *, grid_gain=None, options: CertifyOptions | None
         near its top refined. Where the grid exceeds ab13dd's value by more than
         :data:`EXACT_MARGIN`, ab13dd is read again at tol 1e-12 (as given and balanced); if
         that still reads low, the Hamiltonian test bounds the norm, failing that a balanced
-        truncation read to the same margin (``method="bound"``).
+        truncation read to the same margin, failing that the Hamiltonian test at a level
+        1e-5 above the grid (``method="bound"``).
         Where ab13dd fails (after a retry on a balanced realisation) or reads below the grid
         and no second method decides, ``method="grid"``: the refined grid peak, a lower
         bound of the norm, not certified.
@@ -254,6 +255,13 @@ def hinf_norm(sys, omega=None, *, grid_gain=None, options: CertifyOptions | None
                 sys, grid, opt, lambda p: p is not None and grid <= p * (1.0 + EXACT_MARGIN))
             if bound is not None:
                 return _bound_certificate(bound, grid, mpr, why)
+            # last, a looser level: a norm 2e-8 above sigma_max(D) = 0.5 on a 129-state eq.
+            # (29) (rd1_lag, order-128 poles Q) has its slow eigenvalues within the rounding
+            # estimate of the axis at 1e-6 above D, none at 1e-5: a bound 1e-5 above the grid
+            ham = _hamiltonian_bound(sys, max(refined, grid), w_pk, opt, gain, tol=1e-5,
+                                     balanced=True)
+            if ham is not None:
+                return _hamiltonian_certificate(ham, grid, mpr, why)
             return Certificate(True, max(refined, grid), w_pk, grid, 0.0, "grid", mpr,
                                f"{why}, also at tol 1e-12, and neither the Hamiltonian test "
                                "nor a balanced truncation decides: the refined grid peak is "
