@@ -24,7 +24,7 @@ from .core.threads import limit_by_environment
 __all__ = ["main", "build_parser"]
 
 METHODS = ("hinf", "socp", "nehari")
-BASES = ("poles", "laguerre", "laguerre_fir", "kautz", "fir")
+BASES = ("poles", "laguerre", "laguerre_fir", "nehari", "kautz", "fir")
 FORMULATIONS = ("eq35", "separate", "closed_loop", "pointwise")
 # the largest of qdesign.routes.socp's basis limits (the CLI imports no numerics at its door); the
 # route refuses an order above its basis' own limit
@@ -106,7 +106,9 @@ def _add_design_args(d) -> None:
                         "hinf (the paper's eq. (36) via hinfsyn), nehari (the exact eq. (35) "
                         "optimum, rolled off)")
     d.add_argument("--basis", choices=BASES, default=None,
-                   help="socp: basis for Q (default laguerre in z, poles continuous)")
+                   help="socp: basis for Q (default in z: nehari, the optimum's poles and 8 "
+                        "Laguerre functions, where the bound in z applies, else laguerre; "
+                        "continuous: poles)")
     d.add_argument("--dt", type=_sample_time, default=None, metavar="SECONDS",
                    help="socp: design Q_d in z at this sample time (default: the problem's "
                         "[loop] dt_s when it states one)")

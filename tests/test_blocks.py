@@ -120,8 +120,10 @@ def test_the_same_controller_four_ways_designs_the_same_dob():
     assert max(abs(x) for x in C.num[0][0]) > 1e30  # the ill-conditioned polynomial
     designs = {}
     for name, form in {"numden": numden, **_forms()}.items():
-        # 12 functions: the same loop gives the same design at any basis size
-        designs[name] = qd.design_socp(problem_from_toml_text(_toml(form), name="n"), order=12)
+        # 12 Laguerre functions: the same loop gives the same design at any basis size (the
+        # default nehari basis adds the optimum's 40 poles, and its loop radii agree to 1.3e-6)
+        designs[name] = qd.design_socp(problem_from_toml_text(_toml(form), name="n"),
+                                       basis="laguerre", order=12)
     ref = designs["sections_s"]
     assert ref.status == qd.result.OPTIMAL and ref.info["sampled_loop"]["stable"]
     for name, d in designs.items():

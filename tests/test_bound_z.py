@@ -16,8 +16,9 @@ PROBLEMS = Path(__file__).resolve().parents[1] / "experiments" / "problems"
 # qdesign's own, 64 functions: paper 5.365440, belt 0.687411; 96 functions: paper 5.365282,
 # belt 0.687401, double integrator 0.519934; bounds with the weights' fit of degree 16 over
 # the pole at z = -0.9: 5.365010, 0.687324, 0.519413: gaps 8.0e-5, 1.3e-4 (64 functions) and
-# 1.0e-3 (96), each asserted at twice that; with the polynomial fit of degree 12 the bounds
-# were 5.364849, 0.687229, 0.519400, with the former warp series 5.36279, 0.686652, 0.519346)
+# 1.0e-3 (96), each asserted at twice that; over the poles at -0.9 and 0.9 the bounds are
+# 5.365139, 0.687379, 0.519415; with the polynomial fit of degree 12 they were 5.364849,
+# 0.687229, 0.519400, with the former warp series 5.36279, 0.686652, 0.519346)
 CASES = [("paper", 1.6e-4), ("belt_axis_rd3.toml", 2.6e-4),
          # the double integrator's designs in z take 20 s to certify: the same property at
          # the paper's and the belt axis's size runs by default
@@ -110,7 +111,7 @@ def test_qdesign_bound_prints_both_bounds(capsys, tmp_path):
     data = json.loads(out.read_text())
     assert data["bound_z"]["applies"] and 5.35 < data["bound_z"]["lo"] < 5.3665
     assert data["bound_z"]["fit_order"] == 16
-    assert "with a fitted correction of degree 16 over a pole at z = -0.9" in text
+    assert "with a fitted correction of degree 16 over poles at z = -0.9 and 0.9" in text
 
 
 @pytest.mark.slow  # a 6000-point SOCP of its own (about a minute)
@@ -196,7 +197,7 @@ def test_laguerre_and_fir_together_come_closer_to_the_bound_than_laguerre_alone(
     # the same 32 coefficients: 16 Laguerre functions (Q's slow part) and 16 FIR taps (its
     # fast part up to Nyquist): 5.43e-5 from the bound in z where 32 Laguerre functions are
     # 2.80e-4 (measured here), asserted at twice the first and half the second
-    lag = qd.design_socp(paper)
+    lag = qd.design_socp(paper, basis="laguerre")
     both = qd.design_socp(paper, basis="laguerre_fir")
     assert both.status == qd.result.OPTIMAL and both.certified
     assert both.info["basis"] == "laguerre_fir" and both.order == lag.order
@@ -206,3 +207,76 @@ def test_laguerre_and_fir_together_come_closer_to_the_bound_than_laguerre_alone(
 def test_the_laguerre_fir_basis_is_discrete(paper):
     with pytest.raises(qd.ProblemError, match="the laguerre_fir basis is discrete: give --dt"):
         qd.design_socp(paper, basis="laguerre_fir", continuous=True)
+
+
+# every reference problem with a sample time: its default design in z (the nehari basis, the
+# discrete optimum's poles and 8 Laguerre functions) and its gap to the bound in z, measured
+# on a 2-core Zen 5 EPYC: paper 1.10e-5, dc_motor 2.13e-5, the belt axis 2.26e-5, the double
+# integrator 8.20e-5, at 1 kHz with its delay 7.89e-5 (32 Laguerre functions: 2.80e-4,
+# 2.25e-3, 1.98e-4, 3.02e-3, 3.40e-3)
+REFERENCE_Z = ["paper", "dc_motor.toml", "belt_axis_rd3.toml", "double_integrator.toml",
+               "double_integrator_1khz.toml"]
+
+
+@pytest.mark.parametrize("name", REFERENCE_Z)
+def test_every_reference_problems_default_design_in_z_is_within_1e_4_of_its_bound(name):
+    p = _load(name)
+    d = qd.design_socp(p)
+    assert d.dt == p.loop_dt_s and d.info["basis"] == "nehari"
+    assert d.status == qd.result.OPTIMAL and d.certified and d.info["sampled_loop"]["stable"]
+    assert d.info["bound"]["kind"] == "nehari-z"
+    assert 0.0 <= d.gap < 1e-4
+
+
+def test_the_optimums_poles_lie_inside_the_circle_in_conjugate_pairs():
+    from qdesign.routes.bound_z import optimum_poles
+
+    z = optimum_poles(_load("belt_axis_rd3.toml"))
+    assert 20 <= z.size <= 60 and np.all(np.abs(z) < 1.0)
+    # every complex pole has its conjugate among them, to rounding
+    for zi in z[np.abs(z.imag) > 1e-9]:
+        assert np.min(np.abs(z - np.conj(zi))) < 1e-9 * max(1.0, abs(zi))
+    # a basis on them holds a design within 1e-4 of the bound on their own
+    p = _load("belt_axis_rd3.toml")
+    from qdesign.routes.basis import fixed_pole_basis_discrete
+    from qdesign.routes.socp import _in_loop, design_on_basis
+
+    d = design_on_basis(p, _in_loop(p, fixed_pole_basis_discrete(z, p.loop_dt_s),
+                                    p.loop_dt_s))
+    assert d.status == qd.result.OPTIMAL and d.certified and 0.0 <= d.gap < 1e-4
+
+
+def test_the_optimums_poles_need_a_sample_time():
+    from qdesign.routes.bound_z import optimum_poles
+
+    p = _load("rd1_lag.toml")
+    assert p.loop_dt_s is None
+    with pytest.raises(qd.ProblemError, match=r"the optimum's poles in z need a sample time"):
+        optimum_poles(p)
+
+
+def test_the_nehari_basis_is_discrete(paper):
+    with pytest.raises(qd.ProblemError, match="the nehari basis is discrete .the poles of the "
+                       "optimum in z.: give --dt SECONDS"):
+        qd.design_socp(paper, basis="nehari", continuous=True)
+
+
+def test_where_no_bound_applies_the_default_basis_in_z_is_laguerre():
+    # conditions on measurements, [specs], a hard cost: the optimum of eq. (35) is not the
+    # design's, and its poles are not taken
+    assert qd.design_socp(_load("measured_axis.toml")).info["basis"] == "laguerre"
+    p = _load("paper")
+    assert qd.design_socp(p, formulation="separate").info["basis"] == "laguerre"
+    assert qd.design_socp(p, q0=True).info["basis"] == "laguerre"
+
+
+def test_where_the_optimums_poles_cannot_be_formed_the_basis_is_laguerre(monkeypatch):
+    from qdesign.core.errors import SolverError
+    from qdesign.routes import socp
+
+    def failing(problem, dt=None, **kw):
+        raise SolverError("the optimum's poles in z: the two-block step failed")
+
+    monkeypatch.setattr(socp, "optimum_poles", failing)
+    d = qd.design_socp(_load("paper"))
+    assert d.info["basis"] == "laguerre" and d.order == 33 and d.certified

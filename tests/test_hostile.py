@@ -333,7 +333,7 @@ def _nothing_above_1_is_called_met(wt_gain, plant_gain, plant_lag, method):
     # each ran for minutes before (order 1024: over 15 min; laguerre at dt 1e-7: 208 s)
     (["design", "paper", "--method", "socp", "--order", "1024"], "must lie in [1, 256]"),
     (["design", "paper", "--method", "socp", "--order", "200"],
-     "order of the laguerre basis must lie in [1, 128], got 200"),
+     "order of the nehari basis must lie in [1, 128], got 200"),
     (["design", "paper", "--basis", "laguerre", "--dt", "1e-7"],
      "dt = 1e-07 s puts Nyquist (5e+06 Hz) 31416x above the problem's fastest corner"),
     (["design", "paper", "--dt", "1e-5"], "a design in z is supported to 100x"),

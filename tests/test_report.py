@@ -103,7 +103,7 @@ def test_compare_design_flag_errors(tmp_path, capsys, compared):
 
 
 def test_a_high_order_q_is_summarised_in_the_text():
-    d = qd.design_socp(qd.load_problem("paper"), order=16)
+    d = qd.design_socp(qd.load_problem("paper"), basis="laguerre", order=16)
     text = str(d)
     assert d.order > 8 and "factors in the JSON" in text and "Q = " not in text
     assert "16 poles at" in text and "1 at z = 0" in text  # the Laguerre pole and the delay

@@ -191,15 +191,20 @@ def _section_time_constants(data, dt):
 
 def test_q_poles_are_imposed_by_the_basis_and_certified_on_the_shipped_sections(belt,
                                                                                  tmp_path):
-    """``[specs.q_poles] time_constant_max_s``: the default's 1.77 ms misses 1.2 ms; the spec
+    """``[specs.q_poles] time_constant_max_s``: the default misses 1.2 ms (its slowest pole,
+    one of the discrete optimum's, 13.65 ms; 1.77 ms with 32 Laguerre functions); the spec
     design's Laguerre pole is kept at 1/1.2 ms, certified on its sections in Arb, and the
     exported sections' poles (numpy's roots) agree; tightening it costs eq. (35)."""
     p, d0, _ = belt
     spec_p = _problem("belt_axis_rd3", q_poles={"time_constant_max_s": BELT_TAU_S})
     before = judge(spec_p, d0)["td:q_poles"]
-    np.testing.assert_allclose(before["nominal"]["time_constant_s"], 1.7697e-3, rtol=1e-3,
+    # qdesign.routes.bound_z.optimum_poles: -dt / ln|z| of its slowest, 0.0136502 s (measured)
+    np.testing.assert_allclose(before["nominal"]["time_constant_s"], 1.36502e-2, rtol=1e-3,
                                atol=0)
     assert before["ratio"] > 1.4
+    lag = judge(spec_p, qd.design_socp(_problem("belt_axis_rd3"), basis="laguerre"))
+    np.testing.assert_allclose(lag["td:q_poles"]["nominal"]["time_constant_s"], 1.7697e-3,
+                               rtol=1e-3, atol=0)
     d = qd.design_socp(spec_p)
     # optimal, or optimal_inaccurate where Clarabel ends "almost solved" on another machine
     assert d.status in qd.result.SOLUTION_PRESENT and d.spec["verdict"] == "met", d.spec

@@ -46,11 +46,12 @@ import numpy as np
 
 from ..core.discrete import ZERO_RADIUS, loop_model
 from ..core.errors import ProblemError, SolverError
-from ..core.heavy import flint, load, optimize, signal, sla
+from ..core.hankel import glover_zero
+from ..core.heavy import ct, flint, load, optimize, signal, sla
 from ..core.lti import improper_degree
 
 __all__ = ["DiscreteBound", "discrete_lower_bound", "discrete_weight", "two_block_infimum",
-           "DECIDE_MARGIN"]
+           "optimum_poles", "DECIDE_MARGIN"]
 
 # a bisection step is infeasible only with the Hankel norm above 1 + this (rounding of the
 # double-precision Schur form, Sylvester and Lyapunov solutions)
@@ -207,21 +208,30 @@ def _certify_below(W, num, den, kappa, T):
 # degree in z of the correction fitted to each weight (see discrete_weight): on the paper the
 # bound in z is 5.35155 with Tustin alone, 5.36279 with the former warp series (8 terms),
 # 5.36458 / 5.36485 / 5.36497 with a polynomial fit of degree 8 / 12 / 16, 5.36501 with degree
-# 16 over the pole FIT_POLE (the best design at 96 functions: 5.365282); the belt axis 0.686652
-# (warp series) -> 0.687229 (12) -> 0.687324 (16 over the pole), the double integrator
-# 0.519346 -> 0.519400 -> 0.519413. Degree 20 goes wrong in floating point in the two-block
-# step (its bounds come out lower)
+# 16 over the pole FIT_POLE, 5.365139 over both FIT_POLE and FIT_POLE_LOW (the best design
+# found: 5.365197); the belt axis 0.686652 (warp series) -> 0.687229 (12) -> 0.687324 (16 over
+# the pole) -> 0.687379 (over both), the double integrator 0.519346 -> 0.519400 -> 0.519413
+# -> 0.519415. Degree 20 goes wrong in floating point in the two-block step (its bounds come
+# out lower)
 FIT_ORDER = 16
-# the correction's fixed pole, at z = -FIT_POLE: |h|^2 = P(cos theta) / |1 + FIT_POLE z^-1|^2
-# follows the corner the even extension of |W(j theta/T)|^2 has at Nyquist (an improper W_MD
-# is largest there, where Tustin's weight is flat) better than a polynomial of that degree: on
-# the paper 5.36501 against 5.36497 (poles at -0.7 and -0.9: 5.36500; -0.97: 5.36499)
+# the correction's fixed poles, at z = -FIT_POLE and z = FIT_POLE_LOW: |h|^2 = P(cos theta) /
+# (|1 + FIT_POLE z^-1|^2 |1 - FIT_POLE_LOW z^-1|^2). The first follows the corner the even
+# extension of |W(j theta/T)|^2 has at Nyquist (an improper W_MD is largest there, where
+# Tustin's weight is flat) better than a polynomial of that degree (on the paper 5.36501
+# against 5.36497; poles at -0.7 and -0.9: 5.36500; -0.97: 5.36499). The second gives the fit
+# the resolution near z = 1 that Tustin's warp needs where the weights bend (theta ~ 0.1: a
+# polynomial of degree 16 left 2.7e-4 of slack there on dc_motor, where the cost is active):
+# the bounds moved from 3.5e-5 / 1.2e-4 / 1.0e-4 below the best designs found (paper,
+# dc_motor, belt axis) to 1.1e-5 / 2.0e-5 / 2.3e-5 (0.8: 2.0e-5 / 4.0e-5 / 3.3e-5; 0.95:
+# 8.3e-6 / 6.5e-5 / 6.1e-5; 0.98: 2.6e-5 / 1.1e-4 / 9.6e-5)
 FIT_POLE = 0.9
+FIT_POLE_LOW = 0.9
 # the orders tried in turn when the two-block step fails in floating point (a weight of high
 # order times the fit: the polynomials of step 2 overflow near degree 80); 0 is Tustin alone
 FIT_FALLBACK = (FIT_ORDER, 12, 6, 0)
-# points of [0, pi] the fit is made on: uniform, and as many again clustered at Nyquist, where
-# an even extension of |W(j theta/T)| has its corner and the fit leaves its slack
+# points of [0, pi] the fit is made on: uniform, as many again clustered at Nyquist, where an
+# even extension of |W(j theta/T)| has its corner and the fit leaves its slack, and as many
+# spaced in log from 1e-3 (the weights' corners lie low in the band at high rates)
 FIT_POINTS = 3000
 
 
@@ -244,10 +254,11 @@ def _fitted_correction(W, T, num, den, K):
     Tustin warps frequency, ``(2/T) tan(theta/2) >= theta/T``: ``|T(W)|`` is a little off
     ``|W(j theta/T)|`` all along the band (3e-4 below the paper's W_PD) and, for an improper
     W under ``cos(theta/2)^k``, far below it near Nyquist (36% per excess). The ratio ``r``
-    is fitted by ``R = sum c_n cos(n theta) / |d(e^{j theta})|^2``, ``d = 1 + FIT_POLE z^-1``
-    fixed (:data:`FIT_POLE`), with ``R <= r`` on the points and the relative slack
-    ``sum (r - R)/r`` least (a linear program in the ``c_n``, scipy's HiGHS: the slack gathers
-    where no such R follows r, at the corner its even extension has at Nyquist), and
+    is fitted by ``R = sum c_n cos(n theta) / |d(e^{j theta})|^2``, ``d = (1 + FIT_POLE
+    z^-1)(1 - FIT_POLE_LOW z^-1)`` fixed (:data:`FIT_POLE`, :data:`FIT_POLE_LOW`), with
+    ``R <= r`` on the points and the relative slack ``sum (r - R)/r`` least (a linear
+    program in the ``c_n``, scipy's HiGHS: the slack gathers where no such R follows r, at
+    the corner its even extension has at Nyquist), and
     ``R |d|^2 = |p(e^{j theta})|^2`` by the minimum-phase spectral factor (Kolmogorov's
     cepstral method); ``p`` and ``d`` are in ascending powers of ``z^-1``. None when no
     positive fit is found; the weight is then Tustin's alone. Nothing here needs to be exact:
@@ -257,14 +268,15 @@ def _fitted_correction(W, T, num, den, K):
     load(optimize)
     a, b = _coeffs(W)
     th = np.unique(np.concatenate([np.linspace(0.0, math.pi, FIT_POINTS),
-                                   math.pi * np.sin(np.linspace(0.0, math.pi / 2, FIT_POINTS))]))
+                                   math.pi * np.sin(np.linspace(0.0, math.pi / 2, FIT_POINTS)),
+                                   np.geomspace(1e-3, math.pi, FIT_POINTS)]))
     z = np.exp(1j * th)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         r = (np.abs(np.polyval(a, 1j * th / T) / np.polyval(b, 1j * th / T))
              / np.abs(np.polyval(num, z) / np.polyval(den, z))) ** 2
     if not np.all(np.isfinite(r) & (r > 0)):
         return None
-    d = np.array([1.0, FIT_POLE])
+    d = np.polymul([1.0, FIT_POLE], [1.0, -FIT_POLE_LOW])  # ascending in z^-1
     d2 = np.abs(np.polyval(d[::-1], z)) ** 2  # |d(e^{j theta})|^2
     C = np.cos(np.outer(th, np.arange(K + 1))) / (r * d2)[:, None]
     res = optimize.linprog(-C.sum(axis=0), A_ub=C, b_ub=np.ones(th.size),
@@ -281,6 +293,18 @@ def _fitted_correction(W, T, num, den, K):
     return np.fft.ifft(np.exp(np.fft.fft(fold))).real[:K + 1], d
 
 
+def _corrected(W, T, order):
+    """``(num, den, k)``: Tustin's weight times the fitted correction of degree ``order``."""
+    num, den, k = _base_weight(W, T)
+    h = _fitted_correction(W, T, num, den, order) if order else None
+    if h is not None:
+        # h = p(z^-1)/d(z^-1) = (p(z) z^-K) / (d(z) z^-M), p and d read as descending in z
+        p, d = h
+        num = np.polymul(num, np.concatenate([p, np.zeros(d.size - 1)]))
+        den = np.polymul(den, np.concatenate([d, np.zeros(p.size - 1)]))
+    return num, den, k
+
+
 def discrete_weight(W, T: float, order: int = FIT_ORDER) -> DiscreteWeight:
     """``V(z)`` below the continuous weight ``W`` on ``[0, Nyquist]``, certified (step 1).
 
@@ -292,13 +316,7 @@ def discrete_weight(W, T: float, order: int = FIT_ORDER) -> DiscreteWeight:
         If no factor ``kappa`` can be certified (W vanishing on the band).
     """
     a, b = _coeffs(W)
-    num, den, k = _base_weight(W, T)
-    h = _fitted_correction(W, T, num, den, order) if order else None
-    if h is not None:
-        # h = p(z^-1)/d(z^-1) = (p(z) z^-K) / (d(z) z^-M), p and d read as descending in z
-        p, d = h
-        num = np.polymul(num, np.concatenate([p, np.zeros(d.size - 1)]))
-        den = np.polymul(den, np.concatenate([d, np.zeros(p.size - 1)]))
+    num, den, k = _corrected(W, T, order)
     th = np.linspace(0.0, math.pi, 20001)
     z = np.exp(1j * th)
     v = np.abs(np.polyval(num, z) / np.polyval(den, z))
@@ -363,6 +381,19 @@ def _hurwitz(N):
 
 def _antistable_hankel(P, Q) -> float:
     """Hankel norm of the antistable part of ``P / Q`` (a proper rational function)."""
+    part = _antistable_part(P, Q)
+    if part is None:
+        return 0.0
+    A11, B1, C1 = part
+    # the mirror G-(-s) = -C1 (s I + A11)^-1 B1 is stable; its Hankel norm is G-'s
+    Wc = sla.solve_continuous_lyapunov(-A11, -B1 @ B1.T)
+    Wo = sla.solve_continuous_lyapunov(-A11.T, -C1.T @ C1)
+    ev = np.linalg.eigvals(Wc @ Wo)
+    return float(math.sqrt(max(float(np.max(ev.real)), 0.0)))
+
+
+def _antistable_part(P, Q):
+    """``(A11, B1, C1)``: the antistable part of ``P / Q`` in state space, None if it has none."""
     # the controllable canonical form, diagonally balanced: python-control's tf -> ss takes
     # the polynomials' roots and common denominators first (2/3 of the bound's time on the
     # paper, the same bound to every digit)
@@ -370,7 +401,7 @@ def _antistable_hankel(P, Q) -> float:
         raise FloatingPointError("the two-block polynomials overflow")
     A, B, C, _ = signal.tf2ss(P, Q)
     if A.size == 0:
-        return 0.0
+        return None
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(C))):
         raise FloatingPointError("the two-block realisation overflows")
     with np.errstate(invalid="ignore"):  # LAPACK's scaling of a hopeless matrix: caught next
@@ -380,18 +411,13 @@ def _antistable_hankel(P, Q) -> float:
     B, C = B / scale[:, None], C * scale[None, :]
     S, U, sdim = sla.schur(A, output="real", sort="rhp")
     if sdim == 0:
-        return 0.0
+        return None
     Bt, Ct = U.T @ B, C @ U
     A11, A12, A22 = S[:sdim, :sdim], S[:sdim, sdim:], S[sdim:, sdim:]
     # decouple: [[I, X], [0, I]] with A11 X - X A22 = -A12
     X = sla.solve_sylvester(A11, -A22, -A12) if A22.size else np.zeros((sdim, 0))
     B1 = Bt[:sdim] - X @ Bt[sdim:]  # x = [[I, X], [0, I]] x'
-    C1 = Ct[:, :sdim]
-    # the mirror G-(-s) = -C1 (s I + A11)^-1 B1 is stable; its Hankel norm is G-'s
-    Wc = sla.solve_continuous_lyapunov(-A11, -B1 @ B1.T)
-    Wo = sla.solve_continuous_lyapunov(-A11.T, -C1.T @ C1)
-    ev = np.linalg.eigvals(Wc @ Wo)
-    return float(math.sqrt(max(float(np.max(ev.real)), 0.0)))
+    return A11, B1, Ct[:, :sdim]
 
 
 def relative_width(lo: float, hi: float) -> float:
@@ -452,8 +478,8 @@ class DiscreteBound:
             + (", ".join(self.constraints) or "none beyond the delay"),
             f"  weights below the continuous ones on [0, Nyquist]: kappa W_PD "
             f"{self.kappa['W_PD']:.9g}, W_MD {self.kappa['W_MD']:.9g} (Tustin's, "
-            + (f"with a fitted correction of degree {self.info['fit_order']} over a pole at "
-               f"z = -{FIT_POLE:g})"
+            + (f"with a fitted correction of degree {self.info['fit_order']} over poles at "
+               f"z = -{FIT_POLE:g} and {FIT_POLE_LOW:g})"
                if self.info.get("fit_order") else "uncorrected)")]
             + [f"  note: {n}" for n in self.notes])
 
@@ -498,9 +524,12 @@ def _cached(key, W_PD, W_MD, model):  # noqa: N803 - the paper's symbols
     return _CACHE[key]
 
 
-def _bound(W_PD, W_MD, model, rtol, max_steps) -> DiscreteBound:  # noqa: N803
-    t0 = time.perf_counter()
-    T = model.dt
+def _inner_zeros(model):
+    """``(rhp, on_circle, constraints, notes)``: the inner factor's zeros in s and the rest.
+
+    The delay ``z^-r`` is a zero of order r at s = 1, a carried zero outside the circle one in
+    the right half plane; one on the circle fixes the cost there, one inside constrains nothing.
+    """
     r = model.delay_samples + 1
     rhp = [1.0] * r
     on_circle, notes, cons = [], [], [f"z^-{r} (zero of order {r} at s = 1)"]
@@ -517,6 +546,14 @@ def _bound(W_PD, W_MD, model, rtol, max_steps) -> DiscreteBound:  # noqa: N803
         else:
             notes.append(f"the carried zero {complex(zi):.4g} inside the circle is invertible "
                          "in H-infinity: it constrains no bound")
+    return rhp, on_circle, cons, notes
+
+
+def _bound(W_PD, W_MD, model, rtol, max_steps) -> DiscreteBound:  # noqa: N803
+    t0 = time.perf_counter()
+    T = model.dt
+    r = model.delay_samples + 1
+    rhp, on_circle, cons, notes = _inner_zeros(model)
     failed = []
     for order in FIT_FALLBACK:
         try:
@@ -550,6 +587,32 @@ def _bound(W_PD, W_MD, model, rtol, max_steps) -> DiscreteBound:  # noqa: N803
                          time.perf_counter() - t0, tuple(notes), {"fit_order": order})
 
 
+class _TwoBlock:
+    """The polynomials of step 2 for weights ``v1 = (a, b)``, ``v2 = (c, d)`` in s."""
+
+    def __init__(self, v1, v2, rhp):
+        (a, b), (c, d) = v1, v2
+        m = _hurwitz(np.polyadd(np.polymul(np.polymul(a, _mirror(a)), np.polymul(d, _mirror(d))),
+                                np.polymul(np.polymul(c, _mirror(c)), np.polymul(b, _mirror(b)))))
+        if m is None:
+            raise ProblemError("no bound in z: V_PD and V_MD vanish together on the unit circle")
+        self.m, self.b, self.d = m, b, d
+        self.aac = np.polymul(np.polymul(a, _mirror(a)), np.polymul(c, _mirror(c)))
+        self.mm = np.polymul(m, _mirror(m))
+        bin_num = np.real(np.poly(-np.conj(np.array(rhp, complex))))  # prod (s + conj a_i)
+        self.bin_den = np.real(np.poly(np.array(rhp, complex)))  # prod (s - a_i)
+        self.P0 = np.polymul(np.polymul(np.polymul(a, _mirror(a)), _mirror(d)),
+                             np.polymul(m, bin_num))
+
+    def at(self, g):
+        """``(P0, Q)`` with ``G = P0 / Q`` at level ``g``, None below the pointwise bound."""
+        f = _hurwitz(np.polysub(g * g * self.mm, self.aac))
+        if f is None:
+            return None
+        return self.P0, np.polymul(np.polymul(self.b, _mirror(self.m)),
+                                   np.polymul(f, self.bin_den))
+
+
 def two_block_infimum(v1, v2, rhp, *, rtol: float = 1e-7, max_steps: int = 100, floors=()):
     """``(lo, hi, steps, floor)``: the infimum of ``||[V1 (1 - Q); V2 Q]||`` over ``Q = B_in Y``.
 
@@ -559,16 +622,8 @@ def two_block_infimum(v1, v2, rhp, *, rtol: float = 1e-7, max_steps: int = 100, 
     ``rhp`` empty and the continuous weights this is the continuous infimum of
     :func:`qdesign.routes.nehari.lower_bound` (a test holds them together).
     """
-    (a, b), (c, d) = v1, v2
-    m = _hurwitz(np.polyadd(np.polymul(np.polymul(a, _mirror(a)), np.polymul(d, _mirror(d))),
-                            np.polymul(np.polymul(c, _mirror(c)), np.polymul(b, _mirror(b)))))
-    if m is None:
-        raise ProblemError("no bound in z: V_PD and V_MD vanish together on the unit circle")
-    aac = np.polymul(np.polymul(a, _mirror(a)), np.polymul(c, _mirror(c)))
-    mm = np.polymul(m, _mirror(m))
-    bin_num = np.real(np.poly(-np.conj(np.array(rhp, complex))))  # prod (s + conj a_i)
-    bin_den = np.real(np.poly(np.array(rhp, complex)))  # prod (s - a_i)
-    P0 = np.polymul(np.polymul(np.polymul(a, _mirror(a)), _mirror(d)), np.polymul(m, bin_num))
+    tb = _TwoBlock(v1, v2, rhp)
+    aac, mm = tb.aac, tb.mm
     # the floors: the pointwise bound sup sqrt(Phi) on the axis (on a grid: at most the
     # supremum, so still a lower bound), and the costs no Q moves
     th = np.linspace(0.0, math.pi, 20001)
@@ -580,18 +635,12 @@ def two_block_infimum(v1, v2, rhp, *, rtol: float = 1e-7, max_steps: int = 100, 
                  *map(float, floors)])
 
     def feasible(g):
-        f = _hurwitz(np.polysub(g * g * mm, aac))
-        if f is None:
-            return False
-        Q = np.polymul(np.polymul(b, _mirror(m)), np.polymul(f, bin_den))
-        return _antistable_hankel(P0, Q) <= 1.0 + DECIDE_MARGIN
+        G = tb.at(g)
+        return G is not None and _antistable_hankel(*G) <= 1.0 + DECIDE_MARGIN
 
     def infeasible(g):
-        f = _hurwitz(np.polysub(g * g * mm, aac))
-        if f is None:
-            return True
-        Q = np.polymul(np.polymul(b, _mirror(m)), np.polymul(f, bin_den))
-        return _antistable_hankel(P0, Q) > 1.0 + DECIDE_MARGIN
+        G = tb.at(g)
+        return G is None or _antistable_hankel(*G) > 1.0 + DECIDE_MARGIN
 
     lo = floor * (1 + 1e-12)
     hi, step = None, max(lo * 1e-3, 1e-12)
@@ -611,3 +660,71 @@ def two_block_infimum(v1, v2, rhp, *, rtol: float = 1e-7, max_steps: int = 100, 
         else:
             hi = mid
     return lo, hi, steps, floor
+
+
+# --- the optimum's poles: a basis for designs in z ---------------------------------------------
+
+# degree of the weights' fit whose Nehari optimum gives the poles (the bound uses FIT_ORDER):
+# on the paper, dc_motor, the belt axis and the double integrator at 1 kHz the designs on these
+# poles (and 8 Laguerre functions) end 1.1e-5 / 2.2e-5 / 2.3e-5 / 7.1e-5 above the bound with
+# degree 8 (35-39 poles, 0.7-0.9 s), 8.5e-5 on the double integrator with degree 4 (22 poles),
+# 6.0e-5 with degree 16 (59 poles, 2-2.7 s)
+POLES_FIT_ORDER = 8
+
+
+def optimum_poles(problem, dt: float | None = None, *, fit_order: int = POLES_FIT_ORDER,
+                  gamma_margin: float = 1e-6) -> np.ndarray:
+    """The z-plane poles of the Nehari optimum of the discrete two-block problem.
+
+    With the weights of step 1 (fitted to degree ``fit_order``, not scaled by kappa: nothing
+    here is a bound) and the inner factor of the delay and the carried zeros, at ``gamma =
+    hi (1 + gamma_margin)`` of the infimum's bracket: ``Y = M^-1 F X`` with ``X = G+ +
+    Hhat(-s)`` (Glover's approximant of the mirrored antistable part, as in
+    :mod:`qdesign.routes.nehari`) has its poles at the roots of ``m`` and at ``Hhat(-s)``'s.
+    The roots of ``m`` the weights' denominators share (the fit's poles at ``z = -FIT_POLE``
+    and ``FIT_POLE_LOW``) cancel in Y; they are kept all the same: against the continuous
+    weights they shape Q near Nyquist, where V lies furthest below W (on the double
+    integrator without them the design is 9.7e-5 above the bound, with them 8.2e-5).
+    Mapped to ``z = (1 + s)/(1 - s)`` they are the poles the best Q_d for these weights has:
+    a design in z on them (:func:`qdesign.routes.socp.make_basis`, basis ``nehari``) fits its
+    residues against the continuous weights, with every constraint of the design, on the grid.
+
+    Returns
+    -------
+    numpy.ndarray
+        Distinct poles inside the unit circle (complex; conjugate pairs complete).
+
+    Raises
+    ------
+    ProblemError, SolverError
+        Without a sample time, or when the two-block problem has no solution in floating point.
+    """
+    T = dt or problem.loop_dt_s
+    if not T:
+        raise ProblemError("the optimum's poles in z need a sample time ([loop] dt_s or dt)")
+    model = loop_model(problem, T)
+    rhp, on_circle, _, _ = _inner_zeros(model)
+    (n1, d1, _), (n2, d2, _) = (_corrected(W, T, fit_order) for W in (problem.W_PD,
+                                                                       problem.W_MD))
+    v1, v2 = (_to_s(n1), _to_s(d1)), (_to_s(n2), _to_s(d2))
+    try:
+        _, hi, _, _ = two_block_infimum(v1, v2, rhp, rtol=1e-6, floors=[
+            abs(np.polyval(n1, zi) / np.polyval(d1, zi)) for zi in on_circle])
+        tb = _TwoBlock(v1, v2, rhp)
+        G = tb.at(hi * (1.0 + gamma_margin))
+        part = _antistable_part(*G) if G is not None else None
+        if part is None:
+            raise SolverError("the two-block problem has no antistable part at its optimum")
+        A11, B1, C1 = part
+        Hh, _ = glover_zero(ct.ss(-A11, B1, -C1, np.zeros((1, 1))))
+    except (np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
+        raise SolverError(f"the optimum's poles in z: the two-block step failed in floating "
+                          f"point ({' '.join(str(exc).split())})") from None
+    s = np.concatenate([np.roots(tb.m), -np.linalg.eigvals(np.atleast_2d(Hh.A))
+                        if Hh.nstates else np.zeros(0)])
+    z = (1.0 + s) / (1.0 - s)
+    out = []
+    for zi in z[np.isfinite(z) & (np.abs(z) < 1.0 - 1e-9)]:
+        if all(abs(zi - w) > 1e-6 * max(1.0, abs(w)) for w in out):
+            out.append(zi)
+    return np.array(out, complex)

@@ -404,7 +404,8 @@ def design_low_order(problem, max_order: int, *, basis=None, order=None, dt=None
     n_grid = socp_options.pop("n_grid", None)
     opt = options_of(options, SocpOptions, problem.options.socp).with_(
         grid_points=n_grid, **socp_options)
-    dt, basis = design_domain(problem, dt, continuous, basis)
+    dt, basis = design_domain(problem, dt, continuous, basis, formulation=formulation,
+                              hard=hard, q0=q0)
     if dt is not None and problem.specs is not None and problem.specs.objective == "q_poles":
         raise ProblemError("[specs] objective = 'q_poles' searches the poles of a full-order "
                            "basis; max_order does not take it (hold [specs.q_poles] as a "

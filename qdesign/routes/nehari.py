@@ -61,7 +61,8 @@ from ..certified.status import INFEASIBLE, SOLVER_ERROR, UNSTABLE, status_from_c
 from ..certified.verify import asymptotic_bounds, certify, grid_costs
 from ..core.errors import DependencyError, ProblemError, QDesignError, SolverError
 from ..core.grid import band_rad_s, log_grid
-from ..core.heavy import ct, flint, load, optimize, sla
+from ..core.hankel import glover_zero
+from ..core.heavy import ct, flint, load, optimize
 from ..core.lti import balance, freqresp, is_stable, relative_degree, zpk_to_ss
 from ..core.options import check_count, check_positive
 from ..core.reduce import cancel_pairs
@@ -488,60 +489,6 @@ def _spectral_np(N):
     return k * np.real(np.poly(lhp)) if n else np.array([k])
 
 
-def _balanced(H, rtol: float = 1e-13):
-    """Square-root balancing ``(A, B, C, D, hsv)``, both Gramians ``diag(hsv)``.
-
-    The Gramians' square roots come from symmetric eigendecompositions, and Hankel singular
-    values below ``rtol`` times the largest (non-minimal modes: a residue that vanishes) are
-    truncated, which changes the system by that much at most.
-    """
-    A, B, C, D = H.A, H.B, H.C, H.D
-    P = sla.solve_continuous_lyapunov(A, -B @ B.T)
-    Qo = sla.solve_continuous_lyapunov(A.T, -C.T @ C)
-
-    def root(X):
-        lam, V = np.linalg.eigh((X + X.T) / 2)
-        return V * np.sqrt(np.clip(lam, 0.0, None))
-
-    Lp, Lq = root(P), root(Qo)
-    U, sv, Vt = sla.svd(Lq.T @ Lp)
-    k = int(np.sum(sv > rtol * sv[0])) if sv.size and sv[0] > 0 else 0
-    U, sv, Vt = U[:, :k], sv[:k], Vt[:k]
-    s_half = np.sqrt(sv)
-    T = Lp @ Vt.T / s_half
-    Ti = (U / s_half).T @ Lq.T
-    return Ti @ A @ T, Ti @ B, C @ T, D, sv
-
-
-def _glover_zero(H):
-    """Glover's zeroth-order optimal Hankel approximation of a stable SISO ``H``.
-
-    Returns ``(Hhat, sigma1)`` with ``H - Hhat`` all-pass of gain ``sigma1`` (the largest
-    Hankel singular value, which must be simple) and ``Hhat`` antistable plus a constant
-    (Glover 1984, Thm. 6.3, with the sigma_1 block last).
-    """
-    A, B, C, D, sig = _balanced(H)
-    if sig.size > 1 and sig[1] > sig[0] * (1 - 1e-9):
-        raise np.linalg.LinAlgError("the largest Hankel singular value is not simple")
-    order = list(range(1, A.shape[0])) + [0]
-    A, B, C = A[np.ix_(order, order)], B[order], C[:, order]
-    s = sig[order]
-    sigma = s[-1]
-    if A.shape[0] == 1:
-        U = -(B / C.T)
-        return ct.ss([], [], [], D - sigma * U), float(sigma)
-    S1 = np.diag(s[:-1])
-    A11, B1, C1 = A[:-1, :-1], B[:-1], C[:, :-1]
-    B2, C2 = B[-1:], C[:, -1:]
-    U = -(B2 / C2.T)  # B2 = -C2^T U, U = +-1 for a balanced realisation
-    Gi = np.linalg.inv(S1 @ S1 - sigma**2 * np.eye(S1.shape[0]))
-    Ah = Gi @ (sigma**2 * A11.T + S1 @ A11 @ S1 - sigma * C1.T @ U @ B1.T)
-    Bh = Gi @ (S1 @ B1 + sigma * C1.T @ U)
-    Ch = C1 @ S1 + sigma * U @ B1.T
-    Dh = D - sigma * U
-    return ct.ss(Ah, Bh, Ch, Dh), float(sigma)
-
-
 def _nehari_q(problem, gamma):
     """``Q = M^-1 F_gamma X`` with X the Glover-Nehari solution at ``gamma`` (floats)."""
     (an, ad), (cn, cd) = _coeffs(problem.W_PD), _coeffs(problem.W_MD)
@@ -559,7 +506,7 @@ def _nehari_q(problem, gamma):
     dmm = np.polyder(mm)
     rho = np.polyval(num_G, nu) / (np.polyval(den_stable, nu) * np.polyval(dmm, nu))
     # G- = sum rho / (s - nu); mirrored H(s) = G-(-s) = sum -rho / (s + nu), stable
-    Hh, sigma = _glover_zero(_mirrored(rho, nu))
+    Hh, sigma = glover_zero(_mirrored(rho, nu))
     Xm = ct.ss(-Hh.A, -Hh.B, Hh.C, Hh.D)  # X-(s) = Hhat(-s): stable
     # G+ (and the constant part) = G - G-: N+ = (num_G - N- f b) / m~ exactly
     Nminus = np.zeros(1, complex)

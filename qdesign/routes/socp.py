@@ -67,6 +67,7 @@ from ..problem.measurement import nyquist_refusal
 from ..sim.controllers import make_controller
 from .basis import (
     fir_basis,
+    fixed_pole_basis_discrete,
     kautz_basis,
     kautz_basis_discrete,
     laguerre_basis,
@@ -74,23 +75,30 @@ from .basis import (
     prefixed,
     stacked,
 )
-from .bound_z import discrete_lower_bound
-from .nehari import reference_bound
+from .bound_z import discrete_lower_bound, optimum_poles
+from .nehari import bound_applies, reference_bound
 from .solvers import solve
 
 __all__ = ["design_socp", "design_on_basis", "make_basis", "auto_pole", "GridSOCP",
            "FORMULATIONS", "BASES", "DEFAULT_ORDER", "MAX_ORDER", "MAX_FIR_ORDER", "max_order",
            "Formulation", "realize"]
 
-BASES = ("poles", "laguerre", "laguerre_fir", "kautz", "fir")
-DEFAULT_ORDER = {"poles": 24, "laguerre": 32, "laguerre_fir": 32, "kautz": 32, "fir": 64}
-# the basis of a design in z when none is asked for (on the paper at 1 kHz, laguerre reaches
-# 5.3665 with 32 functions where kautz reaches 5.413). laguerre_fir (half Laguerre functions,
-# half FIR taps) comes closer to the bound in z (5.4e-5 on the paper where laguerre is 2.8e-4,
-# 2.2e-4 on the double integrator at 1 kHz where it is 3.4e-3) but on the 26 kHz axis designed
-# from sweeps measured through the loop one true plant's loop ends unstable with it (radius
-# 1.008, 0.988 with laguerre): not the default (docs/routes.md)
+BASES = ("poles", "laguerre", "laguerre_fir", "nehari", "kautz", "fir")
+# nehari: the order counts its Laguerre functions; the optimum's poles come on top
+DEFAULT_ORDER = {"poles": 24, "laguerre": 32, "laguerre_fir": 32, "nehari": 8, "kautz": 32,
+                 "fir": 64}
+# the basis of a design in z when none is asked for and no bound applies (the problem's
+# conditions, hard costs, [specs], Q(0) = 1; on the paper at 1 kHz, laguerre reaches 5.3665
+# with 32 functions where kautz reaches 5.413). laguerre_fir (half Laguerre functions, half
+# FIR taps) comes closer to the bound in z (5.4e-5 on the paper where laguerre is 2.8e-4) but
+# on the 26 kHz axis designed from sweeps measured through the loop one true plant's loop ends
+# unstable with it (radius 1.008, 0.988 with laguerre): not the default (docs/routes.md)
 DEFAULT_DISCRETE_BASIS = "laguerre"
+# the basis of a design in z of eq. (35) alone (where the bound in z applies): the poles of
+# the discrete Nehari optimum (qdesign.routes.bound_z.optimum_poles) and 8 Laguerre functions;
+# within 1e-4 of the bound on every reference problem (paper 1.1e-5 in 0.7 s, where laguerre's
+# 32 functions were 2.8e-4 in 1.2 s; the double integrator at 1 kHz 7.1e-5, was 3.4e-3)
+OPTIMUM_BASIS = "nehari"
 # Largest basis size (free coefficients). The SOCP grows with order x grid points and the
 # certificate (ab13dd on the realised Q) with order^3: on the paper at 1 kHz, 2 cores, order
 # 128 designs and certifies in 14 s, 256 in 92 s, 1024 in over 15 minutes; 128 keeps every
@@ -146,10 +154,13 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
         Number of basis functions (default :data:`DEFAULT_ORDER`), at most
         :func:`max_order` of the family.
     dt : float, optional
-        Sample time (s) for a discrete design (``fir`` and ``laguerre_fir`` always are;
-        ``laguerre`` and ``kautz`` may be). ``laguerre_fir``: ``order - order // 2``
-        Laguerre functions at the pole, then ``order // 2`` FIR taps
-        (:func:`qdesign.routes.basis.stacked`).
+        Sample time (s) for a discrete design (``fir``, ``laguerre_fir`` and ``nehari``
+        always are; ``laguerre`` and ``kautz`` may be). ``laguerre_fir``: ``order - order //
+        2`` Laguerre functions at the pole, then ``order // 2`` FIR taps
+        (:func:`qdesign.routes.basis.stacked`). ``nehari``: ``order`` Laguerre functions and
+        the poles of the discrete Nehari optimum of eq. (35)
+        (:func:`qdesign.routes.bound_z.optimum_poles`: 35-40 on the reference problems), a
+        basis whose designs come within 1e-4 of the bound in z.
     pole : float, optional
         Laguerre / Kautz pole modulus in rad/s (default: :func:`auto_pole`).
     options : SocpOptions, optional
@@ -178,6 +189,9 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
         raise ProblemError(f"the {family} basis is discrete: give --dt SECONDS")
     if family == "fir":
         return _in_loop(problem, fir_basis(n, dt), dt)
+    if family == "nehari" and dt is None:
+        raise ProblemError("the nehari basis is discrete (the poles of the optimum in z): give "
+                           "--dt SECONDS, or the poles basis for a continuous design")
     decay = slowest_decay(problem, family, opt)
     if family == "poles":
         if dt is not None:
@@ -190,8 +204,21 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
         return poles_basis(lo_pole, hi_pole, n, r)
     if dt is not None and pole is not None and not pole < np.pi / dt:
         raise ProblemError(f"pole {pole:g} rad/s is above Nyquist ({np.pi / dt:g} rad/s)")
+    optimum = None
+    if family == "nehari":
+        # the discrete Nehari optimum's poles; where they cannot be formed (the two-block step
+        # fails in floating point) the basis is the default Laguerre one, and the design's
+        # record says laguerre
+        try:
+            optimum = optimum_poles(problem, dt)
+        except QDesignError:
+            optimum = None
+        if optimum is None or not optimum.size:
+            family, n = "laguerre", DEFAULT_ORDER["laguerre"] if order is None else n
     a = pole if pole is not None else auto_pole(problem, family, dt, opt)
     b = _family(family, a, n, r, dt, opt.kautz_zeta)
+    if family == "nehari":
+        b = stacked("nehari", b, fixed_pole_basis_discrete(optimum, dt))
     return _in_loop(problem, b, dt) if dt else b
 
 
@@ -231,6 +258,8 @@ def _in_loop(problem, b, dt):
 
 
 def _family(family, a, n, r, dt, zeta):
+    if family == "nehari":  # the Laguerre part (the optimum's poles are added by make_basis)
+        return laguerre_basis(float(np.exp(-a * dt)), n, 1, dt)
     if family == "laguerre_fir":  # Laguerre functions at a, then n // 2 FIR taps (in z only)
         lag = laguerre_basis(float(np.exp(-a * dt)), n - n // 2, 1, dt)
         return stacked(family, lag, fir_basis(n // 2, dt)) if n > 1 else lag
@@ -749,10 +778,11 @@ def design_socp(problem, *, basis: str | None = None, order: int | None = None,
     ----------
     problem : Problem
     basis : str, optional
-        ``poles``, ``laguerre``, ``laguerre_fir``, ``kautz`` or ``fir`` (see
-        :func:`make_basis`). Default: ``laguerre`` (:data:`DEFAULT_DISCRETE_BASIS`) for a
-        design in z, ``poles`` for a continuous one (``laguerre`` when the problem has
-        measurements).
+        ``poles``, ``laguerre``, ``laguerre_fir``, ``nehari``, ``kautz`` or ``fir`` (see
+        :func:`make_basis`). Default for a design in z: ``nehari`` (:data:`OPTIMUM_BASIS`,
+        the discrete optimum's poles and 8 Laguerre functions) where the bound in z applies
+        (eq. (35) alone), else ``laguerre`` (:data:`DEFAULT_DISCRETE_BASIS`); ``poles`` for a
+        continuous one (``laguerre`` when the problem has measurements).
     order : int, optional
         Number of basis functions.
     dt : float, optional
@@ -817,7 +847,8 @@ def design_socp(problem, *, basis: str | None = None, order: int | None = None,
     opt = options_of(options, SocpOptions, problem.options.socp).with_(
         grid_points=n_grid, tol=tol, max_iter=max_iter, backend=backend,
         solver_options=solver_options)
-    dt, basis = design_domain(problem, dt, continuous, basis)
+    dt, basis = design_domain(problem, dt, continuous, basis, formulation=formulation,
+                              hard=hard, q0=q0)
     if dt and problem.specs is not None and problem.specs.objective_key == Q_POLES:
         if gap is not None:
             raise ProblemError("[specs] objective = 'q_poles' searches the basis poles; "
@@ -925,8 +956,13 @@ MAX_NYQUIST_RATIO = 100.0
 HARD_TIGHTEN_MAX = 1e-3
 
 
-def design_domain(problem, dt=None, continuous: bool = False, basis: str | None = None):
+def design_domain(problem, dt=None, continuous: bool = False, basis: str | None = None, *,
+                  formulation: str = "eq35", hard=(), q0: bool = False):
     """``(dt, basis)`` of a socp design: in z at the problem's sample time unless continuous.
+
+    The default basis in z is :data:`OPTIMUM_BASIS` where the bound in z applies to the design
+    (eq. (35) alone: ``formulation``, ``hard``, ``q0`` and the problem's conditions and
+    ``[specs]`` decide it), else :data:`DEFAULT_DISCRETE_BASIS`.
 
     Raises
     ------
@@ -955,13 +991,30 @@ def design_domain(problem, dt=None, continuous: bool = False, basis: str | None 
         # continuous: the fixed poles, except with measured data, whose resonances need
         # notches the fixed poles shape poorly (on measured_axis without its dt, 1.5% above
         # an independent 60-function SOCP; Laguerre 0.5%)
-        basis = DEFAULT_DISCRETE_BASIS if dt is not None else (
-            "laguerre" if problem.measurements else "poles")
+        if dt is not None:
+            basis = OPTIMUM_BASIS if _bound_applies(problem, formulation, hard, q0, dt) \
+                else DEFAULT_DISCRETE_BASIS
+        else:
+            basis = "laguerre" if problem.measurements else "poles"
     elif basis == "poles" and dt is not None:
         raise ProblemError(f"the poles basis is continuous and this design is in z at dt = "
                            f"{dt:g} s (the problem's [loop] dt_s or --dt); add --continuous "
                            "for a continuous design")
     return dt, basis
+
+
+def _bound_applies(problem, formulation, hard, q0, dt) -> bool:
+    """Whether the bound in z judges this design (as :func:`_design_once` asks it)."""
+    if formulation not in FORMULATIONS:
+        return False  # refused with its message by the design itself
+    try:
+        objective, hard_keys = _plan(problem, formulation, tuple(hard), dt)
+    except QDesignError:
+        return False
+    minimised = spec_objective(problem, dt)
+    own = [k for k in hard_keys if not costs_for(problem)[k].condition]
+    return bound_applies(problem, [minimised] if minimised else objective,
+                         own + (["q0"] if q0 else []), dt) is None
 
 
 # --gap stops before a round that would end past this (s); the round at twice the order is
