@@ -1,4 +1,5 @@
 import warnings
+from pathlib import Path
 
 import control as ct
 import numpy as np
@@ -528,6 +529,19 @@ def test_max_order_is_never_worse_than_the_nehari_q_cut_to_that_order():
     assert d.verified_gamma <= c.norm * (1 + p.options.socp.tol)
     # and above the certified infimum, as every Q is (nehari.lower_bound: 5.05108916)
     assert d.verified_gamma >= qd.lower_bound(p).lo
+
+
+def test_the_low_order_search_in_z_takes_seeds_from_both_high_order_xs():
+    """On the default basis in z (the optimum's poles) the search also scores the truncations
+    of a 32-function Laguerre X: on dc_motor at order 4 the optimum's X alone seeded 0.713222,
+    the Laguerre X's seeds 0.705925 (both measured on a 2-core Zen 5 EPYC)."""
+    p = qd.load_problem(Path(__file__).resolve().parents[1] / "experiments" / "problems"
+                        / "dc_motor.toml")
+    d = qd.design_low_order(p, 4)
+    assert d.status in qd.result.SOLUTION_PRESENT and d.certified
+    assert d.info["order_without_delays"] <= 4
+    assert d.verified_gamma <= 0.705925 * (1 + 1e-5)
+    assert d.verified_gamma >= d.gamma_lower_bound
 
 
 @pytest.mark.parametrize("hard", [(), ("eq31",)])

@@ -644,14 +644,24 @@ def _design_low_order_z(problem, max_order, dt, *, budget, basis, order, formula
     band = (np.log(max(1e-6 * np.pi / dt, _slowest_certifiable(problem, dt))),
             np.log(np.pi / dt))
     score = score_of(coarse)
+    Xs = [X]
+    if basis == "nehari" and b0.family == "nehari":
+        # the optimum's many poles (near Nyquist too) truncate to worse seeds than a Laguerre
+        # X does on some problems (dc_motor at order 4: 0.713222 from them alone, 0.705925
+        # from the Laguerre X's): the truncations of both are scored
+        lag = _seed_design(problem, basis="laguerre", order=None, dt=dt,
+                           formulation=formulation, hard=hard, q0=q0, pole=pole, options=opt)
+        if lag.status in SOLUTION_PRESENT and "q_structure" in lag.info:
+            Xs.append(ss_from_dict(lag.info["q_structure"]["x_ss"], dt))
     seeds = []
-    for k in range(min(kx, X.nstates), 0, -1):
-        try:
-            s = _s_of_z(_w_poles(X, k), dt)
-        except Exception:  # noqa: BLE001 - a truncation slycot refuses is skipped
-            continue
-        if s.size == k and np.all(s.real < 0):
-            seeds.append((score(s), s))
+    for Xi in Xs:
+        for k in range(min(kx, Xi.nstates), 0, -1):
+            try:
+                s = _s_of_z(_w_poles(Xi, k), dt)
+            except Exception:  # noqa: BLE001 - a truncation slycot refuses is skipped
+                continue
+            if s.size == k and np.all(s.real < 0):
+                seeds.append((score(s), s))
     log = {**_seed_log(high, seeds), "domain": f"z, dt = {dt:g} s"}
     tried = len(seeds)
     seeds = sorted([x for x in seeds if np.isfinite(x[0])], key=lambda x: x[0])
