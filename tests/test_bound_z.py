@@ -255,10 +255,30 @@ def test_the_optimums_poles_need_a_sample_time():
         optimum_poles(p)
 
 
-def test_the_nehari_basis_is_discrete(paper):
-    with pytest.raises(qd.ProblemError, match="the nehari basis is discrete .the poles of the "
-                       "optimum in z.: give --dt SECONDS"):
-        qd.design_socp(paper, basis="nehari", continuous=True)
+# every reference problem's default continuous design (the nehari basis: 24 fixed poles and
+# the continuous Nehari optimum's, rolled off at 100x the fastest) and its gap to the
+# certified infimum, measured on a 2-core Zen 5 EPYC: paper 5.60e-7, dc_motor 2.44e-6, the
+# double integrator 2.64e-7, rd1_lag 1.35e-8, rd3_triple_lag 2.52e-5 (its infimum an
+# asymptote), the belt axis 7.37e-7 (loop_unstable: too fast for its 1 kHz loop); on the fixed
+# poles alone 5.9e-5, 4.0e-4, 7.5e-5, 6.3e-4, 1.1e-3, 1.4e-3. rd2_resonant_weight's design on
+# the optimum's poles ends optimal_inaccurate (0.5000005): the fixed poles' design is kept
+# (0.5000244, 4.9e-5)
+REFERENCE_S = [("paper", "nehari"), ("dc_motor.toml", "nehari"),
+               ("double_integrator.toml", "nehari"), ("rd1_lag.toml", "nehari"),
+               ("rd2_resonant_weight.toml", "poles"), ("rd3_triple_lag.toml", "nehari"),
+               ("belt_axis_rd3.toml", "nehari"), ("double_integrator_1khz.toml", "nehari")]
+
+
+@pytest.mark.parametrize("name, basis", REFERENCE_S)
+def test_every_reference_problems_default_continuous_design_is_within_1e_4(name, basis):
+    p = _load(name)
+    d = qd.design_socp(p, continuous=True)
+    assert d.dt is None and d.info["basis"] == basis
+    assert d.status in (qd.result.OPTIMAL, qd.result.LOOP_UNSTABLE) and d.certified
+    assert d.info["bound"]["kind"] != "nehari-z"
+    assert 0.0 <= d.gap < 1e-4
+    if basis == "poles":
+        assert any("the poles basis was designed too" in n for n in d.info["notes"])
 
 
 def test_where_no_bound_applies_the_default_basis_in_z_is_laguerre():

@@ -188,9 +188,10 @@ def test_cli_export_refuses_an_unstable_inverse_and_writes_nothing(tmp_path, cap
     # a relative-degree-3 plant sampled fast has a sampling zero near -3.7: P_nd^-1 unstable
     p = qd.problem_from_toml_text(OWN_PROBLEMS["rd3_triple_lag"], name="rd3")
     src = tmp_path / "d.json"
-    # (a Q on 12 basis functions: the refusal is the plant's, the export of the default's 72
-    # states the same path at 4x the time)
-    src.write_text(qd.design_socp(p, order=12).to_json())
+    # (a Q on 12 fixed poles: the refusal is the plant's, the export of the default's 72
+    # states the same path at 4x the time; the default nehari basis, rolled off at 2e6 rad/s,
+    # is refused at this dt for its sections: 0.0015 off the filter in float64)
+    src.write_text(qd.design_socp(p, basis="poles", order=12).to_json())
     out = tmp_path / "o"
     rc = main(["export", str(src), "--dt", "0.001", "--out", str(out), "--force", "--method",
                "exact"])

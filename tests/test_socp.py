@@ -465,7 +465,9 @@ def test_paper_max_order_4_within_0p1_percent(paper, search):
     assert d.relative_degree >= paper.relative_degree
     assert d.verified_gamma <= ref.verified_gamma * (1 + 1e-3)
     log = d.info["low_order"]
-    assert log["reference"]["order"] == ref.order
+    # its seeds come from the fixed poles' design (loworder.design_low_order), not the default
+    seed = qd.design_socp(paper, continuous=True, basis="poles")
+    assert log["reference"]["order"] == seed.order
     certified = [it["verified_gamma"] for it in log["iterations"] if "verified_gamma" in it]
     assert all(v is not None for v in certified)
     kept = [it for it in log["iterations"] if it.get("kept")]
@@ -589,9 +591,9 @@ def test_a_nehari_seed_on_a_sampled_problem_keeps_its_poles_below_the_limit(pape
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"order": 0}, "order of the poles basis must lie in"),
-    ({"order": 2.7}, "order of the poles basis must be an integer"),
-    ({"order": 10_000}, "order of the poles basis must lie in \\[1, 128\\]"),
+    ({"order": 0}, "order of the nehari basis must lie in"),
+    ({"order": 2.7}, "order of the nehari basis must be an integer"),
+    ({"order": 10_000}, "order of the nehari basis must lie in \\[1, 128\\]"),
     ({"n_grid": 0}, "grid_points must lie in"),
     ({"tol": -1.0}, "tol must be positive"),
     ({"max_iter": 0}, "max_iter must lie in"),
@@ -654,7 +656,8 @@ def test_exchange_on_a_discrete_fir(paper):
 
 
 def test_gap_refinement_reaches_its_target(paper):
-    d = qd.design_socp(paper, continuous=True, gap=3e-5)
+    # on the fixed poles (5.9e-5 at 24 of them): the default nehari basis starts at 5.6e-7
+    d = qd.design_socp(paper, continuous=True, basis="poles", gap=3e-5)
     assert d.gap is not None and d.gap <= 3e-5 and len(d.info["gap_refinement"]["rounds"]) >= 2
     assert d.info["gap_refinement"]["rounds"][-1]["gap"] == d.gap
     assert d.info["gap_refinement"]["reached"] is True

@@ -253,8 +253,11 @@ def test_bad_library_arguments(call, message):
 
 
 def test_numpy_integers_are_orders():
-    d = qd.design_socp("paper", order=np.int64(8), continuous=True)
+    d = qd.design_socp("paper", basis="poles", order=np.int64(8), continuous=True)
     assert d.status == qd.result.OPTIMAL and d.info["order"] == 8
+    # the nehari basis: 8 fixed poles and the optimum's 5
+    d = qd.design_socp("paper", order=np.int64(8), continuous=True)
+    assert d.status == qd.result.OPTIMAL and d.info["order"] == 13
 
 
 def _hp_gain(S, w, prec=256):

@@ -406,6 +406,11 @@ def design_low_order(problem, max_order: int, *, basis=None, order=None, dt=None
         grid_points=n_grid, **socp_options)
     dt, basis = design_domain(problem, dt, continuous, basis, formulation=formulation,
                               hard=hard, q0=q0)
+    if dt is None and basis == "nehari":
+        # the continuous search certifies the Nehari route's order-K Q beside its own; its
+        # seeds come from the fixed poles, as before the nehari basis: truncations of a design
+        # rolled off at NEHARI_ROLLOFF x the band ended optimal_inaccurate (paper, order 4)
+        basis = "poles"
     if dt is not None and problem.specs is not None and problem.specs.objective == "q_poles":
         raise ProblemError("[specs] objective = 'q_poles' searches the poles of a full-order "
                            "basis; max_order does not take it (hold [specs.q_poles] as a "

@@ -72,7 +72,8 @@ from ..problem import as_problem
 from ..problem.costs import costs_for
 from .bound_z import discrete_lower_bound, relative_width
 
-__all__ = ["lower_bound", "LowerBound", "design_nehari", "bound_applies", "reference_bound"]
+__all__ = ["lower_bound", "LowerBound", "design_nehari", "bound_applies", "reference_bound",
+           "optimum_poles"]
 
 _PRECISIONS = (128, 256, 512)
 
@@ -529,6 +530,30 @@ def _nehari_q(problem, gamma):
     Q = zpk_to_ss(zeros, np.roots(den), float(d[0] * inner[0] / den[0]))
     rel = float(np.max(np.abs(rem), initial=0.0) / max(np.max(np.abs(rest)), 1e-300))
     return Q, sigma, rel
+
+
+def optimum_poles(problem, gamma_margin: float = 1e-6) -> np.ndarray:
+    """The poles of the Nehari optimum before its roll-off (continuous, rad/s).
+
+    ``Q = M^-1 F_gamma X`` at ``gamma = hi (1 + gamma_margin)`` of the certified bracket
+    (:func:`_nehari_q`): the roots of ``m`` (twice) and the poles of X. A basis on them
+    (:func:`qdesign.routes.socp.make_basis`, basis ``nehari`` without a sample time) fits the
+    residues, and the roll-off the relative degree needs, on the grid.
+
+    Raises
+    ------
+    SolverError
+        When the Nehari solution cannot be formed in floating point, or is unstable.
+    """
+    lb = lower_bound(problem)
+    try:
+        Q0, _, _ = _nehari_q(problem, lb.hi * (1 + gamma_margin))
+    except (np.linalg.LinAlgError, ValueError, ZeroDivisionError) as exc:
+        raise SolverError(f"the Nehari solution could not be formed ({exc})") from None
+    p = np.asarray(ct.poles(Q0), complex)
+    if not (p.size and np.all(np.isfinite(p)) and np.all(p.real < 0)):
+        raise SolverError("the Nehari solution has no stable poles to offer")
+    return p
 
 
 def _minimal(problem, Q, rtol=1e-6):

@@ -68,6 +68,7 @@ from ..sim.controllers import make_controller
 from .basis import (
     fir_basis,
     fixed_pole_basis_discrete,
+    fixed_pole_basis_rolled,
     kautz_basis,
     kautz_basis_discrete,
     laguerre_basis,
@@ -77,6 +78,7 @@ from .basis import (
 )
 from .bound_z import discrete_lower_bound, optimum_poles
 from .nehari import bound_applies, reference_bound
+from .nehari import optimum_poles as nehari_poles
 from .solvers import solve
 
 __all__ = ["design_socp", "design_on_basis", "make_basis", "auto_pole", "GridSOCP",
@@ -177,7 +179,7 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
     opt = options or problem.options.socp
     if family not in BASES:
         raise ProblemError(f"unknown basis {family!r}; choose from {', '.join(BASES)}")
-    n = check_count(DEFAULT_ORDER[family] if order is None else order,
+    n = check_count(default_order(family, dt) if order is None else order,
                     f"order of the {family} basis", upper=max_order(family))
     if dt is not None:
         dt = check_positive(dt, "dt", upper=10.0)
@@ -189,19 +191,26 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
         raise ProblemError(f"the {family} basis is discrete: give --dt SECONDS")
     if family == "fir":
         return _in_loop(problem, fir_basis(n, dt), dt)
-    if family == "nehari" and dt is None:
-        raise ProblemError("the nehari basis is discrete (the poles of the optimum in z): give "
-                           "--dt SECONDS, or the poles basis for a continuous design")
     decay = slowest_decay(problem, family, opt)
-    if family == "poles":
-        if dt is not None:
+    if family == "poles" or family == "nehari" and dt is None:
+        if family == "poles" and dt is not None:
             raise ProblemError("the poles basis is continuous; discrete designs use fir, "
-                               "laguerre, laguerre_fir or kautz (a continuous design: "
+                               "laguerre, laguerre_fir, nehari or kautz (a continuous design: "
                                "--continuous)")
         # [specs.q_poles] time_constant_max_s: no basis pole slower than it allows
         lo_pole = max(lo / 10**opt.pole_decades_lo, decay)
         hi_pole = max(hi * 10**opt.pole_decades_hi, 10 * lo_pole)
-        return poles_basis(lo_pole, hi_pole, n, r)
+        b = poles_basis(lo_pole, hi_pole, n, r)
+        if family == "nehari":
+            # the continuous Nehari optimum's poles beside the fixed ones, rolled off at
+            # NEHARI_ROLLOFF times the fastest; where they cannot be formed, the poles basis
+            try:
+                optimum = nehari_poles(problem)
+            except QDesignError:
+                return b
+            return stacked("nehari", b, fixed_pole_basis_rolled(
+                optimum, r, NEHARI_ROLLOFF * hi_pole))
+        return b
     if dt is not None and pole is not None and not pole < np.pi / dt:
         raise ProblemError(f"pole {pole:g} rad/s is above Nyquist ({np.pi / dt:g} rad/s)")
     optimum = None
@@ -220,6 +229,20 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
     if family == "nehari":
         b = stacked("nehari", b, fixed_pole_basis_discrete(optimum, dt))
     return _in_loop(problem, b, dt) if dt else b
+
+
+# the continuous nehari basis's roll-off, over the fastest fixed pole: a Q that reaches the
+# infimum needs bandwidth beyond the band (rd3_triple_lag's infimum is an asymptote). Gaps of
+# the default continuous design with the roll-off at 1 / 10 / 100 x the fastest pole: paper
+# 2.6e-5 / 4.8e-6 / 5.6e-7, dc_motor 1.8e-4 / 2.8e-5 / 2.5e-6, rd3_triple_lag 1.0e-3 /
+# 2.3e-4 / 2.5e-5, the belt axis 4.6e-5 / 6.9e-6 / 7.3e-7 (the poles basis alone: 5.9e-5,
+# 4.0e-4, 1.1e-3, 1.4e-3)
+NEHARI_ROLLOFF = 100.0
+
+
+def default_order(family: str, dt: float | None) -> int:
+    """The basis size when none is given: the continuous ``nehari`` basis counts its fixed poles."""
+    return DEFAULT_ORDER["poles"] if family == "nehari" and dt is None else DEFAULT_ORDER[family]
 
 
 # the relative margin by which the basis poles are kept faster than [specs.q_poles] asks
@@ -863,8 +886,32 @@ def design_socp(problem, *, basis: str | None = None, order: int | None = None,
                                   pole, opt)
     with blas_threads():
         b = make_basis(problem, basis, order, dt, pole, opt)
-        return design_on_basis(problem, b, formulation=formulation, hard=tuple(hard), q0=q0,
-                               options=opt)
+        d = design_on_basis(problem, b, formulation=formulation, hard=tuple(hard), q0=q0,
+                            options=opt)
+        if b.family == "nehari" and not (d.status == OPTIMAL and d.certified):
+            plain = DEFAULT_DISCRETE_BASIS if dt else "poles"
+            other = design_on_basis(problem, make_basis(problem, plain, order, dt, pole, opt),
+                                    formulation=formulation, hard=tuple(hard), q0=q0,
+                                    options=opt)
+            d = _better(d, other)
+        return d
+
+
+def _rank(d):
+    """Sort key of a design: optimal and certified first, then any solution, then the cost."""
+    value = d.verified_gamma if d.verified_gamma is not None else math.inf
+    return (not (d.status == OPTIMAL and d.certified), d.status not in SOLUTION_PRESENT, value)
+
+
+def _better(first, second):
+    """The better of a design on the optimum's poles and one on the plain basis, with a note."""
+    keep, drop = (first, second) if _rank(first) <= _rank(second) else (second, first)
+    g = f"{drop.verified_gamma:.9g}" if drop.verified_gamma is not None else "no Q"
+    keep.info.setdefault("notes", []).append(
+        f"the design on the {first.info.get('basis')} basis ended {first.status}: the "
+        f"{second.info.get('basis')} basis was designed too, and the {keep.info.get('basis')} "
+        f"one kept (the other: {drop.status}, {g})")
+    return keep
 
 
 # the q_poles objective's search ends when its bracket of basis poles is this narrow; its
@@ -991,9 +1038,10 @@ def design_domain(problem, dt=None, continuous: bool = False, basis: str | None 
         # continuous: the fixed poles, except with measured data, whose resonances need
         # notches the fixed poles shape poorly (on measured_axis without its dt, 1.5% above
         # an independent 60-function SOCP; Laguerre 0.5%)
-        if dt is not None:
-            basis = OPTIMUM_BASIS if _bound_applies(problem, formulation, hard, q0, dt) \
-                else DEFAULT_DISCRETE_BASIS
+        if _bound_applies(problem, formulation, hard, q0, dt):
+            basis = OPTIMUM_BASIS
+        elif dt is not None:
+            basis = DEFAULT_DISCRETE_BASIS
         else:
             basis = "laguerre" if problem.measurements else "poles"
     elif basis == "poles" and dt is not None:
@@ -1032,7 +1080,7 @@ def _refine_to_gap(problem, gap, basis, order, dt, formulation, hard, q0, pole, 
     round's time, so the limit holds rather than being checked after the fact).
     """
     t0 = time.perf_counter()
-    n = DEFAULT_ORDER[basis] if order is None else order
+    n = default_order(basis, dt) if order is None else order
     opt = opt.with_(tol=min(opt.tol, gap / 4))
     rounds, d, reached = [], None, False
     while True:

@@ -15,9 +15,9 @@ from __future__ import annotations
 import numpy as np
 
 from ...core.lti import pair_roots
-from ._network import Basis
+from ._network import Basis, lag_chain
 
-__all__ = ["fixed_pole_basis", "fixed_pole_basis_discrete"]
+__all__ = ["fixed_pole_basis", "fixed_pole_basis_discrete", "fixed_pole_basis_rolled"]
 
 
 def fixed_pole_basis(poles, relative_degree: int) -> Basis:
@@ -125,3 +125,34 @@ def fixed_pole_basis_discrete(poles, dt: float) -> Basis:
             i += 2
     return Basis("fixed", A, B, C, np.zeros((N, 1)), dt, 1,
                  np.concatenate(groups).astype(complex))
+
+
+def fixed_pole_basis_rolled(poles, relative_degree: int, rolloff: float) -> Basis:
+    """The strictly proper functions with the given stable poles, rolled off to a relative degree.
+
+    ``phi_k = (a/(s+a))^(r-1) psi_k``: ``psi_k`` the orthonormal cascade of
+    :func:`fixed_pole_basis` (relative degree 1, no equalities), ``a = rolloff`` (rad/s) a lag
+    chain of unit DC gain in front, so that every function has relative degree ``r`` by the
+    network's structure and the basis stacks with others (:func:`qdesign.routes.basis.stacked`).
+    The continuous ``nehari`` basis puts the Nehari optimum's poles here, rolled off far above
+    the band.
+
+    Examples
+    --------
+    >>> b = fixed_pole_basis_rolled([-1.0, -10.0], 3, 1e4)
+    >>> b.size, b.relative_degree, b.A.shape, len(b.equalities)
+    (2, 3, (4, 4), 0)
+    """
+    psi = fixed_pole_basis(poles, 1)
+    r = int(relative_degree)
+    if r <= 1:
+        return psi
+    if not rolloff > 0:
+        raise ValueError("the roll-off pole must be positive")
+    Af, Bf, Cf = lag_chain(float(rolloff), r - 1)
+    nf, nn = Af.shape[0], psi.A.shape[0]
+    A = np.block([[Af, np.zeros((nf, nn))], [psi.B @ Cf, psi.A]])
+    B = np.vstack([Bf, np.zeros((nn, 1))])
+    C = np.hstack([np.zeros((psi.size, nf)), psi.C])
+    return Basis("fixed", A, B, C, np.zeros((psi.size, 1)), None, r,
+                 np.concatenate([np.full(nf, -float(rolloff), complex), psi.poles]))
