@@ -275,6 +275,7 @@ def test_every_reference_problems_default_continuous_design_is_within_1e_4(name,
     d = qd.design_socp(p, continuous=True)
     assert d.dt is None and d.info["basis"] == basis
     assert d.status in (qd.result.OPTIMAL, qd.result.LOOP_UNSTABLE) and d.certified
+    assert d.stable and d.relative_degree >= p.q_relative_degree  # the roll-off's structure
     assert d.info["bound"]["kind"] != "nehari-z"
     assert 0.0 <= d.gap < 1e-4
     if basis == "poles":

@@ -507,10 +507,14 @@ def discrete_lower_bound(problem, dt: float | None = None, *, rtol: float = 1e-7
     if not T:
         raise ProblemError("a bound in z needs a sample time ([loop] dt_s or dt)")
     model = loop_model(problem, T)
-    key = (tuple(map(tuple, _coeffs(problem.W_PD))), tuple(map(tuple, _coeffs(problem.W_MD))),
-           float(T), int(model.delay_samples), tuple(complex(z) for z in model.zeros),
-           float(rtol), int(max_steps))
-    return _cached(key, problem.W_PD, problem.W_MD, model)
+    return _cached(_key(problem, model) + (float(rtol), int(max_steps)), problem.W_PD,
+                   problem.W_MD, model)
+
+
+def _key(problem, model) -> tuple:
+    """What the bound and the optimum's poles depend on: the weights and the loop model."""
+    return (tuple(map(tuple, _coeffs(problem.W_PD))), tuple(map(tuple, _coeffs(problem.W_MD))),
+            float(model.dt), int(model.delay_samples), tuple(complex(z) for z in model.zeros))
 
 
 _CACHE: dict = {}
@@ -703,6 +707,19 @@ def optimum_poles(problem, dt: float | None = None, *, fit_order: int = POLES_FI
     if not T:
         raise ProblemError("the optimum's poles in z need a sample time ([loop] dt_s or dt)")
     model = loop_model(problem, T)
+    key = _key(problem, model) + (int(fit_order), float(gamma_margin))
+    if key not in _POLES_CACHE:  # a design's own computation: 0.23 s of its 0.65 on the paper
+        if len(_POLES_CACHE) > 32:
+            _POLES_CACHE.clear()
+        _POLES_CACHE[key] = _optimum_poles(problem, model, fit_order, gamma_margin)
+    return _POLES_CACHE[key].copy()
+
+
+_POLES_CACHE: dict = {}
+
+
+def _optimum_poles(problem, model, fit_order, gamma_margin):
+    T = model.dt
     rhp, on_circle, _, _ = _inner_zeros(model)
     (n1, d1, _), (n2, d2, _) = (_corrected(W, T, fit_order) for W in (problem.W_PD,
                                                                        problem.W_MD))
