@@ -154,11 +154,11 @@ def test_a_fit_that_fails_falls_back_to_a_lower_degree_and_says_so(monkeypatch):
 
     real = bound_z.discrete_weight
 
-    def failing(W, T, order=bound_z.FIT_ORDER):
+    def failing(W, T, order=bound_z.FIT_ORDER, low_pole=True):
         if order > 6:
             raise ProblemError("no discrete weight below the continuous one could be "
                                "certified on [0, Nyquist]")
-        return real(W, T, order)
+        return real(W, T, order, low_pole)
 
     monkeypatch.setattr(bound_z, "discrete_weight", failing)
     monkeypatch.setattr(bound_z, "_CACHE", {})
@@ -172,6 +172,34 @@ def test_a_fit_that_fails_falls_back_to_a_lower_degree_and_says_so(monkeypatch):
     monkeypatch.setattr(bound_z, "_CACHE", {})
     full = discrete_lower_bound(p)
     assert 5.35155 < b.lo < full.lo
+
+
+def test_a_fit_over_both_poles_that_fails_is_tried_over_one(monkeypatch):
+    # the pole at z = 0.9 costs the polynomials their digits near z = 1 first (the double
+    # integrator with weights of order 4: no degree certified over both poles, degree 6 over
+    # -0.9): the same degree over -0.9 alone comes next, and the record says which
+    from qdesign.core.errors import ProblemError
+    from qdesign.routes import bound_z
+
+    real = bound_z.discrete_weight
+
+    def failing(W, T, order=bound_z.FIT_ORDER, low_pole=True):
+        if low_pole and order:
+            raise ProblemError("no discrete weight below the continuous one could be "
+                               "certified on [0, Nyquist]")
+        return real(W, T, order, low_pole)
+
+    monkeypatch.setattr(bound_z, "discrete_weight", failing)
+    monkeypatch.setattr(bound_z, "_CACHE", {})
+    b = discrete_lower_bound(_load("paper"))
+    assert b.info == {"fit_order": 16, "fit_poles": [-0.9]}
+    assert any("fit of degree 16 over both poles (no discrete weight" in n
+               and "uses degree 16 over z = -0.9" in n for n in b.notes)
+    assert "with a fitted correction of degree 16 over a pole at z = -0.9)" in str(b)
+    # the bound of the one pole (5.365010) is below the two poles' (5.365139)
+    monkeypatch.setattr(bound_z, "discrete_weight", real)
+    monkeypatch.setattr(bound_z, "_CACHE", {})
+    assert 5.36500 < b.lo < discrete_lower_bound(_load("paper")).lo
 
 
 @pytest.mark.slow  # the certificate of an order-4 weight takes 180000 pieces (about 15 s)
@@ -301,3 +329,23 @@ def test_where_the_optimums_poles_cannot_be_formed_the_basis_is_laguerre(monkeyp
     monkeypatch.setattr(socp, "optimum_poles", failing)
     d = qd.design_socp(_load("paper"))
     assert d.info["basis"] == "laguerre" and d.order == 33 and d.certified
+
+
+def test_a_bound_above_a_certified_design_is_not_reported(monkeypatch):
+    # a bound in z is exact mathematics in floating point: where it comes out above a design
+    # certified below it (a fit with a higher-degree denominator once gave 0.7675 on dc_motor,
+    # whose designs certify 0.7043), the design says so and reports no gap
+    from qdesign.routes import socp
+
+    real = socp.reference_bound
+
+    def too_high(problem, objective, hard, dt=None):
+        value, info = real(problem, objective, hard, dt)
+        return (value * 1.01 if value else value), info
+
+    monkeypatch.setattr(socp, "reference_bound", too_high)
+    d = qd.design_socp(_load("paper"))
+    assert d.certified and d.gamma_lower_bound is None and d.gap is None
+    assert d.info["bound"].startswith("no bound: the lower bound 5.41")
+    assert "lies above this design's certified 5.365198" in d.info["bound"]
+    assert d.info["bound"] in d.info["notes"]

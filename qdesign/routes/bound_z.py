@@ -226,9 +226,12 @@ FIT_ORDER = 16
 # 8.3e-6 / 6.5e-5 / 6.1e-5; 0.98: 2.6e-5 / 1.1e-4 / 9.6e-5)
 FIT_POLE = 0.9
 FIT_POLE_LOW = 0.9
-# the orders tried in turn when the two-block step fails in floating point (a weight of high
-# order times the fit: the polynomials of step 2 overflow near degree 80); 0 is Tustin alone
-FIT_FALLBACK = (FIT_ORDER, 12, 6, 0)
+# the (degree, over both poles) tried in turn when a fit cannot be certified or the two-block
+# step fails in floating point (a weight of high order times the fit: the polynomials of step
+# 2 overflow near degree 80; the pole at FIT_POLE_LOW, near z = 1, costs the digits there
+# first: the double integrator with weights of order 4 certifies degree 6 over -FIT_POLE
+# alone, no degree over both); 0 is Tustin alone
+FIT_FALLBACK = ((FIT_ORDER, True), (FIT_ORDER, False), (12, False), (6, False), (0, False))
 # points of [0, pi] the fit is made on: uniform, as many again clustered at Nyquist, where an
 # even extension of |W(j theta/T)| has its corner and the fit leaves its slack, and as many
 # spaced in log from 1e-3 (the weights' corners lie low in the band at high rates)
@@ -248,7 +251,7 @@ def _base_weight(W, T):
     return num, den, k
 
 
-def _fitted_correction(W, T, num, den, K):
+def _fitted_correction(W, T, num, den, K, low_pole=True):
     """``(p, d)``: ``h = p(z^-1) / d(z^-1)`` with ``|h|^2`` fitted below ``|W|^2 / |num/den|^2``.
 
     Tustin warps frequency, ``(2/T) tan(theta/2) >= theta/T``: ``|T(W)|`` is a little off
@@ -276,7 +279,8 @@ def _fitted_correction(W, T, num, den, K):
              / np.abs(np.polyval(num, z) / np.polyval(den, z))) ** 2
     if not np.all(np.isfinite(r) & (r > 0)):
         return None
-    d = np.polymul([1.0, FIT_POLE], [1.0, -FIT_POLE_LOW])  # ascending in z^-1
+    d = np.polymul([1.0, FIT_POLE], [1.0, -FIT_POLE_LOW]) if low_pole else \
+        np.array([1.0, FIT_POLE])  # ascending in z^-1
     d2 = np.abs(np.polyval(d[::-1], z)) ** 2  # |d(e^{j theta})|^2
     C = np.cos(np.outer(th, np.arange(K + 1))) / (r * d2)[:, None]
     res = optimize.linprog(-C.sum(axis=0), A_ub=C, b_ub=np.ones(th.size),
@@ -293,10 +297,10 @@ def _fitted_correction(W, T, num, den, K):
     return np.fft.ifft(np.exp(np.fft.fft(fold))).real[:K + 1], d
 
 
-def _corrected(W, T, order):
+def _corrected(W, T, order, low_pole=True):
     """``(num, den, k)``: Tustin's weight times the fitted correction of degree ``order``."""
     num, den, k = _base_weight(W, T)
-    h = _fitted_correction(W, T, num, den, order) if order else None
+    h = _fitted_correction(W, T, num, den, order, low_pole) if order else None
     if h is not None:
         # h = p(z^-1)/d(z^-1) = (p(z) z^-K) / (d(z) z^-M), p and d read as descending in z
         p, d = h
@@ -305,10 +309,12 @@ def _corrected(W, T, order):
     return num, den, k
 
 
-def discrete_weight(W, T: float, order: int = FIT_ORDER) -> DiscreteWeight:
+def discrete_weight(W, T: float, order: int = FIT_ORDER, low_pole: bool = True
+                    ) -> DiscreteWeight:
     """``V(z)`` below the continuous weight ``W`` on ``[0, Nyquist]``, certified (step 1).
 
-    ``order``: the degree of the fitted correction (:func:`_fitted_correction`; 0: none).
+    ``order``: the degree of the fitted correction (:func:`_fitted_correction`; 0: none);
+    ``low_pole``: over both fixed poles (else over ``z = -FIT_POLE`` alone).
 
     Raises
     ------
@@ -316,7 +322,7 @@ def discrete_weight(W, T: float, order: int = FIT_ORDER) -> DiscreteWeight:
         If no factor ``kappa`` can be certified (W vanishing on the band).
     """
     a, b = _coeffs(W)
-    num, den, k = _corrected(W, T, order)
+    num, den, k = _corrected(W, T, order, low_pole)
     th = np.linspace(0.0, math.pi, 20001)
     z = np.exp(1j * th)
     v = np.abs(np.polyval(num, z) / np.polyval(den, z))
@@ -467,6 +473,7 @@ class DiscreteBound:
                 "delay_samples": self.delay_samples, "constraints": list(self.constraints),
                 "relative_width": self.width, "steps": self.steps, "time_s": self.time_s,
                 "notes": list(self.notes), "fit_order": self.info.get("fit_order"),
+                "fit_poles": list(self.info.get("fit_poles", [])),
                 "certified": True, "kind": "nehari-z"}
 
     def __str__(self) -> str:
@@ -478,8 +485,9 @@ class DiscreteBound:
             + (", ".join(self.constraints) or "none beyond the delay"),
             f"  weights below the continuous ones on [0, Nyquist]: kappa W_PD "
             f"{self.kappa['W_PD']:.9g}, W_MD {self.kappa['W_MD']:.9g} (Tustin's, "
-            + (f"with a fitted correction of degree {self.info['fit_order']} over poles at "
-               f"z = -{FIT_POLE:g} and {FIT_POLE_LOW:g})"
+            + (f"with a fitted correction of degree {self.info['fit_order']} over "
+               + (f"poles at z = -{FIT_POLE:g} and {FIT_POLE_LOW:g})"
+                  if len(self.info.get("fit_poles", [])) > 1 else f"a pole at z = -{FIT_POLE:g})")
                if self.info.get("fit_order") else "uncorrected)")]
             + [f"  note: {n}" for n in self.notes])
 
@@ -559,13 +567,14 @@ def _bound(W_PD, W_MD, model, rtol, max_steps) -> DiscreteBound:  # noqa: N803
     r = model.delay_samples + 1
     rhp, on_circle, cons, notes = _inner_zeros(model)
     failed = []
-    for order in FIT_FALLBACK:
+    for order, both in FIT_FALLBACK:
+        label = f"{order} over both poles" if both and order else f"{order}"
         try:
-            V1, V2 = discrete_weight(W_PD, T, order), discrete_weight(W_MD, T, order)
+            V1, V2 = (discrete_weight(W, T, order, low_pole=both) for W in (W_PD, W_MD))
         except ProblemError as exc:
-            if order == FIT_FALLBACK[-1]:
+            if (order, both) == FIT_FALLBACK[-1]:
                 raise
-            failed.append(f"{order} ({' '.join(str(exc).split())})")
+            failed.append(f"{label} ({' '.join(str(exc).split())})")
             continue
         try:
             lo, hi, steps, floor = two_block_infimum(
@@ -576,19 +585,22 @@ def _bound(W_PD, W_MD, model, rtol, max_steps) -> DiscreteBound:  # noqa: N803
             if not (math.isfinite(lo) and math.isfinite(hi)):
                 raise FloatingPointError("a level that is not finite")
         except (np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
-            failed.append(f"{order} ({' '.join(str(exc).split())})")
+            failed.append(f"{label} ({' '.join(str(exc).split())})")
             continue
         break
     else:
         raise SolverError("no bound in z: the two-block test failed in floating point with "
                           "fits of degree " + ", ".join(failed))
+    poles = ([-FIT_POLE, FIT_POLE_LOW] if both else [-FIT_POLE]) if order else []
     if failed:
         notes.append("the weights' fit of degree " + ", ".join(failed) + " failed; the bound "
-                     f"uses degree {order}" + (" (Tustin's weights alone)" if not order else ""))
+                     f"uses degree {order}" + (" (Tustin's weights alone)" if not order else
+                                               f" over z = {', '.join(f'{x:g}' for x in poles)}"))
     return DiscreteBound(lo, hi, T, "weights below W certified in Arb; Hankel test in double "
                          f"precision (infeasible only above 1 + {DECIDE_MARGIN:g})",
                          {"W_PD": V1.kappa, "W_MD": V2.kappa}, floor, r, tuple(cons), steps,
-                         time.perf_counter() - t0, tuple(notes), {"fit_order": order})
+                         time.perf_counter() - t0, tuple(notes),
+                         {"fit_order": order, "fit_poles": poles})
 
 
 class _TwoBlock:

@@ -778,6 +778,15 @@ def _finish(problem, b, res, certs, objective, hard_keys, opt, info, t0):
                                  "returned Q is certified all the same")
     if v is None and not minimised:
         v = max(certs[k].norm for k in hard_keys)
+    if bound and certified and v is not None and v < bound * (1.0 - BOUND_CONTRADICTED_RTOL):
+        # a certified cost below the lower bound proves the bound wrong: the bound in z's
+        # steps 2-3 are exact mathematics in floating point, and a fit whose denominator was of
+        # higher degree once gave 0.7675 on dc_motor, above designs certified at 0.7043
+        info["bound"] = (f"no bound: the lower bound {bound:.9g} lies above this design's "
+                         f"certified {v:.9g}, so it is wrong (its floating-point step failed); "
+                         "none is reported")
+        info["notes"].append(info["bound"])
+        bound = None
     return Design(
         problem=problem.name, method="socp", status=status, Q=Q, gamma=res.gamma,
         verified_gamma=v, gamma_lower_bound=bound,
@@ -991,6 +1000,10 @@ def _tag_q_poles(d: Design, value, tried: list, t0: float) -> Design:
     return dataclasses.replace(d, gamma=value, gamma_lower_bound=None, info=info,
                                solve_time_s=time.perf_counter() - t0)
 
+
+# a certified cost this far below the lower bound contradicts it (the bound in z decides its
+# levels to 1e-7: bound_z.DECIDE_MARGIN)
+BOUND_CONTRADICTED_RTOL = 1e-7
 
 # A design in z whose Nyquist lies this far above the problem's fastest corner has its
 # basis poles crowded at z = 1 and a certificate over [0, Nyquist] that needs ever more
