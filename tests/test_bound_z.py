@@ -289,25 +289,47 @@ def test_the_optimums_poles_need_a_sample_time():
 # double integrator 2.64e-7, rd1_lag 1.35e-8, rd3_triple_lag 2.52e-5 (its infimum an
 # asymptote), the belt axis 7.37e-7 (loop_unstable: too fast for its 1 kHz loop); on the fixed
 # poles alone 5.9e-5, 4.0e-4, 7.5e-5, 6.3e-4, 1.1e-3, 1.4e-3. rd2_resonant_weight's design on
-# the optimum's poles ends optimal_inaccurate (0.5000005): the fixed poles' design is kept
-# (0.5000244, 4.9e-5)
-REFERENCE_S = [("paper", "nehari"), ("dc_motor.toml", "nehari"),
-               ("double_integrator.toml", "nehari"), ("rd1_lag.toml", "nehari"),
-               ("rd2_resonant_weight.toml", "poles"), ("rd3_triple_lag.toml", "nehari"),
-               ("belt_axis_rd3.toml", "nehari"), ("double_integrator_1khz.toml", "nehari")]
+# the optimum's poles, 1.0e-6, ended optimal_inaccurate there (its solver "almost solved"),
+# so the fixed poles' design (optimal, 4.9e-5) was made too and the lower certified one kept
+REFERENCE_S = ["paper", "dc_motor.toml", "double_integrator.toml", "rd1_lag.toml",
+               "rd2_resonant_weight.toml", "rd3_triple_lag.toml", "belt_axis_rd3.toml",
+               "double_integrator_1khz.toml"]
 
 
-@pytest.mark.parametrize("name, basis", REFERENCE_S)
-def test_every_reference_problems_default_continuous_design_is_within_1e_4(name, basis):
+@pytest.mark.parametrize("name", REFERENCE_S)
+def test_every_reference_problems_default_continuous_design_is_within_1e_4(name):
     p = _load(name)
     d = qd.design_socp(p, continuous=True)
-    assert d.dt is None and d.info["basis"] == basis
-    assert d.status in (qd.result.OPTIMAL, qd.result.LOOP_UNSTABLE) and d.certified
+    assert d.dt is None and d.info["basis"] == "nehari"
+    # which status a solver ends with (optimal or its "almost solved") is the machine's
+    assert d.status in qd.result.SOLUTION_PRESENT | {qd.result.LOOP_UNSTABLE} and d.certified
     assert d.stable and d.relative_degree >= p.q_relative_degree  # the roll-off's structure
     assert d.info["bound"]["kind"] != "nehari-z"
     assert 0.0 <= d.gap < 1e-4
-    if basis == "poles":
-        assert any("the poles basis was designed too" in n for n in d.info["notes"])
+
+
+def test_a_design_on_the_optimums_poles_that_is_not_certified_gives_way(monkeypatch):
+    # the plain basis is designed too and the certified one kept, with a note saying so
+    import dataclasses
+
+    from qdesign.routes import socp
+
+    real = socp.design_on_basis
+
+    def spoiled(problem, b, **kw):
+        d = real(problem, b, **kw)
+        if b.family == "nehari":
+            return dataclasses.replace(d, certified=False, status=qd.result.UNCERTIFIED)
+        return d
+
+    monkeypatch.setattr(socp, "design_on_basis", spoiled)
+    p = _load("dc_motor.toml")
+    d = qd.design_socp(p, continuous=True)
+    assert d.info["basis"] == "poles" and d.certified and d.status == qd.result.OPTIMAL
+    assert any("the design on the nehari basis ended uncertified: the poles basis was designed "
+               "too, and the poles one kept" in n for n in d.info["notes"])
+    z = qd.design_socp(p)
+    assert z.info["basis"] == "laguerre" and z.certified
 
 
 def test_where_no_bound_applies_the_default_basis_in_z_is_laguerre():

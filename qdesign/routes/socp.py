@@ -902,14 +902,20 @@ def design_socp(problem, *, basis: str | None = None, order: int | None = None,
             other = design_on_basis(problem, make_basis(problem, plain, order, dt, pole, opt),
                                     formulation=formulation, hard=tuple(hard), q0=q0,
                                     options=opt)
-            d = _better(d, other)
+            d = _better(d, other)  # the lower certified cost, whatever the statuses
         return d
 
 
 def _rank(d):
-    """Sort key of a design: optimal and certified first, then any solution, then the cost."""
+    """Sort key of a design: a certified Q first, then the lower certified cost.
+
+    Not the status: a certified Q whose solver ended ``optimal_inaccurate`` is as certified as
+    an ``optimal`` one (rd2_resonant_weight on the optimum's poles: 0.5000005, against the
+    fixed poles' optimal 0.5000244), and which of the two a solver ends with moves between
+    machines; the kept design's status says what its own solver did.
+    """
     value = d.verified_gamma if d.verified_gamma is not None else math.inf
-    return (not (d.status == OPTIMAL and d.certified), d.status not in SOLUTION_PRESENT, value)
+    return (not (d.certified and d.Q is not None and d.status in SOLUTION_PRESENT), value)
 
 
 def _better(first, second):
