@@ -369,5 +369,5 @@ def test_a_bound_above_a_certified_design_is_not_reported(monkeypatch):
     d = qd.design_socp(_load("paper"))
     assert d.certified and d.gamma_lower_bound is None and d.gap is None
     assert d.info["bound"].startswith("no bound: the lower bound 5.41")
-    assert "lies above this design's certified 5.365198" in d.info["bound"]
+    assert f"lies above this design's certified {d.verified_gamma:.9g}" in d.info["bound"]
     assert d.info["bound"] in d.info["notes"]

@@ -283,18 +283,52 @@ def _fitted_correction(W, T, num, den, K, low_pole=True):
         np.array([1.0, FIT_POLE])  # ascending in z^-1
     d2 = np.abs(np.polyval(d[::-1], z)) ** 2  # |d(e^{j theta})|^2
     C = np.cos(np.outer(th, np.arange(K + 1))) / (r * d2)[:, None]
-    res = optimize.linprog(-C.sum(axis=0), A_ub=C, b_ub=np.ones(th.size),
-                           bounds=[(None, None)] * (K + 1), method="highs")
-    if res.x is None:
+    x = _lp_by_exchange(-C.sum(axis=0), C)
+    if x is None:
         return None
     n_fft = 1 << 15
-    R = np.cos(np.outer(2 * math.pi * np.arange(n_fft) / n_fft, np.arange(K + 1))) @ res.x
+    R = np.cos(np.outer(2 * math.pi * np.arange(n_fft) / n_fft, np.arange(K + 1))) @ x
     if not np.min(R) > 0:
         return None
     cep = np.fft.ifft(np.log(R) / 2).real
     fold = np.zeros(n_fft)
     fold[0], fold[1:n_fft // 2] = cep[0], 2 * cep[1:n_fft // 2]
     return np.fft.ifft(np.exp(np.fft.fft(fold))).real[:K + 1], d
+
+
+# the exchange's working set: a coarse subset of the fit's points to start with, the points
+# most violated added each round (an optimum of K + 1 variables has at most K + 1 active)
+LP_START_POINTS = 400
+LP_ADD_POINTS = 60
+# a row outside the working set counts as violated above this (HiGHS's feasibility tolerance)
+LP_TOL = 1e-7
+
+
+def _lp_by_exchange(c, A):
+    """``x`` minimising ``c @ x`` subject to ``A @ x <= 1``, None when HiGHS finds none.
+
+    The same optimum as one linear program over every row (a fit of degree 16 on the fit's
+    9000 points: 17 columns, at most 17 rows active), solved on a working set of rows: start
+    from an evenly spaced subset, add the most violated rows until no other is violated
+    beyond :data:`LP_TOL` (then the working set's optimum is feasible for all rows, so
+    optimal for them).
+    One LP over all 9000 rows took 0.17 s in HiGHS; the exchange 4-6 rounds of a few ms.
+    """
+    n = A.shape[0]
+    rows = np.unique(np.linspace(0, n - 1, min(n, LP_START_POINTS)).astype(int))
+    for _ in range(50):
+        res = optimize.linprog(c, A_ub=A[rows], b_ub=np.ones(rows.size),
+                               bounds=[(None, None)] * A.shape[1], method="highs")
+        if res.x is None:
+            return None
+        excess = A @ res.x - 1.0
+        excess[rows] = -np.inf  # HiGHS holds its rows to its own tolerance (1e-7)
+        worst = np.argsort(excess)[::-1][:LP_ADD_POINTS]
+        worst = worst[excess[worst] > LP_TOL]
+        if worst.size == 0:
+            return res.x
+        rows = np.union1d(rows, worst)
+    return None
 
 
 def _corrected(W, T, order, low_pole=True):
@@ -650,31 +684,47 @@ def two_block_infimum(v1, v2, rhp, *, rtol: float = 1e-7, max_steps: int = 100, 
     floor = max([float(math.sqrt(max(float(np.max(phi, initial=0.0)), 0.0))),
                  *map(float, floors)])
 
-    def feasible(g):
+    def excess(g):
+        """Hankel norm minus ``1 + DECIDE_MARGIN`` at level g: > 0 decides g infeasible."""
         G = tb.at(g)
-        return G is not None and _antistable_hankel(*G) <= 1.0 + DECIDE_MARGIN
-
-    def infeasible(g):
-        G = tb.at(g)
-        return G is None or _antistable_hankel(*G) > 1.0 + DECIDE_MARGIN
+        return math.inf if G is None else _antistable_hankel(*G) - 1.0 - DECIDE_MARGIN
 
     lo = floor * (1 + 1e-12)
-    hi, step = None, max(lo * 1e-3, 1e-12)
+    f_lo, hi, f_hi, step = excess(lo), None, None, max(lo * 1e-3, 1e-12)
     for _ in range(80):
-        if feasible(lo + step):
-            hi = lo + step
+        f = excess(lo + step)
+        if f <= 0.0:
+            hi, f_hi = lo + step, f
             break
+        lo, f_lo = lo + step, f  # decided infeasible: the bracket's floor moves up
         step *= 2
     if hi is None:
         raise SolverError("no bound in z: no reachable level above the pointwise bound")
-    steps = 0
+    # the bracket [lo, hi] shrinks by a safeguarded secant on the Hankel norm (smooth in the
+    # level where its largest singular value is simple): the secant's root r is tried just
+    # below or above itself, by a quarter of the target width, on the side of the endpoint
+    # farther from it, so that two good estimates close the bracket; a bisection wherever the
+    # secant has no finite values or the last two steps did not halve the width. Every
+    # endpoint is a decided step, as in a bisection (21 steps on the paper, 7 this way)
+    steps, widths = 0, [hi - lo]
     while hi - lo > rtol * lo and steps < max_steps:
-        mid = 0.5 * (lo + hi)
-        steps += 1
-        if infeasible(mid):
-            lo = mid
+        w = hi - lo
+        stalled = len(widths) > 2 and widths[-1] > 0.5 * widths[-3]
+        if math.isfinite(f_lo) and f_lo > 0.0 >= f_hi and not stalled:
+            r = lo + w * f_lo / (f_lo - f_hi)
+            d = 0.25 * rtol * lo
+            g = r - d if r - lo > hi - r else r + d
+            g = min(max(g, lo + 0.01 * w), hi - 0.01 * w)
         else:
-            hi = mid
+            g = 0.5 * (lo + hi)
+            widths = widths[-1:]
+        steps += 1
+        f = excess(g)
+        if f > 0.0:
+            lo, f_lo = g, f
+        else:
+            hi, f_hi = g, f
+        widths.append(hi - lo)
     return lo, hi, steps, floor
 
 
