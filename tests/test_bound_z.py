@@ -371,3 +371,29 @@ def test_a_bound_above_a_certified_design_is_not_reported(monkeypatch):
     assert d.info["bound"].startswith("no bound: the lower bound 5.41")
     assert f"lies above this design's certified {d.verified_gamma:.9g}" in d.info["bound"]
     assert d.info["bound"] in d.info["notes"]
+
+
+def test_the_fit_lp_by_exchange_reaches_the_optimum_of_one_lp():
+    # the working set's optimum is the optimum over every row (the weights' fit: cosines over
+    # a positive ratio on 9000 points, 17 columns); compared with one HiGHS LP over them all
+    from scipy import optimize
+
+    from qdesign.routes.bound_z import _lp_by_exchange
+
+    th = np.linspace(0.0, np.pi, 9000)
+    ratio = 1.0 + 0.5 * np.cos(3 * th) ** 2 + 0.2 * np.sin(th / 2)
+    A = np.cos(np.outer(th, np.arange(17))) / ratio[:, None]
+    c = -A.sum(axis=0)
+    x = _lp_by_exchange(c, A)
+    one = optimize.linprog(c, A_ub=A, b_ub=np.ones(th.size), bounds=[(None, None)] * 17,
+                           method="highs")
+    assert np.max(A @ x) <= 1.0 + 1e-7
+    assert c @ x == pytest.approx(one.fun, rel=1e-7, abs=1e-9)
+
+
+def test_the_bracket_in_z_takes_few_decided_steps():
+    # the secant on the Hankel norm: the paper's bracket to 1e-7 in at most 12 decided steps
+    # (21 by bisection), its ends a level decided infeasible and one decided feasible
+    b = discrete_lower_bound(_load("paper"))
+    assert b.width <= 1e-7
+    assert b.steps <= 12
