@@ -46,10 +46,13 @@ __all__ = ["certify_discrete", "derivative_norms"]
 _NORM_MARGIN = 1e-8
 _RESULT_MARGIN = 1e-9
 _THETAS = np.array([0.05, 0.15, 0.35, 0.6, 0.85])
-# the local bounds of ||Q_ww|| (module text) are formed once a bound needs this many intervals
-# (their three norms cost about as much as 60 000 intervals of an order-48 Q), above these
-# fractions of Nyquist; their ab13dd tolerance and the margin added to each
-LOCAL_S2_AFTER = 60_000
+# the local bounds of ||Q_ww|| (module text) are formed once a bound needs this many intervals,
+# above these fractions of Nyquist; their ab13dd tolerance and the margin added to each. Their
+# three norms (of order 3n + 2) cost as much as 120 000-170 000 intervals of the default
+# order-46 Q in z (0.7 s on the paper, dc_motor, the belt axis; measured on a Zen 5 EPYC): the
+# paper's eq. (35) needs 70 000 intervals without them (0.38 s in all, 1.1 s with them at
+# 60 000), the double integrator's 360 000 (2.2 s; 0.85 s with them at this threshold)
+LOCAL_S2_AFTER = 100_000
 LOCAL_S2_AT = (1e-3, 1e-2, 1e-1)
 _LOCAL_TOL, _LOCAL_MARGIN = 1e-6, 1e-4
 
