@@ -77,8 +77,9 @@ def _bilinear(p, n, c):
     if p.size - 1 > n:
         raise ProblemError("bilinear substitution: degree above n")
     out = np.zeros(n + 1)
+    lo, hi = _powers([1.0, -1.0], n), _powers([1.0, 1.0], n)
     for i, pi in enumerate(p[::-1]):  # pi multiplies s^i
-        term = pi * c ** i * np.polymul(_pow([1.0, -1.0], i), _pow([1.0, 1.0], n - i))
+        term = pi * c ** i * np.convolve(lo[i], hi[n - i])
         out[-term.size:] += term
     return out
 
@@ -86,7 +87,15 @@ def _bilinear(p, n, c):
 def _pow(p, k):
     out = np.ones(1)
     for _ in range(k):
-        out = np.polymul(out, p)
+        out = np.convolve(out, p)  # np.polymul wraps each step in poly1d: 0.2 s of a bound
+    return out
+
+
+def _powers(p, n):
+    """``[p^0, p^1, ..., p^n]`` (descending coefficients)."""
+    out = [np.ones(1)]
+    for _ in range(n):
+        out.append(np.convolve(out[-1], p))
     return out
 
 
@@ -392,8 +401,9 @@ def _to_s(p_z):
     """``p((1+s)/(1-s)) (1-s)^n`` for p descending in z: descending in s."""
     n = p_z.size - 1
     out = np.zeros(n + 1)
+    up, down = _powers([1.0, 1.0], n), _powers([-1.0, 1.0], n)
     for i, pi in enumerate(p_z[::-1]):  # pi multiplies z^i
-        term = pi * np.polymul(_pow([1.0, 1.0], i), _pow([-1.0, 1.0], n - i))
+        term = pi * np.convolve(up[i], down[n - i])
         out[-term.size:] += term
     return _poly(out) if np.any(out) else out
 
