@@ -180,7 +180,34 @@ def route_rows(table, repeat):
               hinf=out["design_hinf"],
               check=f"gamma {dc.verified_gamma:.6f}; the default design in z takes "
                     f"{r:.2f}x this ({'within' if r <= 2 else 'ABOVE'} 2x)")
+    # the rows above repeat one design of one problem: its bound, the optimum's poles and the
+    # certificate's norms come from the caches after the first. A new problem (the CLI, a
+    # sweep) computes them: both designs again with every cache emptied and a fresh problem
+    t_zc, _ = median_time(lambda: cold(lambda: qd.design_socp(qd.load_problem("paper"))),
+                          repeat)
+    t_cc, _ = median_time(lambda: cold(lambda: qd.design_socp(qd.load_problem("paper"),
+                                                              continuous=True)), repeat)
+    rc = t_zc / t_cc
+    table.add("design_socp(paper)", "cold: a new problem, no caches (the bound in z, the "
+              "optimum's poles, the certificate's norms computed)", t_zc, t_cc,
+              "the continuous design, cold", out["design_hinf"],
+              f"{'within' if rc <= 2 else 'ABOVE'} 2x of the continuous design, cold")
+    table.add("design_socp(paper, continuous=True)", "cold: a new problem, no caches", t_cc,
+              hinf=out["design_hinf"])
     return out["design_hinf"]
+
+
+def cold(fn):
+    """``fn()`` with the caches of derived values emptied first (what a new problem pays)."""
+    from qdesign.certified import bound_discrete
+    from qdesign.routes import bound_z, nehari
+
+    bound_z._CACHE.clear()
+    bound_z._POLES_CACHE.clear()
+    nehari._lower_bound_cached.cache_clear()
+    bound_discrete._NORMS.clear()
+    bound_discrete._LOCAL_S2.clear()
+    return fn()
 
 
 def low_order_rows(table, hinf, repeat):
