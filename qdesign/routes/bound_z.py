@@ -29,7 +29,8 @@ on ``[0, Nyquist]`` against the continuous weights at ``s = j omega``. The conti
    part split off by an ordered Schur form and a Sylvester equation (the delay's pole at s = 1
    is repeated r times: no Cauchy matrices here), and its Hankel norm is
    ``sqrt(lambda_max(P Q))`` from the Lyapunov equations (``control.hsvd`` of the mirror). A
-   bisection step counts as infeasible only when the Hankel norm exceeds ``1 + DECIDE_MARGIN``.
+   level counts as infeasible only when the Hankel norm exceeds ``1 + DECIDE_MARGIN``; the
+   bracket shrinks by a safeguarded secant on the Hankel norm (:func:`two_block_infimum`).
 
 The bound is ``lo`` of the bracket: no admissible Q_d has a certified cost below it. Step 1
 is rigorous; steps 2-3 are exact mathematics evaluated in double precision (as slycot's exact
@@ -53,7 +54,7 @@ from ..core.lti import improper_degree
 __all__ = ["DiscreteBound", "discrete_lower_bound", "discrete_weight", "two_block_infimum",
            "optimum_poles", "DECIDE_MARGIN"]
 
-# a bisection step is infeasible only with the Hankel norm above 1 + this (rounding of the
+# a level is decided infeasible only with the Hankel norm above 1 + this (rounding of the
 # double-precision Schur form, Sylvester and Lyapunov solutions)
 DECIDE_MARGIN = 1e-7
 # the discrete weights are held this much below the largest factor the grid allows, so that

@@ -4,7 +4,7 @@ With its poles fixed, Q is linear in its residues and every cost is a cone again
 (:func:`qdesign.routes.basis.fixed_pole_basis`), so the low-order problem is a convex problem inside
 a search over a few pole locations (variable projection):
 
-1. the default high-order design (order 48 on the paper) is solved and certified;
+1. the default high-order design (order 46 on the paper) is solved and certified;
 2. its balanced truncations to each order ``k <= K`` (python-control's ``balred``, slycot
    ab09ad) give pole sets; each is scored by the grid optimum of the residues with those
    poles fixed and the relative degree held;
