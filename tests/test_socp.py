@@ -690,3 +690,35 @@ def test_a_point_where_a_term_vanishes_is_scaled_no_more_than_the_range():
     _, inv = scaled_components(t, np.eye(2), np.arange(2), 1.0)
     np.testing.assert_allclose(inv[:2], [0.5, 1.0], rtol=1e-12, atol=0)
     np.testing.assert_allclose(inv[2], 1.0 / (2.0 * POINT_SCALE_RANGE), rtol=1e-12, atol=0)
+
+
+def test_a_low_order_search_the_certificate_contradicts_tries_the_next_seeds(monkeypatch):
+    """When the certified cost of the searched poles lies more than TRUST_RTOL above the grid
+    score they were chosen by (or nothing certifies), the next seeds are relocated on the
+    refined grid and certified, and the lowest certified cost kept (the belt axis with [specs]
+    at order 6 in z: 1.114 not_met from the first seed, 0.7695 met from the second). Forced
+    here by a negative tolerance: every seed up to Budget.fallback_seeds is tried."""
+    from qdesign.routes import loworder
+
+    monkeypatch.setattr(loworder, "TRUST_RTOL", -1.0)
+    p = qd.load_problem("paper")
+    d = qd.design_low_order(p, 2)
+    steps = [it["step"] for it in d.info["low_order"]["iterations"]]
+    tried = 1 + steps.count("relocate (fallback)")
+    seeds = len(d.info["low_order"]["seeds"])
+    assert tried == min(seeds, loworder.Z_BUDGET.fallback_seeds)
+    certified = [it["verified_gamma"] for it in d.info["low_order"]["iterations"]
+                 if it["step"].startswith("certify") and it["verified_gamma"] is not None]
+    assert d.status in qd.result.SOLUTION_PRESENT and d.certified
+    assert d.verified_gamma == pytest.approx(min(certified), rel=1e-12, abs=0.0)
+
+
+@pytest.mark.slow  # the low-order search in z with [specs] and its fallback seeds (25 s)
+def test_the_belt_axis_with_specs_at_order_6_in_z_meets_its_spec():
+    p = qd.load_problem(Path(__file__).resolve().parents[1] / "experiments" / "problems"
+                        / "belt_axis_specs.toml")
+    d = qd.design_low_order(p, 6)
+    assert d.status in qd.result.SOLUTION_PRESENT and d.certified
+    assert d.spec["verdict"] == "met"
+    # the first seed alone ended at 1.114 (eq. 29 at 1.0007) on a 2-core Zen 5 EPYC
+    assert d.verified_gamma < 1.0

@@ -299,12 +299,18 @@ class Budget:
         Evaluations per pole parameter (+1) of the first relocation and of each later one.
     stop_rtol : float
         The certify rounds stop when the certified cost falls by less than this (relative).
+    fallback_seeds : int
+        Seeds tried in all when the search's certified cost is more than
+        :data:`TRUST_RTOL` above the grid score it was chosen by, or none certifies: each
+        further seed is relocated on the refined grid and certified, the lowest certified
+        cost kept.
     """
 
     seeds: int = 2
     first_evals: int = 25
     round_evals: int = 15
     stop_rtol: float = 1e-9
+    fallback_seeds: int = 3
 
 
 # continuous: the search behind the README's low-order table; in z, a search sized to cost a
@@ -337,8 +343,45 @@ def _search(problem, seeds, make, score_of, band, omega, coarse, formulation, ha
                                   "grid_gamma": g, "from": g0})
         if best is None or g < best[0]:
             best = (g, poles)
-    poles, design, prev = best[1], None, np.inf
     evaluations = score.evaluations
+    design, omega, coarse, n = _certify_rounds(problem, best[1], make, score_of, band, omega,
+                                               coarse, formulation, hard, q0, opt, log, budget,
+                                               keep)
+    evaluations += n
+    # the coarse grid can miss what the certificate sees (a time-domain spec's peak, a
+    # condition just above 1): the belt axis with [specs] at order 6 scored 0.763 and
+    # certified 1.114. Then the next seeds are relocated on the refined grid and certified
+    for g0, p0 in seeds[budget.seeds:budget.fallback_seeds]:
+        if design is not None and design.verified_gamma <= best[0] * (1 + TRUST_RTOL):
+            break
+        score = score_of(coarse)
+        poles, g = _relocate(score, p0, budget.first_evals * (p0.size + 1), band)
+        evaluations += score.evaluations
+        log["iterations"].append({"step": "relocate (fallback)", "order": int(poles.size),
+                                  "grid_gamma": g, "from": g0})
+        d, omega, coarse, n = _certify_rounds(problem, poles, make, score_of, band, omega,
+                                              coarse, formulation, hard, q0, opt, log, budget,
+                                              keep)
+        evaluations += n
+        if d is not None and (design is None or d.verified_gamma < design.verified_gamma):
+            design, best = d, (g, poles)
+    log["evaluations"] = evaluations
+    return design, omega
+
+
+# the search's certified cost may lie this far above the grid score it was chosen by before
+# the next seeds are tried (Budget.fallback_seeds): on the reference problems without [specs]
+# the two agree to 1e-4
+TRUST_RTOL = 0.01
+
+
+def _certify_rounds(problem, poles, make, score_of, band, omega, coarse, formulation, hard, q0,
+                    opt, log, budget, keep):
+    """Certify, refine both grids at the peaks and re-relocate while the certified cost falls.
+
+    Returns ``(design or None, omega, coarse, evaluations)``.
+    """
+    design, prev, evaluations = None, np.inf, 0
     for rnd in range(opt.reduction_rounds):
         d = _objective_judged(problem, design_on_basis(
             problem, make(poles), formulation=formulation, hard=hard, q0=q0, options=opt,
@@ -357,8 +400,7 @@ def _search(problem, seeds, make, score_of, band, omega, coarse, formulation, ha
         score = score_of(coarse)
         poles, _ = _relocate(score, poles, budget.round_evals * (poles.size + 1), band)
         evaluations += score.evaluations
-    log["evaluations"] = evaluations
-    return design, omega
+    return design, omega, coarse, evaluations
 
 
 @checks_loop
