@@ -133,3 +133,23 @@ def test_killing_only_the_parent_leaves_no_workers(tmp_path):
     finally:
         for pid in _group_members(proc.pid):
             os.kill(pid, signal.SIGKILL)
+
+
+def test_a_case_computed_by_other_code_is_computed_again(tmp_path, capsys):
+    # a directory resumed after qdesign (or the sweep's own file) changed had returned the old
+    # numbers as new: a record whose code id differs, or that has none, is recomputed
+    from qdesign.harness.sweep import code_id
+
+    cases = [{"x": i} for i in range(3)]
+    recs = run_sweep(square, cases, tmp_path, backend="serial", progress=False)
+    assert {r["code"] for r in recs} == {code_id(square)}
+    for i, edit in ((0, lambda r: r.update(code="0" * 16)), (2, lambda r: r.pop("code"))):
+        path = tmp_path / "cases" / f"{case_id(cases[i])}.json"
+        record = json.loads(path.read_text())
+        edit(record)
+        record["result"] = {"y": -1}  # what the other code had computed
+        path.write_text(json.dumps(record))
+    again = run_sweep(square, cases, tmp_path, backend="serial", progress=True)
+    assert [r["result"]["y"] for r in again] == [0, 1, 4]
+    assert "2 case(s) in" in capsys.readouterr().err
+    assert code_id(square) != code_id(json.dumps)  # the function's own file is part of it

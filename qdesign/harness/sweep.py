@@ -4,20 +4,26 @@ A sweep is a function and a list of cases (dicts of keyword arguments). Each cas
 goes to ``OUT/cases/<id>.json`` (``id`` a hash of the case) by an atomic rename as soon as
 the case is done, so a run that is killed loses only the cases in flight and a rerun skips
 what is on disk; a case file that cannot be read back (cut short by hand, say) counts as
-missing and is recomputed. Cases run in local processes (``backend="loky"``: joblib's
-process executor, each worker exiting when the sweep's process dies), on a dask.distributed
-cluster (``backend="dask"``: a scheduler address, or a LocalCluster on loopback when none is
-given), or in this process (``backend="serial"``). Workers run with one BLAS thread.
+missing and is recomputed, and so does one computed by other code (:func:`code_id`: qdesign's
+own source and the file that defines the sweep's function; a directory resumed after an
+upgrade or an edit had returned the old numbers as new). Cases run in local processes
+(``backend="loky"``: joblib's process executor, each worker exiting when the sweep's process
+dies), on a dask.distributed cluster (``backend="dask"``: a scheduler address, or a
+LocalCluster on loopback when none is given), or in this process (``backend="serial"``).
+Workers run with one BLAS thread.
 """
 
 from __future__ import annotations
 
 import hashlib
+import inspect
 import json
 import os
+import sys
 import threading
 import time
 from concurrent.futures import as_completed
+from functools import lru_cache
 from pathlib import Path
 
 from tqdm import tqdm
@@ -28,7 +34,7 @@ from ..core.io import check_output_dir, write_text
 from ..core.options import check_count
 from ..core.threads import blas_threads
 
-__all__ = ["case_id", "run_sweep", "load_results", "BACKENDS", "MAX_JOBS"]
+__all__ = ["case_id", "code_id", "run_sweep", "load_results", "BACKENDS", "MAX_JOBS"]
 
 BACKENDS = ("loky", "dask", "serial")
 MAX_JOBS = 256
@@ -40,17 +46,43 @@ def case_id(case: dict) -> str:
     return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
+def code_id(fn) -> str:
+    """16 hex digits naming the code a sweep's results come from.
+
+    A hash of qdesign's version and source files and of the file that defines ``fn`` (where
+    it has one): a case on disk with another code id is computed again.
+    """
+    h = hashlib.sha1(_package_digest().encode())
+    try:
+        h.update(Path(inspect.getsourcefile(fn)).read_bytes())
+    except (TypeError, OSError):  # a builtin, or a function defined where no file is
+        h.update(getattr(fn, "__qualname__", repr(fn)).encode())
+    return h.hexdigest()[:16]
+
+
+@lru_cache(maxsize=1)
+def _package_digest() -> str:
+    from .._version import __version__
+
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha1(__version__.encode())
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
 def _path(out_dir: Path, case: dict) -> Path:
     return Path(out_dir) / "cases" / f"{case_id(case)}.json"
 
 
-def _run_one(fn, case: dict, out_dir: str) -> str:
+def _run_one(fn, case: dict, out_dir: str, code: str) -> str:
     """Run one case (one BLAS thread) and write its result atomically; returns the case id."""
     t0 = time.perf_counter()
     with blas_threads():
         result = fn(**case)
     record = {"id": case_id(case), "case": case, "result": result,
-              "wall_time_s": time.perf_counter() - t0}
+              "wall_time_s": time.perf_counter() - t0, "code": code}
     write_text(_path(Path(out_dir), case), json.dumps(record, allow_nan=False, default=float))
     return record["id"]
 
@@ -80,14 +112,14 @@ def _watch_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def _run_loky(todo, fn, out, n_jobs, bar) -> None:
+def _run_loky(todo, fn, out, n_jobs, bar, code) -> None:
     loky = optional("joblib.externals.loky")
     if loky is None:
         raise DependencyError("backend 'loky' needs joblib: pip install 'qdesign[experiments]'")
     ex = loky.get_reusable_executor(max_workers=n_jobs, initializer=_watch_parent,
                                initargs=(os.getpid(),), reuse=False)
     try:
-        futures = [ex.submit(_run_one, fn, c, str(out)) for c in todo]
+        futures = [ex.submit(_run_one, fn, c, str(out), code) for c in todo]
         for f in as_completed(futures):
             f.result()
             bar.update(1)
@@ -120,7 +152,8 @@ def run_sweep(fn, cases, out_dir, *, backend: str = "loky", n_jobs: int = 2,
     Returns
     -------
     list of dict
-        ``{"id", "case", "result", "wall_time_s"}`` per case.
+        ``{"id", "case", "result", "wall_time_s", "code"}`` per case (``code``:
+        :func:`code_id` of the code that computed it).
 
     Raises
     ------
@@ -141,22 +174,28 @@ def run_sweep(fn, cases, out_dir, *, backend: str = "loky", n_jobs: int = 2,
     (out / "cases").mkdir(parents=True, exist_ok=True)
     for stale in (out / "cases").glob(".*.tmp"):  # a killed run's half-written files
         stale.unlink()
-    todo = [c for c in cases if _read(_path(out, c)) is None]
+    code = code_id(fn)
+    on_disk = [_read(_path(out, c)) for c in cases]
+    todo = [c for c, r in zip(cases, on_disk) if r is None or r.get("code") != code]
+    other = sum(r is not None and r.get("code") != code for r in on_disk)
     with tqdm(total=len(cases), initial=len(cases) - len(todo), disable=not progress,
               unit="case", desc="sweep") as bar:
+        if other:
+            bar.write(f"sweep: {other} case(s) in {out} were computed by other code (qdesign "
+                      "or the sweep's own file changed): computing them again", file=sys.stderr)
         if todo:
             if backend == "serial":
                 for c in todo:
-                    _run_one(fn, c, str(out))
+                    _run_one(fn, c, str(out), code)
                     bar.update(1)
             elif backend == "loky":
-                _run_loky(todo, fn, out, n_jobs, bar)
+                _run_loky(todo, fn, out, n_jobs, bar, code)
             else:
-                _run_dask(todo, fn, out, n_jobs, scheduler, bar)
+                _run_dask(todo, fn, out, n_jobs, scheduler, bar, code)
     return load_results(out, cases)
 
 
-def _run_dask(todo, fn, out, n_jobs, scheduler, bar) -> None:
+def _run_dask(todo, fn, out, n_jobs, scheduler, bar, code) -> None:
     distributed = optional("dask.distributed")
     if distributed is None:
         raise DependencyError("backend 'dask' needs dask.distributed: pip install "
@@ -168,7 +207,7 @@ def _run_dask(todo, fn, out, n_jobs, scheduler, bar) -> None:
                                host="127.0.0.1", dashboard_address=None)
     client = distributed.Client(scheduler or cluster)
     try:
-        futures = [client.submit(_run_one, fn, c, str(out), pure=False) for c in todo]
+        futures = [client.submit(_run_one, fn, c, str(out), code, pure=False) for c in todo]
         for f in distributed.as_completed(futures):
             f.result()
             bar.update(1)
