@@ -253,3 +253,21 @@ def test_snap_zeros_holds_each_exact_root_once_and_only_near_it():
     r = unit_circle_poles(ct.tf([1.0], [1.0, 0.0, 100.0 ** 2]) * ct.tf([1.0], [1.0, 5.0]), 1e-3)
     np.testing.assert_allclose(sorted(r, key=lambda x: x.imag),
                                [np.exp(-0.1j), np.exp(0.1j)], rtol=0, atol=1e-15)
+
+
+def test_a_continuous_q_with_poles_far_beyond_nyquist_is_refused_with_what_to_do(tmp_path):
+    # the continuous default's roll-off lies at 100x its fastest fixed pole (2e6 rad/s on the
+    # relative-degree-3 axis): sampled at 1 ms its sections cannot hold the filter in float64,
+    # and the refusal says why and what designs for that loop (Q in z at that sample time)
+    from pathlib import Path
+
+    p = qd.load_problem(Path(__file__).resolve().parents[1] / "experiments" / "problems"
+                        / "rd3_triple_lag.toml")
+    d = qd.design_socp(p)
+    assert d.dt is None
+    with pytest.raises(qd.ProblemError, match=r"reproduce the filter only to .* nothing "
+                       r"written \(the continuous Q's fastest pole, .* rad/s, lies .* times "
+                       r"above Nyquist at dt = 0\.001 s: design Q in z at that sample time "
+                       r"instead, qdesign design PROBLEM --dt 0\.001\)"):
+        export_design(d, 1e-3, tmp_path / "f")
+    assert not (tmp_path / "f").exists()

@@ -133,8 +133,8 @@ UNCHANGED_RTOL = 1e-6
 CANCELLED_RTOL = 1e-4
 
 
-def _refuse_bad_sections(checks, dt, precision) -> None:
-    """No filter that fails its own check is written, ``force`` or not."""
+def _refuse_bad_sections(checks, dt, precision, hint="") -> None:
+    """No filter that fails its own check is written, ``force`` or not (``hint``: what to do)."""
     for name in ("Q", "Q_Pn_inv"):
         if not checks[f"{name}_coefficients_finite"]:
             raise ProblemError(f"{name}: a section coefficient is not finite in {precision} at "
@@ -149,7 +149,20 @@ def _refuse_bad_sections(checks, dt, precision) -> None:
             raise ProblemError(f"{name}: the second-order sections reproduce the filter only to "
                                f"{err:.2g} (relative) in {precision}, above "
                                f"{RESPONSE_RTOL[precision]:g}; nothing written"
-                               + (" (try float64)" if precision == "float32" else ""))
+                               + (" (try float64)" if precision == "float32" else hint))
+
+
+def _beyond_nyquist_hint(design, dt) -> str:
+    """What to say when a sampled continuous Q's sections fail: its poles beyond Nyquist."""
+    if design.dt is not None:
+        return ""
+    fastest = float(np.max(np.abs(np.asarray(design.Q.poles())), initial=0.0))
+    nyquist = np.pi / dt
+    if not fastest > nyquist:
+        return ""
+    return (f" (the continuous Q's fastest pole, {fastest:.3g} rad/s, lies {fastest / nyquist:.3g}"
+            f" times above Nyquist at dt = {dt:g} s: design Q in z at that sample time instead, "
+            f"qdesign design PROBLEM --dt {dt:g})")
 
 
 def _sampled_loop_radii(problem, sos, dt) -> dict:
@@ -230,7 +243,7 @@ def export_design(design, dt: float | None = None, out_dir=None, *, float32: boo
     sos = {"Q": _round(sos_of(dob.Q_d), float32),
            "Q_Pn_inv": _round(sos_of(dob.Q_Pn_inv, exact), float32)}
     checks = _checks(design, dob, sos, dt, precision)
-    _refuse_bad_sections(checks, dt, precision)
+    _refuse_bad_sections(checks, dt, precision, _beyond_nyquist_hint(design, dt))
     Qi = sos_system(sos["Q"], dt)
     costs_all = costs_for(problem)
     certs = certify(problem, Qi, sections=sos["Q"], options=problem.options.certify,
