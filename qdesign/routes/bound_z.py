@@ -700,15 +700,27 @@ def two_block_infimum(v1, v2, rhp, *, rtol: float = 1e-7, max_steps: int = 100, 
         G = tb.at(g)
         return math.inf if G is None else _antistable_hankel(*G) - 1.0 - DECIDE_MARGIN
 
+    tried = []
+
     lo = floor * (1 + 1e-12)
     f_lo, hi, f_hi, step = excess(lo), None, None, max(lo * 1e-3, 1e-12)
+    tried.append((lo, f_lo))
     for _ in range(80):
-        f = excess(lo + step)
+        # doubling steps up from the floor; once two decided levels have finite values, the
+        # line through them gives the root, tried 20% beyond it where that is the shorter
+        # step (the paper: 13 evaluations of the Hankel norm in all, 8 of them to bracket)
+        g = lo + step
+        if math.isfinite(f_lo) and len(tried) >= 2 and math.isfinite(tried[-2][1]) \
+                and tried[-2][1] > f_lo > 0.0:
+            (g0, f0), (g1, f1) = tried[-2], tried[-1]
+            g = min(g, g1 + 1.2 * f1 * (g1 - g0) / (f0 - f1))
+        f = excess(g)
+        tried.append((g, f))
         if f <= 0.0:
-            hi, f_hi = lo + step, f
+            hi, f_hi = g, f
             break
-        lo, f_lo = lo + step, f  # decided infeasible: the bracket's floor moves up
-        step *= 2
+        step = max(step, g - lo) * 2
+        lo, f_lo = g, f  # decided infeasible: the bracket's floor moves up
     if hi is None:
         raise SolverError("no bound in z: no reachable level above the pointwise bound")
     # the bracket [lo, hi] shrinks by a safeguarded secant on the Hankel norm (smooth in the
