@@ -122,7 +122,9 @@ def test_the_noise_rms_is_the_gramian_of_the_sampled_loop(belt):
 
     W = solve_discrete_lyapunov(A, Bn @ Bn.T)
     rms = 1e-3 * float(np.sqrt((Cu @ W @ Cu.T)[0, 0] + Dk**2))
-    np.testing.assert_allclose(rec["rms"], rms, rtol=1e-9, atol=0)
+    # two Lyapunov solvers (slycot's, scipy's) on one loop agree to its conditioning: 1e-10
+    # on one default design, 2.7e-8 on the next (the optimum's poles moved in their 8th digit)
+    np.testing.assert_allclose(rec["rms"], rms, rtol=1e-6, atol=0)
     # 200 000 samples of white noise through the loop: the sample rms within 1%
     n = np.random.default_rng(1).standard_normal(200_000) * 1e-3
     u = ct.forced_response(ct.ss(A, Bn, Cu, [[Dk]], 1e-3), U=n).outputs

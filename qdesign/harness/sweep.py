@@ -28,6 +28,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from .._version import __version__
 from ..core.errors import DependencyError, ProblemError
 from ..core.heavy import optional
 from ..core.io import check_output_dir, write_text
@@ -62,8 +63,6 @@ def code_id(fn) -> str:
 
 @lru_cache(maxsize=1)
 def _package_digest() -> str:
-    from .._version import __version__
-
     root = Path(__file__).resolve().parents[1]
     h = hashlib.sha1(__version__.encode())
     for path in sorted(root.rglob("*.py")):
