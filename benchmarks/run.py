@@ -24,6 +24,7 @@ import os
 import platform
 import re
 import shutil
+import signal
 import statistics
 import subprocess
 import sys
@@ -576,6 +577,10 @@ def main():
     ap.add_argument("--no-suite", action="store_true", help="leave out the test suite's rows")
     args = ap.parse_args()
     args.repeat = args.repeat or (3 if args.quick else 5)
+    # stopped by SIGTERM or SIGHUP, the run unwinds as on an error: the previous release's
+    # worktree is removed and the busy process stopped (they were left behind in /tmp)
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, lambda signum, frame: sys.exit(128 + signum))
     t0 = time.perf_counter()
     table = Table()
     base = None if args.quick else worktree_of(args.baseline)
