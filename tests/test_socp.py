@@ -706,7 +706,8 @@ def test_a_low_order_search_the_certificate_contradicts_tries_the_next_seeds(mon
     steps = [it["step"] for it in d.info["low_order"]["iterations"]]
     tried = 1 + steps.count("relocate (fallback)")
     seeds = len(d.info["low_order"]["seeds"])
-    assert tried == min(seeds, loworder.Z_BUDGET.fallback_seeds)
+    assert seeds >= loworder.Z_BUDGET.fallback_seeds  # else the count below proves nothing
+    assert tried == loworder.Z_BUDGET.fallback_seeds
     certified = [it["verified_gamma"] for it in d.info["low_order"]["iterations"]
                  if it["step"].startswith("certify") and it["verified_gamma"] is not None]
     assert d.status in qd.result.SOLUTION_PRESENT and d.certified
