@@ -3,12 +3,14 @@ within a stated gap of them, on the paper at 1 kHz and on axes that are not the 
 
 from pathlib import Path
 
+import control as ct
 import numpy as np
 import pytest
 
 import qdesign as qd
 from qdesign.core.lti import freqresp
-from qdesign.routes.bound_z import _coeffs, discrete_lower_bound, discrete_weight, two_block_infimum
+from qdesign.routes.bound_z import discrete_lower_bound, discrete_weight
+from qdesign.routes.twoblock import two_block_infimum
 
 PROBLEMS = Path(__file__).resolve().parents[1] / "experiments" / "problems"
 
@@ -29,13 +31,33 @@ def _load(name):
     return qd.load_problem(name if name == "paper" else str(PROBLEMS / name))
 
 
-def test_the_float_two_block_test_is_the_certified_continuous_infimum():
-    # no inner factor, the continuous weights: the Arb bisection's 5.05108916 (nehari.py)
-    p = qd.load_problem("paper")
-    lo, hi, _, _ = two_block_infimum(_coeffs(p.W_PD), _coeffs(p.W_MD), [], floors=[5.0])
+def test_the_float_two_block_test_is_the_certified_continuous_infimum(write_problem):
+    # no inner factor, continuous weights: the state-space test against the Arb bisection on
+    # the polynomials (nehari.py), on the paper's weights with W_MD made proper by a pole at
+    # 1e5 rad/s (a state space has no improper weight)
+    p = qd.load_problem(write_problem(
+        "[plant]\nnum = [1.0]\nden = [0.01, 1.0]\n"
+        "[controller]\nnum = [1.0]\nden = [1.0]\n"
+        "[weights.W_PD]\nnum = [5.0, 300.0]\nden = [1.0, 5.0]\n"
+        "[weights.W_MD]\nnum = [0.05, 1.0]\nden = [3.8e-5, 3.8]\n"))
+    lo, hi, _, _ = two_block_infimum(ct.ss(p.W_PD), ct.ss(p.W_MD), [])
     ref = qd.lower_bound(p)
+    # the pole lowers the paper's 5.05108916 by 5e-4: it is the same problem near enough
+    assert ref.lo == pytest.approx(5.0484, rel=1e-4, abs=0)
     np.testing.assert_allclose(lo, ref.lo, rtol=1e-6, atol=0)
     np.testing.assert_allclose(hi, ref.hi, rtol=1e-6, atol=0)
+
+
+def test_the_state_space_two_block_test_agrees_with_the_polynomial_one_on_a_delay():
+    # a zero of order 2 at s = 1 and a pair in the right half plane: the infimum the former
+    # polynomial step gave (the roots of m m~ and f f~, residues at the antistable poles) for
+    # these weights, 59.0442501 and 57.7881788 (qdesign 0.x, bound_z.two_block_infimum)
+    W1, W2 = ct.ss(ct.tf([5.0, 300.0], [1.0, 5.0])), ct.ss(ct.tf([0.05, 1.0], [3.8e-3, 3.8]))
+    lo, hi, _, _ = two_block_infimum(W1, W2, [1.0, 1.0])
+    assert lo <= hi <= lo * (1 + 1e-7)
+    np.testing.assert_allclose(lo, 59.0442501, rtol=1e-7, atol=0)
+    lo, _, _, _ = two_block_infimum(W1, W2, [1.0, 2 + 3j, 2 - 3j])
+    np.testing.assert_allclose(lo, 57.7881788, rtol=1e-7, atol=0)
 
 
 def test_constant_weights_with_a_delay_have_the_known_infimum(write_problem):

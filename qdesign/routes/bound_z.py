@@ -20,17 +20,16 @@ on ``[0, Nyquist]`` against the continuous weights at ``s = j omega``. The conti
    delay ``z^-r`` is the inner factor ``((1 - s)/(1 + s))^r`` (a zero of order r at s = 1), a
    carried zero outside the circle is a zero in the right half plane, one inside it is
    invertible in H-infinity and constrains nothing, one on the circle fixes the cost there
-   (``|V_PD|`` at it). With ``Q = B_in Y`` (``B_in`` the inner factor) completing the square as
-   in :mod:`qdesign.routes.nehari` gives the test ``||Gamma_{G-}|| <= 1`` for
-   ``G = a a~ d~ m / (b m~ f B_in)`` (``V_PD = a/b``, ``V_MD = c/d``, ``m m~ = a a~ d d~ + c c~
-   b b~``, ``f f~ = gamma^2 m m~ - a a~ c c~``): Nehari's theorem with the inner factor's poles
-   in the antistable part (Francis, *A Course in H-infinity Control Theory*, 1987, ch. 6-8).
-3. **The Hankel norm in floating point.** ``G`` is realised in state space, its antistable
-   part split off by an ordered Schur form and a Sylvester equation (the delay's pole at s = 1
-   is repeated r times: no Cauchy matrices here), and its Hankel norm is
-   ``sqrt(lambda_max(P Q))`` from the Lyapunov equations (``control.hsvd`` of the mirror). A
-   level counts as infeasible only when the Hankel norm exceeds ``1 + DECIDE_MARGIN``; the
-   bracket shrinks by a safeguarded secant on the Hankel norm (:func:`two_block_infimum`).
+   (``|V_PD|`` at it). Each weight is realised in s factor by factor (``T(W)`` is ``W(2 s /
+   T)`` there, the fit a shift register mapped from z: :func:`_weight_in_s`), and with ``Q =
+   B_in Y`` completing the square gives Nehari's test ``||Gamma_G|| <= 1`` for ``G = B_in~
+   U1~ V1 F^-1`` (``M`` the outer factor of the column ``[V1; V2]``, ``U1 = V1 M^-1``, ``F F~
+   = gamma^2 - |V1 V2 M^-1|^2``; Francis, *A Course in H-infinity Control Theory*, 1987, ch.
+   6-8), in state space by :mod:`qdesign.routes.twoblock`: two Riccati equations, one
+   Sylvester equation for the antistable part, two Lyapunov equations for its Hankel norm.
+3. **The decision in floating point.** A level counts as infeasible only when the Hankel norm
+   exceeds ``1 + DECIDE_MARGIN``; the bracket shrinks by a safeguarded secant on the Hankel
+   norm (:func:`qdesign.routes.twoblock.two_block_infimum`).
 
 The bound is ``lo`` of the bracket: no admissible Q_d has a certified cost below it. Step 1
 is rigorous; steps 2-3 are exact mathematics evaluated in double precision (as slycot's exact
@@ -48,15 +47,13 @@ import numpy as np
 from ..core.discrete import ZERO_RADIUS, loop_model
 from ..core.errors import ProblemError, SolverError
 from ..core.hankel import glover_zero
-from ..core.heavy import ct, flint, load, optimize, signal, sla
+from ..core.heavy import ct, flint, load, optimize, signal
 from ..core.lti import improper_degree
+from .twoblock import DECIDE_MARGIN, TwoBlock, series, two_block_infimum, z_to_s
 
 __all__ = ["DiscreteBound", "discrete_lower_bound", "discrete_weight", "two_block_infimum",
            "optimum_poles", "DECIDE_MARGIN"]
 
-# a level is decided infeasible only with the Hankel norm above 1 + this (rounding of the
-# double-precision Schur form, Sylvester and Lyapunov solutions)
-DECIDE_MARGIN = 1e-7
 # the discrete weights are held this much below the largest factor the grid allows, so that
 # the certificate's inequality is strict everywhere (DC included)
 KAPPA_MARGIN = 1e-6
@@ -109,6 +106,7 @@ class DiscreteWeight:
     kappa: float
     excess: int
     pieces: int
+    ss: tuple = None  # (A, B, C, D) of V at z = (1 + s)/(1 - s), factor by factor
 
 
 def _trig(p):
@@ -221,8 +219,12 @@ def _certify_below(W, num, den, kappa, T):
 # 16 over the pole FIT_POLE, 5.365139 over both FIT_POLE and FIT_POLE_LOW (the best design
 # found: 5.365197); the belt axis 0.686652 (warp series) -> 0.687229 (12) -> 0.687324 (16 over
 # the pole) -> 0.687379 (over both), the double integrator 0.519346 -> 0.519400 -> 0.519413
-# -> 0.519415. Degree 20 goes wrong in floating point in the two-block step (its bounds come
-# out lower)
+# -> 0.519415. Higher degrees tighten the bound further (the two-block step in state space,
+# :mod:`qdesign.routes.twoblock`, takes them): on the paper / dc_motor / the belt axis 5.365151
+# / 0.7043052 / 0.6873857 with degree 20, 5.3651566 / 0.7043077 / 0.6873887 with 24, 5.3651611
+# / 0.7043089 / 0.6873898 with 28, but the certificate of step 1 needs more pieces (0.3 s for
+# the bound with 16, 0.6-1.3 s with 24, 2-5 s with 28): the default is 16, and ``--gap`` asks
+# for more where the gap is not reached (qdesign.routes.socp, GAP_FIT_ORDERS)
 FIT_ORDER = 16
 # the correction's fixed poles, at z = -FIT_POLE and z = FIT_POLE_LOW: |h|^2 = P(cos theta) /
 # (|1 + FIT_POLE z^-1|^2 |1 - FIT_POLE_LOW z^-1|^2). The first follows the corner the even
@@ -236,11 +238,9 @@ FIT_ORDER = 16
 # 8.3e-6 / 6.5e-5 / 6.1e-5; 0.98: 2.6e-5 / 1.1e-4 / 9.6e-5)
 FIT_POLE = 0.9
 FIT_POLE_LOW = 0.9
-# the (degree, over both poles) tried in turn when a fit cannot be certified or the two-block
-# step fails in floating point (a weight of high order times the fit: the polynomials of step
-# 2 overflow near degree 80; the pole at FIT_POLE_LOW, near z = 1, costs the digits there
-# first: the double integrator with weights of order 4 certifies degree 6 over -FIT_POLE
-# alone, no degree over both); 0 is Tustin alone
+# the (degree, over both poles) tried in turn, after the degree asked for, when a fit cannot
+# be certified or the two-block step fails in floating point (the pole at FIT_POLE_LOW, near
+# z = 1, costs the digits there first); 0 is Tustin alone
 FIT_FALLBACK = ((FIT_ORDER, True), (FIT_ORDER, False), (12, False), (6, False), (0, False))
 # points of [0, pi] the fit is made on: uniform, as many again clustered at Nyquist, where an
 # even extension of |W(j theta/T)| has its corner and the fit leaves its slack, and as many
@@ -342,7 +342,10 @@ def _lp_by_exchange(c, A):
 
 
 def _corrected(W, T, order, low_pole=True):
-    """``(num, den, k)``: Tustin's weight times the fitted correction of degree ``order``."""
+    """``(num, den, k, h)``: Tustin's weight times the fitted correction of degree ``order``.
+
+    ``h = (p, d)`` the correction (ascending in ``z^-1``), None for Tustin's weight alone.
+    """
     num, den, k = _base_weight(W, T)
     h = _fitted_correction(W, T, num, den, order, low_pole) if order else None
     if h is not None:
@@ -350,7 +353,55 @@ def _corrected(W, T, order, low_pole=True):
         p, d = h
         num = np.polymul(num, np.concatenate([p, np.zeros(d.size - 1)]))
         den = np.polymul(den, np.concatenate([d, np.zeros(p.size - 1)]))
-    return num, den, k
+    return num, den, k, h
+
+
+def _weight_in_s(W, T, k, h, kappa):
+    """``(A, B, C, D)`` of ``V`` at ``z = (1 + s)/(1 - s)``, built factor by factor.
+
+    ``T(W)`` there is ``W(2 s / T)``, the factor ``((1 + z^-1)/2)^k`` is ``(1 + s)^-k``, and
+    the correction ``h`` is realised in z (a shift register over its two poles) and mapped by
+    :func:`qdesign.routes.twoblock.z_to_s`. The same rational function as ``num / den`` in z
+    (which step 1 certifies), without expanding it: the expanded polynomials carry the fit's
+    ``z^-(K-2)`` as a root of order K - 2 at ``s = -1``.
+    """
+    a, b = _coeffs(W)
+    c = 2.0 / T
+    an = a * c ** np.arange(a.size - 1, -1, -1)
+    bn = np.polymul(b * c ** np.arange(b.size - 1, -1, -1), _pow([1.0, 1.0], k))
+    lead = bn[0]
+    if bn.size == 1:  # a constant: scipy's tf2ss gives it a state at s = 0
+        sys = (np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.atleast_2d(an[-1] / lead))
+    else:
+        sys = tuple(np.atleast_2d(x) for x in signal.tf2ss(an / lead, bn / lead))
+    if h is not None:
+        p, d = h
+        dz = np.concatenate([d, np.zeros(p.size - d.size)])  # d(z^-1) z^K: descending in z
+        hz = tuple(np.atleast_2d(x) for x in signal.tf2ss(p / dz[0], dz / dz[0]))
+        sys = series(sys, z_to_s(*(x.reshape(shape) for x, shape in zip(
+            hz, [(p.size - 1,) * 2, (p.size - 1, 1), (1, p.size - 1), (1, 1)]))))
+    A, B, C, D = (np.atleast_2d(x) for x in sys)
+    n = A.shape[0] if A.size else 0
+    return A.reshape(n, n), B.reshape(n, 1), kappa * C.reshape(1, n), kappa * D.reshape(1, 1)
+
+
+def _check_realisation(V, ss_, rtol=1e-8):
+    """Raise FloatingPointError unless ``V``'s realisation in s has ``num / den``'s modulus."""
+    A, B, C, D = ss_
+    th = np.linspace(0.0, math.pi, 401)[:-1]
+    w = np.tan(th / 2)
+    z = np.exp(1j * th)
+    v = np.abs(np.polyval(V.num, z) / np.polyval(V.den, z))
+    n = A.shape[0]
+    if n:
+        M = 1j * w[:, None, None] * np.eye(n)[None] - A[None]
+        x = np.linalg.solve(M, np.broadcast_to(B, (w.size, n, 1)))
+        vs = np.abs((C[None] @ x)[:, 0, 0] + D[0, 0])
+    else:
+        vs = np.full(w.size, abs(D[0, 0]))
+    if not np.allclose(vs, v, rtol=rtol, atol=0.0):
+        raise FloatingPointError("the weight's realisation in s departs from the certified one "
+                                 f"by {np.max(np.abs(vs / v - 1.0)):.1e}")
 
 
 def discrete_weight(W, T: float, order: int = FIT_ORDER, low_pole: bool = True
@@ -366,7 +417,7 @@ def discrete_weight(W, T: float, order: int = FIT_ORDER, low_pole: bool = True
         If no factor ``kappa`` can be certified (W vanishing on the band).
     """
     a, b = _coeffs(W)
-    num, den, k = _corrected(W, T, order, low_pole)
+    num, den, k, h = _corrected(W, T, order, low_pole)
     th = np.linspace(0.0, math.pi, 20001)
     z = np.exp(1j * th)
     v = np.abs(np.polyval(num, z) / np.polyval(den, z))
@@ -378,7 +429,10 @@ def discrete_weight(W, T: float, order: int = FIT_ORDER, low_pole: bool = True
     for _ in range(8):
         pieces, where = _certify_below(W, num, den, kappa, T)
         if pieces is not None:
-            return DiscreteWeight(num * kappa, den, kappa, k, pieces)
+            V = DiscreteWeight(num * kappa, den, kappa, k, pieces)
+            ss_ = _weight_in_s(W, T, k, h, kappa)
+            _check_realisation(V, ss_)
+            return DiscreteWeight(V.num, den, kappa, k, pieces, ss_)
         if where == "pieces":
             # the enclosures do not separate f from 0 (expanded polynomials in z with roots
             # crowding z = 1 lose their digits there): more room once, then no weight
@@ -394,81 +448,6 @@ def discrete_weight(W, T: float, order: int = FIT_ORDER, low_pole: bool = True
         kappa = min(kappa * (1.0 - KAPPA_MARGIN), r_w * (1.0 - KAPPA_MARGIN))
     raise ProblemError("no discrete weight below the continuous one could be certified on "
                        "[0, Nyquist]")
-
-
-# --- step 2-3: the two-block problem in s = (z - 1)/(z + 1) -----------------------------------
-
-def _to_s(p_z):
-    """``p((1+s)/(1-s)) (1-s)^n`` for p descending in z: descending in s."""
-    n = p_z.size - 1
-    out = np.zeros(n + 1)
-    up, down = _powers([1.0, 1.0], n), _powers([-1.0, 1.0], n)
-    for i, pi in enumerate(p_z[::-1]):  # pi multiplies z^i
-        term = pi * np.convolve(up[i], down[n - i])
-        out[-term.size:] += term
-    return _poly(out) if np.any(out) else out
-
-
-def _mirror(p):
-    """``p(-s)`` (descending coefficients)."""
-    n = p.size - 1
-    return p * np.array([(-1.0) ** (n - i) for i in range(p.size)])
-
-
-def _hurwitz(N):
-    """``f`` Hurwitz with ``f f~ = N`` (N even, positive on the axis), or None."""
-    N = _poly(N)
-    r = np.roots(N)
-    lhp = r[r.real < 0]
-    if 2 * lhp.size != r.size:
-        return None
-    f = np.real(np.poly(lhp)) if lhp.size else np.ones(1)
-    # |f(jw)|^2 = N(jw): match the leading coefficients' size
-    lead = N[0] * (-1) ** lhp.size
-    if not lead > 0:
-        return None
-    return f * math.sqrt(lead)
-
-
-def _antistable_hankel(P, Q) -> float:
-    """Hankel norm of the antistable part of ``P / Q`` (a proper rational function)."""
-    part = _antistable_part(P, Q)
-    if part is None:
-        return 0.0
-    A11, B1, C1 = part
-    # the mirror G-(-s) = -C1 (s I + A11)^-1 B1 is stable; its Hankel norm is G-'s
-    Wc = sla.solve_continuous_lyapunov(-A11, -B1 @ B1.T)
-    Wo = sla.solve_continuous_lyapunov(-A11.T, -C1.T @ C1)
-    ev = np.linalg.eigvals(Wc @ Wo)
-    return float(math.sqrt(max(float(np.max(ev.real)), 0.0)))
-
-
-def _antistable_part(P, Q):
-    """``(A11, B1, C1)``: the antistable part of ``P / Q`` in state space, None if it has none."""
-    # the controllable canonical form, diagonally balanced: python-control's tf -> ss takes
-    # the polynomials' roots and common denominators first (2/3 of the bound's time on the
-    # paper, the same bound to every digit)
-    if not (np.all(np.isfinite(P)) and np.all(np.isfinite(Q))):
-        raise FloatingPointError("the two-block polynomials overflow")
-    A, B, C, _ = signal.tf2ss(P, Q)
-    if A.size == 0:
-        return None
-    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(C))):
-        raise FloatingPointError("the two-block realisation overflows")
-    with np.errstate(invalid="ignore"):  # LAPACK's scaling of a hopeless matrix: caught next
-        A, (scale, _) = sla.matrix_balance(A, permute=False, separate=True)
-    if not (np.all(np.isfinite(scale)) and np.all(scale > 0) and np.all(np.isfinite(A))):
-        raise FloatingPointError("the two-block realisation cannot be balanced")
-    B, C = B / scale[:, None], C * scale[None, :]
-    S, U, sdim = sla.schur(A, output="real", sort="rhp")
-    if sdim == 0:
-        return None
-    Bt, Ct = U.T @ B, C @ U
-    A11, A12, A22 = S[:sdim, :sdim], S[:sdim, sdim:], S[sdim:, sdim:]
-    # decouple: [[I, X], [0, I]] with A11 X - X A22 = -A12
-    X = sla.solve_sylvester(A11, -A22, -A12) if A22.size else np.zeros((sdim, 0))
-    B1 = Bt[:sdim] - X @ Bt[sdim:]  # x = [[I, X], [0, I]] x'
-    return A11, B1, Ct[:, :sdim]
 
 
 def relative_width(lo: float, hi: float) -> float:
@@ -538,7 +517,7 @@ class DiscreteBound:
 
 
 def discrete_lower_bound(problem, dt: float | None = None, *, rtol: float = 1e-7,
-                         max_steps: int = 100) -> DiscreteBound:
+                         max_steps: int = 100, fit_order: int = FIT_ORDER) -> DiscreteBound:
     """A lower bound of eq. (35) over every admissible Q_d at sample time ``dt`` (see module).
 
     Parameters
@@ -548,6 +527,10 @@ def discrete_lower_bound(problem, dt: float | None = None, *, rtol: float = 1e-7
         Default: the problem's loop sample time.
     rtol : float
         Relative width of the bracket to reach.
+    fit_order : int
+        Degree of the weights' fitted correction (:data:`FIT_ORDER`): higher is tighter and
+        slower (its certificate in step 1 needs more pieces); where it cannot be certified
+        the fits of :data:`FIT_FALLBACK` are tried, and the record says which was used.
 
     Raises
     ------
@@ -559,9 +542,18 @@ def discrete_lower_bound(problem, dt: float | None = None, *, rtol: float = 1e-7
     T = dt or problem.loop_dt_s
     if not T:
         raise ProblemError("a bound in z needs a sample time ([loop] dt_s or dt)")
+    fit_order = int(fit_order)
+    if not 0 <= fit_order <= MAX_FIT_ORDER:
+        raise ProblemError(f"fit_order must be an integer in [0, {MAX_FIT_ORDER}], got "
+                           f"{fit_order}")
     model = loop_model(problem, T)
-    return _cached(_key(problem, model) + (float(rtol), int(max_steps)), problem.W_PD,
-                   problem.W_MD, model)
+    return _cached(_key(problem, model) + (fit_order, float(rtol), int(max_steps)),
+                   problem.W_PD, problem.W_MD, model)
+
+
+# the certificate of step 1 at degree 32 takes 5-13 s on the reference problems; beyond it the
+# Chebyshev coefficients outgrow CERT_PREC's margin
+MAX_FIT_ORDER = 32
 
 
 def _key(problem, model) -> tuple:
@@ -577,7 +569,7 @@ def _cached(key, W_PD, W_MD, model):  # noqa: N803 - the paper's symbols
     if key not in _CACHE:
         if len(_CACHE) > 32:
             _CACHE.clear()
-        _CACHE[key] = _bound(W_PD, W_MD, model, key[-2], key[-1])
+        _CACHE[key] = _bound(W_PD, W_MD, model, *key[-3:])
     return _CACHE[key]
 
 
@@ -606,25 +598,26 @@ def _inner_zeros(model):
     return rhp, on_circle, cons, notes
 
 
-def _bound(W_PD, W_MD, model, rtol, max_steps) -> DiscreteBound:  # noqa: N803
+def _bound(W_PD, W_MD, model, fit_order, rtol, max_steps) -> DiscreteBound:  # noqa: N803
     t0 = time.perf_counter()
     T = model.dt
     r = model.delay_samples + 1
     rhp, on_circle, cons, notes = _inner_zeros(model)
     failed = []
-    for order, both in FIT_FALLBACK:
+    fits = (((fit_order, True),) if fit_order else ()) + tuple(
+        f for f in FIT_FALLBACK if f[0] <= fit_order and f != (fit_order, True))
+    for order, both in fits:
         label = f"{order} over both poles" if both and order else f"{order}"
         try:
             V1, V2 = (discrete_weight(W, T, order, low_pole=both) for W in (W_PD, W_MD))
-        except ProblemError as exc:
-            if (order, both) == FIT_FALLBACK[-1]:
+        except (ProblemError, FloatingPointError) as exc:
+            if (order, both) == fits[-1]:
                 raise
             failed.append(f"{label} ({' '.join(str(exc).split())})")
             continue
         try:
             lo, hi, steps, floor = two_block_infimum(
-                (_to_s(V1.num), _to_s(V1.den)), (_to_s(V2.num), _to_s(V2.den)), rhp,
-                rtol=rtol, max_steps=max_steps,
+                V1.ss, V2.ss, rhp, rtol=rtol, max_steps=max_steps,
                 floors=[abs(np.polyval(V1.num, zi) / np.polyval(V1.den, zi))
                         for zi in on_circle])
             if not (math.isfinite(lo) and math.isfinite(hi)):
@@ -642,113 +635,11 @@ def _bound(W_PD, W_MD, model, rtol, max_steps) -> DiscreteBound:  # noqa: N803
                      f"uses degree {order}" + (" (Tustin's weights alone)" if not order else
                                                f" over z = {', '.join(f'{x:g}' for x in poles)}"))
     return DiscreteBound(lo, hi, T, "weights below W certified in Arb; Hankel test in double "
-                         f"precision (infeasible only above 1 + {DECIDE_MARGIN:g})",
+                         "precision, in state space (infeasible only above 1 + "
+                         f"{DECIDE_MARGIN:g})",
                          {"W_PD": V1.kappa, "W_MD": V2.kappa}, floor, r, tuple(cons), steps,
                          time.perf_counter() - t0, tuple(notes),
                          {"fit_order": order, "fit_poles": poles})
-
-
-class _TwoBlock:
-    """The polynomials of step 2 for weights ``v1 = (a, b)``, ``v2 = (c, d)`` in s."""
-
-    def __init__(self, v1, v2, rhp):
-        (a, b), (c, d) = v1, v2
-        m = _hurwitz(np.polyadd(np.polymul(np.polymul(a, _mirror(a)), np.polymul(d, _mirror(d))),
-                                np.polymul(np.polymul(c, _mirror(c)), np.polymul(b, _mirror(b)))))
-        if m is None:
-            raise ProblemError("no bound in z: V_PD and V_MD vanish together on the unit circle")
-        self.m, self.b, self.d = m, b, d
-        self.aac = np.polymul(np.polymul(a, _mirror(a)), np.polymul(c, _mirror(c)))
-        self.mm = np.polymul(m, _mirror(m))
-        bin_num = np.real(np.poly(-np.conj(np.array(rhp, complex))))  # prod (s + conj a_i)
-        self.bin_den = np.real(np.poly(np.array(rhp, complex)))  # prod (s - a_i)
-        self.P0 = np.polymul(np.polymul(np.polymul(a, _mirror(a)), _mirror(d)),
-                             np.polymul(m, bin_num))
-
-    def at(self, g):
-        """``(P0, Q)`` with ``G = P0 / Q`` at level ``g``, None below the pointwise bound."""
-        f = _hurwitz(np.polysub(g * g * self.mm, self.aac))
-        if f is None:
-            return None
-        return self.P0, np.polymul(np.polymul(self.b, _mirror(self.m)),
-                                   np.polymul(f, self.bin_den))
-
-
-def two_block_infimum(v1, v2, rhp, *, rtol: float = 1e-7, max_steps: int = 100, floors=()):
-    """``(lo, hi, steps, floor)``: the infimum of ``||[V1 (1 - Q); V2 Q]||`` over ``Q = B_in Y``.
-
-    In s, on the imaginary axis, over every stable Y (steps 2-3 of the module): ``v1 = (a,
-    b)`` and ``v2 = (c, d)`` proper rational weights (descending coefficients), ``rhp`` the
-    zeros of the inner factor ``B_in`` (with multiplicity), ``floors`` costs no Q moves. With
-    ``rhp`` empty and the continuous weights this is the continuous infimum of
-    :func:`qdesign.routes.nehari.lower_bound` (a test holds them together).
-    """
-    tb = _TwoBlock(v1, v2, rhp)
-    aac, mm = tb.aac, tb.mm
-    # the floors: the pointwise bound sup sqrt(Phi) on the axis (on a grid: at most the
-    # supremum, so still a lower bound), and the costs no Q moves
-    th = np.linspace(0.0, math.pi, 20001)
-    sj = 1j * np.tan(th[:-1] / 2)
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        phi = np.abs(np.polyval(aac, sj) / np.polyval(mm, sj))
-    phi = phi[np.isfinite(phi)]  # any subset of the axis still bounds the supremum below
-    floor = max([float(math.sqrt(max(float(np.max(phi, initial=0.0)), 0.0))),
-                 *map(float, floors)])
-
-    def excess(g):
-        """Hankel norm minus ``1 + DECIDE_MARGIN`` at level g: > 0 decides g infeasible."""
-        G = tb.at(g)
-        return math.inf if G is None else _antistable_hankel(*G) - 1.0 - DECIDE_MARGIN
-
-    tried = []
-
-    lo = floor * (1 + 1e-12)
-    f_lo, hi, f_hi, step = excess(lo), None, None, max(lo * 1e-3, 1e-12)
-    tried.append((lo, f_lo))
-    for _ in range(80):
-        # doubling steps up from the floor; once two decided levels have finite values, the
-        # line through them gives the root, tried 20% beyond it where that is the shorter
-        # step (the paper's bound: 11 evaluations of the Hankel norm in all, 13 by doubling)
-        g = lo + step
-        if math.isfinite(f_lo) and len(tried) >= 2 and math.isfinite(tried[-2][1]) \
-                and tried[-2][1] > f_lo > 0.0:
-            (g0, f0), (g1, f1) = tried[-2], tried[-1]
-            g = min(g, g1 + 1.2 * f1 * (g1 - g0) / (f0 - f1))
-        f = excess(g)
-        tried.append((g, f))
-        if f <= 0.0:
-            hi, f_hi = g, f
-            break
-        step = max(step, g - lo) * 2
-        lo, f_lo = g, f  # decided infeasible: the bracket's floor moves up
-    if hi is None:
-        raise SolverError("no bound in z: no reachable level above the pointwise bound")
-    # the bracket [lo, hi] shrinks by a safeguarded secant on the Hankel norm (smooth in the
-    # level where its largest singular value is simple): the secant's root r is tried just
-    # below or above itself, by a quarter of the target width, on the side of the endpoint
-    # farther from it, so that two good estimates close the bracket; a bisection wherever the
-    # secant has no finite values or the last two steps did not halve the width. Every
-    # endpoint is a decided step, as in a bisection (21 steps on the paper, 3 this way)
-    steps, widths = 0, [hi - lo]
-    while hi - lo > rtol * lo and steps < max_steps:
-        w = hi - lo
-        stalled = len(widths) > 2 and widths[-1] > 0.5 * widths[-3]
-        if math.isfinite(f_lo) and f_lo > 0.0 >= f_hi and not stalled:
-            r = lo + w * f_lo / (f_lo - f_hi)
-            d = 0.25 * rtol * lo
-            g = r - d if r - lo > hi - r else r + d
-            g = min(max(g, lo + 0.01 * w), hi - 0.01 * w)
-        else:
-            g = 0.5 * (lo + hi)
-            widths = widths[-1:]
-        steps += 1
-        f = excess(g)
-        if f > 0.0:
-            lo, f_lo = g, f
-        else:
-            hi, f_hi = g, f
-        widths.append(hi - lo)
-    return lo, hi, steps, floor
 
 
 # --- the optimum's poles: a basis for designs in z ---------------------------------------------
@@ -806,15 +697,15 @@ _POLES_CACHE: dict = {}
 def _optimum_poles(problem, model, fit_order, gamma_margin):
     T = model.dt
     rhp, on_circle, _, _ = _inner_zeros(model)
-    (n1, d1, _), (n2, d2, _) = (_corrected(W, T, fit_order) for W in (problem.W_PD,
-                                                                       problem.W_MD))
-    v1, v2 = (_to_s(n1), _to_s(d1)), (_to_s(n2), _to_s(d2))
+    (n1, d1, k1, h1), (n2, d2, k2, h2) = (_corrected(W, T, fit_order)
+                                          for W in (problem.W_PD, problem.W_MD))
     try:
+        v1 = _weight_in_s(problem.W_PD, T, k1, h1, 1.0)
+        v2 = _weight_in_s(problem.W_MD, T, k2, h2, 1.0)
         _, hi, _, _ = two_block_infimum(v1, v2, rhp, rtol=1e-6, floors=[
             abs(np.polyval(n1, zi) / np.polyval(d1, zi)) for zi in on_circle])
-        tb = _TwoBlock(v1, v2, rhp)
-        G = tb.at(hi * (1.0 + gamma_margin))
-        part = _antistable_part(*G) if G is not None else None
+        tb = TwoBlock(v1, v2, rhp)
+        part = tb.antistable(hi * (1.0 + gamma_margin))
         if part is None:
             raise SolverError("the two-block problem has no antistable part at its optimum")
         A11, B1, C1 = part
@@ -822,7 +713,7 @@ def _optimum_poles(problem, model, fit_order, gamma_margin):
     except (np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
         raise SolverError(f"the optimum's poles in z: the two-block step failed in floating "
                           f"point ({' '.join(str(exc).split())})") from None
-    s = np.concatenate([np.roots(tb.m), -np.linalg.eigvals(np.atleast_2d(Hh.A))
+    s = np.concatenate([tb.zeros_M, -np.linalg.eigvals(np.atleast_2d(Hh.A))
                         if Hh.nstates else np.zeros(0)])
     z = (1.0 + s) / (1.0 - s)
     out = []

@@ -1088,6 +1088,49 @@ def _bound_applies(problem, formulation, hard, q0, dt) -> bool:
 # predicted from the last one (an interior-point iteration grows with the coefficients squared)
 GAP_TIME_LIMIT_S = 300.0
 GAP_ROUND_GROWTH = 3.0
+# where a design in z misses the target gap, --gap first tightens its bound: the weights' fit
+# of these degrees in turn (qdesign.routes.bound_z.discrete_lower_bound's fit_order; the
+# default is FIT_ORDER = 16). On the paper / dc_motor / the belt axis the bound rises by
+# 3.2e-6 / 1.1e-5 / 1.5e-5 (relative) with degree 24, 4.1e-6 / 1.3e-5 / 1.6e-5 with 28; the
+# certificates take 0.6-1.3 s and 2-5 s
+GAP_FIT_ORDERS = (24, 28)
+
+
+def _judged_by(d, lb):
+    """The design judged by the bound in z ``lb``, where that is tighter and below its cost.
+
+    A bound above the certified cost is wrong and is not used (as in :func:`design_on_basis`).
+    """
+    if lb is None or d.gamma_lower_bound is None or not d.certified or \
+            not d.gamma_lower_bound < lb.lo <= d.verified_gamma * (1.0 - BOUND_CONTRADICTED_RTOL):
+        return d
+    return dataclasses.replace(d, gamma_lower_bound=lb.lo,
+                               info={**d.info, "bound": lb.to_dict(), "_bound": lb.lo})
+
+
+def _tightened(problem, d, target, fit_orders, lb):
+    """``(d, fit_orders left, lb)``: tighter bounds in z until d is within ``target`` of one.
+
+    Each bound of ``fit_orders`` (tried in turn) is a certified lower bound of its own, step 1
+    certified in Arb for that fit; ``lb`` is the tightest so far, which later rounds are
+    judged by too.
+    """
+    bound = d.info.get("bound")
+    if not (d.dt and isinstance(bound, dict) and bound.get("kind") == "nehari-z"):
+        return d, fit_orders, lb
+    d = _judged_by(d, lb)
+    while d.gap is not None and d.gap > target and fit_orders:
+        k, fit_orders = fit_orders[0], fit_orders[1:]
+        try:
+            new = discrete_lower_bound(problem, d.dt, fit_order=k)
+        except QDesignError as exc:
+            d.info.setdefault("notes", []).append(f"the bound with a fit of degree {k} failed: "
+                                                  f"{' '.join(str(exc).split())}")
+            continue
+        if lb is None or new.lo > lb.lo:
+            lb = new
+        d = _judged_by(d, lb)
+    return d, fit_orders, lb
 
 
 def _refine_to_gap(problem, gap, basis, order, dt, formulation, hard, q0, pole, opt):
@@ -1101,14 +1144,17 @@ def _refine_to_gap(problem, gap, basis, order, dt, formulation, hard, q0, pole, 
     t0 = time.perf_counter()
     n = default_order(basis, dt) if order is None else order
     opt = opt.with_(tol=min(opt.tol, gap / 4))
-    rounds, d, reached = [], None, False
+    rounds, d, reached, fits, lb = [], None, False, GAP_FIT_ORDERS, None
     while True:
         t_round = time.perf_counter()
         d = design_on_basis(problem, make_basis(problem, basis, n, dt, pole, opt),
                             formulation=formulation, hard=hard, q0=q0, options=opt)
-        t_round = time.perf_counter() - t_round
+        t_round = time.perf_counter() - t_round  # the design's: the next is predicted from it
+        d, fits, lb = _tightened(problem, d, gap, fits, lb)
         rounds.append({"order": n, "status": d.status, "verified_gamma": d.verified_gamma,
-                       "gap": d.gap, "time_s": t_round})
+                       "gap": d.gap, "time_s": t_round, "bound": d.gamma_lower_bound,
+                       "bound_fit_order": (d.info["bound"].get("fit_order")
+                                           if isinstance(d.info.get("bound"), dict) else None)})
         elapsed = time.perf_counter() - t0
         why = None
         if d.gamma_lower_bound is None:

@@ -1,0 +1,118 @@
+"""The two-block step of the bound in z in state space (qdesign.routes.twoblock): its factors
+hold their defining identities on the axis, the bilinear map is the substitution, and the
+bound it gives tightens with the weights' fit where the polynomial step broke down."""
+
+from pathlib import Path
+
+import control as ct
+import numpy as np
+import pytest
+
+import qdesign as qd
+from qdesign.core.errors import ProblemError
+from qdesign.routes import bound_z
+from qdesign.routes.twoblock import TwoBlock, two_block_infimum, z_to_s
+
+PROBLEMS = Path(__file__).resolve().parents[1] / "experiments" / "problems"
+
+
+def _resp(sys, s):
+    A, B, C, D = sys
+    if not A.size:
+        return np.full(s.size, D[0, 0], complex)
+    x = np.linalg.solve(s[:, None, None] * np.eye(A.shape[0])[None] - A[None],
+                        np.broadcast_to(B, (s.size,) + B.shape))
+    return (C[None] @ x)[:, 0, 0] + D[0, 0]
+
+
+def _abcd(sys):
+    s = ct.ss(sys)
+    return tuple(np.atleast_2d(np.asarray(x, float)) for x in (s.A, s.B, s.C, s.D))
+
+
+def test_z_to_s_is_the_bilinear_substitution():
+    # H(z) of order 5 with a pole pair near z = 1: H_s(j w) = H((1 + j w)/(1 - j w))
+    Hz = ct.tf([1.0, -0.3, 0.02, 0.1, 0.0, 0.05], np.poly([0.99, 0.5, -0.6, 0.9 + 0.05j,
+                                                           0.9 - 0.05j]).real, 1.0)
+    A, B, C, D = _abcd(Hz)
+    Hs = z_to_s(A, B, C, D)
+    w = np.geomspace(1e-4, 1e4, 200)
+    z = (1 + 1j * w) / (1 - 1j * w)
+    np.testing.assert_allclose(_resp(Hs, 1j * w), Hz(z), rtol=1e-10, atol=0)
+
+
+def test_the_factors_hold_their_identities_on_the_axis():
+    # |M|^2 = |V1|^2 + |V2|^2 with M outer (zeros in the left half plane), |N| = |V1 V2| / |M|,
+    # and at a level above the floor |G| = |V1|^2 |F|^-1 / |M| (B_in~ and U1~ of modulus
+    # |V1| / |M| and 1 on the axis)
+    V1, V2 = (_abcd(ct.tf(n, d)) for n, d in (([5.0, 300.0], [1.0, 5.0]),
+                                              ([0.05, 1.0], [3.8e-3, 3.8])))
+    tb = TwoBlock(V1, V2, [1.0, 2 + 3j, 2 - 3j])
+    assert np.all(tb.zeros_M.real < 0)
+    w = np.geomspace(1e-2, 1e5, 300)
+    v1, v2 = _resp(V1, 1j * w), _resp(V2, 1j * w)
+    m = np.sqrt(np.abs(v1) ** 2 + np.abs(v2) ** 2)
+    np.testing.assert_allclose(np.abs(_resp(tb.N, 1j * w)), np.abs(v1 * v2) / m, rtol=1e-9,
+                               atol=0)
+    floor = tb.floor()
+    assert floor == pytest.approx(np.max(np.abs(v1 * v2) / m), rel=1e-3, abs=0)
+    assert floor >= np.max(np.abs(v1 * v2) / m) * (1 - 1e-9)  # the grid is below the peak
+    assert tb.antistable(floor * 0.99) is None  # no F below the floor
+    assert tb.hankel(floor * 0.99) == np.inf
+
+
+def test_a_weight_that_is_not_stable_is_refused():
+    V = _abcd(ct.tf([1.0], [1.0, -1.0]))
+    with pytest.raises(ProblemError, match="the two-block weights must be stable"):
+        TwoBlock(V, V, [1.0])
+
+
+def test_weights_that_vanish_together_at_nyquist_are_refused():
+    V = _abcd(ct.tf([1.0], [1.0, 1.0]))  # strictly proper: 0 at s = inf, which is z = -1
+    with pytest.raises(ProblemError, match="both vanish at Nyquist"):
+        two_block_infimum(V, V, [1.0])
+
+
+def test_the_realisation_in_s_is_the_certified_weight():
+    # the weight step 2 takes is built factor by factor; step 1 certifies the expanded num/den:
+    # they are the same function on the circle (the check raises otherwise)
+    p = qd.load_problem(str(PROBLEMS / "double_integrator_1khz.toml"))
+    for W in (p.W_PD, p.W_MD):
+        V = bound_z.discrete_weight(W, p.loop_dt_s, 24)
+        th = np.linspace(0.0, np.pi, 2001)[:-1]
+        v = np.abs(np.polyval(V.num, np.exp(1j * th)) / np.polyval(V.den, np.exp(1j * th)))
+        np.testing.assert_allclose(np.abs(_resp(V.ss, 1j * np.tan(th / 2))), v, rtol=1e-8,
+                                   atol=0)
+
+
+def test_a_higher_fit_tightens_the_bound_below_every_certified_design(monkeypatch):
+    # on the paper at 1 kHz: degree 16 5.365139, 24 5.3651566 (the polynomial step had given
+    # 5.36679 at 24, above designs certified at 5.3652: wrong). Each is a certified lower bound:
+    # below the default design's certified cost, and the default design's gap is judged by 16
+    monkeypatch.setattr(bound_z, "_CACHE", {})
+    p = qd.load_problem("paper")
+    b16 = bound_z.discrete_lower_bound(p)
+    b24 = bound_z.discrete_lower_bound(p, fit_order=24)
+    assert b16.info["fit_order"] == 16 and b24.info["fit_order"] == 24
+    np.testing.assert_allclose(b16.lo, 5.365139, rtol=2e-7, atol=0)
+    np.testing.assert_allclose(b24.lo, 5.3651566, rtol=2e-7, atol=0)
+    d = qd.design_socp(p)
+    assert b16.lo < b24.lo < d.verified_gamma
+    assert d.gamma_lower_bound == b16.lo
+
+
+def test_fit_order_out_of_range_is_refused():
+    p = qd.load_problem("paper")
+    for k in (-1, bound_z.MAX_FIT_ORDER + 1):
+        with pytest.raises(ProblemError, match=r"fit_order must be an integer in \[0, 32\]"):
+            bound_z.discrete_lower_bound(p, fit_order=k)
+
+
+def test_gap_1e5_is_reached_on_the_paper_by_a_tighter_bound():
+    # the default design in z is 1.16e-5 above the bound of degree 16 and 8.4e-6 above the one
+    # of degree 24, which --gap asks for before it doubles the basis
+    d = qd.design_socp(qd.load_problem("paper"), gap=1e-5)
+    ref = d.info["gap_refinement"]
+    assert ref["reached"] is True and d.gap <= 1e-5
+    assert d.info["bound"]["fit_order"] == 24 and ref["rounds"][0]["bound_fit_order"] == 24
+    assert d.gamma_lower_bound == d.info["bound"]["lo"] < d.verified_gamma
