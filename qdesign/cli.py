@@ -221,6 +221,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("problem", help="'paper' or the path of a problem TOML file")
     b.add_argument("--rtol", type=_positive_float, default=1e-10,
                    help="relative width of the bracket to reach")
+    b.add_argument("--fit-order", type=_int_in(0, 32), default=None, metavar="K",
+                   help="degree of the weights' fit of the bound in z (default 16; higher is "
+                        "tighter and slower: 24 takes about 1 s, 32 up to 15 s)")
     b.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the bound JSON")
 
     rp = sub.add_parser("report", help="the report.md of a comparison, from its compare.json")
@@ -440,6 +443,8 @@ def _cmd_bound(args) -> int:
     from .routes.nehari import bound_applies, lower_bound
 
     problem = load_problem(args.problem)
+    if args.fit_order is not None and not problem.loop_dt_s:
+        raise ProblemError("--fit-order is the bound in z's: the problem has no [loop] dt_s")
     res = lower_bound(problem, rtol=args.rtol)
     print(res)
     cond = bound_applies(problem, ["eq35"], [])
@@ -449,7 +454,8 @@ def _cmd_bound(args) -> int:
         print(f"  applies to this problem's designs: none ({cond})")
     elif problem.loop_dt_s:
         print("  applies to this problem's continuous designs (--continuous, hinf, nehari)")
-        zb = discrete_lower_bound(problem)
+        zb = discrete_lower_bound(problem, **({} if args.fit_order is None else
+                                               {"fit_order": args.fit_order}))
         print(zb)
         why_z = bound_applies(problem, ["eq35"], [], problem.loop_dt_s)
         print(f"  applies to this problem's designs in z at dt = {zb.dt:g} s"

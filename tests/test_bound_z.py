@@ -136,6 +136,35 @@ def test_qdesign_bound_prints_both_bounds(capsys, tmp_path):
     assert "with a fitted correction of degree 16 over poles at z = -0.9 and 0.9" in text
 
 
+def test_qdesign_bound_takes_a_fit_order(capsys, tmp_path):
+    import json
+
+    from qdesign.cli import main
+
+    out = tmp_path / "b.json"
+    assert main(["bound", "paper", "--fit-order", "24", "--json", str(out)]) == 0
+    assert "with a fitted correction of degree 24 over poles" in capsys.readouterr().out
+    data = json.loads(out.read_text())["bound_z"]
+    assert data["fit_order"] == 24
+    np.testing.assert_allclose(data["lo"], 5.3651566, rtol=2e-7, atol=0)  # above 16's 5.365139
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["bound", "paper", "--fit-order", "40", "--json", "{out}"],
+     "argument --fit-order: must lie in [0, 32], got 40"),
+    (["bound", str(PROBLEMS / "rd3_triple_lag.toml"), "--fit-order", "20", "--json", "{out}"],
+     "--fit-order is the bound in z's: the problem has no [loop] dt_s"),
+])
+def test_qdesign_bound_refuses_a_fit_order_it_cannot_use(capsys, tmp_path, argv, message):
+    from qdesign.cli import main
+
+    out = tmp_path / "b.json"
+    assert main([a.replace("{out}", str(out)) for a in argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+    assert not out.exists()
+
+
 @pytest.mark.slow  # a 6000-point SOCP of its own (about a minute)
 def test_the_bound_is_tight_for_its_own_discrete_weights():
     """With the discrete weights V themselves, an independent SOCP (cvxpy + Clarabel, 64
