@@ -255,7 +255,24 @@ def bound_z_rows(table, hinf):
         reached = d.info.get("gap_refinement", {}).get("reached")
         table.add(f"design_socp(paper, gap={target:g})", "in z at 1 kHz", t_g, hinf=hinf,
                   check=f"gap {d.gap:.2e} at order {d.info.get('order')}, target "
-                        f"{'reached' if reached else 'NOT reached'}")
+                        f"{'reached' if reached else 'NOT reached'}, bound of fit degree "
+                        f"{d.info['bound'].get('fit_order')}")
+    # --gap 1e-5 on the other reference problems with a sample time (docs/bound.md's table)
+    for name in GAP_PROBLEMS:
+        q = qd.load_problem(str(ROOT / "experiments" / "problems" / name))
+        t0 = time.perf_counter()
+        d = qd.design_socp(q, gap=1e-5)
+        t_g = time.perf_counter() - t0
+        reached = d.info.get("gap_refinement", {}).get("reached")
+        table.add(f"design_socp({name.removesuffix('.toml')}, gap=1e-05)",
+                  f"in z at {1e-3 / q.loop_dt_s:g} kHz", t_g, hinf=hinf,
+                  check=f"gap {d.gap:.2e} at order {d.info.get('order')}, target "
+                        f"{'reached' if reached else 'NOT reached'}, bound of fit degree "
+                        f"{d.info['bound'].get('fit_order')}")
+
+
+GAP_PROBLEMS = ("dc_motor.toml", "belt_axis_rd3.toml", "double_integrator.toml",
+                "double_integrator_1khz.toml")
 
 
 def large_rows(table, hinf, baseline_dir, rev):

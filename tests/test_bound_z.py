@@ -290,8 +290,8 @@ def test_the_laguerre_fir_basis_is_discrete(paper):
 
 # every reference problem with a sample time: its default design in z (the nehari basis, the
 # discrete optimum's poles and 8 Laguerre functions) and its gap to the bound in z, measured
-# on a 2-core Zen 5 EPYC: paper 1.10e-5, dc_motor 2.13e-5, the belt axis 2.26e-5, the double
-# integrator 8.20e-5, at 1 kHz with its delay 7.89e-5 (32 Laguerre functions: 2.80e-4,
+# on a 2-core Zen 5 EPYC: paper 1.16e-5, dc_motor 2.17e-5, the belt axis 2.22e-5, the double
+# integrator 8.60e-5, at 1 kHz with its delay 6.67e-5 (32 Laguerre functions: 2.80e-4,
 # 2.25e-3, 1.98e-4, 3.02e-3, 3.40e-3)
 REFERENCE_Z = ["paper", "dc_motor.toml", "belt_axis_rd3.toml", "double_integrator.toml",
                "double_integrator_1khz.toml"]

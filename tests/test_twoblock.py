@@ -108,11 +108,15 @@ def test_fit_order_out_of_range_is_refused():
             bound_z.discrete_lower_bound(p, fit_order=k)
 
 
-def test_gap_1e5_is_reached_on_the_paper_by_a_tighter_bound():
-    # the default design in z is 1.16e-5 above the bound of degree 16 and 8.4e-6 above the one
-    # of degree 24, which --gap asks for before it doubles the basis
-    d = qd.design_socp(qd.load_problem("paper"), gap=1e-5)
+@pytest.mark.parametrize("name, fit_order", [("paper", 24), ("dc_motor.toml", 28),
+                                             ("belt_axis_rd3.toml", 24)])
+def test_gap_1e5_is_reached_by_a_tighter_bound(name, fit_order):
+    # the default designs in z are 1.2e-5 / 2.2e-5 / 2.2e-5 above the bound of degree 16 and
+    # 8.4e-6 / 8.8e-6 / 8.1e-6 above the one of degree 24 / 28 / 24, which --gap asks for
+    # before it doubles the basis (docs/bound.md)
+    p = qd.load_problem(name if name == "paper" else str(PROBLEMS / name))
+    d = qd.design_socp(p, gap=1e-5)
     ref = d.info["gap_refinement"]
-    assert ref["reached"] is True and d.gap <= 1e-5
-    assert d.info["bound"]["fit_order"] == 24 and ref["rounds"][0]["bound_fit_order"] == 24
+    assert ref["reached"] is True and d.gap <= 1e-5 and len(ref["rounds"]) == 1
+    assert d.info["bound"]["fit_order"] == fit_order == ref["rounds"][0]["bound_fit_order"]
     assert d.gamma_lower_bound == d.info["bound"]["lo"] < d.verified_gamma
