@@ -10,6 +10,7 @@ import pytest
 
 import qdesign as qd
 from qdesign.core.errors import ProblemError
+from qdesign.core.options import SocpOptions
 from qdesign.routes import bound_z
 from qdesign.routes.twoblock import TwoBlock, two_block_infimum, z_to_s
 
@@ -120,3 +121,59 @@ def test_gap_1e5_is_reached_by_a_tighter_bound(name, fit_order):
     assert ref["reached"] is True and d.gap <= 1e-5 and len(ref["rounds"]) == 1
     assert d.info["bound"]["fit_order"] == fit_order == ref["rounds"][0]["bound_fit_order"]
     assert d.gamma_lower_bound == d.info["bound"]["lo"] < d.verified_gamma
+
+
+def test_the_notch_poles_sit_beside_the_zeros_on_the_circle():
+    from qdesign.routes.bound_z import notch_poles
+
+    di = qd.load_problem(str(PROBLEMS / "double_integrator_1khz.toml"))  # zero at z = -1
+    np.testing.assert_allclose(notch_poles(di, radius=0.975), [-0.975], rtol=1e-12, atol=0)
+    assert notch_poles(qd.load_problem("paper")).size == 0  # no zero on the circle
+    # the default basis in z carries it beside the optimum's poles
+    from qdesign.routes.socp import make_basis
+
+    poles = np.linalg.eigvals(make_basis(di, "nehari", 8, di.loop_dt_s).A)
+    assert np.min(np.abs(poles + 0.975)) < 1e-9
+    poles = np.linalg.eigvals(make_basis(di, "nehari", 8, di.loop_dt_s,
+                                         options=SocpOptions(notch_radius=0.99)).A)
+    assert np.min(np.abs(poles + 0.99)) < 1e-9 and np.min(np.abs(poles + 0.975)) > 1e-3
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"radius": 1.0}, r"the notch radius must lie in \(0, 1\), got 1.0"),
+    ({"radius": -0.5}, r"the notch radius must lie in \(0, 1\), got -0.5"),
+])
+def test_a_notch_radius_off_the_disk_is_refused(kwargs, message):
+    from qdesign.routes.bound_z import notch_poles
+
+    with pytest.raises(ProblemError, match=message):
+        notch_poles(qd.load_problem(str(PROBLEMS / "double_integrator.toml")), **kwargs)
+
+
+def test_the_notch_poles_need_a_sample_time():
+    from qdesign.routes.bound_z import notch_poles
+
+    with pytest.raises(ProblemError, match=r"the notch poles in z need a sample time"):
+        notch_poles(qd.load_problem(str(PROBLEMS / "rd1_lag.toml")))
+
+
+def test_a_notch_radius_option_above_its_limit_is_refused():
+    with pytest.raises(ProblemError, match=r"design.socp.notch_radius must be positive and "
+                                           r"finite.*0.9999.*got 1.0"):
+        SocpOptions(notch_radius=1.0)
+
+
+@pytest.mark.parametrize("name", ["double_integrator.toml", "double_integrator_1khz.toml"])
+def test_gap_sharpens_the_notch_where_q_must_vanish_on_the_circle(name):
+    # the double integrators' Q_d vanish at z = -1: their default designs are 5.6e-5 / 6.2e-5
+    # above the bound with the notch at 0.975, and --gap 1e-5 first designs at the same order
+    # with it at 0.997 (GAP_NOTCH_RADIUS): 8.9e-6 / 9.8e-6, against 3.5e-5 / 3.3e-5 before
+    from qdesign.routes.socp import GAP_NOTCH_RADIUS
+
+    p = qd.load_problem(str(PROBLEMS / name))
+    d = qd.design_socp(p, gap=1e-5)
+    rounds = d.info["gap_refinement"]["rounds"]
+    assert rounds[0]["notch_radius"] == 0.975 and rounds[0]["next"] == "notch radius 0.997"
+    assert rounds[1]["notch_radius"] == GAP_NOTCH_RADIUS and rounds[1]["order"] == 8
+    assert d.status == qd.result.OPTIMAL and d.certified and d.info["sampled_loop"]["stable"]
+    assert 0.0 <= d.gap < 1.5e-5 < rounds[0]["gap"]  # 9.8e-6 with the delay: near 1e-5

@@ -205,6 +205,12 @@ class SocpOptions(_Options):
         more than this (relative): the full grid's optimum then lies within it.
     reduction_rounds : int
         Pole-relocation rounds of ``max_order`` designs.
+    notch_radius : float
+        The basis ``nehari`` in z puts a pole at this radius beside each zero the sampled plant
+        has on the unit circle (:func:`qdesign.routes.bound_z.notch_poles`): Q_d must vanish
+        there, and approaches the bound in z only through such a notch. The default stays
+        outside the export's flag of poles near the circle (0.02); ``--gap`` sharpens it to
+        ``GAP_NOTCH_RADIUS`` where the gap is not reached.
     """
 
     grid_points: int = 400
@@ -219,6 +225,7 @@ class SocpOptions(_Options):
     exchange_min_points: int = 2000
     exchange_rtol: float = 1e-6
     reduction_rounds: int = 6
+    notch_radius: float = 0.975
 
     _WHAT = "design.socp"
     _SPEC = {"grid_points": ("int", 8, MAX_GRID_POINTS), "tol": ("pos", 1.0),
@@ -226,7 +233,8 @@ class SocpOptions(_Options):
              "solver_options": ("table",), "kautz_zeta": ("pos", 1.0),
              "pole_decades_lo": ("pos", 12.0), "pole_decades_hi": ("pos", 12.0),
              "exchange": ("bool",), "exchange_min_points": ("int", 8, MAX_GRID_POINTS),
-             "exchange_rtol": ("pos", 0.1), "reduction_rounds": ("int", 1, 100)}
+             "exchange_rtol": ("pos", 0.1), "reduction_rounds": ("int", 1, 100),
+             "notch_radius": ("pos", 0.9999)}
 
     def __hash__(self):  # solver_options is a dict
         return hash((self.grid_points, self.tol, self.max_iter, self.backend))

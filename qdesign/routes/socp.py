@@ -76,7 +76,7 @@ from .basis import (
     prefixed,
     stacked,
 )
-from .bound_z import discrete_lower_bound, optimum_poles
+from .bound_z import discrete_lower_bound, notch_poles, optimum_poles
 from .nehari import bound_applies, reference_bound
 from .nehari import optimum_poles as nehari_poles
 from .solvers import solve
@@ -227,7 +227,8 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
     a = pole if pole is not None else auto_pole(problem, family, dt, opt)
     b = _family(family, a, n, r, dt, opt.kautz_zeta)
     if family == "nehari":
-        b = stacked("nehari", b, fixed_pole_basis_discrete(optimum, dt))
+        notch = notch_poles(problem, dt, opt.notch_radius)
+        b = stacked("nehari", b, fixed_pole_basis_discrete(np.concatenate([optimum, notch]), dt))
     return _in_loop(problem, b, dt) if dt else b
 
 
@@ -1094,6 +1095,10 @@ GAP_ROUND_GROWTH = 3.0
 # 3.2e-6 / 1.1e-5 / 1.5e-5 (relative) with degree 24, 4.1e-6 / 1.3e-5 / 1.6e-5 with 28; the
 # certificates take 0.6-1.3 s and 2-5 s
 GAP_FIT_ORDERS = (24, 28)
+# and where Q_d carries a zero on the unit circle, the notch beside it at this radius
+# (qdesign.routes.bound_z.notch_poles; SocpOptions.notch_radius is 0.975 by default): the
+# double integrators reach 8.9e-6 / 9.8e-6 at the default order with it
+GAP_NOTCH_RADIUS = 0.997
 
 
 def _judged_by(d, lb):
@@ -1150,9 +1155,13 @@ def _refine_to_gap(problem, gap, basis, order, dt, formulation, hard, q0, pole, 
         d = design_on_basis(problem, make_basis(problem, basis, n, dt, pole, opt),
                             formulation=formulation, hard=hard, q0=q0, options=opt)
         t_round = time.perf_counter() - t_round  # the design's: the next is predicted from it
-        d, fits, lb = _tightened(problem, d, gap, fits, lb)
+        sharpen = d.info.get("basis") == "nehari" and bool(dt) and \
+            opt.notch_radius < GAP_NOTCH_RADIUS and notch_poles(problem, dt).size > 0
+        if not (sharpen and d.gap is not None and d.gap > gap):  # a sharper notch first
+            d, fits, lb = _tightened(problem, d, gap, fits, lb)
         rounds.append({"order": n, "status": d.status, "verified_gamma": d.verified_gamma,
                        "gap": d.gap, "time_s": t_round, "bound": d.gamma_lower_bound,
+                       "notch_radius": opt.notch_radius,
                        "bound_fit_order": (d.info["bound"].get("fit_order")
                                            if isinstance(d.info.get("bound"), dict) else None)})
         elapsed = time.perf_counter() - t0
@@ -1164,6 +1173,12 @@ def _refine_to_gap(problem, gap, basis, order, dt, formulation, hard, q0, pole, 
         elif d.gap is not None and d.gap <= gap:
             reached = True
             break
+        elif sharpen:
+            # the same order with the notch sharpened, before a tighter bound or a basis twice
+            # as large
+            opt = opt.with_(notch_radius=GAP_NOTCH_RADIUS)
+            rounds[-1]["next"] = f"notch radius {GAP_NOTCH_RADIUS:g}"
+            continue
         elif 2 * n > max_order(basis):
             why = (f"target gap {gap:g} not reached: stopped at order {n}, gap {d.gap:.3g}; "
                    f"twice the order would pass the order limit {max_order(basis)}")
