@@ -14,17 +14,17 @@ from qdesign.routes.twoblock import two_block_infimum
 
 PROBLEMS = Path(__file__).resolve().parents[1] / "experiments" / "problems"
 
-# problem and the gap the bound is within, to an independent optimum (a Laguerre SOCP of
-# qdesign's own, 64 functions: paper 5.365440, belt 0.687411; 96 functions: paper 5.365282,
-# belt 0.687401, double integrator 0.519934; bounds with the weights' fit of degree 16 over
-# the pole at z = -0.9: 5.365010, 0.687324, 0.519413: gaps 8.0e-5, 1.3e-4 (64 functions) and
-# 1.0e-3 (96), each asserted at twice that; over the poles at -0.9 and 0.9 the bounds are
-# 5.365139, 0.687379, 0.519415; with the polynomial fit of degree 12 they were 5.364849,
-# 0.687229, 0.519400, with the former warp series 5.36279, 0.686652, 0.519346)
-CASES = [("paper", 1.6e-4), ("belt_axis_rd3.toml", 2.6e-4),
+# problem and the gap the bound is within, to a larger design of qdesign's own (64 Laguerre
+# functions beside the optimum's poles, 93-98 in all: paper 5.365198, belt 0.6873942, the
+# double integrator at 1 kHz 0.5194345, gaps 1.1e-5, 2.2e-5, 3.7e-5, each asserted at about
+# four times that; bounds with the weights' fit of degree 16 over the poles at -0.9 and 0.9:
+# 5.365139, 0.687379, 0.519415; over the pole at -0.9 alone they were 5.365010, 0.687324,
+# 0.519413, with the polynomial fit of degree 12 5.364849, 0.687229, 0.519400, with the former
+# warp series 5.36279, 0.686652, 0.519346)
+CASES = [("paper", 5e-5), ("belt_axis_rd3.toml", 1e-4),
          # the double integrator's designs in z take 20 s to certify: the same property at
          # the paper's and the belt axis's size runs by default
-         pytest.param("double_integrator_1khz.toml", 0.002, marks=pytest.mark.slow)]
+         pytest.param("double_integrator_1khz.toml", 1.5e-4, marks=pytest.mark.slow)]
 
 
 def _load(name):
@@ -78,13 +78,13 @@ def test_constant_weights_with_a_delay_have_the_known_infimum(write_problem):
 def test_the_bound_is_below_an_independent_discrete_optimum_and_near_it(name, gap):
     p = _load(name)
     b = discrete_lower_bound(p)
-    d = qd.design_socp(p, order=64)  # a larger basis than the default's 32
+    d = qd.design_socp(p, order=64)  # 64 Laguerre functions beside the poles, not 8
     assert d.status in qd.result.SOLUTION_PRESENT and d.certified
     assert b.lo <= d.verified_gamma
     assert d.verified_gamma / b.lo - 1.0 < gap
     default = qd.design_socp(p)
     assert default.gamma_lower_bound == pytest.approx(b.lo, rel=1e-12, abs=0)
-    assert 0.0 <= default.gap < 2 * gap  # the default basis (32 functions) is a little above
+    assert 0.0 <= default.gap < 2 * gap  # the default basis (8 Laguerre functions) is close
     assert default.info["bound"]["kind"] == "nehari-z"
 
 
@@ -253,8 +253,13 @@ def test_a_fit_over_both_poles_that_fails_is_tried_over_one(monkeypatch):
     assert 5.36500 < b.lo < discrete_lower_bound(_load("paper")).lo
 
 
-@pytest.mark.slow  # the certificate of an order-4 weight takes 180000 pieces (about 15 s)
-def test_weights_of_order_four_get_a_bound_below_the_default_design():
+@pytest.mark.slow  # every fit's certificate runs out of pieces: about 80 s
+def test_weights_of_order_four_with_a_pole_near_z_1_get_no_bound_and_say_why():
+    # W_PD of order 4 with poles at 0.05-3 rad/s at 1 kHz: the weight's polynomials in z,
+    # exact (fmpq), cannot be shown below W near z = 1 in Arb (the enclosure of f'' over a
+    # piece there is 1e15 times f), for any fit down to Tustin's alone. The former float
+    # polynomials were certified at degree 6, but they were 9e-4 off the weight they stood
+    # for near z = 1, and step 2 realised neither exactly: no bound is what is shown
     import numpy as np
 
     text = (PROBLEMS / "double_integrator_1khz.toml").read_text()
@@ -266,10 +271,9 @@ def test_weights_of_order_four_get_a_bound_below_the_default_design():
                         f"num = {lst(0.5 * np.poly([-10, -20, -30, -40]))}\n"
                         f"den = {lst(np.poly([-0.05, -1, -2, -3]))}")
     p = qd.problem_from_toml_text(text)
-    b = discrete_lower_bound(p)
-    d = qd.design_socp(p)  # 64 functions: six minutes on this problem
-    assert d.status in qd.result.SOLUTION_PRESENT and d.certified
-    assert b.lo <= d.verified_gamma < b.lo * 1.02  # measured 1.5% (fit of degree 6)
+    with pytest.raises(qd.ProblemError, match="no discrete weight below the continuous one "
+                                              r"could be certified on \[0, Nyquist\]"):
+        discrete_lower_bound(p)
 
 
 def test_laguerre_and_fir_together_come_closer_to_the_bound_than_laguerre_alone(paper):
@@ -291,7 +295,8 @@ def test_the_laguerre_fir_basis_is_discrete(paper):
 # every reference problem with a sample time: its default design in z (the nehari basis, the
 # discrete optimum's poles and 8 Laguerre functions) and its gap to the bound in z, measured
 # on a 2-core Zen 5 EPYC: paper 1.16e-5, dc_motor 2.17e-5, the belt axis 2.22e-5, the double
-# integrator 8.60e-5, at 1 kHz with its delay 6.67e-5 (32 Laguerre functions: 2.80e-4,
+# integrator 5.64e-5, at 1 kHz with its delay 6.22e-5 (the notch at 0.975 beside their zero at
+# z = -1; without it 8.60e-5, 6.67e-5) (32 Laguerre functions: 2.80e-4,
 # 2.25e-3, 1.98e-4, 3.02e-3, 3.40e-3)
 REFERENCE_Z = ["paper", "dc_motor.toml", "belt_axis_rd3.toml", "double_integrator.toml",
                "double_integrator_1khz.toml"]

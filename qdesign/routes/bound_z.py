@@ -47,7 +47,7 @@ import numpy as np
 from ..core.discrete import ZERO_RADIUS, loop_model
 from ..core.errors import ProblemError, SolverError
 from ..core.hankel import glover_zero
-from ..core.heavy import ct, flint, load, optimize, signal
+from ..core.heavy import ct, flint, load, optimize, signal, sla
 from ..core.lti import improper_degree
 from .twoblock import DECIDE_MARGIN, TwoBlock, series, two_block_infimum, z_to_s
 
@@ -106,27 +106,8 @@ class DiscreteWeight:
     kappa: float
     excess: int
     pieces: int
-    ss: tuple = None  # (A, B, C, D) of V at z = (1 + s)/(1 - s), factor by factor
-
-
-def _trig(p):
-    """``|p(e^{j theta})|^2 = sum_k t_k cos(k theta)`` (real p): the coefficients ``t``."""
-    r = np.correlate(p, p, mode="full")  # autocorrelation, lags -(n)..n
-    n = p.size - 1
-    t = r[n:].copy()
-    t[1:] *= 2.0
-    return t
-
-
-def _even(p):
-    """``|p(j w)|^2`` as a polynomial in ``w`` (descending), from p descending in s."""
-    asc = p[::-1]
-    re = np.zeros(asc.size)
-    im = np.zeros(asc.size)
-    for i, ci in enumerate(asc):  # (j w)^i = j^i w^i
-        k = i % 4
-        (re if k % 2 == 0 else im)[i] = ci * (1 if k in (0, 1) else -1)
-    return np.polyadd(np.polymul(re[::-1], re[::-1]), np.polymul(im[::-1], im[::-1]))
+    ss: tuple = None  # (A, B, C, D) of V at z = (1 + s)/(1 - s)
+    realisation: str = "factored"  # or "polynomial" (see _realisation)
 
 
 # working precision (bits) of the certificate: the trigonometric sums become polynomials in
@@ -134,29 +115,101 @@ def _even(p):
 CERT_PREC = 128
 
 
-def _chebyshev(t, arb_poly):
-    """``sum_k t_k cos(k theta)`` as an Arb polynomial in ``x = cos(theta)`` (exact)."""
-    out = arb_poly([0])
-    prev, cur = arb_poly([1]), arb_poly([0, 1])  # T_0, T_1
-    for k, tk in enumerate(t):
-        if k == 0:
-            out += arb_poly([float(tk)])
-            continue
+def _q(x):
+    """The float ``x`` as the exact rational it is (python-flint's fmpq)."""
+    return flint.fmpq(*float(x).as_integer_ratio())
+
+
+def _qpoly(desc):
+    """An fmpq_poly (ascending, exact) from float coefficients descending."""
+    return flint.fmpq_poly([_q(x) for x in np.asarray(desc, float)[::-1]])
+
+
+def exact_weight(W, T, k, h):
+    """``(num, den)``: the weight in z as exact polynomials (fmpq_poly, ascending in z).
+
+    The same products as :func:`_base_weight` and :func:`_corrected` of the float inputs (W's
+    coefficients, ``2 / T``, the fit's ``p`` and ``d``), without rounding: expanded in float,
+    a weight whose poles crowd z = 1 loses its digits there (an order-4 W_PD with poles at
+    0.05-3 rad/s at 1 kHz: 9e-4 off at theta = 1e-3), and the certificate is of the
+    polynomials it is given.
+    """
+    load(flint)
+    Pq = flint.fmpq_poly
+    a, b = _coeffs(W)
+    n = max(a.size, b.size) - 1
+    c = _q(2.0 / T)
+    zm, zp = Pq([-1, 1]), Pq([1, 1])
+
+    def bilinear(p, m):
+        out = Pq([0])
+        for i, pi in enumerate(p[::-1]):  # pi multiplies s^i
+            out += _q(pi) * c ** i * zm ** i * zp ** (m - i)
+        return out
+
+    num = bilinear(a, n)
+    den = bilinear(b, n - k) * Pq([0, 2]) ** k
+    if h is not None:
+        p, d = h
+        K, M = p.size - 1, d.size - 1
+        num *= Pq([_q(x) for x in p[::-1]]) * Pq([0, 1]) ** M  # z^K p(z^-1) z^M
+        den *= Pq([_q(x) for x in d[::-1]]) * Pq([0, 1]) ** K  # z^M d(z^-1) z^K
+    return num, den
+
+
+def _float_desc(P):
+    """Float coefficients, descending, of an fmpq_poly (rounded once each)."""
+    return _poly(np.array([float(x) for x in P.coeffs()[::-1]]))
+
+
+def _trig_exact(P):
+    """``|p(e^{j theta})|^2 = sum_k t_k cos(k theta)`` (real p): the ``t``, exactly (fmpq)."""
+    c = P.coeffs()
+    n = len(c) - 1
+    zero = flint.fmpq(0)
+    t = [sum((c[i] * c[i + k] for i in range(n + 1 - k)), zero) for k in range(n + 1)]
+    return [t[0]] + [2 * x for x in t[1:]]
+
+
+def _chebyshev_exact(t):
+    """``sum_k t_k cos(k theta)`` as an exact polynomial in ``x = cos(theta)`` (fmpq_poly)."""
+    Pq = flint.fmpq_poly
+    out, prev, cur = Pq([t[0]]), Pq([1]), Pq([0, 1])
+    for k, tk in enumerate(t[1:], start=1):
         if k > 1:
-            prev, cur = cur, cur * arb_poly([0, 2]) - prev  # T_k = 2 x T_(k-1) - T_(k-2)
-        out += arb_poly([float(tk)]) * cur
+            prev, cur = cur, cur * Pq([0, 2]) - prev  # T_k = 2 x T_(k-1) - T_(k-2)
+        out += tk * cur
     return out
+
+
+def _even_exact(p):
+    """``|p(j w)|^2`` as an exact polynomial in ``w`` (fmpq_poly), from p descending in s."""
+    Pq = flint.fmpq_poly
+    re, im = [], []
+    for i, ci in enumerate(np.asarray(p, float)[::-1]):  # (j w)^i = j^i w^i
+        k = i % 4
+        v = _q(ci) * (1 if k in (0, 1) else -1)
+        re.append(v if k % 2 == 0 else flint.fmpq(0))
+        im.append(v if k % 2 == 1 else flint.fmpq(0))
+    return Pq(re) ** 2 + Pq(im) ** 2
+
+
+def _arb_poly(P):
+    """An exact polynomial as an Arb one at the working precision (each coefficient rounded)."""
+    return flint.arb_poly([flint.arb(x) for x in P.coeffs()])
 
 
 def _certify_below(W, num, den, kappa, T):
     """``(pieces, None)``: ``kappa |V| <= |W|`` shown in Arb on that many pieces of ``[0, pi]``.
+
+    ``num``, ``den``: V's exact polynomials (:func:`exact_weight`).
 
     ``(None, theta)`` where it fails (the inequality false at ``theta``), ``(None, "pieces")``
     when the pieces run out.
 
     ``f(theta) = |W|^2 |den V|^2 - kappa^2 |num V|^2 |den W|^2`` with ``|W(j w)|^2 =
     A2(w)/B2(w)`` (``w = theta/T``) and ``|p(e^{j theta})|^2`` a polynomial in ``cos theta``
-    (:func:`_chebyshev`). Each piece ``[m - h, m + h]`` is shown positive by the second-order
+    (:func:`_chebyshev_exact`). Each piece ``[m - h, m + h]`` is shown positive by the second-order
     form ``f(m) + f'(m) [-h, h] + f''([m - h, m + h]) [0, h^2] / 2``: the two terms of f are
     large and nearly equal (kappa ~ 1, and 1e27 each for a weight of order 4 at 1 kHz), which
     an enclosure of f or f' over the piece overestimates by their size; with f'' only, the
@@ -165,14 +218,14 @@ def _certify_below(W, num, den, kappa, T):
     evaluated by Arb in C at :data:`CERT_PREC` bits.
     """
     load(flint)
-    arb, P = flint.arb, flint.arb_poly
+    arb = flint.arb
     prec = flint.ctx.prec
     flint.ctx.prec = CERT_PREC
     try:
         a, b = _coeffs(W)
-        A2 = P([float(x) for x in _even(a)[::-1]])  # ascending coefficients
-        B2 = P([float(x) for x in _even(b)[::-1]])
-        TN, TD = _chebyshev(_trig(num), P), _chebyshev(_trig(den), P)
+        A2, B2 = _arb_poly(_even_exact(a)), _arb_poly(_even_exact(b))  # ascending
+        TN = _arb_poly(_chebyshev_exact(_trig_exact(num)))
+        TD = _arb_poly(_chebyshev_exact(_trig_exact(den)))
         dA2, dB2, dTN, dTD = A2.derivative(), B2.derivative(), TN.derivative(), TD.derivative()
         ddA2, ddB2, ddTN, ddTD = (x.derivative() for x in (dA2, dB2, dTN, dTD))
         k2, Tq = arb(kappa) ** 2, arb(T)
@@ -385,23 +438,72 @@ def _weight_in_s(W, T, k, h, kappa):
     return A.reshape(n, n), B.reshape(n, 1), kappa * C.reshape(1, n), kappa * D.reshape(1, 1)
 
 
-def _check_realisation(V, ss_, rtol=1e-8):
-    """Raise FloatingPointError unless ``V``'s realisation in s has ``num / den``'s modulus."""
+def _to_s(p_z):
+    """``p((1+s)/(1-s)) (1-s)^n`` for p descending in z: descending in s."""
+    n = p_z.size - 1
+    out = np.zeros(n + 1)
+    up, down = _powers([1.0, 1.0], n), _powers([-1.0, 1.0], n)
+    for i, pi in enumerate(p_z[::-1]):  # pi multiplies z^i
+        term = pi * np.convolve(up[i], down[n - i])
+        out[-term.size:] += term
+    return _poly(out) if np.any(out) else out
+
+
+def _polynomial_realisation(num, den):
+    """``(A, B, C, D)`` of ``num / den`` (descending in z) at ``z = (1+s)/(1-s)``, balanced."""
+    P, Q = _to_s(num), _to_s(den)
+    A, B, C, D = signal.tf2ss(P / Q[0], Q / Q[0])
+    A, (scale, _) = sla.matrix_balance(A, permute=False, separate=True)
+    return A, B / scale[:, None], C * scale[None, :], np.atleast_2d(D)
+
+
+def _modulus(ss_, w):
     A, B, C, D = ss_
-    th = np.linspace(0.0, math.pi, 401)[:-1]
-    w = np.tan(th / 2)
-    z = np.exp(1j * th)
-    v = np.abs(np.polyval(V.num, z) / np.polyval(V.den, z))
     n = A.shape[0]
-    if n:
-        M = 1j * w[:, None, None] * np.eye(n)[None] - A[None]
-        x = np.linalg.solve(M, np.broadcast_to(B, (w.size, n, 1)))
-        vs = np.abs((C[None] @ x)[:, 0, 0] + D[0, 0])
-    else:
-        vs = np.full(w.size, abs(D[0, 0]))
-    if not np.allclose(vs, v, rtol=rtol, atol=0.0):
-        raise FloatingPointError("the weight's realisation in s departs from the certified one "
-                                 f"by {np.max(np.abs(vs / v - 1.0)):.1e}")
+    if not n:
+        return np.full(w.size, abs(D[0, 0]))
+    x = np.linalg.solve(1j * w[:, None, None] * np.eye(n)[None] - A[None],
+                        np.broadcast_to(B, (w.size, n, 1)))
+    return np.abs((C[None] @ x)[:, 0, 0] + D[0, 0])
+
+
+# the realisation step 2 takes is accepted where its modulus is the certified weight's to this
+REALISATION_RTOL = 1e-8
+
+
+def _realisation(W, T, k, h, num, den, kappa):
+    """``(ss, how)``: a realisation in s of the certified ``kappa num / den`` (exact), or raise.
+
+    The weight factor by factor (:func:`_weight_in_s`) where its modulus on 400 points of the
+    circle is the certified polynomials' to :data:`REALISATION_RTOL`, evaluated exactly (Arb,
+    128 bits): the certificate is of those polynomials, whose float coefficients lose their
+    digits near z = 1 when the weight's poles crowd there (an order-4 weight with poles at
+    0.05-3 rad/s at 1 kHz: 9e-4 apart at theta = 1e-3). Else the polynomials' own
+    realisation (mapped to s, balanced), if it holds the same test at the margin kappa keeps,
+    KAPPA_MARGIN; else FloatingPointError.
+    """
+    th = np.linspace(0.0, math.pi, 401)[:-1]
+    prec = flint.ctx.prec
+    flint.ctx.prec = CERT_PREC
+    try:
+        pn = flint.acb_poly([flint.acb(x) for x in num.coeffs()])
+        pd = flint.acb_poly([flint.acb(x) for x in den.coeffs()])
+        exact = np.array([float(abs(pn(flint.acb(math.cos(t), math.sin(t)))
+                                    / pd(flint.acb(math.cos(t), math.sin(t))))) for t in th])
+    finally:
+        flint.ctx.prec = prec
+    exact *= kappa
+    w = np.tan(th / 2)
+    factored = _weight_in_s(W, T, k, h, kappa)
+    err = np.max(np.abs(_modulus(factored, w) / exact - 1.0))
+    if err <= REALISATION_RTOL:
+        return factored, "factored"
+    poly = _polynomial_realisation(_float_desc(num) * kappa, _float_desc(den))
+    err_p = np.max(np.abs(_modulus(poly, w) / exact - 1.0))
+    if np.all(np.isfinite(poly[0])) and err_p <= KAPPA_MARGIN:
+        return poly, f"polynomial (the factored one departs by {err:.1e})"
+    raise FloatingPointError("no realisation in s of the certified weight: the factored one "
+                             f"departs from it by {err:.1e}, the polynomials' by {err_p:.1e}")
 
 
 def discrete_weight(W, T: float, order: int = FIT_ORDER, low_pole: bool = True
@@ -418,7 +520,14 @@ def discrete_weight(W, T: float, order: int = FIT_ORDER, low_pole: bool = True
     """
     a, b = _coeffs(W)
     num, den, k, h = _corrected(W, T, order, low_pole)
-    th = np.linspace(0.0, math.pi, 20001)
+    load(flint)
+    num_q, den_q = exact_weight(W, T, k, h)
+    num, den = _float_desc(num_q), _float_desc(den_q)  # rounded once: for the grids below
+    # uniform, and log-spaced toward z = 1, where a slow pole of W bends the ratio within a
+    # fraction of the uniform spacing (an order-4 W_PD with a pole at 0.05 rad/s at 1 kHz:
+    # theta = 5e-5)
+    th = np.unique(np.concatenate([np.linspace(0.0, math.pi, 20001),
+                                   np.geomspace(1e-7, math.pi, 4000)]))
     z = np.exp(1j * th)
     v = np.abs(np.polyval(num, z) / np.polyval(den, z))
     wv = np.abs(np.polyval(a, 1j * th / T) / np.polyval(b, 1j * th / T))
@@ -427,12 +536,10 @@ def discrete_weight(W, T: float, order: int = FIT_ORDER, low_pole: bool = True
     kappa = min(1.0, float(np.min(ratio))) * (1.0 - KAPPA_MARGIN)
     ran_out = 0
     for _ in range(8):
-        pieces, where = _certify_below(W, num, den, kappa, T)
+        pieces, where = _certify_below(W, num_q, den_q, kappa, T)
         if pieces is not None:
-            V = DiscreteWeight(num * kappa, den, kappa, k, pieces)
-            ss_ = _weight_in_s(W, T, k, h, kappa)
-            _check_realisation(V, ss_)
-            return DiscreteWeight(V.num, den, kappa, k, pieces, ss_)
+            ss_, how = _realisation(W, T, k, h, num_q, den_q, kappa)
+            return DiscreteWeight(num * kappa, den, kappa, k, pieces, ss_, how)
         if where == "pieces":
             # the enclosures do not separate f from 0 (expanded polynomials in z with roots
             # crowding z = 1 lose their digits there): more room once, then no weight
@@ -630,6 +737,10 @@ def _bound(W_PD, W_MD, model, fit_order, rtol, max_steps) -> DiscreteBound:  # n
         raise SolverError("no bound in z: the two-block test failed in floating point with "
                           "fits of degree " + ", ".join(failed))
     poles = ([-FIT_POLE, FIT_POLE_LOW] if both else [-FIT_POLE]) if order else []
+    for name, V in (("W_PD", V1), ("W_MD", V2)):
+        if V.realisation != "factored":
+            notes.append(f"{name}'s weight enters step 2 by its polynomials' realisation: "
+                         f"{V.realisation}")
     if failed:
         notes.append("the weights' fit of degree " + ", ".join(failed) + " failed; the bound "
                      f"uses degree {order}" + (" (Tustin's weights alone)" if not order else
@@ -731,8 +842,8 @@ def notch_poles(problem, dt: float | None = None, radius: float = 0.975) -> np.n
     notch ``(1 - z_c z^-1) / (1 - radius z_c z^-1)``, which approaches the unconstrained Q as
     the radius nears 1. On the double integrators (their zero at z = -1) the default design in
     z is 8.6e-5 / 6.7e-5 above the bound without it, 5.6e-5 / 6.2e-5 with 0.975, 1.0e-5 /
-    9.8e-6 with 0.997 (0.98: 4.5e-5; 0.995: 1.5e-5; 0.999: 3.6e-5, where the grid no longer
-    resolves the notch).
+    9.8e-6 with 0.997 (0.98: 4.5e-5 / 4.9e-5; 0.995: 1.5e-5 / 1.4e-5; 0.999: 3.6e-5 / 4.0e-5,
+    where the grid no longer resolves the notch).
 
     Returns
     -------
