@@ -269,6 +269,15 @@ def bound_z_rows(table, hinf):
                   check=f"gap {d.gap:.2e} at order {d.info.get('order')}, target "
                         f"{'reached' if reached else 'NOT reached'}, bound of fit degree "
                         f"{d.info['bound'].get('fit_order')}")
+    # and a continuous one whose infimum is an asymptote (the roll-off raised)
+    q = qd.load_problem(str(ROOT / "experiments" / "problems" / "rd3_triple_lag.toml"))
+    t0 = time.perf_counter()
+    d = qd.design_socp(q, continuous=True, gap=1e-5)
+    t_g = time.perf_counter() - t0
+    reached = d.info.get("gap_refinement", {}).get("reached")
+    table.add("design_socp(rd3_triple_lag, continuous, gap=1e-05)", "continuous", t_g,
+              hinf=hinf, check=f"gap {d.gap:.2e} at order {d.info.get('order')}, target "
+                               f"{'reached' if reached else 'NOT reached'}")
 
 
 GAP_PROBLEMS = ("dc_motor.toml", "belt_axis_rd3.toml", "double_integrator.toml",

@@ -157,10 +157,15 @@ def test_the_notch_poles_need_a_sample_time():
         notch_poles(qd.load_problem(str(PROBLEMS / "rd1_lag.toml")))
 
 
-def test_a_notch_radius_option_above_its_limit_is_refused():
-    with pytest.raises(ProblemError, match=r"design.socp.notch_radius must be positive and "
-                                           r"finite.*0.9999.*got 1.0"):
-        SocpOptions(notch_radius=1.0)
+@pytest.mark.parametrize("kwargs, message", [
+    ({"notch_radius": 1.0}, r"design.socp.notch_radius must be positive and finite and at "
+                            r"most 0.9999, got 1.0"),
+    ({"nehari_rolloff": 0.0}, r"design.socp.nehari_rolloff must be positive and finite and "
+                              r"at most 1e\+08, got 0.0"),
+])
+def test_a_basis_option_out_of_range_is_refused(kwargs, message):
+    with pytest.raises(ProblemError, match=message):
+        SocpOptions(**kwargs)
 
 
 @pytest.mark.parametrize("name", ["double_integrator.toml", "double_integrator_1khz.toml"])
@@ -177,3 +182,17 @@ def test_gap_sharpens_the_notch_where_q_must_vanish_on_the_circle(name):
     assert rounds[1]["notch_radius"] == GAP_NOTCH_RADIUS and rounds[1]["order"] == 8
     assert d.status == qd.result.OPTIMAL and d.certified and d.info["sampled_loop"]["stable"]
     assert 0.0 <= d.gap < 1.5e-5 < rounds[0]["gap"]  # 9.8e-6 with the delay: near 1e-5
+
+
+def test_gap_raises_the_continuous_roll_off_where_the_infimum_is_an_asymptote():
+    # rd3_triple_lag's infimum (0.8) is reached only as Q's bandwidth grows: 2.5e-5 with the
+    # roll-off at 100x the fastest fixed pole, 1.0e-6 at 1e4x (GAP_NEHARI_ROLLOFF)
+    from qdesign.routes.socp import GAP_NEHARI_ROLLOFF
+
+    p = qd.load_problem(str(PROBLEMS / "rd3_triple_lag.toml"))
+    d = qd.design_socp(p, continuous=True, gap=1e-5)
+    rounds = d.info["gap_refinement"]["rounds"]
+    assert rounds[0]["nehari_rolloff"] == 100.0 and rounds[0]["gap"] > 1e-5
+    assert rounds[0]["next"] == "roll-off 10000"
+    assert rounds[1]["nehari_rolloff"] == GAP_NEHARI_ROLLOFF and rounds[1]["order"] == 24
+    assert d.info["gap_refinement"]["reached"] is True and 0.0 <= d.gap < 5e-6

@@ -211,6 +211,10 @@ class SocpOptions(_Options):
         there, and approaches the bound in z only through such a notch. The default stays
         outside the export's flag of poles near the circle (0.02); ``--gap`` sharpens it to
         ``GAP_NOTCH_RADIUS`` where the gap is not reached.
+    nehari_rolloff : float
+        The continuous basis ``nehari`` rolls the optimum's poles off at this multiple of its
+        fastest fixed pole (:data:`qdesign.routes.socp.NEHARI_ROLLOFF`); ``--gap`` raises it to
+        ``GAP_NEHARI_ROLLOFF`` where the gap is not reached.
     """
 
     grid_points: int = 400
@@ -226,6 +230,7 @@ class SocpOptions(_Options):
     exchange_rtol: float = 1e-6
     reduction_rounds: int = 6
     notch_radius: float = 0.975
+    nehari_rolloff: float = 100.0
 
     _WHAT = "design.socp"
     _SPEC = {"grid_points": ("int", 8, MAX_GRID_POINTS), "tol": ("pos", 1.0),
@@ -234,7 +239,7 @@ class SocpOptions(_Options):
              "pole_decades_lo": ("pos", 12.0), "pole_decades_hi": ("pos", 12.0),
              "exchange": ("bool",), "exchange_min_points": ("int", 8, MAX_GRID_POINTS),
              "exchange_rtol": ("pos", 0.1), "reduction_rounds": ("int", 1, 100),
-             "notch_radius": ("pos", 0.9999)}
+             "notch_radius": ("pos", 0.9999), "nehari_rolloff": ("pos", 1e8)}
 
     def __hash__(self):  # solver_options is a dict
         return hash((self.grid_points, self.tol, self.max_iter, self.backend))

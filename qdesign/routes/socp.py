@@ -209,7 +209,7 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
             except QDesignError:
                 return b
             return stacked("nehari", b, fixed_pole_basis_rolled(
-                optimum, r, NEHARI_ROLLOFF * hi_pole))
+                optimum, r, opt.nehari_rolloff * hi_pole))
         return b
     if dt is not None and pole is not None and not pole < np.pi / dt:
         raise ProblemError(f"pole {pole:g} rad/s is above Nyquist ({np.pi / dt:g} rad/s)")
@@ -237,7 +237,7 @@ def make_basis(problem, family: str = "poles", order: int | None = None, dt: flo
 # the default continuous design with the roll-off at 1 / 10 / 100 x the fastest pole: paper
 # 2.6e-5 / 4.8e-6 / 5.6e-7, dc_motor 1.8e-4 / 2.8e-5 / 2.5e-6, rd3_triple_lag 1.0e-3 /
 # 2.3e-4 / 2.5e-5, the belt axis 4.6e-5 / 6.9e-6 / 7.3e-7 (the poles basis alone: 5.9e-5,
-# 4.0e-4, 1.1e-3, 1.4e-3)
+# 4.0e-4, 1.1e-3, 1.4e-3); SocpOptions.nehari_rolloff, which --gap raises to GAP_NEHARI_ROLLOFF
 NEHARI_ROLLOFF = 100.0
 
 
@@ -1099,6 +1099,10 @@ GAP_FIT_ORDERS = (24, 28)
 # (qdesign.routes.bound_z.notch_poles; SocpOptions.notch_radius is 0.975 by default): the
 # double integrators reach 8.9e-6 / 9.8e-6 at the default order with it
 GAP_NOTCH_RADIUS = 0.997
+# a continuous design on the nehari basis misses it by its roll-off (rd3_triple_lag's infimum is
+# an asymptote: 2.5e-5 at 100x the fastest fixed pole, 2.6e-6 at 1000x, 1.0e-6 at 1e4x): --gap
+# raises the roll-off to this before it doubles the basis
+GAP_NEHARI_ROLLOFF = 1e4
 
 
 def _judged_by(d, lb):
@@ -1155,13 +1159,14 @@ def _refine_to_gap(problem, gap, basis, order, dt, formulation, hard, q0, pole, 
         d = design_on_basis(problem, make_basis(problem, basis, n, dt, pole, opt),
                             formulation=formulation, hard=hard, q0=q0, options=opt)
         t_round = time.perf_counter() - t_round  # the design's: the next is predicted from it
-        sharpen = d.info.get("basis") == "nehari" and bool(dt) and \
-            opt.notch_radius < GAP_NOTCH_RADIUS and notch_poles(problem, dt).size > 0
+        sharpen = d.info.get("basis") == "nehari" and (
+            opt.notch_radius < GAP_NOTCH_RADIUS and notch_poles(problem, dt).size > 0 if dt
+            else opt.nehari_rolloff < GAP_NEHARI_ROLLOFF)
         if not (sharpen and d.gap is not None and d.gap > gap):  # a sharper notch first
             d, fits, lb = _tightened(problem, d, gap, fits, lb)
         rounds.append({"order": n, "status": d.status, "verified_gamma": d.verified_gamma,
                        "gap": d.gap, "time_s": t_round, "bound": d.gamma_lower_bound,
-                       "notch_radius": opt.notch_radius,
+                       "notch_radius": opt.notch_radius, "nehari_rolloff": opt.nehari_rolloff,
                        "bound_fit_order": (d.info["bound"].get("fit_order")
                                            if isinstance(d.info.get("bound"), dict) else None)})
         elapsed = time.perf_counter() - t0
@@ -1173,11 +1178,15 @@ def _refine_to_gap(problem, gap, basis, order, dt, formulation, hard, q0, pole, 
         elif d.gap is not None and d.gap <= gap:
             reached = True
             break
-        elif sharpen:
-            # the same order with the notch sharpened, before a tighter bound or a basis twice
-            # as large
-            opt = opt.with_(notch_radius=GAP_NOTCH_RADIUS)
-            rounds[-1]["next"] = f"notch radius {GAP_NOTCH_RADIUS:g}"
+        elif sharpen and elapsed + t_round <= GAP_TIME_LIMIT_S:
+            # the same order with the notch sharpened (in z) or the roll-off raised, before a
+            # tighter bound or a basis twice as large (a round of the same size: its time)
+            if dt:
+                opt = opt.with_(notch_radius=GAP_NOTCH_RADIUS)
+                rounds[-1]["next"] = f"notch radius {GAP_NOTCH_RADIUS:g}"
+            else:
+                opt = opt.with_(nehari_rolloff=GAP_NEHARI_ROLLOFF)
+                rounds[-1]["next"] = f"roll-off {GAP_NEHARI_ROLLOFF:g}"
             continue
         elif 2 * n > max_order(basis):
             why = (f"target gap {gap:g} not reached: stopped at order {n}, gap {d.gap:.3g}; "
