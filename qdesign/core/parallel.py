@@ -95,6 +95,15 @@ def fork_map(fn, n: int, workers: int | None = None):
             raise
         with pool:
             held.__exit__(None, None, None)
-            yield from pool.imap_unordered(_call, range(n))
+            try:
+                yield from pool.imap_unordered(_call, range(n))
+            except Exception:
+                # a worker's exception: the other workers end their pieces and exit before
+                # the pool's exit terminates them. A worker killed while it holds the result
+                # queue's lock (putting its own result) leaves Pool.terminate's task handler
+                # waiting on that lock forever: the test of this path hung once in CI that way
+                pool.close()
+                pool.join()
+                raise
     finally:
         _STATE.clear()

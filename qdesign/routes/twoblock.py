@@ -182,7 +182,7 @@ class TwoBlock:
             raise ProblemError("no bound in z: V_PD and V_MD vanish together on the unit "
                                "circle") from None
         r = math.sqrt(R[0, 0])
-        Am = A - B @ K  # M^-1 = [A - B K, B / r; -K / r, 1 / r]: its poles the zeros of M
+        Am = A - B @ K  # M^-1 = [A - B K, B / r; -K, 1 / r]: its poles the zeros of M
         self.zeros_M = np.linalg.eigvals(Am) if Am.size else np.zeros(0)
         U1 = (Am, B / r, C[:1] - D[:1] @ K, D[:1] / r)
         U2 = (Am, B / r, C[1:] - D[1:] @ K, D[1:] / r)
