@@ -14,6 +14,7 @@ import math
 import os
 import signal
 import sys
+import threading
 import warnings
 from pathlib import Path
 
@@ -567,6 +568,7 @@ def main(argv=None) -> int:
 
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, terminated)
+    sys.unraisablehook = _redelivering(sys.unraisablehook)
     try:
         with warnings.catch_warnings():
             # numpy's and slycot's warnings would print before the one-line result; what
@@ -595,6 +597,28 @@ def main(argv=None) -> int:
         print(f"qdesign: internal error ({type(exc).__name__}: {_one_line(exc)}); please "
               "report it with the command line", file=sys.stderr)
         return 1
+
+
+def _redelivering(hook):
+    """An unraisable hook that delivers a signal Python could not raise again, silently.
+
+    A signal whose handler raises while Python runs a weakref callback or a ``__del__``
+    (matplotlib's transforms drop their children that way while a figure is drawn) has its
+    exception printed with a traceback and ignored, and the run went on. Sent again 10 ms
+    later (by a timer thread: raised from here, it would run inside this hook and be ignored
+    the same way), the handler runs in the program itself.
+    """
+    def handle(unraisable):
+        exc = unraisable.exc_value
+        signum = exc.signum if isinstance(exc, _Terminated) else \
+            signal.SIGINT if isinstance(exc, KeyboardInterrupt) else None
+        if signum is None:
+            hook(unraisable)
+            return
+        timer = threading.Timer(0.01, os.kill, (os.getpid(), signum))
+        timer.daemon = True
+        timer.start()
+    return handle
 
 
 def _ended_by(exc) -> int:

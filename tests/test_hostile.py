@@ -723,3 +723,30 @@ def test_library_inputs_raise_their_typed_one_line_error(case):
     with pytest.raises(qd.ProblemError) as info:
         call()
     assert message in str(info.value) and "\n" not in str(info.value)
+
+
+def test_a_signal_inside_a_weakref_callback_still_ends_the_run_with_one_line():
+    """A SIGTERM whose handler raises inside a weakref callback (matplotlib's transforms drop
+    their children so while a figure is drawn) had its exception printed with a traceback and
+    ignored, and the run went on; the CLI sends it again from outside the callback."""
+    import subprocess
+    import sys
+
+    code = (
+        "import os, signal, sys, weakref\n"
+        "from qdesign import cli\n"
+        "class Obj: pass\n"
+        "def cb(ref):\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "    for _ in range(1000): pass\n"
+        "def fake(args):\n"
+        "    o = Obj(); r = weakref.ref(o, cb); del o\n"
+        "    for _ in range(10**7): pass\n"
+        "    print('went on', flush=True)\n"
+        "    return 0\n"
+        "cli.COMMANDS['bound'] = fake\n"
+        "sys.exit(cli.main(['bound', 'paper']))\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 143 and p.stdout == ""
+    assert p.stderr == ("qdesign: terminated (SIGTERM); nothing of this run's outputs is left "
+                        "half-written\n")
