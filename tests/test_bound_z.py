@@ -55,9 +55,10 @@ def test_the_state_space_two_block_test_agrees_with_the_polynomial_one_on_a_dela
     W1, W2 = ct.ss(ct.tf([5.0, 300.0], [1.0, 5.0])), ct.ss(ct.tf([0.05, 1.0], [3.8e-3, 3.8]))
     lo, hi, _, _ = two_block_infimum(W1, W2, [1.0, 1.0])
     assert lo <= hi <= lo * (1 + 1e-7)
-    np.testing.assert_allclose(lo, 59.0442501, rtol=1e-7, atol=0)
+    # to 3e-7: the brackets of both steps are 1e-7 wide, and each end rounds on its own
+    np.testing.assert_allclose(lo, 59.0442501, rtol=3e-7, atol=0)
     lo, _, _, _ = two_block_infimum(W1, W2, [1.0, 2 + 3j, 2 - 3j])
-    np.testing.assert_allclose(lo, 57.7881788, rtol=1e-7, atol=0)
+    np.testing.assert_allclose(lo, 57.7881788, rtol=3e-7, atol=0)
 
 
 def test_constant_weights_with_a_delay_have_the_known_infimum(write_problem):
@@ -146,7 +147,7 @@ def test_qdesign_bound_takes_a_fit_order(capsys, tmp_path):
     assert "with a fitted correction of degree 24 over poles" in capsys.readouterr().out
     data = json.loads(out.read_text())["bound_z"]
     assert data["fit_order"] == 24
-    np.testing.assert_allclose(data["lo"], 5.3651566, rtol=2e-7, atol=0)  # above 16's 5.365139
+    np.testing.assert_allclose(data["lo"], 5.3651566, rtol=1e-6, atol=0)  # 16's: 5.365139
 
 
 @pytest.mark.parametrize("argv, message", [
