@@ -294,3 +294,22 @@ def png_width(path) -> int:
     assert head[:8] == b"\x89PNG\r\n\x1a\n"
     return struct.unpack(">I", head[16:20])[0]
 
+
+
+def test_figures_are_drawn_costliest_first_and_returned_in_order(tmp_path, monkeypatch):
+    # in this process (QDESIGN_JOBS=1), so the order they ran in is seen here
+    from qdesign.harness import plots
+
+    monkeypatch.setenv("QDESIGN_JOBS", "1")
+    ran = []
+
+    def draw(path):
+        ran.append(path.name)
+        return path
+
+    jobs = [plots._Job(tmp_path / "a.png", draw, tmp_path / "a.png"),
+            plots._Job(tmp_path / "b.png", draw, tmp_path / "b.png").costing(
+                plots.TIME_FIGURE_COST),
+            plots._Job(tmp_path / "c.png", draw, tmp_path / "c.png")]
+    assert plots.render(jobs) == [tmp_path / "a.png", tmp_path / "b.png", tmp_path / "c.png"]
+    assert ran == ["b.png", "a.png", "c.png"]

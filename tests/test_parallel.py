@@ -20,6 +20,23 @@ def test_fork_map_gives_every_result_once(monkeypatch):
         assert sorted(fork_map(_square, 7)) == [(i, i * i) for i in range(7)]
 
 
+def _frozen(i):
+    import gc
+
+    return gc.get_freeze_count()
+
+
+def test_workers_see_the_callers_objects_frozen_and_the_caller_gets_them_back(monkeypatch):
+    import gc
+
+    monkeypatch.setenv("QDESIGN_JOBS", "2")
+    assert gc.get_freeze_count() == 0
+    counts = dict(fork_map(_frozen, 2))
+    # the objects of this test process (thousands: pytest, numpy, qdesign) are frozen in both
+    assert min(counts.values()) > 1000
+    assert gc.get_freeze_count() == 0
+
+
 def _fails(i):
     if i == 2:
         raise qd.ProblemError("case 2 is bad")

@@ -15,6 +15,7 @@ either way (each piece is deterministic and computed alone).
 from __future__ import annotations
 
 import contextlib
+import gc
 import multiprocessing
 import os
 import signal
@@ -83,6 +84,12 @@ def fork_map(fn, n: int, workers: int | None = None):
         return
 
     _STATE["fn"] = fn
+    # the objects the workers inherit are frozen for the pool's life (CPython's advice for a
+    # fork without exec, gc.freeze): a worker's collections of the oldest generation no longer
+    # walk the caller's 200 000 objects (90 ms each on the paper's comparison), nor touch
+    # their pages. This process takes them back when the pool ends (gc.unfreeze): nothing of
+    # a long session is kept from its collector
+    gc.freeze()
     try:
         # SIGTERM/SIGHUP held while the pool forks (signals_held), delivered inside the
         # pool's block, whose exit ends the workers
@@ -106,4 +113,5 @@ def fork_map(fn, n: int, workers: int | None = None):
                 pool.join()
                 raise
     finally:
+        gc.unfreeze()
         _STATE.clear()

@@ -775,20 +775,35 @@ def render(jobs) -> list[Path]:
     """Draw figures (zero-argument callables returning the path written), on every core.
 
     Drawing is single-threaded work, so the figures of one command are drawn by
-    :func:`qdesign.core.parallel.fork_map`; put the costliest first.
+    :func:`qdesign.core.parallel.fork_map`, the costliest first (a job's ``cost``, 1 unless
+    set: the longest one started last is what the others wait for); the paths come back in
+    the order of ``jobs``.
     """
     jobs = list(jobs)
     if len(jobs) > 1:
         load(plt)  # pyplot imported once, before the workers fork
-    out = dict(fork_map(lambda i: jobs[i](), len(jobs)))
+    order = sorted(range(len(jobs)), key=lambda i: -getattr(jobs[i], "cost", 1.0))
+    out = {order[j]: path for j, path in fork_map(lambda j: jobs[order[j]](), len(jobs))}
     return [out[i] for i in range(len(jobs))]
+
+
+# a time-domain figure draws every sample of every run: on the paper's comparison 35500 points
+# and 0.68 s, against 0.32-0.52 s for each frequency-domain one (3000-27000 points)
+TIME_FIGURE_COST = 2.0
 
 
 class _Job:
     """A figure to draw: ``fn(*args, **kwargs)`` writes ``path``."""
 
+    cost = 1.0  # relative drawing time (render draws the costliest first)
+
     def __init__(self, path, fn, *args, **kwargs):
         self.path, self.fn, self.args, self.kwargs = Path(path), fn, args, kwargs
+
+    def costing(self, cost: float) -> _Job:
+        """Set the relative drawing time; the job itself is returned."""
+        self.cost = float(cost)
+        return self
 
     def __call__(self) -> Path:
         written = self.fn(*self.args, **self.kwargs)
@@ -887,16 +902,16 @@ def compare_figures(problem, result, out_dir) -> list[Path]:
         relabelled = labelled_runs(result.sim_runs, problem.controller_name)
         if problem.pod is not None:
             jobs.append(_Job(out_dir / "time_responses.png", plot_time_responses, relabelled,
-                             out_dir))
+                             out_dir).costing(TIME_FIGURE_COST))
         else:
             spec = problem.specs.step if problem.specs is not None else None
             jobs.append(_Job(out_dir / "time_responses.png", plot_runs,
                              [r for r in relabelled if r.plant == "nominal"], out_dir,
-                             step_spec=spec))
+                             step_spec=spec).costing(TIME_FIGURE_COST))
             beyond = plants_runs(relabelled, problem.controller_name)
             if beyond:
                 jobs.append(_Job(out_dir / "plants_responses.png", plot_runs, beyond, out_dir,
-                                 name="plants_responses.png"))
+                                 name="plants_responses.png").costing(TIME_FIGURE_COST))
     return render(jobs)
 
 
