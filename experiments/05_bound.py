@@ -10,8 +10,9 @@ For each problem of the config: the certified continuous infimum of eq. (35)
 (``qdesign.lower_bound``), the default continuous design's certified cost and its gap, and
 the fixed poles basis alone; where the problem states a sample time, the certified bound in z
 (``qdesign.routes.bound_z``), the default design in z, the plain Laguerre design of the
-config's order, and ``gap=`` the config's target (the bound it ends on, its fit degree,
-whether the target was reached and the time it took, in this run). Writes ``summary.csv``
+config's order, and ``gap=`` the config's target (the bound it ends on, its fit degree and
+whether the target was reached; its time is a row of ``benchmarks/run.py``, and
+``summary.csv`` keeps this run's seconds). Writes ``summary.csv``
 and ``table.md`` and a figure of every gap.
 """
 
@@ -85,7 +86,7 @@ def tables(records, cfg):
         lines.append(f"| `{Path(prob).stem}` | {d['lower_bound']:.7g} | {cost(d)} | {gap} | "
                      f"{alone} |")
     lines += ["", f"| problem | bound in z | default design in z | gap | {cfg['laguerre_order']} "
-              f"Laguerre functions (gap) | `--gap {g(cfg['gap'])}`: its bound | gap, time |",
+              f"Laguerre functions (gap) | `--gap {g(cfg['gap'])}`: its bound | its gap |",
               "|---|---|---|---|---|---|---|"]
     for prob, res in by.items():
         d = res["default-z"]
@@ -97,7 +98,7 @@ def tables(records, cfg):
         lines.append(
             f"| `{Path(prob).stem}` ({khz}) | {d['lower_bound']:.7g} | {cost(d)} | {e(d['gap'])} "
             f"| {cost(lag)} ({e(lag['gap'])}) | {gz['lower_bound']:.7g}{fit} | {e(gz['gap'])} "
-            f"{'reached' if gz.get('reached') else 'NOT reached'}, {gz['seconds']:.1f} s |")
+            f"{'reached' if gz.get('reached') else 'NOT reached'} |")
     return lines
 
 
